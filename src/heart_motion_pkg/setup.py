@@ -1,0 +1,29 @@
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'heart_motion_pkg'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        (os.path.join('share', PACKAGE), ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Heart tracking team',
+    maintainer_email='heart-tracking@example.org',
+    description='Heart point-of-interest motion: coupled dual Fourier model (eq. 2), synthesizer, bag replay source node and the once-per-cycle frequency estimator (eq. 5).',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'heart_source = heart_motion_pkg.heart_source:main',
+            'frequency_estimator = heart_motion_pkg.frequency_estimator:main',
+        ],
+    },
+)

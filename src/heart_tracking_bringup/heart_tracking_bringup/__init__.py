@@ -1,0 +1,1 @@
+"""Experiments: node-graph runner, MCAP recorder, command-line tool, controller comparison, report and launch files."""

@@ -1,0 +1,1 @@
+"""Receding-horizon model predictive control baseline with previous-cycle heart motion prediction (Bebek & Cavusoglu)."""

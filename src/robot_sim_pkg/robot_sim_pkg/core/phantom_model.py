@@ -1,0 +1,196 @@
+"""PHANToM 1.5 rigid-body model of eq. (6): M(theta) ddtheta + C(theta, dtheta) dtheta + N(theta) = tau.
+
+Inertia terms follow Table 1 / Table 2 of the source paper (which match Cavusoglu et al. with
+I3 = A4/2).  The Coriolis matrix is *derived* from M by Christoffel symbols of the first kind, so
+the Coriolis terms the paper leaves undefined (J0, J1) are
+
+    J0 = I1 sin 2t2 + I3 sin t2 sin t3,     J1 = I2 sin 2t3 - I3 cos t2 cos t3,
+
+and Table 1's sign error in C32 is not reproduced: C32 = -I3 cos(t2 - t3) dt2, which keeps
+Mdot - 2C skew-symmetric.
+
+Gravity has two documented forms (``PhantomParams.gravity_form``):
+
+* ``'kinematic'`` (default): N2 = T0 cos t2, N3 = T1 sin t3 -- the form consistent with the y-up
+  forward kinematics (link 2 hangs along -y at t3 = 0, so its gravity torque vanishes there),
+  as in Cavusoglu's original model.
+* ``'paper_table'``: N2 = T0 cos t2, N3 = T1 cos t3, exactly as printed in Table 1.
+
+The signs and magnitudes of T0, T1 are configuration values (Table 2 gives +162.30e-4 and
++734.47e-4 N m; Cavusoglu identified both negative, i.e. over-counterbalanced links).
+
+All functions are pure: arrays in, arrays out, SI units (rad, rad/s, N m, kg m^2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping
+
+import numpy as np
+
+GRAVITY_FORMS = ('kinematic', 'paper_table')
+
+
+@dataclass(frozen=True)
+class PhantomParams:
+    """One validated PHANToM 1.5 parameter set (SI units).
+
+    Attributes:
+        l1, l2: link lengths [m].
+        inertia: (I0, I1, I2, I3, I4, I5) [kg m^2] of Table 2.
+        gravity: (T0, T1) [N m] of Table 2.
+        gravity_form: 'kinematic' or 'paper_table' (see module docstring).
+        torque_continuous: continuous torque limit per joint [N m].
+        torque_peak: peak torque limit per joint [N m]; the plant saturates here.
+        joint_lower, joint_upper: joint range [rad].
+    """
+
+    l1: float = 0.215
+    l2: float = 0.170
+    inertia: tuple[float, float, float, float, float, float] = (
+        28.328e-4, 11.319e-4, -3.9120e-4, 4.5615e-4, 24.264e-4, 9.3189e-4)
+    gravity: tuple[float, float] = (162.30e-4, 734.47e-4)
+    gravity_form: str = 'kinematic'
+    torque_continuous: tuple[float, float, float] = (0.38, 0.32, 0.32)
+    torque_peak: tuple[float, float, float] = (1.72, 1.44, 1.44)
+    joint_lower: tuple[float, float, float] = (-1.0, -0.6, -0.8)
+    joint_upper: tuple[float, float, float] = (1.0, 1.2, 1.2)
+
+    def __post_init__(self) -> None:
+        def _tuple(name: str, n: int) -> None:
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != n:
+                raise ValueError(f'PhantomParams.{name} must have {n} entries, got {len(value)}: {value}')
+            if not all(math.isfinite(v) for v in value):
+                raise ValueError(f'PhantomParams.{name} must be finite, got {value}')
+            object.__setattr__(self, name, value)
+
+        for name in ('l1', 'l2'):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'PhantomParams.{name} must be a positive length in m, got {value!r}')
+            object.__setattr__(self, name, value)
+        _tuple('inertia', 6)
+        _tuple('gravity', 2)
+        _tuple('torque_continuous', 3)
+        _tuple('torque_peak', 3)
+        _tuple('joint_lower', 3)
+        _tuple('joint_upper', 3)
+        if self.gravity_form not in GRAVITY_FORMS:
+            raise ValueError(
+                f'PhantomParams.gravity_form must be one of {GRAVITY_FORMS}, got {self.gravity_form!r}')
+        for name in ('torque_continuous', 'torque_peak'):
+            if any(v <= 0.0 for v in getattr(self, name)):
+                raise ValueError(f'PhantomParams.{name} must be positive, got {getattr(self, name)}')
+        if any(c > p for c, p in zip(self.torque_continuous, self.torque_peak)):
+            raise ValueError(
+                f'PhantomParams.torque_continuous {self.torque_continuous} exceeds torque_peak {self.torque_peak}')
+        if any(lo >= hi for lo, hi in zip(self.joint_lower, self.joint_upper)):
+            raise ValueError(
+                f'PhantomParams.joint_lower {self.joint_lower} must be below joint_upper {self.joint_upper}')
+        i0, i1, i2, i3, i4, i5 = self.inertia
+        # M is positive definite for every theta iff its 2x2 (t2, t3) block and M11 are, for all
+        # angles: M11 >= I0 - |I1| - |I2| - 2|I3| and det of the block >= I4 I5 - I3^2.
+        m11_min = i0 - abs(i1) - abs(i2) - 2.0 * abs(i3)
+        if i4 <= 0.0 or i5 <= 0.0 or i4 * i5 - i3 * i3 <= 0.0 or m11_min <= 0.0:
+            raise ValueError(
+                'PhantomParams.inertia makes M(theta) indefinite for some theta '
+                f'(need I4, I5 > 0, I4*I5 > I3^2, I0 - |I1| - |I2| - 2|I3| > 0), got {self.inertia}')
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> 'PhantomParams':
+        """Build from a mapping (e.g. a YAML section); unknown keys raise ``ValueError``."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'PhantomParams: unknown parameter(s) {unknown}; known: {sorted(known)}')
+        return cls(**{k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
+
+    def with_changes(self, **changes: Any) -> 'PhantomParams':
+        """A validated copy with some fields replaced (e.g. for model-mismatch experiments)."""
+        return replace(self, **changes)
+
+
+DEFAULT_PARAMS = PhantomParams()
+
+
+def inertia_matrix(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """M(theta) of eq. (6), Table 1 [kg m^2]."""
+    _, t2, t3 = theta
+    i0, i1, i2, i3, i4, i5 = params.inertia
+    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * math.cos(t2) * math.sin(t3)
+    m23 = -i3 * math.sin(t2 - t3)
+    return np.array([[m11, 0.0, 0.0], [0.0, i4, m23], [0.0, m23, i5]])
+
+
+def inertia_partials(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """dM/dtheta_k stacked as an array of shape (3, 3, 3): ``out[k] = dM/dtheta_k``."""
+    _, t2, t3 = theta
+    _, i1, i2, i3, _, _ = params.inertia
+    out = np.zeros((3, 3, 3))
+    out[1, 0, 0] = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * math.sin(t2) * math.sin(t3)
+    out[2, 0, 0] = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * math.cos(t2) * math.cos(t3)
+    c23 = math.cos(t2 - t3)
+    out[1, 1, 2] = out[1, 2, 1] = -i3 * c23
+    out[2, 1, 2] = out[2, 2, 1] = i3 * c23
+    return out
+
+
+def coriolis_matrix(theta: np.ndarray, dtheta: np.ndarray,
+                    params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """C(theta, dtheta) from Christoffel symbols of M [N m s]; Mdot - 2C is skew-symmetric.
+
+    C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k.
+    """
+    dm = inertia_partials(theta, params)  # dm[k, i, j] = dM_ij / dq_k
+    dq = np.asarray(dtheta, dtype=float)
+    term1 = np.einsum('kij,k->ij', dm, dq)
+    term2 = np.einsum('jik,k->ij', dm, dq)  # dM_ik/dq_j
+    term3 = np.einsum('ijk,k->ij', dm, dq)  # dM_jk/dq_i
+    return 0.5 * (term1 + term2 - term3)
+
+
+def gravity_vector(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """N(theta) of eq. (6) [N m] in the configured ``gravity_form``."""
+    _, t2, t3 = theta
+    t0, t1 = params.gravity
+    n3 = t1 * (math.sin(t3) if params.gravity_form == 'kinematic' else math.cos(t3))
+    return np.array([0.0, t0 * math.cos(t2), n3])
+
+
+def inverse_dynamics(theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+                     params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """tau = M ddtheta + C dtheta + N (eq. 6, and the feedforward c(w) of eq. 33) [N m]."""
+    dq = np.asarray(dtheta, dtype=float)
+    return (inertia_matrix(theta, params) @ np.asarray(ddtheta, dtype=float)
+            + coriolis_matrix(theta, dq, params) @ dq + gravity_vector(theta, params))
+
+
+def forward_dynamics(t: float, x: np.ndarray, u: np.ndarray,
+                     params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """State derivative of eqs. (7)-(8) for x = [theta, dtheta] (6,) and joint torque u = tau (3,).
+
+    ``t`` is unused (the model is time invariant) but kept for the ``f(t, x, u, params)``
+    convention.
+    """
+    del t
+    theta = x[:3]
+    dtheta = x[3:6]
+    rhs = np.asarray(u, dtype=float) - coriolis_matrix(theta, dtheta, params) @ dtheta \
+        - gravity_vector(theta, params)
+    ddtheta = np.linalg.solve(inertia_matrix(theta, params), rhs)
+    return np.concatenate((dtheta, ddtheta))
+
+
+def kinetic_energy(theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> float:
+    """1/2 dtheta^T M(theta) dtheta [J]."""
+    dq = np.asarray(dtheta, dtype=float)
+    return 0.5 * float(dq @ inertia_matrix(theta, params) @ dq)
+
+
+__all__ = [
+    'DEFAULT_PARAMS', 'GRAVITY_FORMS', 'PhantomParams', 'coriolis_matrix', 'forward_dynamics',
+    'gravity_vector', 'inertia_matrix', 'inertia_partials', 'inverse_dynamics', 'kinetic_energy',
+]

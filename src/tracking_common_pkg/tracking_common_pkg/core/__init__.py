@@ -1,0 +1,17 @@
+"""ROS-free core of the graph contract: data types, lockstep timing, input synchronisation."""
+
+from .synchronizer import ControllerInputSync, SyncCounters
+from .timing import EstimateSchedule, NS_PER_S, ns_to_seconds, seconds_to_ns, step_stamp_ns
+from .types import (
+    ControlOutput,
+    FrequencyEstimate,
+    HeartSamples,
+    StepInputs,
+    TrackingController,
+)
+
+__all__ = [
+    'NS_PER_S', 'ControlOutput', 'ControllerInputSync', 'EstimateSchedule', 'FrequencyEstimate',
+    'HeartSamples', 'StepInputs', 'SyncCounters', 'TrackingController', 'ns_to_seconds',
+    'seconds_to_ns', 'step_stamp_ns',
+]

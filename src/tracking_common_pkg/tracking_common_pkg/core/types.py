@@ -1,0 +1,122 @@
+"""Plain data types exchanged between the cores (no rclpy, no messages)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Mapping, Protocol
+
+import numpy as np
+
+ESTIMATE_STATUSES = ('ok', 'held', 'initial', 'unavailable')
+FREQUENCY_STATUSES = ('fitted', 'held', 'initial', 'unavailable')
+
+
+@dataclass(frozen=True)
+class FrequencyEstimate:
+    """One once-per-cycle estimate of the heart's fundamental frequencies.
+
+    Attributes:
+        stamp_ns: end t_b of the data window the fit used [ns].
+        w_r, w_c: respiratory and cardiac fundamental frequencies [rad/s] (NaN if unavailable).
+        residual: RMS fit residual over the window [m] (NaN if no fit).
+        status: overall status, one of ``ESTIMATE_STATUSES``.
+        w_r_status, w_c_status: per-frequency status, one of ``FREQUENCY_STATUSES``.
+        extra: further named figures (window_s, iterations, fit_time_s, ...).
+    """
+
+    stamp_ns: int
+    w_r: float
+    w_c: float
+    residual: float
+    status: str
+    w_r_status: str
+    w_c_status: str
+    extra: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in ESTIMATE_STATUSES:
+            raise ValueError(f'FrequencyEstimate.status must be one of {ESTIMATE_STATUSES}, got {self.status!r}')
+        for name in ('w_r_status', 'w_c_status'):
+            if getattr(self, name) not in FREQUENCY_STATUSES:
+                raise ValueError(
+                    f'FrequencyEstimate.{name} must be one of {FREQUENCY_STATUSES}, got {getattr(self, name)!r}')
+        object.__setattr__(self, 'stamp_ns', int(self.stamp_ns))
+
+    @property
+    def stamp(self) -> float:
+        """t_b [s]."""
+        return self.stamp_ns * 1e-9
+
+    @property
+    def usable(self) -> bool:
+        """Both frequencies finite and positive."""
+        return all(math.isfinite(w) and w > 0.0 for w in (self.w_r, self.w_c))
+
+
+@dataclass(frozen=True)
+class HeartSamples:
+    """A batch of POI samples: ``stamps_ns`` (n,) int64 [ns], ``positions`` (n, 3) [m]."""
+
+    stamps_ns: np.ndarray
+    positions: np.ndarray
+
+    def __post_init__(self) -> None:
+        stamps = np.asarray(self.stamps_ns, dtype=np.int64).reshape(-1)
+        positions = np.asarray(self.positions, dtype=float).reshape(-1, 3)
+        if stamps.shape[0] != positions.shape[0]:
+            raise ValueError(f'HeartSamples: {stamps.shape[0]} stamps but {positions.shape[0]} positions')
+        object.__setattr__(self, 'stamps_ns', stamps)
+        object.__setattr__(self, 'positions', positions)
+
+    @classmethod
+    def empty(cls) -> 'HeartSamples':
+        return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
+
+    @property
+    def times(self) -> np.ndarray:
+        """Stamps in seconds (float)."""
+        return self.stamps_ns * 1e-9
+
+    def __len__(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class StepInputs:
+    """Everything a controller core may use at control step k, in canonical order.
+
+    Attributes:
+        stamp_ns: t_k [ns].
+        theta, dtheta: joint positions [rad] and velocities [rad/s] measured at t_k.
+        heart: POI samples that became visible this step (stamp <= t_k), in stamp order.
+        estimates: frequency estimates that became due this step, in boundary order.
+        end_of_data_ns: stamp of the last heart sample if the source has ended, else None.
+    """
+
+    stamp_ns: int
+    theta: np.ndarray
+    dtheta: np.ndarray
+    heart: HeartSamples
+    estimates: tuple[FrequencyEstimate, ...] = ()
+    end_of_data_ns: int | None = None
+
+    @property
+    def stamp(self) -> float:
+        return self.stamp_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """A controller's answer: joint torques ``tau`` (3,) [N m] and its POI estimate ``reference`` (3,) [m]."""
+
+    tau: np.ndarray
+    reference: np.ndarray
+
+
+class TrackingController(Protocol):
+    """What the controller node base and the offline loop need from a controller core."""
+
+    counters: Mapping[str, int]
+
+    def step(self, inputs: StepInputs) -> ControlOutput: ...

@@ -1,0 +1,49 @@
+"""pytest plugin (loaded by the workspace's pyproject.toml): ROS processes on loopback, always stopped.
+
+Fixtures:
+    ros_env      -- environment dict with a leased ROS_DOMAIN_ID, LOCALHOST discovery and a
+                    temporary ROS_LOG_DIR; also applied to this process's os.environ.
+    ros_processes -- a ``ProcessGroup`` whose processes are stopped at teardown whatever happens.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from .ros_env import ProcessGroup, lease_domain_id, loopback_env
+
+# Nothing in a test session may leave loopback, even code that never asks for a fixture.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('OMP_NUM_THREADS', '1')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _session_domain():
+    """A domain for in-process rclpy use during the whole session."""
+    lease = lease_domain_id()
+    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
+    yield lease.domain_id
+    lease.release()
+
+
+@pytest.fixture
+def ros_env(tmp_path, monkeypatch):
+    lease = lease_domain_id()
+    log_dir = tmp_path / 'ros_log'
+    log_dir.mkdir()
+    env = loopback_env(lease.domain_id, log_dir)
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR'):
+        monkeypatch.setenv(key, env[key])
+    yield env
+    lease.release()
+
+
+@pytest.fixture
+def ros_processes(ros_env, tmp_path):
+    group = ProcessGroup(ros_env, tmp_path / 'process_logs')
+    try:
+        yield group
+    finally:
+        group.stop_all()
