@@ -15,8 +15,12 @@ from .core.types import FrequencyEstimate
 from .topics import BASE_FRAME
 
 ESTIMATOR_NAME = 'frequency_estimator'
-_LEVELS = {'ok': DiagnosticStatus.OK, 'held': DiagnosticStatus.WARN, 'initial': DiagnosticStatus.WARN,
-           'unavailable': DiagnosticStatus.ERROR}
+_LEVELS = {
+    'ok': DiagnosticStatus.OK,
+    'held': DiagnosticStatus.WARN,
+    'initial': DiagnosticStatus.WARN,
+    'unavailable': DiagnosticStatus.ERROR,
+}
 _COMMAND_LABEL = 'effort'
 
 
@@ -53,11 +57,16 @@ def vector_msg(stamp_ns: int, vector, frame_id: str = BASE_FRAME) -> Vector3Stam
 def estimate_to_msg(est: FrequencyEstimate) -> DiagnosticArray:
     msg = DiagnosticArray()
     msg.header.stamp = ns_to_time(est.stamp_ns)
-    status = DiagnosticStatus(level=_LEVELS[est.status], name=ESTIMATOR_NAME, message=est.status,
-                              hardware_id='heart')
-    values = [KeyValue(key='w_r', value=repr(float(est.w_r))), KeyValue(key='w_c', value=repr(float(est.w_c))),
-              KeyValue(key='residual', value=repr(float(est.residual))),
-              KeyValue(key='w_r_status', value=est.w_r_status), KeyValue(key='w_c_status', value=est.w_c_status)]
+    status = DiagnosticStatus(
+        level=_LEVELS[est.status], name=ESTIMATOR_NAME, message=est.status, hardware_id='heart'
+    )
+    values = [
+        KeyValue(key='w_r', value=repr(float(est.w_r))),
+        KeyValue(key='w_c', value=repr(float(est.w_c))),
+        KeyValue(key='residual', value=repr(float(est.residual))),
+        KeyValue(key='w_r_status', value=est.w_r_status),
+        KeyValue(key='w_c_status', value=est.w_c_status),
+    ]
     values += [KeyValue(key=str(k), value=repr(float(v))) for k, v in est.extra.items()]
     status.values = values
     msg.status = [status]
@@ -72,11 +81,21 @@ def estimate_from_msg(msg: DiagnosticArray) -> FrequencyEstimate:
     values = {kv.key: kv.value for kv in status.values}
     try:
         w_r, w_c, residual = (float(values[k]) for k in ('w_r', 'w_c', 'residual'))
-        extra = {k: float(v) for k, v in values.items()
-                 if k not in ('w_r', 'w_c', 'residual', 'w_r_status', 'w_c_status')}
-        return FrequencyEstimate(stamp_ns=time_to_ns(msg.header.stamp), w_r=w_r, w_c=w_c, residual=residual,
-                                 status=status.message, w_r_status=values.get('w_r_status', 'unavailable'),
-                                 w_c_status=values.get('w_c_status', 'unavailable'), extra=extra)
+        extra = {
+            k: float(v)
+            for k, v in values.items()
+            if k not in ('w_r', 'w_c', 'residual', 'w_r_status', 'w_c_status')
+        }
+        return FrequencyEstimate(
+            stamp_ns=time_to_ns(msg.header.stamp),
+            w_r=w_r,
+            w_c=w_c,
+            residual=residual,
+            status=status.message,
+            w_r_status=values.get('w_r_status', 'unavailable'),
+            w_c_status=values.get('w_c_status', 'unavailable'),
+            extra=extra,
+        )
     except KeyError as exc:
         raise ValueError(f'/heart/frequencies: missing value {exc.args[0]!r}') from None
     except ValueError as exc:

@@ -5,6 +5,7 @@ Used by the runner (``cardiac``) and by the pytest fixtures in ``tracking_common
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 import fcntl
 import os
@@ -12,7 +13,7 @@ from pathlib import Path
 import signal
 import subprocess
 import time
-from typing import IO, Mapping, Sequence
+from typing import IO
 
 #: Domain ids handed out here (Linux port ranges allow 0..101 with the default participant range).
 DOMAIN_RANGE = range(1, 102)
@@ -49,8 +50,9 @@ def lease_domain_id(start: int | None = None) -> DomainLease:
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_RANGE} (locks in {_LOCK_DIR})')
 
 
-def loopback_env(domain_id: int | None, log_dir: str | os.PathLike | None = None,
-                 base: Mapping[str, str] | None = None) -> dict[str, str]:
+def loopback_env(
+    domain_id: int | None, log_dir: str | os.PathLike | None = None, base: Mapping[str, str] | None = None
+) -> dict[str, str]:
     """An environment for ROS processes: loopback discovery, the given domain, unbuffered output.
 
     A ``ROS_AUTOMATIC_DISCOVERY_RANGE`` or ``ROS_DOMAIN_ID`` already in ``base`` is kept only when
@@ -70,8 +72,11 @@ def loopback_env(domain_id: int | None, log_dir: str | os.PathLike | None = None
     return env
 
 
-def ros_args(node_name: str | None = None, params: Mapping[str, object] | None = None,
-             params_files: Sequence[str | os.PathLike] = ()) -> list[str]:
+def ros_args(
+    node_name: str | None = None,
+    params: Mapping[str, object] | None = None,
+    params_files: Sequence[str | os.PathLike] = (),
+) -> list[str]:
     """``--ros-args`` for a node: parameter files first, then single overrides (``-p name:=value``)."""
     args = ['--ros-args']
     if node_name:
@@ -104,7 +109,8 @@ def package_executable(package: str, executable: str) -> Path:
     except PackageNotFoundError:
         raise FileNotFoundError(
             f"package '{package}' is not in the ament index (AMENT_PREFIX_PATH); "
-            'build the workspace with scripts/setup.sh and source scripts/env.sh') from None
+            'build the workspace with scripts/setup.sh and source scripts/env.sh'
+        ) from None
     path = prefix / 'lib' / package / executable
     if not os.access(path, os.X_OK):
         raise FileNotFoundError(f"no executable '{executable}' in package '{package}' ({path})")
@@ -148,16 +154,28 @@ class ProcessGroup:
         log_path = self.log_dir / f'{name}.log'
         log = open(log_path, 'wb')  # noqa: SIM115 - owned by the child
         argv = [str(a) for a in argv]
-        popen = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, start_new_session=True)
+        popen = subprocess.Popen(
+            argv,
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         log.close()
         proc = ManagedProcess(name, argv, log_path, popen)
         self.processes.append(proc)
         return proc
 
-    def start_node(self, package: str, executable: str, *, name: str | None = None,
-                   params: Mapping[str, object] | None = None,
-                   params_files: Sequence[str | os.PathLike] = ()) -> ManagedProcess:
+    def start_node(
+        self,
+        package: str,
+        executable: str,
+        *,
+        name: str | None = None,
+        params: Mapping[str, object] | None = None,
+        params_files: Sequence[str | os.PathLike] = (),
+    ) -> ManagedProcess:
         argv = [package_executable(package, executable), *ros_args(name, params, params_files)]
         return self.start(name or executable, argv)
 
@@ -198,7 +216,7 @@ class ProcessGroup:
             time.sleep(0.05)
         return None
 
-    def __enter__(self) -> 'ProcessGroup':
+    def __enter__(self) -> ProcessGroup:
         return self
 
     def __exit__(self, *exc) -> None:

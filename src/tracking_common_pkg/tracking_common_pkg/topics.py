@@ -17,29 +17,50 @@ JOINT_NAMES = ('joint1', 'joint2', 'joint3')
 BASE_FRAME = 'base_link'
 
 #: Lockstep streams: nothing may be dropped, nothing is kept for late joiners.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: Once-per-cycle estimates: latched so a late controller or recorder still gets them.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 #: End-of-data marker: one latched message.
-MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MARKER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 #: QoS per topic, for the recorder and inspection tools.
 TOPIC_QOS = {
-    CLOCK: STREAM_QOS, HEART_POI: STREAM_QOS, HEART_POI_TRUTH: STREAM_QOS,
-    HEART_FREQUENCIES_TRUTH: STREAM_QOS, HEART_END_OF_DATA: MARKER_QOS,
-    HEART_FREQUENCIES: LATCHED_QOS, JOINT_STATES: STREAM_QOS, ROBOT_TIP: STREAM_QOS,
-    EFFORT_COMMANDS: STREAM_QOS, TRACKING_ERROR: STREAM_QOS,
+    CLOCK: STREAM_QOS,
+    HEART_POI: STREAM_QOS,
+    HEART_POI_TRUTH: STREAM_QOS,
+    HEART_FREQUENCIES_TRUTH: STREAM_QOS,
+    HEART_END_OF_DATA: MARKER_QOS,
+    HEART_FREQUENCIES: LATCHED_QOS,
+    JOINT_STATES: STREAM_QOS,
+    ROBOT_TIP: STREAM_QOS,
+    EFFORT_COMMANDS: STREAM_QOS,
+    TRACKING_ERROR: STREAM_QOS,
 }
 
 #: ROS type names per topic (rosbag2 / rosbags spelling).
 TOPIC_TYPES = {
-    CLOCK: 'rosgraph_msgs/msg/Clock', HEART_POI: 'geometry_msgs/msg/PointStamped',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    HEART_POI: 'geometry_msgs/msg/PointStamped',
     HEART_POI_TRUTH: 'geometry_msgs/msg/PointStamped',
     HEART_FREQUENCIES_TRUTH: 'geometry_msgs/msg/Vector3Stamped',
-    HEART_END_OF_DATA: 'std_msgs/msg/Header', HEART_FREQUENCIES: 'diagnostic_msgs/msg/DiagnosticArray',
-    JOINT_STATES: 'sensor_msgs/msg/JointState', ROBOT_TIP: 'geometry_msgs/msg/PointStamped',
-    EFFORT_COMMANDS: 'std_msgs/msg/Float64MultiArray', TRACKING_ERROR: 'geometry_msgs/msg/Vector3Stamped',
+    HEART_END_OF_DATA: 'std_msgs/msg/Header',
+    HEART_FREQUENCIES: 'diagnostic_msgs/msg/DiagnosticArray',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    ROBOT_TIP: 'geometry_msgs/msg/PointStamped',
+    EFFORT_COMMANDS: 'std_msgs/msg/Float64MultiArray',
+    TRACKING_ERROR: 'geometry_msgs/msg/Vector3Stamped',
 }

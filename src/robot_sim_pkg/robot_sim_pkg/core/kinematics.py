@@ -27,8 +27,7 @@ def forward_kinematics(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
     t1, t2, t3 = theta
     l1, l2 = params.l1, params.l2
     r = l1 * math.cos(t2) + l2 * math.sin(t3)
-    return np.array([math.sin(t1) * r, l2 - l2 * math.cos(t3) + l1 * math.sin(t2),
-                     -l1 + math.cos(t1) * r])
+    return np.array([math.sin(t1) * r, l2 - l2 * math.cos(t3) + l1 * math.sin(t2), -l1 + math.cos(t1) * r])
 
 
 def jacobian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
@@ -39,9 +38,9 @@ def jacobian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.nd
     r = l1 * math.cos(t2) + l2 * math.sin(t3)
     r2 = -l1 * math.sin(t2)
     r3 = l2 * math.cos(t3)
-    return np.array([[c1 * r, s1 * r2, s1 * r3],
-                     [0.0, l1 * math.cos(t2), l2 * math.sin(t3)],
-                     [-s1 * r, c1 * r2, c1 * r3]])
+    return np.array(
+        [[c1 * r, s1 * r2, s1 * r3], [0.0, l1 * math.cos(t2), l2 * math.sin(t3)], [-s1 * r, c1 * r2, c1 * r3]]
+    )
 
 
 def kinematic_hessian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
@@ -60,14 +59,16 @@ def kinematic_hessian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS)
     return h
 
 
-def jacobian_derivative(theta: np.ndarray, dtheta: np.ndarray,
-                        params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def jacobian_derivative(
+    theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """dJ/dt = sum_k dJ/dtheta_k dtheta_k [m/s per rad], shape (3, 3)."""
     return np.einsum('ijk,k->ij', kinematic_hessian(theta, params), np.asarray(dtheta, dtype=float))
 
 
-def inverse_kinematics(position: np.ndarray, params: PhantomParams = DEFAULT_PARAMS,
-                       singularity_margin: float = 1e-3) -> np.ndarray:
+def inverse_kinematics(
+    position: np.ndarray, params: PhantomParams = DEFAULT_PARAMS, singularity_margin: float = 1e-3
+) -> np.ndarray:
     """Closed-form theta = p^-1(position) [rad] on the branch r > 0, |t3 - t2| < pi/2.
 
     Raises:
@@ -83,19 +84,21 @@ def inverse_kinematics(position: np.ndarray, params: PhantomParams = DEFAULT_PAR
     if r < singularity_margin * l1:
         raise KinematicsError(
             f'inverse_kinematics: position {position!r} is at the shoulder singularity '
-            f'(l1 cos t2 + l2 sin t3 = {r:.3e} m)')
+            f'(l1 cos t2 + l2 sin t3 = {r:.3e} m)'
+        )
     t1 = math.atan2(x, zc)
     h = y - l2
     s = (r * r + h * h - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if abs(s) >= 1.0:
         raise KinematicsError(
             f'inverse_kinematics: position {position!r} is outside the workspace '
-            f'(sin(t3 - t2) would be {s:.6f})')
+            f'(sin(t3 - t2) would be {s:.6f})'
+        )
     cd = math.sqrt(1.0 - s * s)
     if cd < singularity_margin:
         raise KinematicsError(
-            f'inverse_kinematics: position {position!r} is at the elbow singularity '
-            f'(cos(t2 - t3) = {cd:.3e})')
+            f'inverse_kinematics: position {position!r} is at the elbow singularity (cos(t2 - t3) = {cd:.3e})'
+        )
     a = l1 + l2 * s
     b = l2 * cd
     den = a * a + b * b
@@ -104,5 +107,11 @@ def inverse_kinematics(position: np.ndarray, params: PhantomParams = DEFAULT_PAR
     return np.array([t1, t2, t3])
 
 
-__all__ = ['KinematicsError', 'forward_kinematics', 'inverse_kinematics', 'jacobian',
-           'jacobian_derivative', 'kinematic_hessian']
+__all__ = [
+    'KinematicsError',
+    'forward_kinematics',
+    'inverse_kinematics',
+    'jacobian',
+    'jacobian_derivative',
+    'kinematic_hessian',
+]

@@ -24,9 +24,10 @@ All functions are pure: arrays in, arrays out, SI units (rad, rad/s, N m, kg m^2
 
 from __future__ import annotations
 
-import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+import math
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,13 @@ class PhantomParams:
     l1: float = 0.215
     l2: float = 0.170
     inertia: tuple[float, float, float, float, float, float] = (
-        28.328e-4, 11.319e-4, -3.9120e-4, 4.5615e-4, 24.264e-4, 9.3189e-4)
+        28.328e-4,
+        11.319e-4,
+        -3.9120e-4,
+        4.5615e-4,
+        24.264e-4,
+        9.3189e-4,
+    )
     gravity: tuple[float, float] = (162.30e-4, 734.47e-4)
     gravity_form: str = 'kinematic'
     torque_continuous: tuple[float, float, float] = (0.38, 0.32, 0.32)
@@ -80,16 +87,19 @@ class PhantomParams:
         _tuple('joint_upper', 3)
         if self.gravity_form not in GRAVITY_FORMS:
             raise ValueError(
-                f'PhantomParams.gravity_form must be one of {GRAVITY_FORMS}, got {self.gravity_form!r}')
+                f'PhantomParams.gravity_form must be one of {GRAVITY_FORMS}, got {self.gravity_form!r}'
+            )
         for name in ('torque_continuous', 'torque_peak'):
             if any(v <= 0.0 for v in getattr(self, name)):
                 raise ValueError(f'PhantomParams.{name} must be positive, got {getattr(self, name)}')
         if any(c > p for c, p in zip(self.torque_continuous, self.torque_peak)):
             raise ValueError(
-                f'PhantomParams.torque_continuous {self.torque_continuous} exceeds torque_peak {self.torque_peak}')
+                f'PhantomParams.torque_continuous {self.torque_continuous} exceeds torque_peak {self.torque_peak}'
+            )
         if any(lo >= hi for lo, hi in zip(self.joint_lower, self.joint_upper)):
             raise ValueError(
-                f'PhantomParams.joint_lower {self.joint_lower} must be below joint_upper {self.joint_upper}')
+                f'PhantomParams.joint_lower {self.joint_lower} must be below joint_upper {self.joint_upper}'
+            )
         i0, i1, i2, i3, i4, i5 = self.inertia
         # M is positive definite for every theta iff its 2x2 (t2, t3) block and M11 are, for all
         # angles: M11 >= I0 - |I1| - |I2| - 2|I3| and det of the block >= I4 I5 - I3^2.
@@ -97,10 +107,11 @@ class PhantomParams:
         if i4 <= 0.0 or i5 <= 0.0 or i4 * i5 - i3 * i3 <= 0.0 or m11_min <= 0.0:
             raise ValueError(
                 'PhantomParams.inertia makes M(theta) indefinite for some theta '
-                f'(need I4, I5 > 0, I4*I5 > I3^2, I0 - |I1| - |I2| - 2|I3| > 0), got {self.inertia}')
+                f'(need I4, I5 > 0, I4*I5 > I3^2, I0 - |I1| - |I2| - 2|I3| > 0), got {self.inertia}'
+            )
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, Any]) -> 'PhantomParams':
+    def from_mapping(cls, values: Mapping[str, Any]) -> PhantomParams:
         """Build from a mapping (e.g. a YAML section); unknown keys raise ``ValueError``."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
@@ -108,7 +119,7 @@ class PhantomParams:
             raise ValueError(f'PhantomParams: unknown parameter(s) {unknown}; known: {sorted(known)}')
         return cls(**{k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
 
-    def with_changes(self, **changes: Any) -> 'PhantomParams':
+    def with_changes(self, **changes: Any) -> PhantomParams:
         """A validated copy with some fields replaced (e.g. for model-mismatch experiments)."""
         return replace(self, **changes)
 
@@ -138,8 +149,9 @@ def inertia_partials(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) 
     return out
 
 
-def coriolis_matrix(theta: np.ndarray, dtheta: np.ndarray,
-                    params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def coriolis_matrix(
+    theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """C(theta, dtheta) from Christoffel symbols of M [N m s]; Mdot - 2C is skew-symmetric.
 
     C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k.
@@ -160,16 +172,27 @@ def gravity_vector(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) ->
     return np.array([0.0, t0 * math.cos(t2), n3])
 
 
-def inverse_dynamics(theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
-                     params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def gravity_hold_torque(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """The safe command: gravity compensation at ``theta``, clipped to the peak limits [N m]."""
+    peak = np.asarray(params.torque_peak)
+    return np.clip(gravity_vector(theta, params), -peak, peak)
+
+
+def inverse_dynamics(
+    theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """tau = M ddtheta + C dtheta + N (eq. 6, and the feedforward c(w) of eq. 33) [N m]."""
     dq = np.asarray(dtheta, dtype=float)
-    return (inertia_matrix(theta, params) @ np.asarray(ddtheta, dtype=float)
-            + coriolis_matrix(theta, dq, params) @ dq + gravity_vector(theta, params))
+    return (
+        inertia_matrix(theta, params) @ np.asarray(ddtheta, dtype=float)
+        + coriolis_matrix(theta, dq, params) @ dq
+        + gravity_vector(theta, params)
+    )
 
 
-def forward_dynamics(t: float, x: np.ndarray, u: np.ndarray,
-                     params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def forward_dynamics(
+    t: float, x: np.ndarray, u: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """State derivative of eqs. (7)-(8) for x = [theta, dtheta] (6,) and joint torque u = tau (3,).
 
     ``t`` is unused (the model is time invariant) but kept for the ``f(t, x, u, params)``
@@ -178,8 +201,11 @@ def forward_dynamics(t: float, x: np.ndarray, u: np.ndarray,
     del t
     theta = x[:3]
     dtheta = x[3:6]
-    rhs = np.asarray(u, dtype=float) - coriolis_matrix(theta, dtheta, params) @ dtheta \
+    rhs = (
+        np.asarray(u, dtype=float)
+        - coriolis_matrix(theta, dtheta, params) @ dtheta
         - gravity_vector(theta, params)
+    )
     ddtheta = np.linalg.solve(inertia_matrix(theta, params), rhs)
     return np.concatenate((dtheta, ddtheta))
 
@@ -190,7 +216,65 @@ def kinetic_energy(theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams 
     return 0.5 * float(dq @ inertia_matrix(theta, params) @ dq)
 
 
+def forward_dynamics_closed_form(t: float, x: np.ndarray, u: np.ndarray,
+                                 params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """The same state derivative as ``forward_dynamics`` (eqs. 7-8), written out in scalars.
+
+    This is the plant's integration right-hand side (a few microseconds per call instead of
+    tens): C(theta, dtheta) dtheta expanded from the Christoffel symbols of M,
+
+        h1 = (a dt2 + b dt3) dt1
+        h2 = I3 cos(t2 - t3) dt3^2 - a dt1^2 / 2
+        h3 = -I3 cos(t2 - t3) dt2^2 - b dt1^2 / 2
+
+    with a = dM11/dt2 = -2 I1 sin 2t2 - 2 I3 sin t2 sin t3 and
+    b = dM11/dt3 = -2 I2 sin 2t3 + 2 I3 cos t2 cos t3, and M solved by its block structure
+    (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule).  It agrees with
+    ``forward_dynamics`` to rounding (test_phantom_model.py, 1e-12 relative).
+    """
+    del t
+    _, t2, t3, w1, w2, w3 = x.tolist()
+    u1, u2, u3 = u.tolist()
+    i0, i1, i2, i3, i4, i5 = params.inertia
+    g0, g1 = params.gravity
+    s2, c2 = math.sin(t2), math.cos(t2)
+    s3, c3 = math.sin(t3), math.cos(t3)
+    sd, cd = math.sin(t2 - t3), math.cos(t2 - t3)
+    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
+    m23 = -i3 * sd
+    a = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
+    b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
+    w1_sq = w1 * w1
+    r1 = u1 - (a * w2 + b * w3) * w1
+    r2 = u2 - (i3 * cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
+    r3 = u3 - (-i3 * cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if params.gravity_form == 'kinematic' else c3)
+    det = i4 * i5 - m23 * m23
+    return np.array([w1, w2, w3, r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det])
+
+
+def potential_energy(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> float:
+    """V(theta) with dV/dtheta = N(theta) [J] (defined up to a constant; V(0) = 0 for 'kinematic').
+
+    'kinematic': V = T0 sin t2 + T1 (1 - cos t3); 'paper_table': V = T0 sin t2 + T1 sin t3.
+    """
+    _, t2, t3 = theta
+    t0, t1 = params.gravity
+    v3 = t1 * (1.0 - math.cos(t3)) if params.gravity_form == 'kinematic' else t1 * math.sin(t3)
+    return t0 * math.sin(t2) + v3
+
+
 __all__ = [
-    'DEFAULT_PARAMS', 'GRAVITY_FORMS', 'PhantomParams', 'coriolis_matrix', 'forward_dynamics',
-    'gravity_vector', 'inertia_matrix', 'inertia_partials', 'inverse_dynamics', 'kinetic_energy',
+    'DEFAULT_PARAMS',
+    'GRAVITY_FORMS',
+    'PhantomParams',
+    'coriolis_matrix',
+    'forward_dynamics',
+    'forward_dynamics_closed_form',
+    'gravity_hold_torque',
+    'gravity_vector',
+    'inertia_matrix',
+    'inertia_partials',
+    'inverse_dynamics',
+    'kinetic_energy',
+    'potential_energy',
 ]

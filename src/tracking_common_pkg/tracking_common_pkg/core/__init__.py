@@ -1,7 +1,7 @@
 """ROS-free core of the graph contract: data types, lockstep timing, input synchronisation."""
 
 from .synchronizer import ControllerInputSync, SyncCounters
-from .timing import EstimateSchedule, NS_PER_S, ns_to_seconds, seconds_to_ns, step_stamp_ns
+from .timing import NS_PER_S, EstimateSchedule, ns_to_seconds, seconds_to_ns, step_stamp_ns
 from .types import (
     ControlOutput,
     FrequencyEstimate,
@@ -11,7 +11,16 @@ from .types import (
 )
 
 __all__ = [
-    'NS_PER_S', 'ControlOutput', 'ControllerInputSync', 'EstimateSchedule', 'FrequencyEstimate',
-    'HeartSamples', 'StepInputs', 'SyncCounters', 'TrackingController', 'ns_to_seconds',
-    'seconds_to_ns', 'step_stamp_ns',
+    'NS_PER_S',
+    'ControlOutput',
+    'ControllerInputSync',
+    'EstimateSchedule',
+    'FrequencyEstimate',
+    'HeartSamples',
+    'StepInputs',
+    'SyncCounters',
+    'TrackingController',
+    'ns_to_seconds',
+    'seconds_to_ns',
+    'step_stamp_ns',
 ]

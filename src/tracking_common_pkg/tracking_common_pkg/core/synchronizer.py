@@ -86,7 +86,9 @@ class ControllerInputSync:
         if self._strict and self._schedule.boundary_ns(n) != estimate.stamp_ns:
             # Not on a boundary: in lockstep this is a contract violation; keep it under the
             # nearest boundary index anyway so a later exact one can replace it.
-            self.counters.extra['off_boundary_estimates'] = self.counters.extra.get('off_boundary_estimates', 0) + 1
+            self.counters.extra['off_boundary_estimates'] = (
+                self.counters.extra.get('off_boundary_estimates', 0) + 1
+            )
         if not self._strict:
             n = max(self._estimates, default=self._next_estimate_index - 1) + 1
             n = max(n, self._next_estimate_index)
@@ -110,15 +112,35 @@ class ControllerInputSync:
         self._joint_states.append((int(stamp_ns), q, dq))
         return True
 
+    def drop_stale_joint_states(self) -> int:
+        """Wall clock: keep only the newest queued joint state; returns how many were dropped."""
+        dropped = 0
+        while len(self._joint_states) > 1:
+            self._joint_states.popleft()
+            dropped += 1
+        self.counters.extra['skipped_steps'] = self.counters.extra.get('skipped_steps', 0) + dropped
+        return dropped
+
     # -- release --------------------------------------------------------------------------
     @property
     def end_of_data_ns(self) -> int | None:
         return self._end_of_data_ns
 
+    @property
+    def pending_joint_states(self) -> int:
+        return len(self._joint_states)
+
     def _heart_complete(self, t_ns: int) -> bool:
-        if self._end_of_data_ns is not None:
+        """Every sample with stamp <= t_ns is here: a later one arrived, or the last one did.
+
+        The end-of-data marker travels on its own topic and may overtake the last samples, so
+        it completes the set only once the sample it names has arrived.
+        """
+        if self._last_heart_ns is None:
+            return False
+        if self._last_heart_ns > t_ns:
             return True
-        return self._last_heart_ns is not None and self._last_heart_ns > t_ns
+        return self._end_of_data_ns is not None and self._last_heart_ns >= self._end_of_data_ns
 
     def _due_estimate_indices(self, t_ns: int) -> range:
         last = self._schedule.due_index(t_ns)
@@ -163,13 +185,22 @@ class ControllerInputSync:
         while self._heart_stamps and self._heart_stamps[0] <= t_ns:
             stamps.append(self._heart_stamps.popleft())
             positions.append(self._heart_positions.popleft())
-        heart = HeartSamples(np.array(stamps, dtype=np.int64),
-                             np.array(positions).reshape(-1, 3)) if stamps else HeartSamples.empty()
+        heart = (
+            HeartSamples(np.array(stamps, dtype=np.int64), np.array(positions).reshape(-1, 3))
+            if stamps
+            else HeartSamples.empty()
+        )
         estimates = tuple(self._estimates.pop(n) for n in indices)
         if indices:
             self._next_estimate_index = indices[-1] + 1
-        return StepInputs(stamp_ns=t_ns, theta=theta, dtheta=dtheta, heart=heart,
-                          estimates=estimates, end_of_data_ns=self._end_of_data_ns)
+        return StepInputs(
+            stamp_ns=t_ns,
+            theta=theta,
+            dtheta=dtheta,
+            heart=heart,
+            estimates=estimates,
+            end_of_data_ns=self._end_of_data_ns,
+        )
 
 
 def finite_or_none(values) -> np.ndarray | None:

@@ -53,7 +53,8 @@ class EstimateSchedule:
             raise ValueError(f'estimator_cycle must be positive seconds, got {self.cycle_s!r}')
         if not (math.isfinite(self.latency_s) and 0.0 <= self.latency_s < self.cycle_s):
             raise ValueError(
-                f'estimate_latency must be in [0, estimator_cycle={self.cycle_s}) s, got {self.latency_s!r}')
+                f'estimate_latency must be in [0, estimator_cycle={self.cycle_s}) s, got {self.latency_s!r}'
+            )
 
     def boundary_ns(self, n: int) -> int:
         """t_b of boundary n [ns]."""

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 import math
-from typing import Mapping, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -36,11 +37,14 @@ class FrequencyEstimate:
 
     def __post_init__(self) -> None:
         if self.status not in ESTIMATE_STATUSES:
-            raise ValueError(f'FrequencyEstimate.status must be one of {ESTIMATE_STATUSES}, got {self.status!r}')
+            raise ValueError(
+                f'FrequencyEstimate.status must be one of {ESTIMATE_STATUSES}, got {self.status!r}'
+            )
         for name in ('w_r_status', 'w_c_status'):
             if getattr(self, name) not in FREQUENCY_STATUSES:
                 raise ValueError(
-                    f'FrequencyEstimate.{name} must be one of {FREQUENCY_STATUSES}, got {getattr(self, name)!r}')
+                    f'FrequencyEstimate.{name} must be one of {FREQUENCY_STATUSES}, got {getattr(self, name)!r}'
+                )
         object.__setattr__(self, 'stamp_ns', int(self.stamp_ns))
 
     @property
@@ -70,7 +74,7 @@ class HeartSamples:
         object.__setattr__(self, 'positions', positions)
 
     @classmethod
-    def empty(cls) -> 'HeartSamples':
+    def empty(cls) -> HeartSamples:
         return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
 
     @property

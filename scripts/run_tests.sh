@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Lint, then every test of the workspace (core, node and system tests), on loopback DDS.
+# Extra arguments go to pytest, e.g. `scripts/run_tests.sh -m "not ros"` or `-k estimator`.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+echo "[tests] ruff check"
+ruff check .
+ruff format --check . > /dev/null || { ruff format --check . | tail -20; echo "[tests] run 'ruff format .'" >&2; exit 1; }
+echo "[tests] pytest"
+exec python -m pytest -q -ra "$@"

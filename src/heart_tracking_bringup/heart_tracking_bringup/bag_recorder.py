@@ -1,0 +1,186 @@
+"""bag_recorder: write every topic of the run, as received, to a rosbag2 bag with MCAP storage.
+
+Subscriptions are raw (serialized): the CDR bytes DDS delivers are written unchanged, with the
+Jazzy message definitions from the rosbags typestore, so ``ros2 bag``, Foxglove and ``rosbags``
+read the bag. Each QoS is the topic's own (``tracking_common_pkg.topics.TOPIC_QOS``): reliable
+and keep-all for the lockstep streams, transient local for the latched estimates and the
+end-of-data marker.
+
+Log time (``log_time`` parameter):
+* ``stamp`` (default): the message's own stamp -- header.stamp, Clock.clock, or the command's
+  'effort@<ns>' label -- which in lockstep is sim time, so two runs give identical bags. A
+  message without a readable stamp falls back to the receive time (counted).
+* ``receive``: the recorder's receive time (system clock) for every message.
+
+On SIGINT/SIGTERM the bag is closed (metadata.yaml written) and ``stats_file`` gets the received
+counts; while running, ``stats_file`` is rewritten every ``stats_period`` seconds so a runner can
+wait until the recorder has everything the publishers sent.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header
+from tracking_common_pkg import topics
+
+from .core.cdr_stamp import stamp_from_cdr
+
+MESSAGE_CLASSES = {
+    'rosgraph_msgs/msg/Clock': Clock, 'geometry_msgs/msg/PointStamped': PointStamped,
+    'geometry_msgs/msg/Vector3Stamped': Vector3Stamped, 'std_msgs/msg/Header': Header,
+    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray, 'sensor_msgs/msg/JointState': JointState,
+    'std_msgs/msg/Float64MultiArray': Float64MultiArray,
+}
+LOG_TIMES = ('stamp', 'receive')
+
+
+def rosbags_qos(profile: QoSProfile) -> Qos:
+    """The rosbags spelling of an rclpy QoS profile (for the bag's offered_qos_profiles)."""
+    zero = QosTime(sec=0, nsec=0)
+    history = QosHistory.KEEP_ALL if profile.history == HistoryPolicy.KEEP_ALL else QosHistory.KEEP_LAST
+    reliability = (QosReliability.RELIABLE if profile.reliability == ReliabilityPolicy.RELIABLE
+                   else QosReliability.BEST_EFFORT)
+    durability = (QosDurability.TRANSIENT_LOCAL if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                  else QosDurability.VOLATILE)
+    return Qos(history=history, depth=int(profile.depth), reliability=reliability, durability=durability,
+               deadline=zero, lifespan=zero, liveliness=QosLiveliness.AUTOMATIC,
+               liveliness_lease_duration=zero, avoid_ros_namespace_conventions=False)
+
+
+def write_stats(path: str, stats: dict) -> None:
+    """Write JSON atomically (a reader never sees half a file)."""
+    target = Path(path)
+    tmp = target.with_name(target.name + '.tmp')
+    tmp.write_text(json.dumps(stats, indent=1, sort_keys=True))
+    os.replace(tmp, target)
+
+
+class BagRecorder(Node):
+    """Records ``topics`` (default: every topic of the graph) to ``bag_path``."""
+
+    def __init__(self) -> None:
+        super().__init__('bag_recorder')
+        self.declare_parameter('bag_path', '', ParameterDescriptor(
+            description='output bag directory (must not exist yet)'))
+        self.declare_parameter('topics', list(topics.TOPIC_TYPES), ParameterDescriptor(
+            description='topics to record (each must be a topic of the graph, tracking_common_pkg.topics)'))
+        self.declare_parameter('log_time', 'stamp', ParameterDescriptor(
+            description="'stamp' (message stamp, reproducible) or 'receive' (receive time)"))
+        self.declare_parameter('stats_file', '', ParameterDescriptor(
+            description='JSON counters written at shutdown and every stats_period s while running'))
+        self.declare_parameter('stats_period', 0.5, ParameterDescriptor(
+            description='s between progress rewrites of stats_file (0: only at shutdown)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)]))
+        bag_path = str(self.get_parameter('bag_path').value)
+        topic_names = list(self.get_parameter('topics').value)
+        self._log_time = str(self.get_parameter('log_time').value)
+        self._stats_file = str(self.get_parameter('stats_file').value)
+        if not bag_path:
+            raise ValueError("parameter 'bag_path' is required (output bag directory)")
+        if Path(bag_path).exists():
+            raise ValueError(f"parameter 'bag_path': {bag_path} exists already; the recorder never overwrites")
+        unknown = [t for t in topic_names if t not in topics.TOPIC_TYPES]
+        if unknown:
+            raise ValueError(f"parameter 'topics': {unknown} are not topics of the graph "
+                             f'(known: {sorted(topics.TOPIC_TYPES)})')
+        if self._log_time not in LOG_TIMES:
+            raise ValueError(f"parameter 'log_time' must be one of {LOG_TIMES}, got {self._log_time!r}")
+
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        self._writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._received = dict.fromkeys(topic_names, 0)
+        self._unstamped = dict.fromkeys(topic_names, 0)
+        self._last_written_counts: dict[str, int] | None = None
+        self._subscriptions = []
+        for name in topic_names:
+            msgtype = topics.TOPIC_TYPES[name]
+            qos = topics.TOPIC_QOS[name]
+            connection = self._writer.add_connection(name, msgtype, typestore=typestore,
+                                                     offered_qos_profiles=[rosbags_qos(qos)])
+            self._subscriptions.append(self.create_subscription(
+                MESSAGE_CLASSES[msgtype], name, self._make_callback(name, msgtype, connection), qos, raw=True))
+        period = float(self.get_parameter('stats_period').value)
+        if self._stats_file and period > 0.0:
+            self.create_timer(period, self._write_progress)
+        self.get_logger().info(f'recording {len(topic_names)} topics to {bag_path} (log time: {self._log_time})')
+
+    def _make_callback(self, name: str, msgtype: str, connection):
+        def callback(data: bytes) -> None:
+            stamp = stamp_from_cdr(msgtype, data) if self._log_time == 'stamp' else None
+            if stamp is None:
+                if self._log_time == 'stamp':
+                    self._unstamped[name] += 1
+                stamp = self.get_clock().now().nanoseconds
+            self._writer.write(connection, stamp, data)
+            self._received[name] += 1
+
+        return callback
+
+    def stats(self) -> dict:
+        return {'node': self.get_name(), 'published': {}, 'received': dict(self._received),
+                'counters': {f'unstamped{t.replace("/", "_")}': n for t, n in self._unstamped.items() if n}}
+
+    def _write_progress(self) -> None:
+        if self._received != self._last_written_counts:
+            write_stats(self._stats_file, self.stats())
+            self._last_written_counts = dict(self._received)
+
+    def close(self) -> None:
+        """Close the bag (writes the MCAP index and metadata.yaml) and the final stats."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+            if self._stats_file:
+                stats = self.stats()
+                stats['closed'] = True
+                write_stats(self._stats_file, stats)
+            total = sum(self._received.values())
+            self.get_logger().info(f'bag closed: {total} messages')
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    try:
+        node = BagRecorder()
+    except ValueError as exc:
+        print(f'bag_recorder: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        executor = EventsExecutor()
+    except Exception:  # noqa: BLE001 - optional fast executor
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

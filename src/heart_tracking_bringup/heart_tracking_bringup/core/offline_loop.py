@@ -1,0 +1,186 @@
+"""The closed loop of the node graph, without ROS: the same cores called in the same order.
+
+heart samples --> frequency estimator --> controller --> PHANToM plant, stepped exactly as the
+lockstep graph steps them (docs/architecture.md, "Time"):
+
+* step k has stamp t_k = round(k * 1e9 / control_rate) ns; the controller sees the plant state
+  at t_k, the heart samples with stamp <= t_k, and every estimate whose boundary is due at t_k;
+* the estimator fits boundary n (t_b = n * cycle) on the samples with stamp <= t_b, boundaries
+  in order, one per boundary up to the last sample, as the estimator node does;
+* a controller failure or non-finite torque is answered with the safe command
+  (``gravity_hold_torque``), as ``TrackingControllerNode`` does.
+
+Because the ControllerInputSync hands the controller the same canonical batches the node gets,
+the result equals the ROS graph's to the last bit for a deterministic controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Protocol
+
+import numpy as np
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
+from tracking_common_pkg.core.synchronizer import ControllerInputSync
+from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
+from tracking_common_pkg.core.types import FrequencyEstimate, TrackingController
+
+
+class Estimator(Protocol):
+    def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> None: ...
+
+    def estimate(self, boundary_ns: int) -> FrequencyEstimate: ...
+
+
+class Plant(Protocol):
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def step(self, tau: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class OfflineConfig:
+    """How to step the loop.
+
+    Attributes:
+        control_rate: Hz (robot_sim's and the controller's ``control_rate``).
+        duration_s: simulated seconds; None runs to the last heart sample (as the runner does).
+        schedule: estimator cycle and the latency with which controllers apply estimates.
+    """
+
+    control_rate: float = 1000.0
+    duration_s: float | None = None
+    schedule: EstimateSchedule = field(default_factory=EstimateSchedule)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
+            raise ValueError(f'OfflineConfig.control_rate must be positive Hz, got {self.control_rate!r}')
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
+            raise ValueError(f'OfflineConfig.duration_s must be positive seconds, got {self.duration_s!r}')
+
+
+@dataclass
+class OfflineResult:
+    """Per step k: what robot_sim publishes at t_k and what the controller answers.
+
+    Attributes:
+        stamps_ns: (K,) t_k [ns].
+        theta, dtheta: (K, 3) joint state at t_k [rad, rad/s].
+        tau: (K, 3) commanded torque for [t_k, t_k+1] [N m].
+        applied: (K, 3) torque the plant applied (saturated) [N m].
+        reference: (K, 3) the controller's POI estimate at t_k [m] (NaN where it gave none).
+        estimates: every estimate the estimator produced, in boundary order.
+        counters: the controller's counters at the end, plus ``safe_commands``.
+    """
+
+    stamps_ns: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    tau: np.ndarray
+    applied: np.ndarray
+    reference: np.ndarray
+    estimates: list[FrequencyEstimate]
+    counters: dict[str, int]
+
+
+def step_count(duration_s: float, control_rate: float) -> int:
+    """K = round(duration * rate): the number of steps robot_sim runs for ``duration``."""
+    return int(round(duration_s * control_rate))
+
+
+def run_offline(
+    heart_stamps_ns: np.ndarray,
+    heart_positions: np.ndarray,
+    controller: TrackingController,
+    plant: Plant,
+    estimator: Estimator | None,
+    config: OfflineConfig,
+    phantom: PhantomParams,
+    oracle_estimates: list[FrequencyEstimate] | None = None,
+) -> OfflineResult:
+    """Run the closed loop.
+
+    Args:
+        heart_stamps_ns: (n,) sample stamps as heart_source publishes them [ns] (first at 0).
+        heart_positions: (n, 3) POI positions as heart_source publishes them [m] (rest position added).
+        controller: a controller core (``TrackingController``).
+        plant: a ``PhantomPlant`` (or anything with ``state`` and ``step(tau)``).
+        estimator: a ``FrequencyEstimator`` core, or None to use ``oracle_estimates``.
+        config: rates, duration and estimate schedule.
+        phantom: the controller's robot model (for the safe command).
+        oracle_estimates: estimates to hand out instead of fitting (one per boundary, in order).
+    """
+    stamps = np.asarray(heart_stamps_ns, dtype=np.int64)
+    positions = np.asarray(heart_positions, dtype=float).reshape(-1, 3)
+    if stamps.size == 0:
+        raise ValueError('run_offline: no heart samples')
+    if np.any(np.diff(stamps) <= 0):
+        raise ValueError('run_offline: heart stamps must increase strictly')
+    if (estimator is None) == (oracle_estimates is None):
+        raise ValueError('run_offline: give exactly one of estimator and oracle_estimates')
+    schedule = config.schedule
+    last_ns = int(stamps[-1])
+    duration = config.duration_s if config.duration_s is not None else last_ns * 1e-9
+    n_steps = step_count(duration, config.control_rate)
+    sync = ControllerInputSync(schedule, strict=True)
+    for stamp, position in zip(stamps, positions, strict=True):
+        sync.add_heart_sample(int(stamp), position)
+    sync.set_end_of_data(last_ns)
+    last_boundary = schedule.last_boundary_at_or_before(last_ns)
+
+    out_theta = np.empty((n_steps, 3))
+    out_dtheta = np.empty((n_steps, 3))
+    out_tau = np.empty((n_steps, 3))
+    out_applied = np.empty((n_steps, 3))
+    out_reference = np.full((n_steps, 3), np.nan)
+    out_stamps = np.empty(n_steps, dtype=np.int64)
+    estimates: list[FrequencyEstimate] = []
+    fed = 0  # samples handed to the estimator so far
+    next_boundary = 1
+    safe_commands = 0
+    for k in range(n_steps):
+        t_k = step_stamp_ns(k, config.control_rate)
+        theta, dtheta = plant.state
+        theta = np.array(theta, dtype=float)
+        dtheta = np.array(dtheta, dtype=float)
+        sync.add_joint_state(t_k, theta, dtheta)
+        due = min(schedule.due_index(t_k), last_boundary)
+        while next_boundary <= due:
+            boundary_ns = schedule.boundary_ns(next_boundary)
+            if estimator is not None:
+                upto = int(np.searchsorted(stamps, boundary_ns, side='right'))
+                if upto > fed:
+                    estimator.add_samples(stamps[fed:upto], positions[fed:upto])
+                    fed = upto
+                estimate = estimator.estimate(boundary_ns)
+            else:
+                estimate = oracle_estimates[next_boundary - 1]
+            sync.add_estimate(estimate)
+            estimates.append(estimate)
+            next_boundary += 1
+        inputs = sync.next_step()
+        if inputs is None:  # cannot happen with all inputs present; guard the contract
+            raise RuntimeError(f'run_offline: step {k} not ready: {sync.waiting_for()}')
+        try:
+            output = controller.step(inputs)
+            tau = np.asarray(output.tau, dtype=float).reshape(3)
+            reference = np.asarray(output.reference, dtype=float).reshape(3)
+        except Exception:  # same policy as TrackingControllerNode
+            tau, reference = np.full(3, np.nan), np.full(3, np.nan)
+        if not np.all(np.isfinite(tau)):
+            tau = gravity_hold_torque(theta, phantom)
+            safe_commands += 1
+        applied = plant.step(tau)
+        out_stamps[k] = t_k
+        out_theta[k] = theta
+        out_dtheta[k] = dtheta
+        out_tau[k] = tau
+        out_applied[k] = applied
+        out_reference[k] = reference
+    counters = dict(getattr(controller, 'counters', {}))
+    counters['safe_commands'] = safe_commands
+    return OfflineResult(
+        out_stamps, out_theta, out_dtheta, out_tau, out_applied, out_reference, estimates, counters
+    )

@@ -1,0 +1,173 @@
+"""The simulated PHANToM 1.5: eq. (6) integrated at a fixed control period with saturated torque.
+
+``PhantomPlant`` is the one object every simulation uses: the ``robot_sim`` node, the controller
+tests and the offline closed loop (``heart_tracking_bringup.core.offline_loop``).  Calling
+``step(tau)`` with the same torques from the same initial state gives the same floats whoever
+calls it, which is what makes the ROS graph reproducible offline to the last bit.
+
+One step, from t_k to t_{k+1} = t_k + dt with dt = 1 / control_rate exactly (a float):
+
+1. reject a torque that is not three finite numbers (``ValueError``; nothing is integrated);
+2. saturate each joint at its peak limit (``PhantomParams.torque_peak``) when
+   ``saturate_at_peak`` is set, and count the step if any joint was clipped;
+3. integrate eqs. (7)-(8) over [t_k, t_{k+1}] with ``substeps`` RK4 steps of dt / substeps,
+   the applied torque held constant (zero-order hold, as a digital controller's command is).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from tracking_common_pkg.core.timing import step_stamp_ns
+
+from .integrator import rk4_substeps
+from .phantom_model import PhantomParams, forward_dynamics_closed_form, gravity_hold_torque
+
+@dataclass(frozen=True)
+class PlantParams:
+    """How the plant is stepped.
+
+    Attributes:
+        control_rate: command rate f [Hz]; one ``step`` lasts dt = 1 / f [s].
+        substeps: RK4 steps per command period (>= 1); each lasts dt / substeps [s].
+        saturate_at_peak: clip each joint torque at ``PhantomParams.torque_peak`` [N m].
+    """
+
+    control_rate: float = 1000.0
+    substeps: int = 2
+    saturate_at_peak: bool = True
+
+    def __post_init__(self) -> None:
+        rate = self.control_rate
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError(f'PlantParams.control_rate must be a positive rate in Hz, got {rate!r}')
+        object.__setattr__(self, 'control_rate', float(rate))
+        substeps = self.substeps
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+            raise ValueError(f'PlantParams.substeps must be an integer in [1, 1000], got {substeps!r}')
+        if not isinstance(self.saturate_at_peak, bool):
+            raise ValueError(f'PlantParams.saturate_at_peak must be a bool, got {self.saturate_at_peak!r}')
+
+    @property
+    def dt(self) -> float:
+        """Command period 1 / control_rate [s]."""
+        return 1.0 / self.control_rate
+
+
+def _vector3(name: str, value) -> np.ndarray:
+    array = np.array(value, dtype=float).reshape(-1)
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        raise ValueError(f'PhantomPlant: {name} must be three finite numbers, got {value!r}')
+    return array
+
+
+class PhantomPlant:
+    """PHANToM 1.5 joint dynamics stepped at the control rate.
+
+    Attributes:
+        phantom: the robot's parameter set (the *plant's*; a controller may use another one).
+        params: stepping parameters.
+        dt: command period [s], exactly ``1.0 / params.control_rate``.
+        counters: ``steps``, ``saturated_steps`` (steps with at least one joint clipped),
+            ``saturated_joint_steps`` (clipped joints summed over steps), ``rejected_torques``
+            (wrong shape or non-finite; never integrated), ``joint_limit_steps`` (steps ending
+            outside [joint_lower, joint_upper]; the model has no hard stops, this only counts).
+        last_applied: torque applied over the last step [N m] (zeros before the first step).
+    """
+
+    def __init__(self, phantom: PhantomParams, params: PlantParams, theta0=(0.0, 0.0, 0.0),
+                 dtheta0=(0.0, 0.0, 0.0)) -> None:
+        if not isinstance(phantom, PhantomParams):
+            raise ValueError(f'PhantomPlant: phantom must be a PhantomParams, got {type(phantom).__name__}')
+        if not isinstance(params, PlantParams):
+            raise ValueError(f'PhantomPlant: params must be a PlantParams, got {type(params).__name__}')
+        self.phantom = phantom
+        self.params = params
+        self.dt = 1.0 / params.control_rate
+        self._substeps = params.substeps
+        self._peak = np.array(phantom.torque_peak, dtype=float)
+        self._lower = np.array(phantom.joint_lower, dtype=float)
+        self._upper = np.array(phantom.joint_upper, dtype=float)
+        self._x = np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0)))
+        self._k = 0
+        self.last_applied = np.zeros(3)
+        self.counters: dict[str, int] = {
+            'steps': 0, 'saturated_steps': 0, 'saturated_joint_steps': 0, 'rejected_torques': 0,
+            'joint_limit_steps': 0,
+        }
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(theta [rad], dtheta [rad/s]) at t_k, as fresh arrays."""
+        return self._x[:3].copy(), self._x[3:].copy()
+
+    @property
+    def step_index(self) -> int:
+        """k: the number of steps taken."""
+        return self._k
+
+    @property
+    def time_ns(self) -> int:
+        """t_k = round(k * 1e9 / control_rate) [ns] (the lockstep stamp of the current state)."""
+        return step_stamp_ns(self._k, self.params.control_rate)
+
+    @property
+    def time(self) -> float:
+        """t_k = k * dt [s] (the time the integrator uses)."""
+        return self._k * self.dt
+
+    def saturate(self, tau: np.ndarray) -> tuple[np.ndarray, int]:
+        """(applied torque, number of clipped joints) for a finite torque (3,) [N m]."""
+        if not self.params.saturate_at_peak:
+            return tau.copy(), 0
+        applied = np.minimum(np.maximum(tau, -self._peak), self._peak)
+        return applied, int(np.count_nonzero(applied != tau))
+
+    def step(self, tau) -> np.ndarray:
+        """Integrate [t_k, t_{k+1}] under ``tau`` (3,) [N m]; returns the torque actually applied.
+
+        Raises:
+            ValueError: ``tau`` is not three finite numbers (counted in ``rejected_torques``;
+                the state does not change).
+        """
+        tau = np.array(tau, dtype=float).reshape(-1)
+        if tau.shape != (3,) or not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
+            self.counters['rejected_torques'] += 1
+            raise ValueError(f'PhantomPlant.step: torque must be three finite numbers in N m, got {tau.tolist()}')
+        applied, clipped = self.saturate(tau)
+        if clipped:
+            self.counters['saturated_steps'] += 1
+            self.counters['saturated_joint_steps'] += clipped
+        x = rk4_substeps(forward_dynamics_closed_form, self._k * self.dt, self._x, applied, self.dt,
+                         self._substeps, self.phantom)
+        if not np.all(np.isfinite(x)):
+            raise FloatingPointError(
+                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied.tolist()}')
+        self._x = x
+        self._k += 1
+        self.counters['steps'] += 1
+        theta = x[:3]
+        if np.any(theta < self._lower) or np.any(theta > self._upper):
+            self.counters['joint_limit_steps'] += 1
+        self.last_applied = applied
+        return applied.copy()
+
+
+def watchdog_hold_torque(theta: np.ndarray, dtheta: np.ndarray, phantom: PhantomParams,
+                         damping: float) -> np.ndarray:
+    """The stale-command fallback: gravity compensation plus joint damping, within peak limits [N m].
+
+    tau = N(theta) - damping * dtheta, clipped at the peak limits; ``damping`` [N m s/rad] >= 0
+    brings a moving arm to rest where gravity compensation then holds it (damping = 0 is the
+    project's plain safe command ``gravity_hold_torque``).
+    """
+    if damping == 0.0:
+        return gravity_hold_torque(theta, phantom)
+    peak = np.asarray(phantom.torque_peak)
+    tau = gravity_hold_torque(theta, phantom) - damping * np.asarray(dtheta, dtype=float)
+    return np.clip(tau, -peak, peak)
+
+
+__all__ = ['PhantomPlant', 'PlantParams', 'watchdog_hold_torque']
