@@ -15,6 +15,8 @@
   <exec_depend>tracking_common_pkg</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags (bag I/O, PyPI) is pinned with the workspace requirements; it has no rosdep key -->
 
   <test_depend>python3-pytest</test_depend>
 

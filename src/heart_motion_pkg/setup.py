@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'heart_source = heart_motion_pkg.heart_source:main',
             'frequency_estimator = heart_motion_pkg.frequency_estimator:main',
+            'heart_bag_tool = heart_motion_pkg.heart_bag_tool:main',
         ],
     },
 )

@@ -3,7 +3,7 @@
 <package format="3">
   <name>mpc_pkg</name>
   <version>0.1.0</version>
-  <description>Receding-horizon model predictive control baseline with previous-cycle heart motion prediction (Bebek & Cavusoglu).</description>
+  <description>Receding-horizon model predictive control baseline with previous-cycle heart motion prediction (Bebek &amp; Cavusoglu).</description>
   <maintainer email="heart-tracking@example.org">Heart tracking team</maintainer>
   <license>Apache-2.0</license>
 

@@ -108,13 +108,13 @@ class BagRecorder(Node):
         self._received = dict.fromkeys(topic_names, 0)
         self._unstamped = dict.fromkeys(topic_names, 0)
         self._last_written_counts: dict[str, int] | None = None
-        self._subscriptions = []
+        self._raw_subscriptions = []
         for name in topic_names:
             msgtype = topics.TOPIC_TYPES[name]
             qos = topics.TOPIC_QOS[name]
             connection = self._writer.add_connection(name, msgtype, typestore=typestore,
                                                      offered_qos_profiles=[rosbags_qos(qos)])
-            self._subscriptions.append(self.create_subscription(
+            self._raw_subscriptions.append(self.create_subscription(
                 MESSAGE_CLASSES[msgtype], name, self._make_callback(name, msgtype, connection), qos, raw=True))
         period = float(self.get_parameter('stats_period').value)
         if self._stats_file and period > 0.0:
@@ -151,8 +151,8 @@ class BagRecorder(Node):
                 stats = self.stats()
                 stats['closed'] = True
                 write_stats(self._stats_file, stats)
-            total = sum(self._received.values())
-            self.get_logger().info(f'bag closed: {total} messages')
+            # The context may already be shut down (SIGINT): report on stderr, not through rosout.
+            print(f'[bag_recorder] bag closed: {sum(self._received.values())} messages', file=sys.stderr)
 
 
 def main(args=None) -> None:

@@ -25,6 +25,8 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
+
+from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import (
     command_to_msg,
     estimate_from_msg,
@@ -37,8 +39,6 @@ from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import ControlOutput, StepInputs, TrackingController
 from tracking_common_pkg.parameters import declare
 from tracking_common_pkg.stats import NodeStats
-
-from tracking_common_pkg import topics
 
 from .core.kinematics import forward_kinematics
 from .core.phantom_model import gravity_hold_torque

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from tracking_common_pkg.core import (
     ControllerInputSync,
     EstimateSchedule,

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from tracking_common_pkg.conversions import (
     command_from_msg,
     command_to_msg,

@@ -22,6 +22,7 @@ f = A(w) @ x[2:], which the frequency estimator's variable projection uses.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,7 +51,9 @@ class HeartModelParams:
         if self.n_c < 1:
             raise ValueError(f'HeartModelParams.n_c must be >= 1, got {self.n_c}')
         if not 0 <= self.n_h <= self.n_c:
-            raise ValueError(f'HeartModelParams.n_h must be in [0, n_c={self.n_c}] (paper, eq. 2), got {self.n_h}')
+            raise ValueError(
+                f'HeartModelParams.n_h must be in [0, n_c={self.n_c}] (paper, eq. 2), got {self.n_h}'
+            )
 
     @property
     def n_frequencies(self) -> int:
@@ -69,11 +72,26 @@ class HeartModelParams:
 
     def multipliers(self) -> tuple[np.ndarray, np.ndarray]:
         """(alpha, beta) (n_frequencies,): harmonic k has frequency alpha_k w_r + beta_k w_c."""
-        alpha = np.concatenate([np.arange(1, self.n_r + 1), np.zeros(self.n_c),
-                                -np.ones(self.n_h), np.ones(self.n_h)])
-        beta = np.concatenate([np.zeros(self.n_r), np.arange(1, self.n_c + 1),
-                               np.arange(1, self.n_h + 1), np.arange(1, self.n_h + 1)])
-        return alpha.astype(float), beta.astype(float)
+        return self._multipliers
+
+    @cached_property
+    def _multipliers(self) -> tuple[np.ndarray, np.ndarray]:
+        alpha = np.concatenate(
+            [np.arange(1, self.n_r + 1), np.zeros(self.n_c), -np.ones(self.n_h), np.ones(self.n_h)]
+        )
+        beta = np.concatenate(
+            [
+                np.zeros(self.n_r),
+                np.arange(1, self.n_c + 1),
+                np.arange(1, self.n_h + 1),
+                np.arange(1, self.n_h + 1),
+            ]
+        )
+        alpha = alpha.astype(float)
+        beta = beta.astype(float)
+        alpha.flags.writeable = False
+        beta.flags.writeable = False
+        return alpha, beta
 
     def harmonic_frequencies(self, w_r: float, w_c: float) -> np.ndarray:
         """Frequencies [rad/s] of the series' sinusoids, in x's order (r, c, h1, h2)."""
@@ -81,8 +99,9 @@ class HeartModelParams:
         return alpha * w_r + beta * w_c
 
 
-def design_matrix(t: np.ndarray, w_r: float, w_c: float, params: HeartModelParams,
-                  with_derivatives: bool = False):
+def design_matrix(
+    t: np.ndarray, w_r: float, w_c: float, params: HeartModelParams, with_derivatives: bool = False
+):
     """Linear part of eq. (2): A (n, n_linear) with f(t) = A @ [c, a..., b...].
 
     Columns: 1, sin(w_k t) for every harmonic k, cos(w_k t) for every harmonic k.
@@ -102,25 +121,27 @@ def design_matrix(t: np.ndarray, w_r: float, w_c: float, params: HeartModelParam
     nf = freqs.shape[0]
     A = np.empty((n, 1 + 2 * nf))
     A[:, 0] = 1.0
-    A[:, 1:1 + nf] = s
-    A[:, 1 + nf:] = c
+    A[:, 1 : 1 + nf] = s
+    A[:, 1 + nf :] = c
     if not with_derivatives:
         return A
     tc = t[:, None] * c
     ts = t[:, None] * s
     dA_r = np.zeros_like(A)
     dA_c = np.zeros_like(A)
-    dA_r[:, 1:1 + nf] = tc * alpha
-    dA_r[:, 1 + nf:] = -ts * alpha
-    dA_c[:, 1:1 + nf] = tc * beta
-    dA_c[:, 1 + nf:] = -ts * beta
+    dA_r[:, 1 : 1 + nf] = tc * alpha
+    dA_r[:, 1 + nf :] = -ts * alpha
+    dA_c[:, 1 : 1 + nf] = tc * beta
+    dA_c[:, 1 + nf :] = -ts * beta
     return A, dA_r, dA_c
 
 
 def _split(x: np.ndarray, params: HeartModelParams) -> tuple[float, float, np.ndarray]:
     x = np.asarray(x, dtype=float).reshape(-1)
     if x.shape[0] != params.n_parameters:
-        raise ValueError(f'heart model: x has {x.shape[0]} entries, orders {params} need {params.n_parameters}')
+        raise ValueError(
+            f'heart model: x has {x.shape[0]} entries, orders {params} need {params.n_parameters}'
+        )
     return float(x[0]), float(x[1]), x[2:]
 
 
@@ -155,5 +176,7 @@ def heart_position(t: np.ndarray, w_r: float, w_c: float, coefficients, params_p
     t = np.asarray(t, dtype=float).reshape(-1)
     out = np.empty((t.shape[0], 3))
     for axis, (coeffs, params) in enumerate(zip(coefficients, params_per_axis, strict=True)):
-        out[:, axis] = fourier_series(t, np.concatenate([[w_r, w_c], np.asarray(coeffs, dtype=float)]), params)
+        out[:, axis] = fourier_series(
+            t, np.concatenate([[w_r, w_c], np.asarray(coeffs, dtype=float)]), params
+        )
     return out

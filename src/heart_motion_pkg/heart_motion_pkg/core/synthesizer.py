@@ -52,8 +52,10 @@ class RateDrift:
         if self.rate_rad_s <= 0.0:
             raise ValueError(f'{name}.rate_rad_s must be > 0 rad/s, got {self.rate_rad_s!r}')
         if not 0.0 <= self.drift_amplitude_rad_s < self.rate_rad_s:
-            raise ValueError(f'{name}.drift_amplitude_rad_s must be in [0, rate_rad_s={self.rate_rad_s}) '
-                             f'so the rate stays positive, got {self.drift_amplitude_rad_s!r}')
+            raise ValueError(
+                f'{name}.drift_amplitude_rad_s must be in [0, rate_rad_s={self.rate_rad_s}) '
+                f'so the rate stays positive, got {self.drift_amplitude_rad_s!r}'
+            )
         if self.drift_period_s <= 0.0:
             raise ValueError(f'{name}.drift_period_s must be > 0 s, got {self.drift_period_s!r}')
 
@@ -70,7 +72,8 @@ class RateDrift:
         """phi(t) = int_0^t w(s) ds [rad], exact."""
         omega_d = 2.0 * math.pi / self.drift_period_s
         return self.rate_rad_s * t - (self.drift_amplitude_rad_s / omega_d) * (
-            np.cos(omega_d * t + self.drift_phase_rad) - math.cos(self.drift_phase_rad))
+            np.cos(omega_d * t + self.drift_phase_rad) - math.cos(self.drift_phase_rad)
+        )
 
 
 @dataclass(frozen=True)
@@ -121,19 +124,29 @@ class HeartScenario:
             raise ValueError(f'{where}: seed must be a non-negative integer, got {self.seed!r}')
         self.respiratory.validate(f'{where}: respiratory')
         self.cardiac.validate(f'{where}: cardiac')
-        for attr in ('respiratory_amplitudes_m', 'cardiac_amplitudes_m', 'coupled_minus_amplitudes_m',
-                     'coupled_plus_amplitudes_m'):
+        for attr in (
+            'respiratory_amplitudes_m',
+            'cardiac_amplitudes_m',
+            'coupled_minus_amplitudes_m',
+            'coupled_plus_amplitudes_m',
+        ):
             object.__setattr__(self, attr, _amplitude_table(f'{where}: {attr}', getattr(self, attr)))
         if not self.respiratory_amplitudes_m or not self.cardiac_amplitudes_m:
-            raise ValueError(f'{where}: respiratory_amplitudes_m and cardiac_amplitudes_m need at least one row')
+            raise ValueError(
+                f'{where}: respiratory_amplitudes_m and cardiac_amplitudes_m need at least one row'
+            )
         nyquist = math.pi * self.sample_rate_hz
-        highest = max(len(self.respiratory_amplitudes_m) * self.respiratory.max_rate_rad_s,
-                      len(self.cardiac_amplitudes_m) * self.cardiac.max_rate_rad_s,
-                      len(self.coupled_plus_amplitudes_m) * self.cardiac.max_rate_rad_s
-                      + self.respiratory.max_rate_rad_s)
+        highest = max(
+            len(self.respiratory_amplitudes_m) * self.respiratory.max_rate_rad_s,
+            len(self.cardiac_amplitudes_m) * self.cardiac.max_rate_rad_s,
+            len(self.coupled_plus_amplitudes_m) * self.cardiac.max_rate_rad_s
+            + self.respiratory.max_rate_rad_s,
+        )
         if highest >= nyquist:
-            raise ValueError(f'{where}: highest harmonic {highest:.3f} rad/s is at or above the Nyquist '
-                             f'rate pi*sample_rate_hz = {nyquist:.3f} rad/s')
+            raise ValueError(
+                f'{where}: highest harmonic {highest:.3f} rad/s is at or above the Nyquist '
+                f'rate pi*sample_rate_hz = {nyquist:.3f} rad/s'
+            )
 
     @property
     def n_samples(self) -> int:
@@ -158,13 +171,13 @@ class SynthesizedMotion:
 
 
 def sample_stamps_ns(n: int, sample_rate_hz: float) -> np.ndarray:
-    """stamp_j = round(j * 1e9 / fs) [ns], j = 0 .. n-1, exact in integers for integer-valued fs."""
+    """stamp_j = round(j * 1e9 / fs) [ns], j = 0 .. n-1.
+
+    Same expression (float division, round half to even) as
+    ``tracking_common_pkg.core.step_stamp_ns`` so the two never disagree by a nanosecond.
+    """
     j = np.arange(n, dtype=np.int64)
-    if float(sample_rate_hz).is_integer():
-        fs = int(sample_rate_hz)
-        # round half up in exact integer arithmetic: floor((2 j 1e9 + fs) / (2 fs))
-        return (2 * j * NS_PER_S + fs) // (2 * fs)
-    return np.array([int(round(k * NS_PER_S / sample_rate_hz)) for k in range(n)], dtype=np.int64)
+    return np.round((j * NS_PER_S).astype(float) / float(sample_rate_hz)).astype(np.int64)
 
 
 def synthesize(scenario: HeartScenario) -> SynthesizedMotion:
@@ -194,8 +207,17 @@ def scenario_from_dict(data: dict, source: str = '') -> HeartScenario:
     if not isinstance(data, dict) or not isinstance(data.get('scenario'), dict):
         raise ValueError(f"{where}: expected a mapping with a top-level 'scenario:' key")
     s = dict(data['scenario'])
-    known = {'name', 'description', 'duration_s', 'sample_rate_hz', 'noise_std_m', 'seed', 'respiratory',
-             'cardiac', 'coupled'}
+    known = {
+        'name',
+        'description',
+        'duration_s',
+        'sample_rate_hz',
+        'noise_std_m',
+        'seed',
+        'respiratory',
+        'cardiac',
+        'coupled',
+    }
     unknown = sorted(set(s) - known)
     if unknown:
         raise ValueError(f'{where}: unknown keys {unknown} (known: {sorted(known)})')
@@ -227,9 +249,12 @@ def scenario_from_dict(data: dict, source: str = '') -> HeartScenario:
     for key in ('duration_s', 'sample_rate_hz', 'noise_std_m'):
         if isinstance(s[key], int) and not isinstance(s[key], bool):
             s[key] = float(s[key])
-    for key, rows in (('respiratory.amplitudes_m', resp_amp), ('cardiac.amplitudes_m', card_amp),
-                      ('coupled.minus_amplitudes_m', coupled.get('minus_amplitudes_m', ())),
-                      ('coupled.plus_amplitudes_m', coupled.get('plus_amplitudes_m', ()))):
+    for key, rows in (
+        ('respiratory.amplitudes_m', resp_amp),
+        ('cardiac.amplitudes_m', card_amp),
+        ('coupled.minus_amplitudes_m', coupled.get('minus_amplitudes_m', ())),
+        ('coupled.plus_amplitudes_m', coupled.get('plus_amplitudes_m', ())),
+    ):
         if not isinstance(rows, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in rows):
             raise ValueError(f'{where}: {key} must be a list of [x, y, z] rows in metres')
         for i, row in enumerate(rows):
@@ -238,10 +263,15 @@ def scenario_from_dict(data: dict, source: str = '') -> HeartScenario:
     return HeartScenario(
         name=str(s.get('name', Path(source).stem if source else 'scenario')),
         description=str(s.get('description', '')),
-        duration_s=s['duration_s'], sample_rate_hz=s['sample_rate_hz'], noise_std_m=s['noise_std_m'],
-        seed=s['seed'], respiratory=respiratory, cardiac=cardiac,
-        respiratory_amplitudes_m=tuple(resp_amp), cardiac_amplitudes_m=tuple(card_amp),
+        duration_s=s['duration_s'],
+        sample_rate_hz=s['sample_rate_hz'],
+        noise_std_m=s['noise_std_m'],
+        seed=s['seed'],
+        respiratory=respiratory,
+        cardiac=cardiac,
+        respiratory_amplitudes_m=tuple(resp_amp),
+        cardiac_amplitudes_m=tuple(card_amp),
         coupled_minus_amplitudes_m=tuple(coupled.get('minus_amplitudes_m', ())),
         coupled_plus_amplitudes_m=tuple(coupled.get('plus_amplitudes_m', ())),
-        source_path=source)
-
+        source_path=source,
+    )

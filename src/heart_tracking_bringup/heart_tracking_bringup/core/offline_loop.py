@@ -21,6 +21,7 @@ import math
 from typing import Protocol
 
 import numpy as np
+
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns

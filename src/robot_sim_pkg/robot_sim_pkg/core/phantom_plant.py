@@ -12,6 +12,10 @@ One step, from t_k to t_{k+1} = t_k + dt with dt = 1 / control_rate exactly (a f
    ``saturate_at_peak`` is set, and count the step if any joint was clipped;
 3. integrate eqs. (7)-(8) over [t_k, t_{k+1}] with ``substeps`` RK4 steps of dt / substeps,
    the applied torque held constant (zero-order hold, as a digital controller's command is).
+
+Step 3 is ``integrator.rk4_substeps(phantom_model.forward_dynamics_closed_form, ...)`` written
+out in Python floats (``rk4_phantom``): the same operations in the same order, so the same bits
+(test_phantom_plant.py checks equality), at a third of the cost of numpy on 6-vectors.
 """
 
 from __future__ import annotations
@@ -22,8 +26,7 @@ import math
 import numpy as np
 from tracking_common_pkg.core.timing import step_stamp_ns
 
-from .integrator import rk4_substeps
-from .phantom_model import PhantomParams, forward_dynamics_closed_form, gravity_hold_torque
+from .phantom_model import PhantomParams, gravity_hold_torque, joint_accelerations
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -87,10 +90,10 @@ class PhantomPlant:
         self.params = params
         self.dt = 1.0 / params.control_rate
         self._substeps = params.substeps
-        self._peak = np.array(phantom.torque_peak, dtype=float)
-        self._lower = np.array(phantom.joint_lower, dtype=float)
-        self._upper = np.array(phantom.joint_upper, dtype=float)
-        self._x = np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0)))
+        self._peak = tuple(phantom.torque_peak)
+        self._lower = tuple(phantom.joint_lower)
+        self._upper = tuple(phantom.joint_upper)
+        self._x = tuple(np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0))).tolist())
         self._k = 0
         self.last_applied = np.zeros(3)
         self.counters: dict[str, int] = {
@@ -101,7 +104,13 @@ class PhantomPlant:
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """(theta [rad], dtheta [rad/s]) at t_k, as fresh arrays."""
-        return self._x[:3].copy(), self._x[3:].copy()
+        x = self._x
+        return np.array(x[:3]), np.array(x[3:])
+
+    @property
+    def state_tuple(self) -> tuple[float, float, float, float, float, float]:
+        """(theta1, theta2, theta3, dtheta1, dtheta2, dtheta3) at t_k as Python floats (the same values)."""
+        return self._x
 
     @property
     def step_index(self) -> int:
@@ -115,15 +124,19 @@ class PhantomPlant:
 
     @property
     def time(self) -> float:
-        """t_k = k * dt [s] (the time the integrator uses)."""
+        """t_k = k * dt [s]."""
         return self._k * self.dt
 
-    def saturate(self, tau: np.ndarray) -> tuple[np.ndarray, int]:
-        """(applied torque, number of clipped joints) for a finite torque (3,) [N m]."""
+    def saturate(self, tau) -> tuple[np.ndarray, int]:
+        """(applied torque (3,), number of clipped joints) for a finite torque (3,) [N m]."""
+        applied, clipped = self._saturate([float(v) for v in tau])
+        return np.array(applied), clipped
+
+    def _saturate(self, tau: list[float]) -> tuple[list[float], int]:
         if not self.params.saturate_at_peak:
-            return tau.copy(), 0
-        applied = np.minimum(np.maximum(tau, -self._peak), self._peak)
-        return applied, int(np.count_nonzero(applied != tau))
+            return tau, 0
+        applied = [min(max(v, -p), p) for v, p in zip(tau, self._peak)]
+        return applied, sum(1 for v, a in zip(tau, applied) if v != a)
 
     def step(self, tau) -> np.ndarray:
         """Integrate [t_k, t_{k+1}] under ``tau`` (3,) [N m]; returns the torque actually applied.
@@ -131,28 +144,60 @@ class PhantomPlant:
         Raises:
             ValueError: ``tau`` is not three finite numbers (counted in ``rejected_torques``;
                 the state does not change).
+            FloatingPointError: the integration overflowed (the state does not change).
         """
-        tau = np.array(tau, dtype=float).reshape(-1)
-        if tau.shape != (3,) or not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
+        values = np.asarray(tau, dtype=float).ravel().tolist()
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
             self.counters['rejected_torques'] += 1
-            raise ValueError(f'PhantomPlant.step: torque must be three finite numbers in N m, got {tau.tolist()}')
-        applied, clipped = self.saturate(tau)
+            raise ValueError(f'PhantomPlant.step: torque must be three finite numbers in N m, got {values}')
+        applied, clipped = self._saturate(values)
         if clipped:
             self.counters['saturated_steps'] += 1
             self.counters['saturated_joint_steps'] += clipped
-        x = rk4_substeps(forward_dynamics_closed_form, self._k * self.dt, self._x, applied, self.dt,
-                         self._substeps, self.phantom)
-        if not np.all(np.isfinite(x)):
+        x = rk4_phantom(self._x, applied, self.dt, self._substeps, self.phantom)
+        if not all(math.isfinite(v) for v in x):
             raise FloatingPointError(
-                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied.tolist()}')
+                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied}')
         self._x = x
         self._k += 1
         self.counters['steps'] += 1
-        theta = x[:3]
-        if np.any(theta < self._lower) or np.any(theta > self._upper):
+        if any(not lo <= q <= hi for q, lo, hi in zip(x[:3], self._lower, self._upper)):
             self.counters['joint_limit_steps'] += 1
-        self.last_applied = applied
-        return applied.copy()
+        self.last_applied = np.array(applied)
+        return self.last_applied.copy()
+
+
+def rk4_phantom(x, tau, dt: float, substeps: int,
+                phantom: PhantomParams) -> tuple[float, ...]:
+    """x(t + dt) for x = [theta, dtheta] (6,) under constant ``tau`` (3,): ``substeps`` RK4 steps.
+
+    Bit-identical to ``rk4_substeps(forward_dynamics_closed_form, t, x, tau, dt, substeps, phantom)``
+    (the model is time invariant, so t does not enter); returns a tuple of six floats.
+    """
+    acc = joint_accelerations
+    u1, u2, u3 = (float(v) for v in tau)
+    h = dt / substeps
+    half = 0.5 * h
+    sixth = h / 6.0
+    q1, q2, q3, w1, w2, w3 = (float(v) for v in x)
+    for _ in range(substeps):
+        # k1 = f(x); k2 = f(x + h/2 k1); k3 = f(x + h/2 k2); k4 = f(x + h k3)  (integrator.rk4_step)
+        a1, b1, c1 = acc(q2, q3, w1, w2, w3, u1, u2, u3, phantom)
+        p2, p3, v1, v2, v3 = q2 + half * w2, q3 + half * w3, w1 + half * a1, w2 + half * b1, w3 + half * c1
+        a2, b2, c2 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        d1, d2, d3 = v1, v2, v3  # k2's velocity part
+        p2, p3, v1, v2, v3 = q2 + half * d2, q3 + half * d3, w1 + half * a2, w2 + half * b2, w3 + half * c2
+        a3, b3, c3 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        e1, e2, e3 = v1, v2, v3  # k3's velocity part
+        p2, p3, v1, v2, v3 = q2 + h * e2, q3 + h * e3, w1 + h * a3, w2 + h * b3, w3 + h * c3
+        a4, b4, c4 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        q1 = q1 + sixth * (w1 + 2.0 * d1 + 2.0 * e1 + v1)
+        q2 = q2 + sixth * (w2 + 2.0 * d2 + 2.0 * e2 + v2)
+        q3 = q3 + sixth * (w3 + 2.0 * d3 + 2.0 * e3 + v3)
+        w1 = w1 + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        w2 = w2 + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        w3 = w3 + sixth * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    return q1, q2, q3, w1, w2, w3
 
 
 def watchdog_hold_torque(theta: np.ndarray, dtheta: np.ndarray, phantom: PhantomParams,
@@ -170,4 +215,4 @@ def watchdog_hold_torque(theta: np.ndarray, dtheta: np.ndarray, phantom: Phantom
     return np.clip(tau, -peak, peak)
 
 
-__all__ = ['PhantomPlant', 'PlantParams', 'watchdog_hold_torque']
+__all__ = ['PhantomPlant', 'PlantParams', 'rk4_phantom', 'watchdog_hold_torque']

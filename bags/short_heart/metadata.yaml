@@ -1,0 +1,54 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data:
+    heart.description: Synthetic POI motion at the paper's rates (2.146 / 12.591
+      rad/s), 257 Hz, 8 s (fast tests).
+    heart.duration_s: '8.0'
+    heart.provenance: heart_bag_tool generate short_heart.yaml
+    heart.sample_rate_hz: '257.0'
+    heart.scenario: short_heart
+    heart.seed: '20260611'
+    heart.source: synthesized
+  duration:
+    nanoseconds: 8000000000
+  files:
+  - duration:
+      nanoseconds: 8000000000
+    message_count: 6171
+    path: short_heart.mcap
+    starting_time:
+      nanoseconds_since_epoch: 0
+  message_count: 6171
+  relative_file_paths:
+  - short_heart.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 0
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 2057
+    topic_metadata:
+      name: /heart/poi
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/PointStamped
+      type_description_hash: 
+        RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
+  - message_count: 2057
+    topic_metadata:
+      name: /heart/poi_truth
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/PointStamped
+      type_description_hash: 
+        RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
+  - message_count: 2057
+    topic_metadata:
+      name: /heart/frequencies_truth
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/Vector3Stamped
+      type_description_hash: 
+        RIHS01_d4829622288cbb443886e7ea94ea5671a3b1be6bab4ad04224432a65f7d7887a
+  version: 9

@@ -1,0 +1,189 @@
+"""Benchmark of the output regulator (issue 4): closed-loop accuracy and compute time per step.
+
+Closed loop without ROS (``heart_tracking_bringup.core.offline_loop.run_offline``: the same cores
+in the same order as the lockstep graph) on the benchmark heart bag: frequency estimator ->
+output regulator -> PhantomPlant. Scored as the 3-D RMS of p(theta) - y_true at the heart sample
+times after the 2 s transient (``heart_tracking_bringup.core.metrics.tracking_score``).
+
+Prints:
+  default     default regulator + default (varpro) estimator
+  oracle      default regulator with the true instantaneous frequencies at each boundary
+  paper       paper mode: 7 harmonics (N_r, N_c, N_h = 2, 3, 1) + the paper's 1 s LM fit
+  exact       a synthetic heart holding only the modelled harmonics, exact constant frequencies,
+              no noise: the regulation property (error at the numerical floor)
+  linearised  default with the linearised joint-space internal model
+and the peak |tau| after the transient against the continuous limits, and the median / p99
+controller compute time per step (target 100 us median).
+
+Usage (from the workspace root, env sourced):
+    OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py [--duration 30] [--only default,exact]
+    OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py --sweep   # model orders / speeds
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator, FrequencyEstimatorParams
+from heart_motion_pkg.core.synthesizer import sample_stamps_ns
+from heart_motion_pkg.heart_bag import read_heart_bag
+from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
+from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
+from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
+from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.timing import EstimateSchedule
+from tracking_common_pkg.core.types import FrequencyEstimate
+
+ROOT = Path(__file__).resolve().parents[1]
+BAG = ROOT / 'bags' / 'benchmark_heart'
+CONTROL_RATE = 1000.0
+PAPER_RMS_MM = 0.2837
+
+
+class TimedController:
+    """Wraps a controller core and records the wall time of every ``step`` [s]."""
+
+    def __init__(self, core) -> None:
+        self.core = core
+        self.times: list[float] = []
+
+    @property
+    def counters(self):
+        return self.core.counters
+
+    def step(self, inputs):
+        start = time.perf_counter()
+        out = self.core.step(inputs)
+        self.times.append(time.perf_counter() - start)
+        return out
+
+
+def oracle_estimates(stamps_ns: np.ndarray, frequencies: np.ndarray, schedule: EstimateSchedule) -> list:
+    """The true instantaneous (w_r, w_c) at each boundary, as estimates."""
+    out = []
+    last = schedule.last_boundary_at_or_before(int(stamps_ns[-1]))
+    for n in range(1, last + 1):
+        b_ns = schedule.boundary_ns(n)
+        i = int(np.searchsorted(stamps_ns, b_ns, side='right')) - 1
+        out.append(FrequencyEstimate(b_ns, float(frequencies[i, 0]), float(frequencies[i, 1]), 0.0, 'ok',
+                                     'fitted', 'fitted'))
+    return out
+
+
+def run_case(stamps_ns, measured, truth, regulator_params: RegulatorParams, *, estimator=None, oracle=None,
+             duration_s: float, phantom: PhantomParams | None = None) -> dict:
+    phantom = phantom if phantom is not None else PhantomParams()
+    core = TimedController(OutputRegulator(regulator_params, phantom))
+    plant = PhantomPlant(phantom, PlantParams(control_rate=CONTROL_RATE, substeps=2))
+    config = OfflineConfig(control_rate=CONTROL_RATE, duration_s=duration_s)
+    result = run_offline(stamps_ns, measured, core, plant, estimator, config, phantom, oracle_estimates=oracle)
+    t = result.stamps_ns * 1e-9
+    score = tracking_score(t, result.theta, result.dtheta, stamps_ns * 1e-9, truth, MetricsParams(robot=phantom))
+    after = t >= 2.0
+    peak_tau = np.max(np.abs(result.applied[after]), axis=0)
+    times = np.array(core.times) * 1e6
+    return {'rms_after_mm': score.rms_after_mm, 'peak_after_mm': score.peak_after_mm, 'peak_tau': peak_tau,
+            'within_continuous': bool(np.all(peak_tau <= np.array(phantom.torque_continuous))),
+            'median_us': float(np.median(times)), 'p99_us': float(np.percentile(times, 99)),
+            'mean_us': float(np.mean(times)), 'counters': dict(core.counters)}
+
+
+def exact_structure_heart(duration_s: float, exo: ExosystemParams, w_r: float, w_c: float, seed: int = 7):
+    """A heart made only of the modelled harmonics at constant frequencies, no noise (257 Hz)."""
+    rng = np.random.default_rng(seed)
+    omegas = harmonic_frequencies(w_r, w_c, exo)
+    amplitudes = rng.uniform(0.05e-3, 1.5e-3, size=(omegas.size, 3)) / np.arange(1, omegas.size + 1)[:, None] ** 0.5
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
+    stamps = sample_stamps_ns(int(duration_s * 257.0) + 1, 257.0)
+    t = stamps * 1e-9
+    y = np.array([0.4e-3, -0.8e-3, 0.3e-3]) + np.einsum(
+        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None]))
+    return stamps, y
+
+
+def describe(name: str, r: dict, limits) -> str:
+    tau = ', '.join(f'{v:.3f}' for v in r['peak_tau'])
+    lim = '/'.join(f'{v:.2f}' for v in limits)
+    within = 'within' if r['within_continuous'] else 'EXCEEDS'
+    return (f'{name:<11} RMS after 2 s {r["rms_after_mm"]:.4f} mm (peak {r["peak_after_mm"]:.3f} mm); '
+            f'peak |tau| after 2 s [{tau}] N m {within} continuous {lim}; '
+            f'step {r["median_us"]:.0f} us median, {r["p99_us"]:.0f} us p99')
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--bag', type=Path, default=BAG, help='heart bag (default bags/benchmark_heart)')
+    parser.add_argument('--duration', type=float, default=None, help='simulated seconds (default: the whole bag)')
+    parser.add_argument('--only', default='default,oracle,paper,exact,linearised',
+                        help='comma-separated cases to run')
+    parser.add_argument('--sweep', action='store_true', help='sweep model orders and observer speed (oracle)')
+    args = parser.parse_args(argv)
+    rec = read_heart_bag(args.bag)
+    if rec.truth_positions is None or rec.truth_frequencies is None:
+        print(f'{args.bag}: the bag carries no truth; cannot score', file=sys.stderr)
+        return 2
+    duration = args.duration if args.duration is not None else rec.stamps_ns[-1] * 1e-9
+    stamps, measured, truth = rec.stamps_ns, rec.positions, rec.truth_positions
+    schedule = EstimateSchedule()
+    phantom = PhantomParams()
+    default = RegulatorParams()
+    oracle = oracle_estimates(stamps, rec.truth_frequencies, schedule)
+    print(f'benchmark heart {args.bag} ({len(rec)} samples, {rec.sample_rate_hz:.1f} Hz), {duration:.1f} s closed '
+          f'loop at {CONTROL_RATE:g} Hz; default model N_r, N_c, N_h = {default.exosystem.n_respiratory}, '
+          f'{default.exosystem.n_cardiac}, {default.exosystem.n_coupled} '
+          f'({default.exosystem.n_harmonics} harmonics), observer decay {default.observer_decay_rate:g} 1/s, '
+          f'feedback omega_n {default.feedback_natural_frequency:g} rad/s')
+    if args.sweep:
+        for orders in ((2, 3, 1), (3, 5, 2), (4, 6, 2), (4, 6, 3), (5, 6, 3), (5, 7, 4)):
+            for decay in (1.0, 2.0, 3.0):
+                params = replace(default, exosystem=ExosystemParams(*orders), observer_decay_rate=decay)
+                r = run_case(stamps, measured, truth, params, oracle=oracle, duration_s=duration)
+                print(f'sweep orders {orders} decay {decay:g}: {describe("oracle", r, phantom.torque_continuous)}',
+                      flush=True)
+        return 0
+    cases = [c.strip() for c in args.only.split(',') if c.strip()]
+    for case in cases:
+        if case == 'default':
+            r = run_case(stamps, measured, truth, default, estimator=FrequencyEstimator(), duration_s=duration)
+        elif case == 'oracle':
+            r = run_case(stamps, measured, truth, default, oracle=oracle, duration_s=duration)
+        elif case == 'paper':
+            params = replace(default, exosystem=PAPER_EXOSYSTEM)
+            r = run_case(stamps, measured, truth, params,
+                         estimator=FrequencyEstimator(FrequencyEstimatorParams(mode='paper')), duration_s=duration)
+        elif case == 'linearised':
+            params = replace(default, internal_model='linearised')
+            r = run_case(stamps, measured, truth, params, estimator=FrequencyEstimator(), duration_s=duration)
+        elif case == 'exact':
+            exo = default.exosystem
+            s_ex, y_ex = exact_structure_heart(min(duration, 12.0), exo, 2.146, 12.591)
+            const = [FrequencyEstimate(schedule.boundary_ns(n), 2.146, 12.591, 0.0, 'ok', 'fitted', 'fitted')
+                     for n in range(1, schedule.last_boundary_at_or_before(int(s_ex[-1])) + 1)]
+            r = run_case(s_ex, y_ex, y_ex, default, oracle=const, duration_s=min(duration, 12.0))
+        else:
+            print(f'unknown case {case!r}', file=sys.stderr)
+            return 2
+        line = describe(case, r, phantom.torque_continuous)
+        if case == 'paper':
+            line += f'  [paper reports {PAPER_RMS_MM} mm]'
+        if case == 'exact':
+            line += '  [floor target < 0.01 mm]'
+        print(line, flush=True)
+        bad = {k: v for k, v in r['counters'].items()
+               if v and k not in ('steps', 'heart_samples_used', 'estimates_applied')}
+        if bad:
+            print(f'{"":<11} counters: {bad}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

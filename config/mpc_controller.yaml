@@ -1,0 +1,37 @@
+# mpc_controller: receding-horizon MPC baseline with previous-cycle heart prediction (docs/mpc.md).
+# Cost per axis over the horizon (N = round(horizon_s * control_rate) steps):
+#   J = q sum_j |y_hat(t_k + j dt) - p_j|^2 + r sum_i |a_i|^2 + s sum_i |a_i - a_(i-1)|^2
+# with a the tip acceleration of the computed-torque double integrator. Peak torque limits are
+# hard constraints. Common parameters (control_rate, lockstep, ...) and phantom.* come from the
+# runner / config/phantom.yaml.
+mpc_controller:
+  ros__parameters:
+    mode: tuned                     # tuned | paper
+    buffer_s: 4.0                   # heart history kept [s]
+    min_period_s: 0.25              # heart periods accepted from /heart/frequencies w_c [s]
+    max_period_s: 2.0
+    torque_limits: [1.72, 1.44, 1.44]   # constraint |tau_i| <= limit [N m] (the peak limits)
+    solver_max_iterations: 100
+    # Paper mode: the GPC form of the source paper's reference [6] (error + input-increment
+    # penalty), plain previous-cycle predictor with respiratory offset correction. The paper
+    # gives no weights or horizon for its MPC; these are ours.
+    paper:
+      horizon_s: 0.04               # [s]
+      control_horizon_steps: 0      # free moves (0 = whole horizon)
+      tracking_weight: 1.0          # q [1/m^2]
+      acceleration_weight: 0.0      # r [s^4/m^2]
+      acceleration_rate_weight: 1.0e-10   # s [s^4/m^2]
+      offset_correction: true
+      offset_samples: 1
+      history_smoothing_samples: 1
+    # Tuned mode: acceleration (effort) penalty, 5-sample centred smoothing of the past cycle;
+    # chosen by the sweep of benchmarks/bench_mpc_controller.py --sweep.
+    tuned:
+      horizon_s: 0.05
+      control_horizon_steps: 0
+      tracking_weight: 1.0
+      acceleration_weight: 1.0e-10
+      acceleration_rate_weight: 0.0
+      offset_correction: true
+      offset_samples: 1
+      history_smoothing_samples: 5

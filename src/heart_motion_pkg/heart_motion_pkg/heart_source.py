@@ -1,0 +1,273 @@
+"""``heart_source`` node: replay a heart bag or synthesize a scenario onto /heart/poi.
+
+Lockstep (``lockstep: true``, docs/architecture.md "Time"): on each /clock tick t_k publish every
+sample with stamp <= t_k not yet published plus the first sample with stamp > t_k (the
+watermark); after the last sample publish /heart/end_of_data (stamp = last sample's stamp).
+Stamps are the data's own times shifted so the first sample is at t = 0.
+
+Wall clock (``lockstep: false``): publish at the recorded pace, stamped t0 + (data time) with t0
+the wall time when publishing starts.
+
+Nothing is published until /heart/poi has ``min_poi_subscribers`` matched subscriptions; clock
+ticks received before that are processed, in order, afterwards. Truth (/heart/poi_truth,
+/heart/frequencies_truth) is published with each sample when the data carries it.
+A bad bag, scenario or parameter is fatal: a message naming it and exit status 1.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import json
+from pathlib import Path
+import time
+
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+)
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+
+from tracking_common_pkg import topics
+from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
+
+from .executors import make_executor, spin_until_shutdown
+from .replay import HeartSourceError, source_stream
+
+NODE_NAME = 'heart_source'
+
+
+class HeartSource(Node):
+    """See module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter(
+            'bag_path',
+            '',
+            ParameterDescriptor(
+                description='heart bag directory to replay (rosbag2, MCAP); exclusive with scenario_path'
+            ),
+        )
+        self.declare_parameter(
+            'scenario_path',
+            '',
+            ParameterDescriptor(
+                description='scenario YAML to synthesize (config/scenarios/*.yaml); exclusive with bag_path'
+            ),
+        )
+        self.declare_parameter(
+            'rest_position',
+            [0.0, 0.0, 0.0],
+            ParameterDescriptor(
+                description="POI rest position in the robot base frame 'base_link' [m], added to the motion"
+            ),
+        )
+        self.declare_parameter(
+            'lockstep',
+            True,
+            ParameterDescriptor(
+                description='true: driven by /clock (deterministic); false: wall clock at the recorded pace'
+            ),
+        )
+        self.declare_parameter(
+            'min_poi_subscribers',
+            1,
+            ParameterDescriptor(
+                description='publish nothing until /heart/poi has this many matched subscriptions',
+                integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            'gate_poll_period',
+            0.01,
+            ParameterDescriptor(
+                description='period of the subscriber-count check while waiting [s]',
+                floating_point_range=[FloatingPointRange(from_value=0.001, to_value=1.0)],
+            ),
+        )
+        self.declare_parameter(
+            'stats_file',
+            '',
+            ParameterDescriptor(description='if set, JSON counters are written there at shutdown'),
+        )
+
+        self._lockstep = bool(self.get_parameter('lockstep').value)
+        self._min_subscribers = int(self.get_parameter('min_poi_subscribers').value)
+        self._stats_file = str(self.get_parameter('stats_file').value)
+        bag_path = str(self.get_parameter('bag_path').value)
+        stream = source_stream(
+            bag_path,
+            str(self.get_parameter('scenario_path').value),
+            self.get_parameter('rest_position').value,
+        )
+        self._source_name = stream.name
+        self._stamps = stream.stamps_ns
+        self._positions = stream.positions
+        self._truth = stream.truth_positions
+        self._frequencies = stream.truth_frequencies
+        self._next = 0
+        self._last_published_ns: int | None = None
+        self._wall_t0_ns: int | None = None
+        self._end_published = False
+        self._published = {
+            topics.HEART_POI: 0,
+            topics.HEART_POI_TRUTH: 0,
+            topics.HEART_FREQUENCIES_TRUTH: 0,
+            topics.HEART_END_OF_DATA: 0,
+        }
+        self._received = {topics.CLOCK: 0}
+        self._counters = {
+            'dropped_non_finite_samples': int(stream.dropped_non_finite),
+            'non_monotonic_clock': 0,
+            'ticks_before_gate': 0,
+        }
+        if stream.dropped_non_finite:
+            self.get_logger().warning(f'{bag_path}: dropped {stream.dropped_non_finite} non-finite samples')
+
+        self._poi_pub = self.create_publisher(PointStamped, topics.HEART_POI, topics.STREAM_QOS)
+        self._truth_pub = (
+            self.create_publisher(PointStamped, topics.HEART_POI_TRUTH, topics.STREAM_QOS)
+            if self._truth is not None
+            else None
+        )
+        self._freq_pub = (
+            self.create_publisher(Vector3Stamped, topics.HEART_FREQUENCIES_TRUTH, topics.STREAM_QOS)
+            if self._frequencies is not None
+            else None
+        )
+        self._eod_pub = self.create_publisher(Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS)
+        self._gate_open = False
+        self._pending_ticks: deque[int] = deque()
+        self._last_tick_ns: int | None = None
+        if self._lockstep:
+            self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STREAM_QOS)
+        self._wall_timer = None
+        self._gate_timer = self.create_timer(
+            float(self.get_parameter('gate_poll_period').value), self._check_gate
+        )
+        self.get_logger().info(
+            f'{self._source_name}: {len(self._stamps)} samples, {self._stamps[-1] * 1e-9:.3f} s, '
+            f'{"lockstep on /clock" if self._lockstep else "wall clock"}, waiting for '
+            f'{self._min_subscribers} /heart/poi subscriber(s)'
+        )
+
+    # -- gating -------------------------------------------------------------------------------
+    def _check_gate(self) -> None:
+        if self._poi_pub.get_subscription_count() < self._min_subscribers:
+            return
+        self._gate_timer.cancel()
+        self._gate_open = True
+        self.get_logger().info('subscribers matched; publishing')
+        if self._lockstep:
+            while self._pending_ticks:
+                self._advance_to(self._pending_ticks.popleft())
+        else:
+            self._wall_t0_ns = time.time_ns()
+            period = (
+                min(0.002, 0.5 * float(np.median(np.diff(self._stamps))) * 1e-9)
+                if len(self._stamps) > 1
+                else 0.002
+            )
+            self._wall_timer = self.create_timer(period, self._on_wall_timer)
+
+    # -- lockstep -----------------------------------------------------------------------------
+    def _on_clock(self, msg: Clock) -> None:
+        self._received[topics.CLOCK] += 1
+        t_ns = time_to_ns(msg.clock)
+        if self._last_tick_ns is not None and t_ns <= self._last_tick_ns:
+            self._counters['non_monotonic_clock'] += 1
+            return
+        self._last_tick_ns = t_ns
+        if not self._gate_open:
+            self._counters['ticks_before_gate'] += 1
+            self._pending_ticks.append(t_ns)
+            return
+        self._advance_to(t_ns)
+
+    def _advance_to(self, t_ns: int) -> None:
+        """Publish every sample <= t_ns plus the watermark (the first one > t_ns)."""
+        n = len(self._stamps)
+        while self._next < n and (self._last_published_ns is None or self._last_published_ns <= t_ns):
+            self._publish_sample(self._next, int(self._stamps[self._next]))
+        self._maybe_end()
+
+    # -- wall clock ---------------------------------------------------------------------------
+    def _on_wall_timer(self) -> None:
+        elapsed = time.time_ns() - self._wall_t0_ns
+        n = len(self._stamps)
+        while self._next < n and self._stamps[self._next] <= elapsed:
+            self._publish_sample(self._next, self._wall_t0_ns + int(self._stamps[self._next]))
+        self._maybe_end()
+        if self._end_published:
+            self._wall_timer.cancel()
+
+    # -- publishing ---------------------------------------------------------------------------
+    def _publish_sample(self, j: int, stamp_ns: int) -> None:
+        self._poi_pub.publish(point_msg(stamp_ns, self._positions[j]))
+        self._published[topics.HEART_POI] += 1
+        if self._truth_pub is not None:
+            self._truth_pub.publish(point_msg(stamp_ns, self._truth[j]))
+            self._published[topics.HEART_POI_TRUTH] += 1
+        if self._freq_pub is not None:
+            self._freq_pub.publish(
+                vector_msg(stamp_ns, (self._frequencies[j, 0], self._frequencies[j, 1], 0.0))
+            )
+            self._published[topics.HEART_FREQUENCIES_TRUTH] += 1
+        self._last_published_ns = stamp_ns
+        self._next = j + 1
+
+    def _maybe_end(self) -> None:
+        if self._end_published or self._next < len(self._stamps):
+            return
+        header = Header()
+        header.stamp = ns_to_time(self._last_published_ns)
+        header.frame_id = self._source_name
+        self._eod_pub.publish(header)
+        self._published[topics.HEART_END_OF_DATA] += 1
+        self._end_published = True
+        self.get_logger().info(f'end of data: {self._next} samples, last stamp {self._last_published_ns} ns')
+
+    def write_stats(self) -> None:
+        if not self._stats_file:
+            return
+        stats = {
+            'node': NODE_NAME,
+            'published': self._published,
+            'received': self._received,
+            'counters': self._counters,
+        }
+        Path(self._stats_file).write_text(json.dumps(stats, indent=2, sort_keys=True))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = HeartSource()
+        executor = make_executor()
+        executor.add_node(node)
+        spin_until_shutdown(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (HeartSourceError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+        print(f'{NODE_NAME}: error: {exc}', flush=True)
+        code = 1
+    finally:
+        if node is not None:
+            node.write_stats()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,244 @@
+"""Frequency estimator (eq. 5) against the benchmark bag's truth in both modes, against exact
+eq. (2) signals, and its gating, statuses, determinism and input validation (no rclpy)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from heart_motion_pkg.core.frequency_estimator import (
+    FrequencyEstimator,
+    FrequencyEstimatorParams,
+    fast_design_matrix,
+    spectral_candidates,
+)
+from heart_motion_pkg.core.heart_model import HeartModelParams, design_matrix, fourier_series
+from heart_motion_pkg.core.synthesizer import sample_stamps_ns, scenario_from_dict, synthesize
+from heart_motion_pkg.heart_bag import read_heart_bag
+
+WORKSPACE = Path(__file__).resolve().parents[3]
+BENCHMARK_BAG = WORKSPACE / 'bags' / 'benchmark_heart'
+SCENARIOS = WORKSPACE / 'config' / 'scenarios'
+S = 1_000_000_000
+#: Issue 2 targets for the default mode (RMS over cycles after the first window).
+W_R_RMS_TARGET = 0.05
+W_C_RMS_TARGET = 0.02
+
+
+def run(stamps, positions, truth, params, first_cycle=None):
+    """Estimates at every boundary n * 1 s and their errors against the truth at t_b."""
+    est = FrequencyEstimator(params)
+    est.add_samples(stamps, positions)
+    n_cycles = int(stamps[-1] // S)
+    estimates = [est.estimate(n * S) for n in range(1, n_cycles + 1)]
+    first = first_cycle if first_cycle is not None else int(math.ceil(params.window_s))
+    scored = [e for e in estimates if e.stamp_ns >= first * S]
+    idx = [int(np.searchsorted(stamps, e.stamp_ns)) for e in scored]
+    err_r = np.array([e.w_r for e in scored]) - truth[idx, 0]
+    err_c = np.array([e.w_c for e in scored]) - truth[idx, 1]
+    return estimates, err_r, err_c
+
+
+def rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+@pytest.fixture(scope='module')
+def benchmark():
+    rec = read_heart_bag(BENCHMARK_BAG)
+    return rec.stamps_ns - rec.stamps_ns[0], rec.positions, rec.truth_frequencies
+
+
+def test_default_mode_meets_the_issue_targets_on_the_benchmark_bag(benchmark):
+    stamps, positions, truth = benchmark
+    params = FrequencyEstimatorParams()
+    estimates, err_r, err_c = run(stamps, positions, truth, params)
+    assert len(estimates) == 30
+    assert all(e.status == 'ok' for e in estimates[2:]), [e.status for e in estimates]
+    assert rms(err_r) <= W_R_RMS_TARGET, err_r
+    assert rms(err_c) <= W_C_RMS_TARGET, err_c
+    # Before 2.5 s of data there is no fit and (no initial frequencies given) nothing to publish.
+    assert [e.status for e in estimates[:2]] == ['unavailable', 'unavailable']
+    assert all(math.isnan(e.w_r) and math.isnan(e.w_c) for e in estimates[:2])
+
+
+def test_paper_mode_on_the_benchmark_bag(benchmark):
+    """Section IV.A as written: 1 s window, 7 harmonics, zero-coefficient start each cycle.
+
+    Measured here: w_r RMS 0.37 rad/s, w_c RMS 0.155 rad/s (w_r is not identifiable from a third
+    of a breathing period). The bounds guard those figures and that varpro is far better.
+    """
+    stamps, positions, truth = benchmark
+    params = FrequencyEstimatorParams(mode='paper')
+    assert (params.window_s, params.n_r, params.n_c, params.n_h) == (1.0, 2, 3, 1)
+    assert (params.w_r_init, params.w_c_init) == (2.146, 12.591)
+    estimates, err_r, err_c = run(stamps, positions, truth, params, first_cycle=1)
+    assert len(err_r) == 30
+    assert all(e.status == 'ok' for e in estimates)
+    assert 0.2 < rms(err_r) < 0.5
+    assert 0.1 < rms(err_c) < 0.2
+    _, var_r, var_c = run(stamps, positions, truth, FrequencyEstimatorParams())
+    assert rms(var_r) < rms(err_r) / 10 and rms(var_c) < rms(err_c) / 5
+
+
+def exact_signal(w_r, w_c, orders=(2, 3, 1), seconds=6, seed=5):
+    rng = np.random.default_rng(seed)
+    p = HeartModelParams(*orders)
+    stamps = sample_stamps_ns(257 * seconds + 1, 257.0)
+    t = stamps * 1e-9
+    coeffs = [rng.normal(0, 1e-3, p.n_linear) for _ in range(3)]
+    Y = np.column_stack([fourier_series(t, np.concatenate([[w_r, w_c], c]), p) for c in coeffs])
+    return stamps, Y
+
+
+def test_both_modes_recover_an_exact_eq2_signal():
+    """Noise-free data from the fitted model itself: varpro exact to 1e-9, paper LM to its
+    slow convergence (w_c 1e-6, w_r 5e-3 rad/s after 200 iterations of eq. 5)."""
+    w_r, w_c = 2.17, 12.60
+    stamps, Y = exact_signal(w_r, w_c)
+    for mode, tol_r, tol_c in (('varpro', 1e-9, 1e-9), ('paper', 5e-3, 1e-6)):
+        params = FrequencyEstimatorParams(mode=mode, n_r=2, n_c=3, n_h=1, w_r_init=2.146, w_c_init=12.591)
+        est = FrequencyEstimator(params)
+        est.add_samples(stamps, Y)
+        for n in range(3, 7):
+            e = est.estimate(n * S)
+            assert e.status == 'ok', (mode, n, e)
+            assert abs(e.w_r - w_r) < tol_r and abs(e.w_c - w_c) < tol_c, (mode, n, e.w_r, e.w_c)
+
+
+@pytest.mark.parametrize(('w_r', 'w_c'), [(1.6, 9.0), (3.0, 15.0), (1.2, 7.0)])
+def test_other_rates_are_found_from_the_data(w_r, w_c):
+    """User data with other rates: no initial frequencies, spectral start, adaptive window."""
+    d = yaml.safe_load((SCENARIOS / 'benchmark_heart.yaml').read_text())
+    d['scenario']['respiratory']['rate_rad_s'] = w_r
+    d['scenario']['cardiac']['rate_rad_s'] = w_c
+    m = synthesize(scenario_from_dict(d))
+    estimates, err_r, err_c = run(
+        m.stamps_ns, m.positions, m.frequencies, FrequencyEstimatorParams(), first_cycle=8
+    )
+    assert all(e.status == 'ok' for e in estimates[7:])
+    assert rms(err_r) <= W_R_RMS_TARGET and rms(err_c) <= W_C_RMS_TARGET, (err_r, err_c)
+
+
+def test_short_window_does_not_accept_an_unidentifiable_w_r():
+    """At 1.2 rad/s (5.2 s period) a 3 s window spans 0.57 periods: w_r stays 'initial' while w_c
+    is fitted with w_r fixed -- one frequency's rejection does not stop the other."""
+    d = yaml.safe_load((SCENARIOS / 'benchmark_heart.yaml').read_text())
+    d['scenario']['respiratory']['rate_rad_s'] = 1.2
+    d['scenario']['cardiac']['rate_rad_s'] = 7.0
+    d['scenario']['duration_s'] = 4.0
+    m = synthesize(scenario_from_dict(d))
+    est = FrequencyEstimator(FrequencyEstimatorParams())
+    est.add_samples(m.stamps_ns, m.positions)
+    e = [est.estimate(n * S) for n in (1, 2, 3)][-1]
+    assert (e.status, e.w_r_status, e.w_c_status) == ('initial', 'initial', 'fitted')
+    assert abs(e.w_c - m.frequencies[np.searchsorted(m.stamps_ns, 3 * S), 1]) < 0.05
+
+
+def test_a_rejected_frequency_is_held_while_the_other_keeps_tracking(benchmark):
+    """A jump gate too tight for the drifting w_r: w_r is held at its first value, w_c stays
+    'fitted' every cycle and still meets its target."""
+    stamps, positions, truth = benchmark
+    params = FrequencyEstimatorParams(max_w_r_jump=1e-6)
+    estimates, _, err_c = run(stamps, positions, truth, params)
+    fitted = estimates[2:]
+    assert fitted[0].status == 'ok'
+    assert {e.w_r_status for e in fitted[1:]} == {'held'}
+    assert {e.w_c_status for e in fitted[1:]} == {'fitted'}
+    assert {e.status for e in fitted[1:]} == {'held'}
+    assert len({e.w_r for e in fitted}) == 1
+    assert rms(err_c) <= W_C_RMS_TARGET
+    assert len({round(e.w_c, 6) for e in fitted}) > 20  # not frozen
+
+
+def test_initial_guess_is_published_before_the_first_fit():
+    params = FrequencyEstimatorParams(w_r_init=2.0, w_c_init=12.0)
+    est = FrequencyEstimator(params)
+    stamps, Y = exact_signal(2.17, 12.6, seconds=3)
+    est.add_samples(stamps, Y)
+    e = est.estimate(1 * S)
+    assert (e.status, e.w_r_status, e.w_c_status, e.w_r, e.w_c) == (
+        'initial',
+        'initial',
+        'initial',
+        2.0,
+        12.0,
+    )
+    assert math.isnan(e.residual)
+
+
+def test_only_samples_up_to_the_boundary_are_used_and_chunking_does_not_matter(benchmark):
+    stamps, positions, _ = benchmark
+    n = int(np.searchsorted(stamps, 6 * S, side='right'))
+    whole = FrequencyEstimator(FrequencyEstimatorParams())
+    whole.add_samples(stamps, positions)  # includes 24 s of samples after the boundaries
+    rng = np.random.default_rng(11)
+    cuts = np.sort(rng.choice(np.arange(1, n), size=40, replace=False))
+    chunked = FrequencyEstimator(FrequencyEstimatorParams())
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, n], strict=True):
+        chunked.add_samples(stamps[a:b], positions[a:b])
+    for k in range(1, 7):
+        assert whole.estimate(k * S) == chunked.estimate(k * S)
+
+
+def test_deterministic_across_instances(benchmark):
+    stamps, positions, _ = benchmark
+    outputs = []
+    for _ in range(2):
+        est = FrequencyEstimator(FrequencyEstimatorParams())
+        est.add_samples(stamps, positions)
+        outputs.append([est.estimate(k * S) for k in range(1, 11)])
+    assert outputs[0] == outputs[1]
+
+
+def test_fast_design_matrix_equals_the_reference():
+    t = np.linspace(-4.0, 4.0, 2001)
+    for orders in ((4, 6, 2), (1, 1, 0), (5, 10, 10)):
+        p = HeartModelParams(*orders)
+        np.testing.assert_allclose(
+            fast_design_matrix(t, 2.1, 12.6, p), design_matrix(t, 2.1, 12.6, p), rtol=0, atol=2e-13
+        )
+
+
+def test_spectral_candidates_ignore_leakage_at_the_band_edge():
+    """A strong 3 rad/s breathing leaks into [5, 20]; the cardiac peak at 15 rad/s is still found."""
+    t = np.arange(771) / 257.0
+    y = 5e-3 * np.sin(3.0 * t) + 1e-3 * np.sin(15.0 * t + 0.3)
+    Y = np.column_stack([y, 0.5 * y, 0.2 * y])
+    assert abs(spectral_candidates(t, Y, (5.0, 20.0), 1)[0] - 15.0) < 0.2
+
+
+@pytest.mark.parametrize(
+    ('kwargs', 'message'),
+    [
+        (dict(mode='fast'), 'mode'),
+        (dict(window_s=-1.0), 'window_s'),
+        (dict(window_s=2.0, min_window_s=3.0), 'min_window_s'),
+        (dict(w_r_band=(4.0, 1.0)), 'w_r_band'),
+        (dict(w_c_init=50.0), 'w_c_init'),
+        (dict(n_c=2, n_h=3), 'n_h'),
+        (dict(max_iterations=0), 'max_iterations'),
+        (dict(max_w_c_std=float('nan')), 'max_w_c_std'),
+    ],
+)
+def test_bad_parameters_are_rejected_naming_the_field(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        FrequencyEstimatorParams(**kwargs)
+
+
+def test_bad_samples_and_boundaries_are_rejected():
+    est = FrequencyEstimator()
+    with pytest.raises(ValueError, match='non-finite'):
+        est.add_samples(np.array([0, 1]), np.array([[0.0, 0.0, 0.0], [math.nan, 0.0, 0.0]]))
+    with pytest.raises(ValueError, match='strictly increasing'):
+        est.add_samples(np.array([5, 5]), np.zeros((2, 3)))
+    est.add_samples(np.array([10]), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match='strictly increasing'):
+        est.add_samples(np.array([10]), np.zeros((1, 3)))
+    est.estimate(2 * S)
+    with pytest.raises(ValueError, match='precedes'):
+        est.estimate(1 * S)

@@ -1,0 +1,228 @@
+"""Previous-cycle heart motion prediction (Rotella [5], Bebek & Cavusoglu [6] of the source paper).
+
+The POI motion is taken to repeat every heart period T = 2 pi / w_c; the motion one period ago,
+shifted by the respiratory offset, is the prediction:
+
+    y_hat(t) = y(t - n T) + delta,      n = max(1, ceil((t - t_s) / T)),
+    delta    = mean_{i in last m samples} [ y_i - y(t_i - T) ]          (offset correction)
+
+where t_s is the stamp of the latest measurement, y(.) at past times is the linear interpolant
+of the buffered samples, and n T is the smallest whole number of periods that reaches back into
+measured data (n = 1 for every query up to one period after t_s).  ``delta`` anchors the
+prediction at the latest measurement: breathing moves the heart by millimetres between two
+beats, and without the correction the previous-cycle predictor carries that drift straight
+into the tracking error (about 4.5 mm RMS in a prototype against about 0.23 mm with it).
+
+The period comes from the frequency estimator's w_c (once per cycle).  [6] aligns cycles on the
+ECG's R-waves instead; our heart data carries no ECG channel, so the estimated w_c is the only
+period source.
+
+Measurement delay is handled here: the controller asks for y_hat at the times its torque acts
+(t_k + j dt), and the latest sample may be up to one sample period older than t_k; the
+prediction covers that gap because it is built from data one period back, not from the latest
+sample alone.
+
+Degraded modes (each reported by ``PredictionStatus``): no sample yet, no usable period yet
+(the first estimator cycle), or a buffer shorter than one period: the prediction is then the
+latest measurement held (zero-order hold), never an extrapolation from missing data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+#: Prediction statuses, from best to worst.
+PREVIOUS_CYCLE = 'previous_cycle'
+HOLD_SHORT_BUFFER = 'hold_short_buffer'
+HOLD_NO_PERIOD = 'hold_no_period'
+NO_SAMPLES = 'no_samples'
+PREDICTION_STATUSES = (PREVIOUS_CYCLE, HOLD_SHORT_BUFFER, HOLD_NO_PERIOD, NO_SAMPLES)
+
+
+@dataclass(frozen=True)
+class PredictorParams:
+    """Parameters of the previous-cycle predictor.
+
+    Attributes:
+        buffer_s: history kept [s]; must exceed ``max_period_s`` plus the longest look-ahead.
+        offset_correction: anchor the prediction at the latest measurement (respiratory offset).
+        offset_samples: number m of latest samples whose one-period difference is averaged into
+            the offset (1 = the latest sample only; more averages measurement noise).
+        history_smoothing_samples: odd width w of a centred moving average applied to the past
+            cycle before it is interpolated (1 = none).  Centred, so no phase lag: the data one
+            period back has neighbours on both sides.  It attenuates white measurement noise by
+            sqrt(w) and a harmonic at f by |sin(w pi f / fs) / (w sin(pi f / fs))|.
+        min_period_s, max_period_s: heart periods accepted from the estimator [s]; an estimate
+            outside is rejected (counted) and the previous period kept.
+    """
+
+    buffer_s: float = 4.0
+    offset_correction: bool = True
+    offset_samples: int = 1
+    history_smoothing_samples: int = 1
+    min_period_s: float = 0.25
+    max_period_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ('buffer_s', 'min_period_s', 'max_period_s'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f'PredictorParams.{name} must be positive seconds, got {value!r}')
+        if not isinstance(self.offset_correction, bool):
+            raise ValueError(f'PredictorParams.offset_correction must be a bool, got {self.offset_correction!r}')
+        if not (isinstance(self.offset_samples, int) and self.offset_samples >= 1):
+            raise ValueError(f'PredictorParams.offset_samples must be an integer >= 1, got {self.offset_samples!r}')
+        w = self.history_smoothing_samples
+        if not (isinstance(w, int) and w >= 1 and w % 2 == 1):
+            raise ValueError(f'PredictorParams.history_smoothing_samples must be an odd integer >= 1, got {w!r}')
+        if self.min_period_s >= self.max_period_s:
+            raise ValueError(
+                f'PredictorParams.min_period_s ({self.min_period_s}) must be below max_period_s '
+                f'({self.max_period_s})')
+        if self.buffer_s <= self.max_period_s:
+            raise ValueError(
+                f'PredictorParams.buffer_s ({self.buffer_s}) must exceed max_period_s ({self.max_period_s}): '
+                'the buffer has to hold one whole period')
+
+
+class PreviousCyclePredictor:
+    """Buffers POI samples and predicts the POI from the previous heart cycle (module docstring).
+
+    Counters (``counters``): ``heart_samples_non_finite``, ``heart_samples_non_monotonic`` (refused
+    samples), ``periods_rejected`` (period outside the accepted range or non-finite).
+    """
+
+    def __init__(self, params: PredictorParams = PredictorParams()) -> None:
+        self.params = params
+        self._t = np.empty(1024)  # stamps [s]
+        self._y = np.empty((1024, 3))  # positions [m]
+        self._start = 0
+        self._end = 0
+        self._last_ns: int | None = None
+        self.period_s: float | None = None
+        self.counters = {'heart_samples_non_finite': 0, 'heart_samples_non_monotonic': 0, 'periods_rejected': 0}
+
+    # -- inputs -----------------------------------------------------------------------------
+    def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> int:
+        """Buffer samples (stamp order); returns how many were refused (non-finite or not increasing)."""
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+        positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        refused = 0
+        for stamp, position in zip(stamps_ns, positions, strict=True):
+            if not np.all(np.isfinite(position)):
+                self.counters['heart_samples_non_finite'] += 1
+                refused += 1
+                continue
+            if self._last_ns is not None and int(stamp) <= self._last_ns:
+                self.counters['heart_samples_non_monotonic'] += 1
+                refused += 1
+                continue
+            self._append(int(stamp) * 1e-9, position)
+            self._last_ns = int(stamp)
+        if self._end > self._start:
+            oldest = self._t[self._end - 1] - self.params.buffer_s
+            self._start += int(np.searchsorted(self._t[self._start:self._end], oldest, side='left'))
+        return refused
+
+    def _append(self, t: float, y: np.ndarray) -> None:
+        if self._end == self._t.shape[0]:
+            n = self._end - self._start
+            if n > self._t.shape[0] // 2:
+                grown_t = np.empty(2 * self._t.shape[0])
+                grown_y = np.empty((2 * self._t.shape[0], 3))
+                grown_t[:n] = self._t[self._start:self._end]
+                grown_y[:n] = self._y[self._start:self._end]
+                self._t, self._y = grown_t, grown_y
+            else:
+                self._t[:n] = self._t[self._start:self._end].copy()
+                self._y[:n] = self._y[self._start:self._end].copy()
+            self._start, self._end = 0, n
+        self._t[self._end] = t
+        self._y[self._end] = y
+        self._end += 1
+
+    def set_period(self, period_s: float) -> bool:
+        """Use heart period ``period_s`` [s] from now on; refused (False, counted) if outside the range."""
+        p = self.params
+        if not (math.isfinite(period_s) and p.min_period_s <= period_s <= p.max_period_s):
+            self.counters['periods_rejected'] += 1
+            return False
+        self.period_s = float(period_s)
+        return True
+
+    # -- state ------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    @property
+    def latest(self) -> tuple[float, np.ndarray] | None:
+        """(stamp [s], position [m]) of the latest buffered sample, or None."""
+        if self._end == self._start:
+            return None
+        return float(self._t[self._end - 1]), self._y[self._end - 1].copy()
+
+    def status(self) -> str:
+        """Which prediction ``predict`` gives now (one of ``PREDICTION_STATUSES``)."""
+        if self._end == self._start:
+            return NO_SAMPLES
+        if self.period_s is None:
+            return HOLD_NO_PERIOD
+        t_s = self._t[self._end - 1]
+        m = min(self.params.offset_samples, self._end - self._start)
+        oldest_needed = self._t[self._end - m] - self.period_s if self.params.offset_correction else t_s - self.period_s
+        if self._t[self._start] > oldest_needed:
+            return HOLD_SHORT_BUFFER
+        return PREVIOUS_CYCLE
+
+    # -- prediction -------------------------------------------------------------------------
+    def _interp(self, t_query: np.ndarray, smooth: bool = False) -> np.ndarray:
+        """Linear interpolant of the buffer at ``t_query`` (optionally of its centred moving average)."""
+        t = self._t[self._start:self._end]
+        y = self._y[self._start:self._end]
+        w = self.params.history_smoothing_samples
+        if smooth and w > 1:
+            half = w // 2
+            n = t.size
+            i0 = max(int(np.searchsorted(t, t_query.min(), side='right')) - 1, 0)
+            i1 = min(int(np.searchsorted(t, t_query.max(), side='left')), n - 1)
+            lo, hi = max(i0 - half, 0), min(i1 + half + 1, n)
+            if hi - lo >= w:
+                kernel = np.full(w, 1.0 / w)
+                y = np.column_stack([np.convolve(y[lo:hi, i], kernel, mode='valid') for i in range(3)])
+                t = t[lo + half:hi - half]
+        return np.column_stack([np.interp(t_query, t, y[:, i]) for i in range(3)])
+
+    def offset(self) -> np.ndarray:
+        """delta [m]: mean one-period difference of the latest m samples (zero without correction)."""
+        if not self.params.offset_correction or self.status() != PREVIOUS_CYCLE:
+            return np.zeros(3)
+        m = min(self.params.offset_samples, self._end - self._start)
+        t_last = self._t[self._end - m:self._end]
+        y_last = self._y[self._end - m:self._end]
+        return np.mean(y_last - self._interp(t_last - self.period_s, smooth=True), axis=0)
+
+    def predict(self, t_query: np.ndarray) -> tuple[np.ndarray, str]:
+        """Predicted POI (m, 3) [m] at times ``t_query`` (m,) [s], and the status used.
+
+        ``NO_SAMPLES`` returns NaN rows (the caller decides what to track).
+        """
+        t_query = np.asarray(t_query, dtype=float).reshape(-1)
+        status = self.status()
+        if status == NO_SAMPLES:
+            return np.full((t_query.size, 3), np.nan), status
+        if status != PREVIOUS_CYCLE:
+            return np.tile(self._y[self._end - 1], (t_query.size, 1)), status
+        period = self.period_s
+        t_s = self._t[self._end - 1]
+        n_periods = np.maximum(1.0, np.ceil((t_query - t_s) / period))
+        past = self._interp(t_query - n_periods * period, smooth=True)
+        return past + self.offset(), status
+
+
+__all__ = [
+    'HOLD_NO_PERIOD', 'HOLD_SHORT_BUFFER', 'NO_SAMPLES', 'PREDICTION_STATUSES', 'PREVIOUS_CYCLE',
+    'PredictorParams', 'PreviousCyclePredictor',
+]

@@ -1,0 +1,397 @@
+"""Receding-horizon MPC of the PHANToM tip with previous-cycle heart prediction (baseline of [6]).
+
+Robot model for prediction (Cartesian, exact linearisation by computed torque).  With the joint
+torque
+
+    tau = M(theta) J(theta)^-1 (a - Jdot(theta, dtheta) dtheta) + C(theta, dtheta) dtheta + N(theta)   (eq. 6)
+
+the tip obeys p_ddot = a: three decoupled double integrators, one per Cartesian axis.  M, C, N are
+eq. (6) / Table 1-2 (``robot_sim_pkg.core.phantom_model``), p, J, Jdot eq. (9)
+(``robot_sim_pkg.core.kinematics``).  Holding a constant over one control period dt
+(zero-order hold, as the plant holds tau):
+
+    p_{j+1} = p_j + dt v_j + dt^2 / 2 a_j,      v_{j+1} = v_j + dt a_j.
+
+Receding-horizon cost at step k (per axis, identical matrices for the three axes), horizon N steps,
+N_u free moves a_0 .. a_{N_u - 1} (a_i = a_{N_u - 1} for i >= N_u, the GPC control horizon):
+
+    J = q sum_{j=1..N} (y_hat(t_k + j dt) - p_j)^2 + r sum_{i=0..N-1} a_i^2 + s sum_{i=0..N_u-1} (a_i - a_{i-1})^2
+
+with a_{-1} the acceleration applied at the previous step.  q [1/m^2] weighs the predicted tracking
+error, r [s^4/m^2] the tip acceleration (the dynamic torque's proxy), s [s^4/m^2] its increments
+(the Delta-u penalty of [6]'s generalised predictive control).  The predicted tip is
+p = P_free + G a with P_free the free response p_0 + j dt v_0 and G constant, so the Hessian
+H = q G^T G + r E^T E + s D^T D is constant: it is factored once and the unconstrained solution is
+one matrix product, a = K_ref (Y_hat - P_free) + K_prev a_{-1}.
+
+Constraints: the peak torque limits |tau_i| <= tau_max,i on every move of the control horizon,
+with the model frozen at the current state (tau_i = B a_i + c, B = M J^-1, c = C dtheta + N - B Jdot
+dtheta).  When the unconstrained moves respect them (the usual case), they are the solution;
+otherwise the same cost is minimised over the torques x = (tau_0 .. tau_{N_u-1}) with box bounds
+by ``box_qp.solve_box_qp``, warm-started from the previous constrained solution shifted by one
+move.  Only tau_0 is applied (receding horizon), every control step.
+
+Bad input never raises and never yields a non-finite torque: non-finite joint state, a model that
+cannot be inverted (kinematic singularity), or an infeasible constraint set (empty/non-finite
+bounds) are answered with the safe command (gravity compensation at the measured pose, clipped to
+the peak limits), counted, and described in ``messages``.  No heart sample yet: the tip is held
+where it is (reference NaN, so no /tracking/error).  No period yet / buffer shorter than one period:
+the latest measurement is held as the prediction (counted per step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
+from robot_sim_pkg.core.phantom_model import (
+    PhantomParams,
+    coriolis_matrix,
+    gravity_hold_torque,
+    gravity_vector,
+    inertia_matrix,
+)
+from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
+
+from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
+from .heart_predictor import (
+    NO_SAMPLES,
+    PREDICTION_STATUSES,
+    PREVIOUS_CYCLE,
+    PredictorParams,
+    PreviousCyclePredictor,
+)
+
+MODES = ('tuned', 'paper')
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """Parameters of the receding-horizon MPC (see module docstring for the symbols).
+
+    Attributes:
+        control_rate: control rate f [Hz]; dt = 1 / f.
+        horizon_s: prediction horizon [s]; N = round(horizon_s * f) steps (>= 2).
+        control_horizon_steps: free moves N_u (1 .. N); 0 means N_u = N.
+        tracking_weight: q [1/m^2], > 0.
+        acceleration_weight: r [s^4/m^2], >= 0.
+        acceleration_rate_weight: s [s^4/m^2], >= 0.
+        torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits.
+        solver_max_iterations: active-set iteration cap of the constrained solve.
+        predictor: previous-cycle predictor parameters.
+    """
+
+    control_rate: float = 1000.0
+    horizon_s: float = 0.05
+    control_horizon_steps: int = 0
+    tracking_weight: float = 1.0
+    acceleration_weight: float = 1e-9
+    acceleration_rate_weight: float = 0.0
+    torque_limits: tuple[float, float, float] | None = None
+    solver_max_iterations: int = 100
+    predictor: PredictorParams = field(default_factory=PredictorParams)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
+            raise ValueError(f'MpcParams.control_rate must be a positive rate in Hz, got {self.control_rate!r}')
+        if not (math.isfinite(self.horizon_s) and self.horizon_s > 0.0):
+            raise ValueError(f'MpcParams.horizon_s must be positive seconds, got {self.horizon_s!r}')
+        if self.horizon_steps < 2:
+            raise ValueError(
+                f'MpcParams.horizon_s = {self.horizon_s} s is {self.horizon_steps} step(s) at '
+                f'{self.control_rate} Hz; the horizon needs at least 2 steps')
+        if not (isinstance(self.control_horizon_steps, int) and 0 <= self.control_horizon_steps <= self.horizon_steps):
+            raise ValueError(
+                f'MpcParams.control_horizon_steps must be an integer in [0, {self.horizon_steps}] '
+                f'(0 = whole horizon), got {self.control_horizon_steps!r}')
+        if not (math.isfinite(self.tracking_weight) and self.tracking_weight > 0.0):
+            raise ValueError(f'MpcParams.tracking_weight must be positive, got {self.tracking_weight!r}')
+        for name in ('acceleration_weight', 'acceleration_rate_weight'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'MpcParams.{name} must be finite and >= 0, got {value!r}')
+        if self.torque_limits is not None:
+            limits = tuple(float(v) for v in self.torque_limits)
+            if len(limits) != 3 or not all(math.isfinite(v) and v > 0.0 for v in limits):
+                raise ValueError(f'MpcParams.torque_limits must be 3 positive N m values, got {self.torque_limits!r}')
+            object.__setattr__(self, 'torque_limits', limits)
+        if not (isinstance(self.solver_max_iterations, int) and self.solver_max_iterations >= 1):
+            raise ValueError(
+                f'MpcParams.solver_max_iterations must be an integer >= 1, got {self.solver_max_iterations!r}')
+        if not isinstance(self.predictor, PredictorParams):
+            raise ValueError(f'MpcParams.predictor must be a PredictorParams, got {type(self.predictor).__name__}')
+        if self.predictor.buffer_s < self.predictor.max_period_s + self.horizon_s:
+            raise ValueError(
+                f'MpcParams.predictor.buffer_s ({self.predictor.buffer_s} s) must cover max_period_s + '
+                f'horizon_s ({self.predictor.max_period_s + self.horizon_s} s)')
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_rate
+
+    @property
+    def horizon_steps(self) -> int:
+        """N."""
+        return int(round(self.horizon_s * self.control_rate))
+
+    @property
+    def moves(self) -> int:
+        """N_u."""
+        return self.control_horizon_steps or self.horizon_steps
+
+
+@dataclass(frozen=True)
+class HorizonMatrices:
+    """The constant per-axis matrices of the horizon (module docstring).
+
+    Attributes:
+        steps: j dt for j = 1..N [s] (N,).
+        prediction: G (N, N_u): predicted positions per unit move, [m per m/s^2].
+        hessian: H (N_u, N_u).
+        gain_reference: K_ref = q H^-1 G^T (N_u, N).
+        gain_previous: K_prev = s H^-1 e_0 (N_u,).
+    """
+
+    steps: np.ndarray
+    prediction: np.ndarray
+    hessian: np.ndarray
+    gain_reference: np.ndarray
+    gain_previous: np.ndarray
+
+
+def horizon_matrices(params: MpcParams) -> HorizonMatrices:
+    """Build and factor the constant horizon matrices of ``params``."""
+    n, nu, dt = params.horizon_steps, params.moves, params.dt
+    j = np.arange(1, n + 1)[:, None]
+    i = np.arange(n)[None, :]
+    gamma = np.where(i < j, dt * dt * (j - i - 0.5), 0.0)  # p_j from a_i, i < j
+    blocking = np.zeros((n, nu))
+    blocking[np.arange(n), np.minimum(np.arange(n), nu - 1)] = 1.0
+    g = gamma @ blocking
+    diff = np.eye(nu) - np.eye(nu, k=-1)  # (a_0 - a_-1, a_1 - a_0, ...); a_-1 enters the gradient
+    q, r, s = params.tracking_weight, params.acceleration_weight, params.acceleration_rate_weight
+    hessian = q * g.T @ g + r * blocking.T @ blocking + s * diff.T @ diff
+    e0 = np.zeros(nu)
+    e0[0] = 1.0
+    gain_reference = np.linalg.solve(hessian, q * g.T)
+    gain_previous = np.linalg.solve(hessian, s * e0)
+    return HorizonMatrices(j[:, 0] * dt, g, hessian, gain_reference, gain_previous)
+
+
+#: The two documented presets (docs/mpc.md; config/mpc_controller.yaml repeats them).
+#: paper: [6]'s generalised-predictive-control form as the source paper's section IV uses it --
+#:   cost on the predicted error and on the input increments only, no extra filtering of the
+#:   previous cycle; the source paper gives no weights or horizon, so these are ours.
+#: tuned: acceleration (effort) weight instead of the increment weight, 5-sample centred
+#:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py.
+PRESETS = {
+    'paper': dict(horizon_s=0.04, control_horizon_steps=0, tracking_weight=1.0, acceleration_weight=0.0,
+                  acceleration_rate_weight=1e-10, predictor=PredictorParams()),
+    'tuned': dict(horizon_s=0.05, control_horizon_steps=0, tracking_weight=1.0, acceleration_weight=1e-10,
+                  acceleration_rate_weight=0.0, predictor=PredictorParams(history_smoothing_samples=5)),
+}
+
+
+def preset_params(mode: str, control_rate: float) -> MpcParams:
+    """The ``mode`` preset ('paper' or 'tuned') at ``control_rate`` [Hz]."""
+    if mode not in PRESETS:
+        raise ValueError(f'MPC mode must be one of {MODES}, got {mode!r}')
+    return MpcParams(control_rate=control_rate, **PRESETS[mode])
+
+
+COUNTER_NAMES = (
+    'steps', 'estimates_applied', 'estimates_rejected', 'constrained_solves', 'solver_iterations',
+    'solver_max_iterations', 'infeasible_steps', 'singular_model_steps', 'non_finite_state_steps',
+    'non_finite_torque_steps', 'safe_commands',
+) + tuple(f'steps_{s}' for s in PREDICTION_STATUSES)
+
+
+class RecedingHorizonMpc:
+    """The MPC core (``TrackingController`` protocol): ``step(inputs) -> ControlOutput``, ``counters``.
+
+    Args:
+        robot: the controller's PHANToM model (may differ from the plant's).
+        params: MPC parameters (``params.control_rate`` must be the loop's control rate).
+    """
+
+    def __init__(self, robot: PhantomParams, params: MpcParams) -> None:
+        peak = np.asarray(robot.torque_peak, dtype=float)
+        limits = peak if params.torque_limits is None else np.asarray(params.torque_limits)
+        if np.any(limits > peak):
+            raise ValueError(
+                f'MpcParams.torque_limits {tuple(limits)} exceed the robot peak limits {tuple(peak)} N m')
+        self.robot = robot
+        self.params = params
+        self.torque_limits = limits
+        self.matrices = horizon_matrices(params)
+        self.predictor = PreviousCyclePredictor(params.predictor)
+        self._counters = dict.fromkeys(COUNTER_NAMES, 0)
+        self._previous_acceleration = np.zeros(3)
+        self._warm_start: np.ndarray | None = None  # previous constrained torques (N_u, 3)
+        self._last_theta: np.ndarray | None = None
+        self.status = 'starting'
+        self.messages: list[str] = []
+        self._conditions: set[str] = set()
+
+    # -- protocol -------------------------------------------------------------------------
+    @property
+    def counters(self) -> dict[str, int]:
+        out = dict(self._counters)
+        out.update(self.predictor.counters)
+        return out
+
+    def pop_messages(self) -> list[str]:
+        """Messages emitted since the last call (each condition once when it starts)."""
+        out, self.messages = self.messages, []
+        return out
+
+    def step(self, inputs: StepInputs) -> ControlOutput:
+        """One control step (module docstring); never raises for bad numbers."""
+        self._counters['steps'] += 1
+        t_k = inputs.stamp_ns * 1e-9
+        if len(inputs.heart):
+            self.predictor.add_samples(inputs.heart.stamps_ns, inputs.heart.positions)
+        for estimate in inputs.estimates:
+            self._apply_estimate(estimate)
+
+        theta = np.asarray(inputs.theta, dtype=float).reshape(3)
+        dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(dtheta))):
+            self._counters['non_finite_state_steps'] += 1
+            return self._safe(self._last_theta, 'non_finite_state',
+                              f'non-finite joint state at t={t_k:.6f} s (theta={theta}, dtheta={dtheta})')
+        self._last_theta = theta
+
+        times = t_k + np.concatenate(([0.0], self.matrices.steps))
+        prediction, status = self.predictor.predict(times)
+        self._counters[f'steps_{status}'] += 1
+        if status != self.status and status != PREVIOUS_CYCLE:
+            self.messages.append(f'prediction: {status} at t={t_k:.6f} s (period {self.predictor.period_s} s, '
+                                 f'{len(self.predictor)} samples buffered)')
+        self.status = status
+
+        p0 = forward_kinematics(theta, self.robot)
+        jac = jacobian(theta, self.robot)
+        try:
+            jac_inv = np.linalg.inv(jac)
+            if not np.all(np.isfinite(jac_inv)) or np.linalg.cond(jac) > 1e8:
+                raise np.linalg.LinAlgError('ill-conditioned')
+        except np.linalg.LinAlgError:
+            self._counters['singular_model_steps'] += 1
+            return self._safe(theta, 'singular_model',
+                              f'Jacobian singular at theta={theta} (t={t_k:.6f} s): the Cartesian model '
+                              'cannot be inverted')
+        self._clear_condition('singular_model')
+        if status == NO_SAMPLES:
+            reference_path = np.tile(p0, (times.size, 1))
+            reference = np.full(3, np.nan)
+        else:
+            reference_path = prediction
+            reference = prediction[0]
+        v0 = jac @ dtheta
+        mass = inertia_matrix(theta, self.robot)
+        b = mass @ jac_inv  # tau = B a + c
+        c = (coriolis_matrix(theta, dtheta, self.robot) @ dtheta + gravity_vector(theta, self.robot)
+             - b @ (jacobian_derivative(theta, dtheta, self.robot) @ dtheta))
+
+        m = self.matrices
+        free = p0 + np.outer(m.steps, v0)
+        moves = m.gain_reference @ (reference_path[1:] - free) + np.outer(m.gain_previous, self._previous_acceleration)
+        torques = moves @ b.T + c
+        limits = self.torque_limits
+        if np.all(np.abs(torques) <= limits):
+            tau = torques[0]
+            acceleration = moves[0]
+            self._warm_start = None
+            self._clear_condition('infeasible')
+        else:
+            solved = self._constrained(moves, b, c, t_k)
+            if solved is None:
+                self._counters['infeasible_steps'] += 1
+                return self._safe(theta, 'infeasible', self._infeasible_message)
+            tau = solved
+            acceleration = jac @ np.linalg.solve(mass, tau - c)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(acceleration))):
+            self._counters['non_finite_torque_steps'] += 1
+            return self._safe(theta, 'non_finite_torque', f'non-finite torque computed at t={t_k:.6f} s')
+        self._clear_condition('non_finite_state')
+        self._previous_acceleration = acceleration
+        return ControlOutput(tau=np.clip(tau, -limits, limits), reference=reference)
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _apply_estimate(self, estimate: FrequencyEstimate) -> None:
+        w_c = estimate.w_c
+        ok = estimate.status != 'unavailable' and math.isfinite(w_c) and w_c > 0.0
+        if ok and self.predictor.set_period(2.0 * math.pi / w_c):
+            self._counters['estimates_applied'] += 1
+            self._clear_condition('estimate')
+            return
+        self._counters['estimates_rejected'] += 1
+        p = self.params.predictor
+        self._note_condition('estimate', True,
+                             f'frequency estimate at t_b={estimate.stamp:.3f} s rejected (status {estimate.status}, '
+                             f'w_c={w_c!r} rad/s; accepted periods {p.min_period_s}-{p.max_period_s} s); '
+                             f'keeping period {self.predictor.period_s}')
+
+    def _constrained(self, moves: np.ndarray, b: np.ndarray, c: np.ndarray, t_k: float) -> np.ndarray | None:
+        """Box-constrained solve in the torques; None (and a message) if infeasible."""
+        self._counters['constrained_solves'] += 1
+        m = self.matrices
+        nu = moves.shape[0]
+        try:
+            b_inv = np.linalg.inv(b)
+        except np.linalg.LinAlgError:
+            b_inv = np.full((3, 3), np.nan)
+        # Cost in the moves A (N_u, 3): 1/2 sum_axes A_i^T H A_i - F_i^T A_i, F = H A_unc; with
+        # A = (T - 1 c^T) B^-T the Hessian in x = rows of T is kron(H, B^-T B^-1) (row-major).
+        w = b_inv.T @ b_inv
+        h_x = np.kron(m.hessian, w)
+        f = m.hessian @ moves
+        offset = np.tile(c, nu)
+        g_x = -(f @ b_inv).reshape(-1) - h_x @ offset
+        limits = np.tile(self.torque_limits, nu)
+        if self._warm_start is not None and self._warm_start.shape == (nu, 3):
+            x0 = np.vstack((self._warm_start[1:], self._warm_start[-1:])).reshape(-1)
+        else:
+            x0 = (moves @ b.T + c).reshape(-1)
+        result = solve_box_qp(h_x, g_x, -limits, limits, x0=x0, max_iterations=self.params.solver_max_iterations)
+        self._counters['solver_iterations'] += result.iterations
+        if result.status == INFEASIBLE:
+            self._infeasible_message = (f'constraint set infeasible at t={t_k:.6f} s: {result.message}; '
+                                        'safe command')
+            self._warm_start = None
+            return None
+        if result.status == MAX_ITERATIONS:
+            self._counters['solver_max_iterations'] += 1
+        self._clear_condition('infeasible')
+        solution = result.x.reshape(nu, 3)
+        self._warm_start = solution
+        return solution[0]
+
+    def _safe(self, theta: np.ndarray | None, condition: str, text: str) -> ControlOutput:
+        self._counters['safe_commands'] += 1
+        self._note_condition(condition, True, text + '; safe command (gravity compensation)')
+        self._previous_acceleration = np.zeros(3)
+        self._warm_start = None
+        self.status = condition
+        tau = np.zeros(3) if theta is None else gravity_hold_torque(theta, self.robot)
+        if not np.all(np.isfinite(tau)):
+            tau = np.zeros(3)
+        return ControlOutput(tau=tau, reference=np.full(3, np.nan))
+
+    def _note_condition(self, key: str, active: bool, text: str) -> None:
+        if active and key not in self._conditions:
+            self._conditions.add(key)
+            self.messages.append(text)
+        elif not active:
+            self._conditions.discard(key)
+
+    def _clear_condition(self, key: str) -> None:
+        self._conditions.discard(key)
+
+
+__all__ = ['COUNTER_NAMES', 'MODES', 'HorizonMatrices', 'MpcParams', 'RecedingHorizonMpc', 'horizon_matrices',
+           'PRESETS', 'preset_params']

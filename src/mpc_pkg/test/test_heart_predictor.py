@@ -1,0 +1,150 @@
+"""Previous-cycle predictor against analytic periodic signals (no rclpy).
+
+Tolerances: the predictor interpolates the buffered samples linearly, whose error is bounded by
+h^2 / 8 max|y''| (h the sample spacing); the prediction uses two interpolated values (the past
+cycle and the offset's y(t_s - T)), so wherever it is exact in continuous time the bar is
+2 h^2 / 8 max|y''| (5.4e-6 m for the signal below at h = 1/257 s).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_pkg.core.heart_predictor import (
+    HOLD_NO_PERIOD,
+    HOLD_SHORT_BUFFER,
+    NO_SAMPLES,
+    PREVIOUS_CYCLE,
+    PredictorParams,
+    PreviousCyclePredictor,
+)
+
+FS = 257.0
+W_C = 12.591
+PERIOD = 2.0 * math.pi / W_C
+AMPLITUDE = np.array([5e-3, 3e-3, 2e-3])
+MAX_ACCELERATION = float(np.max(AMPLITUDE)) * W_C**2 * (1.0 + 0.2 * 4.0)  # max |y''| [m/s^2]
+INTERP_TOL = 2.0 * (1.0 / FS) ** 2 / 8.0 * MAX_ACCELERATION
+
+
+def cardiac(t):
+    """A periodic POI motion with period 2 pi / W_C (two harmonics, different phase per axis)."""
+    t = np.asarray(t, dtype=float)[:, None]
+    return AMPLITUDE * np.sin(W_C * t + np.array([0.0, 1.0, 2.0])) + 0.2 * AMPLITUDE * np.sin(2 * W_C * t)
+
+
+def stamps(duration_s):
+    n = int(duration_s * FS) + 1
+    return np.round(np.arange(n) * 1e9 / FS).astype(np.int64)
+
+
+def filled(signal, duration_s=3.0, **params):
+    predictor = PreviousCyclePredictor(PredictorParams(**params))
+    s = stamps(duration_s)
+    predictor.add_samples(s, signal(s * 1e-9))
+    predictor.set_period(PERIOD)
+    return predictor, s[-1] * 1e-9
+
+
+def test_periodic_signal_is_predicted_to_interpolation_accuracy():
+    predictor, t_s = filled(cardiac)
+    t_query = t_s + np.linspace(0.0, 0.1, 27)
+    predicted, status = predictor.predict(t_query)
+    assert status == PREVIOUS_CYCLE
+    np.testing.assert_allclose(predicted, cardiac(t_query), atol=INTERP_TOL, rtol=0.0)
+
+
+def test_offset_correction_makes_a_linear_respiratory_drift_exact():
+    # y = c(t) + v t: y(t - T) + [y(t_s) - y(t_s - T)] = c(t) + v t exactly (module docstring).
+    drift = np.array([2e-3, -1e-3, 4e-3])  # m/s
+
+    def signal(t):
+        return cardiac(t) + np.asarray(t)[:, None] * drift
+
+    corrected, t_s = filled(signal)
+    uncorrected, _ = filled(signal, offset_correction=False)
+    t_query = t_s + np.linspace(0.0, 0.1, 27)
+    np.testing.assert_allclose(corrected.predict(t_query)[0], signal(t_query), atol=INTERP_TOL, rtol=0.0)
+    # Without the correction the prediction lags by exactly one period of drift, v T.
+    np.testing.assert_allclose(uncorrected.predict(t_query)[0], signal(t_query) - PERIOD * drift,
+                               atol=INTERP_TOL, rtol=0.0)
+
+
+def test_look_ahead_beyond_one_period_uses_whole_periods_back():
+    predictor, t_s = filled(cardiac)
+    t_query = t_s + np.array([0.9, 1.3]) * PERIOD  # n = 1 and n = 2
+    np.testing.assert_allclose(predictor.predict(t_query)[0], cardiac(t_query), atol=INTERP_TOL, rtol=0.0)
+
+
+def test_centred_smoothing_has_no_phase_lag():
+    # A 5-sample centred mean scales a harmonic at f by sin(5 pi f/fs) / (5 sin(pi f/fs)) and adds
+    # no delay; the latest-sample offset is unsmoothed, so compare y(t - T) directly.
+    predictor, t_s = filled(cardiac, history_smoothing_samples=5)
+    t_query = t_s - 0.5 * PERIOD + np.linspace(0.0, 0.05, 14)
+    past = predictor._interp(t_query - PERIOD, smooth=True)
+
+    def gain(w):
+        x = math.pi * (w / (2 * math.pi)) / FS
+        return math.sin(5 * x) / (5 * math.sin(x))
+
+    t = t_query[:, None] - PERIOD
+    expected = (gain(W_C) * AMPLITUDE * np.sin(W_C * t + np.array([0.0, 1.0, 2.0]))
+                + gain(2 * W_C) * 0.2 * AMPLITUDE * np.sin(2 * W_C * t))
+    np.testing.assert_allclose(past, expected, atol=INTERP_TOL, rtol=0.0)
+
+
+def test_no_samples_no_period_short_buffer_are_holds():
+    predictor = PreviousCyclePredictor(PredictorParams())
+    values, status = predictor.predict(np.array([0.0, 0.01]))
+    assert status == NO_SAMPLES and np.all(np.isnan(values))
+
+    s = stamps(0.3)  # shorter than one period (0.499 s)
+    y = cardiac(s * 1e-9)
+    predictor.add_samples(s, y)
+    values, status = predictor.predict(np.array([0.31, 0.35]))
+    assert status == HOLD_NO_PERIOD
+    np.testing.assert_array_equal(values, np.tile(y[-1], (2, 1)))
+
+    assert predictor.set_period(PERIOD)
+    values, status = predictor.predict(np.array([0.31, 0.35]))
+    assert status == HOLD_SHORT_BUFFER
+    np.testing.assert_array_equal(values, np.tile(y[-1], (2, 1)))
+
+
+def test_bad_samples_and_periods_are_refused_and_counted():
+    predictor = PreviousCyclePredictor(PredictorParams())
+    refused = predictor.add_samples(np.array([0, 10, 5, 20]),
+                                    np.array([[0.0, 0, 0], [np.nan, 0, 0], [1e-3, 0, 0], [2e-3, 0, 0]]))
+    assert refused == 1
+    assert len(predictor) == 3
+    refused = predictor.add_samples(np.array([20, 30]), np.array([[0.0, 0, 0], [np.inf, 0, 0]]))
+    assert refused == 2
+    assert predictor.counters == {'heart_samples_non_finite': 2, 'heart_samples_non_monotonic': 1,
+                                  'periods_rejected': 0}
+    assert not predictor.set_period(float('nan'))
+    assert not predictor.set_period(5.0)  # above max_period_s = 2 s
+    assert predictor.period_s is None
+    assert predictor.counters['periods_rejected'] == 2
+
+
+def test_buffer_is_trimmed_over_long_runs():
+    predictor = PreviousCyclePredictor(PredictorParams(buffer_s=3.0))
+    s = stamps(120.0)
+    y = cardiac(s * 1e-9)
+    for chunk in range(0, s.size, 7):
+        predictor.add_samples(s[chunk:chunk + 7], y[chunk:chunk + 7])
+    assert len(predictor) <= int(3.0 * FS) + 2
+    assert predictor._t.shape[0] <= 4096
+    predictor.set_period(PERIOD)
+    t_query = s[-1] * 1e-9 + np.linspace(0.0, 0.05, 5)
+    np.testing.assert_allclose(predictor.predict(t_query)[0], cardiac(t_query), atol=INTERP_TOL, rtol=0.0)
+
+
+@pytest.mark.parametrize('field, value', [
+    ('buffer_s', -1.0), ('offset_samples', 0), ('history_smoothing_samples', 4), ('min_period_s', 3.0),
+    ('buffer_s', 1.5),
+])
+def test_invalid_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        PredictorParams(**{field: value})

@@ -1,0 +1,510 @@
+"""Output regulator of section III: observer (eq. 43) + control law (eq. 42) on the PHANToM.
+
+Per control step t_k (``OutputRegulator.step``):
+
+1. Each heart sample y_s newly visible (stamp t_s <= t_k) drives the observer of eq. (43),
+   z' = phi(z) + G (p^-1(y_s) - R_1 z). The observer state is kept as w_hat = rho^-1(z) (exact
+   internal model) so that the flow of phi -- conjugate to the linear exosystem, eq. (29) -- is
+   evaluated in closed form (``exosystem.propagate``), and the correction G e is mapped to w
+   coordinates by d rho^-1 / dz. G = Sigma G_0 C_1 as in the proof of the claim; with the per-axis
+   G_0 = g_0 (x) I_3 and Sigma = I (x) C_1^-1 this is G = g_0 (x) I_3 (each joint's error feeds its
+   own oscillators with the same gains). The error p^-1(y_s) - R_1 z is held between samples.
+   With the linearised internal model the state is z itself (joint-space oscillators).
+2. Frequency estimates newly due rebuild S and G; the oscillator states carry over, so the
+   reference stays continuous. Oscillators that coincide (closer than ``min_separation``) are
+   merged; unusable estimates keep the previous frequencies (both counted, with a message).
+3. The internal model is propagated from the last sample to t_k + command_lead, the middle of
+   the interval over which the (zero-order-held) torque acts: this compensates the sample age
+   (up to one sensor period) and the control period.
+4. Control law, eq. (42): tau = gamma(z) + K_1 (theta - R_1 z) + K_2 (dtheta - R_2 z), with
+   K_1 = -omega_n^2 M(0), K_2 = -2 zeta omega_n M(0) (negative definite: the paper's sign
+   convention puts the minus sign in the gains). During the soft start the reference is blended
+   from the robot's configuration at the first sample to R_1 z with a quintic (C^2) ramp, exact
+   derivatives included. The torque is clipped at the peak limits; nothing in the regulator
+   integrates the tracking error (the internal model is driven by the heart measurement only),
+   so clipping cannot wind up.
+
+Bad inputs never raise out of ``step`` and never produce a non-finite torque: they are counted in
+``counters`` and described in ``pop_messages()``; the answer is the safe command (gravity
+compensation plus damping at the measured, or last finite, configuration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from robot_sim_pkg.core.kinematics import KinematicsError
+from robot_sim_pkg.core.phantom_model import (
+    DEFAULT_PARAMS,
+    PhantomParams,
+    gravity_vector,
+    inertia_matrix,
+)
+from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
+
+from .batch_kinematics import forward_kinematics_rows, inverse_kinematics_rows
+from .exosystem import ExosystemParams, active_oscillators, harmonic_frequencies, observer_gain, propagate
+from .internal_model import (
+    INTERNAL_MODELS,
+    rho,
+    rho_inverse_differential,
+)
+from .scalar_robot import inverse_dynamics_floats, joint_motion
+
+#: Paper mode (section IV: "the heart motion model consists of seven harmonics").
+PAPER_EXOSYSTEM = ExosystemParams(n_respiratory=2, n_cardiac=3, n_coupled=1)
+NS = 1e-9
+
+
+@dataclass(frozen=True)
+class RegulatorParams:
+    """All settings of the output regulator core (SI units).
+
+    Attributes:
+        exosystem: harmonic content (N_r, N_c, N_h) of eq. (17).
+        internal_model: 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators).
+        initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
+            (section IV.A: 2.146 and 12.591 rad/s).
+        observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s].
+        observer_initial_decay_rate: the same during the first ``observer_initial_duration``
+            seconds after the first heart sample (fast initial convergence) [1/s].
+        observer_initial_duration: length of that start-up phase [s] (0 = none).
+        feedback_natural_frequency: omega_n [rad/s] of K_1 = -omega_n^2 M(0).
+        feedback_damping_ratio: zeta of K_2 = -2 zeta omega_n M(0).
+        control_rate: control rate [Hz] (for the command lead).
+        command_lead_periods: the internal model is evaluated this many control periods after
+            t_k (0.5 = middle of the zero-order-held torque interval).
+        soft_start_duration: length [s] of the reference blend after the first heart sample.
+        max_correction_interval: the observer error of a sample is held at most this long [s]
+            (during a sensor dropout the internal model runs free instead of being pushed on).
+        w_r_range, w_c_range: plausible frequency ranges [rad/s]; estimates outside are rejected.
+    """
+
+    exosystem: ExosystemParams = field(default_factory=ExosystemParams)
+    internal_model: str = 'exact'
+    initial_w_r: float = 2.146
+    initial_w_c: float = 12.591
+    observer_decay_rate: float = 2.0
+    observer_initial_decay_rate: float = 6.0
+    observer_initial_duration: float = 0.0
+    feedback_natural_frequency: float = 150.0
+    feedback_damping_ratio: float = 1.0
+    control_rate: float = 1000.0
+    command_lead_periods: float = 0.5
+    soft_start_duration: float = 1.0
+    max_correction_interval: float = 0.02
+    w_r_range: tuple[float, float] = (0.2, 6.0)
+    w_c_range: tuple[float, float] = (2.0, 40.0)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.exosystem, ExosystemParams):
+            raise ValueError(f'RegulatorParams.exosystem must be ExosystemParams, got {self.exosystem!r}')
+        if self.internal_model not in INTERNAL_MODELS:
+            raise ValueError(
+                f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}')
+        positive = ('observer_decay_rate', 'observer_initial_decay_rate', 'feedback_natural_frequency', 'feedback_damping_ratio',
+                    'control_rate', 'max_correction_interval')
+        for name in positive:
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'RegulatorParams.{name} must be positive, got {getattr(self, name)!r}')
+            object.__setattr__(self, name, value)
+        for name in ('command_lead_periods', 'soft_start_duration', 'observer_initial_duration'):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'RegulatorParams.{name} must be non-negative, got {getattr(self, name)!r}')
+            object.__setattr__(self, name, value)
+        for name in ('w_r_range', 'w_c_range'):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+                raise ValueError(f'RegulatorParams.{name} must be (low, high) with 0 < low < high, got '
+                                 f'{getattr(self, name)!r}')
+            object.__setattr__(self, name, (lo, hi))
+        if not self.frequencies_plausible(self.initial_w_r, self.initial_w_c):
+            raise ValueError(
+                f'RegulatorParams.initial_w_r={self.initial_w_r!r} / initial_w_c={self.initial_w_c!r} must be '
+                f'finite, within w_r_range {self.w_r_range} / w_c_range {self.w_c_range}, with w_c > w_r')
+
+    def frequencies_plausible(self, w_r: float, w_c: float) -> bool:
+        return (math.isfinite(w_r) and math.isfinite(w_c) and self.w_r_range[0] <= w_r <= self.w_r_range[1]
+                and self.w_c_range[0] <= w_c <= self.w_c_range[1] and w_c > w_r)
+
+    @property
+    def command_lead(self) -> float:
+        """Time [s] after t_k at which the internal model is evaluated for the torque."""
+        return self.command_lead_periods / self.control_rate
+
+
+def _quintic_ramp(s: float) -> tuple[float, float, float]:
+    """sigma(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives in s."""
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    s2 = s * s
+    return (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) ** 2,
+            60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+
+
+COUNTER_NAMES = (
+    'steps', 'heart_samples_used', 'estimates_applied', 'non_finite_joint_states', 'non_finite_heart_samples',
+    'stale_heart_samples', 'ik_failures', 'unusable_estimates', 'implausible_estimates', 'merged_oscillators',
+    'internal_model_failures', 'non_finite_torques', 'safe_commands', 'waiting_for_heart_steps',
+    'saturated_steps',
+)
+
+
+class OutputRegulator:
+    """The controller core (``TrackingController`` protocol): ``step(inputs) -> ControlOutput``."""
+
+    def __init__(self, params: RegulatorParams = RegulatorParams(),
+                 phantom: PhantomParams = DEFAULT_PARAMS) -> None:
+        self.params = params
+        self.phantom = phantom
+        n = params.exosystem.n_harmonics
+        self._n = n
+        m0 = inertia_matrix(np.zeros(3), phantom)
+        wn, zeta = params.feedback_natural_frequency, params.feedback_damping_ratio
+        self.k1 = -wn * wn * m0
+        self.k2 = -2.0 * zeta * wn * m0
+        self._k1_rows = self.k1.tolist()
+        self._k2_rows = self.k2.tolist()
+        self._lead_ns = int(round(params.command_lead * 1e9))
+        self._tau_peak = np.array(phantom.torque_peak)
+        self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        self._messages: list[str] = []
+        # Observer state at the anchor time (exact model: w_hat [m, m/s]; linearised: z [rad, rad/s]).
+        self._pos = np.zeros((n + 1, 3))
+        self._vel = np.zeros((n, 3))
+        self._anchor_ns: int | None = None
+        self._last_sample_ns = 0
+        self._corr_pos = np.zeros((n + 1, 3))
+        self._corr_vel = np.zeros((n, 3))
+        self._hold_until_ns = 0
+        self._hold_ns = int(round(params.max_correction_interval * 1e9))
+        self._start_ns: int | None = None
+        self._theta_start = (0.0, 0.0, 0.0)
+        self._stacked = np.zeros((4 * n, 3))
+        self._corr_pos_sum = np.zeros(3)
+        self._corr_vel_sum = np.zeros(3)
+        self._last_theta = np.zeros(3)
+        self._decay = (params.observer_initial_decay_rate if params.observer_initial_duration > 0.0
+                       else params.observer_decay_rate)
+        self._fast_until_ns: int | None = None
+        self.w_r = params.initial_w_r
+        self.w_c = params.initial_w_c
+        self._set_frequencies(self.w_r, self.w_c)
+
+    # -- public ---------------------------------------------------------------------------
+    @property
+    def omegas(self) -> np.ndarray:
+        """Oscillator frequencies in use [rad/s] (merged ones listed but inactive)."""
+        return self._omegas_raw.copy()
+
+    @property
+    def active(self) -> np.ndarray:
+        return self._active.copy()
+
+    @property
+    def observer_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._g_pos.copy(), self._g_vel.copy()
+
+    def pop_messages(self) -> list[str]:
+        """Messages about rejected or adjusted inputs since the last call (for the node's log)."""
+        out, self._messages = self._messages, []
+        return out
+
+    def step(self, inputs: StepInputs) -> ControlOutput:
+        self.counters['steps'] += 1
+        t_ns = int(inputs.stamp_ns)
+        theta = np.asarray(inputs.theta, dtype=float).reshape(3)
+        dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
+        q = theta.tolist()
+        dq = dtheta.tolist()
+        joints_ok = all(math.isfinite(v) for v in q + dq)
+        if joints_ok:
+            self._last_theta = theta.copy()
+        else:
+            self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
+        if len(inputs.heart):
+            self._feed_samples(inputs)
+        for estimate in inputs.estimates:
+            self._apply_estimate(estimate, t_ns)
+        if self._anchor_ns is None:
+            self.counters['waiting_for_heart_steps'] += 1
+            return self._safe(theta if joints_ok else self._last_theta, dtheta if joints_ok else None, None,
+                              count=False)
+        if not joints_ok:
+            return self._safe(self._last_theta, None, self._reference_at(t_ns))
+        if self._start_ns is None:
+            self._start_ns = t_ns
+            self._theta_start = tuple(q)
+        try:
+            th_r, dth_r, ddth_r, reference = self._joint_reference_at(t_ns, with_reference=True)
+            t_ff_ns = t_ns + self._lead_ns
+            ff_ref = self._joint_reference_at(t_ff_ns) if self._lead_ns else (th_r, dth_r, ddth_r)
+        except (KinematicsError, np.linalg.LinAlgError) as exc:
+            self._count('internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})')
+            return self._safe(theta, dtheta, None)
+        th_c, dth_c, _ = self._soft_start(t_ns, th_r, dth_r, ddth_r)
+        ff = inverse_dynamics_floats(*self._soft_start(t_ff_ns, *ff_ref), self.phantom)
+        e = [q[i] - th_c[i] for i in range(3)]
+        de = [dq[i] - dth_c[i] for i in range(3)]
+        k1, k2 = self._k1_rows, self._k2_rows
+        tau = [ff[i] + k1[i][0] * e[0] + k1[i][1] * e[1] + k1[i][2] * e[2]
+               + k2[i][0] * de[0] + k2[i][1] * de[1] + k2[i][2] * de[2] for i in range(3)]
+        if not all(math.isfinite(v) for v in tau) or not np.all(np.isfinite(reference)):
+            self._count('non_finite_torques', f't={t_ns} ns: control law gave non-finite torque {tau}')
+            return self._safe(theta, dtheta, None)
+        return ControlOutput(tau=self._clip(tau), reference=reference)
+
+    # -- observer -------------------------------------------------------------------------
+    def _hold_s(self, t_ns: int) -> float:
+        """How long [s] after the anchor the held correction acts, up to t_ns."""
+        return min(max((self._hold_until_ns - self._anchor_ns) * NS, 0.0), (t_ns - self._anchor_ns) * NS)
+
+    def _propagated(self, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """Observer state at t_ns >= anchor: eq. (43) with the correction G e of the last sample held
+        (until ``max_correction_interval`` after it), then the free flow of the internal model."""
+        dt = (t_ns - self._anchor_ns) * NS
+        hold = self._hold_s(t_ns)
+        pos, vel = self._pos, self._vel
+        if hold > 0.0:
+            pos, vel = propagate(pos, vel, self._omegas, hold, self._corr_pos, self._corr_vel)
+        if dt > hold:
+            pos, vel = propagate(pos, vel, self._omegas, dt - hold)
+        return pos, vel
+
+    def _reanchor(self, t_ns: int) -> None:
+        if self._anchor_ns is not None and t_ns > self._anchor_ns:
+            self._pos, self._vel = self._propagated(t_ns)
+            self._anchor_ns = t_ns
+            self._restack()
+
+    def _restack(self) -> None:
+        """Cache [w_1..w_N; w_{N+1}..w_{2N}; corrections] for the closed-form sums (``_sums_at``)."""
+        self._stacked = np.vstack((self._pos[1:], self._vel, self._corr_pos[1:], self._corr_vel))
+        self._corr_pos_sum = self._corr_pos.sum(axis=0)
+        self._corr_vel_sum = self._corr_vel.sum(axis=0)
+
+    def _feed_samples(self, inputs: StepInputs) -> None:
+        heart = inputs.heart
+        for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
+            if not np.all(np.isfinite(y)):
+                self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
+                continue
+            if self._anchor_ns is not None and stamp_ns <= self._last_sample_ns:
+                self._count('stale_heart_samples',
+                            f'heart sample t={stamp_ns} ns is not newer than the last one ({self._last_sample_ns} ns)')
+                continue
+            try:
+                theta_meas = inverse_kinematics_rows(y[None, :], self.phantom)[0]
+            except KinematicsError as exc:
+                self._count('ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})')
+                continue
+            if self._anchor_ns is None:
+                self._initialise(stamp_ns, y, theta_meas)
+                self.counters['heart_samples_used'] += 1
+                continue
+            self._reanchor(stamp_ns)
+            self._last_sample_ns = stamp_ns
+            if self._fast_until_ns is not None and stamp_ns >= self._fast_until_ns:
+                self._fast_until_ns = None  # start-up phase over: the configured observer speed
+                self._decay = self.params.observer_decay_rate
+                self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
+            try:
+                corr_pos, corr_vel = self._correction(theta_meas)
+            except (KinematicsError, np.linalg.LinAlgError) as exc:
+                self._count('internal_model_failures',
+                            f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})')
+                continue
+            self._corr_pos, self._corr_vel = corr_pos, corr_vel
+            self._hold_until_ns = stamp_ns + self._hold_ns
+            self._restack()
+            self.counters['heart_samples_used'] += 1
+
+    def _initialise(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray) -> None:
+        """First sample: the constant w_0 starts at it, every oscillator at rest."""
+        self._pos[:] = 0.0
+        self._vel[:] = 0.0
+        self._pos[0] = y if self.params.internal_model == 'exact' else theta_meas
+        self._anchor_ns = stamp_ns
+        self._last_sample_ns = stamp_ns
+        self._hold_until_ns = stamp_ns
+        if self.params.observer_initial_duration > 0.0:
+            self._fast_until_ns = stamp_ns + int(round(self.params.observer_initial_duration * 1e9))
+        self._restack()
+
+    def _correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """G (p^-1(y_s) - R_1 z) of eq. (43), G = g_0 (x) I_3, in the state's coordinates
+        (exact model: mapped to w by d rho^-1 / dz at the current z)."""
+        if self.params.internal_model == 'exact':
+            z_pos, z_vel = rho(self._pos, self._vel, self.phantom)
+            e_theta = theta_meas - z_pos.sum(axis=0)
+            dz_pos = self._g_pos[:, None] * e_theta
+            dz_vel = self._g_vel[:, None] * e_theta
+            return rho_inverse_differential(z_pos, z_vel, dz_pos, dz_vel, self.phantom)
+        e_theta = theta_meas - self._pos.sum(axis=0)
+        return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
+
+    # -- frequencies ----------------------------------------------------------------------
+    def _apply_estimate(self, estimate: FrequencyEstimate, t_ns: int) -> None:
+        if not estimate.usable:
+            self._count('unusable_estimates',
+                        f'estimate t_b={estimate.stamp_ns} ns unusable (status {estimate.status!r}, '
+                        f'w_r={estimate.w_r!r}, w_c={estimate.w_c!r}); keeping w_r={self.w_r:.4f}, '
+                        f'w_c={self.w_c:.4f} rad/s')
+            return
+        if not self.params.frequencies_plausible(estimate.w_r, estimate.w_c):
+            self._count('implausible_estimates',
+                        f'estimate t_b={estimate.stamp_ns} ns implausible (w_r={estimate.w_r!r}, '
+                        f'w_c={estimate.w_c!r} outside {self.params.w_r_range} / {self.params.w_c_range} or '
+                        f'w_c <= w_r); keeping w_r={self.w_r:.4f}, w_c={self.w_c:.4f} rad/s')
+            return
+        self._reanchor(t_ns)
+        self._set_frequencies(float(estimate.w_r), float(estimate.w_c))
+        self.counters['estimates_applied'] += 1
+
+    def _set_frequencies(self, w_r: float, w_c: float) -> None:
+        """Rebuild S and G for new fundamentals; states carry over, merged oscillators fold into
+        the one they coincide with (exact when the frequencies are equal)."""
+        exo = self.params.exosystem
+        omegas = harmonic_frequencies(w_r, w_c, exo)
+        active = active_oscillators(omegas, exo.min_separation)
+        if not np.all(active):
+            labels = exo.labels()
+            merged = [f'{labels[i]} = {omegas[i]:.4f}' for i in np.flatnonzero(~active)]
+            self._count('merged_oscillators',
+                        f'w_r={w_r:.4f}, w_c={w_c:.4f} rad/s make oscillators coincide (closer than '
+                        f'{exo.min_separation} rad/s to another or to 0): merged {", ".join(merged)}')
+            for i in np.flatnonzero(~active):
+                partner = self._partner(omegas, active, i, exo.min_separation)
+                if partner is None:
+                    self._pos[0] += self._pos[1 + i]
+                else:
+                    self._pos[1 + partner] += self._pos[1 + i]
+                    self._vel[partner] += self._vel[i]
+                self._pos[1 + i] = 0.0
+                self._vel[i] = 0.0
+                self._corr_pos[1 + i] = 0.0
+                self._corr_vel[i] = 0.0
+        self.w_r, self.w_c = w_r, w_c
+        self._omegas_raw = omegas
+        self._active = active
+        self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
+        self._g_pos, self._g_vel = observer_gain(omegas, self._decay, active)
+        self._restack()
+
+    @staticmethod
+    def _partner(omegas: np.ndarray, active: np.ndarray, i: int, sep: float) -> int | None:
+        for j in np.flatnonzero(active):
+            if abs(omegas[i] - omegas[j]) < sep:
+                return int(j)
+        return None
+
+    # -- reference and control --------------------------------------------------------------
+    def _sums_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The internal model's output and its exact time derivatives along the observer
+        trajectory at t_ns: exact model (y_ref, dy_ref/dt, d2y_ref/dt2) [m, m/s, m/s^2] with
+        y_ref = Q w_hat; linearised (R_1 z and its derivatives) [rad, rad/s, rad/s^2].
+
+        Along eq. (43) d/dt(R_1 z) = R_2 z + R_1 G e: the held correction is part of the
+        derivative, so the robot is asked for a motion consistent with its position reference
+        (docs: "departures"). Closed form from the anchor (no full propagation)."""
+        if t_ns > self._hold_until_ns and self._hold_until_ns > self._anchor_ns:
+            pos, vel = self._propagated(t_ns)  # sensor gap: correction over, free flow
+            om = self._omegas
+            return pos.sum(axis=0), vel.sum(axis=0), -(om * om) @ pos[1:]
+        dt = (t_ns - self._anchor_ns) * NS
+        om = self._omegas
+        c = np.cos(om * dt)
+        s = np.sin(om * dt)
+        so = s / om
+        om_s = om * s
+        cm1 = c - 1.0
+        live = t_ns <= self._hold_until_ns
+        if live:
+            coeff = np.array([np.concatenate((c, so, so, -cm1 / (om * om))),
+                              np.concatenate((-om_s, c, cm1, so)),
+                              np.concatenate((-om * om * c, -om_s, -om_s, cm1))])
+            sums = coeff @ self._stacked
+            sums[0] += self._pos[0] + dt * self._corr_pos[0]
+            sums[1] += self._corr_pos_sum
+            sums[2] += self._corr_vel_sum
+        else:
+            n = om.shape[0]
+            coeff = np.array([np.concatenate((c, so)), np.concatenate((-om_s, c)),
+                              np.concatenate((-om * om * c, -om_s))])
+            sums = coeff @ self._stacked[:2 * n]
+            sums[0] += self._pos[0]
+        return sums[0], sums[1], sums[2]
+
+    def _reference_from_sums(self, pos_sum: np.ndarray) -> np.ndarray:
+        """The controller's estimate of the POI [m] (Q w, or p(R_1 z) when linearised)."""
+        if self.params.internal_model == 'exact':
+            return pos_sum.copy()
+        return forward_kinematics_rows(pos_sum[None, :], self.phantom)[0]
+
+    def _reference_at(self, t_ns: int) -> np.ndarray:
+        return self._reference_from_sums(self._sums_at(t_ns)[0])
+
+    def _joint_reference_at(self, t_ns: int, with_reference: bool = False) -> tuple:
+        """(theta_ref, dtheta_ref, ddtheta_ref) = (R_1 z, R_2 z, Phi(z)) at t_ns (eqs. 38-40), and the
+        POI estimate if ``with_reference``."""
+        p, v, a = self._sums_at(t_ns)
+        if self.params.internal_model == 'exact':
+            out = joint_motion(tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist()), self.phantom)
+        else:
+            out = tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist())
+        return (*out, self._reference_from_sums(p)) if with_reference else out
+
+    def _soft_start(self, t_ns: int, th: tuple, dth: tuple, ddth: tuple) -> tuple[tuple, tuple, tuple]:
+        """Blend theta_start -> reference with the quintic ramp sigma, exact derivatives:
+        theta_c = theta_0 + sigma d, dtheta_c = sigma dtheta + sigma' d,
+        ddtheta_c = sigma ddtheta + 2 sigma' dtheta + sigma'' d, with d = theta_ref - theta_0."""
+        duration = self.params.soft_start_duration
+        elapsed = (t_ns - self._start_ns) * NS
+        if duration <= 0.0 or elapsed >= duration:
+            return th, dth, ddth
+        sig, dsig, ddsig = _quintic_ramp(elapsed / duration)
+        dsig /= duration
+        ddsig /= duration * duration
+        th0 = self._theta_start
+        d = [th[i] - th0[i] for i in range(3)]
+        return (tuple(th0[i] + sig * d[i] for i in range(3)),
+                tuple(sig * dth[i] + dsig * d[i] for i in range(3)),
+                tuple(sig * ddth[i] + 2.0 * dsig * dth[i] + ddsig * d[i] for i in range(3)))
+
+    def _clip(self, tau) -> np.ndarray:
+        tau = np.asarray(tau, dtype=float)
+        clipped = np.clip(tau, -self._tau_peak, self._tau_peak)
+        if np.any(clipped != tau):
+            self.counters['saturated_steps'] += 1
+        return clipped
+
+    def _safe(self, theta: np.ndarray, dtheta: np.ndarray | None, reference: np.ndarray | None,
+              count: bool = True) -> ControlOutput:
+        """Gravity compensation plus damping at ``theta``: holds the robot where it is."""
+        if count:
+            self.counters['safe_commands'] += 1
+        tau = gravity_vector(theta, self.phantom)
+        if dtheta is not None:
+            tau = tau + self.k2 @ dtheta
+        if not np.all(np.isfinite(tau)):
+            tau = np.zeros(3)
+        if reference is None or not np.all(np.isfinite(reference)):
+            reference = forward_kinematics_rows(np.asarray(theta, dtype=float)[None, :], self.phantom)[0]
+            if not np.all(np.isfinite(reference)):
+                reference = np.zeros(3)
+        return ControlOutput(tau=self._clip(tau), reference=reference)
+
+    def _count(self, name: str, message: str) -> None:
+        self.counters[name] += 1
+        if len(self._messages) < 100:
+            self._messages.append(message)
+
+
+__all__ = ['COUNTER_NAMES', 'PAPER_EXOSYSTEM', 'OutputRegulator', 'RegulatorParams']

@@ -1,0 +1,146 @@
+"""Joint-space internal model of eqs. (34)-(41) against the robot model and finite differences."""
+
+import numpy as np
+import pytest
+
+from regulator_pkg.core.batch_kinematics import (
+    forward_kinematics_rows,
+    inverse_kinematics_rows,
+    jacobian_rows,
+    second_derivative_rows,
+)
+from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies, propagate
+from regulator_pkg.core.internal_model import (
+    gamma,
+    joint_reference,
+    linearised_joint_reference,
+    phi,
+    rho,
+    rho_inverse,
+    rho_inverse_differential,
+)
+from regulator_pkg.core.scalar_robot import inverse_dynamics_floats, joint_motion
+from robot_sim_pkg.core.kinematics import (
+    KinematicsError,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    jacobian_derivative,
+    kinematic_hessian,
+)
+from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics
+
+ROBOT = PhantomParams()
+OMEGAS = harmonic_frequencies(2.146, 12.591, ExosystemParams(2, 3, 1))
+N = OMEGAS.size
+
+
+def heart_state(rng, scale=1.0):
+    """A w = (positions (N+1, 3), velocities (N, 3)) of a heart-sized exosystem state [m, m/s]."""
+    pos = rng.normal(scale=1.5e-3 * scale, size=(N + 1, 3))
+    vel = rng.normal(scale=1.5e-3 * scale, size=(N, 3)) * OMEGAS[:, None]
+    return pos, vel
+
+
+def test_batch_kinematics_match_robot_sim():
+    rng = np.random.default_rng(0)
+    theta = rng.uniform(-0.4, 0.4, size=(6, 3))
+    a, b = rng.normal(size=(6, 3)), rng.normal(size=(6, 3))
+    fk = forward_kinematics_rows(theta, ROBOT)
+    jac = jacobian_rows(theta, ROBOT)
+    h_ab = second_derivative_rows(theta, a, b, ROBOT)
+    for i, q in enumerate(theta):
+        np.testing.assert_allclose(fk[i], forward_kinematics(q, ROBOT), atol=1e-15)
+        np.testing.assert_allclose(jac[i], jacobian(q, ROBOT), atol=1e-15)
+        np.testing.assert_allclose(h_ab[i], np.einsum('ijk,j,k->i', kinematic_hessian(q, ROBOT), a[i], b[i]),
+                                   atol=1e-14)
+    np.testing.assert_allclose(inverse_kinematics_rows(fk, ROBOT),
+                               np.array([inverse_kinematics(p, ROBOT) for p in fk]), atol=1e-14)
+
+
+def test_batch_inverse_kinematics_rejects_unreachable_rows():
+    with pytest.raises(KinematicsError):
+        inverse_kinematics_rows(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), ROBOT)
+
+
+def test_scalar_robot_matches_robot_sim():
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q, dq, ddq = rng.uniform(-0.3, 0.3, 3), rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(inverse_dynamics_floats(tuple(q), tuple(dq), tuple(ddq), ROBOT),
+                                   inverse_dynamics(q, dq, ddq, ROBOT), atol=1e-15)
+        y = forward_kinematics(q, ROBOT)
+        yd = jacobian(q, ROBOT) @ dq
+        ydd = jacobian(q, ROBOT) @ ddq + jacobian_derivative(q, dq, ROBOT) @ dq
+        th, dth, ddth = joint_motion(tuple(y), tuple(yd), tuple(ydd), ROBOT)
+        np.testing.assert_allclose(th, q, atol=1e-13)
+        np.testing.assert_allclose(dth, dq, atol=1e-12)
+        np.testing.assert_allclose(ddth, ddq, atol=1e-11)
+
+
+def test_rho_is_inverted_by_eq_35():
+    pos, vel = heart_state(np.random.default_rng(2))
+    z_pos, z_vel = rho(pos, vel, ROBOT)
+    back_pos, back_vel = rho_inverse(z_pos, z_vel, ROBOT)
+    np.testing.assert_allclose(back_pos, pos, atol=1e-16)
+    np.testing.assert_allclose(back_vel, vel, atol=1e-15)
+
+
+def test_r1_z_and_r2_z_are_the_joint_reference_eqs_38_39():
+    pos, vel = heart_state(np.random.default_rng(3))
+    z_pos, z_vel = rho(pos, vel, ROBOT)
+    theta_ref = inverse_kinematics(pos.sum(axis=0), ROBOT)
+    np.testing.assert_allclose(z_pos.sum(axis=0), theta_ref, atol=1e-15)
+    np.testing.assert_allclose(z_vel.sum(axis=0), np.linalg.solve(jacobian(theta_ref, ROBOT), vel.sum(axis=0)),
+                               atol=1e-15)
+
+
+def test_phi_satisfies_the_immersion_condition_eq_29():
+    """d/dt rho(w(t)) along the exosystem's flow equals phi(rho(w)) (central difference, h = 1e-5 s)."""
+    pos, vel = heart_state(np.random.default_rng(4))
+    h = 1e-5
+    plus = rho(*propagate(pos, vel, OMEGAS, h), ROBOT)
+    minus = rho(*propagate(pos, vel, OMEGAS, -h), ROBOT)
+    dz_pos, dz_vel = phi(*rho(pos, vel, ROBOT), OMEGAS, ROBOT)
+    np.testing.assert_allclose(dz_pos, (plus[0] - minus[0]) / (2 * h), atol=1e-9)
+    np.testing.assert_allclose(dz_vel, (plus[1] - minus[1]) / (2 * h), atol=1e-7)
+
+
+def test_gamma_is_the_inverse_dynamics_of_the_reference_eq_41():
+    """gamma(z) = M theta_ref'' + C theta_ref' + N with theta_ref = p^-1(y_ref(t)) differentiated
+    numerically along the flow."""
+    pos, vel = heart_state(np.random.default_rng(5))
+    h = 1e-4
+    thetas = [inverse_kinematics(propagate(pos, vel, OMEGAS, k * h)[0].sum(axis=0), ROBOT) for k in (-1, 0, 1)]
+    dtheta = (thetas[2] - thetas[0]) / (2 * h)
+    ddtheta = (thetas[2] - 2 * thetas[1] + thetas[0]) / h ** 2
+    expected = inverse_dynamics(thetas[1], dtheta, ddtheta, ROBOT)
+    np.testing.assert_allclose(gamma(*rho(pos, vel, ROBOT), OMEGAS, ROBOT), expected, atol=2e-6)
+    ddth = joint_reference(pos, vel, OMEGAS, ROBOT)[2]
+    np.testing.assert_allclose(ddth, ddtheta, rtol=1e-4, atol=1e-4)
+
+
+def test_rho_inverse_differential_matches_finite_differences():
+    rng = np.random.default_rng(6)
+    z_pos, z_vel = rho(*heart_state(rng), ROBOT)
+    dz_pos, dz_vel = rng.normal(size=z_pos.shape), rng.normal(size=z_vel.shape)
+    eps = 1e-7
+    plus = rho_inverse(z_pos + eps * dz_pos, z_vel + eps * dz_vel, ROBOT)
+    minus = rho_inverse(z_pos - eps * dz_pos, z_vel - eps * dz_vel, ROBOT)
+    d_pos, d_vel = rho_inverse_differential(z_pos, z_vel, dz_pos, dz_vel, ROBOT)
+    np.testing.assert_allclose(d_pos, (plus[0] - minus[0]) / (2 * eps), atol=1e-7)
+    np.testing.assert_allclose(d_vel, (plus[1] - minus[1]) / (2 * eps), atol=1e-7)
+
+
+@pytest.mark.parametrize('scale', [1.0, 0.1])
+def test_linearised_model_agrees_with_the_exact_one_to_first_order(scale):
+    """Joint-space oscillators z_lin = Sigma w = (I (x) C_1^-1) w give the exact joint reference up to
+    O(|w|^2): shrinking the motion 10x shrinks the relative difference 10x."""
+    rng = np.random.default_rng(7)
+    pos, vel = heart_state(rng, scale)
+    c1_inv = np.linalg.inv(jacobian(np.zeros(3), ROBOT))
+    lin = linearised_joint_reference(pos @ c1_inv.T, vel @ c1_inv.T, OMEGAS)
+    exact = joint_reference(pos, vel, OMEGAS, ROBOT)
+    rel = [np.linalg.norm(a - b) / np.linalg.norm(b) for a, b in zip(lin, exact)]
+    assert max(rel) < 0.05 * scale
+    assert max(rel) > 1e-4 * scale  # they are different models (the test would notice a copy)

@@ -1,0 +1,252 @@
+"""Output regulator core (eqs. 42-47) in closed loop with the PHANToM plant, and its bad inputs."""
+
+import copy
+from dataclasses import replace
+import math
+
+import numpy as np
+import pytest
+
+from heart_motion_pkg.core.synthesizer import sample_stamps_ns
+from regulator_pkg.core.closed_loop import rms_error_mm, run_closed_loop
+from regulator_pkg.core.exosystem import (
+    ExosystemParams,
+    harmonic_frequencies,
+    observer_gain,
+    sampled_observer_radius,
+)
+from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.timing import EstimateSchedule
+from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
+
+ROBOT = PhantomParams()
+W_R, W_C = 2.146, 12.591
+RATE = 1000.0
+
+
+def estimate(b_ns, w_r=W_R, w_c=W_C, status='ok'):
+    fit = 'fitted' if status == 'ok' else 'unavailable'
+    return FrequencyEstimate(b_ns, w_r, w_c, 0.0, status, fit, fit)
+
+
+def modelled_heart(exo, duration_s, scale=1.0, offset=(0.4e-3, -0.8e-3, 0.3e-3), seed=11):
+    """Only the harmonics the exosystem models, constant frequencies, no noise, 257 Hz [m]."""
+    rng = np.random.default_rng(seed)
+    omegas = harmonic_frequencies(W_R, W_C, exo)
+    amplitudes = rng.uniform(0.2e-3, 1.5e-3, size=(omegas.size, 3)) * scale
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
+    stamps = sample_stamps_ns(int(duration_s * 257.0) + 1, 257.0)
+    t = stamps * 1e-9
+    y = np.asarray(offset) + np.einsum('nk,tnk->tk', amplitudes,
+                                       np.sin(omegas[None, :, None] * t[:, None, None] + phases[None]))
+    return stamps, y
+
+
+def closed_loop(params, stamps, y, duration_s, estimate_for=lambda b, s: estimate(b)):
+    controller = OutputRegulator(params, ROBOT)
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+    result = run_closed_loop(controller, plant, stamps, y, duration_s, RATE, EstimateSchedule(), estimate_for)
+    return controller, result
+
+
+def test_regulation_property_exact_model_structure():
+    """Section III's claim: with a heart made of the modelled harmonics only, exact frequencies and no
+    noise, p(theta) - y_ref -> 0. Over 6-8 s the error is at the numerical floor (< 0.01 mm)."""
+    params = RegulatorParams(exosystem=PAPER_EXOSYSTEM)
+    stamps, y = modelled_heart(PAPER_EXOSYSTEM, 8.0)
+    controller, result = closed_loop(params, stamps, y, 8.0)
+    late = rms_error_mm(result, stamps, y, transient_s=6.0)
+    assert late < 0.01, late
+    assert rms_error_mm(result, stamps, y, transient_s=0.5) > 10 * late  # it did converge from far away
+    assert controller.counters['safe_commands'] == 0
+    assert controller.counters['saturated_steps'] == 0
+
+
+def test_linearised_internal_model_agrees_for_small_motion_and_is_worse_for_large():
+    """The linearised joint-space model misses the kinematics' curvature: its residual error shrinks
+    about quadratically with the motion (x0.5 motion -> error / 3 or less) while the exact model
+    stays at the floor."""
+    exo = PAPER_EXOSYSTEM
+    errors = {}
+    for scale in (1.0, 0.5):
+        stamps, y = modelled_heart(exo, 6.0, scale=scale)
+        for model in ('exact', 'linearised'):
+            params = RegulatorParams(exosystem=exo, internal_model=model)
+            _, result = closed_loop(params, stamps, y, 6.0)
+            errors[model, scale] = rms_error_mm(result, stamps, y, transient_s=4.5)
+    assert errors['exact', 1.0] < 0.01
+    assert errors['linearised', 1.0] > 2 * errors['exact', 1.0]
+    assert errors['linearised', 0.5] < errors['linearised', 1.0] / 3.0
+
+
+def test_soft_start_from_a_displaced_heart_gives_no_torque_spike():
+    """Robot at theta = 0, heart resting 6 mm away: the first seconds stay within the continuous limits."""
+    exo = PAPER_EXOSYSTEM
+    stamps, y = modelled_heart(exo, 3.0, offset=(3e-3, -4e-3, 3e-3))
+    controller, result = closed_loop(RegulatorParams(exosystem=exo), stamps, y, 3.0)
+    hold = np.array([gravity_vector(q, ROBOT) for q in result.theta])
+    assert np.all(np.abs(result.tau - hold) < np.array(ROBOT.torque_continuous) * 0.5)
+    assert controller.counters['saturated_steps'] == 0
+    step = np.max(np.abs(np.diff(result.tau, axis=0)))
+    assert step < 0.01  # N m per control step: smooth
+
+
+def test_runs_are_deterministic():
+    stamps, y = modelled_heart(PAPER_EXOSYSTEM, 1.5)
+    _, a = closed_loop(RegulatorParams(exosystem=PAPER_EXOSYSTEM), stamps, y, 1.5)
+    _, b = closed_loop(RegulatorParams(exosystem=PAPER_EXOSYSTEM), stamps, y, 1.5)
+    assert np.array_equal(a.tau, b.tau) and np.array_equal(a.reference, b.reference)
+
+
+def test_sampled_observer_is_stable_at_the_sensor_rate():
+    """The default observer, its error held between 257 Hz samples, contracts every interval."""
+    params = RegulatorParams()
+    omegas = harmonic_frequencies(W_R, W_C, params.exosystem)
+    for decay in (params.observer_decay_rate, params.observer_initial_decay_rate):
+        assert sampled_observer_radius(omegas, *observer_gain(omegas, decay), 1.0 / 257.0) < 1.0
+
+
+# -- stepping by hand: bad inputs ------------------------------------------------------------------
+class Driver:
+    """Feeds a regulator the lockstep inputs of a modelled heart and a PHANToM plant, step by step."""
+
+    def __init__(self, params=None, duration_s=3.0):
+        self.params = params or RegulatorParams(exosystem=PAPER_EXOSYSTEM)
+        self.controller = OutputRegulator(self.params, ROBOT)
+        self.plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+        self.stamps, self.y = modelled_heart(self.params.exosystem, duration_s)
+        self.k = 0
+        self.next_sample = 0
+
+    def step(self, *, heart=None, estimates=(), theta=None, dtheta=None):
+        t_ns = int(round(self.k * 1e9 / RATE))
+        q, dq = self.plant.state
+        if heart is None:
+            end = int(np.searchsorted(self.stamps, t_ns, side='right'))
+            heart = HeartSamples(self.stamps[self.next_sample:end], self.y[self.next_sample:end])
+            self.next_sample = end
+        if theta is None:
+            self.last_theta = q
+        inputs = StepInputs(t_ns, q if theta is None else theta, dq if dtheta is None else dtheta, heart,
+                            tuple(estimates))
+        out = self.controller.step(inputs)
+        assert out.tau.shape == (3,) and np.all(np.isfinite(out.tau))
+        assert np.all(np.abs(out.tau) <= np.array(ROBOT.torque_peak))
+        self.plant.step(out.tau)
+        self.k += 1
+        return out
+
+    def run(self, steps):
+        for _ in range(steps):
+            out = self.step()
+        return out
+
+
+def test_before_any_heart_sample_the_robot_is_held():
+    d = Driver()
+    d.stamps = d.stamps + 50_000_000  # first sample at 50 ms
+    for _ in range(10):
+        out = d.step()
+        np.testing.assert_allclose(out.tau, gravity_vector(d.plant.state[0], ROBOT), atol=1e-3)
+    assert d.controller.counters['waiting_for_heart_steps'] == 10
+
+
+def test_before_the_first_estimate_the_initial_frequencies_are_used():
+    d = Driver()
+    d.run(500)
+    assert (d.controller.w_r, d.controller.w_c) == (W_R, W_C)
+    np.testing.assert_array_equal(d.controller.omegas, harmonic_frequencies(W_R, W_C, d.params.exosystem))
+    d.step(estimates=[estimate(1_000_000_000, 2.2, 12.7)])
+    assert (d.controller.w_r, d.controller.w_c) == (2.2, 12.7)
+    assert d.controller.counters['estimates_applied'] == 1
+
+
+def test_non_finite_joint_state_gets_the_safe_command():
+    d = Driver()
+    d.run(300)
+    out = d.step(theta=np.array([np.nan, 0.0, 0.0]))
+    np.testing.assert_allclose(out.tau, gravity_vector(d.last_theta, ROBOT), atol=1e-15)  # last finite one
+    assert d.controller.counters['non_finite_joint_states'] == 1
+    assert d.controller.counters['safe_commands'] == 1
+    assert any('non-finite joint state' in m for m in d.controller.pop_messages())
+    d.run(10)  # and carries on
+    assert d.controller.counters['safe_commands'] == 1
+
+
+def test_non_finite_heart_sample_is_counted_and_not_used():
+    d = Driver()
+    d.run(300)
+    reference = copy.deepcopy(d.controller)
+    t_ns = int(round(d.k * 1e9 / RATE))
+    bad = HeartSamples(np.array([t_ns]), np.array([[np.nan, 0.0, 0.0]]))
+    d.step(heart=bad)
+    assert d.controller.counters['non_finite_heart_samples'] == 1
+    assert d.controller.counters['heart_samples_used'] == reference.counters['heart_samples_used']
+
+
+def test_poi_outside_the_workspace_is_counted_and_ignored():
+    d = Driver()
+    d.run(300)
+    t_ns = int(round(d.k * 1e9 / RATE))
+    d.step(heart=HeartSamples(np.array([t_ns]), np.array([[1.0, 0.0, 0.0]])))  # 1 m away: unreachable
+    assert d.controller.counters['ik_failures'] == 1
+    assert any('outside the workspace' in m for m in d.controller.pop_messages())
+    out = d.run(50)
+    assert np.linalg.norm(out.reference) < 0.02  # the observer was not dragged towards it
+
+
+@pytest.mark.parametrize('bad', [estimate(1_000_000_000, math.nan, math.nan, status='unavailable'),
+                                 estimate(1_000_000_000, 13.0, 2.0)])
+def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
+    d = Driver()
+    d.run(100)
+    d.step(estimates=[bad])
+    counters = d.controller.counters
+    assert counters['unusable_estimates'] + counters['implausible_estimates'] == 1
+    assert (d.controller.w_r, d.controller.w_c) == (W_R, W_C)
+
+
+def test_coinciding_oscillators_are_merged_and_the_reference_stays_continuous():
+    """w_c = 4 w_r makes w_c - w_r = 3 w_r with N_r = 3: unobservable pair, merged, counted."""
+    params = RegulatorParams(exosystem=ExosystemParams(3, 2, 1))
+    d = Driver(params)
+    d.run(800)
+    twin = copy.deepcopy(d.controller)
+    t_ns = int(round(d.k * 1e9 / RATE))
+    q, dq = d.plant.state
+    plain = twin.step(StepInputs(t_ns, q, dq, HeartSamples.empty()))
+    d.next_sample = int(np.searchsorted(d.stamps, t_ns, side='right'))  # same (no) samples for both
+    merged = d.step(heart=HeartSamples.empty(), estimates=[estimate(1_000_000_000, 2.5, 10.0)])
+    assert d.controller.counters['merged_oscillators'] == 1
+    assert not d.controller.active.all()
+    assert any('coincide' in m for m in d.controller.pop_messages())
+    np.testing.assert_allclose(merged.reference, plain.reference, atol=1e-12)  # states carried over
+    d.run(200)
+
+
+def test_frequency_update_keeps_the_reference_continuous():
+    d = Driver()
+    d.run(1010)
+    twin = copy.deepcopy(d.controller)
+    t_ns = int(round(d.k * 1e9 / RATE))
+    q, dq = d.plant.state
+    end = int(np.searchsorted(d.stamps, t_ns, side='right'))
+    heart = HeartSamples(d.stamps[d.next_sample:end], d.y[d.next_sample:end])
+    plain = twin.step(StepInputs(t_ns, q, dq, heart))
+    updated = d.step(estimates=[estimate(1_000_000_000, 2.3, 12.4)])
+    np.testing.assert_allclose(updated.reference, plain.reference, atol=1e-12)
+
+
+@pytest.mark.parametrize('field,value', [('internal_model', 'quadratic'), ('observer_decay_rate', 0.0),
+                                         ('feedback_damping_ratio', math.nan), ('soft_start_duration', -1.0),
+                                         ('w_c_range', (5.0, 1.0))])
+def test_invalid_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        replace(RegulatorParams(), **{field: value})
+
+
+def test_initial_frequencies_must_be_plausible():
+    with pytest.raises(ValueError, match='initial_w_r'):
+        RegulatorParams(initial_w_r=20.0)

@@ -1,0 +1,262 @@
+"""Properties of the PHANToM 1.5 model (eq. 6, Tables 1-2) and kinematics (eq. 9), without ROS.
+
+References and tolerances:
+* Mdot - 2C skew-symmetric (passivity of Christoffel-symbol C): |N + N^T| <= 1e-10.
+* M symmetric (exactly) and positive definite (min eigenvalue > 0) over a grid of the joint
+  ranges and beyond (the validation claims it for every theta).
+* dM/dtheta against central differences of M (h = 1e-6): 1e-9 kg m^2.
+* forward_dynamics_closed_form against forward_dynamics (numpy solve of the matrix form): 1e-12
+  relative.
+* Energy: with tau = N(theta) the kinetic energy is conserved; over 10 s of RK4 at 1 ms its drift
+  stays below 1e-9 of its initial value.  With tau = 0, kinetic + potential energy likewise.
+* FK/IK round trip: |p(IK(p)) - p| <= 1e-12 m on random poses in the joint ranges.
+* Jacobian against central differences (h = 1e-6): 1e-9 m/rad.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from robot_sim_pkg.core.integrator import rk4_step
+from robot_sim_pkg.core.kinematics import (
+    KinematicsError,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    jacobian_derivative,
+)
+from robot_sim_pkg.core.phantom_model import (
+    PhantomParams,
+    coriolis_matrix,
+    forward_dynamics,
+    forward_dynamics_closed_form,
+    gravity_vector,
+    inertia_matrix,
+    inertia_partials,
+    inverse_dynamics,
+    kinetic_energy,
+    potential_energy,
+)
+
+PARAMS = PhantomParams()
+PAPER_TABLE = PhantomParams(gravity_form='paper_table')
+
+
+def _joint_grid(params: PhantomParams, n: int = 9) -> np.ndarray:
+    axes = [np.linspace(lo, hi, n) for lo, hi in zip(params.joint_lower, params.joint_upper)]
+    return np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
+
+
+def _random_states(seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(PARAMS.joint_lower, PARAMS.joint_upper, size=(n, 3))
+    dtheta = rng.uniform(-3.0, 3.0, size=(n, 3))
+    return theta, dtheta
+
+
+def test_mdot_minus_2c_is_skew_symmetric():
+    theta, dtheta = _random_states(1, 200)
+    for q, dq in zip(theta, dtheta):
+        mdot = np.einsum('kij,k->ij', inertia_partials(q, PARAMS), dq)
+        n = mdot - 2.0 * coriolis_matrix(q, dq, PARAMS)
+        assert np.max(np.abs(n + n.T)) <= 1e-10
+
+
+def test_inertia_partials_match_finite_differences():
+    theta, _ = _random_states(2, 50)
+    h = 1e-6
+    for q in theta:
+        dm = inertia_partials(q, PARAMS)
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = h
+            fd = (inertia_matrix(q + e, PARAMS) - inertia_matrix(q - e, PARAMS)) / (2.0 * h)
+            assert np.max(np.abs(dm[k] - fd)) <= 1e-9
+
+
+def test_inertia_symmetric_positive_definite_over_the_workspace():
+    wide = PhantomParams(joint_lower=(-math.pi, -math.pi, -math.pi), joint_upper=(math.pi, math.pi, math.pi))
+    for params, grid in ((PARAMS, _joint_grid(PARAMS)), (wide, _joint_grid(wide, 13))):
+        min_eig = math.inf
+        for q in grid:
+            m = inertia_matrix(q, params)
+            assert np.array_equal(m, m.T)
+            min_eig = min(min_eig, float(np.linalg.eigvalsh(m)[0]))
+        assert min_eig > 0.0
+    # The bound the validation uses (I0 - |I1| - |I2| - 2|I3|) is below every M11 seen.
+    i0, i1, i2, i3, _, _ = PARAMS.inertia
+    assert i0 - abs(i1) - abs(i2) - 2 * abs(i3) > 0.0
+
+
+def test_paper_c23_and_corrected_c32():
+    """Table 1: C23 = I3 cos(t2 - t3) dt3; C32 is the table's with the sign corrected."""
+    q = np.array([0.3, 0.4, -0.2])
+    dq = np.array([0.7, -1.1, 0.5])
+    c = coriolis_matrix(q, dq, PARAMS)
+    i3 = PARAMS.inertia[3]
+    assert c[1, 2] == pytest.approx(i3 * math.cos(q[1] - q[2]) * dq[2], abs=1e-15)
+    assert c[2, 1] == pytest.approx(-i3 * math.cos(q[1] - q[2]) * dq[1], abs=1e-15)
+
+
+@pytest.mark.parametrize('params', [PARAMS, PAPER_TABLE], ids=['kinematic', 'paper_table'])
+def test_closed_form_dynamics_match_matrix_form(params):
+    theta, dtheta = _random_states(3, 300)
+    rng = np.random.default_rng(4)
+    for q, dq in zip(theta, dtheta):
+        u = rng.uniform(-1.5, 1.5, 3)
+        x = np.concatenate((q, dq))
+        ref = forward_dynamics(0.0, x, u, params)
+        fast = forward_dynamics_closed_form(0.0, x, u, params)
+        assert np.max(np.abs(fast - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+def test_inverse_dynamics_inverts_forward_dynamics():
+    theta, dtheta = _random_states(5, 50)
+    rng = np.random.default_rng(6)
+    for q, dq in zip(theta, dtheta):
+        tau = rng.uniform(-1.0, 1.0, 3)
+        ddq = forward_dynamics(0.0, np.concatenate((q, dq)), tau, PARAMS)[3:]
+        assert np.max(np.abs(inverse_dynamics(q, dq, ddq, PARAMS) - tau)) <= 1e-12
+
+
+@pytest.mark.parametrize('params', [PARAMS, PAPER_TABLE], ids=['kinematic', 'paper_table'])
+def test_potential_energy_gradient_is_gravity(params):
+    theta, _ = _random_states(7, 50)
+    h = 1e-6
+    for q in theta:
+        grad = [(potential_energy(q + h * e, params) - potential_energy(q - h * e, params)) / (2 * h)
+                for e in np.eye(3)]
+        assert np.max(np.abs(np.array(grad) - gravity_vector(q, params))) <= 1e-9
+
+
+def _energy_drift(f, x0: np.ndarray, energy, seconds: float = 10.0, dt: float = 1e-3) -> tuple[float, float]:
+    x = x0.copy()
+    e0 = energy(x)
+    worst = 0.0
+    for k in range(int(round(seconds / dt))):
+        x = rk4_step(f, k * dt, x, np.zeros(3), dt, PARAMS)
+        worst = max(worst, abs(energy(x) - e0))
+    return e0, worst
+
+
+def test_energy_conserved_with_gravity_compensation_over_10_s():
+    """tau = N(theta) (evaluated continuously) cancels gravity: kinetic energy is conserved."""
+
+    def compensated(t, x, u, params):
+        return forward_dynamics_closed_form(t, x, gravity_vector(x[:3], params), params)
+
+    x0 = np.array([0.1, 0.2, -0.3, 1.5, -2.0, 2.5])
+    e0, drift = _energy_drift(compensated, x0, lambda x: kinetic_energy(x[:3], x[3:], PARAMS))
+    assert e0 > 1e-3
+    assert drift <= 1e-9 * e0
+
+
+def test_total_energy_conserved_without_torque_over_10_s():
+    x0 = np.array([0.0, 0.3, 0.2, 0.5, 0.0, 0.0])
+
+    def total(x):
+        return kinetic_energy(x[:3], x[3:], PARAMS) + potential_energy(x[:3], PARAMS)
+
+    e0, drift = _energy_drift(forward_dynamics_closed_form, x0, total)
+    assert drift <= 1e-9 * max(abs(e0), kinetic_energy(x0[:3], x0[3:], PARAMS))
+
+
+def test_home_pose_facts():
+    """p(0) = 0 and J(0) = diag(l1, l1, l2) (architecture.md, robot model facts)."""
+    assert np.array_equal(forward_kinematics(np.zeros(3), PARAMS), np.zeros(3))
+    assert np.allclose(jacobian(np.zeros(3), PARAMS), np.diag([PARAMS.l1, PARAMS.l1, PARAMS.l2]), atol=1e-15)
+    assert np.linalg.cond(jacobian(np.zeros(3), PARAMS)) == pytest.approx(0.215 / 0.170, rel=1e-12)
+
+
+def test_fk_ik_round_trip():
+    rng = np.random.default_rng(8)
+    theta = rng.uniform(PARAMS.joint_lower, PARAMS.joint_upper, size=(500, 3))
+    checked = 0
+    for q in theta:
+        if abs(q[2] - q[1]) >= math.pi / 2 - 0.05:  # the other IK branch
+            continue
+        p = forward_kinematics(q, PARAMS)
+        q_ik = inverse_kinematics(p, PARAMS)
+        assert np.max(np.abs(forward_kinematics(q_ik, PARAMS) - p)) <= 1e-12
+        assert np.max(np.abs(q_ik - q)) <= 1e-9
+        checked += 1
+    assert checked > 400
+
+
+def test_ik_reports_singularities_and_outside_workspace():
+    with pytest.raises(KinematicsError, match='outside the workspace'):
+        inverse_kinematics(np.array([0.0, 0.0, 1.0]), PARAMS)
+    with pytest.raises(KinematicsError, match='shoulder singularity'):
+        inverse_kinematics(np.array([0.0, 0.1, -PARAMS.l1]), PARAMS)
+    # Fully stretched arm: cos(t2 - t3) = 0.
+    stretched = forward_kinematics(np.array([0.0, 0.2, 0.2 + math.pi / 2]), PARAMS)
+    with pytest.raises(KinematicsError, match='singularity|outside the workspace'):
+        inverse_kinematics(stretched, PARAMS)
+    with pytest.raises(KinematicsError, match='non-finite'):
+        inverse_kinematics(np.array([np.nan, 0.0, 0.0]), PARAMS)
+
+
+def test_jacobian_and_its_derivative_match_finite_differences():
+    theta, dtheta = _random_states(9, 100)
+    h = 1e-6
+    for q, dq in zip(theta, dtheta):
+        fd = np.column_stack([(forward_kinematics(q + h * e, PARAMS) - forward_kinematics(q - h * e, PARAMS))
+                              / (2 * h) for e in np.eye(3)])
+        assert np.max(np.abs(jacobian(q, PARAMS) - fd)) <= 1e-9
+        fd_dot = (jacobian(q + h * dq, PARAMS) - jacobian(q - h * dq, PARAMS)) / (2 * h)
+        assert np.max(np.abs(jacobian_derivative(q, dq, PARAMS) - fd_dot)) <= 1e-8
+
+
+def test_indefinite_inertia_rejected_naming_the_field():
+    bad = list(PARAMS.inertia)
+    bad[3] = 0.01  # I3^2 > I4 I5: the (t2, t3) block is indefinite somewhere
+    with pytest.raises(ValueError, match=r'PhantomParams\.inertia.*indefinite'):
+        PhantomParams(inertia=tuple(bad))
+    bad = list(PARAMS.inertia)
+    bad[0] = 1e-4  # M11 < 0 for some theta
+    with pytest.raises(ValueError, match=r'PhantomParams\.inertia'):
+        PhantomParams(inertia=tuple(bad))
+
+
+@pytest.mark.parametrize(('changes', 'field'), [
+    ({'l1': -0.2}, 'l1'),
+    ({'l2': float('nan')}, 'l2'),
+    ({'gravity': (1.0,)}, 'gravity'),
+    ({'gravity_form': 'upside_down'}, 'gravity_form'),
+    ({'torque_peak': (1.72, 1.44, -1.0)}, 'torque_peak'),
+    ({'torque_continuous': (2.0, 0.32, 0.32)}, 'torque_continuous'),
+    ({'joint_lower': (1.0, -0.6, -0.8)}, 'joint_lower'),
+    ({'inertia': (1.0, 0.0, 0.0, 0.0, float('inf'), 1.0)}, 'inertia'),
+])
+def test_params_validation_names_the_field(changes, field):
+    with pytest.raises(ValueError, match=rf'PhantomParams\.{field}'):
+        PARAMS.with_changes(**changes)
+
+
+def test_from_mapping_rejects_unknown_keys():
+    with pytest.raises(ValueError, match='unknown parameter'):
+        PhantomParams.from_mapping({'l3': 0.1})
+
+
+def _table_coriolis(q, dq, params):
+    """C with Table 1's printed C32 = +I3 cos(t2 - t3) dt2 (the sign error the model corrects)."""
+    c = coriolis_matrix(q, dq, params)
+    c[2, 1] = -c[2, 1]
+    return c
+
+
+def test_table_c32_sign_breaks_skew_symmetry_and_energy():
+    """Negative control: the two property tests above detect the paper's C32 sign error."""
+    q, dq = np.array([0.1, 0.2, -0.3]), np.array([1.5, -2.0, 2.5])
+    mdot = np.einsum('kij,k->ij', inertia_partials(q, PARAMS), dq)
+    n = mdot - 2.0 * _table_coriolis(q, dq, PARAMS)
+    assert np.max(np.abs(n + n.T)) > 1e-4
+
+    def table_model(t, x, u, params):
+        q, dq = x[:3], x[3:]
+        ddq = np.linalg.solve(inertia_matrix(q, params), -_table_coriolis(q, dq, params) @ dq)
+        return np.concatenate((dq, ddq))
+
+    x0 = np.concatenate((q, dq))
+    e0, drift = _energy_drift(table_model, x0, lambda x: kinetic_energy(x[:3], x[3:], PARAMS), seconds=1.0)
+    assert drift > 1e-3 * e0
