@@ -1,4 +1,4 @@
-# mpc_controller: receding-horizon MPC baseline with previous-cycle heart prediction (docs/mpc.md).
+# mpc_controller: receding-horizon MPC baseline with previous-cycle heart prediction (src/mpc_pkg/README.md).
 # Cost per axis over the horizon (N = round(horizon_s * control_rate) steps):
 #   J = q sum_j |y_hat(t_k + j dt) - p_j|^2 + r sum_i |a_i|^2 + s sum_i |a_i - a_(i-1)|^2
 # with a the tip acceleration of the computed-torque double integrator. Peak torque limits are
@@ -24,14 +24,15 @@ mpc_controller:
       offset_correction: true
       offset_samples: 1
       history_smoothing_samples: 1
-    # Tuned mode: acceleration (effort) penalty, 5-sample centred smoothing of the past cycle;
-    # chosen by the sweep of benchmarks/bench_mpc_controller.py --sweep.
+    # Tuned mode: acceleration (effort) penalty, 9-sample centred smoothing of the past cycle;
+    # chosen by benchmarks/bench_mpc_controller.py --sweep as the point that beats paper mode on
+    # both RMS error and dynamic-torque RMS (the horizon beyond ~40 ms changes nothing).
     tuned:
       horizon_s: 0.05
       control_horizon_steps: 0
       tracking_weight: 1.0
-      acceleration_weight: 1.0e-10
+      acceleration_weight: 3.0e-10
       acceleration_rate_weight: 0.0
       offset_correction: true
       offset_samples: 1
-      history_smoothing_samples: 5
+      history_smoothing_samples: 9

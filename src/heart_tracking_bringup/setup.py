@@ -15,6 +15,8 @@ setup(
         (os.path.join('share', PACKAGE, 'launch'), glob('launch/*.launch.py')),
         # The workspace-level config/ (presets, node parameters, scenarios) ships with the bringup package.
         (os.path.join('share', PACKAGE, 'config'), glob('../../config/*.yaml')),
+        (os.path.join('share', PACKAGE, 'config', 'experiments'), glob('../../config/experiments/*.yaml')),
+        (os.path.join('share', PACKAGE, 'config', 'scenarios'), glob('../../config/scenarios/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

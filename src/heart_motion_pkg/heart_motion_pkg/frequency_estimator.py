@@ -28,9 +28,9 @@ from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
+from tracking_common_pkg.node_main import make_executor, spin_until_shutdown
 
 from .core.frequency_estimator import MODES, FrequencyEstimator, FrequencyEstimatorParams
-from .executors import make_executor, spin_until_shutdown
 
 NODE_NAME = 'frequency_estimator'
 _NS = 1_000_000_000

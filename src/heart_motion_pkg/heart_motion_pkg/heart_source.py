@@ -37,8 +37,8 @@ from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
+from tracking_common_pkg.node_main import make_executor, spin_until_shutdown
 
-from .executors import make_executor, spin_until_shutdown
 from .replay import HeartSourceError, source_stream
 
 NODE_NAME = 'heart_source'

@@ -23,7 +23,7 @@ from heart_motion_pkg.replay import source_stream
 WORKSPACE = Path(__file__).resolve().parents[3]
 SHORT_BAG = WORKSPACE / 'bags' / 'short_heart'
 CONFIG = WORKSPACE / 'config'
-#: Targets of issue 2 (RMS over cycles after the first window); the short bag's cycles 3..8.
+#: Targets of issue 2 (RMS over cycles after the first window, t_b >= 3 s).
 W_R_RMS_TARGET = 0.05
 W_C_RMS_TARGET = 0.02
 TIMEOUT_S = 60.0
@@ -132,13 +132,18 @@ def offline_estimates(stamps_ns, positions, end_ns, params=None) -> list:
     return [est.estimate(n * 1_000_000_000) for n in range(1, int(end_ns // 1_000_000_000) + 1)]
 
 
-def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processes, probe_factory, tmp_path):
+@pytest.mark.parametrize('bag_name', ['short_heart', pytest.param('benchmark_heart', marks=pytest.mark.slow)])
+def test_lockstep_replay_and_estimates_match_truth_and_offline_core(
+    ros_processes, probe_factory, tmp_path, bag_name
+):
     from tracking_common_pkg.conversions import estimate_from_msg, point_from_msg, time_to_ns
 
+    bag = WORKSPACE / 'bags' / bag_name
     rest = [0.01, -0.02, 0.005]
-    stream = source_stream(str(SHORT_BAG), '', rest)  # what the node must publish (offline loop's input)
+    stream = source_stream(str(bag), '', rest)  # what the node must publish (offline loop's input)
     expected_stamps = stream.stamps_ns
     n = len(expected_stamps)
+    n_cycles = int(expected_stamps[-1] // 1_000_000_000)
     probe = probe_factory()
     ros_processes.start_node(
         'heart_motion_pkg',
@@ -151,7 +156,7 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processe
         'heart_source',
         params_files=[CONFIG / 'heart_source.yaml'],
         params={
-            'bag_path': str(SHORT_BAG),
+            'bag_path': str(bag),
             'min_poi_subscribers': 2,
             'rest_position': rest,
             'stats_file': str(tmp_path / 'hs.json'),
@@ -173,7 +178,7 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processe
         'all samples, their truth and /heart/end_of_data',
         ros_processes,
     )
-    probe.spin_until(lambda: len(probe.estimates) >= 8, TIMEOUT_S, '8 estimates', ros_processes)
+    probe.spin_until(lambda: len(probe.estimates) >= n_cycles, TIMEOUT_S, 'all estimates', ros_processes)
     for _ in range(10):  # anything extra would arrive now
         probe.executor.spin_once(timeout_sec=0.05)
 
@@ -181,7 +186,7 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processe
     positions = np.array([point_from_msg(m)[1] for m in probe.poi])
     np.testing.assert_array_equal(stamps, expected_stamps)
     np.testing.assert_array_equal(positions, stream.positions)
-    recording = read_heart_bag(SHORT_BAG)
+    recording = read_heart_bag(bag)
     np.testing.assert_array_equal(positions, recording.positions + np.array(rest))
     np.testing.assert_array_equal(
         [point_from_msg(m)[1] for m in probe.truth], recording.truth_positions + np.array(rest)
@@ -190,10 +195,10 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processe
         [(m.vector.x, m.vector.y) for m in probe.freq_truth], recording.truth_frequencies
     )
     assert time_to_ns(probe.end[0].stamp) == int(expected_stamps[-1])
-    assert probe.end[0].frame_id == 'short_heart'
+    assert probe.end[0].frame_id == bag_name
 
     estimates = [estimate_from_msg(m) for m in probe.estimates]
-    assert [e.stamp_ns for e in estimates] == [k * 1_000_000_000 for k in range(1, 9)]
+    assert [e.stamp_ns for e in estimates] == [k * 1_000_000_000 for k in range(1, n_cycles + 1)]
     offline = offline_estimates(
         expected_stamps, recording.positions + np.array(rest), int(expected_stamps[-1])
     )
@@ -220,7 +225,7 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(ros_processe
     fe = json.loads((tmp_path / 'fe.json').read_text())
     assert hs['published']['/heart/poi'] == n and hs['published']['/heart/end_of_data'] == 1
     assert hs['received']['/clock'] == len(ticks)
-    assert fe['received']['/heart/poi'] == n and fe['published']['/heart/frequencies'] == 8
+    assert fe['received']['/heart/poi'] == n and fe['published']['/heart/frequencies'] == n_cycles
     assert fe['counters']['non_finite_samples'] == 0 and fe['counters']['non_monotonic_samples'] == 0
 
 
@@ -254,7 +259,8 @@ def test_watermark_rule_one_sample_ahead(ros_processes, probe_factory):
     assert probe.end == []
 
 
-def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tmp_path):
+@pytest.mark.parametrize('mode', ['varpro', 'paper'])
+def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tmp_path, mode):
     """NaN/inf and non-increasing samples are counted and never fitted; end of data flushes."""
     from tracking_common_pkg.conversions import estimate_from_msg, ns_to_time, point_msg
 
@@ -263,7 +269,9 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
     positions = recording.positions
     probe = probe_factory(with_clock=False, with_poi_publisher=True)
     ros_processes.start_node(
-        'heart_motion_pkg', 'frequency_estimator', params={'stats_file': str(tmp_path / 'fe.json')}
+        'heart_motion_pkg',
+        'frequency_estimator',
+        params={'stats_file': str(tmp_path / 'fe.json'), 'mode': mode},
     )
     probe.spin_until(
         lambda: probe.poi_pub.get_subscription_count() >= 1,
@@ -288,11 +296,17 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
     probe.end_pub.publish(Header(stamp=ns_to_time(int(stamps[-1])), frame_id='test'))
     probe.spin_until(lambda: len(probe.estimates) >= 8, TIMEOUT_S, '8 estimates', ros_processes)
     keep = np.array([j not in bad_nan | bad_inf for j in range(len(stamps))])
-    offline = offline_estimates(stamps[keep], positions[keep], int(stamps[-1]))
+    offline = offline_estimates(
+        stamps[keep], positions[keep], int(stamps[-1]), FrequencyEstimatorParams(mode=mode)
+    )
     got = [estimate_from_msg(m) for m in probe.estimates]
     assert [(e.stamp_ns, e.status) for e in got] == [(e.stamp_ns, e.status) for e in offline]
-    assert [e.w_c for e in got[2:]] == [e.w_c for e in offline[2:]]
-    assert [e.w_r for e in got[2:]] == [e.w_r for e in offline[2:]]
+    for a, b in zip(got, offline, strict=True):
+        for name in ('w_r', 'w_c', 'residual'):
+            x, y = getattr(a, name), getattr(b, name)
+            assert x == y or (math.isnan(x) and math.isnan(y)), (mode, a.stamp_ns, name, x, y)
+    if mode == 'paper':
+        assert all(e.status == 'ok' for e in got)
     assert ros_processes.stop_all() == {'frequency_estimator': 0}
     counters = json.loads((tmp_path / 'fe.json').read_text())['counters']
     assert counters['non_finite_samples'] == 3

@@ -27,7 +27,7 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -163,14 +163,9 @@ def main(args=None) -> None:
         print(f'bag_recorder: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
-    try:
-        from rclpy.experimental.events_executor import EventsExecutor
-
-        executor = EventsExecutor()
-    except Exception:  # noqa: BLE001 - optional fast executor
-        from rclpy.executors import SingleThreadedExecutor
-
-        executor = SingleThreadedExecutor()
+    # SingleThreadedExecutor on purpose: with raw subscriptions the EventsExecutor of the
+    # installed rclpy busy-loops, never matches publishers and ignores SIGINT (seen here).
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()

@@ -29,7 +29,9 @@ def test_matches_lsq_linear(seed):
     np.testing.assert_allclose(result.x, reference, atol=1e-8, rtol=0.0)
     assert np.any(np.isclose(result.x, lower) | np.isclose(result.x, upper))  # constraints were active
     # Warm start from a perturbed point gives the same answer in fewer or equal iterations.
-    warm = solve_box_qp(a.T @ a, -a.T @ b, lower, upper, x0=reference + 1e-3 * rng.normal(size=reference.size))
+    warm = solve_box_qp(
+        a.T @ a, -a.T @ b, lower, upper, x0=reference + 1e-3 * rng.normal(size=reference.size)
+    )
     np.testing.assert_allclose(warm.x, reference, atol=1e-8, rtol=0.0)
     exact = solve_box_qp(a.T @ a, -a.T @ b, lower, upper, x0=reference)
     assert exact.iterations == 1
@@ -44,11 +46,14 @@ def test_interior_solution_is_the_unconstrained_one():
     np.testing.assert_allclose(result.x, np.linalg.solve(h, -g), atol=1e-12, rtol=0.0)
 
 
-@pytest.mark.parametrize('lower, upper, text', [
-    ([0.0, 1.0], [1.0, 0.5], 'empty box: lower[1]'),
-    ([0.0, np.nan], [1.0, 1.0], 'non-finite bounds'),
-    ([0.0, -np.inf], [1.0, 1.0], 'non-finite bounds'),
-])
+@pytest.mark.parametrize(
+    'lower, upper, text',
+    [
+        ([0.0, 1.0], [1.0, 0.5], 'empty box: lower[1]'),
+        ([0.0, np.nan], [1.0, 1.0], 'non-finite bounds'),
+        ([0.0, -np.inf], [1.0, 1.0], 'non-finite bounds'),
+    ],
+)
 def test_infeasible_sets_are_reported_not_raised(lower, upper, text):
     result = solve_box_qp(np.eye(2), np.zeros(2), np.array(lower), np.array(upper))
     assert result.status == INFEASIBLE

@@ -67,8 +67,9 @@ def test_offset_correction_makes_a_linear_respiratory_drift_exact():
     t_query = t_s + np.linspace(0.0, 0.1, 27)
     np.testing.assert_allclose(corrected.predict(t_query)[0], signal(t_query), atol=INTERP_TOL, rtol=0.0)
     # Without the correction the prediction lags by exactly one period of drift, v T.
-    np.testing.assert_allclose(uncorrected.predict(t_query)[0], signal(t_query) - PERIOD * drift,
-                               atol=INTERP_TOL, rtol=0.0)
+    np.testing.assert_allclose(
+        uncorrected.predict(t_query)[0], signal(t_query) - PERIOD * drift, atol=INTERP_TOL, rtol=0.0
+    )
 
 
 def test_look_ahead_beyond_one_period_uses_whole_periods_back():
@@ -89,8 +90,9 @@ def test_centred_smoothing_has_no_phase_lag():
         return math.sin(5 * x) / (5 * math.sin(x))
 
     t = t_query[:, None] - PERIOD
-    expected = (gain(W_C) * AMPLITUDE * np.sin(W_C * t + np.array([0.0, 1.0, 2.0]))
-                + gain(2 * W_C) * 0.2 * AMPLITUDE * np.sin(2 * W_C * t))
+    expected = gain(W_C) * AMPLITUDE * np.sin(W_C * t + np.array([0.0, 1.0, 2.0])) + gain(
+        2 * W_C
+    ) * 0.2 * AMPLITUDE * np.sin(2 * W_C * t)
     np.testing.assert_allclose(past, expected, atol=INTERP_TOL, rtol=0.0)
 
 
@@ -114,14 +116,18 @@ def test_no_samples_no_period_short_buffer_are_holds():
 
 def test_bad_samples_and_periods_are_refused_and_counted():
     predictor = PreviousCyclePredictor(PredictorParams())
-    refused = predictor.add_samples(np.array([0, 10, 5, 20]),
-                                    np.array([[0.0, 0, 0], [np.nan, 0, 0], [1e-3, 0, 0], [2e-3, 0, 0]]))
+    refused = predictor.add_samples(
+        np.array([0, 10, 5, 20]), np.array([[0.0, 0, 0], [np.nan, 0, 0], [1e-3, 0, 0], [2e-3, 0, 0]])
+    )
     assert refused == 1
     assert len(predictor) == 3
     refused = predictor.add_samples(np.array([20, 30]), np.array([[0.0, 0, 0], [np.inf, 0, 0]]))
     assert refused == 2
-    assert predictor.counters == {'heart_samples_non_finite': 2, 'heart_samples_non_monotonic': 1,
-                                  'periods_rejected': 0}
+    assert predictor.counters == {
+        'heart_samples_non_finite': 2,
+        'heart_samples_non_monotonic': 1,
+        'periods_rejected': 0,
+    }
     assert not predictor.set_period(float('nan'))
     assert not predictor.set_period(5.0)  # above max_period_s = 2 s
     assert predictor.period_s is None
@@ -133,7 +139,7 @@ def test_buffer_is_trimmed_over_long_runs():
     s = stamps(120.0)
     y = cardiac(s * 1e-9)
     for chunk in range(0, s.size, 7):
-        predictor.add_samples(s[chunk:chunk + 7], y[chunk:chunk + 7])
+        predictor.add_samples(s[chunk : chunk + 7], y[chunk : chunk + 7])
     assert len(predictor) <= int(3.0 * FS) + 2
     assert predictor._t.shape[0] <= 4096
     predictor.set_period(PERIOD)
@@ -141,10 +147,16 @@ def test_buffer_is_trimmed_over_long_runs():
     np.testing.assert_allclose(predictor.predict(t_query)[0], cardiac(t_query), atol=INTERP_TOL, rtol=0.0)
 
 
-@pytest.mark.parametrize('field, value', [
-    ('buffer_s', -1.0), ('offset_samples', 0), ('history_smoothing_samples', 4), ('min_period_s', 3.0),
-    ('buffer_s', 1.5),
-])
+@pytest.mark.parametrize(
+    'field, value',
+    [
+        ('buffer_s', -1.0),
+        ('offset_samples', 0),
+        ('history_smoothing_samples', 4),
+        ('min_period_s', 3.0),
+        ('buffer_s', 1.5),
+    ],
+)
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PredictorParams(**{field: value})

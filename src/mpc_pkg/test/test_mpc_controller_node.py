@@ -6,8 +6,11 @@ import time
 
 import numpy as np
 import pytest
+
+from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import (
     command_from_msg,
     estimate_to_msg,
@@ -18,10 +21,6 @@ from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import FrequencyEstimate
 
-from tracking_common_pkg import topics
-
-from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, preset_params
-
 REPO = Path(__file__).resolve().parents[3]
 RATE = 257.0
 DURATION_S = 1.6
@@ -30,8 +29,13 @@ DURATION_S = 1.6
 def heart_samples():
     stamps = np.round(np.arange(int(DURATION_S * 257.0) + 1) * 1e9 / 257.0).astype(np.int64)
     t = stamps * 1e-9
-    positions = np.column_stack([3e-3 * np.sin(12.591 * t), 2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
-                                 1.5e-3 * np.sin(25.182 * t + 0.3)])
+    positions = np.column_stack(
+        [
+            3e-3 * np.sin(12.591 * t),
+            2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
+            1.5e-3 * np.sin(25.182 * t + 0.3),
+        ]
+    )
     return stamps, positions
 
 
@@ -61,18 +65,26 @@ def offline_commands(n_steps):
 
 @pytest.mark.ros
 def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped, Vector3Stamped
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, Header
 
+    # The EventsExecutor delivers no callbacks on this machine (tracking_common_pkg.node_main).
+    ros_processes.env['HEART_TRACKING_EXECUTOR'] = 'single'
     proc = ros_processes.start_node(
-        'mpc_pkg', 'mpc_controller',
-        params={'control_rate': RATE, 'lockstep': True, 'min_command_subscribers': 1,
-                'stats_file': str(tmp_path / 'stats.json')},
-        params_files=[REPO / 'config' / 'phantom.yaml', REPO / 'config' / 'mpc_controller.yaml'])
+        'mpc_pkg',
+        'mpc_controller',
+        params={
+            'control_rate': RATE,
+            'lockstep': True,
+            'min_command_subscribers': 1,
+            'stats_file': str(tmp_path / 'stats.json'),
+        },
+        params_files=[REPO / 'config' / 'phantom.yaml', REPO / 'config' / 'mpc_controller.yaml'],
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -93,8 +105,11 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
         freq_pub = node.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
 
         deadline = time.monotonic() + 30.0
-        while not (joint_pub.get_subscription_count() and poi_pub.get_subscription_count()
-                   and node.count_publishers(topics.EFFORT_COMMANDS)):
+        while not (
+            joint_pub.get_subscription_count()
+            and poi_pub.get_subscription_count()
+            and node.count_publishers(topics.EFFORT_COMMANDS)
+        ):
             assert proc.poll() is None, proc.log_tail()
             assert time.monotonic() < deadline, 'mpc_controller never matched\n' + proc.log_tail()
             executor.spin_once(timeout_sec=0.05)
@@ -114,7 +129,11 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
             msg = JointState()
             msg.header.stamp = ns_to_time(t_ns)
             msg.name = list(topics.JOINT_NAMES)
-            msg.position, msg.velocity, msg.effort = list(map(float, theta)), list(map(float, dtheta)), [0.0] * 3
+            msg.position, msg.velocity, msg.effort = (
+                list(map(float, theta)),
+                list(map(float, dtheta)),
+                [0.0] * 3,
+            )
             joint_pub.publish(msg)
             step_deadline = time.monotonic() + 10.0
             while t_ns not in commands:
@@ -146,3 +165,64 @@ def test_invalid_mode_exits_with_a_clear_error(ros_processes):
         time.sleep(0.1)
     assert proc.poll() == 2, proc.log_tail()
     assert "parameter mode must be one of ('tuned', 'paper'), got 'fast'" in proc.log_tail()
+
+
+@pytest.mark.ros
+def test_wall_clock_mode_answers_every_joint_state(ros_processes):
+    from geometry_msgs.msg import PointStamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    ros_processes.env['HEART_TRACKING_EXECUTOR'] = 'single'
+    proc = ros_processes.start_node(
+        'mpc_pkg',
+        'mpc_controller',
+        params={'control_rate': RATE, 'lockstep': False, 'min_command_subscribers': 1},
+    )
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('mpc_wall_clock_harness', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        commands = []
+        node.create_subscription(
+            Float64MultiArray,
+            topics.EFFORT_COMMANDS,
+            lambda m: commands.append(command_from_msg(m)),
+            topics.STREAM_QOS,
+        )
+        joint_pub = node.create_publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
+        poi_pub = node.create_publisher(PointStamped, topics.HEART_POI, topics.STREAM_QOS)
+        deadline = time.monotonic() + 30.0
+        while not (joint_pub.get_subscription_count() and node.count_publishers(topics.EFFORT_COMMANDS)):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.log_tail()
+            executor.spin_once(timeout_sec=0.05)
+        stamps, positions = heart_samples()
+        n_steps = 60
+        for k in range(n_steps):
+            t_ns = int(round(k * 1e9 / RATE))
+            poi_pub.publish(point_msg(int(stamps[k]), positions[k]))
+            msg = JointState()
+            msg.header.stamp = ns_to_time(t_ns)
+            msg.name = list(topics.JOINT_NAMES)
+            msg.position, msg.velocity = [0.0] * 3, [0.0] * 3
+            joint_pub.publish(msg)
+            end = time.monotonic() + 1.0 / RATE
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.001)
+        end = time.monotonic() + 3.0
+        while len(commands) < n_steps and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert proc.poll() is None, proc.log_tail()
+    # Stale joint states may be dropped in wall-clock mode; most steps must be answered, in order.
+    assert len(commands) >= n_steps // 2, proc.log_tail()
+    taus = np.array([tau for tau, _ in commands])
+    assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= np.array(PhantomParams().torque_peak))
+    stamps_out = [stamp for _, stamp in commands]
+    assert stamps_out == sorted(stamps_out)

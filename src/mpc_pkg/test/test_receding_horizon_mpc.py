@@ -2,9 +2,22 @@
 independent closed forms / scipy, bad inputs, and a closed-loop accuracy bar on a seeded heart."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import lsq_linear
+
+from mpc_pkg.core import receding_horizon_mpc as mpc_module
+from mpc_pkg.core.box_qp import INFEASIBLE, BoxQpResult
+from mpc_pkg.core.heart_predictor import PredictorParams
+from mpc_pkg.core.receding_horizon_mpc import (
+    PRESETS,
+    MpcParams,
+    RecedingHorizonMpc,
+    horizon_matrices,
+    preset_params,
+)
 from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
 from robot_sim_pkg.core.phantom_model import (
     PhantomParams,
@@ -14,18 +27,7 @@ from robot_sim_pkg.core.phantom_model import (
     inertia_matrix,
 )
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from scipy.optimize import lsq_linear
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
-
-from mpc_pkg.core import receding_horizon_mpc as mpc_module
-from mpc_pkg.core.box_qp import INFEASIBLE, BoxQpResult
-from mpc_pkg.core.heart_predictor import PredictorParams
-from mpc_pkg.core.receding_horizon_mpc import (
-    MpcParams,
-    RecedingHorizonMpc,
-    horizon_matrices,
-    preset_params,
-)
 
 ROBOT = PhantomParams()
 RATE = 257.0
@@ -39,8 +41,13 @@ def estimate(stamp_s, w_c=12.591, status='ok'):
 
 def inputs(k, theta=THETA, dtheta=DTHETA, samples=None, estimates=()):
     heart = HeartSamples.empty() if samples is None else HeartSamples(*samples)
-    return StepInputs(int(round(k * 1e9 / RATE)), np.asarray(theta, float), np.asarray(dtheta, float), heart,
-                      tuple(estimates))
+    return StepInputs(
+        int(round(k * 1e9 / RATE)),
+        np.asarray(theta, float),
+        np.asarray(dtheta, float),
+        heart,
+        tuple(estimates),
+    )
 
 
 def one_sample(k, position):
@@ -82,8 +89,14 @@ def test_prediction_matrix_is_the_double_integrator():
 @pytest.mark.parametrize('weights', [(1.0, 1e-9, 0.0), (1.0, 0.0, 1e-10), (2.0, 3e-10, 5e-11)])
 def test_gains_match_the_stacked_least_squares_closed_form(weights):
     q, r, s = weights
-    params = MpcParams(control_rate=RATE, horizon_s=0.06, control_horizon_steps=8, tracking_weight=q,
-                       acceleration_weight=r, acceleration_rate_weight=s)
+    params = MpcParams(
+        control_rate=RATE,
+        horizon_s=0.06,
+        control_horizon_steps=8,
+        tracking_weight=q,
+        acceleration_weight=r,
+        acceleration_rate_weight=s,
+    )
     m = horizon_matrices(params)
     rng = np.random.default_rng(2)
     error = 1e-3 * rng.normal(size=(params.horizon_steps, 3))
@@ -95,8 +108,11 @@ def test_gains_match_the_stacked_least_squares_closed_form(weights):
 def model_terms(theta, dtheta):
     jac = jacobian(theta, ROBOT)
     b = inertia_matrix(theta, ROBOT) @ np.linalg.inv(jac)
-    c = (coriolis_matrix(theta, dtheta, ROBOT) @ dtheta + gravity_vector(theta, ROBOT)
-         - b @ jacobian_derivative(theta, dtheta, ROBOT) @ dtheta)
+    c = (
+        coriolis_matrix(theta, dtheta, ROBOT) @ dtheta
+        + gravity_vector(theta, ROBOT)
+        - b @ jacobian_derivative(theta, dtheta, ROBOT) @ dtheta
+    )
     return forward_kinematics(theta, ROBOT), jac @ dtheta, b, c
 
 
@@ -116,7 +132,9 @@ def test_unconstrained_step_is_computed_torque_of_the_closed_form_first_move():
 
 
 def test_torque_limits_are_enforced_and_match_lsq_linear():
-    params = MpcParams(control_rate=RATE, horizon_s=0.04, acceleration_weight=1e-10, acceleration_rate_weight=1e-11)
+    params = MpcParams(
+        control_rate=RATE, horizon_s=0.04, acceleration_weight=1e-10, acceleration_rate_weight=1e-11
+    )
     controller = RecedingHorizonMpc(ROBOT, params)
     target = forward_kinematics(THETA, ROBOT) + np.array([0.03, -0.02, 0.02])  # far: needs > peak torque
     out = controller.step(inputs(0, samples=one_sample(0, target)))
@@ -136,14 +154,21 @@ def test_torque_limits_are_enforced_and_match_lsq_linear():
     diff = np.eye(nu) - np.eye(nu, k=-1)
     offset = np.tile(c, nu)
     rows, rhs = [], []
-    for weight, mat, target_rows in ((params.tracking_weight, m.prediction, error),
-                                     (params.acceleration_weight, blocking, np.zeros(3 * n)),
-                                     (params.acceleration_rate_weight, diff, np.zeros(3 * nu))):
+    for weight, mat, target_rows in (
+        (params.tracking_weight, m.prediction, error),
+        (params.acceleration_weight, blocking, np.zeros(3 * n)),
+        (params.acceleration_rate_weight, diff, np.zeros(3 * nu)),
+    ):
         big = math.sqrt(weight) * np.kron(mat, b_inv)
         rows.append(big)
         rhs.append(math.sqrt(weight) * target_rows + big @ offset)
-    reference = lsq_linear(np.vstack(rows), np.concatenate(rhs), bounds=(-np.tile(limits, nu), np.tile(limits, nu)),
-                           method='bvls', tol=1e-15).x
+    reference = lsq_linear(
+        np.vstack(rows),
+        np.concatenate(rhs),
+        bounds=(-np.tile(limits, nu), np.tile(limits, nu)),
+        method='bvls',
+        tol=1e-15,
+    ).x
     np.testing.assert_allclose(out.tau, reference[:3], atol=1e-6, rtol=0.0)
 
 
@@ -151,8 +176,15 @@ def test_previous_cycle_prediction_is_used_once_a_period_is_known():
     controller = RecedingHorizonMpc(ROBOT, preset_params('tuned', RATE))
     stamps = np.round(np.arange(300) * 1e9 / RATE).astype(np.int64)
     positions = 1e-3 * np.column_stack([np.sin(12.591 * stamps * 1e-9)] * 3)
-    out = controller.step(inputs(299, theta=np.zeros(3), dtheta=np.zeros(3), samples=(stamps, positions),
-                                 estimates=(estimate(1.0),)))
+    out = controller.step(
+        inputs(
+            299,
+            theta=np.zeros(3),
+            dtheta=np.zeros(3),
+            samples=(stamps, positions),
+            estimates=(estimate(1.0),),
+        )
+    )
     assert controller.counters['steps_previous_cycle'] == 1
     assert controller.counters['estimates_applied'] == 1
     assert np.all(np.isfinite(out.tau))
@@ -182,8 +214,13 @@ def test_non_finite_inputs_get_the_safe_command_and_are_counted():
     out = controller.step(inputs(1, theta=[np.nan, 0.0, 0.0]))
     np.testing.assert_array_equal(out.tau, gravity_hold_torque(THETA, ROBOT))  # at the last finite pose
     assert np.all(np.isnan(out.reference))
-    out = controller.step(inputs(2, samples=one_sample(2, [np.nan, 0.0, 0.0]),
-                                 estimates=(estimate(0.0, w_c=math.nan, status='unavailable'),)))
+    out = controller.step(
+        inputs(
+            2,
+            samples=one_sample(2, [np.nan, 0.0, 0.0]),
+            estimates=(estimate(0.0, w_c=math.nan, status='unavailable'),),
+        )
+    )
     assert np.all(np.isfinite(out.tau))
     counters = controller.counters
     assert counters['non_finite_state_steps'] == 1
@@ -232,17 +269,26 @@ def test_random_garbage_never_raises_or_returns_non_finite_torque():
         position = rng.normal(scale=0.05, size=3)
         if rng.uniform() < 0.1:
             position[0] = np.nan
-        estimates = (estimate(k / RATE, w_c=float(rng.choice([12.0, np.nan, -1.0, 1e4]))),) if k % 17 == 0 else ()
-        out = controller.step(inputs(k, theta=theta, dtheta=dtheta, samples=one_sample(k, position),
-                                     estimates=estimates))
+        estimates = (
+            (estimate(k / RATE, w_c=float(rng.choice([12.0, np.nan, -1.0, 1e4]))),) if k % 17 == 0 else ()
+        )
+        out = controller.step(
+            inputs(k, theta=theta, dtheta=dtheta, samples=one_sample(k, position), estimates=estimates)
+        )
         assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= limits + 1e-12)
 
 
-@pytest.mark.parametrize('field, kwargs', [
-    ('horizon_s', {'horizon_s': 0.001}), ('tracking_weight', {'tracking_weight': 0.0}),
-    ('acceleration_weight', {'acceleration_weight': -1.0}), ('control_horizon_steps', {'control_horizon_steps': 99}),
-    ('torque_limits', {'torque_limits': (1.0, -1.0, 1.0)}), ('buffer_s', {'horizon_s': 3.0}),
-])
+@pytest.mark.parametrize(
+    'field, kwargs',
+    [
+        ('horizon_s', {'horizon_s': 0.001}),
+        ('tracking_weight', {'tracking_weight': 0.0}),
+        ('acceleration_weight', {'acceleration_weight': -1.0}),
+        ('control_horizon_steps', {'control_horizon_steps': 99}),
+        ('torque_limits', {'torque_limits': (1.0, -1.0, 1.0)}),
+        ('buffer_s', {'horizon_s': 3.0}),
+    ],
+)
 def test_invalid_parameters_name_the_field(field, kwargs):
     with pytest.raises(ValueError, match=field):
         MpcParams(control_rate=RATE, **kwargs)
@@ -260,12 +306,22 @@ def synthetic_heart(duration_s, seed, fs=257.0):
     stamps = np.round(np.arange(int(duration_s * fs) + 1) * 1e9 / fs).astype(np.int64)
     t = stamps * 1e-9
     w_c = 12.591 + 0.04 * np.sin(2 * math.pi * t / 40.0)
-    phase_c = 12.591 * t - 0.04 * 40.0 / (2 * math.pi) * (np.cos(2 * math.pi * t / 40.0) - 1.0)  # integral of w_c
+    phase_c = 12.591 * t - 0.04 * 40.0 / (2 * math.pi) * (
+        np.cos(2 * math.pi * t / 40.0) - 1.0
+    )  # integral of w_c
     truth = np.zeros((t.size, 3))
     for i, amp in enumerate(([1.5e-3, 4e-3, 2.5e-3], [4.5e-4, 1.2e-3, 8e-4]), start=1):
         truth += np.asarray(amp) * np.sin(i * 2.146 * t[:, None] + rng.uniform(0, 2 * math.pi, 3))
-    for j, amp in enumerate(([1.2e-3, 2e-3, 1.5e-3], [6e-4, 1e-3, 7.5e-4], [3e-4, 5e-4, 3.8e-4],
-                             [1.7e-4, 2.8e-4, 2.1e-4], [9e-5, 1.5e-4, 1.1e-4]), start=1):
+    for j, amp in enumerate(
+        (
+            [1.2e-3, 2e-3, 1.5e-3],
+            [6e-4, 1e-3, 7.5e-4],
+            [3e-4, 5e-4, 3.8e-4],
+            [1.7e-4, 2.8e-4, 2.1e-4],
+            [9e-5, 1.5e-4, 1.1e-4],
+        ),
+        start=1,
+    ):
         truth += np.asarray(amp) * np.sin(j * phase_c[:, None] + rng.uniform(0, 2 * math.pi, 3))
     return stamps, truth + 5e-5 * rng.normal(size=truth.shape), truth, w_c
 
@@ -284,8 +340,15 @@ def closed_loop(params, duration_s=6.0, seed=5):
             estimates = (estimate(boundary, w_c=float(np.interp(boundary, stamps * 1e-9, w_c))),)
             boundary += 1
         theta, dtheta = plant.state
-        out = controller.step(StepInputs(t_ns, np.array(theta), np.array(dtheta),
-                                         HeartSamples(stamps[fed:upto], measured[fed:upto]), estimates))
+        out = controller.step(
+            StepInputs(
+                t_ns,
+                np.array(theta),
+                np.array(dtheta),
+                HeartSamples(stamps[fed:upto], measured[fed:upto]),
+                estimates,
+            )
+        )
         fed = upto
         assert np.all(np.isfinite(out.tau))
         if t_ns >= 2e9:
@@ -299,9 +362,9 @@ def closed_loop(params, duration_s=6.0, seed=5):
 
 def test_closed_loop_tracks_a_synthetic_heart_below_the_bar():
     rms, peak, dynamic, controller = closed_loop(preset_params('tuned', RATE))
-    assert rms < 0.25e-3, f'RMS error {rms * 1e3:.3f} mm'
-    assert peak < 0.8e-3, f'peak error {peak * 1e3:.3f} mm'
-    assert np.max(np.abs(dynamic)) < 0.32  # well inside the continuous ratings
+    assert rms < 0.15e-3, f'RMS error {rms * 1e3:.3f} mm'  # measured 0.111 mm
+    assert peak < 0.4e-3, f'peak error {peak * 1e3:.3f} mm'  # measured 0.246 mm
+    assert np.max(np.abs(dynamic)) < 0.2  # measured 0.129 N m: well inside the continuous ratings
     assert controller.counters['steps_previous_cycle'] > 0.7 * controller.counters['steps']
 
 
@@ -316,3 +379,24 @@ def test_closed_loop_is_deterministic():
     a = closed_loop(preset_params('paper', RATE), duration_s=3.0)
     b = closed_loop(preset_params('paper', RATE), duration_s=3.0)
     assert a[0] == b[0] and np.array_equal(a[2], b[2])
+
+
+def test_config_file_repeats_the_presets():
+    import yaml
+
+    path = Path(__file__).resolve().parents[3] / 'config' / 'mpc_controller.yaml'
+    config = yaml.safe_load(path.read_text())['mpc_controller']['ros__parameters']
+    for mode, preset in PRESETS.items():
+        block = config[mode]
+        predictor = preset['predictor']
+        for key in (
+            'horizon_s',
+            'control_horizon_steps',
+            'tracking_weight',
+            'acceleration_weight',
+            'acceleration_rate_weight',
+        ):
+            assert block[key] == preset[key], f'{path}: {mode}.{key}'
+        for key in ('offset_correction', 'offset_samples', 'history_smoothing_samples'):
+            assert block[key] == getattr(predictor, key), f'{path}: {mode}.{key}'
+    assert tuple(config['torque_limits']) == ROBOT.torque_peak

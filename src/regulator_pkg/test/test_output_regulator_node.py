@@ -66,6 +66,9 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     from std_msgs.msg import Float64MultiArray, Header
 
     stats = tmp_path / 'stats.json'
+    # rclpy's EventsExecutor delivered no subscription callbacks on this machine (2026-12-13; see
+    # tracking_common_pkg.node_main.make_executor): run the node on the SingleThreadedExecutor.
+    ros_processes.env['HEART_TRACKING_EXECUTOR'] = 'single'
     proc = ros_processes.start_node(
         'regulator_pkg', 'output_regulator',
         params={'control_rate': RATE, 'lockstep': True, 'min_command_subscribers': 1, 'mode': 'paper',

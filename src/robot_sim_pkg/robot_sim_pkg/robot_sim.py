@@ -50,6 +50,8 @@ NODE_NAME = 'robot_sim'
 NS_PER_S = 1_000_000_000
 EXIT_STALLED = 3
 EXIT_INTEGRATION_FAILED = 4
+#: Rejected commands of each kind logged one by one before logging every 1000th.
+LOGGED_REJECTIONS = 10
 
 
 def _float_range(low: float, high: float) -> list[FloatingPointRange]:
@@ -201,10 +203,11 @@ class RobotSim(Node):
 
     # -- commands ---------------------------------------------------------------------------
     def _reject(self, counter: str, why: str) -> None:
-        self.counters[counter] += 1
-        self.get_logger().warning(
-            f'{topics.EFFORT_COMMANDS}: rejected command ({why}); {counter} = {self.counters[counter]}',
-            throttle_duration_sec=1.0)
+        """Count a rejected command; log the first few of each kind, then every 1000th."""
+        n = self.counters[counter] = self.counters[counter] + 1
+        if n <= LOGGED_REJECTIONS or n % 1000 == 0:
+            more = ' (further ones logged every 1000th)' if n == LOGGED_REJECTIONS else ''
+            self.get_logger().warning(f'{topics.EFFORT_COMMANDS}: rejected command ({why}); {counter} = {n}{more}')
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         self._n_commands += 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import os
 import sys
 
 import rclpy
@@ -11,7 +12,16 @@ from rclpy.node import Node
 
 
 def make_executor():
-    """rclpy's EventsExecutor (about 3x faster ping-pong here), else a SingleThreadedExecutor."""
+    """rclpy's EventsExecutor (about 3x faster ping-pong here), else a SingleThreadedExecutor.
+
+    ``HEART_TRACKING_EXECUTOR=single`` in the environment forces the SingleThreadedExecutor
+    (added by the regulator engineer: on 2026-12-13 the EventsExecutor here delivered no
+    subscription callbacks at all, spinning at ~50 % CPU, so no node could answer).
+    """
+    if os.environ.get('HEART_TRACKING_EXECUTOR', 'events') == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
     try:
         from rclpy.experimental.events_executor import EventsExecutor
 
@@ -20,6 +30,17 @@ def make_executor():
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor()
+
+
+def spin_until_shutdown(executor) -> None:
+    """Spin until the context shuts down.
+
+    The EventsExecutor's ``spin()`` never returns to the interpreter, so SIGINT/SIGTERM would not
+    be acted on (seen here: the process ignored both); spinning in ``spin_once`` slices lets
+    rclpy's signal handler shut the context down.
+    """
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
 
 
 def run_node(make_node: Callable[[], Node], args=None) -> int:
@@ -38,7 +59,7 @@ def run_node(make_node: Callable[[], Node], args=None) -> int:
     executor = make_executor()
     executor.add_node(node)
     try:
-        executor.spin()
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -10,14 +10,16 @@ Two modes (``FrequencyEstimatorParams.mode``):
     period, so w_r is poorly identified there; this mode exists to show it.
 
 ``varpro`` (default)
-    A sliding window of several seconds ending at t_b, fitted once per cycle by variable
-    projection: Levenberg-Marquardt on (w_r, w_c) only, the linear coefficients of all three axes
-    solved inside by least squares (Kaufman's Jacobian of the projected residual). Warm-started
-    from the last good frequencies; the first fit starts from the given initial frequencies or
-    from the window's spectral peaks refined by a coarse search over w_r. Each frequency is gated
-    on its own (band, standard error, jump since its last good value); a rejected one is held at
-    its last good value while the other is refitted with it fixed, so one frequency is never
-    frozen because the other was rejected.
+    A sliding window ending at t_b that holds one breathing period of the last good w_r (clipped
+    to [window_s, max_window_s] = [3, 8] s), fitted once per cycle by variable projection:
+    Levenberg-Marquardt on (w_r, w_c) only, the linear coefficients of all three axes solved
+    inside by least squares (Kaufman's Jacobian of the projected residual). Warm-started from the
+    last good frequencies; the first fit starts from the given initial frequencies or from the
+    best pair of a coarse search (w_r on a grid over its band, w_c among the strongest spectral
+    peaks of its band). Each frequency is gated on its own (band, standard error, jump since its
+    last good value, and for w_r a window of at least ``min_window_periods`` of its periods); a
+    rejected one is held at its last good value while the other is refitted with it fixed, so one
+    frequency is never frozen because the other was rejected.
 
 Statuses (docs/architecture.md): per frequency ``fitted`` | ``held`` | ``initial`` |
 ``unavailable``; overall ``unavailable`` if a frequency is NaN, else ``initial`` if one is still

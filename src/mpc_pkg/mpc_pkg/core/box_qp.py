@@ -69,7 +69,9 @@ def solve_box_qp(
     hi = np.asarray(upper, dtype=float).reshape(-1)
     n = g.size
     if h.shape != (n, n) or lo.size != n or hi.size != n:
-        return BoxQpResult(None, INFEASIBLE, 0, f'shape mismatch: H {h.shape}, g {n}, bounds {lo.size}/{hi.size}')
+        return BoxQpResult(
+            None, INFEASIBLE, 0, f'shape mismatch: H {h.shape}, g {n}, bounds {lo.size}/{hi.size}'
+        )
     if not (np.all(np.isfinite(h)) and np.all(np.isfinite(g))):
         return BoxQpResult(None, INFEASIBLE, 0, 'non-finite Hessian or gradient')
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
@@ -77,7 +79,9 @@ def solve_box_qp(
     empty = np.flatnonzero(lo > hi)
     if empty.size:
         i = int(empty[0])
-        return BoxQpResult(None, INFEASIBLE, 0, f'empty box: lower[{i}] = {lo[i]:.6g} > upper[{i}] = {hi[i]:.6g}')
+        return BoxQpResult(
+            None, INFEASIBLE, 0, f'empty box: lower[{i}] = {lo[i]:.6g} > upper[{i}] = {hi[i]:.6g}'
+        )
 
     x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(-1).copy()
     if x.size != n or not np.all(np.isfinite(x)):
@@ -99,7 +103,11 @@ def solve_box_qp(
             # Largest feasible fraction of the step, and which bound blocks it.
             x_free, lo_free, hi_free = x[free], lo[free], hi[free]
             with np.errstate(divide='ignore', invalid='ignore'):
-                ratio = np.where(step < 0.0, (lo_free - x_free) / step, np.where(step > 0.0, (hi_free - x_free) / step, np.inf))
+                ratio = np.where(
+                    step < 0.0,
+                    (lo_free - x_free) / step,
+                    np.where(step > 0.0, (hi_free - x_free) / step, np.inf),
+                )
             blocking = int(np.argmin(ratio)) if ratio.size else -1
             alpha = float(ratio[blocking]) if blocking >= 0 else np.inf
             if alpha < 1.0:
@@ -124,7 +132,9 @@ def solve_box_qp(
             return BoxQpResult(x, OPTIMAL, iteration)
         at_lower[worst] = False
         at_upper[worst] = False
-    return BoxQpResult(x, MAX_ITERATIONS, max_iterations, f'no optimality proof after {max_iterations} iterations')
+    return BoxQpResult(
+        x, MAX_ITERATIONS, max_iterations, f'no optimality proof after {max_iterations} iterations'
+    )
 
 
 __all__ = ['INFEASIBLE', 'MAX_ITERATIONS', 'OPTIMAL', 'BoxQpResult', 'solve_box_qp']

@@ -72,20 +72,28 @@ class PredictorParams:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f'PredictorParams.{name} must be positive seconds, got {value!r}')
         if not isinstance(self.offset_correction, bool):
-            raise ValueError(f'PredictorParams.offset_correction must be a bool, got {self.offset_correction!r}')
+            raise ValueError(
+                f'PredictorParams.offset_correction must be a bool, got {self.offset_correction!r}'
+            )
         if not (isinstance(self.offset_samples, int) and self.offset_samples >= 1):
-            raise ValueError(f'PredictorParams.offset_samples must be an integer >= 1, got {self.offset_samples!r}')
+            raise ValueError(
+                f'PredictorParams.offset_samples must be an integer >= 1, got {self.offset_samples!r}'
+            )
         w = self.history_smoothing_samples
         if not (isinstance(w, int) and w >= 1 and w % 2 == 1):
-            raise ValueError(f'PredictorParams.history_smoothing_samples must be an odd integer >= 1, got {w!r}')
+            raise ValueError(
+                f'PredictorParams.history_smoothing_samples must be an odd integer >= 1, got {w!r}'
+            )
         if self.min_period_s >= self.max_period_s:
             raise ValueError(
                 f'PredictorParams.min_period_s ({self.min_period_s}) must be below max_period_s '
-                f'({self.max_period_s})')
+                f'({self.max_period_s})'
+            )
         if self.buffer_s <= self.max_period_s:
             raise ValueError(
                 f'PredictorParams.buffer_s ({self.buffer_s}) must exceed max_period_s ({self.max_period_s}): '
-                'the buffer has to hold one whole period')
+                'the buffer has to hold one whole period'
+            )
 
 
 class PreviousCyclePredictor:
@@ -103,7 +111,11 @@ class PreviousCyclePredictor:
         self._end = 0
         self._last_ns: int | None = None
         self.period_s: float | None = None
-        self.counters = {'heart_samples_non_finite': 0, 'heart_samples_non_monotonic': 0, 'periods_rejected': 0}
+        self.counters = {
+            'heart_samples_non_finite': 0,
+            'heart_samples_non_monotonic': 0,
+            'periods_rejected': 0,
+        }
 
     # -- inputs -----------------------------------------------------------------------------
     def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> int:
@@ -124,7 +136,7 @@ class PreviousCyclePredictor:
             self._last_ns = int(stamp)
         if self._end > self._start:
             oldest = self._t[self._end - 1] - self.params.buffer_s
-            self._start += int(np.searchsorted(self._t[self._start:self._end], oldest, side='left'))
+            self._start += int(np.searchsorted(self._t[self._start : self._end], oldest, side='left'))
         return refused
 
     def _append(self, t: float, y: np.ndarray) -> None:
@@ -133,12 +145,12 @@ class PreviousCyclePredictor:
             if n > self._t.shape[0] // 2:
                 grown_t = np.empty(2 * self._t.shape[0])
                 grown_y = np.empty((2 * self._t.shape[0], 3))
-                grown_t[:n] = self._t[self._start:self._end]
-                grown_y[:n] = self._y[self._start:self._end]
+                grown_t[:n] = self._t[self._start : self._end]
+                grown_y[:n] = self._y[self._start : self._end]
                 self._t, self._y = grown_t, grown_y
             else:
-                self._t[:n] = self._t[self._start:self._end].copy()
-                self._y[:n] = self._y[self._start:self._end].copy()
+                self._t[:n] = self._t[self._start : self._end].copy()
+                self._y[:n] = self._y[self._start : self._end].copy()
             self._start, self._end = 0, n
         self._t[self._end] = t
         self._y[self._end] = y
@@ -172,7 +184,9 @@ class PreviousCyclePredictor:
             return HOLD_NO_PERIOD
         t_s = self._t[self._end - 1]
         m = min(self.params.offset_samples, self._end - self._start)
-        oldest_needed = self._t[self._end - m] - self.period_s if self.params.offset_correction else t_s - self.period_s
+        oldest_needed = (
+            self._t[self._end - m] - self.period_s if self.params.offset_correction else t_s - self.period_s
+        )
         if self._t[self._start] > oldest_needed:
             return HOLD_SHORT_BUFFER
         return PREVIOUS_CYCLE
@@ -180,8 +194,8 @@ class PreviousCyclePredictor:
     # -- prediction -------------------------------------------------------------------------
     def _interp(self, t_query: np.ndarray, smooth: bool = False) -> np.ndarray:
         """Linear interpolant of the buffer at ``t_query`` (optionally of its centred moving average)."""
-        t = self._t[self._start:self._end]
-        y = self._y[self._start:self._end]
+        t = self._t[self._start : self._end]
+        y = self._y[self._start : self._end]
         w = self.params.history_smoothing_samples
         if smooth and w > 1:
             half = w // 2
@@ -192,7 +206,7 @@ class PreviousCyclePredictor:
             if hi - lo >= w:
                 kernel = np.full(w, 1.0 / w)
                 y = np.column_stack([np.convolve(y[lo:hi, i], kernel, mode='valid') for i in range(3)])
-                t = t[lo + half:hi - half]
+                t = t[lo + half : hi - half]
         return np.column_stack([np.interp(t_query, t, y[:, i]) for i in range(3)])
 
     def offset(self) -> np.ndarray:
@@ -200,8 +214,8 @@ class PreviousCyclePredictor:
         if not self.params.offset_correction or self.status() != PREVIOUS_CYCLE:
             return np.zeros(3)
         m = min(self.params.offset_samples, self._end - self._start)
-        t_last = self._t[self._end - m:self._end]
-        y_last = self._y[self._end - m:self._end]
+        t_last = self._t[self._end - m : self._end]
+        y_last = self._y[self._end - m : self._end]
         return np.mean(y_last - self._interp(t_last - self.period_s, smooth=True), axis=0)
 
     def predict(self, t_query: np.ndarray) -> tuple[np.ndarray, str]:
@@ -223,6 +237,11 @@ class PreviousCyclePredictor:
 
 
 __all__ = [
-    'HOLD_NO_PERIOD', 'HOLD_SHORT_BUFFER', 'NO_SAMPLES', 'PREDICTION_STATUSES', 'PREVIOUS_CYCLE',
-    'PredictorParams', 'PreviousCyclePredictor',
+    'HOLD_NO_PERIOD',
+    'HOLD_SHORT_BUFFER',
+    'NO_SAMPLES',
+    'PREDICTION_STATUSES',
+    'PREVIOUS_CYCLE',
+    'PredictorParams',
+    'PreviousCyclePredictor',
 ]

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+
 from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
 from robot_sim_pkg.core.phantom_model import (
     PhantomParams,
@@ -95,17 +96,24 @@ class MpcParams:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
-            raise ValueError(f'MpcParams.control_rate must be a positive rate in Hz, got {self.control_rate!r}')
+            raise ValueError(
+                f'MpcParams.control_rate must be a positive rate in Hz, got {self.control_rate!r}'
+            )
         if not (math.isfinite(self.horizon_s) and self.horizon_s > 0.0):
             raise ValueError(f'MpcParams.horizon_s must be positive seconds, got {self.horizon_s!r}')
         if self.horizon_steps < 2:
             raise ValueError(
                 f'MpcParams.horizon_s = {self.horizon_s} s is {self.horizon_steps} step(s) at '
-                f'{self.control_rate} Hz; the horizon needs at least 2 steps')
-        if not (isinstance(self.control_horizon_steps, int) and 0 <= self.control_horizon_steps <= self.horizon_steps):
+                f'{self.control_rate} Hz; the horizon needs at least 2 steps'
+            )
+        if not (
+            isinstance(self.control_horizon_steps, int)
+            and 0 <= self.control_horizon_steps <= self.horizon_steps
+        ):
             raise ValueError(
                 f'MpcParams.control_horizon_steps must be an integer in [0, {self.horizon_steps}] '
-                f'(0 = whole horizon), got {self.control_horizon_steps!r}')
+                f'(0 = whole horizon), got {self.control_horizon_steps!r}'
+            )
         if not (math.isfinite(self.tracking_weight) and self.tracking_weight > 0.0):
             raise ValueError(f'MpcParams.tracking_weight must be positive, got {self.tracking_weight!r}')
         for name in ('acceleration_weight', 'acceleration_rate_weight'):
@@ -115,17 +123,23 @@ class MpcParams:
         if self.torque_limits is not None:
             limits = tuple(float(v) for v in self.torque_limits)
             if len(limits) != 3 or not all(math.isfinite(v) and v > 0.0 for v in limits):
-                raise ValueError(f'MpcParams.torque_limits must be 3 positive N m values, got {self.torque_limits!r}')
+                raise ValueError(
+                    f'MpcParams.torque_limits must be 3 positive N m values, got {self.torque_limits!r}'
+                )
             object.__setattr__(self, 'torque_limits', limits)
         if not (isinstance(self.solver_max_iterations, int) and self.solver_max_iterations >= 1):
             raise ValueError(
-                f'MpcParams.solver_max_iterations must be an integer >= 1, got {self.solver_max_iterations!r}')
+                f'MpcParams.solver_max_iterations must be an integer >= 1, got {self.solver_max_iterations!r}'
+            )
         if not isinstance(self.predictor, PredictorParams):
-            raise ValueError(f'MpcParams.predictor must be a PredictorParams, got {type(self.predictor).__name__}')
+            raise ValueError(
+                f'MpcParams.predictor must be a PredictorParams, got {type(self.predictor).__name__}'
+            )
         if self.predictor.buffer_s < self.predictor.max_period_s + self.horizon_s:
             raise ValueError(
                 f'MpcParams.predictor.buffer_s ({self.predictor.buffer_s} s) must cover max_period_s + '
-                f'horizon_s ({self.predictor.max_period_s + self.horizon_s} s)')
+                f'horizon_s ({self.predictor.max_period_s + self.horizon_s} s)'
+            )
 
     @property
     def dt(self) -> float:
@@ -181,17 +195,30 @@ def horizon_matrices(params: MpcParams) -> HorizonMatrices:
     return HorizonMatrices(j[:, 0] * dt, g, hessian, gain_reference, gain_previous)
 
 
-#: The two documented presets (docs/mpc.md; config/mpc_controller.yaml repeats them).
+#: The two documented presets (src/mpc_pkg/README.md; config/mpc_controller.yaml repeats them).
 #: paper: [6]'s generalised-predictive-control form as the source paper's section IV uses it --
 #:   cost on the predicted error and on the input increments only, no extra filtering of the
 #:   previous cycle; the source paper gives no weights or horizon, so these are ours.
-#: tuned: acceleration (effort) weight instead of the increment weight, 5-sample centred
-#:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py.
+#: tuned: acceleration (effort) weight instead of the increment weight, 9-sample centred
+#:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py as
+#:   the point that beats the paper mode on both tracking error and torque effort.
 PRESETS = {
-    'paper': dict(horizon_s=0.04, control_horizon_steps=0, tracking_weight=1.0, acceleration_weight=0.0,
-                  acceleration_rate_weight=1e-10, predictor=PredictorParams()),
-    'tuned': dict(horizon_s=0.05, control_horizon_steps=0, tracking_weight=1.0, acceleration_weight=1e-10,
-                  acceleration_rate_weight=0.0, predictor=PredictorParams(history_smoothing_samples=5)),
+    'paper': dict(
+        horizon_s=0.04,
+        control_horizon_steps=0,
+        tracking_weight=1.0,
+        acceleration_weight=0.0,
+        acceleration_rate_weight=1e-10,
+        predictor=PredictorParams(),
+    ),
+    'tuned': dict(
+        horizon_s=0.05,
+        control_horizon_steps=0,
+        tracking_weight=1.0,
+        acceleration_weight=3e-10,
+        acceleration_rate_weight=0.0,
+        predictor=PredictorParams(history_smoothing_samples=9),
+    ),
 }
 
 
@@ -203,10 +230,19 @@ def preset_params(mode: str, control_rate: float) -> MpcParams:
 
 
 COUNTER_NAMES = (
-    'steps', 'estimates_applied', 'estimates_rejected', 'constrained_solves', 'solver_iterations',
-    'solver_max_iterations', 'infeasible_steps', 'singular_model_steps', 'non_finite_state_steps',
-    'non_finite_torque_steps', 'safe_commands',
-) + tuple(f'steps_{s}' for s in PREDICTION_STATUSES)
+    'steps',
+    'estimates_applied',
+    'estimates_rejected',
+    'constrained_solves',
+    'solver_iterations',
+    'solver_max_iterations',
+    'infeasible_steps',
+    'singular_model_steps',
+    'non_finite_state_steps',
+    'non_finite_torque_steps',
+    'safe_commands',
+    *(f'steps_{s}' for s in PREDICTION_STATUSES),
+)
 
 
 class RecedingHorizonMpc:
@@ -222,7 +258,8 @@ class RecedingHorizonMpc:
         limits = peak if params.torque_limits is None else np.asarray(params.torque_limits)
         if np.any(limits > peak):
             raise ValueError(
-                f'MpcParams.torque_limits {tuple(limits)} exceed the robot peak limits {tuple(peak)} N m')
+                f'MpcParams.torque_limits {tuple(limits)} exceed the robot peak limits {tuple(peak)} N m'
+            )
         self.robot = robot
         self.params = params
         self.torque_limits = limits
@@ -261,16 +298,21 @@ class RecedingHorizonMpc:
         dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
         if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(dtheta))):
             self._counters['non_finite_state_steps'] += 1
-            return self._safe(self._last_theta, 'non_finite_state',
-                              f'non-finite joint state at t={t_k:.6f} s (theta={theta}, dtheta={dtheta})')
+            return self._safe(
+                self._last_theta,
+                'non_finite_state',
+                f'non-finite joint state at t={t_k:.6f} s (theta={theta}, dtheta={dtheta})',
+            )
         self._last_theta = theta
 
         times = t_k + np.concatenate(([0.0], self.matrices.steps))
         prediction, status = self.predictor.predict(times)
         self._counters[f'steps_{status}'] += 1
         if status != self.status and status != PREVIOUS_CYCLE:
-            self.messages.append(f'prediction: {status} at t={t_k:.6f} s (period {self.predictor.period_s} s, '
-                                 f'{len(self.predictor)} samples buffered)')
+            self.messages.append(
+                f'prediction: {status} at t={t_k:.6f} s (period {self.predictor.period_s} s, '
+                f'{len(self.predictor)} samples buffered)'
+            )
         self.status = status
 
         p0 = forward_kinematics(theta, self.robot)
@@ -281,9 +323,11 @@ class RecedingHorizonMpc:
                 raise np.linalg.LinAlgError('ill-conditioned')
         except np.linalg.LinAlgError:
             self._counters['singular_model_steps'] += 1
-            return self._safe(theta, 'singular_model',
-                              f'Jacobian singular at theta={theta} (t={t_k:.6f} s): the Cartesian model '
-                              'cannot be inverted')
+            return self._safe(
+                theta,
+                'singular_model',
+                f'Jacobian singular at theta={theta} (t={t_k:.6f} s): the Cartesian model cannot be inverted',
+            )
         self._clear_condition('singular_model')
         if status == NO_SAMPLES:
             reference_path = np.tile(p0, (times.size, 1))
@@ -294,12 +338,17 @@ class RecedingHorizonMpc:
         v0 = jac @ dtheta
         mass = inertia_matrix(theta, self.robot)
         b = mass @ jac_inv  # tau = B a + c
-        c = (coriolis_matrix(theta, dtheta, self.robot) @ dtheta + gravity_vector(theta, self.robot)
-             - b @ (jacobian_derivative(theta, dtheta, self.robot) @ dtheta))
+        c = (
+            coriolis_matrix(theta, dtheta, self.robot) @ dtheta
+            + gravity_vector(theta, self.robot)
+            - b @ (jacobian_derivative(theta, dtheta, self.robot) @ dtheta)
+        )
 
         m = self.matrices
         free = p0 + np.outer(m.steps, v0)
-        moves = m.gain_reference @ (reference_path[1:] - free) + np.outer(m.gain_previous, self._previous_acceleration)
+        moves = m.gain_reference @ (reference_path[1:] - free) + np.outer(
+            m.gain_previous, self._previous_acceleration
+        )
         torques = moves @ b.T + c
         limits = self.torque_limits
         if np.all(np.abs(torques) <= limits):
@@ -331,10 +380,13 @@ class RecedingHorizonMpc:
             return
         self._counters['estimates_rejected'] += 1
         p = self.params.predictor
-        self._note_condition('estimate', True,
-                             f'frequency estimate at t_b={estimate.stamp:.3f} s rejected (status {estimate.status}, '
-                             f'w_c={w_c!r} rad/s; accepted periods {p.min_period_s}-{p.max_period_s} s); '
-                             f'keeping period {self.predictor.period_s}')
+        self._note_condition(
+            'estimate',
+            True,
+            f'frequency estimate at t_b={estimate.stamp:.3f} s rejected (status {estimate.status}, '
+            f'w_c={w_c!r} rad/s; accepted periods {p.min_period_s}-{p.max_period_s} s); '
+            f'keeping period {self.predictor.period_s}',
+        )
 
     def _constrained(self, moves: np.ndarray, b: np.ndarray, c: np.ndarray, t_k: float) -> np.ndarray | None:
         """Box-constrained solve in the torques; None (and a message) if infeasible."""
@@ -357,11 +409,14 @@ class RecedingHorizonMpc:
             x0 = np.vstack((self._warm_start[1:], self._warm_start[-1:])).reshape(-1)
         else:
             x0 = (moves @ b.T + c).reshape(-1)
-        result = solve_box_qp(h_x, g_x, -limits, limits, x0=x0, max_iterations=self.params.solver_max_iterations)
+        result = solve_box_qp(
+            h_x, g_x, -limits, limits, x0=x0, max_iterations=self.params.solver_max_iterations
+        )
         self._counters['solver_iterations'] += result.iterations
         if result.status == INFEASIBLE:
-            self._infeasible_message = (f'constraint set infeasible at t={t_k:.6f} s: {result.message}; '
-                                        'safe command')
+            self._infeasible_message = (
+                f'constraint set infeasible at t={t_k:.6f} s: {result.message}; safe command'
+            )
             self._warm_start = None
             return None
         if result.status == MAX_ITERATIONS:
@@ -393,5 +448,13 @@ class RecedingHorizonMpc:
         self._conditions.discard(key)
 
 
-__all__ = ['COUNTER_NAMES', 'MODES', 'HorizonMatrices', 'MpcParams', 'RecedingHorizonMpc', 'horizon_matrices',
-           'PRESETS', 'preset_params']
+__all__ = [
+    'COUNTER_NAMES',
+    'MODES',
+    'PRESETS',
+    'HorizonMatrices',
+    'MpcParams',
+    'RecedingHorizonMpc',
+    'horizon_matrices',
+    'preset_params',
+]

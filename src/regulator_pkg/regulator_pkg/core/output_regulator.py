@@ -69,9 +69,10 @@ class RegulatorParams:
         initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
             (section IV.A: 2.146 and 12.591 rad/s).
         observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s].
-        observer_initial_decay_rate: the same during the first ``observer_initial_duration``
-            seconds after the first heart sample (fast initial convergence) [1/s].
-        observer_initial_duration: length of that start-up phase [s] (0 = none).
+        observer_initial_decay_rate: the decay rate at the first heart sample [1/s]; it ramps
+            (quintic) to ``observer_decay_rate`` over ``observer_initial_duration`` (fast
+            initial convergence without the noise of a fast observer later).
+        observer_initial_duration: length of that start-up ramp [s] (0 = none).
         feedback_natural_frequency: omega_n [rad/s] of K_1 = -omega_n^2 M(0).
         feedback_damping_ratio: zeta of K_2 = -2 zeta omega_n M(0).
         control_rate: control rate [Hz] (for the command lead).
@@ -311,10 +312,8 @@ class OutputRegulator:
                 continue
             self._reanchor(stamp_ns)
             self._last_sample_ns = stamp_ns
-            if self._fast_until_ns is not None and stamp_ns >= self._fast_until_ns:
-                self._fast_until_ns = None  # start-up phase over: the configured observer speed
-                self._decay = self.params.observer_decay_rate
-                self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
+            if self._fast_until_ns is not None:
+                self._schedule_decay(stamp_ns)
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
             except (KinematicsError, np.linalg.LinAlgError) as exc:
@@ -325,6 +324,17 @@ class OutputRegulator:
             self._hold_until_ns = stamp_ns + self._hold_ns
             self._restack()
             self.counters['heart_samples_used'] += 1
+
+    def _schedule_decay(self, stamp_ns: int) -> None:
+        """Start-up phase: the decay rate ramps (quintic) from observer_initial_decay_rate to
+        observer_decay_rate over observer_initial_duration; G is redesigned every sample."""
+        p = self.params
+        progress = 1.0 - (self._fast_until_ns - stamp_ns) * NS / p.observer_initial_duration
+        if progress >= 1.0:
+            self._fast_until_ns = None
+        sig = _quintic_ramp(progress)[0]
+        self._decay = p.observer_initial_decay_rate + sig * (p.observer_decay_rate - p.observer_initial_decay_rate)
+        self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
 
     def _initialise(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray) -> None:
         """First sample: the constant w_0 starts at it, every oscillator at rest."""

@@ -1,0 +1,217 @@
+"""cardiac: run, record, compare and report beating-heart tracking experiments.
+
+Typical session (from the workspace root, after `. scripts/env.sh`):
+
+  cardiac compare                          # both controllers on bags/benchmark_heart, table + report
+  cardiac run --controller mpc_controller  # one run, recorded to runs/<timestamp>/mpc_controller/bag
+  cardiac run --preset short --set output_regulator.observer_decay_rate=3.0
+  cardiac report runs/<timestamp>          # markdown + PNG figures from the recorded bags
+  cardiac bag info runs/<timestamp>/output_regulator/bag
+  cardiac bag play bags/short_heart        # republish a bag at its recorded pace
+  cardiac topic list | echo /heart/poi | hz /joint_states   # live graph (same ROS_DOMAIN_ID)
+  cardiac import data.csv bags/my_heart --units mm --rate 257   # user data -> heart bag
+
+Every run starts heart_source, frequency_estimator, robot_sim, one controller and bag_recorder
+as separate processes over DDS (found through the ament index, as `ros2 run` does), on loopback
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and a fresh ROS_DOMAIN_ID unless you set one.
+Parameters: config/<node>.yaml and config/phantom.yaml, then the preset
+(config/experiments/<name>.yaml), then --set NODE.PARAM=VALUE. Lockstep (deterministic) by
+default; --wall-clock for latency measurements.
+
+Exit codes: 0 ok, 1 usage, 2 bad input (bag, preset, parameter), 3 a node crashed or stalled,
+4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check), 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+import math
+from pathlib import Path
+import sys
+
+from .experiment import CONTROLLERS, ExperimentError, load_preset
+from .runner import EXIT_BAD_INPUT, GraphRunner, print_progress
+
+
+def _timestamp() -> str:
+    return datetime.now(timezone.utc).strftime('%Y%m%d_%H%M%S')
+
+
+def _experiment_from_args(args):
+    exp = load_preset(args.preset)
+    changes = {}
+    if getattr(args, 'bag', None):
+        from .experiment import resolve_path
+
+        changes['bag'] = resolve_path(args.bag, 'bag')
+    if getattr(args, 'controller', None):
+        changes['controller'] = args.controller
+    if getattr(args, 'controllers', None):
+        changes['controllers'] = tuple(c.strip() for c in args.controllers.split(',') if c.strip())
+    if getattr(args, 'duration', None) is not None:
+        changes['duration'] = float(args.duration)
+    if getattr(args, 'rate', None) is not None:
+        changes['control_rate'] = float(args.rate)
+    if getattr(args, 'wall_clock', False):
+        changes['lockstep'] = False
+    from dataclasses import replace
+
+    exp = replace(exp, **changes) if changes else exp
+    return exp.with_overrides(getattr(args, 'set', None) or [])
+
+
+def cmd_run(args) -> int:
+    exp = _experiment_from_args(args)
+    out = Path(args.out) if args.out else Path('runs') / _timestamp() / exp.controller
+    print(f'cardiac run: {exp.controller} on {exp.bag} ({"lockstep" if exp.lockstep else "wall clock"}, '
+          f'{exp.control_rate:g} Hz) -> {out}', file=sys.stderr)
+    runner = GraphRunner(exp, out, progress=None if args.quiet else print_progress)
+    result = runner.run()
+    print(result.message, file=sys.stderr if result.exit_code else sys.stdout)
+    if result.exit_code == 0:
+        from .scoring import format_table, score_run
+
+        print(format_table([score_run(result.bag, exp.transient_s, result.real_time_factor, exp.controller)]))
+        print(f'bag: {result.bag}')
+    return result.exit_code
+
+
+def cmd_compare(args) -> int:
+    from .compare import run_compare
+
+    exp = _experiment_from_args(args)
+    out = Path(args.out) if args.out else Path('runs') / _timestamp()
+    return run_compare(exp, out, report=not args.no_report, check=args.check)
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+
+    path = write_report([Path(p) for p in args.runs], Path(args.out) if args.out else None,
+                        transient_s=args.transient)
+    print(f'report: {path}')
+    return 0
+
+
+def cmd_bag(args) -> int:
+    from . import bag_tools
+
+    if args.bag_command == 'info':
+        print(bag_tools.bag_info(Path(args.bag)))
+        return 0
+    return bag_tools.play(Path(args.bag), rate=args.rate, topics=args.topics or None, loop=args.loop)
+
+
+def cmd_topic(args) -> int:
+    from . import topic_tools
+
+    if args.topic_command == 'list':
+        return topic_tools.topic_list(wait=args.wait)
+    if args.topic_command == 'echo':
+        return topic_tools.topic_echo(args.topic, count=args.count)
+    return topic_tools.topic_hz(args.topic, window=args.window, duration=args.duration)
+
+
+def cmd_import(args) -> int:
+    from heart_motion_pkg import heart_bag_tool
+
+    return heart_bag_tool.main(['import', *args.rest])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='cardiac', description=__doc__.split('\n\n')[0],
+                                     epilog=__doc__.split('\n\n', 1)[1],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    def experiment_args(p, single: bool) -> None:
+        p.add_argument('--preset', default='benchmark',
+                       help='experiment preset: a name in config/experiments/ or a .yaml path (default: benchmark)')
+        p.add_argument('--bag', help='heart bag to replay (overrides the preset), e.g. bags/short_heart')
+        if single:
+            p.add_argument('--controller', choices=CONTROLLERS, help='controller (default: the preset\'s)')
+        else:
+            p.add_argument('--controllers', help='comma-separated controllers (default: the preset\'s)')
+        p.add_argument('--duration', type=float, help='simulated seconds (default: the whole bag)')
+        p.add_argument('--rate', type=float, help='control rate [Hz] (default 1000; 257 works)')
+        p.add_argument('--wall-clock', action='store_true', help='wall-clock mode instead of lockstep')
+        p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
+                       help='override a node parameter, e.g. output_regulator.observer_decay_rate=3.0 (repeatable)')
+        p.add_argument('--out', help='output directory (default: runs/<UTC timestamp>[/<controller>])')
+
+    p = sub.add_parser('run', help='run the graph once with one controller and record it',
+                       description='Start the five nodes, record every topic to <out>/bag, score the run.')
+    experiment_args(p, single=True)
+    p.add_argument('--quiet', action='store_true', help='no progress lines')
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('compare', help='run each controller on the same bag, print the table, write the report',
+                       description='Runs every controller of the preset (or --controllers) on the same heart bag '
+                                   'and prints RMS/peak tracking error [mm], torque effort, estimator error '
+                                   'and real-time factor; writes <out>/report.md with figures.')
+    experiment_args(p, single=False)
+    p.add_argument('--no-report', action='store_true', help='only the table')
+    p.add_argument('--check', action='store_true',
+                   help='exit 5 if a controller misses its accuracy bar (regulator 0.15 mm RMS after transient)')
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser('report', help='markdown + PNG figures from recorded run bags',
+                       description='Figures 1-5 of the paper redone from the bags alone, plus error vs effort.')
+    p.add_argument('runs', nargs='+', help='a compare output directory, run directories or bag directories')
+    p.add_argument('--out', help='report directory (default: the first argument if it is a directory of runs)')
+    p.add_argument('--transient', type=float, default=2.0, help='transient excluded from "after" figures [s]')
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('bag', help='inspect or replay a bag (info | play)')
+    bag_sub = p.add_subparsers(dest='bag_command', required=True, metavar='SUBCOMMAND')
+    q = bag_sub.add_parser('info', help='topics, types, counts, duration')
+    q.add_argument('bag')
+    q = bag_sub.add_parser('play', help='republish a bag\'s topics at the recorded pace (log times)')
+    q.add_argument('bag')
+    q.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1.0)')
+    q.add_argument('--topics', nargs='*', help='only these topics')
+    q.add_argument('--loop', action='store_true', help='play again and again until Ctrl-C')
+    p.set_defaults(func=cmd_bag)
+
+    p = sub.add_parser('topic', help='live topics of the graph (list | echo | hz), in this ROS_DOMAIN_ID')
+    topic_sub = p.add_subparsers(dest='topic_command', required=True, metavar='SUBCOMMAND')
+    q = topic_sub.add_parser('list', help='topics and types currently in the graph')
+    q.add_argument('--wait', type=float, default=1.0, help='discovery time [s]')
+    q = topic_sub.add_parser('echo', help='print messages of a topic')
+    q.add_argument('topic')
+    q.add_argument('--count', type=int, default=0, help='stop after this many messages (0: until Ctrl-C)')
+    q = topic_sub.add_parser('hz', help='message rate of a topic')
+    q.add_argument('topic')
+    q.add_argument('--window', type=int, default=1000, help='messages per rate estimate')
+    q.add_argument('--duration', type=float, default=0.0, help='stop after this many seconds (0: Ctrl-C)')
+    p.set_defaults(func=cmd_topic)
+
+    p = sub.add_parser('import', help='turn a CSV/.mat POI series into a heart bag (heart_bag_tool import)',
+                       description='Delegates to heart_motion_pkg: cardiac import INPUT OUT_BAG [--units mm] '
+                                   '[--rate HZ] [--time-column C] [--columns X,Y,Z] [--variable V].',
+                       add_help=False)
+    p.add_argument('rest', nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_import)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ExperimentError as exc:
+        print(f'cardiac {args.command}: error: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f'cardiac {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,315 @@
+"""Run the node graph of one experiment as separate processes over DDS, record it, check it.
+
+Start order: bag_recorder, frequency_estimator, the controller, heart_source, robot_sim (each
+waits for its subscribers through the min_*_subscribers gates, so order only saves time).
+robot_sim is the time master: when it exits 0 the run is over; the others are stopped with
+SIGINT (they write their stats_file), the recorder last, once it holds every message the
+publishers counted (or after ``drain_timeout``). Any node that exits non-zero during the run is
+reported by name with the tail of its log and every process is stopped.
+
+Output directory layout::
+
+    <out>/bag/            the recorded rosbag2 bag (MCAP)
+    <out>/logs/<node>.log every node's stdout/stderr
+    <out>/stats/<node>.json  each node's counters (stats_file)
+    <out>/run.json        the experiment, timings, counts and exit status
+
+Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
+crashed or stalled, 4 the recorder's counts differ from the publishers', 130 interrupted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import Callable
+
+from tracking_common_pkg.ros_env import ProcessGroup, lease_domain_id, loopback_env
+
+from .experiment import (
+    CONTROLLER_PACKAGES,
+    NODE_PACKAGES,
+    ROBOT_MODEL_NODES,
+    Experiment,
+    ExperimentError,
+    gating_parameters,
+    node_params_file,
+    phantom_params_file,
+)
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+POI_TYPE = 'geometry_msgs/msg/PointStamped'
+
+
+@dataclass
+class RunResult:
+    """What happened. ``counts``: per topic (published, recorded)."""
+
+    exit_code: int
+    message: str
+    out_dir: Path
+    controller: str
+    sim_duration_s: float = math.nan
+    wall_time_s: float = math.nan
+    real_time_factor: float = math.nan
+    domain_id: int | None = None
+    counts: dict[str, tuple[int, int]] = field(default_factory=dict)
+    node_exit_codes: dict[str, int] = field(default_factory=dict)
+    pids: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def bag(self) -> Path:
+        return self.out_dir / 'bag'
+
+    def to_json(self) -> dict:
+        out = asdict(self)
+        out['out_dir'] = str(self.out_dir)
+        return out
+
+
+class RunInterrupted(Exception):  # noqa: N818 - a signal, not an error
+    """SIGINT/SIGTERM to the runner."""
+
+
+def heart_bag_duration(bag: Path) -> float:
+    """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
+    from rosbags.rosbag2 import Reader
+
+    if not bag.exists():
+        raise ExperimentError(f'heart bag {bag} does not exist')
+    if not (bag / 'metadata.yaml').is_file():
+        raise ExperimentError(f'heart bag {bag} is not a rosbag2 directory (no metadata.yaml)')
+    try:
+        from heart_motion_pkg.heart_bag import HeartBagError, read_heart_bag
+    except ImportError:  # pragma: no cover - heart_motion_pkg is a dependency
+        HeartBagError, read_heart_bag = ValueError, None
+    try:
+        with Reader(bag) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+    except Exception as exc:  # noqa: BLE001 - rosbags raises several types
+        raise ExperimentError(f'heart bag {bag}: cannot read ({type(exc).__name__}: {exc})') from None
+    if '/heart/poi' not in types:
+        raise ExperimentError(f'heart bag {bag}: no /heart/poi topic (topics: {sorted(types)})')
+    if types['/heart/poi'] != POI_TYPE:
+        raise ExperimentError(f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}')
+    try:
+        recording = read_heart_bag(bag)
+    except (HeartBagError, ValueError) as exc:
+        raise ExperimentError(f'heart bag {bag}: {exc}') from None
+    return float(recording.duration_s)
+
+
+class GraphRunner:
+    """Runs one ``Experiment``; ``run()`` always stops every process it started."""
+
+    def __init__(self, experiment: Experiment, out_dir: str | os.PathLike, *, domain_id: int | None = None,
+                 progress: Callable[[str], None] | None = None, progress_period: float = 2.0,
+                 startup_timeout: float = 120.0, drain_timeout: float = 15.0,
+                 extra_nodes_params: dict | None = None) -> None:
+        self.experiment = experiment
+        self.out_dir = Path(out_dir)
+        self.domain_id = domain_id
+        self.progress = progress
+        self.progress_period = progress_period
+        self.startup_timeout = startup_timeout
+        self.drain_timeout = drain_timeout
+        self.group: ProcessGroup | None = None
+
+    # -- parameters -----------------------------------------------------------------------
+    def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
+        exp = self.experiment
+        params: dict[str, object] = {
+            'lockstep': exp.lockstep, 'control_rate': float(exp.control_rate),
+            'estimator_cycle': float(exp.estimator_cycle), 'estimate_latency': float(exp.estimate_latency),
+            'stats_file': str(self.out_dir / 'stats' / f'{node}.json'),
+        }
+        if node == 'heart_source':
+            params['bag_path'] = str(exp.bag)
+            params['scenario_path'] = ''
+        if node == 'robot_sim':
+            params['duration'] = float(duration_s)
+        if node == 'bag_recorder':
+            params['bag_path'] = str(self.out_dir / 'bag')
+            params['log_time'] = 'stamp' if exp.lockstep else 'receive'
+            del params['control_rate'], params['estimator_cycle'], params['estimate_latency'], params['lockstep']
+        params.update(gating_parameters(exp.controller).get(node, {}))
+        params.update(exp.parameters.get(node, {}))
+        return params
+
+    def node_params_files(self, node: str) -> list[Path]:
+        files = []
+        if node in ROBOT_MODEL_NODES and phantom_params_file() is not None:
+            files.append(phantom_params_file())
+        own = node_params_file(node)
+        if own is not None:
+            files.append(own)
+        return files
+
+    def nodes(self) -> list[str]:
+        return ['bag_recorder', 'frequency_estimator', self.experiment.controller, 'heart_source', 'robot_sim']
+
+    # -- run ------------------------------------------------------------------------------
+    def _say(self, text: str) -> None:
+        if self.progress is not None:
+            self.progress(text)
+
+    def run(self) -> RunResult:
+        exp = self.experiment
+        result = RunResult(EXIT_OK, '', self.out_dir, exp.controller)
+        try:
+            bag_duration = heart_bag_duration(exp.bag)
+            duration = exp.duration if exp.duration > 0.0 else bag_duration
+            if self.out_dir.exists() and any(self.out_dir.iterdir()):
+                raise ExperimentError(f'output directory {self.out_dir} exists and is not empty')
+        except ExperimentError as exc:
+            result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
+            return result
+        result.sim_duration_s = duration
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / 'stats').mkdir(exist_ok=True)
+        lease = None
+        domain = self.domain_id
+        user_domain = os.environ.get('ROS_DOMAIN_ID')
+        if domain is None and not user_domain:
+            lease = lease_domain_id()
+            domain = lease.domain_id
+        env = loopback_env(domain, self.out_dir / 'logs' / 'ros')
+        result.domain_id = int(env['ROS_DOMAIN_ID']) if env.get('ROS_DOMAIN_ID') else None
+        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM,)}
+
+        def _on_term(signum, frame):
+            raise RunInterrupted()
+
+        signal.signal(signal.SIGTERM, _on_term)
+        self.group = ProcessGroup(env, self.out_dir / 'logs')
+        try:
+            self._run_graph(result, duration)
+        except (KeyboardInterrupt, RunInterrupted):
+            result.exit_code, result.message = EXIT_INTERRUPTED, 'interrupted: stopped every node'
+        except (ExperimentError, FileNotFoundError) as exc:
+            result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
+        finally:
+            codes = self.group.stop_all()
+            for name, code in codes.items():
+                result.node_exit_codes.setdefault(name, code)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            if lease is not None:
+                lease.release()
+            (self.out_dir / 'run.json').write_text(json.dumps(
+                {'experiment': _experiment_json(exp), 'result': result.to_json()}, indent=1, default=str))
+        return result
+
+    def _start(self, node: str, duration: float):
+        package = NODE_PACKAGES[node]
+        return self.group.start_node(package, node, params=self.node_parameters(node, duration),
+                                     params_files=self.node_params_files(node))
+
+    def _failed(self, result: RunResult, proc, what: str) -> None:
+        tail = proc.log_tail(25)
+        result.exit_code = EXIT_NODE_FAILED
+        result.message = (f'{proc.name} {what} (exit code {proc.poll()}); last lines of {proc.log_path}:\n'
+                          + '\n'.join('    ' + line for line in tail.splitlines()))
+
+    def _recorder_counts(self) -> dict[str, int]:
+        try:
+            return json.loads((self.out_dir / 'stats' / 'bag_recorder.json').read_text()).get('received', {})
+        except (OSError, ValueError):
+            return {}
+
+    def _run_graph(self, result: RunResult, duration: float) -> None:
+        exp = self.experiment
+        procs = {}
+        for node in self.nodes():
+            procs[node] = self._start(node, duration)
+            result.pids[node] = procs[node].pid
+        robot = procs['robot_sim']
+        t_start = time.monotonic()
+        t_first_step = None
+        last_report = t_start
+        while True:
+            for name, proc in procs.items():
+                code = proc.poll()
+                if code is not None and (code != 0 or name != 'robot_sim'):
+                    self._failed(result, proc, 'exited during the run' if code == 0 else 'failed')
+                    return
+            if robot.poll() == 0:
+                break
+            now = time.monotonic()
+            steps = self._recorder_counts().get('/joint_states', 0)
+            if steps and t_first_step is None:
+                t_first_step = now
+            if t_first_step is None and now - t_start > self.startup_timeout:
+                result.exit_code = EXIT_NODE_FAILED
+                result.message = f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
+                return
+            if now - last_report >= self.progress_period and t_first_step is not None:
+                sim = steps / exp.control_rate
+                rtf = sim / max(now - t_first_step, 1e-9)
+                self._say(f'  {exp.controller}: {sim:6.1f} / {duration:.1f} s simulated, {rtf:4.2f}x real time')
+                last_report = now
+            time.sleep(0.1)
+        t_end = time.monotonic()
+        begin = t_first_step if t_first_step is not None else t_start
+        result.wall_time_s = t_end - begin
+        result.real_time_factor = duration / result.wall_time_s if result.wall_time_s > 0 else math.nan
+        result.node_exit_codes['robot_sim'] = 0
+        # Stop the other publishers (they write their stats at shutdown), recorder last.
+        for node in ('heart_source', 'frequency_estimator', exp.controller):
+            code = self.group.stop(procs[node])
+            result.node_exit_codes[node] = code
+        published = self._published_counts()
+        deadline = time.monotonic() + self.drain_timeout
+        while time.monotonic() < deadline:
+            have = self._recorder_counts()
+            if all(have.get(t, 0) >= n for t, n in published.items()):
+                break
+            time.sleep(0.1)
+        code = self.group.stop(procs['bag_recorder'], timeout=10.0)
+        result.node_exit_codes['bag_recorder'] = code
+        recorded = self._recorder_counts()
+        result.counts = {t: (n, int(recorded.get(t, 0))) for t, n in sorted(published.items())}
+        lost = {t: c for t, c in result.counts.items() if c[0] != c[1]}
+        bad_exit = {n: c for n, c in result.node_exit_codes.items() if c != 0}
+        if bad_exit:
+            name = next(iter(bad_exit))
+            self._failed(result, procs[name], 'failed at shutdown')
+        elif lost:
+            result.exit_code = EXIT_LOST_MESSAGES
+            result.message = 'recorder counts differ from publishers: ' + ', '.join(
+                f'{t} published {p} recorded {r}' for t, (p, r) in lost.items())
+        else:
+            total = sum(p for p, _ in result.counts.values())
+            result.message = (f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
+                              f'({result.real_time_factor:.2f}x real time), {total} messages recorded')
+
+    def _published_counts(self) -> dict[str, int]:
+        total: dict[str, int] = {}
+        for node in ('heart_source', 'frequency_estimator', 'robot_sim', self.experiment.controller):
+            path = self.out_dir / 'stats' / f'{node}.json'
+            try:
+                stats = json.loads(path.read_text())
+            except (OSError, ValueError):
+                raise ExperimentError(f'{node} wrote no stats_file ({path})') from None
+            for topic, n in stats.get('published', {}).items():
+                total[topic] = total.get(topic, 0) + int(n)
+        return total
+
+
+def _experiment_json(exp: Experiment) -> dict:
+    out = asdict(exp)
+    out['bag'] = str(exp.bag)
+    return out
+
+
+def print_progress(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+__all__ = ['CONTROLLER_PACKAGES', 'GraphRunner', 'RunResult', 'heart_bag_duration']
