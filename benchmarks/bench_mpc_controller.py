@@ -102,7 +102,7 @@ def describe(params: MpcParams) -> str:
     return (
         f'horizon {params.horizon_s * 1e3:g} ms ({params.horizon_steps} steps, {params.moves} moves), '
         f'q={params.tracking_weight:g} 1/m^2, r={params.acceleration_weight:g} s^4/m^2, '
-        f's={params.acceleration_rate_weight:g} s^4/m^2, offset correction {p.offset_correction}, '
+        f's={params.jerk_weight:g} s^6/m^2, offset correction {p.offset_correction}, '
         f'smoothing {p.history_smoothing_samples}'
     )
 
@@ -170,11 +170,9 @@ def main(argv=None) -> int:
                         f'r={r:g} h={horizon:g} w={smoothing}',
                         run(recording, params, robot, args.duration, args.substeps),
                     )
-        print('-- sweep (paper family): s [s^4/m^2], r = 0, horizon 40 ms, no smoothing')
-        for s in (1e-11, 1e-10, 1e-9):
-            params = MpcParams(
-                control_rate=args.rate, horizon_s=0.04, acceleration_weight=0.0, acceleration_rate_weight=s
-            )
+        print('-- sweep (paper family): s [s^6/m^2], r = 0, horizon 40 ms, no smoothing')
+        for s in (1.5e-16, 1.5e-15, 1.5e-14):  # s / dt^2 = 1e-11, 1e-10, 1e-9 s^4/m^2 at 257 Hz
+            params = MpcParams(control_rate=args.rate, horizon_s=0.04, acceleration_weight=0.0, jerk_weight=s)
             print_row(f's={s:g}', run(recording, params, robot, args.duration, args.substeps))
     return 0
 

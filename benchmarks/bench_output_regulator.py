@@ -12,8 +12,9 @@ Prints:
   exact       a synthetic heart holding only the modelled harmonics, exact constant frequencies,
               no noise: the regulation property (error at the numerical floor)
   linearised  default with the linearised joint-space internal model
-and the peak |tau| after the transient against the continuous limits, and the median / p99
-controller compute time per step (target 100 us median).
+and the peak |tau| after the transient against the continuous limits, and the controller's
+compute time per step (CPU time: median / mean / p99, and the wall-clock median; target 100 us
+median).
 
 Usage (from the workspace root, env sourced):
     OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py [--duration 30] [--only default,exact]
@@ -50,20 +51,23 @@ PAPER_RMS_MM = 0.2837
 
 
 class TimedController:
-    """Wraps a controller core and records the wall time of every ``step`` [s]."""
+    """Wraps a controller core and records every ``step``'s wall time and CPU time [s] (the CPU
+    time is what the step costs; the wall time also counts waiting for a core on a loaded machine)."""
 
     def __init__(self, core) -> None:
         self.core = core
-        self.times: list[float] = []
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
 
     @property
     def counters(self):
         return self.core.counters
 
     def step(self, inputs):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.thread_time()
         out = self.core.step(inputs)
-        self.times.append(time.perf_counter() - start)
+        self.cpu.append(time.thread_time() - cpu)
+        self.wall.append(time.perf_counter() - wall)
         return out
 
 
@@ -74,39 +78,77 @@ def oracle_estimates(stamps_ns: np.ndarray, frequencies: np.ndarray, schedule: E
     for n in range(1, last + 1):
         b_ns = schedule.boundary_ns(n)
         i = int(np.searchsorted(stamps_ns, b_ns, side='right')) - 1
-        out.append(FrequencyEstimate(b_ns, float(frequencies[i, 0]), float(frequencies[i, 1]), 0.0, 'ok',
-                                     'fitted', 'fitted'))
+        out.append(
+            FrequencyEstimate(
+                b_ns, float(frequencies[i, 0]), float(frequencies[i, 1]), 0.0, 'ok', 'fitted', 'fitted'
+            )
+        )
     return out
 
 
-def run_case(stamps_ns, measured, truth, regulator_params: RegulatorParams, *, estimator=None, oracle=None,
-             duration_s: float, phantom: PhantomParams | None = None) -> dict:
+def run_case(
+    stamps_ns,
+    measured,
+    truth,
+    regulator_params: RegulatorParams,
+    *,
+    estimator=None,
+    oracle=None,
+    duration_s: float,
+    phantom: PhantomParams | None = None,
+    late_s: float = 10.0,
+) -> dict:
     phantom = phantom if phantom is not None else PhantomParams()
     core = TimedController(OutputRegulator(regulator_params, phantom))
     plant = PhantomPlant(phantom, PlantParams(control_rate=CONTROL_RATE, substeps=2))
     config = OfflineConfig(control_rate=CONTROL_RATE, duration_s=duration_s)
-    result = run_offline(stamps_ns, measured, core, plant, estimator, config, phantom, oracle_estimates=oracle)
+    result = run_offline(
+        stamps_ns, measured, core, plant, estimator, config, phantom, oracle_estimates=oracle
+    )
     t = result.stamps_ns * 1e-9
-    score = tracking_score(t, result.theta, result.dtheta, stamps_ns * 1e-9, truth, MetricsParams(robot=phantom))
+    score = tracking_score(
+        t, result.theta, result.dtheta, stamps_ns * 1e-9, truth, MetricsParams(robot=phantom)
+    )
+    late = tracking_score(
+        t,
+        result.theta,
+        result.dtheta,
+        stamps_ns * 1e-9,
+        truth,
+        MetricsParams(transient_s=late_s, robot=phantom),
+    )
     after = t >= 2.0
     peak_tau = np.max(np.abs(result.applied[after]), axis=0)
-    times = np.array(core.times) * 1e6
-    return {'rms_after_mm': score.rms_after_mm, 'peak_after_mm': score.peak_after_mm, 'peak_tau': peak_tau,
-            'within_continuous': bool(np.all(peak_tau <= np.array(phantom.torque_continuous))),
-            'median_us': float(np.median(times)), 'p99_us': float(np.percentile(times, 99)),
-            'mean_us': float(np.mean(times)), 'counters': dict(core.counters)}
+    wall = np.array(core.wall) * 1e6
+    cpu = np.array(core.cpu) * 1e6
+    return {
+        'rms_after_mm': score.rms_after_mm,
+        'peak_after_mm': score.peak_after_mm,
+        'peak_tau': peak_tau,
+        'late_s': late_s,
+        'rms_late_mm': late.rms_after_mm,
+        'within_continuous': bool(np.all(peak_tau <= np.array(phantom.torque_continuous))),
+        'median_us': float(np.median(wall)),
+        'cpu_median_us': float(np.median(cpu)),
+        'cpu_mean_us': float(np.mean(cpu)),
+        'cpu_p99_us': float(np.percentile(cpu, 99)),
+        'counters': dict(core.counters),
+    }
 
 
 def exact_structure_heart(duration_s: float, exo: ExosystemParams, w_r: float, w_c: float, seed: int = 7):
     """A heart made only of the modelled harmonics at constant frequencies, no noise (257 Hz)."""
     rng = np.random.default_rng(seed)
     omegas = harmonic_frequencies(w_r, w_c, exo)
-    amplitudes = rng.uniform(0.05e-3, 1.5e-3, size=(omegas.size, 3)) / np.arange(1, omegas.size + 1)[:, None] ** 0.5
+    amplitudes = (
+        rng.uniform(0.05e-3, 1.5e-3, size=(omegas.size, 3)) / np.arange(1, omegas.size + 1)[:, None] ** 0.5
+    )
     phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
     stamps = sample_stamps_ns(int(duration_s * 257.0) + 1, 257.0)
     t = stamps * 1e-9
     y = np.array([0.4e-3, -0.8e-3, 0.3e-3]) + np.einsum(
-        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None]))
+        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None])
+    )
     return stamps, y
 
 
@@ -114,17 +156,26 @@ def describe(name: str, r: dict, limits) -> str:
     tau = ', '.join(f'{v:.3f}' for v in r['peak_tau'])
     lim = '/'.join(f'{v:.2f}' for v in limits)
     within = 'within' if r['within_continuous'] else 'EXCEEDS'
-    return (f'{name:<11} RMS after 2 s {r["rms_after_mm"]:.4f} mm (peak {r["peak_after_mm"]:.3f} mm); '
-            f'peak |tau| after 2 s [{tau}] N m {within} continuous {lim}; '
-            f'step {r["median_us"]:.0f} us median, {r["p99_us"]:.0f} us p99')
+    return (
+        f'{name:<11} RMS after 2 s {r["rms_after_mm"]:.4f} mm (peak {r["peak_after_mm"]:.3f} mm, '
+        f'after {r["late_s"]:g} s {r["rms_late_mm"]:.4f} mm); '
+        f'peak |tau| after 2 s [{tau}] N m {within} continuous {lim}; '
+        f'step CPU {r["cpu_median_us"]:.0f} us median / {r["cpu_mean_us"]:.0f} mean / {r["cpu_p99_us"]:.0f} p99 '
+        f'(wall median {r["median_us"]:.0f} us)'
+    )
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument('--bag', type=Path, default=BAG, help='heart bag (default bags/benchmark_heart)')
-    parser.add_argument('--duration', type=float, default=None, help='simulated seconds (default: the whole bag)')
-    parser.add_argument('--only', default='default,oracle,paper,exact,linearised',
-                        help='comma-separated cases to run')
+    parser.add_argument(
+        '--duration', type=float, default=None, help='simulated seconds (default: the whole bag)'
+    )
+    parser.add_argument(
+        '--only', default='default,oracle,paper,exact,linearised', help='comma-separated cases to run'
+    )
     parser.add_argument('--sweep', action='store_true', help='sweep model orders and observer speed (oracle)')
     args = parser.parse_args(argv)
     rec = read_heart_bag(args.bag)
@@ -137,38 +188,53 @@ def main(argv=None) -> int:
     phantom = PhantomParams()
     default = RegulatorParams()
     oracle = oracle_estimates(stamps, rec.truth_frequencies, schedule)
-    print(f'benchmark heart {args.bag} ({len(rec)} samples, {rec.sample_rate_hz:.1f} Hz), {duration:.1f} s closed '
-          f'loop at {CONTROL_RATE:g} Hz; default model N_r, N_c, N_h = {default.exosystem.n_respiratory}, '
-          f'{default.exosystem.n_cardiac}, {default.exosystem.n_coupled} '
-          f'({default.exosystem.n_harmonics} harmonics), observer decay {default.observer_decay_rate:g} 1/s, '
-          f'feedback omega_n {default.feedback_natural_frequency:g} rad/s')
+    print(
+        f'benchmark heart {args.bag} ({len(rec)} samples, {rec.sample_rate_hz:.1f} Hz), {duration:.1f} s closed '
+        f'loop at {CONTROL_RATE:g} Hz; default model N_r, N_c, N_h = {default.exosystem.n_respiratory}, '
+        f'{default.exosystem.n_cardiac}, {default.exosystem.n_coupled} '
+        f'({default.exosystem.n_harmonics} harmonics), observer decay {default.observer_decay_rate:g} 1/s, '
+        f'feedback omega_n {default.feedback_natural_frequency:g} rad/s'
+    )
     if args.sweep:
         for orders in ((2, 3, 1), (3, 5, 2), (4, 6, 2), (4, 6, 3), (5, 6, 3), (5, 7, 4)):
             for decay in (1.0, 2.0, 3.0):
                 params = replace(default, exosystem=ExosystemParams(*orders), observer_decay_rate=decay)
                 r = run_case(stamps, measured, truth, params, oracle=oracle, duration_s=duration)
-                print(f'sweep orders {orders} decay {decay:g}: {describe("oracle", r, phantom.torque_continuous)}',
-                      flush=True)
+                print(
+                    f'sweep orders {orders} decay {decay:g}: {describe("oracle", r, phantom.torque_continuous)}',
+                    flush=True,
+                )
         return 0
     cases = [c.strip() for c in args.only.split(',') if c.strip()]
     for case in cases:
         if case == 'default':
-            r = run_case(stamps, measured, truth, default, estimator=FrequencyEstimator(), duration_s=duration)
+            r = run_case(
+                stamps, measured, truth, default, estimator=FrequencyEstimator(), duration_s=duration
+            )
         elif case == 'oracle':
             r = run_case(stamps, measured, truth, default, oracle=oracle, duration_s=duration)
         elif case == 'paper':
             params = replace(default, exosystem=PAPER_EXOSYSTEM)
-            r = run_case(stamps, measured, truth, params,
-                         estimator=FrequencyEstimator(FrequencyEstimatorParams(mode='paper')), duration_s=duration)
+            r = run_case(
+                stamps,
+                measured,
+                truth,
+                params,
+                estimator=FrequencyEstimator(FrequencyEstimatorParams(mode='paper')),
+                duration_s=duration,
+            )
         elif case == 'linearised':
             params = replace(default, internal_model='linearised')
             r = run_case(stamps, measured, truth, params, estimator=FrequencyEstimator(), duration_s=duration)
         elif case == 'exact':
             exo = default.exosystem
-            s_ex, y_ex = exact_structure_heart(min(duration, 12.0), exo, 2.146, 12.591)
-            const = [FrequencyEstimate(schedule.boundary_ns(n), 2.146, 12.591, 0.0, 'ok', 'fitted', 'fitted')
-                     for n in range(1, schedule.last_boundary_at_or_before(int(s_ex[-1])) + 1)]
-            r = run_case(s_ex, y_ex, y_ex, default, oracle=const, duration_s=min(duration, 12.0))
+            exact_s = min(duration, 16.0)
+            s_ex, y_ex = exact_structure_heart(exact_s, exo, 2.146, 12.591)
+            const = [
+                FrequencyEstimate(schedule.boundary_ns(n), 2.146, 12.591, 0.0, 'ok', 'fitted', 'fitted')
+                for n in range(1, schedule.last_boundary_at_or_before(int(s_ex[-1])) + 1)
+            ]
+            r = run_case(s_ex, y_ex, y_ex, default, oracle=const, duration_s=exact_s, late_s=exact_s / 2)
         else:
             print(f'unknown case {case!r}', file=sys.stderr)
             return 2
@@ -176,10 +242,13 @@ def main(argv=None) -> int:
         if case == 'paper':
             line += f'  [paper reports {PAPER_RMS_MM} mm]'
         if case == 'exact':
-            line += '  [floor target < 0.01 mm]'
+            line += '  [floor target < 0.01 mm once converged]'
         print(line, flush=True)
-        bad = {k: v for k, v in r['counters'].items()
-               if v and k not in ('steps', 'heart_samples_used', 'estimates_applied')}
+        bad = {
+            k: v
+            for k, v in r['counters'].items()
+            if v and k not in ('steps', 'heart_samples_used', 'estimates_applied')
+        }
         if bad:
             print(f'{"":<11} counters: {bad}')
     return 0

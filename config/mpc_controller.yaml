@@ -1,6 +1,6 @@
 # mpc_controller: receding-horizon MPC baseline with previous-cycle heart prediction (src/mpc_pkg/README.md).
 # Cost per axis over the horizon (N = round(horizon_s * control_rate) steps):
-#   J = q sum_j |y_hat(t_k + j dt) - p_j|^2 + r sum_i |a_i|^2 + s sum_i |a_i - a_(i-1)|^2
+#   J = q sum_j |y_hat(t_k + j dt) - p_j|^2 + r sum_i |a_i|^2 + s sum_i |(a_i - a_(i-1)) / dt|^2
 # with a the tip acceleration of the computed-torque double integrator. Peak torque limits are
 # hard constraints. Common parameters (control_rate, lockstep, ...) and phantom.* come from the
 # runner / config/phantom.yaml.
@@ -20,7 +20,7 @@ mpc_controller:
       control_horizon_steps: 0      # free moves (0 = whole horizon)
       tracking_weight: 1.0          # q [1/m^2]
       acceleration_weight: 0.0      # r [s^4/m^2]
-      acceleration_rate_weight: 1.0e-10   # s [s^4/m^2]
+      jerk_weight: 1.5e-15          # s [s^6/m^2] (jerk: rate-independent Delta-u penalty)
       offset_correction: true
       offset_samples: 1
       history_smoothing_samples: 1
@@ -32,7 +32,7 @@ mpc_controller:
       control_horizon_steps: 0
       tracking_weight: 1.0
       acceleration_weight: 3.0e-10
-      acceleration_rate_weight: 0.0
+      jerk_weight: 0.0
       offset_correction: true
       offset_samples: 1
       history_smoothing_samples: 9

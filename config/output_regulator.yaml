@@ -13,8 +13,6 @@ output_regulator:
     initial_w_r: 2.146              # [rad/s] until the first usable estimate (section IV.A)
     initial_w_c: 12.591             # [rad/s]
     observer_decay_rate: 2.0        # observer poles = exosystem poles - this [1/s] (eq. 43)
-    observer_initial_decay_rate: 6.0  # [1/s] during the start-up phase
-    observer_initial_duration: 0.0  # start-up phase [s] (0 = none)
     feedback_natural_frequency: 150.0  # K1 = -omega_n^2 M(0) [rad/s] (eq. 42)
     feedback_damping_ratio: 1.0     # K2 = -2 zeta omega_n M(0)
     command_lead_periods: 0.5       # feedforward evaluated at t_k + this / control_rate

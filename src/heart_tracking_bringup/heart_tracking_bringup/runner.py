@@ -12,6 +12,7 @@ Output directory layout::
     <out>/bag/            the recorded rosbag2 bag (MCAP)
     <out>/logs/<node>.log every node's stdout/stderr
     <out>/stats/<node>.json  each node's counters (stats_file)
+    <out>/params/<node>.yaml the runner's parameters for the node (given after config/<node>.yaml)
     <out>/run.json        the experiment, timings, counts and exit status
 
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
@@ -30,6 +31,7 @@ import sys
 import time
 from typing import Callable
 
+import yaml
 from tracking_common_pkg.ros_env import ProcessGroup, lease_domain_id, loopback_env
 
 from .experiment import (
@@ -206,10 +208,29 @@ class GraphRunner:
                 {'experiment': _experiment_json(exp), 'result': result.to_json()}, indent=1, default=str))
         return result
 
+    def write_node_params(self, node: str, duration: float) -> Path:
+        """The runner's parameters for ``node`` as a node-specific params file (given last).
+
+        A node-specific entry in a params file outranks a global ``-p`` override in rcl, so the
+        runner's values (and the user's --set) go into ``<out>/params/<node>.yaml`` under the node's
+        own key, after config/<node>.yaml: later files win.
+        """
+        nested: dict = {}
+        for name, value in self.node_parameters(node, duration).items():
+            level = nested
+            *parents, leaf = name.split('.')
+            for part in parents:
+                level = level.setdefault(part, {})
+            level[leaf] = value
+        path = self.out_dir / 'params' / f'{node}.yaml'
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(yaml.safe_dump({node: {'ros__parameters': nested}}, default_flow_style=None))
+        return path
+
     def _start(self, node: str, duration: float):
         package = NODE_PACKAGES[node]
-        return self.group.start_node(package, node, params=self.node_parameters(node, duration),
-                                     params_files=self.node_params_files(node))
+        files = [*self.node_params_files(node), self.write_node_params(node, duration)]
+        return self.group.start_node(package, node, params_files=files)
 
     def _failed(self, result: RunResult, proc, what: str) -> None:
         tail = proc.log_tail(25)

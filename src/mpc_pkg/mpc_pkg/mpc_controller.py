@@ -79,7 +79,7 @@ class MpcController(TrackingControllerNode):
             raise ValueError(f'{NODE_NAME}: {exc}') from None
         self.get_logger().info(
             f'MPC mode {mode}: horizon {params.horizon_s:g} s ({params.horizon_steps} steps, {params.moves} moves), '
-            f'q={params.tracking_weight:g} r={params.acceleration_weight:g} s={params.acceleration_rate_weight:g}, '
+            f'q={params.tracking_weight:g} r={params.acceleration_weight:g} s={params.jerk_weight:g}, '
             f'offset correction {"on" if predictor.offset_correction else "off"}, '
             f'smoothing {predictor.history_smoothing_samples} samples; period from /heart/frequencies w_c '
             '(the heart data carry no ECG)'
@@ -123,11 +123,11 @@ class MpcController(TrackingControllerNode):
                 low=0.0,
                 high=1e12,
             ),
-            'acceleration_rate_weight': declare(
+            'jerk_weight': declare(
                 self,
-                f'{mode}.acceleration_rate_weight',
-                preset['acceleration_rate_weight'],
-                's: weight of the acceleration increments (GPC Delta-u) [s^4/m^2].',
+                f'{mode}.jerk_weight',
+                preset['jerk_weight'],
+                's: weight of the jerk (a_i - a_i-1) / dt, the GPC Delta-u penalty [s^6/m^2].',
                 low=0.0,
                 high=1e12,
             ),

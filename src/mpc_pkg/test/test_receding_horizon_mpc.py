@@ -61,7 +61,8 @@ def stacked_least_squares(params, error, a_prev):
     blocking = np.zeros((n, nu))
     blocking[np.arange(n), np.minimum(np.arange(n), nu - 1)] = 1.0
     diff = np.eye(nu) - np.eye(nu, k=-1)
-    q, r, s = params.tracking_weight, params.acceleration_weight, params.acceleration_rate_weight
+    # The jerk weight s [s^6/m^2] weighs ((a_i - a_i-1) / dt)^2: rows sqrt(s) D / dt.
+    q, r, s = params.tracking_weight, params.acceleration_weight, params.jerk_weight * params.control_rate**2
     a = np.vstack((math.sqrt(q) * m.prediction, math.sqrt(r) * blocking, math.sqrt(s) * diff))
     out = np.empty((nu, 3))
     for axis in range(3):
@@ -86,7 +87,7 @@ def test_prediction_matrix_is_the_double_integrator():
     np.testing.assert_allclose(m.steps, dt * np.arange(1, params.horizon_steps + 1), rtol=1e-15)
 
 
-@pytest.mark.parametrize('weights', [(1.0, 1e-9, 0.0), (1.0, 0.0, 1e-10), (2.0, 3e-10, 5e-11)])
+@pytest.mark.parametrize('weights', [(1.0, 1e-9, 0.0), (1.0, 0.0, 1.5e-15), (2.0, 3e-10, 7e-16)])
 def test_gains_match_the_stacked_least_squares_closed_form(weights):
     q, r, s = weights
     params = MpcParams(
@@ -95,7 +96,7 @@ def test_gains_match_the_stacked_least_squares_closed_form(weights):
         control_horizon_steps=8,
         tracking_weight=q,
         acceleration_weight=r,
-        acceleration_rate_weight=s,
+        jerk_weight=s,
     )
     m = horizon_matrices(params)
     rng = np.random.default_rng(2)
@@ -132,9 +133,7 @@ def test_unconstrained_step_is_computed_torque_of_the_closed_form_first_move():
 
 
 def test_torque_limits_are_enforced_and_match_lsq_linear():
-    params = MpcParams(
-        control_rate=RATE, horizon_s=0.04, acceleration_weight=1e-10, acceleration_rate_weight=1e-11
-    )
+    params = MpcParams(control_rate=RATE, horizon_s=0.04, acceleration_weight=1e-10, jerk_weight=1.5e-16)
     controller = RecedingHorizonMpc(ROBOT, params)
     target = forward_kinematics(THETA, ROBOT) + np.array([0.03, -0.02, 0.02])  # far: needs > peak torque
     out = controller.step(inputs(0, samples=one_sample(0, target)))
@@ -157,7 +156,7 @@ def test_torque_limits_are_enforced_and_match_lsq_linear():
     for weight, mat, target_rows in (
         (params.tracking_weight, m.prediction, error),
         (params.acceleration_weight, blocking, np.zeros(3 * n)),
-        (params.acceleration_rate_weight, diff, np.zeros(3 * nu)),
+        (params.jerk_weight * RATE**2, diff, np.zeros(3 * nu)),
     ):
         big = math.sqrt(weight) * np.kron(mat, b_inv)
         rows.append(big)
@@ -394,7 +393,7 @@ def test_config_file_repeats_the_presets():
             'control_horizon_steps',
             'tracking_weight',
             'acceleration_weight',
-            'acceleration_rate_weight',
+            'jerk_weight',
         ):
             assert block[key] == preset[key], f'{path}: {mode}.{key}'
         for key in ('offset_correction', 'offset_samples', 'history_smoothing_samples'):

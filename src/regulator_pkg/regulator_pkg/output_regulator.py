@@ -41,27 +41,41 @@ class OutputRegulatorNode(TrackingControllerNode):
             f'output regulator ({self._mode} mode, {p.internal_model} internal model): N_r, N_c, N_h = '
             f'{exo.n_respiratory}, {exo.n_cardiac}, {exo.n_coupled} ({exo.n_harmonics} harmonics), observer '
             f'decay {p.observer_decay_rate:g} 1/s, feedback omega_n {p.feedback_natural_frequency:g} rad/s, '
-            f'zeta {p.feedback_damping_ratio:g}; initial w_r, w_c = {p.initial_w_r:g}, {p.initial_w_c:g} rad/s')
+            f'zeta {p.feedback_damping_ratio:g}; initial w_r, w_c = {p.initial_w_r:g}, {p.initial_w_c:g} rad/s'
+        )
 
     def make_controller(self) -> OutputRegulator:
         d = RegulatorParams()
-        mode = declare(self, 'mode', 'default', f'Model preset, one of {MODES}: default 4/6/3 harmonics, '
-                       'paper 2/3/1 (section IV: seven harmonics); orders left at -1 follow it.')
+        mode = declare(
+            self,
+            'mode',
+            'default',
+            f'Model preset, one of {MODES}: default 4/6/3 harmonics, '
+            'paper 2/3/1 (section IV: seven harmonics); orders left at -1 follow it.',
+        )
         if mode not in MODES:
             raise ValueError(f'{NODE_NAME}: parameter mode must be one of {MODES}, got {mode!r}')
         self._mode = mode
         preset = _MODE_ORDERS[mode]
         orders = {}
-        for name, text in (('n_respiratory', 'N_r: respiratory harmonics i w_r'),
-                           ('n_cardiac', 'N_c: cardiac harmonics j w_c'),
-                           ('n_coupled', 'N_h: coupled pairs m w_c -+ w_r')):
-            value = declare(self, name, -1, f'{text} (eq. 2, 17); -1 = the mode\'s value.', low=-1, high=50)
+        for name, text in (
+            ('n_respiratory', 'N_r: respiratory harmonics i w_r'),
+            ('n_cardiac', 'N_c: cardiac harmonics j w_c'),
+            ('n_coupled', 'N_h: coupled pairs m w_c -+ w_r'),
+        ):
+            value = declare(self, name, -1, f"{text} (eq. 2, 17); -1 = the mode's value.", low=-1, high=50)
             orders[name] = getattr(preset, name) if value < 0 else value
-        internal_model = declare(self, 'internal_model', d.internal_model,
-                                 f'Joint-space internal model, one of {INTERNAL_MODELS} (eqs. 34-41 or linearised).')
+        internal_model = declare(
+            self,
+            'internal_model',
+            d.internal_model,
+            f'Joint-space internal model, one of {INTERNAL_MODELS} (eqs. 34-41 or linearised).',
+        )
         if internal_model not in INTERNAL_MODELS:
-            raise ValueError(f'{NODE_NAME}: parameter internal_model must be one of {INTERNAL_MODELS}, '
-                             f'got {internal_model!r}')
+            raise ValueError(
+                f'{NODE_NAME}: parameter internal_model must be one of {INTERNAL_MODELS}, '
+                f'got {internal_model!r}'
+            )
 
         def real(name, text, low, high, default=None):
             value = getattr(d, name) if default is None else default
@@ -69,36 +83,71 @@ class OutputRegulatorNode(TrackingControllerNode):
 
         try:
             exosystem = ExosystemParams(
-                **orders, min_separation=real('min_separation', 'Oscillators closer than this are merged [rad/s].',
-                                              1e-6, 10.0, preset.min_separation))
+                **orders,
+                min_separation=real(
+                    'min_separation',
+                    'Oscillators closer than this are merged [rad/s].',
+                    1e-6,
+                    10.0,
+                    preset.min_separation,
+                ),
+            )
             params = RegulatorParams(
                 exosystem=exosystem,
                 internal_model=internal_model,
-                initial_w_r=real('initial_w_r', 'w_r used before the first usable estimate [rad/s].', 0.01, 100.0),
-                initial_w_c=real('initial_w_c', 'w_c used before the first usable estimate [rad/s].', 0.01, 200.0),
-                observer_decay_rate=real('observer_decay_rate',
-                                         'Observer poles = exosystem poles shifted left by this [1/s] (eq. 43).',
-                                         1e-3, 100.0),
-                observer_initial_decay_rate=real('observer_initial_decay_rate',
-                                                 'Observer decay rate during the start-up phase [1/s].', 1e-3, 100.0),
-                observer_initial_duration=real('observer_initial_duration',
-                                               'Start-up phase after the first heart sample [s] (0 = none).',
-                                               0.0, 60.0),
-                feedback_natural_frequency=real('feedback_natural_frequency',
-                                                'omega_n of K1 = -omega_n^2 M(0) [rad/s] (eq. 42).', 1e-3, 2000.0),
-                feedback_damping_ratio=real('feedback_damping_ratio', 'zeta of K2 = -2 zeta omega_n M(0).',
-                                            1e-3, 10.0),
+                initial_w_r=real(
+                    'initial_w_r', 'w_r used before the first usable estimate [rad/s].', 0.01, 100.0
+                ),
+                initial_w_c=real(
+                    'initial_w_c', 'w_c used before the first usable estimate [rad/s].', 0.01, 200.0
+                ),
+                observer_decay_rate=real(
+                    'observer_decay_rate',
+                    'Observer poles = exosystem poles shifted left by this [1/s] (eq. 43).',
+                    1e-3,
+                    100.0,
+                ),
+                feedback_natural_frequency=real(
+                    'feedback_natural_frequency',
+                    'omega_n of K1 = -omega_n^2 M(0) [rad/s] (eq. 42).',
+                    1e-3,
+                    2000.0,
+                ),
+                feedback_damping_ratio=real(
+                    'feedback_damping_ratio', 'zeta of K2 = -2 zeta omega_n M(0).', 1e-3, 10.0
+                ),
                 control_rate=self.control_rate,
-                command_lead_periods=real('command_lead_periods',
-                                          'Feedforward evaluated this many control periods after t_k.', 0.0, 10.0),
-                soft_start_duration=real('soft_start_duration', 'Reference blend after the first sample [s].',
-                                         0.0, 60.0),
-                max_correction_interval=real('max_correction_interval',
-                                             'Longest time a sample\'s observer error is held [s].', 1e-4, 10.0),
-                w_r_range=tuple(declare(self, 'w_r_range', list(d.w_r_range),
-                                        'Plausible w_r [rad/s] (low, high); estimates outside are rejected.')),
-                w_c_range=tuple(declare(self, 'w_c_range', list(d.w_c_range),
-                                        'Plausible w_c [rad/s] (low, high); estimates outside are rejected.')),
+                command_lead_periods=real(
+                    'command_lead_periods',
+                    'Feedforward evaluated this many control periods after t_k.',
+                    0.0,
+                    10.0,
+                ),
+                soft_start_duration=real(
+                    'soft_start_duration', 'Reference blend after the first sample [s].', 0.0, 60.0
+                ),
+                max_correction_interval=real(
+                    'max_correction_interval',
+                    "Longest time a sample's observer error is held [s].",
+                    1e-4,
+                    10.0,
+                ),
+                w_r_range=tuple(
+                    declare(
+                        self,
+                        'w_r_range',
+                        list(d.w_r_range),
+                        'Plausible w_r [rad/s] (low, high); estimates outside are rejected.',
+                    )
+                ),
+                w_c_range=tuple(
+                    declare(
+                        self,
+                        'w_c_range',
+                        list(d.w_c_range),
+                        'Plausible w_c [rad/s] (low, high); estimates outside are rejected.',
+                    )
+                ),
             )
         except ValueError as exc:
             raise ValueError(f'{NODE_NAME}: {exc}') from None

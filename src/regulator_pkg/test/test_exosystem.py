@@ -62,7 +62,7 @@ def test_observer_gain_for_fast_poles_zeroes_the_characteristic_function(decay):
     omegas = harmonic_frequencies(2.146, 12.591, ExosystemParams(5, 7, 4))
     g_pos, g_vel = observer_gain(omegas, decay)
     for s in np.concatenate(([-decay], -decay + 1j * omegas)):
-        terms = np.concatenate(([g_pos[0] / s], (g_pos[1:] * s + g_vel) / (s * s + omegas ** 2)))
+        terms = np.concatenate(([g_pos[0] / s], (g_pos[1:] * s + g_vel) / (s * s + omegas**2)))
         assert abs(1.0 + terms.sum()) <= 1e-9 * (1.0 + np.abs(terms).sum())
 
 

@@ -52,10 +52,12 @@ def test_batch_kinematics_match_robot_sim():
     for i, q in enumerate(theta):
         np.testing.assert_allclose(fk[i], forward_kinematics(q, ROBOT), atol=1e-15)
         np.testing.assert_allclose(jac[i], jacobian(q, ROBOT), atol=1e-15)
-        np.testing.assert_allclose(h_ab[i], np.einsum('ijk,j,k->i', kinematic_hessian(q, ROBOT), a[i], b[i]),
-                                   atol=1e-14)
-    np.testing.assert_allclose(inverse_kinematics_rows(fk, ROBOT),
-                               np.array([inverse_kinematics(p, ROBOT) for p in fk]), atol=1e-14)
+        np.testing.assert_allclose(
+            h_ab[i], np.einsum('ijk,j,k->i', kinematic_hessian(q, ROBOT), a[i], b[i]), atol=1e-14
+        )
+    np.testing.assert_allclose(
+        inverse_kinematics_rows(fk, ROBOT), np.array([inverse_kinematics(p, ROBOT) for p in fk]), atol=1e-14
+    )
 
 
 def test_batch_inverse_kinematics_rejects_unreachable_rows():
@@ -67,8 +69,11 @@ def test_scalar_robot_matches_robot_sim():
     rng = np.random.default_rng(1)
     for _ in range(5):
         q, dq, ddq = rng.uniform(-0.3, 0.3, 3), rng.normal(size=3), rng.normal(size=3)
-        np.testing.assert_allclose(inverse_dynamics_floats(tuple(q), tuple(dq), tuple(ddq), ROBOT),
-                                   inverse_dynamics(q, dq, ddq, ROBOT), atol=1e-15)
+        np.testing.assert_allclose(
+            inverse_dynamics_floats(tuple(q), tuple(dq), tuple(ddq), ROBOT),
+            inverse_dynamics(q, dq, ddq, ROBOT),
+            atol=1e-15,
+        )
         y = forward_kinematics(q, ROBOT)
         yd = jacobian(q, ROBOT) @ dq
         ydd = jacobian(q, ROBOT) @ ddq + jacobian_derivative(q, dq, ROBOT) @ dq
@@ -91,8 +96,9 @@ def test_r1_z_and_r2_z_are_the_joint_reference_eqs_38_39():
     z_pos, z_vel = rho(pos, vel, ROBOT)
     theta_ref = inverse_kinematics(pos.sum(axis=0), ROBOT)
     np.testing.assert_allclose(z_pos.sum(axis=0), theta_ref, atol=1e-15)
-    np.testing.assert_allclose(z_vel.sum(axis=0), np.linalg.solve(jacobian(theta_ref, ROBOT), vel.sum(axis=0)),
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        z_vel.sum(axis=0), np.linalg.solve(jacobian(theta_ref, ROBOT), vel.sum(axis=0)), atol=1e-15
+    )
 
 
 def test_phi_satisfies_the_immersion_condition_eq_29():
@@ -111,9 +117,11 @@ def test_gamma_is_the_inverse_dynamics_of_the_reference_eq_41():
     numerically along the flow."""
     pos, vel = heart_state(np.random.default_rng(5))
     h = 1e-4
-    thetas = [inverse_kinematics(propagate(pos, vel, OMEGAS, k * h)[0].sum(axis=0), ROBOT) for k in (-1, 0, 1)]
+    thetas = [
+        inverse_kinematics(propagate(pos, vel, OMEGAS, k * h)[0].sum(axis=0), ROBOT) for k in (-1, 0, 1)
+    ]
     dtheta = (thetas[2] - thetas[0]) / (2 * h)
-    ddtheta = (thetas[2] - 2 * thetas[1] + thetas[0]) / h ** 2
+    ddtheta = (thetas[2] - 2 * thetas[1] + thetas[0]) / h**2
     expected = inverse_dynamics(thetas[1], dtheta, ddtheta, ROBOT)
     np.testing.assert_allclose(gamma(*rho(pos, vel, ROBOT), OMEGAS, ROBOT), expected, atol=2e-6)
     ddth = joint_reference(pos, vel, OMEGAS, ROBOT)[2]

@@ -39,8 +39,9 @@ def modelled_heart(exo, duration_s, scale=1.0, offset=(0.4e-3, -0.8e-3, 0.3e-3),
     phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
     stamps = sample_stamps_ns(int(duration_s * 257.0) + 1, 257.0)
     t = stamps * 1e-9
-    y = np.asarray(offset) + np.einsum('nk,tnk->tk', amplitudes,
-                                       np.sin(omegas[None, :, None] * t[:, None, None] + phases[None]))
+    y = np.asarray(offset) + np.einsum(
+        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None])
+    )
     return stamps, y
 
 
@@ -104,7 +105,7 @@ def test_sampled_observer_is_stable_at_the_sensor_rate():
     """The default observer, its error held between 257 Hz samples, contracts every interval."""
     params = RegulatorParams()
     omegas = harmonic_frequencies(W_R, W_C, params.exosystem)
-    for decay in (params.observer_decay_rate, params.observer_initial_decay_rate):
+    for decay in (params.observer_decay_rate, 5 * params.observer_decay_rate):
         assert sampled_observer_radius(omegas, *observer_gain(omegas, decay), 1.0 / 257.0) < 1.0
 
 
@@ -125,12 +126,13 @@ class Driver:
         q, dq = self.plant.state
         if heart is None:
             end = int(np.searchsorted(self.stamps, t_ns, side='right'))
-            heart = HeartSamples(self.stamps[self.next_sample:end], self.y[self.next_sample:end])
+            heart = HeartSamples(self.stamps[self.next_sample : end], self.y[self.next_sample : end])
             self.next_sample = end
         if theta is None:
             self.last_theta = q
-        inputs = StepInputs(t_ns, q if theta is None else theta, dq if dtheta is None else dtheta, heart,
-                            tuple(estimates))
+        inputs = StepInputs(
+            t_ns, q if theta is None else theta, dq if dtheta is None else dtheta, heart, tuple(estimates)
+        )
         out = self.controller.step(inputs)
         assert out.tau.shape == (3,) and np.all(np.isfinite(out.tau))
         assert np.all(np.abs(out.tau) <= np.array(ROBOT.torque_peak))
@@ -197,8 +199,10 @@ def test_poi_outside_the_workspace_is_counted_and_ignored():
     assert np.linalg.norm(out.reference) < 0.02  # the observer was not dragged towards it
 
 
-@pytest.mark.parametrize('bad', [estimate(1_000_000_000, math.nan, math.nan, status='unavailable'),
-                                 estimate(1_000_000_000, 13.0, 2.0)])
+@pytest.mark.parametrize(
+    'bad',
+    [estimate(1_000_000_000, math.nan, math.nan, status='unavailable'), estimate(1_000_000_000, 13.0, 2.0)],
+)
 def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
     d = Driver()
     d.run(100)
@@ -233,15 +237,25 @@ def test_frequency_update_keeps_the_reference_continuous():
     t_ns = int(round(d.k * 1e9 / RATE))
     q, dq = d.plant.state
     end = int(np.searchsorted(d.stamps, t_ns, side='right'))
-    heart = HeartSamples(d.stamps[d.next_sample:end], d.y[d.next_sample:end])
+    heart = HeartSamples(d.stamps[d.next_sample : end], d.y[d.next_sample : end])
     plain = twin.step(StepInputs(t_ns, q, dq, heart))
     updated = d.step(estimates=[estimate(1_000_000_000, 2.3, 12.4)])
-    np.testing.assert_allclose(updated.reference, plain.reference, atol=1e-12)
+    # The state carries over exactly; the reference at t_k is extrapolated from t_k + lead with the
+    # new S, which moves it by (lead^2 / 2) (Omega_new^2 - Omega_old^2) w ~ 1e-11 m: continuous to 1 nm.
+    np.testing.assert_allclose(updated.reference, plain.reference, atol=1e-9)
+    assert np.max(np.abs(updated.reference - plain.reference)) > 0.0  # the update did take effect
 
 
-@pytest.mark.parametrize('field,value', [('internal_model', 'quadratic'), ('observer_decay_rate', 0.0),
-                                         ('feedback_damping_ratio', math.nan), ('soft_start_duration', -1.0),
-                                         ('w_c_range', (5.0, 1.0))])
+@pytest.mark.parametrize(
+    'field,value',
+    [
+        ('internal_model', 'quadratic'),
+        ('observer_decay_rate', 0.0),
+        ('feedback_damping_ratio', math.nan),
+        ('soft_start_duration', -1.0),
+        ('w_c_range', (5.0, 1.0)),
+    ],
+)
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         replace(RegulatorParams(), **{field: value})

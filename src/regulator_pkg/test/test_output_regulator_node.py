@@ -26,8 +26,13 @@ ESTIMATE = FrequencyEstimate(1_000_000_000, 2.2, 12.5, 1e-5, 'ok', 'fitted', 'fi
 def heart_samples():
     stamps = np.round(np.arange(int(DURATION_S * 257.0) + 1) * 1e9 / 257.0).astype(np.int64)
     t = stamps * 1e-9
-    positions = np.column_stack([3e-3 * np.sin(12.591 * t), 2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
-                                 1.5e-3 * np.sin(25.182 * t + 0.3)])
+    positions = np.column_stack(
+        [
+            3e-3 * np.sin(12.591 * t),
+            2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
+            1.5e-3 * np.sin(25.182 * t + 0.3),
+        ]
+    )
     positions[100] = [1.0, 0.0, 0.0]  # outside the workspace: counted and ignored by the core
     return stamps, positions
 
@@ -70,10 +75,17 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     # tracking_common_pkg.node_main.make_executor): run the node on the SingleThreadedExecutor.
     ros_processes.env['HEART_TRACKING_EXECUTOR'] = 'single'
     proc = ros_processes.start_node(
-        'regulator_pkg', 'output_regulator',
-        params={'control_rate': RATE, 'lockstep': True, 'min_command_subscribers': 1, 'mode': 'paper',
-                'stats_file': str(stats)},
-        params_files=[REPO / 'config' / 'phantom.yaml'])
+        'regulator_pkg',
+        'output_regulator',
+        params={
+            'control_rate': RATE,
+            'lockstep': True,
+            'min_command_subscribers': 1,
+            'mode': 'paper',
+            'stats_file': str(stats),
+        },
+        params_files=[REPO / 'config' / 'phantom.yaml'],
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -94,8 +106,12 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
         freq_pub = node.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
 
         deadline = time.monotonic() + 30.0
-        while not (joint_pub.get_subscription_count() and poi_pub.get_subscription_count()
-                   and freq_pub.get_subscription_count() and node.count_publishers(topics.EFFORT_COMMANDS)):
+        while not (
+            joint_pub.get_subscription_count()
+            and poi_pub.get_subscription_count()
+            and freq_pub.get_subscription_count()
+            and node.count_publishers(topics.EFFORT_COMMANDS)
+        ):
             assert proc.poll() is None, proc.log_tail()
             assert time.monotonic() < deadline, 'output_regulator never matched\n' + proc.log_tail()
             executor.spin_once(timeout_sec=0.05)
@@ -115,7 +131,11 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
             msg = JointState()
             msg.header.stamp = ns_to_time(t_ns)
             msg.name = list(topics.JOINT_NAMES)
-            msg.position, msg.velocity, msg.effort = list(map(float, theta)), list(map(float, dtheta)), [0.0] * 3
+            msg.position, msg.velocity, msg.effort = (
+                list(map(float, theta)),
+                list(map(float, dtheta)),
+                [0.0] * 3,
+            )
             joint_pub.publish(msg)
             step_deadline = time.monotonic() + 10.0
             while t_ns not in commands:
@@ -143,11 +163,14 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('params,message', [
-    ({'mode': 'fast'}, "parameter mode must be one of ('default', 'paper'), got 'fast'"),
-    ({'n_cardiac': 1, 'n_coupled': 2}, 'n_coupled (2) must not exceed n_cardiac (1)'),
-    ({'w_c_range': [30.0, 20.0]}, 'w_c_range must be (low, high)'),
-])
+@pytest.mark.parametrize(
+    'params,message',
+    [
+        ({'mode': 'fast'}, "parameter mode must be one of ('default', 'paper'), got 'fast'"),
+        ({'n_cardiac': 1, 'n_coupled': 2}, 'n_coupled (2) must not exceed n_cardiac (1)'),
+        ({'w_c_range': [30.0, 20.0]}, 'w_c_range must be (low, high)'),
+    ],
+)
 def test_invalid_parameters_exit_with_a_clear_error(ros_processes, params, message):
     proc = ros_processes.start_node('regulator_pkg', 'output_regulator', params=params)
     deadline = time.monotonic() + 30.0

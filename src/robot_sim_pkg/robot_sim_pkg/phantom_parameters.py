@@ -15,11 +15,12 @@ A model-mismatch experiment passes different ``phantom.*`` values to the control
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import fields
 import os
 from pathlib import Path
 import re
-from typing import Any, Mapping
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
@@ -127,5 +128,9 @@ def load_phantom_params(path_or_mapping: str | os.PathLike | Mapping[str, Any]) 
         raise _renamed_error(exc, 'phantom.', origin) from None
 
 
-__all__ = ['PHANTOM_PARAMETER_DESCRIPTIONS', 'declare_phantom_parameters', 'load_phantom_params',
-           'phantom_section']
+__all__ = [
+    'PHANTOM_PARAMETER_DESCRIPTIONS',
+    'declare_phantom_parameters',
+    'load_phantom_params',
+    'phantom_section',
+]

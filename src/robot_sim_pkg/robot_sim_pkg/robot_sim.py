@@ -37,6 +37,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import command_from_msg
 from tracking_common_pkg.node_main import make_executor
@@ -78,15 +79,30 @@ class RobotSim(Node):
             self._declare_parameters()
         except ParameterException as exc:
             raise ValueError(f'{NODE_NAME}: {exc}') from None
-        self.plant = PhantomPlant(self.phantom, self.plant_params, self.initial_position, self.initial_velocity)
-        self.total_steps = int(round(self.duration * self.plant_params.control_rate)) if self.duration > 0 else 0
+        self.plant = PhantomPlant(
+            self.phantom, self.plant_params, self.initial_position, self.initial_velocity
+        )
+        self.total_steps = (
+            int(round(self.duration * self.plant_params.control_rate)) if self.duration > 0 else 0
+        )
+        if self.duration > 0 and self.total_steps == 0:
+            raise ValueError(
+                f"{NODE_NAME}: parameter 'duration' = {self.duration!r} s is less than half a step at "
+                f'{self.plant_params.control_rate:g} Hz (K = round(duration * control_rate) = 0); use 0 to run forever'
+            )
         self.exit_code = 0
         #: Done when the simulation has ended (result: the exit code); ``main`` spins until then.
         self.finished = Future()
         self.stats = NodeStats(NODE_NAME)
         self.counters: dict[str, int] = {
-            'rejected_wrong_length': 0, 'rejected_nonfinite': 0, 'rejected_past': 0, 'rejected_future': 0,
-            'rejected_not_running': 0, 'unstamped_commands': 0, 'watchdog_steps': 0, 'watchdog_trips': 0,
+            'rejected_wrong_length': 0,
+            'rejected_nonfinite': 0,
+            'rejected_past': 0,
+            'rejected_future': 0,
+            'rejected_not_running': 0,
+            'unstamped_commands': 0,
+            'watchdog_steps': 0,
+            'watchdog_trips': 0,
         }
         self._n_clock = self._n_joint_states = self._n_tip = self._n_commands = 0
         self._finished = False
@@ -96,7 +112,9 @@ class RobotSim(Node):
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.STREAM_QOS)
         self._joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
         self._tip_pub = self.create_publisher(PointStamped, topics.ROBOT_TIP, topics.STREAM_QOS)
-        self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, topics.STREAM_QOS)
+        self.create_subscription(
+            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, topics.STREAM_QOS
+        )
 
         # Preallocated messages: the hot path only writes numbers into them.
         self._clock_msg = Clock()
@@ -132,44 +150,94 @@ class RobotSim(Node):
         return self.declare_parameter(name, default, descriptor).value
 
     def _declare_parameters(self) -> None:
-        self.lockstep = self._declare('lockstep', True, 'Lockstep (deterministic, publishes /clock) or wall-clock mode.')
-        rate = self._declare('control_rate', 1000.0, 'Control rate f [Hz]; one step lasts 1/f s.',
-                             floating_point_range=_float_range(1.0, 20000.0))
-        substeps = self._declare('substeps', 2, 'RK4 substeps per control period.', integer_range=_int_range(1, 1000))
+        self.lockstep = self._declare(
+            'lockstep', True, 'Lockstep (deterministic, publishes /clock) or wall-clock mode.'
+        )
+        rate = self._declare(
+            'control_rate',
+            1000.0,
+            'Control rate f [Hz]; one step lasts 1/f s.',
+            floating_point_range=_float_range(1.0, 20000.0),
+        )
+        substeps = self._declare(
+            'substeps', 2, 'RK4 substeps per control period.', integer_range=_int_range(1, 1000)
+        )
         saturate = self._declare('saturate_at_peak', True, 'Clip joint torques at phantom.torque_peak [N m].')
-        self.duration = self._declare('duration', 0.0, 'Simulated duration [s]: K = round(duration * f) steps; 0 = forever.',
-                                      floating_point_range=_float_range(0.0, 1e7))
-        self.initial_position = _vector3_parameter('initial_position', self._declare(
-            'initial_position', [0.0, 0.0, 0.0],
-            'Initial joint angles theta(0) [rad], the operating point where the tip waits for the heart '
-            '(default 0: the well-conditioned home pose, p(0) = 0).'))
-        self.initial_velocity = _vector3_parameter('initial_velocity', self._declare(
-            'initial_velocity', [0.0, 0.0, 0.0], 'Initial joint velocities [rad/s].'))
+        self.duration = self._declare(
+            'duration',
+            0.0,
+            'Simulated duration [s]: K = round(duration * f) steps; 0 = forever.',
+            floating_point_range=_float_range(0.0, 1e7),
+        )
+        self.initial_position = _vector3_parameter(
+            'initial_position',
+            self._declare(
+                'initial_position',
+                [0.0, 0.0, 0.0],
+                'Initial joint angles theta(0) [rad], the operating point where the tip waits for the heart '
+                '(default 0: the well-conditioned home pose, p(0) = 0).',
+            ),
+        )
+        self.initial_velocity = _vector3_parameter(
+            'initial_velocity',
+            self._declare('initial_velocity', [0.0, 0.0, 0.0], 'Initial joint velocities [rad/s].'),
+        )
         self.min_joint_state_subscribers = self._declare(
-            'min_joint_state_subscribers', 1, 'Lockstep: matched /joint_states subscriptions to wait for.',
-            integer_range=_int_range(0, 64))
+            'min_joint_state_subscribers',
+            1,
+            'Lockstep: matched /joint_states subscriptions to wait for.',
+            integer_range=_int_range(0, 64),
+        )
         self.min_clock_subscribers = self._declare(
-            'min_clock_subscribers', 0, 'Lockstep: matched /clock subscriptions to wait for.',
-            integer_range=_int_range(0, 64))
+            'min_clock_subscribers',
+            0,
+            'Lockstep: matched /clock subscriptions to wait for.',
+            integer_range=_int_range(0, 64),
+        )
         self.min_tip_subscribers = self._declare(
-            'min_tip_subscribers', 0, 'Lockstep: matched /robot/tip subscriptions to wait for.',
-            integer_range=_int_range(0, 64))
+            'min_tip_subscribers',
+            0,
+            'Lockstep: matched /robot/tip subscriptions to wait for.',
+            integer_range=_int_range(0, 64),
+        )
         self.min_command_publishers = self._declare(
-            'min_command_publishers', 1, 'Lockstep: publishers on /effort_controller/commands to wait for.',
-            integer_range=_int_range(1, 64))
+            'min_command_publishers',
+            1,
+            'Lockstep: publishers on /effort_controller/commands to wait for.',
+            integer_range=_int_range(1, 64),
+        )
         self.stall_timeout = self._declare(
-            'stall_timeout', 10.0, 'Lockstep: wall seconds without the awaited command before exiting as stalled.',
-            floating_point_range=_float_range(0.01, 1e6))
+            'stall_timeout',
+            10.0,
+            'Lockstep: wall seconds without the awaited command before exiting as stalled.',
+            floating_point_range=_float_range(0.01, 1e6),
+        )
         self.startup_timeout = self._declare(
-            'startup_timeout', 60.0, 'Lockstep: wall seconds to wait for subscribers/publishers at start; 0 = forever.',
-            floating_point_range=_float_range(0.0, 1e6))
+            'startup_timeout',
+            60.0,
+            'Lockstep: wall seconds to wait for subscribers/publishers at start; 0 = forever.',
+            floating_point_range=_float_range(0.0, 1e6),
+        )
         self.command_timeout = self._declare(
-            'command_timeout', 0.05, 'Wall clock: a command older than this [s] trips the watchdog hold.',
-            floating_point_range=_float_range(1e-4, 1e3))
+            'command_timeout',
+            0.05,
+            'Wall clock: a command older than this [s] trips the watchdog hold.',
+            floating_point_range=_float_range(1e-4, 1e3),
+        )
         self.watchdog_damping = self._declare(
-            'watchdog_damping', 0.05, 'Wall clock: joint damping of the watchdog hold [N m s/rad].',
-            floating_point_range=_float_range(0.0, 100.0))
-        self.stats_file = self._declare('stats_file', '', 'If set, write JSON message counters here at the end.')
+            'watchdog_damping',
+            0.05,
+            'Wall clock: joint damping of the watchdog hold [N m s/rad].',
+            floating_point_range=_float_range(0.0, 100.0),
+        )
+        self.stats_file = self._declare(
+            'stats_file', '', 'If set, write JSON message counters here at the end.'
+        )
+        if self.get_parameter('use_sim_time').value:
+            raise ValueError(
+                f"{NODE_NAME}: parameter 'use_sim_time' must be false: robot_sim is the time master "
+                '(it publishes /clock in lockstep and runs on the wall clock otherwise)'
+            )
         self.phantom = declare_phantom_parameters(self)
         try:
             self.plant_params = PlantParams(control_rate=rate, substeps=substeps, saturate_at_peak=saturate)
@@ -207,7 +275,9 @@ class RobotSim(Node):
         n = self.counters[counter] = self.counters[counter] + 1
         if n <= LOGGED_REJECTIONS or n % 1000 == 0:
             more = ' (further ones logged every 1000th)' if n == LOGGED_REJECTIONS else ''
-            self.get_logger().warning(f'{topics.EFFORT_COMMANDS}: rejected command ({why}); {counter} = {n}{more}')
+            self.get_logger().warning(
+                f'{topics.EFFORT_COMMANDS}: rejected command ({why}); {counter} = {n}{more}'
+            )
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         self._n_commands += 1
@@ -229,10 +299,14 @@ class RobotSim(Node):
         if stamp_ns is None:
             self.counters['unstamped_commands'] += 1
         elif stamp_ns < pending_ns:
-            self._reject('rejected_past', f'stamped {stamp_ns} ns, before the pending step t_k = {pending_ns} ns')
+            self._reject(
+                'rejected_past', f'stamped {stamp_ns} ns, before the pending step t_k = {pending_ns} ns'
+            )
             return
         elif stamp_ns > pending_ns:
-            self._reject('rejected_future', f'stamped {stamp_ns} ns, after the pending step t_k = {pending_ns} ns')
+            self._reject(
+                'rejected_future', f'stamped {stamp_ns} ns, after the pending step t_k = {pending_ns} ns'
+            )
             return
         if not self._integrate(tau):
             return
@@ -254,20 +328,27 @@ class RobotSim(Node):
     # -- lockstep start-up and stall detection ----------------------------------------------
     def _startup_missing(self) -> list[str]:
         missing = []
-        for topic, pub, need in ((topics.JOINT_STATES, self._joint_pub, self.min_joint_state_subscribers),
-                                 (topics.CLOCK, self._clock_pub, self.min_clock_subscribers),
-                                 (topics.ROBOT_TIP, self._tip_pub, self.min_tip_subscribers)):
+        for topic, pub, need in (
+            (topics.JOINT_STATES, self._joint_pub, self.min_joint_state_subscribers),
+            (topics.CLOCK, self._clock_pub, self.min_clock_subscribers),
+            (topics.ROBOT_TIP, self._tip_pub, self.min_tip_subscribers),
+        ):
             have = pub.get_subscription_count()
             if have < need:
                 missing.append(f'{need} matched subscription(s) on {topic} (have {have})')
         have = self.count_publishers(topics.EFFORT_COMMANDS)
         if have < self.min_command_publishers:
-            missing.append(f'{self.min_command_publishers} publisher(s) on {topics.EFFORT_COMMANDS} (have {have})')
+            missing.append(
+                f'{self.min_command_publishers} publisher(s) on {topics.EFFORT_COMMANDS} (have {have})'
+            )
         return missing
 
     def _endpoints(self, topic: str, publishers: bool) -> str:
-        infos = (self.get_publishers_info_by_topic(topic) if publishers
-                 else self.get_subscriptions_info_by_topic(topic))
+        infos = (
+            self.get_publishers_info_by_topic(topic)
+            if publishers
+            else self.get_subscriptions_info_by_topic(topic)
+        )
         names = sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos)
         return '[' + ', '.join(names) + ']' if names else 'none'
 
@@ -286,7 +367,8 @@ class RobotSim(Node):
                 self.get_logger().fatal(
                     f'stalled at start-up after {self.startup_timeout:g} s: waiting for {"; ".join(missing)}; '
                     f'publishers on {topics.EFFORT_COMMANDS}: {self._endpoints(topics.EFFORT_COMMANDS, True)}; '
-                    f'subscribers on {topics.JOINT_STATES}: {self._endpoints(topics.JOINT_STATES, False)}')
+                    f'subscribers on {topics.JOINT_STATES}: {self._endpoints(topics.JOINT_STATES, False)}'
+                )
                 self._finish(EXIT_STALLED)
             return
         if now - self._last_progress > self.stall_timeout:
@@ -297,7 +379,8 @@ class RobotSim(Node):
                 f'publishers on {topics.EFFORT_COMMANDS}: {self._endpoints(topics.EFFORT_COMMANDS, True)}; '
                 f'subscribers on {topics.JOINT_STATES}: {self._endpoints(topics.JOINT_STATES, False)}, '
                 f'on {topics.CLOCK}: {self._endpoints(topics.CLOCK, False)}; '
-                f'commands received {self._n_commands}, rejected {self._rejected_total()}')
+                f'commands received {self._n_commands}, rejected {self._rejected_total()}'
+            )
             self._finish(EXIT_STALLED)
 
     # -- wall clock -------------------------------------------------------------------------
@@ -312,20 +395,23 @@ class RobotSim(Node):
                 self._holding = True
                 if tau is None:
                     self.get_logger().warning(
-                        f'watchdog: no command on {topics.EFFORT_COMMANDS} yet: holding with gravity compensation')
+                        f'watchdog: no command on {topics.EFFORT_COMMANDS} yet: holding with gravity compensation'
+                    )
                 else:
                     self.counters['watchdog_trips'] += 1
                     self.get_logger().warning(
                         f'watchdog: last command on {topics.EFFORT_COMMANDS} is {now - self._latest_command_time:.3f} s '
                         f'old (command_timeout {self.command_timeout:g} s): holding with gravity compensation '
-                        f'(watchdog_trips = {self.counters["watchdog_trips"]})')
+                        f'(watchdog_trips = {self.counters["watchdog_trips"]})'
+                    )
             tau = watchdog_hold_torque(theta, dtheta, self.phantom, self.watchdog_damping)
             self.counters['watchdog_steps'] += 1
         elif self._holding:
             self._holding = False
             self.get_logger().info(
                 f'watchdog: commands on {topics.EFFORT_COMMANDS} resumed after '
-                f'{self.counters["watchdog_steps"]} held step(s) in total')
+                f'{self.counters["watchdog_steps"]} held step(s) in total'
+            )
         if not self._integrate(tau):
             return
         self._publish_state(self.get_clock().now().nanoseconds, False)
@@ -343,8 +429,13 @@ class RobotSim(Node):
         if self._stats_written:
             return
         self._stats_written = True
-        self.stats.published.update({topics.CLOCK: self._n_clock, topics.JOINT_STATES: self._n_joint_states,
-                                     topics.ROBOT_TIP: self._n_tip})
+        self.stats.published.update(
+            {
+                topics.CLOCK: self._n_clock,
+                topics.JOINT_STATES: self._n_joint_states,
+                topics.ROBOT_TIP: self._n_tip,
+            }
+        )
         self.stats.received[topics.EFFORT_COMMANDS] = self._n_commands
         if self.stats_file:
             try:
@@ -363,7 +454,8 @@ class RobotSim(Node):
             f'{self.plant.step_index} steps ({sim:.6g} s simulated) in {wall:.3f} s wall '
             f'(real-time factor {sim / wall if wall > 0 else math.inf:.3g}); published /clock {self._n_clock}, '
             f'/joint_states {self._n_joint_states}, /robot/tip {self._n_tip}; received commands {self._n_commands}; '
-            f'counters {self.all_counters()}')
+            f'counters {self.all_counters()}'
+        )
         self._write_stats()
         if exit_code == 0:
             self.get_logger().info(f'done: {summary}')
@@ -390,11 +482,14 @@ def main(args=None) -> None:
         # Bounded waits only: rclpy 7.1's EventsExecutor, waiting without a timeout (spin(), or
         # spin_until_future_complete without timeout_sec), stops dispatching here (seen on this
         # machine: no timer fires, no message is taken); with a timeout it runs normally.
-        while not node.finished.done():
-            executor.spin_until_future_complete(node.finished, timeout_sec=0.5)
+        # SIGINT/SIGTERM shut the context down (rclpy's handler): then stop too.
+        while rclpy.ok(context=node.context) and not node.finished.done():
+            executor.spin_until_future_complete(node.finished, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if not node.finished.done():
+            print(f'[{NODE_NAME}] interrupted at step {node.plant.step_index}', file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(node.exit_code)

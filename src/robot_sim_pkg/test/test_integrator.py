@@ -8,13 +8,15 @@
 * Substeps: ``rk4_substeps(..., n)`` equals n explicit ``rk4_step`` calls bit for bit.
 """
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
 from robot_sim_pkg.core.integrator import integrate_fixed_step, rk4_step, rk4_substeps
 from robot_sim_pkg.core.phantom_model import PhantomParams, forward_dynamics_closed_form, gravity_vector
-from scipy.integrate import solve_ivp
 
 OMEGA = 3.0
 
@@ -26,12 +28,16 @@ def oscillator(t, x, u, params):
 def oscillator_exact(t, x0, u, w):
     """x'' = -w^2 x + u (constant): x = u/w^2 + (x0 - u/w^2) cos wt + v0/w sin wt."""
     c = x0[0] - u / (w * w)
-    return np.array([u / (w * w) + c * math.cos(w * t) + x0[1] / w * math.sin(w * t),
-                     -c * w * math.sin(w * t) + x0[1] * math.cos(w * t)])
+    return np.array(
+        [
+            u / (w * w) + c * math.cos(w * t) + x0[1] / w * math.sin(w * t),
+            -c * w * math.sin(w * t) + x0[1] * math.cos(w * t),
+        ]
+    )
 
 
 def _observed_orders(errors):
-    return [math.log2(a / b) for a, b in zip(errors, errors[1:])]
+    return [math.log2(a / b) for a, b in itertools.pairwise(errors)]
 
 
 def test_rk4_order_on_harmonic_oscillator():
@@ -49,8 +55,14 @@ def test_rk4_order_on_harmonic_oscillator():
 
 
 def _phantom_reference(x0, tau, horizon, params):
-    sol = solve_ivp(lambda t, x: forward_dynamics_closed_form(t, x, tau, params), (0.0, horizon), x0,
-                    method='DOP853', rtol=1e-13, atol=1e-13)
+    sol = solve_ivp(
+        lambda t, x: forward_dynamics_closed_form(t, x, tau, params),
+        (0.0, horizon),
+        x0,
+        method='DOP853',
+        rtol=1e-13,
+        atol=1e-13,
+    )
     assert sol.success
     return sol.y[:, -1]
 
@@ -63,8 +75,9 @@ def test_rk4_order_on_phantom_dynamics():
     reference = _phantom_reference(x0, tau, horizon, params)
     errors = []
     for n in (200, 400, 800, 1600):  # asymptotic range (coarser steps show 4.3-4.6)
-        out = integrate_fixed_step(forward_dynamics_closed_form, 0.0, x0, np.tile(tau, (n, 1)), horizon / n, 1,
-                                   params)
+        out = integrate_fixed_step(
+            forward_dynamics_closed_form, 0.0, x0, np.tile(tau, (n, 1)), horizon / n, 1, params
+        )
         errors.append(float(np.max(np.abs(out[-1] - reference))))
     orders = _observed_orders(errors)
     assert all(3.8 <= p <= 4.2 for p in orders), (orders, errors)

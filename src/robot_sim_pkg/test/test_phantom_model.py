@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+
 from robot_sim_pkg.core.integrator import rk4_step
 from robot_sim_pkg.core.kinematics import (
     KinematicsError,
@@ -124,8 +125,10 @@ def test_potential_energy_gradient_is_gravity(params):
     theta, _ = _random_states(7, 50)
     h = 1e-6
     for q in theta:
-        grad = [(potential_energy(q + h * e, params) - potential_energy(q - h * e, params)) / (2 * h)
-                for e in np.eye(3)]
+        grad = [
+            (potential_energy(q + h * e, params) - potential_energy(q - h * e, params)) / (2 * h)
+            for e in np.eye(3)
+        ]
         assert np.max(np.abs(np.array(grad) - gravity_vector(q, params))) <= 1e-9
 
 
@@ -190,7 +193,7 @@ def test_ik_reports_singularities_and_outside_workspace():
         inverse_kinematics(np.array([0.0, 0.1, -PARAMS.l1]), PARAMS)
     # Fully stretched arm: cos(t2 - t3) = 0.
     stretched = forward_kinematics(np.array([0.0, 0.2, 0.2 + math.pi / 2]), PARAMS)
-    with pytest.raises(KinematicsError, match='singularity|outside the workspace'):
+    with pytest.raises(KinematicsError, match=r'singularity|outside the workspace'):
         inverse_kinematics(stretched, PARAMS)
     with pytest.raises(KinematicsError, match='non-finite'):
         inverse_kinematics(np.array([np.nan, 0.0, 0.0]), PARAMS)
@@ -200,8 +203,12 @@ def test_jacobian_and_its_derivative_match_finite_differences():
     theta, dtheta = _random_states(9, 100)
     h = 1e-6
     for q, dq in zip(theta, dtheta):
-        fd = np.column_stack([(forward_kinematics(q + h * e, PARAMS) - forward_kinematics(q - h * e, PARAMS))
-                              / (2 * h) for e in np.eye(3)])
+        fd = np.column_stack(
+            [
+                (forward_kinematics(q + h * e, PARAMS) - forward_kinematics(q - h * e, PARAMS)) / (2 * h)
+                for e in np.eye(3)
+            ]
+        )
         assert np.max(np.abs(jacobian(q, PARAMS) - fd)) <= 1e-9
         fd_dot = (jacobian(q + h * dq, PARAMS) - jacobian(q - h * dq, PARAMS)) / (2 * h)
         assert np.max(np.abs(jacobian_derivative(q, dq, PARAMS) - fd_dot)) <= 1e-8
@@ -218,16 +225,19 @@ def test_indefinite_inertia_rejected_naming_the_field():
         PhantomParams(inertia=tuple(bad))
 
 
-@pytest.mark.parametrize(('changes', 'field'), [
-    ({'l1': -0.2}, 'l1'),
-    ({'l2': float('nan')}, 'l2'),
-    ({'gravity': (1.0,)}, 'gravity'),
-    ({'gravity_form': 'upside_down'}, 'gravity_form'),
-    ({'torque_peak': (1.72, 1.44, -1.0)}, 'torque_peak'),
-    ({'torque_continuous': (2.0, 0.32, 0.32)}, 'torque_continuous'),
-    ({'joint_lower': (1.0, -0.6, -0.8)}, 'joint_lower'),
-    ({'inertia': (1.0, 0.0, 0.0, 0.0, float('inf'), 1.0)}, 'inertia'),
-])
+@pytest.mark.parametrize(
+    ('changes', 'field'),
+    [
+        ({'l1': -0.2}, 'l1'),
+        ({'l2': float('nan')}, 'l2'),
+        ({'gravity': (1.0,)}, 'gravity'),
+        ({'gravity_form': 'upside_down'}, 'gravity_form'),
+        ({'torque_peak': (1.72, 1.44, -1.0)}, 'torque_peak'),
+        ({'torque_continuous': (2.0, 0.32, 0.32)}, 'torque_continuous'),
+        ({'joint_lower': (1.0, -0.6, -0.8)}, 'joint_lower'),
+        ({'inertia': (1.0, 0.0, 0.0, 0.0, float('inf'), 1.0)}, 'inertia'),
+    ],
+)
 def test_params_validation_names_the_field(changes, field):
     with pytest.raises(ValueError, match=rf'PhantomParams\.{field}'):
         PARAMS.with_changes(**changes)

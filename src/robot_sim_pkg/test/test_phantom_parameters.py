@@ -5,9 +5,10 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+import yaml
+
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.phantom_parameters import declare_phantom_parameters, load_phantom_params
-import yaml
 
 CONFIG = Path(__file__).resolve().parents[3] / 'config'
 
@@ -33,13 +34,19 @@ def test_config_file_is_the_default_parameter_set():
 def test_load_accepts_documents_sections_and_field_mappings():
     document = yaml.safe_load((CONFIG / 'phantom.yaml').read_text())
     section = document['/**']['ros__parameters']['phantom']
-    assert load_phantom_params(document) == load_phantom_params({'phantom': section}) == load_phantom_params(section)
+    assert (
+        load_phantom_params(document)
+        == load_phantom_params({'phantom': section})
+        == load_phantom_params(section)
+    )
     assert load_phantom_params({'l1': 0.3}).l1 == 0.3
 
 
 def test_load_rejects_bad_sets_naming_the_parameter(tmp_path):
     path = tmp_path / 'bad.yaml'
-    path.write_text('/**:\n  ros__parameters:\n    phantom:\n      inertia: [1.0e-4, 0.0, 0.0, 0.1, 1.0e-3, 1.0e-3]\n')
+    path.write_text(
+        '/**:\n  ros__parameters:\n    phantom:\n      inertia: [1.0e-4, 0.0, 0.0, 0.1, 1.0e-3, 1.0e-3]\n'
+    )
     with pytest.raises(ValueError, match=r"bad\.yaml: parameter 'phantom\.inertia' is invalid: .*indefinite"):
         load_phantom_params(path)
     with pytest.raises(ValueError, match='unknown parameter'):
@@ -54,8 +61,14 @@ def test_declare_phantom_parameters_defaults_and_overrides(context):
     for name in ('phantom.l1', 'phantom.inertia', 'phantom.gravity_form', 'phantom.torque_peak'):
         assert node.describe_parameter(name).description
     node.destroy_node()
-    node = _node(context, [Parameter('phantom.l1', value=0.3), Parameter('phantom.gravity_form', value='paper_table'),
-                           Parameter('phantom.inertia', value=[30e-4, 10e-4, -4e-4, 4e-4, 25e-4, 9e-4])])
+    node = _node(
+        context,
+        [
+            Parameter('phantom.l1', value=0.3),
+            Parameter('phantom.gravity_form', value='paper_table'),
+            Parameter('phantom.inertia', value=[30e-4, 10e-4, -4e-4, 4e-4, 25e-4, 9e-4]),
+        ],
+    )
     params = declare_phantom_parameters(node)
     assert params.l1 == 0.3 and params.gravity_form == 'paper_table' and params.inertia[0] == 30e-4
     node.destroy_node()

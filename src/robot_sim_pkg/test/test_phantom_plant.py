@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+
 from robot_sim_pkg.core.integrator import rk4_substeps
 from robot_sim_pkg.core.phantom_model import (
     PhantomParams,
@@ -24,7 +25,9 @@ PHANTOM = PhantomParams()
 @pytest.mark.parametrize(('rate', 'substeps'), [(1000.0, 2), (257.0, 1), (257.0, 4)])
 def test_plant_equals_generic_rk4_bit_for_bit(rate, substeps):
     rng = np.random.default_rng(11)
-    plant = PhantomPlant(PHANTOM, PlantParams(control_rate=rate, substeps=substeps), (0.1, -0.2, 0.3), (0.5, 0.0, -0.4))
+    plant = PhantomPlant(
+        PHANTOM, PlantParams(control_rate=rate, substeps=substeps), (0.1, -0.2, 0.3), (0.5, 0.0, -0.4)
+    )
     x = np.array([0.1, -0.2, 0.3, 0.5, 0.0, -0.4])
     for k in range(300):
         tau = rng.uniform(-2.0, 2.0, 3)
@@ -42,7 +45,9 @@ def test_rk4_phantom_matches_generic_on_random_states():
         tau = rng.uniform(-1.5, 1.5, 3)
         substeps = int(rng.integers(1, 5))
         fast = np.array(rk4_phantom(x, tau, 1e-3, substeps, PHANTOM))
-        assert np.array_equal(fast, rk4_substeps(forward_dynamics_closed_form, 0.0, x, tau, 1e-3, substeps, PHANTOM))
+        assert np.array_equal(
+            fast, rk4_substeps(forward_dynamics_closed_form, 0.0, x, tau, 1e-3, substeps, PHANTOM)
+        )
 
 
 def test_two_plants_with_the_same_torques_agree_exactly():
@@ -59,7 +64,13 @@ def test_two_plants_with_the_same_torques_agree_exactly():
 def test_saturation_counts_every_saturated_step():
     plant = PhantomPlant(PHANTOM, PlantParams())
     peak = np.array(PHANTOM.torque_peak)
-    commands = [np.zeros(3), np.array([2.0, 0.0, 0.0]), np.array([-2.0, -1.5, 1.5]), peak, np.array([0.0, 0.0, -1.45])]
+    commands = [
+        np.zeros(3),
+        np.array([2.0, 0.0, 0.0]),
+        np.array([-2.0, -1.5, 1.5]),
+        peak,
+        np.array([0.0, 0.0, -1.45]),
+    ]
     applied = [plant.step(c) for c in commands]
     assert np.array_equal(applied[1], [1.72, 0.0, 0.0])
     assert np.array_equal(applied[2], [-1.72, -1.44, 1.44])
@@ -77,7 +88,9 @@ def test_saturation_can_be_disabled():
     assert plant.counters['saturated_steps'] == 0
 
 
-@pytest.mark.parametrize('tau', [[0.0, math.nan, 0.0], [math.inf, 0.0, 0.0], [0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+@pytest.mark.parametrize(
+    'tau', [[0.0, math.nan, 0.0], [math.inf, 0.0, 0.0], [0.0, 0.0], [0.0, 0.0, 0.0, 0.0]]
+)
 def test_bad_torque_is_refused_and_never_integrated(tau):
     plant = PhantomPlant(PHANTOM, PlantParams(), (0.1, 0.2, 0.3), (0.1, 0.0, 0.0))
     before = plant.state_tuple
@@ -130,7 +143,9 @@ def test_joint_limit_steps_are_counted_not_enforced():
 def test_watchdog_hold_torque():
     theta = np.array([0.2, 0.3, -0.4])
     dtheta = np.array([1.0, -2.0, 0.5])
-    assert np.array_equal(watchdog_hold_torque(theta, dtheta, PHANTOM, 0.0), gravity_hold_torque(theta, PHANTOM))
+    assert np.array_equal(
+        watchdog_hold_torque(theta, dtheta, PHANTOM, 0.0), gravity_hold_torque(theta, PHANTOM)
+    )
     tau = watchdog_hold_torque(theta, dtheta, PHANTOM, 0.05)
     assert np.allclose(tau, gravity_vector(theta, PHANTOM) - 0.05 * dtheta, atol=1e-15)
     big = watchdog_hold_torque(theta, np.array([100.0, -100.0, 100.0]), PHANTOM, 0.05)
@@ -145,20 +160,24 @@ def test_watchdog_hold_brings_the_arm_to_rest():
     assert np.max(np.abs(plant.state[1])) < 1e-6
 
 
-@pytest.mark.parametrize(('kwargs', 'field'), [
-    ({'control_rate': 0.0}, 'control_rate'),
-    ({'control_rate': math.nan}, 'control_rate'),
-    ({'substeps': 0}, 'substeps'),
-    ({'substeps': 1.5}, 'substeps'),
-    ({'saturate_at_peak': 'yes'}, 'saturate_at_peak'),
-])
+@pytest.mark.parametrize(
+    ('kwargs', 'field'),
+    [
+        ({'control_rate': 0.0}, 'control_rate'),
+        ({'control_rate': math.nan}, 'control_rate'),
+        ({'substeps': 0}, 'substeps'),
+        ({'substeps': 1.5}, 'substeps'),
+        ({'saturate_at_peak': 'yes'}, 'saturate_at_peak'),
+    ],
+)
 def test_plant_params_validation(kwargs, field):
     with pytest.raises(ValueError, match=rf'PlantParams\.{field}'):
         PlantParams(**kwargs)
 
 
-@pytest.mark.parametrize(('kwargs', 'name'), [({'theta0': (0.0, math.nan, 0.0)}, 'theta0'),
-                                              ({'dtheta0': (0.0, 0.0)}, 'dtheta0')])
+@pytest.mark.parametrize(
+    ('kwargs', 'name'), [({'theta0': (0.0, math.nan, 0.0)}, 'theta0'), ({'dtheta0': (0.0, 0.0)}, 'dtheta0')]
+)
 def test_plant_initial_state_validation(kwargs, name):
     with pytest.raises(ValueError, match=name):
         PhantomPlant(PHANTOM, PlantParams(), **kwargs)

@@ -12,23 +12,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import json
 import math
 from pathlib import Path
 import time
-from typing import Callable
 
+from geometry_msgs.msg import PointStamped
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from robot_sim_pkg.core.kinematics import forward_kinematics
-from robot_sim_pkg.core.phantom_model import PhantomParams
-from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams, watchdog_hold_torque
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from geometry_msgs.msg import PointStamped
+
+from robot_sim_pkg.core.kinematics import forward_kinematics
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams, watchdog_hold_torque
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import command_to_msg, time_to_ns
 from tracking_common_pkg.core.timing import step_stamp_ns
@@ -56,7 +57,9 @@ class ScriptedCommander:
         self.wall_received: list[float] = []
         self.answering = True
         self._pub = self.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
-        self.node.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS)
+        self.node.create_subscription(
+            JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS
+        )
         self.node.create_subscription(PointStamped, topics.ROBOT_TIP, self._on_tip, topics.STREAM_QOS)
         self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STREAM_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -65,8 +68,9 @@ class ScriptedCommander:
     def _on_joint_state(self, msg: JointState) -> None:
         stamp = time_to_ns(msg.header.stamp)
         k = len(self.joint_states)
-        self.joint_states.append((stamp, tuple(msg.name), tuple(msg.position), tuple(msg.velocity),
-                                  tuple(msg.effort)))
+        self.joint_states.append(
+            (stamp, tuple(msg.name), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort))
+        )
         self.wall_received.append(time.monotonic())
         if self.script is not None and self.answering:
             for command in self.script(k, stamp):
@@ -113,12 +117,15 @@ def commander_factory():
 def _start_robot_sim(ros_processes, tmp_path, **params):
     stats = tmp_path / 'robot_sim_stats.json'
     params.setdefault('stats_file', str(stats))
-    proc = ros_processes.start_node('robot_sim_pkg', 'robot_sim', params=params,
-                                    params_files=[CONFIG / 'phantom.yaml'])
+    proc = ros_processes.start_node(
+        'robot_sim_pkg', 'robot_sim', params=params, params_files=[CONFIG / 'phantom.yaml']
+    )
     return proc, stats
 
 
-def _check_against_offline(commander: ScriptedCommander, torques: np.ndarray, rate: float, substeps: int) -> PhantomPlant:
+def _check_against_offline(
+    commander: ScriptedCommander, torques: np.ndarray, rate: float, substeps: int
+) -> PhantomPlant:
     """Every published value equals the offline plant's, as floats (no tolerance)."""
     n_steps = torques.shape[0]
     assert len(commander.joint_states) == n_steps
@@ -141,22 +148,34 @@ def _check_against_offline(commander: ScriptedCommander, torques: np.ndarray, ra
 
 
 @pytest.mark.parametrize(('rate', 'duration'), [(1000.0, 0.4), (257.0, 0.5)])
-def test_lockstep_trajectory_equals_offline_plant_exactly(ros_processes, tmp_path, commander_factory, rate, duration):
+def test_lockstep_trajectory_equals_offline_plant_exactly(
+    ros_processes, tmp_path, commander_factory, rate, duration
+):
     n_steps = int(round(duration * rate))
     rng = np.random.default_rng(2024)
     # Large enough to saturate at times (peak 1.72 / 1.44 / 1.44 N m) and to move the arm.
     torques = rng.uniform(-0.2, 0.2, size=(n_steps, 3)) + np.array([0.0, 0.0162, 0.0])
     torques[::37] *= 12.0
     commander = commander_factory(lambda k, stamp: [command_to_msg(torques[k], stamp)])
-    proc, stats_path = _start_robot_sim(ros_processes, tmp_path, control_rate=rate, duration=duration,
-                                        min_clock_subscribers=1, min_tip_subscribers=1)
+    proc, stats_path = _start_robot_sim(
+        ros_processes,
+        tmp_path,
+        control_rate=rate,
+        duration=duration,
+        min_clock_subscribers=1,
+        min_tip_subscribers=1,
+    )
     code = commander.spin_until_exit(proc, timeout=60.0)
     assert code == 0, proc.log_tail()
     plant = _check_against_offline(commander, torques, rate, substeps=2)
     assert plant.counters['saturated_steps'] > 0
     stats = json.loads(stats_path.read_text())
     assert stats['node'] == 'robot_sim'
-    assert stats['published'] == {topics.CLOCK: n_steps, topics.JOINT_STATES: n_steps, topics.ROBOT_TIP: n_steps}
+    assert stats['published'] == {
+        topics.CLOCK: n_steps,
+        topics.JOINT_STATES: n_steps,
+        topics.ROBOT_TIP: n_steps,
+    }
     assert stats['received'] == {topics.EFFORT_COMMANDS: n_steps}
     assert stats['counters']['plant_saturated_steps'] == plant.counters['saturated_steps']
     assert stats['counters']['plant_steps'] == n_steps
@@ -189,8 +208,8 @@ def test_lockstep_rejects_bad_commands_and_never_integrates_them(ros_processes, 
         if k == unstamped_step:  # accepted as the answer to the pending step, and counted
             msg = command_to_msg(torques[k], None)
             msg.layout.dim = [MultiArrayDimension(label='effort', size=3, stride=3)]
-            return messages + [msg]
-        return messages + [command_to_msg(torques[k], stamp)]
+            return [*messages, msg]
+        return [*messages, command_to_msg(torques[k], stamp)]
 
     commander = commander_factory(script)
     proc, stats_path = _start_robot_sim(ros_processes, tmp_path, control_rate=rate, duration=duration)
@@ -212,7 +231,9 @@ def test_lockstep_rejects_bad_commands_and_never_integrates_them(ros_processes, 
 
 
 def test_stalled_graph_is_reported_by_name_and_exits_nonzero(ros_processes, tmp_path, commander_factory):
-    commander = commander_factory(lambda k, stamp: [command_to_msg([0.0, 0.0162, 0.0], stamp)] if k < 5 else [])
+    commander = commander_factory(
+        lambda k, stamp: [command_to_msg([0.0, 0.0162, 0.0], stamp)] if k < 5 else []
+    )
     proc, _ = _start_robot_sim(ros_processes, tmp_path, duration=1.0, stall_timeout=1.0)
     code = commander.spin_until_exit(proc, timeout=30.0)
     assert code == 3
@@ -225,21 +246,46 @@ def test_stalled_graph_is_reported_by_name_and_exits_nonzero(ros_processes, tmp_
 
 def test_startup_stall_names_the_missing_subscribers(ros_processes, tmp_path, commander_factory):
     commander = commander_factory(None)
-    proc, _ = _start_robot_sim(ros_processes, tmp_path, duration=1.0, startup_timeout=4.0,
-                               min_joint_state_subscribers=2)
+    proc, _ = _start_robot_sim(
+        ros_processes, tmp_path, duration=1.0, startup_timeout=4.0, min_joint_state_subscribers=2
+    )
     code = commander.spin_until_exit(proc, timeout=30.0)
     assert code == 3
     log = proc.log_path.read_text()
-    assert f'stalled at start-up after 4 s: waiting for 2 matched subscription(s) on {topics.JOINT_STATES} (have 1)' in log
+    assert (
+        f'stalled at start-up after 4 s: waiting for 2 matched subscription(s) on {topics.JOINT_STATES} (have 1)'
+        in log
+    )
     assert commander.joint_states == []
 
 
 def test_indefinite_inertia_parameter_set_exits_with_a_clear_message(ros_processes, tmp_path):
-    proc, _ = _start_robot_sim(ros_processes, tmp_path, **{'phantom.inertia': [28e-4, 11e-4, -4e-4, 0.01, 24e-4, 9e-4]})
+    proc, _ = _start_robot_sim(
+        ros_processes, tmp_path, **{'phantom.inertia': [28e-4, 11e-4, -4e-4, 0.01, 24e-4, 9e-4]}
+    )
     assert ros_processes.wait(proc, 30.0) == 2
     log = proc.log_path.read_text()
     assert "invalid configuration: node robot_sim: parameter 'phantom.inertia' is invalid" in log
     assert 'indefinite' in log
+
+
+@pytest.mark.parametrize(
+    ('params', 'message'),
+    [
+        ({'use_sim_time': True}, "parameter 'use_sim_time' must be false"),
+        ({'initial_position': [0.0, float('nan'), 0.0]}, "parameter 'initial_position' must be three finite"),
+        ({'control_rate': 'fast'}, 'control_rate'),
+        ({'control_rate': 0.5}, 'control_rate'),
+        ({'phantom.gravity_form': 'upside_down'}, "parameter 'phantom.gravity_form' is invalid"),
+        ({'duration': 1e-4}, "parameter 'duration' = 0.0001 s is less than half a step"),
+    ],
+    ids=['use_sim_time', 'nan_initial_position', 'rate_type', 'rate_range', 'gravity_form', 'zero_steps'],
+)
+def test_bad_configuration_exits_2_naming_the_parameter(ros_processes, tmp_path, params, message):
+    proc, _ = _start_robot_sim(ros_processes, tmp_path, **params)
+    assert ros_processes.wait(proc, 30.0) == 2
+    log = proc.log_path.read_text()
+    assert 'invalid configuration' in log and message in log, log
 
 
 def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_path, commander_factory):
@@ -250,8 +296,9 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
         return [command_to_msg(command, stamp)]
 
     commander = commander_factory(script)
-    proc, stats_path = _start_robot_sim(ros_processes, tmp_path, lockstep=False, duration=2.0,
-                                        command_timeout=0.05, watchdog_damping=0.05)
+    proc, stats_path = _start_robot_sim(
+        ros_processes, tmp_path, lockstep=False, duration=2.0, command_timeout=0.05, watchdog_damping=0.05
+    )
 
     def stop_after_a_while():
         if commander.wall_received and state['first'] is None:

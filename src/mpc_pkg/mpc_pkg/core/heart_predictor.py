@@ -232,8 +232,14 @@ class PreviousCyclePredictor:
         period = self.period_s
         t_s = self._t[self._end - 1]
         n_periods = np.maximum(1.0, np.ceil((t_query - t_s) / period))
-        past = self._interp(t_query - n_periods * period, smooth=True)
-        return past + self.offset(), status
+        if not self.params.offset_correction:
+            return self._interp(t_query - n_periods * period, smooth=True), status
+        # One interpolation for the past cycle and the offset's y(t_i - T) (same buffer region).
+        m = min(self.params.offset_samples, self._end - self._start)
+        t_last = self._t[self._end - m : self._end]
+        past = self._interp(np.concatenate((t_query - n_periods * period, t_last - period)), smooth=True)
+        offset = np.mean(self._y[self._end - m : self._end] - past[t_query.size :], axis=0)
+        return past[: t_query.size] + offset, status
 
 
 __all__ = [

@@ -15,13 +15,14 @@ eq. (6) / Table 1-2 (``robot_sim_pkg.core.phantom_model``), p, J, Jdot eq. (9)
 Receding-horizon cost at step k (per axis, identical matrices for the three axes), horizon N steps,
 N_u free moves a_0 .. a_{N_u - 1} (a_i = a_{N_u - 1} for i >= N_u, the GPC control horizon):
 
-    J = q sum_{j=1..N} (y_hat(t_k + j dt) - p_j)^2 + r sum_{i=0..N-1} a_i^2 + s sum_{i=0..N_u-1} (a_i - a_{i-1})^2
+    J = q sum_{j=1..N} (y_hat(t_k + j dt) - p_j)^2 + r sum_{i=0..N-1} a_i^2 + s sum_{i=0..N_u-1} ((a_i - a_{i-1}) / dt)^2
 
 with a_{-1} the acceleration applied at the previous step.  q [1/m^2] weighs the predicted tracking
-error, r [s^4/m^2] the tip acceleration (the dynamic torque's proxy), s [s^4/m^2] its increments
-(the Delta-u penalty of [6]'s generalised predictive control).  The predicted tip is
+error, r [s^4/m^2] the tip acceleration (the dynamic torque's proxy), s [s^6/m^2] its rate of change
+(the jerk: the Delta-u penalty of [6]'s generalised predictive control, written per second so that
+the cost keeps its meaning when the control rate changes).  The predicted tip is
 p = P_free + G a with P_free the free response p_0 + j dt v_0 and G constant, so the Hessian
-H = q G^T G + r E^T E + s D^T D is constant: it is factored once and the unconstrained solution is
+H = q G^T G + r E^T E + (s / dt^2) D^T D is constant: it is factored once and the unconstrained solution is
 one matrix product, a = K_ref (Y_hat - P_free) + K_prev a_{-1}.
 
 Constraints: the peak torque limits |tau_i| <= tau_max,i on every move of the control horizon,
@@ -66,6 +67,8 @@ from .heart_predictor import (
 )
 
 MODES = ('tuned', 'paper')
+#: |det J| below this fraction of det J(0) = l1^2 l2 counts as a kinematic singularity.
+SINGULARITY_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,9 @@ class MpcParams:
         control_horizon_steps: free moves N_u (1 .. N); 0 means N_u = N.
         tracking_weight: q [1/m^2], > 0.
         acceleration_weight: r [s^4/m^2], >= 0.
-        acceleration_rate_weight: s [s^4/m^2], >= 0.
+        jerk_weight: s [s^6/m^2], >= 0: weight of the jerk (a_i - a_(i-1)) / dt, so the discrete
+            increment weight is s / dt^2 (``increment_weight``) and the cost does not change
+            character with the control rate.
         torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits.
         solver_max_iterations: active-set iteration cap of the constrained solve.
         predictor: previous-cycle predictor parameters.
@@ -89,7 +94,7 @@ class MpcParams:
     control_horizon_steps: int = 0
     tracking_weight: float = 1.0
     acceleration_weight: float = 1e-9
-    acceleration_rate_weight: float = 0.0
+    jerk_weight: float = 0.0
     torque_limits: tuple[float, float, float] | None = None
     solver_max_iterations: int = 100
     predictor: PredictorParams = field(default_factory=PredictorParams)
@@ -116,7 +121,7 @@ class MpcParams:
             )
         if not (math.isfinite(self.tracking_weight) and self.tracking_weight > 0.0):
             raise ValueError(f'MpcParams.tracking_weight must be positive, got {self.tracking_weight!r}')
-        for name in ('acceleration_weight', 'acceleration_rate_weight'):
+        for name in ('acceleration_weight', 'jerk_weight'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'MpcParams.{name} must be finite and >= 0, got {value!r}')
@@ -145,6 +150,11 @@ class MpcParams:
     def dt(self) -> float:
         """Control period [s]."""
         return 1.0 / self.control_rate
+
+    @property
+    def increment_weight(self) -> float:
+        """s / dt^2 [s^4/m^2]: the weight of (a_i - a_(i-1))^2 in the discrete cost."""
+        return self.jerk_weight * self.control_rate**2
 
     @property
     def horizon_steps(self) -> int:
@@ -186,7 +196,7 @@ def horizon_matrices(params: MpcParams) -> HorizonMatrices:
     blocking[np.arange(n), np.minimum(np.arange(n), nu - 1)] = 1.0
     g = gamma @ blocking
     diff = np.eye(nu) - np.eye(nu, k=-1)  # (a_0 - a_-1, a_1 - a_0, ...); a_-1 enters the gradient
-    q, r, s = params.tracking_weight, params.acceleration_weight, params.acceleration_rate_weight
+    q, r, s = params.tracking_weight, params.acceleration_weight, params.increment_weight
     hessian = q * g.T @ g + r * blocking.T @ blocking + s * diff.T @ diff
     e0 = np.zeros(nu)
     e0[0] = 1.0
@@ -208,7 +218,7 @@ PRESETS = {
         control_horizon_steps=0,
         tracking_weight=1.0,
         acceleration_weight=0.0,
-        acceleration_rate_weight=1e-10,
+        jerk_weight=1.5e-15,
         predictor=PredictorParams(),
     ),
     'tuned': dict(
@@ -216,7 +226,7 @@ PRESETS = {
         control_horizon_steps=0,
         tracking_weight=1.0,
         acceleration_weight=3e-10,
-        acceleration_rate_weight=0.0,
+        jerk_weight=0.0,
         predictor=PredictorParams(history_smoothing_samples=9),
     ),
 }
@@ -262,6 +272,7 @@ class RecedingHorizonMpc:
             )
         self.robot = robot
         self.params = params
+        self._det_scale = robot.l1 * robot.l1 * robot.l2
         self.torque_limits = limits
         self.matrices = horizon_matrices(params)
         self.predictor = PreviousCyclePredictor(params.predictor)
@@ -317,11 +328,9 @@ class RecedingHorizonMpc:
 
         p0 = forward_kinematics(theta, self.robot)
         jac = jacobian(theta, self.robot)
-        try:
-            jac_inv = np.linalg.inv(jac)
-            if not np.all(np.isfinite(jac_inv)) or np.linalg.cond(jac) > 1e8:
-                raise np.linalg.LinAlgError('ill-conditioned')
-        except np.linalg.LinAlgError:
+        # Singular where |det J| = l1 l2 |r cos(t2 - t3)| vanishes; the scale is det J(0) = l1^2 l2.
+        det = np.linalg.det(jac)
+        if not abs(det) > SINGULARITY_TOLERANCE * self._det_scale:
             self._counters['singular_model_steps'] += 1
             return self._safe(
                 theta,
@@ -335,6 +344,7 @@ class RecedingHorizonMpc:
         else:
             reference_path = prediction
             reference = prediction[0]
+        jac_inv = np.linalg.inv(jac)
         v0 = jac @ dtheta
         mass = inertia_matrix(theta, self.robot)
         b = mass @ jac_inv  # tau = B a + c

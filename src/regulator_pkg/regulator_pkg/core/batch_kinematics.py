@@ -46,8 +46,9 @@ def jacobian_rows(theta: np.ndarray, params: PhantomParams) -> np.ndarray:
     return out
 
 
-def second_derivative_rows(theta: np.ndarray, a: np.ndarray, b: np.ndarray,
-                           params: PhantomParams) -> np.ndarray:
+def second_derivative_rows(
+    theta: np.ndarray, a: np.ndarray, b: np.ndarray, params: PhantomParams
+) -> np.ndarray:
     """sum_jk d^2 p / dtheta_j dtheta_k a_j b_k for each row (the Hessian H[a, b]) -> (n, 3) [m].
 
     With a = b = dtheta this is dJ/dt dtheta, the velocity-product term of the tip acceleration.
@@ -70,8 +71,9 @@ def second_derivative_rows(theta: np.ndarray, a: np.ndarray, b: np.ndarray,
     return out
 
 
-def inverse_kinematics_rows(position: np.ndarray, params: PhantomParams,
-                            singularity_margin: float = 1e-3) -> np.ndarray:
+def inverse_kinematics_rows(
+    position: np.ndarray, params: PhantomParams, singularity_margin: float = 1e-3
+) -> np.ndarray:
     """Closed-form p^-1 for each row of ``position`` (n, 3) [m] -> (n, 3) [rad].
 
     Same branch as ``robot_sim_pkg.core.kinematics.inverse_kinematics``.

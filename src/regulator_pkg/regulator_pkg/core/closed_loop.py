@@ -49,9 +49,17 @@ class LoopResult:
 EstimateSource = Callable[[int, HeartSamples], FrequencyEstimate]
 
 
-def run_closed_loop(controller, plant, stamps_ns: np.ndarray, positions: np.ndarray, duration_s: float,
-                    control_rate: float, schedule: EstimateSchedule,
-                    estimate_for: EstimateSource | None, timer: Callable[[], float] | None = None) -> LoopResult:
+def run_closed_loop(
+    controller,
+    plant,
+    stamps_ns: np.ndarray,
+    positions: np.ndarray,
+    duration_s: float,
+    control_rate: float,
+    schedule: EstimateSchedule,
+    estimate_for: EstimateSource | None,
+    timer: Callable[[], float] | None = None,
+) -> LoopResult:
     """Run K = round(duration * rate) lockstep steps of ``controller`` (``step(StepInputs)``) on
     ``plant`` (``state``, ``step(tau)``).
 
@@ -82,8 +90,14 @@ def run_closed_loop(controller, plant, stamps_ns: np.ndarray, positions: np.ndar
                 upto = int(np.searchsorted(stamps_ns, b_ns, side='right'))
                 estimates.append(estimate_for(b_ns, HeartSamples(stamps_ns[:upto], positions[:upto])))
             next_boundary += 1
-        inputs = StepInputs(stamp_ns=t_ns, theta=theta, dtheta=dtheta, heart=heart, estimates=tuple(estimates),
-                            end_of_data_ns=None)
+        inputs = StepInputs(
+            stamp_ns=t_ns,
+            theta=theta,
+            dtheta=dtheta,
+            heart=heart,
+            estimates=tuple(estimates),
+            end_of_data_ns=None,
+        )
         start = timer() if timer is not None else 0.0
         result = controller.step(inputs)
         if timer is not None:
@@ -98,7 +112,9 @@ def run_closed_loop(controller, plant, stamps_ns: np.ndarray, positions: np.ndar
     return LoopResult(out_t, out['theta'], out['dtheta'], out['tip'], out['tau'], out['reference'], times)
 
 
-def rms_error_mm(result: LoopResult, stamps_ns: np.ndarray, truth: np.ndarray, transient_s: float = 2.0) -> float:
+def rms_error_mm(
+    result: LoopResult, stamps_ns: np.ndarray, truth: np.ndarray, transient_s: float = 2.0
+) -> float:
     """3-D RMS of p(theta) - y_true at the heart sample times after ``transient_s`` [mm]."""
     stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
     keep = (stamps_ns >= int(round(transient_s * 1e9))) & (stamps_ns <= result.stamps_ns[-1])

@@ -52,12 +52,14 @@ class ExosystemParams:
         if self.n_coupled > self.n_cardiac:
             raise ValueError(
                 f'ExosystemParams.n_coupled ({self.n_coupled}) must not exceed n_cardiac ({self.n_cardiac}), '
-                'as in section II of the paper')
+                'as in section II of the paper'
+            )
         if self.n_harmonics == 0:
             raise ValueError('ExosystemParams: n_respiratory + n_cardiac + 2 n_coupled must be at least 1')
         if not (math.isfinite(self.min_separation) and self.min_separation > 0.0):
             raise ValueError(
-                f'ExosystemParams.min_separation must be a positive frequency in rad/s, got {self.min_separation!r}')
+                f'ExosystemParams.min_separation must be a positive frequency in rad/s, got {self.min_separation!r}'
+            )
 
     @property
     def n_harmonics(self) -> int:
@@ -105,15 +107,16 @@ def exosystem_matrices(omegas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     [w_0, w_1..w_N, w_{N+1}..w_{2N}] (the 3-axis matrices are kron(S, I_3), kron(Q, I_3))."""
     n = omegas.shape[0]
     s = np.zeros((2 * n + 1, 2 * n + 1))
-    s[1:n + 1, n + 1:] = np.eye(n)
-    s[n + 1:, 1:n + 1] = -np.diag(omegas ** 2)
+    s[1 : n + 1, n + 1 :] = np.eye(n)
+    s[n + 1 :, 1 : n + 1] = -np.diag(omegas**2)
     q = np.zeros((1, 2 * n + 1))
-    q[0, :n + 1] = 1.0
+    q[0, : n + 1] = 1.0
     return s, q
 
 
-def observer_gain(omegas: np.ndarray, decay_rate: float,
-                  active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def observer_gain(
+    omegas: np.ndarray, decay_rate: float, active: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-axis observer gain G_0 = (g_pos (N+1,), g_vel (N,)) placing sigma(S - G_0 Q).
 
     Every open-loop eigenvalue mu (0 and +-j Omega_i of the active oscillators) moves to
@@ -144,14 +147,19 @@ def observer_gain(omegas: np.ndarray, decay_rate: float,
     g_pos = np.zeros(n + 1)
     g_vel = np.zeros(n)
     g_pos[0] = ell[0].real
-    ell_plus = ell[1:1 + idx.size]
+    ell_plus = ell[1 : 1 + idx.size]
     g_pos[1 + idx] = 2.0 * ell_plus.real
     g_vel[idx] = 2.0 * (1j * omegas[idx] * ell_plus).real
     return g_pos, g_vel
 
 
-def sampled_observer_radius(omegas: np.ndarray, g_pos: np.ndarray, g_vel: np.ndarray, interval: float,
-                            active: np.ndarray | None = None) -> float:
+def sampled_observer_radius(
+    omegas: np.ndarray,
+    g_pos: np.ndarray,
+    g_vel: np.ndarray,
+    interval: float,
+    active: np.ndarray | None = None,
+) -> float:
     """Spectral radius of the observer error map over one sensor interval [s] when the error of
     each sample is held until the next (x+ = (E - F G_0 Q) x, E = exp(S T), F = int_0^T exp(S s) ds).
 
@@ -182,12 +190,17 @@ def oscillator_flow(omegas: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
     c = np.cos(omegas * dt)
     s = np.sin(omegas * dt)
     s_over = s / omegas
-    return (c, s_over, -omegas * s, c, s_over, (1.0 - c) / omegas ** 2, c - 1.0, s_over)
+    return (c, s_over, -omegas * s, c, s_over, (1.0 - c) / omegas**2, c - 1.0, s_over)
 
 
-def propagate(positions: np.ndarray, velocities: np.ndarray, omegas: np.ndarray, dt: float,
-              pos_input: np.ndarray | None = None, vel_input: np.ndarray | None = None,
-              ) -> tuple[np.ndarray, np.ndarray]:
+def propagate(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    omegas: np.ndarray,
+    dt: float,
+    pos_input: np.ndarray | None = None,
+    vel_input: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Exosystem state after ``dt`` [s] (eq. 17), with an optional constant input (observer
     correction) added to dw/dt. Exact for any dt: the flow is rotation in each oscillator plane."""
     e11, e12, e21, e22, f11, f12, f21, f22 = oscillator_flow(omegas, dt)
@@ -203,5 +216,13 @@ def propagate(positions: np.ndarray, velocities: np.ndarray, omegas: np.ndarray,
     return new_pos, new_vel
 
 
-__all__ = ['ExosystemParams', 'active_oscillators', 'exosystem_matrices', 'harmonic_frequencies',
-           'observer_gain', 'oscillator_flow', 'propagate', 'sampled_observer_radius']
+__all__ = [
+    'ExosystemParams',
+    'active_oscillators',
+    'exosystem_matrices',
+    'harmonic_frequencies',
+    'observer_gain',
+    'oscillator_flow',
+    'propagate',
+    'sampled_observer_radius',
+]

@@ -56,8 +56,9 @@ def partial_sums(positions: np.ndarray, velocities: np.ndarray) -> tuple[np.ndar
     return np.cumsum(positions, axis=0), _with_zero_row(np.cumsum(velocities, axis=0))
 
 
-def rho(positions: np.ndarray, velocities: np.ndarray,
-        params: PhantomParams) -> tuple[np.ndarray, np.ndarray]:
+def rho(
+    positions: np.ndarray, velocities: np.ndarray, params: PhantomParams
+) -> tuple[np.ndarray, np.ndarray]:
     """z = rho(w), the inverse of eq. (35). Raises ``KinematicsError`` outside the workspace."""
     y_sum, yd_sum = partial_sums(positions, velocities)
     z_sum = inverse_kinematics_rows(y_sum, params)
@@ -74,8 +75,9 @@ def rho_inverse(z_pos: np.ndarray, z_vel: np.ndarray, params: PhantomParams) -> 
     return np.diff(y_sum, axis=0, prepend=0.0), np.diff(yd_sum, axis=0)
 
 
-def rho_inverse_differential(z_pos: np.ndarray, z_vel: np.ndarray, dz_pos: np.ndarray, dz_vel: np.ndarray,
-                             params: PhantomParams) -> tuple[np.ndarray, np.ndarray]:
+def rho_inverse_differential(
+    z_pos: np.ndarray, z_vel: np.ndarray, dz_pos: np.ndarray, dz_vel: np.ndarray, params: PhantomParams
+) -> tuple[np.ndarray, np.ndarray]:
     """(d rho^-1 / dz)(z) applied to the increment dz: maps a joint-space correction of eq. (43)
     to the Cartesian exosystem coordinates w (first order, exact derivative)."""
     z_sum = np.cumsum(z_pos, axis=0)
@@ -88,21 +90,23 @@ def rho_inverse_differential(z_pos: np.ndarray, z_vel: np.ndarray, dz_pos: np.nd
     return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
 
 
-def phi(z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray,
-        params: PhantomParams) -> tuple[np.ndarray, np.ndarray]:
+def phi(
+    z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray, params: PhantomParams
+) -> tuple[np.ndarray, np.ndarray]:
     """dz/dt = phi(z) of eq. (36) for the exact internal model (see module docstring)."""
     z_sum = np.cumsum(z_pos, axis=0)
     v_sum = _with_zero_row(np.cumsum(z_vel, axis=0))
     positions, _ = rho_inverse(z_pos, z_vel, params)
-    ydd_sum = _with_zero_row(np.cumsum(-(omegas ** 2)[:, None] * positions[1:], axis=0))
+    ydd_sum = _with_zero_row(np.cumsum(-(omegas**2)[:, None] * positions[1:], axis=0))
     rhs = ydd_sum - second_derivative_rows(z_sum, v_sum, v_sum, params)
     dv_sum = _with_zero_row(_solve_rows(jacobian_rows(z_sum[1:], params), rhs[1:]))
     dz_pos = np.vstack((np.zeros((1, 3)), z_vel))
     return dz_pos, np.diff(dv_sum, axis=0)
 
 
-def joint_reference(positions: np.ndarray, velocities: np.ndarray, omegas: np.ndarray,
-                    params: PhantomParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def joint_reference(
+    positions: np.ndarray, velocities: np.ndarray, omegas: np.ndarray, params: PhantomParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(R_1 z, R_2 z, Phi(z)) of eqs. (38)-(40) for z = rho(w), computed from w directly:
     theta_ref = p^-1(Q w), dtheta_ref = J^-1 dy_ref/dt, ddtheta_ref = J^-1 (d2y_ref/dt2 - H[dtheta, dtheta]).
 
@@ -110,19 +114,21 @@ def joint_reference(positions: np.ndarray, velocities: np.ndarray, omegas: np.nd
     """
     y = positions.sum(axis=0)
     yd = velocities.sum(axis=0)
-    ydd = -(omegas ** 2) @ positions[1:]
+    ydd = -(omegas**2) @ positions[1:]
     theta = inverse_kinematics_rows(y[None, :], params)
     jac = jacobian_rows(theta, params)[0]
     dtheta = np.linalg.solve(jac, yd)
-    ddtheta = np.linalg.solve(jac, ydd - second_derivative_rows(theta, dtheta[None, :], dtheta[None, :],
-                                                                params)[0])
+    ddtheta = np.linalg.solve(
+        jac, ydd - second_derivative_rows(theta, dtheta[None, :], dtheta[None, :], params)[0]
+    )
     return theta[0], dtheta, ddtheta
 
 
-def linearised_joint_reference(z_pos: np.ndarray, z_vel: np.ndarray,
-                               omegas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def linearised_joint_reference(
+    z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(R_1 z, R_2 z, ddtheta_ref) of the linearised internal model dz/dt = S z."""
-    return z_pos.sum(axis=0), z_vel.sum(axis=0), -(omegas ** 2) @ z_pos[1:]
+    return z_pos.sum(axis=0), z_vel.sum(axis=0), -(omegas**2) @ z_pos[1:]
 
 
 def gamma(z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray, params: PhantomParams) -> np.ndarray:
@@ -134,5 +140,14 @@ def gamma(z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray, params: Phan
     return inverse_dynamics(theta, dtheta, dz_vel.sum(axis=0), params)
 
 
-__all__ = ['INTERNAL_MODELS', 'gamma', 'joint_reference', 'linearised_joint_reference', 'partial_sums', 'phi',
-           'rho', 'rho_inverse', 'rho_inverse_differential']
+__all__ = [
+    'INTERNAL_MODELS',
+    'gamma',
+    'joint_reference',
+    'linearised_joint_reference',
+    'partial_sums',
+    'phi',
+    'rho',
+    'rho_inverse',
+    'rho_inverse_differential',
+]

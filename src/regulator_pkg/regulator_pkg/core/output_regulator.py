@@ -8,21 +8,28 @@ Per control step t_k (``OutputRegulator.step``):
    evaluated in closed form (``exosystem.propagate``), and the correction G e is mapped to w
    coordinates by d rho^-1 / dz. G = Sigma G_0 C_1 as in the proof of the claim; with the per-axis
    G_0 = g_0 (x) I_3 and Sigma = I (x) C_1^-1 this is G = g_0 (x) I_3 (each joint's error feeds its
-   own oscillators with the same gains). The error p^-1(y_s) - R_1 z is held between samples.
-   With the linearised internal model the state is z itself (joint-space oscillators).
+   own oscillators with the same gains). The error of a sample is held until the next one (at
+   most ``max_correction_interval``): the sampled-data form of the continuous observer. With the
+   linearised internal model the state is z itself (joint-space oscillators).
 2. Frequency estimates newly due rebuild S and G; the oscillator states carry over, so the
    reference stays continuous. Oscillators that coincide (closer than ``min_separation``) are
-   merged; unusable estimates keep the previous frequencies (both counted, with a message).
-3. The internal model is propagated from the last sample to t_k + command_lead, the middle of
-   the interval over which the (zero-order-held) torque acts: this compensates the sample age
-   (up to one sensor period) and the control period.
+   merged; unusable or implausible estimates keep the previous frequencies (counted, with a
+   message). Before the first estimate the configured initial frequencies are used.
+3. The internal model is propagated in closed form from the last sample to t_k (this
+   compensates the sample's age, up to one sensor period) and, for the feedforward gamma, to
+   t_k + command_lead (half a control period by default: the middle of the interval over which
+   the zero-order-held torque acts).
 4. Control law, eq. (42): tau = gamma(z) + K_1 (theta - R_1 z) + K_2 (dtheta - R_2 z), with
    K_1 = -omega_n^2 M(0), K_2 = -2 zeta omega_n M(0) (negative definite: the paper's sign
-   convention puts the minus sign in the gains). During the soft start the reference is blended
-   from the robot's configuration at the first sample to R_1 z with a quintic (C^2) ramp, exact
-   derivatives included. The torque is clipped at the peak limits; nothing in the regulator
-   integrates the tracking error (the internal model is driven by the heart measurement only),
-   so clipping cannot wind up.
+   convention puts the minus sign in the gains). Departure: the velocity and acceleration
+   references are the exact time derivatives of R_1 z along the observer trajectory (R_2 z plus
+   the held correction R_1 G e), so the robot is asked for a motion consistent with its position
+   reference; with R_2 z as printed the innovation makes them inconsistent and the benchmark
+   error grows (oracle run, 12 harmonics, omega_n = 150 rad/s: 0.165 -> 0.220 mm). During the soft
+   start the reference is blended from the robot's configuration at the first sample to R_1 z with a
+   quintic (C^2) ramp, exact derivatives included. The torque is clipped at the peak limits;
+   nothing in the regulator integrates the tracking error (the internal model is driven by the
+   heart measurement only), so clipping cannot wind up.
 
 Bad inputs never raise out of ``step`` and never produce a non-finite torque: they are counted in
 ``counters`` and described in ``pop_messages()``; the answer is the safe command (gravity
@@ -69,10 +76,6 @@ class RegulatorParams:
         initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
             (section IV.A: 2.146 and 12.591 rad/s).
         observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s].
-        observer_initial_decay_rate: the decay rate at the first heart sample [1/s]; it ramps
-            (quintic) to ``observer_decay_rate`` over ``observer_initial_duration`` (fast
-            initial convergence without the noise of a fast observer later).
-        observer_initial_duration: length of that start-up ramp [s] (0 = none).
         feedback_natural_frequency: omega_n [rad/s] of K_1 = -omega_n^2 M(0).
         feedback_damping_ratio: zeta of K_2 = -2 zeta omega_n M(0).
         control_rate: control rate [Hz] (for the command lead).
@@ -89,8 +92,6 @@ class RegulatorParams:
     initial_w_r: float = 2.146
     initial_w_c: float = 12.591
     observer_decay_rate: float = 2.0
-    observer_initial_decay_rate: float = 6.0
-    observer_initial_duration: float = 0.0
     feedback_natural_frequency: float = 150.0
     feedback_damping_ratio: float = 1.0
     control_rate: float = 1000.0
@@ -105,15 +106,21 @@ class RegulatorParams:
             raise ValueError(f'RegulatorParams.exosystem must be ExosystemParams, got {self.exosystem!r}')
         if self.internal_model not in INTERNAL_MODELS:
             raise ValueError(
-                f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}')
-        positive = ('observer_decay_rate', 'observer_initial_decay_rate', 'feedback_natural_frequency', 'feedback_damping_ratio',
-                    'control_rate', 'max_correction_interval')
+                f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}'
+            )
+        positive = (
+            'observer_decay_rate',
+            'feedback_natural_frequency',
+            'feedback_damping_ratio',
+            'control_rate',
+            'max_correction_interval',
+        )
         for name in positive:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be positive, got {getattr(self, name)!r}')
             object.__setattr__(self, name, value)
-        for name in ('command_lead_periods', 'soft_start_duration', 'observer_initial_duration'):
+        for name in ('command_lead_periods', 'soft_start_duration'):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be non-negative, got {getattr(self, name)!r}')
@@ -121,17 +128,25 @@ class RegulatorParams:
         for name in ('w_r_range', 'w_c_range'):
             lo, hi = (float(v) for v in getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-                raise ValueError(f'RegulatorParams.{name} must be (low, high) with 0 < low < high, got '
-                                 f'{getattr(self, name)!r}')
+                raise ValueError(
+                    f'RegulatorParams.{name} must be (low, high) with 0 < low < high, got '
+                    f'{getattr(self, name)!r}'
+                )
             object.__setattr__(self, name, (lo, hi))
         if not self.frequencies_plausible(self.initial_w_r, self.initial_w_c):
             raise ValueError(
                 f'RegulatorParams.initial_w_r={self.initial_w_r!r} / initial_w_c={self.initial_w_c!r} must be '
-                f'finite, within w_r_range {self.w_r_range} / w_c_range {self.w_c_range}, with w_c > w_r')
+                f'finite, within w_r_range {self.w_r_range} / w_c_range {self.w_c_range}, with w_c > w_r'
+            )
 
     def frequencies_plausible(self, w_r: float, w_c: float) -> bool:
-        return (math.isfinite(w_r) and math.isfinite(w_c) and self.w_r_range[0] <= w_r <= self.w_r_range[1]
-                and self.w_c_range[0] <= w_c <= self.w_c_range[1] and w_c > w_r)
+        return (
+            math.isfinite(w_r)
+            and math.isfinite(w_c)
+            and self.w_r_range[0] <= w_r <= self.w_r_range[1]
+            and self.w_c_range[0] <= w_c <= self.w_c_range[1]
+            and w_c > w_r
+        )
 
     @property
     def command_lead(self) -> float:
@@ -146,14 +161,28 @@ def _quintic_ramp(s: float) -> tuple[float, float, float]:
     if s <= 0.0:
         return 0.0, 0.0, 0.0
     s2 = s * s
-    return (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) ** 2,
-            60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+    return (
+        s2 * s * (10.0 - 15.0 * s + 6.0 * s2),
+        30.0 * s2 * (1.0 - s) ** 2,
+        60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+    )
 
 
 COUNTER_NAMES = (
-    'steps', 'heart_samples_used', 'estimates_applied', 'non_finite_joint_states', 'non_finite_heart_samples',
-    'stale_heart_samples', 'ik_failures', 'unusable_estimates', 'implausible_estimates', 'merged_oscillators',
-    'internal_model_failures', 'non_finite_torques', 'safe_commands', 'waiting_for_heart_steps',
+    'steps',
+    'heart_samples_used',
+    'estimates_applied',
+    'non_finite_joint_states',
+    'non_finite_heart_samples',
+    'stale_heart_samples',
+    'ik_failures',
+    'unusable_estimates',
+    'implausible_estimates',
+    'merged_oscillators',
+    'internal_model_failures',
+    'non_finite_torques',
+    'safe_commands',
+    'waiting_for_heart_steps',
     'saturated_steps',
 )
 
@@ -161,8 +190,9 @@ COUNTER_NAMES = (
 class OutputRegulator:
     """The controller core (``TrackingController`` protocol): ``step(inputs) -> ControlOutput``."""
 
-    def __init__(self, params: RegulatorParams = RegulatorParams(),
-                 phantom: PhantomParams = DEFAULT_PARAMS) -> None:
+    def __init__(
+        self, params: RegulatorParams = RegulatorParams(), phantom: PhantomParams = DEFAULT_PARAMS
+    ) -> None:
         self.params = params
         self.phantom = phantom
         n = params.exosystem.n_harmonics
@@ -174,7 +204,7 @@ class OutputRegulator:
         self._k1_rows = self.k1.tolist()
         self._k2_rows = self.k2.tolist()
         self._lead_ns = int(round(params.command_lead * 1e9))
-        self._tau_peak = np.array(phantom.torque_peak)
+        self._tau_peak_list = [float(v) for v in phantom.torque_peak]
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
         self._messages: list[str] = []
         # Observer state at the anchor time (exact model: w_hat [m, m/s]; linearised: z [rad, rad/s]).
@@ -188,13 +218,9 @@ class OutputRegulator:
         self._hold_ns = int(round(params.max_correction_interval * 1e9))
         self._start_ns: int | None = None
         self._theta_start = (0.0, 0.0, 0.0)
-        self._stacked = np.zeros((4 * n, 3))
-        self._corr_pos_sum = np.zeros(3)
-        self._corr_vel_sum = np.zeros(3)
+        self._stacked = np.zeros((3 * n, 3))
+        self._coeff = np.zeros((3, 3 * n))
         self._last_theta = np.zeros(3)
-        self._decay = (params.observer_initial_decay_rate if params.observer_initial_duration > 0.0
-                       else params.observer_decay_rate)
-        self._fast_until_ns: int | None = None
         self.w_r = params.initial_w_r
         self.w_c = params.initial_w_c
         self._set_frequencies(self.w_r, self.w_c)
@@ -236,28 +262,48 @@ class OutputRegulator:
             self._apply_estimate(estimate, t_ns)
         if self._anchor_ns is None:
             self.counters['waiting_for_heart_steps'] += 1
-            return self._safe(theta if joints_ok else self._last_theta, dtheta if joints_ok else None, None,
-                              count=False)
+            return self._safe(
+                theta if joints_ok else self._last_theta, dtheta if joints_ok else None, None, count=False
+            )
         if not joints_ok:
             return self._safe(self._last_theta, None, self._reference_at(t_ns))
         if self._start_ns is None:
             self._start_ns = t_ns
             self._theta_start = tuple(q)
         try:
-            th_r, dth_r, ddth_r, reference = self._joint_reference_at(t_ns, with_reference=True)
             t_ff_ns = t_ns + self._lead_ns
-            ff_ref = self._joint_reference_at(t_ff_ns) if self._lead_ns else (th_r, dth_r, ddth_r)
+            ff_ref, reference = self._joint_reference_at(t_ff_ns)
         except (KinematicsError, np.linalg.LinAlgError) as exc:
-            self._count('internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})')
+            self._count(
+                'internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})'
+            )
             return self._safe(theta, dtheta, None)
-        th_c, dth_c, _ = self._soft_start(t_ns, th_r, dth_r, ddth_r)
+        # R_1 z, R_2 z at t_k by Taylor from t_k + h (h = command lead): the error, h^3/6 and h^2/2
+        # times the reference's jerk, is below 1e-8 rad at h = 0.5 ms on the benchmark heart.
+        h = -self._lead_ns * NS
+        th_f, dth_f, ddth_f = ff_ref
+        th_r = tuple(th_f[i] + h * dth_f[i] + 0.5 * h * h * ddth_f[i] for i in range(3))
+        dth_r = tuple(dth_f[i] + h * ddth_f[i] for i in range(3))
+        if reference is None:  # linearised: the POI estimate is p(R_1 z)
+            reference = forward_kinematics_rows(np.array([th_r]), self.phantom)[0]
+        else:
+            reference = reference[0] + h * reference[1] + 0.5 * h * h * reference[2]
+        th_c, dth_c, _ = self._soft_start(t_ns, th_r, dth_r, ddth_f)
         ff = inverse_dynamics_floats(*self._soft_start(t_ff_ns, *ff_ref), self.phantom)
         e = [q[i] - th_c[i] for i in range(3)]
         de = [dq[i] - dth_c[i] for i in range(3)]
         k1, k2 = self._k1_rows, self._k2_rows
-        tau = [ff[i] + k1[i][0] * e[0] + k1[i][1] * e[1] + k1[i][2] * e[2]
-               + k2[i][0] * de[0] + k2[i][1] * de[1] + k2[i][2] * de[2] for i in range(3)]
-        if not all(math.isfinite(v) for v in tau) or not np.all(np.isfinite(reference)):
+        tau = [
+            ff[i]
+            + k1[i][0] * e[0]
+            + k1[i][1] * e[1]
+            + k1[i][2] * e[2]
+            + k2[i][0] * de[0]
+            + k2[i][1] * de[1]
+            + k2[i][2] * de[2]
+            for i in range(3)
+        ]
+        if not all(math.isfinite(v) for v in tau) or not all(math.isfinite(v) for v in reference.tolist()):
             self._count('non_finite_torques', f't={t_ns} ns: control law gave non-finite torque {tau}')
             return self._safe(theta, dtheta, None)
         return ControlOutput(tau=self._clip(tau), reference=reference)
@@ -286,10 +332,8 @@ class OutputRegulator:
             self._restack()
 
     def _restack(self) -> None:
-        """Cache [w_1..w_N; w_{N+1}..w_{2N}; corrections] for the closed-form sums (``_sums_at``)."""
-        self._stacked = np.vstack((self._pos[1:], self._vel, self._corr_pos[1:], self._corr_vel))
-        self._corr_pos_sum = self._corr_pos.sum(axis=0)
-        self._corr_vel_sum = self._corr_vel.sum(axis=0)
+        """Cache [w_1..w_N; w_{N+1..2N} + u_w; u_v] for the closed-form sums (``_sums_at``)."""
+        self._stacked = np.vstack((self._pos[1:], self._vel + self._corr_pos[1:], self._corr_vel))
 
     def _feed_samples(self, inputs: StepInputs) -> None:
         heart = inputs.heart
@@ -298,13 +342,17 @@ class OutputRegulator:
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
                 continue
             if self._anchor_ns is not None and stamp_ns <= self._last_sample_ns:
-                self._count('stale_heart_samples',
-                            f'heart sample t={stamp_ns} ns is not newer than the last one ({self._last_sample_ns} ns)')
+                self._count(
+                    'stale_heart_samples',
+                    f'heart sample t={stamp_ns} ns is not newer than the last one ({self._last_sample_ns} ns)',
+                )
                 continue
             try:
                 theta_meas = inverse_kinematics_rows(y[None, :], self.phantom)[0]
             except KinematicsError as exc:
-                self._count('ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})')
+                self._count(
+                    'ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})'
+                )
                 continue
             if self._anchor_ns is None:
                 self._initialise(stamp_ns, y, theta_meas)
@@ -312,29 +360,18 @@ class OutputRegulator:
                 continue
             self._reanchor(stamp_ns)
             self._last_sample_ns = stamp_ns
-            if self._fast_until_ns is not None:
-                self._schedule_decay(stamp_ns)
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
             except (KinematicsError, np.linalg.LinAlgError) as exc:
-                self._count('internal_model_failures',
-                            f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})')
+                self._count(
+                    'internal_model_failures',
+                    f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})',
+                )
                 continue
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
             self._restack()
             self.counters['heart_samples_used'] += 1
-
-    def _schedule_decay(self, stamp_ns: int) -> None:
-        """Start-up phase: the decay rate ramps (quintic) from observer_initial_decay_rate to
-        observer_decay_rate over observer_initial_duration; G is redesigned every sample."""
-        p = self.params
-        progress = 1.0 - (self._fast_until_ns - stamp_ns) * NS / p.observer_initial_duration
-        if progress >= 1.0:
-            self._fast_until_ns = None
-        sig = _quintic_ramp(progress)[0]
-        self._decay = p.observer_initial_decay_rate + sig * (p.observer_decay_rate - p.observer_initial_decay_rate)
-        self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
 
     def _initialise(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray) -> None:
         """First sample: the constant w_0 starts at it, every oscillator at rest."""
@@ -344,8 +381,6 @@ class OutputRegulator:
         self._anchor_ns = stamp_ns
         self._last_sample_ns = stamp_ns
         self._hold_until_ns = stamp_ns
-        if self.params.observer_initial_duration > 0.0:
-            self._fast_until_ns = stamp_ns + int(round(self.params.observer_initial_duration * 1e9))
         self._restack()
 
     def _correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -363,16 +398,20 @@ class OutputRegulator:
     # -- frequencies ----------------------------------------------------------------------
     def _apply_estimate(self, estimate: FrequencyEstimate, t_ns: int) -> None:
         if not estimate.usable:
-            self._count('unusable_estimates',
-                        f'estimate t_b={estimate.stamp_ns} ns unusable (status {estimate.status!r}, '
-                        f'w_r={estimate.w_r!r}, w_c={estimate.w_c!r}); keeping w_r={self.w_r:.4f}, '
-                        f'w_c={self.w_c:.4f} rad/s')
+            self._count(
+                'unusable_estimates',
+                f'estimate t_b={estimate.stamp_ns} ns unusable (status {estimate.status!r}, '
+                f'w_r={estimate.w_r!r}, w_c={estimate.w_c!r}); keeping w_r={self.w_r:.4f}, '
+                f'w_c={self.w_c:.4f} rad/s',
+            )
             return
         if not self.params.frequencies_plausible(estimate.w_r, estimate.w_c):
-            self._count('implausible_estimates',
-                        f'estimate t_b={estimate.stamp_ns} ns implausible (w_r={estimate.w_r!r}, '
-                        f'w_c={estimate.w_c!r} outside {self.params.w_r_range} / {self.params.w_c_range} or '
-                        f'w_c <= w_r); keeping w_r={self.w_r:.4f}, w_c={self.w_c:.4f} rad/s')
+            self._count(
+                'implausible_estimates',
+                f'estimate t_b={estimate.stamp_ns} ns implausible (w_r={estimate.w_r!r}, '
+                f'w_c={estimate.w_c!r} outside {self.params.w_r_range} / {self.params.w_c_range} or '
+                f'w_c <= w_r); keeping w_r={self.w_r:.4f}, w_c={self.w_c:.4f} rad/s',
+            )
             return
         self._reanchor(t_ns)
         self._set_frequencies(float(estimate.w_r), float(estimate.w_c))
@@ -387,9 +426,11 @@ class OutputRegulator:
         if not np.all(active):
             labels = exo.labels()
             merged = [f'{labels[i]} = {omegas[i]:.4f}' for i in np.flatnonzero(~active)]
-            self._count('merged_oscillators',
-                        f'w_r={w_r:.4f}, w_c={w_c:.4f} rad/s make oscillators coincide (closer than '
-                        f'{exo.min_separation} rad/s to another or to 0): merged {", ".join(merged)}')
+            self._count(
+                'merged_oscillators',
+                f'w_r={w_r:.4f}, w_c={w_c:.4f} rad/s make oscillators coincide (closer than '
+                f'{exo.min_separation} rad/s to another or to 0): merged {", ".join(merged)}',
+            )
             for i in np.flatnonzero(~active):
                 partner = self._partner(omegas, active, i, exo.min_separation)
                 if partner is None:
@@ -405,7 +446,7 @@ class OutputRegulator:
         self._omegas_raw = omegas
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
-        self._g_pos, self._g_vel = observer_gain(omegas, self._decay, active)
+        self._g_pos, self._g_vel = observer_gain(omegas, self.params.observer_decay_rate, active)
         self._restack()
 
     @staticmethod
@@ -422,34 +463,36 @@ class OutputRegulator:
         y_ref = Q w_hat; linearised (R_1 z and its derivatives) [rad, rad/s, rad/s^2].
 
         Along eq. (43) d/dt(R_1 z) = R_2 z + R_1 G e: the held correction is part of the
-        derivative, so the robot is asked for a motion consistent with its position reference
-        (docs: "departures"). Closed form from the anchor (no full propagation)."""
-        if t_ns > self._hold_until_ns and self._hold_until_ns > self._anchor_ns:
-            pos, vel = self._propagated(t_ns)  # sensor gap: correction over, free flow
+        derivative, so the robot is asked for a motion consistent with its position reference.
+        Closed form from the anchor state (w, v) and held correction (u_w, u_v), per oscillator
+        with c = cos(Omega dt), s = sin(Omega dt):
+            sum w(t)   = w_0 + dt u_w0 + sum [c w + s/Omega (v + u_w) + (1 - c)/Omega^2 u_v]
+            d/dt       = u_w0 + sum [-Omega s w + c (v + u_w) + s/Omega u_v]
+            d2/dt2     = sum [-Omega^2 c w - Omega s (v + u_w) + c u_v]
+        """
+        if t_ns > self._hold_until_ns:
+            pos, vel = self._propagated(t_ns)  # sensor gap: correction over, free flow (rare)
             om = self._omegas
             return pos.sum(axis=0), vel.sum(axis=0), -(om * om) @ pos[1:]
         dt = (t_ns - self._anchor_ns) * NS
         om = self._omegas
+        n = om.shape[0]
         c = np.cos(om * dt)
         s = np.sin(om * dt)
-        so = s / om
         om_s = om * s
-        cm1 = c - 1.0
-        live = t_ns <= self._hold_until_ns
-        if live:
-            coeff = np.array([np.concatenate((c, so, so, -cm1 / (om * om))),
-                              np.concatenate((-om_s, c, cm1, so)),
-                              np.concatenate((-om * om * c, -om_s, -om_s, cm1))])
-            sums = coeff @ self._stacked
-            sums[0] += self._pos[0] + dt * self._corr_pos[0]
-            sums[1] += self._corr_pos_sum
-            sums[2] += self._corr_vel_sum
-        else:
-            n = om.shape[0]
-            coeff = np.array([np.concatenate((c, so)), np.concatenate((-om_s, c)),
-                              np.concatenate((-om * om * c, -om_s))])
-            sums = coeff @ self._stacked[:2 * n]
-            sums[0] += self._pos[0]
+        coeff = self._coeff
+        coeff[0, :n] = c
+        coeff[0, n : 2 * n] = s / om
+        coeff[0, 2 * n :] = (1.0 - c) / (om * om)
+        coeff[1, :n] = -om_s
+        coeff[1, n : 2 * n] = c
+        coeff[1, 2 * n :] = coeff[0, n : 2 * n]
+        coeff[2, :n] = -(om * om) * c
+        coeff[2, n : 2 * n] = -om_s
+        coeff[2, 2 * n :] = c
+        sums = coeff @ self._stacked
+        sums[0] += self._pos[0] + dt * self._corr_pos[0]
+        sums[1] += self._corr_pos[0]
         return sums[0], sums[1], sums[2]
 
     def _reference_from_sums(self, pos_sum: np.ndarray) -> np.ndarray:
@@ -461,15 +504,15 @@ class OutputRegulator:
     def _reference_at(self, t_ns: int) -> np.ndarray:
         return self._reference_from_sums(self._sums_at(t_ns)[0])
 
-    def _joint_reference_at(self, t_ns: int, with_reference: bool = False) -> tuple:
-        """(theta_ref, dtheta_ref, ddtheta_ref) = (R_1 z, R_2 z, Phi(z)) at t_ns (eqs. 38-40), and the
-        POI estimate if ``with_reference``."""
+    def _joint_reference_at(self, t_ns: int) -> tuple[tuple, tuple]:
+        """((theta_ref, dtheta_ref, ddtheta_ref), (y, dy/dt, d2y/dt2)) at t_ns: R_1 z, R_2 z,
+        Phi(z) of eqs. (38)-(40), and (exact model only, else None) the POI estimate Q w_hat with
+        its derivatives."""
         p, v, a = self._sums_at(t_ns)
         if self.params.internal_model == 'exact':
-            out = joint_motion(tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist()), self.phantom)
-        else:
-            out = tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist())
-        return (*out, self._reference_from_sums(p)) if with_reference else out
+            joint = joint_motion(tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist()), self.phantom)
+            return joint, (p, v, a)
+        return (tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist())), None
 
     def _soft_start(self, t_ns: int, th: tuple, dth: tuple, ddth: tuple) -> tuple[tuple, tuple, tuple]:
         """Blend theta_start -> reference with the quintic ramp sigma, exact derivatives:
@@ -484,19 +527,23 @@ class OutputRegulator:
         ddsig /= duration * duration
         th0 = self._theta_start
         d = [th[i] - th0[i] for i in range(3)]
-        return (tuple(th0[i] + sig * d[i] for i in range(3)),
-                tuple(sig * dth[i] + dsig * d[i] for i in range(3)),
-                tuple(sig * ddth[i] + 2.0 * dsig * dth[i] + ddsig * d[i] for i in range(3)))
+        return (
+            tuple(th0[i] + sig * d[i] for i in range(3)),
+            tuple(sig * dth[i] + dsig * d[i] for i in range(3)),
+            tuple(sig * ddth[i] + 2.0 * dsig * dth[i] + ddsig * d[i] for i in range(3)),
+        )
 
     def _clip(self, tau) -> np.ndarray:
-        tau = np.asarray(tau, dtype=float)
-        clipped = np.clip(tau, -self._tau_peak, self._tau_peak)
-        if np.any(clipped != tau):
+        """tau clipped at the peak limits (counted when a joint was clipped) [N m]."""
+        values = [float(v) for v in tau]
+        clipped = [min(max(v, -lim), lim) for v, lim in zip(values, self._tau_peak_list)]
+        if clipped != values:
             self.counters['saturated_steps'] += 1
-        return clipped
+        return np.array(clipped)
 
-    def _safe(self, theta: np.ndarray, dtheta: np.ndarray | None, reference: np.ndarray | None,
-              count: bool = True) -> ControlOutput:
+    def _safe(
+        self, theta: np.ndarray, dtheta: np.ndarray | None, reference: np.ndarray | None, count: bool = True
+    ) -> ControlOutput:
         """Gravity compensation plus damping at ``theta``: holds the robot where it is."""
         if count:
             self.counters['safe_commands'] += 1

@@ -74,9 +74,11 @@ def inverse_dynamics_floats(theta: Vec3, dtheta: Vec3, ddtheta: Vec3, params: Ph
     b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
     w1_sq = w1 * w1
     n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
-    return (m11 * a1 + (a * w2 + b * w3) * w1,
-            i4 * a2 + m23 * a3 + i3 * cd * w3 * w3 - 0.5 * a * w1_sq + g0 * c2,
-            m23 * a2 + i5 * a3 - i3 * cd * w2 * w2 - 0.5 * b * w1_sq + n3)
+    return (
+        m11 * a1 + (a * w2 + b * w3) * w1,
+        i4 * a2 + m23 * a3 + i3 * cd * w3 * w3 - 0.5 * a * w1_sq + g0 * c2,
+        m23 * a2 + i5 * a3 - i3 * cd * w2 * w2 - 0.5 * b * w1_sq + n3,
+    )
 
 
 __all__ = ['inverse_dynamics_floats', 'joint_motion']

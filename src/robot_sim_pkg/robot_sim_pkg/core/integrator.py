@@ -8,7 +8,8 @@ fixed length: nothing here adapts dt, so a trajectory depends only on (x0, u seq
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,8 +30,9 @@ def rk4_step(f: Model, t: float, x: np.ndarray, u: np.ndarray, dt: float, params
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def rk4_substeps(f: Model, t: float, x: np.ndarray, u: np.ndarray, dt: float, substeps: int,
-                 params: Any) -> np.ndarray:
+def rk4_substeps(
+    f: Model, t: float, x: np.ndarray, u: np.ndarray, dt: float, substeps: int, params: Any
+) -> np.ndarray:
     """Integrate over [t, t + dt] with ``substeps`` equal RK4 steps of dt / substeps, ``u`` held.
 
     Substep i starts at t + i * (dt / substeps) (computed from the index, never accumulated).
@@ -43,8 +45,9 @@ def rk4_substeps(f: Model, t: float, x: np.ndarray, u: np.ndarray, dt: float, su
     return x
 
 
-def integrate_fixed_step(f: Model, t0: float, x0: np.ndarray, inputs: np.ndarray, dt: float, substeps: int,
-                         params: Any) -> np.ndarray:
+def integrate_fixed_step(
+    f: Model, t0: float, x0: np.ndarray, inputs: np.ndarray, dt: float, substeps: int, params: Any
+) -> np.ndarray:
     """States at t0 + k dt for k = 0..n under a piecewise-constant input sequence ``inputs`` (n, m).
 
     Returns an array (n + 1, len(x0)); row 0 is x0.

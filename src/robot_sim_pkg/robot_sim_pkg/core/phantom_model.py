@@ -216,8 +216,17 @@ def kinetic_energy(theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams 
     return 0.5 * float(dq @ inertia_matrix(theta, params) @ dq)
 
 
-def joint_accelerations(t2: float, t3: float, w1: float, w2: float, w3: float, u1: float, u2: float,
-                        u3: float, params: PhantomParams = DEFAULT_PARAMS) -> tuple[float, float, float]:
+def joint_accelerations(
+    t2: float,
+    t3: float,
+    w1: float,
+    w2: float,
+    w3: float,
+    u1: float,
+    u2: float,
+    u3: float,
+    params: PhantomParams = DEFAULT_PARAMS,
+) -> tuple[float, float, float]:
     """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) in scalars [rad/s^2] (theta1 does not enter).
 
     C(theta, dtheta) dtheta is expanded from the Christoffel symbols of M:

@@ -24,9 +24,11 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+
 from tracking_common_pkg.core.timing import step_stamp_ns
 
 from .phantom_model import PhantomParams, gravity_hold_torque, joint_accelerations
+
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -44,7 +46,11 @@ class PlantParams:
 
     def __post_init__(self) -> None:
         rate = self.control_rate
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (math.isfinite(rate) and rate > 0.0):
+        if (
+            isinstance(rate, bool)
+            or not isinstance(rate, (int, float))
+            or not (math.isfinite(rate) and rate > 0.0)
+        ):
             raise ValueError(f'PlantParams.control_rate must be a positive rate in Hz, got {rate!r}')
         object.__setattr__(self, 'control_rate', float(rate))
         substeps = self.substeps
@@ -80,8 +86,9 @@ class PhantomPlant:
         last_applied: torque applied over the last step [N m] (zeros before the first step).
     """
 
-    def __init__(self, phantom: PhantomParams, params: PlantParams, theta0=(0.0, 0.0, 0.0),
-                 dtheta0=(0.0, 0.0, 0.0)) -> None:
+    def __init__(
+        self, phantom: PhantomParams, params: PlantParams, theta0=(0.0, 0.0, 0.0), dtheta0=(0.0, 0.0, 0.0)
+    ) -> None:
         if not isinstance(phantom, PhantomParams):
             raise ValueError(f'PhantomPlant: phantom must be a PhantomParams, got {type(phantom).__name__}')
         if not isinstance(params, PlantParams):
@@ -97,7 +104,10 @@ class PhantomPlant:
         self._k = 0
         self.last_applied = np.zeros(3)
         self.counters: dict[str, int] = {
-            'steps': 0, 'saturated_steps': 0, 'saturated_joint_steps': 0, 'rejected_torques': 0,
+            'steps': 0,
+            'saturated_steps': 0,
+            'saturated_joint_steps': 0,
+            'rejected_torques': 0,
             'joint_limit_steps': 0,
         }
 
@@ -157,7 +167,8 @@ class PhantomPlant:
         x = rk4_phantom(self._x, applied, self.dt, self._substeps, self.phantom)
         if not all(math.isfinite(v) for v in x):
             raise FloatingPointError(
-                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied}')
+                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied}'
+            )
         self._x = x
         self._k += 1
         self.counters['steps'] += 1
@@ -167,8 +178,7 @@ class PhantomPlant:
         return self.last_applied.copy()
 
 
-def rk4_phantom(x, tau, dt: float, substeps: int,
-                phantom: PhantomParams) -> tuple[float, ...]:
+def rk4_phantom(x, tau, dt: float, substeps: int, phantom: PhantomParams) -> tuple[float, ...]:
     """x(t + dt) for x = [theta, dtheta] (6,) under constant ``tau`` (3,): ``substeps`` RK4 steps.
 
     Bit-identical to ``rk4_substeps(forward_dynamics_closed_form, t, x, tau, dt, substeps, phantom)``
@@ -200,8 +210,9 @@ def rk4_phantom(x, tau, dt: float, substeps: int,
     return q1, q2, q3, w1, w2, w3
 
 
-def watchdog_hold_torque(theta: np.ndarray, dtheta: np.ndarray, phantom: PhantomParams,
-                         damping: float) -> np.ndarray:
+def watchdog_hold_torque(
+    theta: np.ndarray, dtheta: np.ndarray, phantom: PhantomParams, damping: float
+) -> np.ndarray:
     """The stale-command fallback: gravity compensation plus joint damping, within peak limits [N m].
 
     tau = N(theta) - damping * dtheta, clipped at the peak limits; ``damping`` [N m s/rad] >= 0
