@@ -38,7 +38,7 @@ from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
 from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
 from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
-from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from regulator_pkg.core.output_regulator import OutputRegulator, RegulatorParams, preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.timing import EstimateSchedule
@@ -186,24 +186,25 @@ def main(argv=None) -> int:
     stamps, measured, truth = rec.stamps_ns, rec.positions, rec.truth_positions
     schedule = EstimateSchedule()
     phantom = PhantomParams()
-    default = RegulatorParams()
+    default = preset_params('default')
     oracle = oracle_estimates(stamps, rec.truth_frequencies, schedule)
     print(
         f'benchmark heart {args.bag} ({len(rec)} samples, {rec.sample_rate_hz:.1f} Hz), {duration:.1f} s closed '
         f'loop at {CONTROL_RATE:g} Hz; default model N_r, N_c, N_h = {default.exosystem.n_respiratory}, '
         f'{default.exosystem.n_cardiac}, {default.exosystem.n_coupled} '
-        f'({default.exosystem.n_harmonics} harmonics), observer decay {default.observer_decay_rate:g} 1/s, '
+        f'({default.exosystem.n_harmonics} harmonics), observer decay {default.observer_initial_decay_rate:g} -> '
+        f'{default.observer_decay_rate:g} 1/s over {default.observer_settling_time:g} s, '
         f'feedback omega_n {default.feedback_natural_frequency:g} rad/s'
     )
     if args.sweep:
         for orders in ((2, 3, 1), (3, 5, 2), (4, 6, 2), (4, 6, 3), (5, 6, 3), (5, 7, 4)):
-            for decay in (1.0, 2.0, 3.0):
-                params = replace(default, exosystem=ExosystemParams(*orders), observer_decay_rate=decay)
+            for final in (0.7, 1.0, 2.0):
+                params = replace(default, exosystem=ExosystemParams(*orders), observer_decay_rate=final)
                 r = run_case(stamps, measured, truth, params, oracle=oracle, duration_s=duration)
-                print(
-                    f'sweep orders {orders} decay {decay:g}: {describe("oracle", r, phantom.torque_continuous)}',
-                    flush=True,
+                label = (
+                    f'sweep orders {orders} decay {default.observer_initial_decay_rate:g} -> {final:g} 1/s'
                 )
+                print(f'{label}: {describe("oracle", r, phantom.torque_continuous)}', flush=True)
         return 0
     cases = [c.strip() for c in args.only.split(',') if c.strip()]
     for case in cases:
@@ -214,7 +215,7 @@ def main(argv=None) -> int:
         elif case == 'oracle':
             r = run_case(stamps, measured, truth, default, oracle=oracle, duration_s=duration)
         elif case == 'paper':
-            params = replace(default, exosystem=PAPER_EXOSYSTEM)
+            params = preset_params('paper')
             r = run_case(
                 stamps,
                 measured,

@@ -26,25 +26,30 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.task import Future
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+
 from tracking_common_pkg import topics
 
 from .core.cdr_stamp import stamp_from_cdr
 
 MESSAGE_CLASSES = {
-    'rosgraph_msgs/msg/Clock': Clock, 'geometry_msgs/msg/PointStamped': PointStamped,
-    'geometry_msgs/msg/Vector3Stamped': Vector3Stamped, 'std_msgs/msg/Header': Header,
-    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray, 'sensor_msgs/msg/JointState': JointState,
+    'rosgraph_msgs/msg/Clock': Clock,
+    'geometry_msgs/msg/PointStamped': PointStamped,
+    'geometry_msgs/msg/Vector3Stamped': Vector3Stamped,
+    'std_msgs/msg/Header': Header,
+    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
+    'sensor_msgs/msg/JointState': JointState,
     'std_msgs/msg/Float64MultiArray': Float64MultiArray,
 }
 LOG_TIMES = ('stamp', 'receive')
@@ -54,13 +59,27 @@ def rosbags_qos(profile: QoSProfile) -> Qos:
     """The rosbags spelling of an rclpy QoS profile (for the bag's offered_qos_profiles)."""
     zero = QosTime(sec=0, nsec=0)
     history = QosHistory.KEEP_ALL if profile.history == HistoryPolicy.KEEP_ALL else QosHistory.KEEP_LAST
-    reliability = (QosReliability.RELIABLE if profile.reliability == ReliabilityPolicy.RELIABLE
-                   else QosReliability.BEST_EFFORT)
-    durability = (QosDurability.TRANSIENT_LOCAL if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                  else QosDurability.VOLATILE)
-    return Qos(history=history, depth=int(profile.depth), reliability=reliability, durability=durability,
-               deadline=zero, lifespan=zero, liveliness=QosLiveliness.AUTOMATIC,
-               liveliness_lease_duration=zero, avoid_ros_namespace_conventions=False)
+    reliability = (
+        QosReliability.RELIABLE
+        if profile.reliability == ReliabilityPolicy.RELIABLE
+        else QosReliability.BEST_EFFORT
+    )
+    durability = (
+        QosDurability.TRANSIENT_LOCAL
+        if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        else QosDurability.VOLATILE
+    )
+    return Qos(
+        history=history,
+        depth=int(profile.depth),
+        reliability=reliability,
+        durability=durability,
+        deadline=zero,
+        lifespan=zero,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=zero,
+        avoid_ros_namespace_conventions=False,
+    )
 
 
 def write_stats(path: str, stats: dict) -> None:
@@ -76,17 +95,38 @@ class BagRecorder(Node):
 
     def __init__(self) -> None:
         super().__init__('bag_recorder')
-        self.declare_parameter('bag_path', '', ParameterDescriptor(
-            description='output bag directory (must not exist yet)'))
-        self.declare_parameter('topics', list(topics.TOPIC_TYPES), ParameterDescriptor(
-            description='topics to record (each must be a topic of the graph, tracking_common_pkg.topics)'))
-        self.declare_parameter('log_time', 'stamp', ParameterDescriptor(
-            description="'stamp' (message stamp, reproducible) or 'receive' (receive time)"))
-        self.declare_parameter('stats_file', '', ParameterDescriptor(
-            description='JSON counters written at shutdown and every stats_period s while running'))
-        self.declare_parameter('stats_period', 0.5, ParameterDescriptor(
-            description='s between progress rewrites of stats_file (0: only at shutdown)',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)]))
+        self.declare_parameter(
+            'bag_path', '', ParameterDescriptor(description='output bag directory (must not exist yet)')
+        )
+        self.declare_parameter(
+            'topics',
+            list(topics.TOPIC_TYPES),
+            ParameterDescriptor(
+                description='topics to record (each must be a topic of the graph, tracking_common_pkg.topics)'
+            ),
+        )
+        self.declare_parameter(
+            'log_time',
+            'stamp',
+            ParameterDescriptor(
+                description="'stamp' (message stamp, reproducible) or 'receive' (receive time)"
+            ),
+        )
+        self.declare_parameter(
+            'stats_file',
+            '',
+            ParameterDescriptor(
+                description='JSON counters written at shutdown and every stats_period s while running'
+            ),
+        )
+        self.declare_parameter(
+            'stats_period',
+            0.5,
+            ParameterDescriptor(
+                description='s between progress rewrites of stats_file (0: only at shutdown)',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)],
+            ),
+        )
         bag_path = str(self.get_parameter('bag_path').value)
         topic_names = list(self.get_parameter('topics').value)
         self._log_time = str(self.get_parameter('log_time').value)
@@ -94,11 +134,15 @@ class BagRecorder(Node):
         if not bag_path:
             raise ValueError("parameter 'bag_path' is required (output bag directory)")
         if Path(bag_path).exists():
-            raise ValueError(f"parameter 'bag_path': {bag_path} exists already; the recorder never overwrites")
+            raise ValueError(
+                f"parameter 'bag_path': {bag_path} exists already; the recorder never overwrites"
+            )
         unknown = [t for t in topic_names if t not in topics.TOPIC_TYPES]
         if unknown:
-            raise ValueError(f"parameter 'topics': {unknown} are not topics of the graph "
-                             f'(known: {sorted(topics.TOPIC_TYPES)})')
+            raise ValueError(
+                f"parameter 'topics': {unknown} are not topics of the graph "
+                f'(known: {sorted(topics.TOPIC_TYPES)})'
+            )
         if self._log_time not in LOG_TIMES:
             raise ValueError(f"parameter 'log_time' must be one of {LOG_TIMES}, got {self._log_time!r}")
 
@@ -112,14 +156,24 @@ class BagRecorder(Node):
         for name in topic_names:
             msgtype = topics.TOPIC_TYPES[name]
             qos = topics.TOPIC_QOS[name]
-            connection = self._writer.add_connection(name, msgtype, typestore=typestore,
-                                                     offered_qos_profiles=[rosbags_qos(qos)])
-            self._raw_subscriptions.append(self.create_subscription(
-                MESSAGE_CLASSES[msgtype], name, self._make_callback(name, msgtype, connection), qos, raw=True))
+            connection = self._writer.add_connection(
+                name, msgtype, typestore=typestore, offered_qos_profiles=[rosbags_qos(qos)]
+            )
+            self._raw_subscriptions.append(
+                self.create_subscription(
+                    MESSAGE_CLASSES[msgtype],
+                    name,
+                    self._make_callback(name, msgtype, connection),
+                    qos,
+                    raw=True,
+                )
+            )
         period = float(self.get_parameter('stats_period').value)
         if self._stats_file and period > 0.0:
             self.create_timer(period, self._write_progress)
-        self.get_logger().info(f'recording {len(topic_names)} topics to {bag_path} (log time: {self._log_time})')
+        self.get_logger().info(
+            f'recording {len(topic_names)} topics to {bag_path} (log time: {self._log_time})'
+        )
 
     def _make_callback(self, name: str, msgtype: str, connection):
         def callback(data: bytes) -> None:
@@ -134,8 +188,12 @@ class BagRecorder(Node):
         return callback
 
     def stats(self) -> dict:
-        return {'node': self.get_name(), 'published': {}, 'received': dict(self._received),
-                'counters': {f'unstamped{t.replace("/", "_")}': n for t, n in self._unstamped.items() if n}}
+        return {
+            'node': self.get_name(),
+            'published': {},
+            'received': dict(self._received),
+            'counters': {f'unstamped{t.replace("/", "_")}': n for t, n in self._unstamped.items() if n},
+        }
 
     def _write_progress(self) -> None:
         if self._received != self._last_written_counts:
@@ -163,12 +221,19 @@ def main(args=None) -> None:
         print(f'bag_recorder: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
-    # SingleThreadedExecutor on purpose: with raw subscriptions the EventsExecutor of the
-    # installed rclpy busy-loops, never matches publishers and ignores SIGINT (seen here).
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
-        executor.spin()
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        executor = EventsExecutor()
+    except ImportError:
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    never = Future()
+    try:
+        # Bounded waits only: rclpy 7.1's EventsExecutor, spinning without a timeout, stops
+        # dispatching (seen here: it busy-loops, matches nothing and ignores SIGINT).
+        while rclpy.ok(context=node.context):
+            executor.spin_until_future_complete(never, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

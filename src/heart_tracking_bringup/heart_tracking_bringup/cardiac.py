@@ -25,7 +25,7 @@ Exit codes: 0 ok, 1 usage, 2 bad input (bag, preset, parameter), 3 a node crashe
 from __future__ import annotations
 
 import argparse
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 import math
 from pathlib import Path
 import sys
@@ -35,7 +35,7 @@ from .runner import EXIT_BAD_INPUT, GraphRunner, print_progress
 
 
 def _timestamp() -> str:
-    return datetime.now(timezone.utc).strftime('%Y%m%d_%H%M%S')
+    return datetime.now(UTC).strftime('%Y%m%d_%H%M%S')
 
 
 def _experiment_from_args(args):
@@ -64,8 +64,11 @@ def _experiment_from_args(args):
 def cmd_run(args) -> int:
     exp = _experiment_from_args(args)
     out = Path(args.out) if args.out else Path('runs') / _timestamp() / exp.controller
-    print(f'cardiac run: {exp.controller} on {exp.bag} ({"lockstep" if exp.lockstep else "wall clock"}, '
-          f'{exp.control_rate:g} Hz) -> {out}', file=sys.stderr)
+    print(
+        f'cardiac run: {exp.controller} on {exp.bag} ({"lockstep" if exp.lockstep else "wall clock"}, '
+        f'{exp.control_rate:g} Hz) -> {out}',
+        file=sys.stderr,
+    )
     runner = GraphRunner(exp, out, progress=None if args.quiet else print_progress)
     result = runner.run()
     print(result.message, file=sys.stderr if result.exit_code else sys.stdout)
@@ -88,8 +91,9 @@ def cmd_compare(args) -> int:
 def cmd_report(args) -> int:
     from .report import write_report
 
-    path = write_report([Path(p) for p in args.runs], Path(args.out) if args.out else None,
-                        transient_s=args.transient)
+    path = write_report(
+        [Path(p) for p in args.runs], Path(args.out) if args.out else None, transient_s=args.transient
+    )
     print(f'report: {path}')
     return 0
 
@@ -120,46 +124,70 @@ def cmd_import(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='cardiac', description=__doc__.split('\n\n')[0],
-                                     epilog=__doc__.split('\n\n', 1)[1],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog='cardiac',
+        description=__doc__.split('\n\n')[0],
+        epilog=__doc__.split('\n\n', 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     def experiment_args(p, single: bool) -> None:
-        p.add_argument('--preset', default='benchmark',
-                       help='experiment preset: a name in config/experiments/ or a .yaml path (default: benchmark)')
+        p.add_argument(
+            '--preset',
+            default='benchmark',
+            help='experiment preset: a name in config/experiments/ or a .yaml path (default: benchmark)',
+        )
         p.add_argument('--bag', help='heart bag to replay (overrides the preset), e.g. bags/short_heart')
         if single:
-            p.add_argument('--controller', choices=CONTROLLERS, help='controller (default: the preset\'s)')
+            p.add_argument('--controller', choices=CONTROLLERS, help="controller (default: the preset's)")
         else:
-            p.add_argument('--controllers', help='comma-separated controllers (default: the preset\'s)')
+            p.add_argument('--controllers', help="comma-separated controllers (default: the preset's)")
         p.add_argument('--duration', type=float, help='simulated seconds (default: the whole bag)')
         p.add_argument('--rate', type=float, help='control rate [Hz] (default 1000; 257 works)')
         p.add_argument('--wall-clock', action='store_true', help='wall-clock mode instead of lockstep')
-        p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
-                       help='override a node parameter, e.g. output_regulator.observer_decay_rate=3.0 (repeatable)')
+        p.add_argument(
+            '--set',
+            action='append',
+            metavar='NODE.PARAM=VALUE',
+            help='override a node parameter, e.g. output_regulator.observer_decay_rate=3.0 (repeatable)',
+        )
         p.add_argument('--out', help='output directory (default: runs/<UTC timestamp>[/<controller>])')
 
-    p = sub.add_parser('run', help='run the graph once with one controller and record it',
-                       description='Start the five nodes, record every topic to <out>/bag, score the run.')
+    p = sub.add_parser(
+        'run',
+        help='run the graph once with one controller and record it',
+        description='Start the five nodes, record every topic to <out>/bag, score the run.',
+    )
     experiment_args(p, single=True)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser('compare', help='run each controller on the same bag, print the table, write the report',
-                       description='Runs every controller of the preset (or --controllers) on the same heart bag '
-                                   'and prints RMS/peak tracking error [mm], torque effort, estimator error '
-                                   'and real-time factor; writes <out>/report.md with figures.')
+    p = sub.add_parser(
+        'compare',
+        help='run each controller on the same bag, print the table, write the report',
+        description='Runs every controller of the preset (or --controllers) on the same heart bag '
+        'and prints RMS/peak tracking error [mm], torque effort, estimator error '
+        'and real-time factor; writes <out>/report.md with figures.',
+    )
     experiment_args(p, single=False)
     p.add_argument('--no-report', action='store_true', help='only the table')
-    p.add_argument('--check', action='store_true',
-                   help='exit 5 if a controller misses its accuracy bar (regulator 0.15 mm RMS after transient)')
+    p.add_argument(
+        '--check',
+        action='store_true',
+        help='exit 5 if a controller misses its accuracy bar (regulator 0.15 mm RMS after transient)',
+    )
     p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser('report', help='markdown + PNG figures from recorded run bags',
-                       description='Figures 1-5 of the paper redone from the bags alone, plus error vs effort.')
+    p = sub.add_parser(
+        'report',
+        help='markdown + PNG figures from recorded run bags',
+        description='Figures 1-5 of the paper redone from the bags alone, plus error vs effort.',
+    )
     p.add_argument('runs', nargs='+', help='a compare output directory, run directories or bag directories')
-    p.add_argument('--out', help='report directory (default: the first argument if it is a directory of runs)')
+    p.add_argument(
+        '--out', help='report directory (default: the first argument if it is a directory of runs)'
+    )
     p.add_argument('--transient', type=float, default=2.0, help='transient excluded from "after" figures [s]')
     p.set_defaults(func=cmd_report)
 
@@ -167,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     bag_sub = p.add_subparsers(dest='bag_command', required=True, metavar='SUBCOMMAND')
     q = bag_sub.add_parser('info', help='topics, types, counts, duration')
     q.add_argument('bag')
-    q = bag_sub.add_parser('play', help='republish a bag\'s topics at the recorded pace (log times)')
+    q = bag_sub.add_parser('play', help="republish a bag's topics at the recorded pace (log times)")
     q.add_argument('bag')
     q.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1.0)')
     q.add_argument('--topics', nargs='*', help='only these topics')
@@ -187,16 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--duration', type=float, default=0.0, help='stop after this many seconds (0: Ctrl-C)')
     p.set_defaults(func=cmd_topic)
 
-    p = sub.add_parser('import', help='turn a CSV/.mat POI series into a heart bag (heart_bag_tool import)',
-                       description='Delegates to heart_motion_pkg: cardiac import INPUT OUT_BAG [--units mm] '
-                                   '[--rate HZ] [--time-column C] [--columns X,Y,Z] [--variable V].',
-                       add_help=False)
+    p = sub.add_parser(
+        'import',
+        help='turn a CSV/.mat POI series into a heart bag (heart_bag_tool import)',
+        description='Delegates to heart_motion_pkg: cardiac import INPUT OUT_BAG [--units mm] '
+        '[--rate HZ] [--time-column C] [--columns X,Y,Z] [--variable V].',
+        add_help=False,
+    )
     p.add_argument('rest', nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_import)
     return parser
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == 'import':  # everything after 'import' belongs to heart_bag_tool, --help too
+        return cmd_import(argparse.Namespace(rest=argv[1:]))
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

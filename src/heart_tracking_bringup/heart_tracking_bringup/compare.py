@@ -18,7 +18,7 @@ from .scoring import format_table, score_run
 
 #: Accuracy bars (RMS tracking error after the transient, mm) from the controllers' issues and
 #: their engineers' measurements (src/mpc_pkg/README.md); --check exits 5 when one is missed.
-ACCURACY_BARS_MM = {'output_regulator': 0.15, 'mpc_controller': 1.0}
+ACCURACY_BARS_MM = {'output_regulator': 0.15, 'mpc_controller': 0.20}
 EXIT_MISSED_BAR = 5
 
 
@@ -30,12 +30,16 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
         result = GraphRunner(run_exp, out / controller, progress=print_progress).run()
         print(result.message, file=sys.stderr)
         if result.exit_code != 0:
-            print(f'cardiac compare: {controller} failed; logs in {out / controller / "logs"}', file=sys.stderr)
+            print(
+                f'cardiac compare: {controller} failed; logs in {out / controller / "logs"}', file=sys.stderr
+            )
             return result.exit_code
         scores.append(score_run(result.bag, exp.transient_s, result.real_time_factor, controller))
     table = format_table(scores)
-    print(f'\nTracking error at the heart truth samples (after = t >= {exp.transient_s:g} s), '
-          'dynamic torque tau - N(theta), estimator error vs truth, real-time factor:')
+    print(
+        f'\nTracking error at the heart truth samples (after = t >= {exp.transient_s:g} s), '
+        'dynamic torque tau - N(theta), estimator error vs truth, real-time factor:'
+    )
     print(table)
     (out / 'table.txt').write_text(table + '\n')
     (out / 'summary.json').write_text(json.dumps([s.as_dict() for s in scores], indent=1))
@@ -45,12 +49,19 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
         path = write_report([out], out, transient_s=exp.transient_s, scores=scores)
         print(f'report: {path}')
     if check:
-        missed = [(s.label, s.tracking.rms_after_mm, ACCURACY_BARS_MM[s.label]) for s in scores
-                  if not (math.isfinite(s.tracking.rms_after_mm)
-                          and s.tracking.rms_after_mm <= ACCURACY_BARS_MM[s.label])]
+        missed = [
+            (s.label, s.tracking.rms_after_mm, ACCURACY_BARS_MM[s.label])
+            for s in scores
+            if not (
+                math.isfinite(s.tracking.rms_after_mm)
+                and s.tracking.rms_after_mm <= ACCURACY_BARS_MM[s.label]
+            )
+        ]
         for label, value, bar in missed:
-            print(f'cardiac compare: {label} missed its bar: {value:.3f} mm RMS after transient > {bar} mm',
-                  file=sys.stderr)
+            print(
+                f'cardiac compare: {label} missed its bar: {value:.3f} mm RMS after transient > {bar} mm',
+                file=sys.stderr,
+            )
         if missed:
             return EXIT_MISSED_BAR
     return 0

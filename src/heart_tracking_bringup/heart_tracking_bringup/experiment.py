@@ -20,8 +20,11 @@ import yaml
 CONTROLLERS = ('output_regulator', 'mpc_controller')
 CONTROLLER_PACKAGES = {'output_regulator': 'regulator_pkg', 'mpc_controller': 'mpc_pkg'}
 NODE_PACKAGES = {
-    'heart_source': 'heart_motion_pkg', 'frequency_estimator': 'heart_motion_pkg', 'robot_sim': 'robot_sim_pkg',
-    'bag_recorder': 'heart_tracking_bringup', **CONTROLLER_PACKAGES,
+    'heart_source': 'heart_motion_pkg',
+    'frequency_estimator': 'heart_motion_pkg',
+    'robot_sim': 'robot_sim_pkg',
+    'bag_recorder': 'heart_tracking_bringup',
+    **CONTROLLER_PACKAGES,
 }
 #: Nodes that take config/phantom.yaml (the plant and the controllers' models).
 ROBOT_MODEL_NODES = ('robot_sim', *CONTROLLERS)
@@ -73,11 +76,15 @@ def parse_value(text: str):
 def parse_override(text: str) -> tuple[str, str, object]:
     """'node.parameter=value' -> (node, parameter, value). Parameter may itself contain dots."""
     if '=' not in text or '.' not in text.split('=', 1)[0]:
-        raise ExperimentError(f"--set {text!r}: expected NODE.PARAMETER=VALUE, e.g. output_regulator.mode=paper")
+        raise ExperimentError(
+            f'--set {text!r}: expected NODE.PARAMETER=VALUE, e.g. output_regulator.mode=paper'
+        )
     key, value = text.split('=', 1)
     node, param = key.split('.', 1)
     if node not in NODE_PACKAGES:
-        raise ExperimentError(f'--set {text!r}: unknown node {node!r} (nodes: {", ".join(sorted(NODE_PACKAGES))})')
+        raise ExperimentError(
+            f'--set {text!r}: unknown node {node!r} (nodes: {", ".join(sorted(NODE_PACKAGES))})'
+        )
     return node, param, parse_value(value)
 
 
@@ -123,9 +130,11 @@ class Experiment:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ExperimentError(f'{name} must be a positive number, got {value!r}')
         if not isinstance(self.parameters, dict) or not all(
-                node in NODE_PACKAGES and isinstance(v, dict) for node, v in self.parameters.items()):
-            raise ExperimentError(f'parameters must map node names {sorted(NODE_PACKAGES)} to mappings, '
-                                  f'got {self.parameters!r}')
+            node in NODE_PACKAGES and isinstance(v, dict) for node, v in self.parameters.items()
+        ):
+            raise ExperimentError(
+                f'parameters must map node names {sorted(NODE_PACKAGES)} to mappings, got {self.parameters!r}'
+            )
 
     def with_overrides(self, overrides: list[str]) -> Experiment:
         params = {node: dict(values) for node, values in self.parameters.items()}
@@ -135,8 +144,18 @@ class Experiment:
         return replace(self, parameters=params)
 
 
-_KEYS = {'bag', 'controller', 'controllers', 'duration', 'control_rate', 'lockstep', 'estimator_cycle',
-         'estimate_latency', 'transient_s', 'parameters'}
+_KEYS = {
+    'bag',
+    'controller',
+    'controllers',
+    'duration',
+    'control_rate',
+    'lockstep',
+    'estimator_cycle',
+    'estimate_latency',
+    'transient_s',
+    'parameters',
+}
 
 
 def preset_path(name_or_path: str) -> Path:
@@ -147,7 +166,9 @@ def preset_path(name_or_path: str) -> Path:
     if candidate.exists():
         return candidate
     known = sorted(p.stem for p in (config_dir() / 'experiments').glob('*.yaml'))
-    raise ExperimentError(f'no experiment preset {name_or_path!r} (presets: {", ".join(known)}; or a .yaml path)')
+    raise ExperimentError(
+        f'no experiment preset {name_or_path!r} (presets: {", ".join(known)}; or a .yaml path)'
+    )
 
 
 def load_preset(name_or_path: str = 'benchmark') -> Experiment:
@@ -197,7 +218,11 @@ def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, 
     rec = 1 if with_recorder else 0
     return {
         'heart_source': {'min_poi_subscribers': 2 + rec},
-        'robot_sim': {'min_joint_state_subscribers': 1 + rec, 'min_clock_subscribers': 1 + rec,
-                      'min_tip_subscribers': rec, 'min_command_publishers': 1},
+        'robot_sim': {
+            'min_joint_state_subscribers': 1 + rec,
+            'min_clock_subscribers': 1 + rec,
+            'min_tip_subscribers': rec,
+            'min_command_publishers': 1,
+        },
         controller: {'min_command_subscribers': 1 + rec, 'min_error_subscribers': rec},
     }

@@ -14,12 +14,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .core.metrics import M_TO_MM, amplitude_spectrum  # noqa: E402
-from .run_bag import RunBagError  # noqa: E402
-from .scoring import RunScore, format_table, score_run  # noqa: E402
+from .core.metrics import M_TO_MM, amplitude_spectrum
+from .run_bag import RunBagError
+from .scoring import RunScore, format_table, score_run
 
 FIGURE_NUMBERS = {'output_regulator': 3, 'mpc_controller': 5}
 
@@ -78,11 +78,17 @@ def _fig_spectrum(score: RunScore, out: Path) -> str:
     if finite.any():
         w_r, w_c = np.median(rec.estimate_w[finite], axis=0)
         for k in range(1, 4):
-            ax.axvline(k * w_r, color='tab:green', ls='--', lw=0.8, label='k w_r (estimated)' if k == 1 else None)
+            ax.axvline(
+                k * w_r, color='tab:green', ls='--', lw=0.8, label='k w_r (estimated)' if k == 1 else None
+            )
         for k in range(1, 5):
-            ax.axvline(k * w_c, color='tab:red', ls='--', lw=0.8, label='k w_c (estimated)' if k == 1 else None)
-        ax.set_title(f'Fig. 2  Spectrum of the heart data; median estimates w_r = {w_r:.3f}, '
-                     f'w_c = {w_c:.3f} rad/s', fontsize=10)
+            ax.axvline(
+                k * w_c, color='tab:red', ls='--', lw=0.8, label='k w_c (estimated)' if k == 1 else None
+            )
+        ax.set_title(
+            f'Fig. 2  Spectrum of the heart data; median estimates w_r = {w_r:.3f}, w_c = {w_c:.3f} rad/s',
+            fontsize=10,
+        )
     else:
         ax.set_title('Fig. 2  Spectrum of the heart data (no usable estimate recorded)', fontsize=10)
     ax.set_xlabel('omega [rad/s]')
@@ -103,8 +109,10 @@ def _fig_error(score: RunScore, out: Path, number: int) -> str:
         ax.set_ylabel(f'e_{name} [mm]')
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel('t [s]')
-    fig.suptitle(f'Fig. {number}  Tracking error, {score.label}: RMS {tr.rms_mm:.3f} mm '
-                 f'({tr.rms_after_mm:.3f} mm after the transient)')
+    fig.suptitle(
+        f'Fig. {number}  Tracking error, {score.label}: RMS {tr.rms_mm:.3f} mm '
+        f'({tr.rms_after_mm:.3f} mm after the transient)'
+    )
     name = f'fig{number}_error_{score.label}.png'
     fig.savefig(out / name, dpi=110, bbox_inches='tight')
     plt.close(fig)
@@ -135,8 +143,12 @@ def _fig_error_effort(scores: list[RunScore], out: Path) -> str:
         if s.effort is None:
             continue
         ax.scatter(s.effort.dynamic_rms, s.tracking.rms_after_mm, s=60)
-        ax.annotate(s.label, (s.effort.dynamic_rms, s.tracking.rms_after_mm), textcoords='offset points',
-                    xytext=(6, 6))
+        ax.annotate(
+            s.label,
+            (s.effort.dynamic_rms, s.tracking.rms_after_mm),
+            textcoords='offset points',
+            xytext=(6, 6),
+        )
     ax.set_xlabel('dynamic torque RMS |tau - N(theta)| [N m]')
     ax.set_ylabel('tracking error RMS after transient [mm]')
     ax.set_xlim(left=0.0)
@@ -149,8 +161,9 @@ def _fig_error_effort(scores: list[RunScore], out: Path) -> str:
     return name
 
 
-def write_report(paths: list[Path], out: Path | None = None, transient_s: float = 2.0,
-                 scores: list[RunScore] | None = None) -> Path:
+def write_report(
+    paths: list[Path], out: Path | None = None, transient_s: float = 2.0, scores: list[RunScore] | None = None
+) -> Path:
     """Write ``<out>/report.md`` and its figures; returns the markdown path."""
     runs = find_runs(paths)
     if scores is None:
@@ -159,16 +172,24 @@ def write_report(paths: list[Path], out: Path | None = None, transient_s: float 
         out = paths[0] if paths[0].is_dir() and not (paths[0] / 'metadata.yaml').exists() else Path('report')
     out.mkdir(parents=True, exist_ok=True)
     first = scores[0]
-    lines = ['# Beating-heart tracking report', '',
-             f'Heart bag replayed: {first.record.heart_t.size} samples, {first.record.heart_t[-1]:.2f} s. '
-             f'Runs: {", ".join(f"`{s.label}` ({s.bag})" for s in scores)}.', '',
-             f'Tracking error scored at the heart truth samples; "after" = t >= {transient_s:g} s. Torque '
-             'effort: RMS of the dynamic torque tau - N(theta) and peak |tau| per joint (continuous limits '
-             '0.38 / 0.32 / 0.32 N m). Estimator error: estimate at each boundary minus the true '
-             'instantaneous frequency [rad/s]. RTF: simulated / wall seconds of the lockstep graph.', '',
-             format_table(scores, markdown=True), '',
-             '![Fig. 1](' + _fig_heart(first, out) + ')', '',
-             '![Fig. 2](' + _fig_spectrum(first, out) + ')', '']
+    lines = [
+        '# Beating-heart tracking report',
+        '',
+        f'Heart bag replayed: {first.record.heart_t.size} samples, {first.record.heart_t[-1]:.2f} s. '
+        f'Runs: {", ".join(f"`{s.label}` ({s.bag})" for s in scores)}.',
+        '',
+        f'Tracking error scored at the heart truth samples; "after" = t >= {transient_s:g} s. Torque '
+        'effort: RMS of the dynamic torque tau - N(theta) and peak |tau| per joint (continuous limits '
+        '0.38 / 0.32 / 0.32 N m). Estimator error: estimate at each boundary minus the true '
+        'instantaneous frequency [rad/s]. RTF: simulated / wall seconds of the lockstep graph.',
+        '',
+        format_table(scores, markdown=True),
+        '',
+        '![Fig. 1](' + _fig_heart(first, out) + ')',
+        '',
+        '![Fig. 2](' + _fig_spectrum(first, out) + ')',
+        '',
+    ]
     extra = 7
     for s in scores:
         number = FIGURE_NUMBERS.get(s.label)

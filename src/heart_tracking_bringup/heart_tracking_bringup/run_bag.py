@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+
 from tracking_common_pkg import topics
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

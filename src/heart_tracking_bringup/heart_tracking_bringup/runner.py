@@ -21,6 +21,7 @@ crashed or stalled, 4 the recorder's counts differ from the publishers', 130 int
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 import json
 import math
@@ -28,10 +29,11 @@ import os
 from pathlib import Path
 import signal
 import sys
+import threading
 import time
-from typing import Callable
 
 import yaml
+
 from tracking_common_pkg.ros_env import ProcessGroup, lease_domain_id, loopback_env
 
 from .experiment import (
@@ -75,6 +77,10 @@ class RunResult:
         return out
 
 
+class NodeFailureError(RuntimeError):
+    """A node misbehaved in a way its exit code does not show (e.g. no stats written)."""
+
+
 class RunInterrupted(Exception):  # noqa: N818 - a signal, not an error
     """SIGINT/SIGTERM to the runner."""
 
@@ -94,12 +100,14 @@ def heart_bag_duration(bag: Path) -> float:
     try:
         with Reader(bag) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
-    except Exception as exc:  # noqa: BLE001 - rosbags raises several types
+    except Exception as exc:
         raise ExperimentError(f'heart bag {bag}: cannot read ({type(exc).__name__}: {exc})') from None
     if '/heart/poi' not in types:
         raise ExperimentError(f'heart bag {bag}: no /heart/poi topic (topics: {sorted(types)})')
     if types['/heart/poi'] != POI_TYPE:
-        raise ExperimentError(f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}')
+        raise ExperimentError(
+            f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}'
+        )
     try:
         recording = read_heart_bag(bag)
     except (HeartBagError, ValueError) as exc:
@@ -110,10 +118,18 @@ def heart_bag_duration(bag: Path) -> float:
 class GraphRunner:
     """Runs one ``Experiment``; ``run()`` always stops every process it started."""
 
-    def __init__(self, experiment: Experiment, out_dir: str | os.PathLike, *, domain_id: int | None = None,
-                 progress: Callable[[str], None] | None = None, progress_period: float = 2.0,
-                 startup_timeout: float = 120.0, drain_timeout: float = 15.0,
-                 extra_nodes_params: dict | None = None) -> None:
+    def __init__(
+        self,
+        experiment: Experiment,
+        out_dir: str | os.PathLike,
+        *,
+        domain_id: int | None = None,
+        progress: Callable[[str], None] | None = None,
+        progress_period: float = 2.0,
+        startup_timeout: float = 120.0,
+        drain_timeout: float = 15.0,
+        extra_nodes_params: dict | None = None,
+    ) -> None:
         self.experiment = experiment
         self.out_dir = Path(out_dir)
         self.domain_id = domain_id
@@ -127,8 +143,10 @@ class GraphRunner:
     def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
         exp = self.experiment
         params: dict[str, object] = {
-            'lockstep': exp.lockstep, 'control_rate': float(exp.control_rate),
-            'estimator_cycle': float(exp.estimator_cycle), 'estimate_latency': float(exp.estimate_latency),
+            'lockstep': exp.lockstep,
+            'control_rate': float(exp.control_rate),
+            'estimator_cycle': float(exp.estimator_cycle),
+            'estimate_latency': float(exp.estimate_latency),
             'stats_file': str(self.out_dir / 'stats' / f'{node}.json'),
         }
         if node == 'heart_source':
@@ -139,7 +157,12 @@ class GraphRunner:
         if node == 'bag_recorder':
             params['bag_path'] = str(self.out_dir / 'bag')
             params['log_time'] = 'stamp' if exp.lockstep else 'receive'
-            del params['control_rate'], params['estimator_cycle'], params['estimate_latency'], params['lockstep']
+            del (
+                params['control_rate'],
+                params['estimator_cycle'],
+                params['estimate_latency'],
+                params['lockstep'],
+            )
         params.update(gating_parameters(exp.controller).get(node, {}))
         params.update(exp.parameters.get(node, {}))
         return params
@@ -154,7 +177,13 @@ class GraphRunner:
         return files
 
     def nodes(self) -> list[str]:
-        return ['bag_recorder', 'frequency_estimator', self.experiment.controller, 'heart_source', 'robot_sim']
+        return [
+            'bag_recorder',
+            'frequency_estimator',
+            self.experiment.controller,
+            'heart_source',
+            'robot_sim',
+        ]
 
     # -- run ------------------------------------------------------------------------------
     def _say(self, text: str) -> None:
@@ -188,7 +217,9 @@ class GraphRunner:
         def _on_term(signum, frame):
             raise RunInterrupted()
 
-        signal.signal(signal.SIGTERM, _on_term)
+        in_main_thread = threading.current_thread() is threading.main_thread()
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, _on_term)
         self.group = ProcessGroup(env, self.out_dir / 'logs')
         try:
             self._run_graph(result, duration)
@@ -196,16 +227,22 @@ class GraphRunner:
             result.exit_code, result.message = EXIT_INTERRUPTED, 'interrupted: stopped every node'
         except (ExperimentError, FileNotFoundError) as exc:
             result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
+        except NodeFailureError as exc:
+            result.exit_code, result.message = EXIT_NODE_FAILED, str(exc)
         finally:
             codes = self.group.stop_all()
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+            if in_main_thread:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
             if lease is not None:
                 lease.release()
-            (self.out_dir / 'run.json').write_text(json.dumps(
-                {'experiment': _experiment_json(exp), 'result': result.to_json()}, indent=1, default=str))
+            (self.out_dir / 'run.json').write_text(
+                json.dumps(
+                    {'experiment': _experiment_json(exp), 'result': result.to_json()}, indent=1, default=str
+                )
+            )
         return result
 
     def write_node_params(self, node: str, duration: float) -> Path:
@@ -235,8 +272,10 @@ class GraphRunner:
     def _failed(self, result: RunResult, proc, what: str) -> None:
         tail = proc.log_tail(25)
         result.exit_code = EXIT_NODE_FAILED
-        result.message = (f'{proc.name} {what} (exit code {proc.poll()}); last lines of {proc.log_path}:\n'
-                          + '\n'.join('    ' + line for line in tail.splitlines()))
+        result.message = (
+            f'{proc.name} {what} (exit code {proc.poll()}); last lines of {proc.log_path}:\n'
+            + '\n'.join('    ' + line for line in tail.splitlines())
+        )
 
     def _recorder_counts(self) -> dict[str, int]:
         try:
@@ -268,12 +307,16 @@ class GraphRunner:
                 t_first_step = now
             if t_first_step is None and now - t_start > self.startup_timeout:
                 result.exit_code = EXIT_NODE_FAILED
-                result.message = f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
+                result.message = (
+                    f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
+                )
                 return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
                 rtf = sim / max(now - t_first_step, 1e-9)
-                self._say(f'  {exp.controller}: {sim:6.1f} / {duration:.1f} s simulated, {rtf:4.2f}x real time')
+                self._say(
+                    f'  {exp.controller}: {sim:6.1f} / {duration:.1f} s simulated, {rtf:4.2f}x real time'
+                )
                 last_report = now
             time.sleep(0.1)
         t_end = time.monotonic()
@@ -281,7 +324,10 @@ class GraphRunner:
         result.wall_time_s = t_end - begin
         result.real_time_factor = duration / result.wall_time_s if result.wall_time_s > 0 else math.nan
         result.node_exit_codes['robot_sim'] = 0
-        # Stop the other publishers (they write their stats at shutdown), recorder last.
+        # While the other publishers are still alive (so DDS can still resend to a lagging
+        # recorder), wait until the recorder has gone quiet; then stop them (they write their
+        # stats at shutdown), check the recorder holds everything they counted, stop it last.
+        self._wait_recorder_quiet()
         for node in ('heart_source', 'frequency_estimator', exp.controller):
             code = self.group.stop(procs[node])
             result.node_exit_codes[node] = code
@@ -301,14 +347,36 @@ class GraphRunner:
         if bad_exit:
             name = next(iter(bad_exit))
             self._failed(result, procs[name], 'failed at shutdown')
+        elif lost and not exp.lockstep:
+            # Wall clock: robot_sim and heart_source do not wait for subscribers (the start-up
+            # gates are a lockstep contract), so what they publish before the recorder matches is
+            # not recorded. Reported, not an error.
+            result.message = (
+                'wall-clock run complete; not recorded (published before the recorder matched, '
+                'or dropped): ' + ', '.join(f'{t} {p - r} of {p}' for t, (p, r) in lost.items())
+            )
         elif lost:
             result.exit_code = EXIT_LOST_MESSAGES
             result.message = 'recorder counts differ from publishers: ' + ', '.join(
-                f'{t} published {p} recorded {r}' for t, (p, r) in lost.items())
+                f'{t} published {p} recorded {r}' for t, (p, r) in lost.items()
+            )
         else:
             total = sum(p for p, _ in result.counts.values())
-            result.message = (f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
-                              f'({result.real_time_factor:.2f}x real time), {total} messages recorded')
+            result.message = (
+                f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
+                f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
+            )
+
+    def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
+        deadline = time.monotonic() + self.drain_timeout
+        last, since = None, time.monotonic()
+        while time.monotonic() < deadline:
+            counts = self._recorder_counts()
+            if counts != last:
+                last, since = counts, time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return
+            time.sleep(0.1)
 
     def _published_counts(self) -> dict[str, int]:
         total: dict[str, int] = {}
@@ -317,7 +385,7 @@ class GraphRunner:
             try:
                 stats = json.loads(path.read_text())
             except (OSError, ValueError):
-                raise ExperimentError(f'{node} wrote no stats_file ({path})') from None
+                raise NodeFailureError(f'{node} wrote no stats_file ({path}) when stopped') from None
             for topic, n in stats.get('published', {}).items():
                 total[topic] = total.get(topic, 0) + int(n)
         return total

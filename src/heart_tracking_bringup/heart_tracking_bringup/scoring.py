@@ -6,8 +6,15 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from .core.metrics import EffortScore, EstimatorScore, MetricsParams, TrackingScore, effort_score, estimator_score, \
-    tracking_score
+from .core.metrics import (
+    EffortScore,
+    EstimatorScore,
+    MetricsParams,
+    TrackingScore,
+    effort_score,
+    estimator_score,
+    tracking_score,
+)
 from .run_bag import RunRecord, read_run_bag
 
 
@@ -23,30 +30,39 @@ class RunScore:
 
     def as_dict(self) -> dict:
         return {
-            'label': self.label, 'bag': str(self.bag),
-            'rms_mm': self.tracking.rms_mm, 'peak_mm': self.tracking.peak_mm,
-            'rms_after_mm': self.tracking.rms_after_mm, 'peak_after_mm': self.tracking.peak_after_mm,
+            'label': self.label,
+            'bag': str(self.bag),
+            'rms_mm': self.tracking.rms_mm,
+            'peak_mm': self.tracking.peak_mm,
+            'rms_after_mm': self.tracking.rms_after_mm,
+            'peak_after_mm': self.tracking.peak_after_mm,
             'dynamic_torque_rms_nm': self.effort.dynamic_rms if self.effort else math.nan,
             'peak_torque_nm': [float(v) for v in self.effort.peak_per_joint] if self.effort else [],
             'rms_torque_nm': [float(v) for v in self.effort.rms_per_joint] if self.effort else [],
             'continuous_limit_nm': [float(v) for v in self.effort.continuous_limit] if self.effort else [],
-            'estimator_rms_w_r': self.estimator.rms_w_r, 'estimator_rms_w_c': self.estimator.rms_w_c,
-            'estimates': self.estimator.count, 'real_time_factor': self.real_time_factor,
+            'estimator_rms_w_r': self.estimator.rms_w_r,
+            'estimator_rms_w_c': self.estimator.rms_w_c,
+            'estimates': self.estimator.count,
+            'real_time_factor': self.real_time_factor,
         }
 
 
-def score_run(bag: str | Path, transient_s: float = 2.0, real_time_factor: float = math.nan,
-              label: str | None = None) -> RunScore:
+def score_run(
+    bag: str | Path, transient_s: float = 2.0, real_time_factor: float = math.nan, label: str | None = None
+) -> RunScore:
     """Read ``bag`` and score it (truth: /heart/poi_truth, or /heart/poi when the bag has no truth)."""
     record = read_run_bag(bag)
     params = MetricsParams(transient_s=transient_s)
-    t_truth, y_truth = (record.truth_t, record.truth_p) if record.truth_t.size else (record.heart_t, record.heart_p)
+    t_truth, y_truth = (
+        (record.truth_t, record.truth_p) if record.truth_t.size else (record.heart_t, record.heart_p)
+    )
     tracking = tracking_score(record.joint_t, record.theta, record.dtheta, t_truth, y_truth, params)
     theta, tau = record.step_torques()
     effort = effort_score(theta, tau, params.robot) if tau.shape[0] else None
     estimator = estimator_score(record.estimate_t, record.estimate_w, record.freq_truth_t, record.freq_truth)
-    return RunScore(label or Path(bag).parent.name, Path(bag), record, tracking, effort, estimator,
-                    real_time_factor)
+    return RunScore(
+        label or Path(bag).parent.name, Path(bag), record, tracking, effort, estimator, real_time_factor
+    )
 
 
 def _f(value: float, digits: int = 3) -> str:
@@ -55,14 +71,35 @@ def _f(value: float, digits: int = 3) -> str:
 
 def format_table(scores: list[RunScore], markdown: bool = False) -> str:
     """The comparison table (one row per run)."""
-    head = ['controller', 'RMS [mm]', 'peak [mm]', 'RMS after [mm]', 'peak after [mm]', 'tau_dyn RMS [N m]',
-            'peak |tau| j1/j2/j3 [N m]', 'w_r err RMS', 'w_c err RMS [rad/s]', 'RTF']
+    head = [
+        'controller',
+        'RMS [mm]',
+        'peak [mm]',
+        'RMS after [mm]',
+        'peak after [mm]',
+        'tau_dyn RMS [N m]',
+        'peak abs(tau) j1/j2/j3 [N m]',
+        'w_r err RMS',
+        'w_c err RMS [rad/s]',
+        'RTF',
+    ]
     rows = []
     for s in scores:
         peaks = '/'.join(f'{v:.3f}' for v in s.effort.peak_per_joint) if s.effort else '-'
-        rows.append([s.label, _f(s.tracking.rms_mm), _f(s.tracking.peak_mm), _f(s.tracking.rms_after_mm),
-                     _f(s.tracking.peak_after_mm), _f(s.effort.dynamic_rms if s.effort else math.nan, 4), peaks,
-                     _f(s.estimator.rms_w_r, 4), _f(s.estimator.rms_w_c, 4), _f(s.real_time_factor, 2)])
+        rows.append(
+            [
+                s.label,
+                _f(s.tracking.rms_mm),
+                _f(s.tracking.peak_mm),
+                _f(s.tracking.rms_after_mm),
+                _f(s.tracking.peak_after_mm),
+                _f(s.effort.dynamic_rms if s.effort else math.nan, 4),
+                peaks,
+                _f(s.estimator.rms_w_r, 4),
+                _f(s.estimator.rms_w_c, 4),
+                _f(s.real_time_factor, 2),
+            ]
+        )
     if markdown:
         lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
         lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
@@ -73,4 +110,4 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
     return '\n'.join(lines)
 
 
-__all__ = ['RunScore', 'format_table', 'score_run', 'EffortScore']
+__all__ = ['EffortScore', 'RunScore', 'format_table', 'score_run']

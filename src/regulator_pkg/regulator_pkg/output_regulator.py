@@ -7,9 +7,10 @@ is ``robot_sim_pkg.tracking_controller_node.TrackingControllerNode``; this node 
 regulator's parameters, builds ``regulator_pkg.core.output_regulator.OutputRegulator`` and logs
 the core's messages about rejected or adjusted inputs.
 
-Parameters (config/output_regulator.yaml; docs/regulator.md): ``mode`` ('default' or 'paper')
-picks the model orders left at -1 (default 4/6/3 = 16 harmonics, paper 2/3/1 = 7); the observer
-speed, feedback gains, soft start, initial frequencies and plausibility ranges.
+Parameters (config/output_regulator.yaml; src/regulator_pkg/README.md): ``mode`` ('default' or
+'paper') selects the block ``<mode>.*`` with the model orders and observer speed (default 4/6/3 =
+16 harmonics, observer decay ramping 2.5 -> 1 1/s over 6 s; paper 2/3/1 = 7 harmonics, 6 1/s);
+shared: internal model, feedback gains, soft start, initial frequencies, plausibility ranges.
 """
 
 from __future__ import annotations
@@ -20,11 +21,9 @@ from tracking_common_pkg.parameters import declare
 
 from .core.exosystem import ExosystemParams
 from .core.internal_model import INTERNAL_MODELS
-from .core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from .core.output_regulator import MODE_PRESETS, MODES, OutputRegulator, RegulatorParams
 
 NODE_NAME = 'output_regulator'
-MODES = ('default', 'paper')
-_MODE_ORDERS = {'default': ExosystemParams(), 'paper': PAPER_EXOSYSTEM}
 #: Core messages logged per housekeeping tick at most (the rest are counted only).
 _MAX_MESSAGES_PER_TICK = 5
 
@@ -50,21 +49,12 @@ class OutputRegulatorNode(TrackingControllerNode):
             self,
             'mode',
             'default',
-            f'Model preset, one of {MODES}: default 4/6/3 harmonics, '
-            'paper 2/3/1 (section IV: seven harmonics); orders left at -1 follow it.',
+            f'Preset, one of {MODES}: selects the block <mode>.* (model orders and observer speed).',
         )
         if mode not in MODES:
             raise ValueError(f'{NODE_NAME}: parameter mode must be one of {MODES}, got {mode!r}')
         self._mode = mode
-        preset = _MODE_ORDERS[mode]
-        orders = {}
-        for name, text in (
-            ('n_respiratory', 'N_r: respiratory harmonics i w_r'),
-            ('n_cardiac', 'N_c: cardiac harmonics j w_c'),
-            ('n_coupled', 'N_h: coupled pairs m w_c -+ w_r'),
-        ):
-            value = declare(self, name, -1, f"{text} (eq. 2, 17); -1 = the mode's value.", low=-1, high=50)
-            orders[name] = getattr(preset, name) if value < 0 else value
+        blocks = {name: self._declare_block(name) for name in MODES}
         internal_model = declare(
             self,
             'internal_model',
@@ -73,23 +63,25 @@ class OutputRegulatorNode(TrackingControllerNode):
         )
         if internal_model not in INTERNAL_MODELS:
             raise ValueError(
-                f'{NODE_NAME}: parameter internal_model must be one of {INTERNAL_MODELS}, '
-                f'got {internal_model!r}'
+                f'{NODE_NAME}: parameter internal_model must be one of {INTERNAL_MODELS}, got {internal_model!r}'
             )
 
-        def real(name, text, low, high, default=None):
-            value = getattr(d, name) if default is None else default
-            return declare(self, name, float(value), text, low=low, high=high)
+        def real(name, text, low, high):
+            return declare(self, name, float(getattr(d, name)), text, low=low, high=high)
 
+        block = blocks[mode]
         try:
             exosystem = ExosystemParams(
-                **orders,
-                min_separation=real(
+                n_respiratory=block['n_respiratory'],
+                n_cardiac=block['n_cardiac'],
+                n_coupled=block['n_coupled'],
+                min_separation=declare(
+                    self,
                     'min_separation',
+                    float(ExosystemParams().min_separation),
                     'Oscillators closer than this are merged [rad/s].',
-                    1e-6,
-                    10.0,
-                    preset.min_separation,
+                    low=1e-6,
+                    high=10.0,
                 ),
             )
             params = RegulatorParams(
@@ -101,12 +93,9 @@ class OutputRegulatorNode(TrackingControllerNode):
                 initial_w_c=real(
                     'initial_w_c', 'w_c used before the first usable estimate [rad/s].', 0.01, 200.0
                 ),
-                observer_decay_rate=real(
-                    'observer_decay_rate',
-                    'Observer poles = exosystem poles shifted left by this [1/s] (eq. 43).',
-                    1e-3,
-                    100.0,
-                ),
+                observer_decay_rate=block['observer_decay_rate'],
+                observer_initial_decay_rate=block['observer_initial_decay_rate'],
+                observer_settling_time=block['observer_settling_time'],
                 feedback_natural_frequency=real(
                     'feedback_natural_frequency',
                     'omega_n of K1 = -omega_n^2 M(0) [rad/s] (eq. 42).',
@@ -152,6 +141,29 @@ class OutputRegulatorNode(TrackingControllerNode):
         except ValueError as exc:
             raise ValueError(f'{NODE_NAME}: {exc}') from None
         return OutputRegulator(params, self.phantom)
+
+    def _declare_block(self, mode: str) -> dict:
+        """The parameters ``<mode>.*`` of one preset, defaulting to ``MODE_PRESETS[mode]``."""
+        preset = MODE_PRESETS[mode]
+        exo = preset['exosystem']
+        out = {}
+        for name, text in (
+            ('n_respiratory', 'N_r: respiratory harmonics i w_r (eqs. 2, 17).'),
+            ('n_cardiac', 'N_c: cardiac harmonics j w_c.'),
+            ('n_coupled', 'N_h: coupled pairs m w_c -+ w_r.'),
+        ):
+            out[name] = declare(self, f'{mode}.{name}', getattr(exo, name), text, low=0, high=50)
+        for name, text in (
+            ('observer_decay_rate', 'Observer poles = exosystem poles shifted left by this [1/s] (eq. 43).'),
+            (
+                'observer_initial_decay_rate',
+                'Decay rate at the first sample, ramping to observer_decay_rate [1/s].',
+            ),
+            ('observer_settling_time', 'Length of that ramp [s] (0 = constant observer_decay_rate).'),
+        ):
+            low = 0.0 if name == 'observer_settling_time' else 1e-3
+            out[name] = declare(self, f'{mode}.{name}', float(preset[name]), text, low=low, high=600.0)
+        return out
 
     def _log_core_messages(self) -> None:
         messages = self.controller.pop_messages()

@@ -152,3 +152,18 @@ def test_linearised_model_agrees_with_the_exact_one_to_first_order(scale):
     rel = [np.linalg.norm(a - b) / np.linalg.norm(b) for a, b in zip(lin, exact)]
     assert max(rel) < 0.05 * scale
     assert max(rel) > 1e-4 * scale  # they are different models (the test would notice a copy)
+
+
+def test_fused_observer_correction_equals_rho_then_its_differential():
+    from regulator_pkg.core.internal_model import observer_correction
+
+    rng = np.random.default_rng(8)
+    pos, vel = heart_state(rng)
+    g_pos, g_vel = rng.normal(size=N + 1), rng.normal(size=N) * 10.0
+    theta_measured = inverse_kinematics(pos.sum(axis=0) + rng.normal(scale=1e-3, size=3), ROBOT)
+    z_pos, z_vel = rho(pos, vel, ROBOT)
+    e = theta_measured - z_pos.sum(axis=0)
+    expected = rho_inverse_differential(z_pos, z_vel, g_pos[:, None] * e, g_vel[:, None] * e, ROBOT)
+    got = observer_correction(pos, vel, theta_measured, np.cumsum(g_pos), np.r_[0.0, np.cumsum(g_vel)], ROBOT)
+    np.testing.assert_allclose(got[0], expected[0], rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(got[1], expected[1], rtol=1e-12, atol=1e-17)

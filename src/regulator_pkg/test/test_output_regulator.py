@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from heart_motion_pkg.core.synthesizer import sample_stamps_ns
 from regulator_pkg.core.closed_loop import rms_error_mm, run_closed_loop
 from regulator_pkg.core.exosystem import (
     ExosystemParams,
@@ -37,7 +36,7 @@ def modelled_heart(exo, duration_s, scale=1.0, offset=(0.4e-3, -0.8e-3, 0.3e-3),
     omegas = harmonic_frequencies(W_R, W_C, exo)
     amplitudes = rng.uniform(0.2e-3, 1.5e-3, size=(omegas.size, 3)) * scale
     phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
-    stamps = sample_stamps_ns(int(duration_s * 257.0) + 1, 257.0)
+    stamps = np.round(np.arange(int(duration_s * 257.0) + 1) * 1e9 / 257.0).astype(np.int64)
     t = stamps * 1e-9
     y = np.asarray(offset) + np.einsum(
         'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None])
@@ -264,3 +263,16 @@ def test_invalid_parameters_name_the_field(field, value):
 def test_initial_frequencies_must_be_plausible():
     with pytest.raises(ValueError, match='initial_w_r'):
         RegulatorParams(initial_w_r=20.0)
+
+
+def test_saturation_is_clipped_counted_and_does_not_wind_up():
+    """No soft start and a heart resting 25 mm away: the first steps saturate at the peak limits
+    (counted); nothing integrates the tracking error, so tracking is back within 0.01 mm once the
+    observer has converged."""
+    exo = PAPER_EXOSYSTEM
+    stamps, y = modelled_heart(exo, 8.0, offset=(15e-3, -15e-3, 15e-3))
+    params = RegulatorParams(exosystem=exo, soft_start_duration=0.0)
+    controller, result = closed_loop(params, stamps, y, 8.0)
+    assert controller.counters['saturated_steps'] > 0
+    assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))
+    assert rms_error_mm(result, stamps, y, transient_s=6.0) < 0.01

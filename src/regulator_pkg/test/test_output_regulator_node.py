@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from regulator_pkg.core.output_regulator import OutputRegulator, preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg import topics
@@ -41,7 +41,7 @@ def offline_commands(n_steps):
     """The core alone (paper mode, as the node is configured), fed what the synchroniser hands it."""
     stamps, positions = heart_samples()
     robot = PhantomParams()
-    controller = OutputRegulator(RegulatorParams(exosystem=PAPER_EXOSYSTEM, control_rate=RATE), robot)
+    controller = OutputRegulator(preset_params('paper', control_rate=RATE), robot)
     plant = PhantomPlant(robot, PlantParams(control_rate=RATE, substeps=4))
     sync = ControllerInputSync(EstimateSchedule(1.0, 0.01), strict=True)
     for s, p in zip(stamps, positions, strict=True):
@@ -71,9 +71,6 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     from std_msgs.msg import Float64MultiArray, Header
 
     stats = tmp_path / 'stats.json'
-    # rclpy's EventsExecutor delivered no subscription callbacks on this machine (2026-12-13; see
-    # tracking_common_pkg.node_main.make_executor): run the node on the SingleThreadedExecutor.
-    ros_processes.env['HEART_TRACKING_EXECUTOR'] = 'single'
     proc = ros_processes.start_node(
         'regulator_pkg',
         'output_regulator',
@@ -167,7 +164,7 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     'params,message',
     [
         ({'mode': 'fast'}, "parameter mode must be one of ('default', 'paper'), got 'fast'"),
-        ({'n_cardiac': 1, 'n_coupled': 2}, 'n_coupled (2) must not exceed n_cardiac (1)'),
+        ({'default.n_cardiac': 1, 'default.n_coupled': 2}, 'n_coupled (2) must not exceed n_cardiac (1)'),
         ({'w_c_range': [30.0, 20.0]}, 'w_c_range must be (low, high)'),
     ],
 )
@@ -178,3 +175,58 @@ def test_invalid_parameters_exit_with_a_clear_error(ros_processes, params, messa
         time.sleep(0.1)
     assert proc.poll() == 2, proc.log_tail()
     assert message in proc.log_tail()
+
+
+@pytest.mark.ros
+def test_config_file_loads_and_the_node_stops_cleanly(ros_processes):
+    """config/output_regulator.yaml declares every parameter with a valid value (no unknown keys:
+    they would be silently ignored, so compare against the node's log line) and SIGINT exits 0."""
+    proc = ros_processes.start_node(
+        'regulator_pkg',
+        'output_regulator',
+        params_files=[REPO / 'config' / 'phantom.yaml', REPO / 'config' / 'output_regulator.yaml'],
+    )
+    deadline = time.monotonic() + 30.0
+    wanted = 'output regulator (default mode, exact internal model): N_r, N_c, N_h = 4, 6, 3 (16 harmonics)'
+    while wanted not in proc.log_tail() and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.log_tail()
+        time.sleep(0.1)
+    assert wanted in proc.log_tail()
+    assert ros_processes.stop(proc) == 0, proc.log_tail()
+
+
+def test_config_file_holds_exactly_the_node_parameters():
+    """Every key of config/output_regulator.yaml is a parameter the node declares (an unknown key
+    would be silently ignored), and floats are written as floats."""
+    import yaml
+
+    from regulator_pkg import output_regulator
+
+    params = yaml.safe_load((REPO / 'config' / 'output_regulator.yaml').read_text())['output_regulator'][
+        'ros__parameters'
+    ]
+    source = Path(output_regulator.__file__).read_text()
+    flat = {}
+    for key, value in params.items():
+        if isinstance(value, dict):
+            assert key in ('default', 'paper'), key
+            flat.update({f'{key}.{k}': v for k, v in value.items()})
+        else:
+            flat[key] = value
+    block_keys = {k.split('.', 1)[1] for k in flat if '.' in k}
+    undeclared = {k for k in flat if "'" + k.split('.')[-1] + "'" not in source}
+    assert not undeclared, undeclared
+    assert block_keys == {
+        'n_respiratory',
+        'n_cardiac',
+        'n_coupled',
+        'observer_decay_rate',
+        'observer_initial_decay_rate',
+        'observer_settling_time',
+    }
+    ints = {'n_respiratory', 'n_cardiac', 'n_coupled'}
+    for key, value in flat.items():
+        if key.split('.')[-1] in ints:
+            assert isinstance(value, int), key
+        elif not isinstance(value, (str, list)):
+            assert isinstance(value, float), key

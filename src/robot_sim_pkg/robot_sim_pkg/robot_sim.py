@@ -17,7 +17,9 @@ Wall clock (``lockstep: false``): a timer at ``control_rate`` steps the plant wi
 command; a command older than ``command_timeout`` (or none yet) is replaced by the watchdog
 hold (gravity compensation plus joint damping), which is logged and counted.
 
-Exit codes: 0 done, 2 invalid configuration, 3 stalled graph (lockstep), 4 integration failure.
+Exit codes: 0 done (or SIGINT), 2 invalid configuration, 3 stalled graph (lockstep), 4 integration
+failure.  The hot path takes the command serialized and publishes serialized messages
+(``serialized_messages``): no Python message objects, no per-step logging.
 """
 
 from __future__ import annotations
@@ -39,13 +41,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.conversions import command_from_msg
 from tracking_common_pkg.node_main import make_executor
 from tracking_common_pkg.stats import NodeStats
 
 from .core.kinematics import forward_kinematics
 from .core.phantom_plant import PhantomPlant, PlantParams, watchdog_hold_torque
 from .phantom_parameters import declare_phantom_parameters
+from .serialized_messages import StateMessageTemplates, parse_command
 
 NODE_NAME = 'robot_sim'
 NS_PER_S = 1_000_000_000
@@ -100,6 +102,7 @@ class RobotSim(Node):
             'rejected_past': 0,
             'rejected_future': 0,
             'rejected_not_running': 0,
+            'rejected_malformed': 0,
             'unstamped_commands': 0,
             'watchdog_steps': 0,
             'watchdog_trips': 0,
@@ -112,20 +115,12 @@ class RobotSim(Node):
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.STREAM_QOS)
         self._joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
         self._tip_pub = self.create_publisher(PointStamped, topics.ROBOT_TIP, topics.STREAM_QOS)
-        self.create_subscription(
-            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, topics.STREAM_QOS
+        # Raw (serialized) command subscription and state publications: the hot path builds no
+        # Python message objects (serialized_messages.py; ~18 us per step less).
+        self._command_sub = self.create_subscription(
+            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, topics.STREAM_QOS, raw=True
         )
-
-        # Preallocated messages: the hot path only writes numbers into them.
-        self._clock_msg = Clock()
-        self._joint_msg = JointState()
-        self._joint_msg.header.frame_id = topics.BASE_FRAME
-        self._joint_msg.name = list(topics.JOINT_NAMES)
-        self._joint_msg.position = [0.0, 0.0, 0.0]
-        self._joint_msg.velocity = [0.0, 0.0, 0.0]
-        self._joint_msg.effort = [0.0, 0.0, 0.0]
-        self._tip_msg = PointStamped()
-        self._tip_msg.header.frame_id = topics.BASE_FRAME
+        self._templates = StateMessageTemplates(topics.BASE_FRAME, topics.JOINT_NAMES)
 
         self._wall_start = time.monotonic()
         self._last_progress = self._wall_start
@@ -247,26 +242,16 @@ class RobotSim(Node):
     # -- publishing -------------------------------------------------------------------------
     def _publish_state(self, stamp_ns: int, with_clock: bool) -> None:
         sec, nanosec = divmod(stamp_ns, NS_PER_S)
-        q1, q2, q3, w1, w2, w3 = self.plant.state_tuple
+        x = self.plant.state_tuple
+        templates = self._templates
         if with_clock:
-            clock = self._clock_msg.clock
-            clock.sec, clock.nanosec = sec, nanosec
-            self._clock_pub.publish(self._clock_msg)
+            self._clock_pub.publish(templates.clock(sec, nanosec))
             self._n_clock += 1
-        joint = self._joint_msg
-        joint.header.stamp.sec, joint.header.stamp.nanosec = sec, nanosec
-        position, velocity, effort = joint.position, joint.velocity, joint.effort
-        position[0], position[1], position[2] = q1, q2, q3
-        velocity[0], velocity[1], velocity[2] = w1, w2, w3
-        applied = self.plant.last_applied
-        effort[0], effort[1], effort[2] = float(applied[0]), float(applied[1]), float(applied[2])
-        self._joint_pub.publish(joint)
+        self._joint_pub.publish(
+            templates.joint_state(sec, nanosec, x[:3], x[3:], self.plant.last_applied.tolist())
+        )
         self._n_joint_states += 1
-        tip = self._tip_msg
-        tip.header.stamp.sec, tip.header.stamp.nanosec = sec, nanosec
-        px, py, pz = forward_kinematics((q1, q2, q3), self.phantom).tolist()
-        tip.point.x, tip.point.y, tip.point.z = px, py, pz
-        self._tip_pub.publish(tip)
+        self._tip_pub.publish(templates.tip(sec, nanosec, forward_kinematics(x[:3], self.phantom).tolist()))
         self._n_tip += 1
 
     # -- commands ---------------------------------------------------------------------------
@@ -279,9 +264,13 @@ class RobotSim(Node):
                 f'{topics.EFFORT_COMMANDS}: rejected command ({why}); {counter} = {n}{more}'
             )
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, raw: bytes) -> None:
         self._n_commands += 1
-        tau, stamp_ns = command_from_msg(msg)
+        try:
+            tau, stamp_ns = parse_command(raw)
+        except Exception as exc:  # not a Float64MultiArray: rclpy raises its own error types
+            self._reject('rejected_malformed', f'cannot deserialize ({exc})')
+            return
         if not self._running or self._finished:
             self._reject('rejected_not_running', 'the simulation is not stepping (start-up or finished)')
             return
@@ -336,10 +325,12 @@ class RobotSim(Node):
             have = pub.get_subscription_count()
             if have < need:
                 missing.append(f'{need} matched subscription(s) on {topic} (have {have})')
-        have = self.count_publishers(topics.EFFORT_COMMANDS)
+        # Matched to our subscription (stricter than count_publishers, which only sees the graph):
+        # the first command cannot be lost to a late match.
+        have = self._command_sub.get_publisher_count()
         if have < self.min_command_publishers:
             missing.append(
-                f'{self.min_command_publishers} publisher(s) on {topics.EFFORT_COMMANDS} (have {have})'
+                f'{self.min_command_publishers} matched publisher(s) on {topics.EFFORT_COMMANDS} (have {have})'
             )
         return missing
 
@@ -457,6 +448,10 @@ class RobotSim(Node):
             f'counters {self.all_counters()}'
         )
         self._write_stats()
+        # Added by the bringup (issue 6): let every subscriber -- the recorder too -- acknowledge
+        # the last step before the writers go, or a lagging reader loses it (seen: 29999 of 30000).
+        for pub in (self._clock_pub, self._joint_pub, self._tip_pub):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
         if exit_code == 0:
             self.get_logger().info(f'done: {summary}')
         else:

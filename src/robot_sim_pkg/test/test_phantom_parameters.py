@@ -84,12 +84,32 @@ def test_declare_phantom_parameters_rejects_indefinite_inertia(context):
     node.destroy_node()
 
 
+def _commented_parameters(text: str) -> dict:
+    """The ``#   name: value`` lines of the YAML's header (parameters the runner sets per run)."""
+    lines = [line[1:].strip() for line in text.splitlines() if line.startswith('#   ')]
+    return yaml.safe_load('\n'.join(line.split('  #')[0] for line in lines))
+
+
 def test_robot_sim_yaml_matches_the_node_defaults(context):
-    """config/robot_sim.yaml documents the defaults: every entry equals the declared default."""
+    """config/robot_sim.yaml documents the defaults (set entries and the commented per-run ones)."""
     from robot_sim_pkg.robot_sim import RobotSim
 
-    document = yaml.safe_load((CONFIG / 'robot_sim.yaml').read_text())
-    values = document['robot_sim']['ros__parameters']
+    text = (CONFIG / 'robot_sim.yaml').read_text()
+    document = yaml.safe_load(text)
+    values = dict(document['robot_sim']['ros__parameters'])
+    per_run = _commented_parameters(text)
+    assert set(per_run) == {
+        'lockstep',
+        'control_rate',
+        'duration',
+        'min_joint_state_subscribers',
+        'min_clock_subscribers',
+        'min_tip_subscribers',
+        'min_command_publishers',
+        'stats_file',
+    }
+    assert not set(per_run) & set(values)
+    values.update(per_run)
     node = RobotSim(context=context)
     try:
         for name, value in values.items():
@@ -99,3 +119,35 @@ def test_robot_sim_yaml_matches_the_node_defaults(context):
             assert type(declared) is type(value), name
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('own_file_first', [True, False], ids=['own_file_first', 'phantom_file_first'])
+def test_per_run_overrides_win_in_either_file_order(own_file_first):
+    """-p values for the per-run parameters reach robot_sim whichever file comes first.
+
+    rcl applies entries by node key in order of first appearance; with config/phantom.yaml (key
+    /**) first, a key set in config/robot_sim.yaml (key robot_sim) beats a -p (key /**). The per-run
+    parameters are therefore not set in robot_sim.yaml; robot keys overridden with -p need the
+    node's own file first (checked for ``stall_timeout`` in that order only).
+    """
+    from robot_sim_pkg.robot_sim import RobotSim
+
+    files = [CONFIG / 'robot_sim.yaml', CONFIG / 'phantom.yaml']
+    if not own_file_first:
+        files.reverse()
+    args = ['--ros-args']
+    for path in files:
+        args += ['--params-file', str(path)]
+    args += ['-p', 'duration:=3.0', '-p', 'min_clock_subscribers:=2', '-p', 'phantom.l1:=0.3']
+    args += ['-p', 'stall_timeout:=2.5']
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=args)
+    try:
+        node = RobotSim(context=ctx)
+        assert node.duration == 3.0 and node.total_steps == 3000
+        assert node.min_clock_subscribers == 2
+        assert node.phantom.l1 == 0.3
+        assert node.stall_timeout == (2.5 if own_file_first else 10.0)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -118,7 +118,10 @@ def _start_robot_sim(ros_processes, tmp_path, **params):
     stats = tmp_path / 'robot_sim_stats.json'
     params.setdefault('stats_file', str(stats))
     proc = ros_processes.start_node(
-        'robot_sim_pkg', 'robot_sim', params=params, params_files=[CONFIG / 'phantom.yaml']
+        'robot_sim_pkg',
+        'robot_sim',
+        params=params,
+        params_files=[CONFIG / 'robot_sim.yaml', CONFIG / 'phantom.yaml'],  # own file first: -p then wins
     )
     return proc, stats
 
@@ -247,13 +250,13 @@ def test_stalled_graph_is_reported_by_name_and_exits_nonzero(ros_processes, tmp_
 def test_startup_stall_names_the_missing_subscribers(ros_processes, tmp_path, commander_factory):
     commander = commander_factory(None)
     proc, _ = _start_robot_sim(
-        ros_processes, tmp_path, duration=1.0, startup_timeout=4.0, min_joint_state_subscribers=2
+        ros_processes, tmp_path, duration=1.0, startup_timeout=6.0, min_joint_state_subscribers=2
     )
     code = commander.spin_until_exit(proc, timeout=30.0)
     assert code == 3
     log = proc.log_path.read_text()
     assert (
-        f'stalled at start-up after 4 s: waiting for 2 matched subscription(s) on {topics.JOINT_STATES} (have 1)'
+        f'stalled at start-up after 6 s: waiting for 2 matched subscription(s) on {topics.JOINT_STATES} (have 1)'
         in log
     )
     assert commander.joint_states == []
@@ -296,8 +299,10 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
         return [command_to_msg(command, stamp)]
 
     commander = commander_factory(script)
+    # Wall clock has no start-up gate: 5 s of ticks leave room for DDS discovery on a loaded machine
+    # (seen: over 2 s) before the commander's 0.5 s of commands and the hold that follows.
     proc, stats_path = _start_robot_sim(
-        ros_processes, tmp_path, lockstep=False, duration=2.0, command_timeout=0.05, watchdog_damping=0.05
+        ros_processes, tmp_path, lockstep=False, duration=5.0, command_timeout=0.05, watchdog_damping=0.05
     )
 
     def stop_after_a_while():

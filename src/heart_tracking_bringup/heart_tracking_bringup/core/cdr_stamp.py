@@ -17,10 +17,16 @@ import struct
 NS_PER_S = 1_000_000_000
 
 #: Types whose first field is a builtin_interfaces/Time (a Header's stamp, or Clock.clock).
-TIME_FIRST_TYPES = frozenset({
-    'geometry_msgs/msg/PointStamped', 'geometry_msgs/msg/Vector3Stamped', 'sensor_msgs/msg/JointState',
-    'diagnostic_msgs/msg/DiagnosticArray', 'std_msgs/msg/Header', 'rosgraph_msgs/msg/Clock',
-})
+TIME_FIRST_TYPES = frozenset(
+    {
+        'geometry_msgs/msg/PointStamped',
+        'geometry_msgs/msg/Vector3Stamped',
+        'sensor_msgs/msg/JointState',
+        'diagnostic_msgs/msg/DiagnosticArray',
+        'std_msgs/msg/Header',
+        'rosgraph_msgs/msg/Clock',
+    }
+)
 COMMAND_TYPE = 'std_msgs/msg/Float64MultiArray'
 
 
@@ -41,7 +47,7 @@ def stamp_from_cdr(msgtype: str, data: bytes | memoryview) -> int | None:
             if n_dims == 0:
                 return None
             (length,) = struct.unpack_from(order + 'I', data, 8)
-            label = bytes(data[12:12 + max(length - 1, 0)]).decode('utf-8', errors='replace')
+            label = bytes(data[12 : 12 + max(length - 1, 0)]).decode('utf-8', errors='replace')
             if '@' not in label:
                 return None
             return int(label.split('@', 1)[1])

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+
 from robot_sim_pkg.core.kinematics import forward_kinematics
 from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams, gravity_vector
 
@@ -47,7 +48,9 @@ class MetricsParams:
             raise ValueError(f'MetricsParams.robot must be a PhantomParams, got {type(self.robot).__name__}')
 
 
-def hermite_interpolate(t_knots: np.ndarray, x: np.ndarray, dx: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+def hermite_interpolate(
+    t_knots: np.ndarray, x: np.ndarray, dx: np.ndarray, t_query: np.ndarray
+) -> np.ndarray:
     """Piecewise cubic Hermite interpolant of samples ``x`` (n, d) with derivatives ``dx`` (n, d).
 
     ``t_knots`` (n,) strictly increasing [s]; ``t_query`` (m,) inside [t_knots[0], t_knots[-1]].
@@ -65,7 +68,8 @@ def hermite_interpolate(t_knots: np.ndarray, x: np.ndarray, dx: np.ndarray, t_qu
     if t_query.size and (t_query.min() < t_knots[0] or t_query.max() > t_knots[-1]):
         raise ValueError(
             f'hermite_interpolate: query times [{t_query.min()}, {t_query.max()}] s outside the knots '
-            f'[{t_knots[0]}, {t_knots[-1]}] s')
+            f'[{t_knots[0]}, {t_knots[-1]}] s'
+        )
     i = np.clip(np.searchsorted(t_knots, t_query, side='right') - 1, 0, t_knots.size - 2)
     h = (t_knots[i + 1] - t_knots[i])[:, None]
     s = ((t_query - t_knots[i]) / h[:, 0])[:, None]
@@ -108,8 +112,14 @@ def tip_positions(theta: np.ndarray, robot: PhantomParams = DEFAULT_PARAMS) -> n
     return np.array([forward_kinematics(q, robot) for q in np.asarray(theta, dtype=float).reshape(-1, 3)])
 
 
-def tracking_score(t_joint: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t_truth: np.ndarray,
-                   y_truth: np.ndarray, params: MetricsParams = MetricsParams()) -> TrackingScore:
+def tracking_score(
+    t_joint: np.ndarray,
+    theta: np.ndarray,
+    dtheta: np.ndarray,
+    t_truth: np.ndarray,
+    y_truth: np.ndarray,
+    params: MetricsParams = MetricsParams(),
+) -> TrackingScore:
     """Score the tip against the truth at the truth times covered by the joint states.
 
     ``t_joint`` (n,) [s] with ``theta``, ``dtheta`` (n, 3) [rad, rad/s]; ``t_truth`` (m,) [s] with
@@ -127,8 +137,14 @@ def tracking_score(t_joint: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t
     error = tip_positions(theta_at, params.robot) - y_truth[inside]
     norm_mm = np.linalg.norm(error, axis=1) * M_TO_MM
     after = norm_mm[times >= params.transient_s]
-    return TrackingScore(times=times, error=error, rms_mm=_rms(norm_mm), peak_mm=_peak(norm_mm),
-                         rms_after_mm=_rms(after), peak_after_mm=_peak(after))
+    return TrackingScore(
+        times=times,
+        error=error,
+        rms_mm=_rms(norm_mm),
+        peak_mm=_peak(norm_mm),
+        rms_after_mm=_rms(after),
+        peak_after_mm=_peak(after),
+    )
 
 
 @dataclass(frozen=True)
@@ -194,8 +210,9 @@ class EstimatorScore:
     unavailable: int
 
 
-def estimator_score(t_estimate: np.ndarray, w_estimate: np.ndarray, t_truth: np.ndarray,
-                    w_truth: np.ndarray) -> EstimatorScore:
+def estimator_score(
+    t_estimate: np.ndarray, w_estimate: np.ndarray, t_truth: np.ndarray, w_truth: np.ndarray
+) -> EstimatorScore:
     """``w_estimate`` (n, 2) at ``t_estimate`` (n,) [s] vs ``w_truth`` (m, 2) at ``t_truth`` (m,).
 
     The truth at t_b is the truth sample nearest to t_b (the truth is given per heart sample).
@@ -207,15 +224,24 @@ def estimator_score(t_estimate: np.ndarray, w_estimate: np.ndarray, t_truth: np.
     if t_truth.size == 0 or t_estimate.size == 0:
         empty = np.zeros((0, 2))
         return EstimatorScore(np.zeros(0), empty, math.nan, math.nan, math.nan, 0, int(t_estimate.size))
-    j = np.clip(np.searchsorted(t_truth, t_estimate), 1, t_truth.size - 1) if t_truth.size > 1 else np.zeros(
-        t_estimate.size, dtype=int)
+    j = (
+        np.clip(np.searchsorted(t_truth, t_estimate), 1, t_truth.size - 1)
+        if t_truth.size > 1
+        else np.zeros(t_estimate.size, dtype=int)
+    )
     if t_truth.size > 1:
         j = np.where(np.abs(t_truth[j - 1] - t_estimate) <= np.abs(t_truth[j] - t_estimate), j - 1, j)
     finite = np.all(np.isfinite(w_estimate), axis=1)
     error = w_estimate[finite] - w_truth[j[finite]]
-    return EstimatorScore(stamps=t_estimate[finite], error=error, rms_w_r=_rms(error[:, 0]),
-                          rms_w_c=_rms(error[:, 1]), max_w_c=_peak(error[:, 1]), count=int(finite.sum()),
-                          unavailable=int((~finite).sum()))
+    return EstimatorScore(
+        stamps=t_estimate[finite],
+        error=error,
+        rms_w_r=_rms(error[:, 0]),
+        rms_w_c=_rms(error[:, 1]),
+        max_w_c=_peak(error[:, 1]),
+        count=int(finite.sum()),
+        unavailable=int((~finite).sum()),
+    )
 
 
 def amplitude_spectrum(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -90,6 +90,59 @@ def rho_inverse_differential(
     return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
 
 
+def observer_correction(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    theta_measured: np.ndarray,
+    gain_pos_sums: np.ndarray,
+    gain_vel_sums: np.ndarray,
+    params: PhantomParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(d rho^-1 / dz) G (theta_measured - R_1 z) at z = rho(w): the correction of eq. (43) in w
+    coordinates, for G = g_0 (x) I_3, in one pass (same result as ``rho`` followed by
+    ``rho_inverse_differential``; the per-sample cost of the exact internal model).
+
+    ``gain_pos_sums`` = cumsum(g_pos) (N+1,), ``gain_vel_sums`` = [0, cumsum(g_vel)] (N+1,): the
+    increments of the partial sums Z_i and V_i are these times the joint error e.
+
+    Raises ``KinematicsError`` if a partial sum of w is outside the workspace.
+    """
+    l1, l2 = params.l1, params.l2
+    y_sum = np.cumsum(positions, axis=0)
+    yd_sum = _with_zero_row(np.cumsum(velocities, axis=0))
+    z_sum = inverse_kinematics_rows(y_sum, params)
+    s1, c1 = np.sin(z_sum[:, 0]), np.cos(z_sum[:, 0])
+    s2, c2 = np.sin(z_sum[:, 1]), np.cos(z_sum[:, 1])
+    s3, c3 = np.sin(z_sum[:, 2]), np.cos(z_sum[:, 2])
+    r = l1 * c2 + l2 * s3
+    r2, r3 = -l1 * s2, l2 * c3
+    a22, a23, a32, a33 = r2, r3, l1 * c2, l2 * s3
+    det = a22 * a33 - a23 * a32  # -l1 l2 cos(t2 - t3), nonzero away from the elbow singularity
+    # V_i = J(Z_i)^-1 Yd_i by the Jacobian's structure (scalar_robot.joint_motion)
+    va = c1 * yd_sum[:, 0] - s1 * yd_sum[:, 2]
+    vb = s1 * yd_sum[:, 0] + c1 * yd_sum[:, 2]
+    v1 = va / r
+    v2 = (vb * a33 - a23 * yd_sum[:, 1]) / det
+    v3 = (a22 * yd_sum[:, 1] - a32 * vb) / det
+    e1, e2, e3 = (float(v) for v in theta_measured - z_sum[-1])
+    # J(Z_i) e and H(Z_i)[e, V_i]
+    dr_e = r2 * e2 + r3 * e3
+    je = np.column_stack((c1 * r * e1 + s1 * dr_e, a32 * e2 + a33 * e3, -s1 * r * e1 + c1 * dr_e))
+    dr_v = r2 * v2 + r3 * v3
+    ddr = -l1 * c2 * e2 * v2 - l2 * s3 * e3 * v3
+    cross = e1 * dr_v + v1 * dr_e
+    he = np.column_stack(
+        (
+            -s1 * r * e1 * v1 + c1 * cross + s1 * ddr,
+            l2 * c3 * e3 * v3 - l1 * s2 * e2 * v2,
+            -c1 * r * e1 * v1 - s1 * cross + c1 * ddr,
+        )
+    )
+    dy_sum = gain_pos_sums[:, None] * je
+    dyd_sum = gain_vel_sums[:, None] * je + gain_pos_sums[:, None] * he
+    return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
+
+
 def phi(
     z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray, params: PhantomParams
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import KinematicsError
+from robot_sim_pkg.core.kinematics import KinematicsError, inverse_kinematics
 from robot_sim_pkg.core.phantom_model import (
     DEFAULT_PARAMS,
     PhantomParams,
@@ -52,18 +52,16 @@ from robot_sim_pkg.core.phantom_model import (
 )
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
-from .batch_kinematics import forward_kinematics_rows, inverse_kinematics_rows
+from .batch_kinematics import forward_kinematics_rows
 from .exosystem import ExosystemParams, active_oscillators, harmonic_frequencies, observer_gain, propagate
-from .internal_model import (
-    INTERNAL_MODELS,
-    rho,
-    rho_inverse_differential,
-)
+from .internal_model import INTERNAL_MODELS, observer_correction
 from .scalar_robot import inverse_dynamics_floats, joint_motion
 
 #: Paper mode (section IV: "the heart motion model consists of seven harmonics").
 PAPER_EXOSYSTEM = ExosystemParams(n_respiratory=2, n_cardiac=3, n_coupled=1)
 NS = 1e-9
+#: During the observer's start-up ramp its gain is redesigned at most this often [s].
+RAMP_UPDATE_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -75,7 +73,12 @@ class RegulatorParams:
         internal_model: 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators).
         initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
             (section IV.A: 2.146 and 12.591 rad/s).
-        observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s].
+        observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s]
+            (after the start-up ramp).
+        observer_initial_decay_rate: the decay rate at the first heart sample [1/s]; it ramps
+            (quintic) to ``observer_decay_rate`` over ``observer_settling_time``: a fast start,
+            then a slow observer that passes less noise.
+        observer_settling_time: length of that ramp [s] (0 = constant ``observer_decay_rate``).
         feedback_natural_frequency: omega_n [rad/s] of K_1 = -omega_n^2 M(0).
         feedback_damping_ratio: zeta of K_2 = -2 zeta omega_n M(0).
         control_rate: control rate [Hz] (for the command lead).
@@ -91,7 +94,9 @@ class RegulatorParams:
     internal_model: str = 'exact'
     initial_w_r: float = 2.146
     initial_w_c: float = 12.591
-    observer_decay_rate: float = 2.0
+    observer_decay_rate: float = 1.0
+    observer_initial_decay_rate: float = 2.5
+    observer_settling_time: float = 6.0
     feedback_natural_frequency: float = 150.0
     feedback_damping_ratio: float = 1.0
     control_rate: float = 1000.0
@@ -110,6 +115,7 @@ class RegulatorParams:
             )
         positive = (
             'observer_decay_rate',
+            'observer_initial_decay_rate',
             'feedback_natural_frequency',
             'feedback_damping_ratio',
             'control_rate',
@@ -120,7 +126,7 @@ class RegulatorParams:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be positive, got {getattr(self, name)!r}')
             object.__setattr__(self, name, value)
-        for name in ('command_lead_periods', 'soft_start_duration'):
+        for name in ('command_lead_periods', 'soft_start_duration', 'observer_settling_time'):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be non-negative, got {getattr(self, name)!r}')
@@ -152,6 +158,34 @@ class RegulatorParams:
     def command_lead(self) -> float:
         """Time [s] after t_k at which the internal model is evaluated for the torque."""
         return self.command_lead_periods / self.control_rate
+
+
+#: Mode presets: the model orders and observer speed of each mode (docs: src/regulator_pkg/README.md).
+#: default -- chosen by benchmarks/bench_output_regulator.py --sweep on bags/benchmark_heart;
+#: paper -- the paper's seven harmonics; the paper gives no observer gain: 6 1/s is the fastest
+#: constant rate whose torque stays within the continuous limits with the 1 s LM fit.
+MODES = ('default', 'paper')
+MODE_PRESETS = {
+    'default': {
+        'exosystem': ExosystemParams(),
+        'observer_decay_rate': 1.0,
+        'observer_initial_decay_rate': 2.5,
+        'observer_settling_time': 6.0,
+    },
+    'paper': {
+        'exosystem': PAPER_EXOSYSTEM,
+        'observer_decay_rate': 6.0,
+        'observer_initial_decay_rate': 6.0,
+        'observer_settling_time': 0.0,
+    },
+}
+
+
+def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
+    """``RegulatorParams`` of a mode preset (``MODES``), with any field overridden."""
+    if mode not in MODE_PRESETS:
+        raise ValueError(f'regulator mode must be one of {MODES}, got {mode!r}')
+    return RegulatorParams(**{**MODE_PRESETS[mode], **overrides})
 
 
 def _quintic_ramp(s: float) -> tuple[float, float, float]:
@@ -221,6 +255,13 @@ class OutputRegulator:
         self._stacked = np.zeros((3 * n, 3))
         self._coeff = np.zeros((3, 3 * n))
         self._last_theta = np.zeros(3)
+        self._decay = (
+            params.observer_initial_decay_rate
+            if params.observer_settling_time > 0.0
+            else (params.observer_decay_rate)
+        )
+        self._ramp_start_ns: int | None = None
+        self._ramp_next_update_s = 0.0
         self.w_r = params.initial_w_r
         self.w_c = params.initial_w_c
         self._set_frequencies(self.w_r, self.w_c)
@@ -338,7 +379,7 @@ class OutputRegulator:
     def _feed_samples(self, inputs: StepInputs) -> None:
         heart = inputs.heart
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
-            if not np.all(np.isfinite(y)):
+            if not all(math.isfinite(v) for v in y.tolist()):
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
                 continue
             if self._anchor_ns is not None and stamp_ns <= self._last_sample_ns:
@@ -348,7 +389,7 @@ class OutputRegulator:
                 )
                 continue
             try:
-                theta_meas = inverse_kinematics_rows(y[None, :], self.phantom)[0]
+                theta_meas = inverse_kinematics(y, self.phantom)
             except KinematicsError as exc:
                 self._count(
                     'ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})'
@@ -360,6 +401,8 @@ class OutputRegulator:
                 continue
             self._reanchor(stamp_ns)
             self._last_sample_ns = stamp_ns
+            if self._ramp_start_ns is not None:
+                self._ramp_decay(stamp_ns)
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
             except (KinematicsError, np.linalg.LinAlgError) as exc:
@@ -382,16 +425,33 @@ class OutputRegulator:
         self._last_sample_ns = stamp_ns
         self._hold_until_ns = stamp_ns
         self._restack()
+        if self.params.observer_settling_time > 0.0:
+            self._ramp_start_ns = stamp_ns
+
+    def _ramp_decay(self, stamp_ns: int) -> None:
+        """Start-up: decay rate from observer_initial_decay_rate to observer_decay_rate along a
+        quintic ramp over observer_settling_time; G is redesigned every RAMP_UPDATE_S."""
+        p = self.params
+        elapsed = (stamp_ns - self._ramp_start_ns) * NS
+        if elapsed < self._ramp_next_update_s:
+            return
+        self._ramp_next_update_s = elapsed + RAMP_UPDATE_S
+        progress = elapsed / p.observer_settling_time
+        if progress >= 1.0:
+            self._ramp_start_ns = None
+        sig = _quintic_ramp(progress)[0]
+        self._decay = p.observer_initial_decay_rate + sig * (
+            p.observer_decay_rate - p.observer_initial_decay_rate
+        )
+        self._design_gains()
 
     def _correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """G (p^-1(y_s) - R_1 z) of eq. (43), G = g_0 (x) I_3, in the state's coordinates
         (exact model: mapped to w by d rho^-1 / dz at the current z)."""
         if self.params.internal_model == 'exact':
-            z_pos, z_vel = rho(self._pos, self._vel, self.phantom)
-            e_theta = theta_meas - z_pos.sum(axis=0)
-            dz_pos = self._g_pos[:, None] * e_theta
-            dz_vel = self._g_vel[:, None] * e_theta
-            return rho_inverse_differential(z_pos, z_vel, dz_pos, dz_vel, self.phantom)
+            return observer_correction(
+                self._pos, self._vel, theta_meas, self._g_pos_sums, self._g_vel_sums, self.phantom
+            )
         e_theta = theta_meas - self._pos.sum(axis=0)
         return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
 
@@ -446,7 +506,13 @@ class OutputRegulator:
         self._omegas_raw = omegas
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
-        self._g_pos, self._g_vel = observer_gain(omegas, self.params.observer_decay_rate, active)
+        self._design_gains()
+
+    def _design_gains(self) -> None:
+        """G_0 for the current frequencies and decay rate (modal formula, ``observer_gain``)."""
+        self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
+        self._g_pos_sums = np.cumsum(self._g_pos)
+        self._g_vel_sums = np.concatenate(([0.0], np.cumsum(self._g_vel)))
         self._restack()
 
     @staticmethod
@@ -564,4 +630,12 @@ class OutputRegulator:
             self._messages.append(message)
 
 
-__all__ = ['COUNTER_NAMES', 'PAPER_EXOSYSTEM', 'OutputRegulator', 'RegulatorParams']
+__all__ = [
+    'COUNTER_NAMES',
+    'MODES',
+    'MODE_PRESETS',
+    'PAPER_EXOSYSTEM',
+    'OutputRegulator',
+    'RegulatorParams',
+    'preset_params',
+]

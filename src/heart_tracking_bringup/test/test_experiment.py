@@ -1,0 +1,99 @@
+"""Presets, overrides and the runner's parameter files (no ROS processes)."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from heart_tracking_bringup.experiment import (
+    ExperimentError,
+    gating_parameters,
+    load_preset,
+    parse_override,
+)
+from heart_tracking_bringup.runner import GraphRunner, heart_bag_duration
+
+WORKSPACE = Path(__file__).resolve().parents[3]
+
+
+def test_every_bundled_preset_loads():
+    names = sorted(p.stem for p in (WORKSPACE / 'config' / 'experiments').glob('*.yaml'))
+    assert 'benchmark' in names and 'short' in names
+    for name in names:
+        exp = load_preset(name)
+        assert exp.bag.is_absolute() and exp.bag.exists(), (name, exp.bag)
+
+
+def test_override_parsing_uses_yaml_types():
+    assert parse_override('output_regulator.observer_decay_rate=40.0') == (
+        'output_regulator',
+        'observer_decay_rate',
+        40.0,
+    )
+    assert parse_override('robot_sim.initial_position=[0.1, 0.0, 0.0]')[2] == [0.1, 0.0, 0.0]
+    assert parse_override('output_regulator.phantom.gravity_form=paper_table')[1] == 'phantom.gravity_form'
+    with pytest.raises(ExperimentError, match='unknown node'):
+        parse_override('nosuchnode.x=1')
+    with pytest.raises(ExperimentError, match=r'NODE\.PARAMETER=VALUE'):
+        parse_override('observer_decay_rate')
+
+
+def test_bad_preset_names_the_problem(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('experiment: {bag: bags/short_heart, controler: output_regulator}\n')
+    with pytest.raises(ExperimentError, match='controler'):
+        load_preset(str(bad))
+    bad.write_text('experiment: {bag: bags/short_heart, control_rate: -5.0}\n')
+    with pytest.raises(ExperimentError, match='control_rate'):
+        load_preset(str(bad))
+    with pytest.raises(ExperimentError, match='no experiment preset'):
+        load_preset('no_such_preset')
+
+
+def test_runner_params_file_is_node_specific_and_user_wins(tmp_path):
+    """The runner's parameters go under the node's own key (which outranks global -p in rcl),
+    gating matches the graph, and --set comes last."""
+    exp = load_preset('short').with_overrides(['robot_sim.duration=1.5', 'output_regulator.phantom.l1=0.2'])
+    runner = GraphRunner(exp, tmp_path / 'run')
+    doc = yaml.safe_load(runner.write_node_params('robot_sim', 8.0).read_text())
+    params = doc['robot_sim']['ros__parameters']
+    assert params['duration'] == 1.5  # user override beats the bag's duration
+    assert params['min_joint_state_subscribers'] == 2 and params['min_clock_subscribers'] == 2
+    assert params['min_tip_subscribers'] == 1
+    ctrl = yaml.safe_load(runner.write_node_params('output_regulator', 8.0).read_text())
+    assert ctrl['output_regulator']['ros__parameters']['phantom'] == {'l1': 0.2}
+    assert ctrl['output_regulator']['ros__parameters']['min_command_subscribers'] == 2
+    files = runner.node_params_files('output_regulator')
+    assert [f.name for f in files] == ['phantom.yaml', 'output_regulator.yaml']
+
+
+def test_gating_counts_the_recorder():
+    assert gating_parameters('mpc_controller')['heart_source'] == {'min_poi_subscribers': 3}
+    assert gating_parameters('mpc_controller', with_recorder=False)['mpc_controller'] == {
+        'min_command_subscribers': 1,
+        'min_error_subscribers': 0,
+    }
+
+
+def test_heart_bag_duration_and_bad_bags(tmp_path):
+    assert heart_bag_duration(WORKSPACE / 'bags' / 'short_heart') == pytest.approx(8.0)
+    with pytest.raises(ExperimentError, match='does not exist'):
+        heart_bag_duration(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ExperimentError, match=r'metadata\.yaml'):
+        heart_bag_duration(tmp_path / 'empty')
+
+
+def test_launch_files_compile():
+    for path in sorted((WORKSPACE / 'src' / 'heart_tracking_bringup' / 'launch').glob('*.launch.py')):
+        compile(path.read_text(), str(path), 'exec')
+    assert (WORKSPACE / 'src' / 'heart_tracking_bringup' / 'launch' / 'tracking.launch.py').exists()
+
+
+def test_cardiac_help_lists_every_subcommand(capsys):
+    from heart_tracking_bringup.cardiac import build_parser
+
+    text = build_parser().format_help()
+    for sub in ('run', 'compare', 'report', 'bag', 'topic', 'import'):
+        assert sub in text
+    assert 'ROS_DOMAIN_ID' in text and 'Exit codes' in text

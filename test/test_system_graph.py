@@ -1,0 +1,134 @@
+"""System tests: the real node graph over DDS (loopback, leased domain) on the bundled heart bags.
+
+* both controllers reach their accuracy bars on bags/benchmark_heart (RMS of |p(theta) - y_truth|
+  at the truth samples after 2 s: regulator <= 0.15 mm (issue 3), MPC <= 0.20 mm (src/mpc_pkg/
+  README.md measures 0.175 mm at 1 kHz); measured here 0.124 / 0.175 mm);
+* the recorder's counts equal every publisher's counts, topic by topic;
+* the ROS graph equals the offline core loop to 1e-9 m;
+* two lockstep runs record identical message payloads.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from heart_tracking_bringup.compare import ACCURACY_BARS_MM
+from heart_tracking_bringup.experiment import load_preset
+from heart_tracking_bringup.run_bag import bag_payloads, read_run_bag
+from heart_tracking_bringup.runner import GraphRunner
+from heart_tracking_bringup.scoring import score_run
+from tracking_common_pkg.ros_env import lease_domain_id
+
+pytestmark = pytest.mark.ros
+
+WORKSPACE = Path(__file__).resolve().parents[1]
+BENCHMARK = WORKSPACE / 'bags' / 'benchmark_heart'
+SHORT = WORKSPACE / 'bags' / 'short_heart'
+
+
+def run_graph(out: Path, controller: str, bag: Path, duration: float = 0.0, overrides=()):
+    exp = load_preset('benchmark')
+    from dataclasses import replace
+
+    exp = replace(exp, bag=bag, controller=controller, duration=duration).with_overrides(list(overrides))
+    lease = lease_domain_id()
+    try:
+        result = GraphRunner(exp, out, domain_id=lease.domain_id).run()
+    finally:
+        lease.release()
+    return result
+
+
+def _check_complete(result):
+    assert result.exit_code == 0, result.message
+    assert result.counts, 'no counts'
+    for topic, (published, recorded) in result.counts.items():
+        assert published == recorded, f'{topic}: published {published}, recorded {recorded}'
+    k = round(result.sim_duration_s * 1000.0)
+    for topic in ('/clock', '/joint_states', '/robot/tip', '/effort_controller/commands', '/tracking/error'):
+        assert result.counts[topic][0] == k, (topic, result.counts[topic])
+
+
+@pytest.fixture(scope='module')
+def benchmark_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp('benchmark')
+    return {c: run_graph(out / c, c, BENCHMARK) for c in ('output_regulator', 'mpc_controller')}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('controller', ['output_regulator', 'mpc_controller'])
+def test_controller_reaches_its_bar_and_nothing_is_lost(benchmark_runs, controller):
+    result = benchmark_runs[controller]
+    _check_complete(result)
+    assert result.counts['/heart/poi'][0] == 7711
+    score = score_run(result.bag, 2.0)
+    bar = ACCURACY_BARS_MM[controller]
+    assert score.tracking.rms_after_mm <= bar, (
+        f'{controller}: {score.tracking.rms_after_mm:.4f} mm > {bar} mm'
+    )
+    assert score.tracking.times.size == 7711  # every truth sample of the 30 s scored
+    assert np.all(score.effort.peak_per_joint <= np.array([1.72, 1.44, 1.44]) + 1e-12)
+
+
+def _offline_regulator(duration_s: float):
+    from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+    from heart_motion_pkg.heart_bag import read_heart_bag
+    from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
+    from regulator_pkg.core.output_regulator import OutputRegulator, RegulatorParams
+    from robot_sim_pkg.core.phantom_model import PhantomParams
+    from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+
+    rec = read_heart_bag(SHORT)
+    stamps = rec.stamps_ns - rec.stamps_ns[0]
+    phantom = PhantomParams()
+    return run_offline(
+        stamps,
+        rec.positions,
+        OutputRegulator(RegulatorParams(control_rate=1000.0), phantom),
+        PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2)),
+        FrequencyEstimator(),
+        OfflineConfig(control_rate=1000.0, duration_s=duration_s),
+        phantom,
+    )
+
+
+def test_graph_equals_offline_loop_and_runs_are_identical(tmp_path):
+    """Short bag, 4 s (the first estimates are applied at 3.01 s): two graph runs, compared with each
+    other payload by payload and with the offline core loop to 1e-9 m."""
+    duration = 4.0
+    first = run_graph(tmp_path / 'first', 'output_regulator', SHORT, duration)
+    _check_complete(first)
+    second = run_graph(tmp_path / 'second', 'output_regulator', SHORT, duration)
+    _check_complete(second)
+
+    # Determinism: identical payloads topic by topic (deserialised and re-serialised by rosbags,
+    # because rclpy's CDR leaves alignment padding bytes uninitialised).
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    a, b = bag_payloads(first.bag), bag_payloads(second.bag)
+    assert sorted(a) == sorted(b)
+    from rosbags.rosbag2 import Reader
+
+    with Reader(first.bag) as reader:
+        msgtypes = {c.topic: c.msgtype for c in reader.connections}
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]), topic
+        for i, (x, y) in enumerate(zip(a[topic], b[topic], strict=True)):
+            if x != y:
+                mx = typestore.serialize_cdr(typestore.deserialize_cdr(x, msgtypes[topic]), msgtypes[topic])
+                my = typestore.serialize_cdr(typestore.deserialize_cdr(y, msgtypes[topic]), msgtypes[topic])
+                assert bytes(mx) == bytes(my), f'{topic} message {i} differs between two lockstep runs'
+
+    # Graph == offline core loop.
+    record = read_run_bag(first.bag)
+    offline = _offline_regulator(duration)
+    assert record.joint_t.size == offline.stamps_ns.size == 4000
+    np.testing.assert_array_equal(np.round(record.joint_t * 1e9).astype(np.int64), offline.stamps_ns)
+    from heart_tracking_bringup.core.metrics import tip_positions
+
+    tip_graph = tip_positions(record.theta)
+    tip_offline = tip_positions(offline.theta)
+    assert np.max(np.abs(tip_graph - tip_offline)) <= 1e-9
+    np.testing.assert_allclose(record.tau, offline.tau, rtol=0, atol=1e-9)
+    assert len(record.estimate_t) == len(offline.estimates)
