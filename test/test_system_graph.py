@@ -2,7 +2,7 @@
 
 * both controllers reach their accuracy bars on bags/benchmark_heart (RMS of |p(theta) - y_truth|
   at the truth samples after 2 s: regulator <= 0.15 mm (issue 3), MPC <= 0.20 mm (src/mpc_pkg/
-  README.md measures 0.175 mm at 1 kHz); measured here 0.124 / 0.175 mm);
+  README.md measures 0.175 mm at 1 kHz); measured here 0.112 / 0.175 mm);
 * the recorder's counts equal every publisher's counts, topic by topic;
 * the ROS graph equals the offline core loop to 1e-9 m;
 * two lockstep runs record identical message payloads.
@@ -68,7 +68,9 @@ def test_controller_reaches_its_bar_and_nothing_is_lost(benchmark_runs, controll
     assert score.tracking.rms_after_mm <= bar, (
         f'{controller}: {score.tracking.rms_after_mm:.4f} mm > {bar} mm'
     )
-    assert score.tracking.times.size == 7711  # every truth sample of the 30 s scored
+    # Every truth sample the joint states cover is scored: steps k = 0 .. K-1 (the state at t_K = 30 s
+    # is not published), so the samples with stamp <= 29.999 s: all but the last.
+    assert score.tracking.times.size == 7710
     assert np.all(score.effort.peak_per_joint <= np.array([1.72, 1.44, 1.44]) + 1e-12)
 
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 from datetime import UTC, datetime
-import math
 from pathlib import Path
 import sys
 
@@ -241,10 +240,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f'cardiac {args.command}: interrupted', file=sys.stderr)
         return 130
-
-
-def _finite(value: float) -> bool:
-    return isinstance(value, float) and math.isfinite(value)
 
 
 if __name__ == '__main__':

@@ -34,7 +34,13 @@ import time
 
 import yaml
 
-from tracking_common_pkg.ros_env import ProcessGroup, lease_domain_id, loopback_env
+from tracking_common_pkg.ros_env import (
+    ProcessGroup,
+    lease_domain_id,
+    loopback_env,
+    package_executable,
+    ros_args,
+)
 
 from .experiment import (
     CONTROLLER_PACKAGES,
@@ -128,7 +134,7 @@ class GraphRunner:
         progress_period: float = 2.0,
         startup_timeout: float = 120.0,
         drain_timeout: float = 15.0,
-        extra_nodes_params: dict | None = None,
+        recorder_niceness: int = 10,
     ) -> None:
         self.experiment = experiment
         self.out_dir = Path(out_dir)
@@ -137,6 +143,7 @@ class GraphRunner:
         self.progress_period = progress_period
         self.startup_timeout = startup_timeout
         self.drain_timeout = drain_timeout
+        self.recorder_niceness = recorder_niceness
         self.group: ProcessGroup | None = None
 
     # -- parameters -----------------------------------------------------------------------
@@ -212,6 +219,10 @@ class GraphRunner:
             domain = lease.domain_id
         env = loopback_env(domain, self.out_dir / 'logs' / 'ros')
         result.domain_id = int(env['ROS_DOMAIN_ID']) if env.get('ROS_DOMAIN_ID') else None
+        self._say(
+            f'  ROS_DOMAIN_ID={result.domain_id} ({env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}); '
+            f'node logs in {self.out_dir / "logs"}'
+        )
         previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM,)}
 
         def _on_term(signum, frame):
@@ -267,6 +278,18 @@ class GraphRunner:
     def _start(self, node: str, duration: float):
         package = NODE_PACKAGES[node]
         files = [*self.node_params_files(node), self.write_node_params(node, duration)]
+        if node == 'bag_recorder' and self.recorder_niceness and self.experiment.lockstep:
+            # The recorder is off the lockstep critical path (robot_sim <-> controller): let the
+            # scheduler prefer the graph; reliable keep-all QoS buffers what it has not read yet.
+            # (Not in wall-clock mode, where its receive times measure latency.)
+            argv = [
+                'nice',
+                '-n',
+                str(self.recorder_niceness),
+                package_executable(package, node),
+                *ros_args(None, None, files),
+            ]
+            return self.group.start(node, argv)
         return self.group.start_node(package, node, params_files=files)
 
     def _failed(self, result: RunResult, proc, what: str) -> None:
