@@ -23,5 +23,20 @@ def test_loopback_env_forces_localhost_with_a_domain():
 
 def test_ros_args_render_parameters():
     args = ros_args('n', {'a': 1.0, 'b': True, 'c': [0.0, 1.5], 'd': '', 'e': 'x y'}, ['p.yaml'])
-    assert args == ['--ros-args', '-r', '__node:=n', '--params-file', 'p.yaml', '-p', 'a:=1.0', '-p', 'b:=true',
-                    '-p', 'c:=[0.0,1.5]', '-p', "d:=''", '-p', "e:='x y'"]
+    assert args == [
+        '--ros-args',
+        '-r',
+        '__node:=n',
+        '--params-file',
+        'p.yaml',
+        '-p',
+        'a:=1.0',
+        '-p',
+        'b:=true',
+        '-p',
+        'c:=[0.0,1.5]',
+        '-p',
+        "d:=''",
+        '-p',
+        "e:='x y'",
+    ]

@@ -22,7 +22,9 @@ def _events(n_steps, n_samples, schedule, rng):
     """All inputs of a short run as (kind, payload) events."""
     stamps = [round(j * 1e9 / HEART_RATE) for j in range(n_samples)]
     events = [('heart', (s, rng.normal(size=3))) for s in stamps]
-    events += [('joint', (step_stamp_ns(k, RATE), rng.normal(size=3), rng.normal(size=3))) for k in range(n_steps)]
+    events += [
+        ('joint', (step_stamp_ns(k, RATE), rng.normal(size=3), rng.normal(size=3))) for k in range(n_steps)
+    ]
     last_boundary = schedule.last_boundary_at_or_before(stamps[-1])
     events += [('estimate', _estimate(n, schedule)) for n in range(1, last_boundary + 1)]
     events.append(('end', stamps[-1]))

@@ -38,8 +38,16 @@ def test_schedule_rejects_impossible_values(cycle, latency):
 
 
 def test_estimate_round_trip_is_exact():
-    est = FrequencyEstimate(7_000_000_000, 2.1460000000000004, 12.591, 1.234e-5, 'held', 'held', 'fitted',
-                            {'window_s': 3.0, 'iterations': 4.0})
+    est = FrequencyEstimate(
+        7_000_000_000,
+        2.1460000000000004,
+        12.591,
+        1.234e-5,
+        'held',
+        'held',
+        'fitted',
+        {'window_s': 3.0, 'iterations': 4.0},
+    )
     assert estimate_from_msg(estimate_to_msg(est)) == est
 
 
