@@ -87,6 +87,14 @@ class TrackingControllerNode(Node):
             low=0.1,
             high=3600.0,
         )
+        self._counter_report_s = declare(
+            self,
+            'counter_report_period',
+            5.0,
+            'Log the controller counters that changed at most this often [wall s].',
+            low=0.01,
+            high=3600.0,
+        )
         try:
             self.schedule = EstimateSchedule(cycle_s=cycle, latency_s=latency)
         except ValueError as exc:
@@ -96,6 +104,7 @@ class TrackingControllerNode(Node):
         self.sync = ControllerInputSync(self.schedule, strict=self.lockstep)
         self.controller: TrackingController = self.make_controller()
         self._reported_counters: dict[str, int] = {}
+        self._next_counter_report = 0.0
 
         self._command_pub = self.create_publisher(
             type(command_to_msg((0.0, 0.0, 0.0), 0)), topics.EFFORT_COMMANDS, topics.STREAM_QOS
@@ -222,9 +231,13 @@ class TrackingControllerNode(Node):
             self.get_logger().warning(f'lockstep step waiting for {self.sync.waiting_for()}')
             self._waiting_since = now
 
-    def _report_counters(self) -> None:
-        counters = dict(getattr(self.controller, 'counters', {}))
-        counters.update(self.sync.counters.as_dict())
+    def _report_counters(self, force: bool = False) -> None:
+        """Log the counters that changed, at most every ``counter_report_period`` wall seconds."""
+        now = time.monotonic()
+        if not force and now < self._next_counter_report:
+            return
+        self._next_counter_report = now + self._counter_report_s
+        counters = self.all_counters()
         changed = {k: v for k, v in counters.items() if v and self._reported_counters.get(k) != v}
         if changed:
             self.get_logger().info('counters: ' + ', '.join(f'{k}={v}' for k, v in sorted(changed.items())))
@@ -241,6 +254,6 @@ class TrackingControllerNode(Node):
         return counters
 
     def destroy_node(self) -> None:
-        self._report_counters()
+        self._report_counters(force=True)
         self.stats.write(self._stats_file, self.all_counters())
         super().destroy_node()

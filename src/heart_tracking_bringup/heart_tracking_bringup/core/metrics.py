@@ -123,8 +123,8 @@ def tracking_score(
     """Score the tip against the truth at the truth times covered by the joint states.
 
     ``t_joint`` (n,) [s] with ``theta``, ``dtheta`` (n, 3) [rad, rad/s]; ``t_truth`` (m,) [s] with
-    ``y_truth`` (m, 3) [m]. Truth samples outside [t_joint[0], t_joint[-1]] are not scored. Times are
-    measured from t = 0 (the first heart sample, docs/architecture.md "Time").
+    ``y_truth`` (m, 3) [m]. Truth samples outside [t_joint[0], t_joint[-1]] are not scored. The transient is
+    measured from the first truth sample (t = 0 in lockstep, a wall-clock stamp in wall-clock runs).
     """
     t_joint = np.asarray(t_joint, dtype=float)
     t_truth = np.asarray(t_truth, dtype=float)
@@ -136,7 +136,7 @@ def tracking_score(
     theta_at = hermite_interpolate(t_joint, theta, dtheta, times)
     error = tip_positions(theta_at, params.robot) - y_truth[inside]
     norm_mm = np.linalg.norm(error, axis=1) * M_TO_MM
-    after = norm_mm[times >= params.transient_s]
+    after = norm_mm[times >= t_truth[0] + params.transient_s] if t_truth.size else norm_mm[:0]
     return TrackingScore(
         times=times,
         error=error,
