@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -122,7 +120,3 @@ def command_from_msg(msg: Float64MultiArray) -> tuple[np.ndarray, int | None]:
             except ValueError:
                 stamp_ns = None
     return np.asarray(msg.data, dtype=float), stamp_ns
-
-
-def all_finite(values) -> bool:
-    return all(math.isfinite(float(v)) for v in values)
