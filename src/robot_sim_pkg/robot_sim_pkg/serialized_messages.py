@@ -13,6 +13,15 @@ Python message objects and C structs costs about 18 us of that per step (measure
   dimension labelled ``effort@<digits>``) straight from its CDR bytes, and hands anything else
   to ``deserialize_message`` + ``conversions.command_from_msg``, so the result is always the one
   ``command_from_msg`` gives (tested on many shapes).
+
+The controller side (``TrackingControllerNode``) uses the same idea for its own hot path:
+
+* ``parse_joint_state`` reads the stamp and the numbers of a serialized ``sensor_msgs/JointState``
+  straight from its little-endian CDR bytes (any sequence lengths; anything else goes through
+  ``deserialize_message``), so the floats are the ones rclpy would hand over, bit for bit.
+* ``command_bytes`` serializes the stamped command exactly as ``serialize_message(command_to_msg(
+  tau, stamp_ns))`` does.
+* (``/heart/poi`` and ``/tracking/error`` use ``tracking_common_pkg.serialized``.)
 """
 
 from __future__ import annotations
@@ -26,11 +35,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from tracking_common_pkg.conversions import command_from_msg
+from tracking_common_pkg.conversions import command_from_msg, time_to_ns
 
 _STAMP = struct.Struct('<iI')
 _THREE = struct.Struct('<3d')
 _UINT = struct.Struct('<I')
+_STAMP_LEN = struct.Struct('<iII')  # header.stamp.sec, header.stamp.nanosec, len(frame_id) + 1
+_NS_PER_S = 1_000_000_000
+_COMMAND_HEAD = b'\x00\x01\x00\x00' + _UINT.pack(1)  # CDR LE encapsulation, layout.dim count 1
+_SIZE_STRIDE_OFFSET_COUNT = struct.Struct('<IIII')
 _ENCAPSULATION_LE = b'\x00\x01'
 _LABEL_PREFIX = b'effort@'
 _SENTINEL_SEC, _SENTINEL_NANOSEC = 0x5EC0_5EC0, 0x0ABC_DEF1
@@ -131,4 +144,77 @@ def parse_command(raw: bytes) -> tuple[np.ndarray, int | None]:
     return command_from_msg(deserialize_message(raw, Float64MultiArray))
 
 
-__all__ = ['StateMessageTemplates', 'parse_command']
+def command_bytes(tau, stamp_ns: int | None) -> bytes:
+    """``serialize_message(command_to_msg(tau, stamp_ns))`` for three torques, built directly."""
+    label = b'effort' if stamp_ns is None else b'effort@%d' % int(stamp_ns)
+    size = len(label) + 1  # CDR strings carry their terminating NUL
+    out = bytearray(_COMMAND_HEAD)
+    out += _UINT.pack(size)
+    out += label
+    out += b'\x00' * (1 + (-(8 + size) & 3))  # NUL, then align 4 (offsets count from the payload)
+    out += _SIZE_STRIDE_OFFSET_COUNT.pack(3, 3, 0, 3)
+    out += b'\x00' * (-(len(out) - 4) & 7)  # align 8 for the doubles
+    out += _THREE.pack(*tau)
+    return bytes(out)
+
+
+def _read_string_end(payload: memoryview, pos: int) -> int:
+    """Position after the CDR string at ``pos`` (4-aligned length incl. NUL, then the bytes)."""
+    pos = (pos + 3) & ~3
+    return pos + 4 + _UINT.unpack_from(payload, pos)[0]
+
+
+def _read_doubles(payload: memoryview, pos: int) -> tuple[tuple[float, ...], int]:
+    """(values, position after) of the CDR ``sequence<double>`` at ``pos``."""
+    pos = (pos + 3) & ~3
+    count = _UINT.unpack_from(payload, pos)[0]
+    pos += 4
+    if count:
+        pos = (pos + 7) & ~7
+    end = pos + 8 * count
+    if end > len(payload):
+        raise ValueError('sequence runs past the end of the message')
+    return struct.unpack_from(f'<{count}d', payload, pos), end
+
+
+def _fast_joint_state(raw: bytes):
+    if len(raw) < 16 or raw[:2] != _ENCAPSULATION_LE:
+        return None
+    payload = memoryview(raw)[4:]
+    try:
+        sec, nanosec, frame_size = _STAMP_LEN.unpack_from(payload, 0)
+        pos = 12 + frame_size
+        pos = (pos + 3) & ~3
+        names = _UINT.unpack_from(payload, pos)[0]
+        pos += 4
+        for _ in range(names):
+            pos = _read_string_end(payload, pos)
+        position, pos = _read_doubles(payload, pos)
+        velocity, pos = _read_doubles(payload, pos)
+        _, pos = _read_doubles(payload, pos)  # effort: only checked for being well formed
+    except (struct.error, ValueError):
+        return None
+    if pos > len(payload):
+        return None
+    return sec * _NS_PER_S + nanosec, position, velocity
+
+
+def parse_joint_state(raw: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
+    """(stamp_ns, position, velocity) of a serialized ``sensor_msgs/JointState`` (any lengths).
+
+    Raises:
+        Exception: from ``deserialize_message`` when the bytes are not a JointState.
+    """
+    fast = _fast_joint_state(raw)
+    if fast is not None:
+        return fast
+    msg = deserialize_message(raw, JointState)
+    return time_to_ns(msg.header.stamp), tuple(msg.position), tuple(msg.velocity)
+
+
+__all__ = [
+    'StateMessageTemplates',
+    'command_bytes',
+    'parse_command',
+    'parse_joint_state',
+]

@@ -12,6 +12,12 @@ A subclass implements only ``make_controller()``: declare its own parameters, bu
 ``self.phantom`` (the controller's robot model) and ``self.control_rate``. The core never sees a
 message, and a core that raises or returns a non-finite torque is answered by the safe command
 (gravity compensation at the measured pose), logged and counted.
+
+The per-step path builds no Python message objects: ``/joint_states`` and ``/heart/poi`` arrive
+serialized and are read with ``serialized_messages.parse_joint_state`` and
+``tracking_common_pkg.serialized.parse_point_stamped``
+(the same floats rclpy would deserialise), and the command and ``/tracking/error`` are published
+as bytes equal to rclpy's serialisation of ``command_to_msg`` / ``vector_msg``.
 """
 
 from __future__ import annotations
@@ -27,21 +33,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.conversions import (
-    command_to_msg,
-    estimate_from_msg,
-    point_from_msg,
-    time_to_ns,
-    vector_msg,
-)
+from tracking_common_pkg.conversions import command_to_msg, estimate_from_msg, time_to_ns
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import ControlOutput, StepInputs, TrackingController
 from tracking_common_pkg.parameters import declare
+from tracking_common_pkg.serialized import StampedTripleTemplate, parse_point_stamped
 from tracking_common_pkg.stats import NodeStats
 
 from .core.kinematics import forward_kinematics
 from .core.phantom_model import gravity_hold_torque
+from .serialized_messages import command_bytes, parse_joint_state
 
 
 class TrackingControllerNode(Node):
@@ -110,9 +112,13 @@ class TrackingControllerNode(Node):
             type(command_to_msg((0.0, 0.0, 0.0), 0)), topics.EFFORT_COMMANDS, topics.STREAM_QOS
         )
         self._error_pub = self.create_publisher(Vector3Stamped, topics.TRACKING_ERROR, topics.STREAM_QOS)
-        self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS)
+        self._error_template = StampedTripleTemplate(Vector3Stamped, topics.BASE_FRAME)
+        # Raw (serialized) hot-path subscriptions: no Python message objects per step.
+        self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS, raw=True)
         self.create_subscription(Header, topics.HEART_END_OF_DATA, self._on_end_of_data, topics.MARKER_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS)
+        self.create_subscription(
+            JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS, raw=True
+        )
         self.create_subscription(
             DiagnosticArray, topics.HEART_FREQUENCIES, self._on_frequencies, topics.LATCHED_QOS
         )
@@ -129,9 +135,14 @@ class TrackingControllerNode(Node):
         raise NotImplementedError
 
     # -- message callbacks: convert, check, buffer ----------------------------------------
-    def _on_poi(self, msg: PointStamped) -> None:
+    def _on_poi(self, raw: bytes) -> None:
         self.stats.received[topics.HEART_POI] += 1
-        stamp_ns, position = point_from_msg(msg)
+        try:
+            stamp_ns, position = parse_point_stamped(raw)
+        except Exception:
+            self.stats.counters['malformed_poi'] += 1
+            self._warn_once('poi_malformed', '/heart/poi message could not be deserialised; counted')
+            return
         if not self.sync.add_heart_sample(stamp_ns, position):
             self._warn_once(
                 'heart',
@@ -156,17 +167,23 @@ class TrackingControllerNode(Node):
         self.sync.add_estimate(estimate)
         self._drain()
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, raw: bytes) -> None:
         self.stats.received[topics.JOINT_STATES] += 1
-        if len(msg.position) != 3 or len(msg.velocity) != 3:
+        try:
+            stamp_ns, position, velocity = parse_joint_state(raw)
+        except Exception:
+            self.stats.counters['malformed_joint_states'] += 1
+            self._warn_once('joint_malformed', '/joint_states message could not be deserialised; counted')
+            return
+        if len(position) != 3 or len(velocity) != 3:
             self.stats.counters['malformed_joint_states'] += 1
             self._warn_once(
                 'joint_length',
                 f'/joint_states needs 3 positions and 3 velocities, got '
-                f'{len(msg.position)} and {len(msg.velocity)}; counted',
+                f'{len(position)} and {len(velocity)}; counted',
             )
             return
-        if not self.sync.add_joint_state(time_to_ns(msg.header.stamp), msg.position, msg.velocity):
+        if not self.sync.add_joint_state(stamp_ns, position, velocity):
             self._warn_once('joint', '/joint_states rejected (non-finite or stamp not increasing); counted')
             return
         if not self.lockstep:
@@ -203,7 +220,9 @@ class TrackingControllerNode(Node):
                 f'controller core failed at t={inputs.stamp_ns} ns: {exc!r}; safe command'
             )
             tau, reference = self._safe_torque(inputs.theta), np.full(3, math.nan)
-        if not np.all(np.isfinite(tau)):
+        isfinite = math.isfinite
+        t0, t1, t2 = tau.tolist()
+        if not (isfinite(t0) and isfinite(t1) and isfinite(t2)):
             self.stats.counters['non_finite_torques'] += 1
             self._warn_once(
                 'tau',
@@ -211,11 +230,13 @@ class TrackingControllerNode(Node):
                 'safe command (gravity compensation); counted',
             )
             tau = self._safe_torque(inputs.theta)
-        self._command_pub.publish(command_to_msg(tau, inputs.stamp_ns))
+            t0, t1, t2 = tau.tolist()
+        self._command_pub.publish(command_bytes((t0, t1, t2), inputs.stamp_ns))
         self.stats.published[topics.EFFORT_COMMANDS] += 1
-        if np.all(np.isfinite(reference)):
+        r0, r1, r2 = reference.tolist()
+        if isfinite(r0) and isfinite(r1) and isfinite(r2):
             error = forward_kinematics(inputs.theta, self.phantom) - reference
-            self._error_pub.publish(vector_msg(inputs.stamp_ns, error))
+            self._error_pub.publish(self._error_template.pack(inputs.stamp_ns, error.tolist()))
             self.stats.published[topics.TRACKING_ERROR] += 1
 
     def _on_housekeeping(self) -> None:

@@ -1,11 +1,14 @@
 """Serialized-message shortcuts equal rclpy's own (de)serialisation exactly (no DDS needed).
 
 Reference: ``rclpy.serialization`` and ``tracking_common_pkg.conversions.command_from_msg``.
+Also covers ``tracking_common_pkg.serialized`` (used by the controller node).
 """
 
+import itertools
 import math
+import struct
 
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -13,9 +16,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from robot_sim_pkg.serialized_messages import StateMessageTemplates, _fast_command, parse_command
+from robot_sim_pkg.serialized_messages import (
+    StateMessageTemplates,
+    _fast_command,
+    _fast_joint_state,
+    command_bytes,
+    parse_command,
+    parse_joint_state,
+)
 from tracking_common_pkg import topics
-from tracking_common_pkg.conversions import command_from_msg, command_to_msg
+from tracking_common_pkg.conversions import command_from_msg, command_to_msg, point_msg, vector_msg
+from tracking_common_pkg.serialized import StampedTripleTemplate, parse_point_stamped
 
 
 def _same_command(a, b) -> bool:
@@ -112,3 +123,87 @@ def test_fast_path_refuses_what_it_does_not_know():
 def test_parse_command_rejects_garbage():
     with pytest.raises(Exception):  # noqa: B017 - rclpy raises its own error types
         parse_command(b'\x00\x01\x00\x00\xff\xff')
+
+
+def _bits(values) -> tuple[bytes, ...]:
+    return tuple(struct.pack('<d', v) for v in values)
+
+
+_ODD_FLOATS = [math.nan, math.inf, -math.inf, -0.0, 5e-324, 1e308, 0.1]
+
+
+def test_parse_joint_state_equals_rclpy_for_any_shape():
+    rng = np.random.default_rng(11)
+    fast_hits = 0
+    for frame in ('', 'b', 'base_link', 'abcdefg'):
+        for names in ([], ['j1'], list(topics.JOINT_NAMES), ['a', 'bb', 'ccc', 'dddd']):
+            for n in itertools.product(range(5), repeat=3):
+                msg = JointState()
+                msg.header.frame_id = frame
+                msg.header.stamp.sec = int(rng.integers(0, 2**31 - 1))
+                msg.header.stamp.nanosec = int(rng.integers(0, 10**9))
+                msg.name = names
+                msg.position, msg.velocity, msg.effort = (
+                    (rng.normal(size=k) * 10.0 ** rng.integers(-12, 3)).tolist() for k in n
+                )
+                if n[0] == 3:
+                    msg.position[1] = _ODD_FLOATS[int(rng.integers(len(_ODD_FLOATS)))]
+                raw = serialize_message(msg)
+                ref = deserialize_message(raw, JointState)
+                stamp_ns, position, velocity = parse_joint_state(raw)
+                assert stamp_ns == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
+                assert _bits(position) == _bits(ref.position) and _bits(velocity) == _bits(ref.velocity)
+                fast_hits += _fast_joint_state(raw) is not None
+    assert fast_hits == 4 * 4 * 125  # little-endian CDR always takes the fast path
+
+
+def test_parse_joint_state_refuses_garbage():
+    assert _fast_joint_state(b'\x00\x01\x00\x00\xff\xff') is None
+    with pytest.raises(Exception):  # noqa: B017 - rclpy raises its own error types
+        parse_joint_state(b'\x00\x01\x00\x00\xff\xff')
+
+
+def test_command_bytes_equal_rclpy_serialisation():
+    rng = np.random.default_rng(13)
+    stamps = [None, 0, 7, 10**9] + [int(rng.integers(0, 10 ** (1 + k % 15))) for k in range(200)]
+    for stamp in stamps:
+        tau = (rng.normal(size=3) * 10.0 ** rng.integers(-10, 3)).tolist()
+        raw = command_bytes(tau, stamp)
+        # rclpy leaves alignment padding uninitialised, so compare what a subscriber gets
+        assert len(raw) == len(serialize_message(command_to_msg(tau, stamp))), stamp
+        msg = deserialize_message(raw, Float64MultiArray)
+        assert msg.layout == command_to_msg(tau, stamp).layout
+        assert _bits(msg.data) == _bits(tau)
+        assert _same_command(parse_command(raw), command_from_msg(command_to_msg(tau, stamp)))
+    assert command_bytes(np.array([0.1, 0.2, 0.3]), 5) == command_bytes([0.1, 0.2, 0.3], 5)
+
+
+def test_stamped_triple_templates_equal_conversions():
+    rng = np.random.default_rng(17)
+    points = StampedTripleTemplate(PointStamped, topics.BASE_FRAME)
+    vectors = StampedTripleTemplate(Vector3Stamped, topics.BASE_FRAME)
+    for stamp in [0, 5, 10**9, 123456789012] + [int(rng.integers(0, 2**60)) for _ in range(100)]:
+        xyz = (rng.normal(size=3) * 10.0 ** rng.integers(-12, 3)).tolist()
+        xyz[int(rng.integers(3))] = _ODD_FLOATS[int(rng.integers(len(_ODD_FLOATS)))]
+        p = deserialize_message(points.pack(stamp, xyz), PointStamped)
+        ref = point_msg(stamp, xyz)
+        assert p.header == ref.header
+        assert _bits((p.point.x, p.point.y, p.point.z)) == _bits((ref.point.x, ref.point.y, ref.point.z))
+        v = deserialize_message(vectors.pack(stamp, xyz), Vector3Stamped)
+        ref = vector_msg(stamp, xyz)
+        assert v.header == ref.header
+        assert _bits((v.vector.x, v.vector.y, v.vector.z)) == _bits(
+            (ref.vector.x, ref.vector.y, ref.vector.z)
+        )
+        parsed_stamp, parsed = parse_point_stamped(points.pack(stamp, xyz))
+        assert parsed_stamp == stamp and _bits(parsed) == _bits(xyz)
+
+
+def test_parse_point_stamped_equals_rclpy():
+    rng = np.random.default_rng(19)
+    for frame in ('', 'a', 'base_link', 'abcdefg', 'abcdefgh'):
+        for _ in range(20):
+            stamp = int(rng.integers(0, 2**60))
+            xyz = rng.normal(size=3).tolist()
+            msg = point_msg(stamp, xyz, frame)
+            assert parse_point_stamped(serialize_message(msg)) == (stamp, tuple(xyz))

@@ -170,7 +170,7 @@ def run_offline(
             reference = np.asarray(output.reference, dtype=float).reshape(3)
         except Exception:  # same policy as TrackingControllerNode
             tau, reference = np.full(3, np.nan), np.full(3, np.nan)
-        if not np.all(np.isfinite(tau)):
+        if not all(map(math.isfinite, tau.tolist())):
             tau = gravity_hold_torque(theta, phantom)
             safe_commands += 1
         applied = plant.step(tau)

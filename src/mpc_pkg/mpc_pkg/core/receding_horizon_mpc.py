@@ -307,7 +307,7 @@ class RecedingHorizonMpc:
 
         theta = np.asarray(inputs.theta, dtype=float).reshape(3)
         dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
-        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(dtheta))):
+        if not all(map(math.isfinite, theta.tolist() + dtheta.tolist())):
             self._counters['non_finite_state_steps'] += 1
             return self._safe(
                 self._last_theta,
@@ -361,7 +361,7 @@ class RecedingHorizonMpc:
         )
         torques = moves @ b.T + c
         limits = self.torque_limits
-        if np.all(np.abs(torques) <= limits):
+        if (np.abs(torques) <= limits).all():
             tau = torques[0]
             acceleration = moves[0]
             self._warm_start = None
@@ -373,7 +373,7 @@ class RecedingHorizonMpc:
                 return self._safe(theta, 'infeasible', self._infeasible_message)
             tau = solved
             acceleration = jac @ np.linalg.solve(mass, tau - c)
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(acceleration))):
+        if not all(map(math.isfinite, tau.tolist() + acceleration.tolist())):
             self._counters['non_finite_torque_steps'] += 1
             return self._safe(theta, 'non_finite_torque', f'non-finite torque computed at t={t_k:.6f} s')
         self._clear_condition('non_finite_state')

@@ -27,6 +27,18 @@ from .timing import EstimateSchedule
 from .types import FrequencyEstimate, HeartSamples, StepInputs
 
 
+def _empty_heart() -> HeartSamples:
+    """One shared empty batch (read-only arrays) for the many steps that get no new sample."""
+    empty = HeartSamples.empty()
+    empty.stamps_ns.flags.writeable = False
+    empty.positions.flags.writeable = False
+    return empty
+
+
+_EMPTY_HEART = _empty_heart()
+_isfinite = math.isfinite
+
+
 @dataclass
 class SyncCounters:
     """Inputs the synchroniser refused (each with a reason) or had to wait for."""
@@ -64,7 +76,8 @@ class ControllerInputSync:
     def add_heart_sample(self, stamp_ns: int, position: np.ndarray) -> bool:
         """Buffer one POI sample. Returns False (and counts it) if it is refused."""
         p = np.asarray(position, dtype=float).reshape(3)
-        if not np.all(np.isfinite(p)):
+        x, y, z = p.tolist()
+        if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
             self.counters.non_finite_heart += 1
             return False
         if self._last_heart_ns is not None and stamp_ns <= self._last_heart_ns:
@@ -102,7 +115,7 @@ class ControllerInputSync:
         """Queue the measured joint state of one control step."""
         q = np.asarray(theta, dtype=float).reshape(3)
         dq = np.asarray(dtheta, dtype=float).reshape(3)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        if not all(map(_isfinite, q.tolist() + dq.tolist())):
             self.counters.non_finite_joint_states += 1
             return False
         if self._last_joint_ns is not None and stamp_ns <= self._last_joint_ns:
@@ -188,7 +201,7 @@ class ControllerInputSync:
         heart = (
             HeartSamples(np.array(stamps, dtype=np.int64), np.array(positions).reshape(-1, 3))
             if stamps
-            else HeartSamples.empty()
+            else _EMPTY_HEART
         )
         estimates = tuple(self._estimates.pop(n) for n in indices)
         if indices:
