@@ -20,15 +20,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
-from tracking_common_pkg.node_main import make_executor, spin_until_shutdown
+from tracking_common_pkg.node_main import run_node
 
 from .core.frequency_estimator import MODES, FrequencyEstimator, FrequencyEstimatorParams
 
@@ -310,31 +308,21 @@ class FrequencyEstimatorNode(Node):
         }
         Path(self._stats_file).write_text(json.dumps(stats, indent=2, sort_keys=True))
 
+    def destroy_node(self) -> None:
+        self.write_stats()
+        super().destroy_node()
+
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = FrequencyEstimatorNode()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until_shutdown(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (
-        FrequencyEstimatorConfigError,
-        InvalidParameterTypeException,
-        InvalidParameterValueException,
-    ) as exc:
-        print(f'{NODE_NAME}: error: {exc}', flush=True)
-        code = 1
-    finally:
-        if node is not None:
-            node.write_stats()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(
+        FrequencyEstimatorNode,
+        args,
+        config_errors=(
+            FrequencyEstimatorConfigError,
+            InvalidParameterTypeException,
+            InvalidParameterValueException,
+        ),
+    )
 
 
 if __name__ == '__main__':

@@ -28,16 +28,14 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
 )
-import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
-from tracking_common_pkg.node_main import make_executor, spin_until_shutdown
+from tracking_common_pkg.node_main import run_node
 
 from .replay import HeartSourceError, source_stream
 
@@ -246,27 +244,17 @@ class HeartSource(Node):
         }
         Path(self._stats_file).write_text(json.dumps(stats, indent=2, sort_keys=True))
 
+    def destroy_node(self) -> None:
+        self.write_stats()
+        super().destroy_node()
+
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = HeartSource()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until_shutdown(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (HeartSourceError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
-        print(f'{NODE_NAME}: error: {exc}', flush=True)
-        code = 1
-    finally:
-        if node is not None:
-            node.write_stats()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(
+        HeartSource,
+        args,
+        config_errors=(HeartSourceError, InvalidParameterTypeException, InvalidParameterValueException),
+    )
 
 
 if __name__ == '__main__':

@@ -27,11 +27,8 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
@@ -40,6 +37,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 
 from tracking_common_pkg import topics
+from tracking_common_pkg.node_main import run_node
 
 from .core.cdr_stamp import stamp_from_cdr
 
@@ -212,35 +210,14 @@ class BagRecorder(Node):
             # The context may already be shut down (SIGINT): report on stderr, not through rosout.
             print(f'[bag_recorder] bag closed: {sum(self._received.values())} messages', file=sys.stderr)
 
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = BagRecorder()
-    except ValueError as exc:
-        print(f'bag_recorder: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        from rclpy.experimental.events_executor import EventsExecutor
 
-        executor = EventsExecutor()
-    except ImportError:
-        executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    never = Future()
-    try:
-        # Bounded waits only: rclpy 7.1's EventsExecutor, spinning without a timeout, stops
-        # dispatching (seen here: it busy-loops, matches nothing and ignores SIGINT).
-        while rclpy.ok(context=node.context):
-            executor.spin_until_future_complete(never, timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(BagRecorder, args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

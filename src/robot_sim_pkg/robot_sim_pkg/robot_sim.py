@@ -33,7 +33,6 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -41,7 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.node_main import make_executor
+from tracking_common_pkg.node_main import run_node
 from tracking_common_pkg.stats import NodeStats
 
 from .core.kinematics import forward_kinematics
@@ -459,36 +458,15 @@ class RobotSim(Node):
         self.finished.set_result(exit_code)
 
     def destroy_node(self) -> None:
+        if not self.finished.done():
+            print(f'[{NODE_NAME}] interrupted at step {self.plant.step_index}', file=sys.stderr)
         self._write_stats()
         super().destroy_node()
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = RobotSim()
-    except ValueError as exc:
-        print(f'[{NODE_NAME}] invalid configuration: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    executor = make_executor()
-    executor.add_node(node)
-    try:
-        # Bounded waits only: rclpy 7.1's EventsExecutor, waiting without a timeout (spin(), or
-        # spin_until_future_complete without timeout_sec), stops dispatching here (seen on this
-        # machine: no timer fires, no message is taken); with a timeout it runs normally.
-        # SIGINT/SIGTERM shut the context down (rclpy's handler): then stop too.
-        while rclpy.ok(context=node.context) and not node.finished.done():
-            executor.spin_until_future_complete(node.finished, timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if not node.finished.done():
-            print(f'[{NODE_NAME}] interrupted at step {node.plant.step_index}', file=sys.stderr)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(node.exit_code)
+def main(args=None) -> int:
+    return run_node(RobotSim, args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -44,23 +44,39 @@ def spin_until_shutdown(executor) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
-def run_node(make_node: Callable[[], Node], args=None) -> int:
-    """Init, build the node, spin until shutdown; an invalid configuration exits with code 2.
+def run_node(
+    make_node: Callable[[], Node],
+    args=None,
+    *,
+    config_errors: tuple[type[BaseException], ...] = (ValueError,),
+) -> int:
+    """Init, build the node, spin until shutdown (or until the node says it is done); return the exit code.
 
-    A node that finishes by itself calls ``rclpy.shutdown()`` (or raises ``SystemExit``) and may
-    set ``node.exit_code``.
+    * A configuration error (``config_errors`` raised by the constructor: invalid parameters, a
+      bad bag or scenario) is printed and exits with code 2; nothing is spun.
+    * A node that finishes by itself (robot_sim after its last step) has a ``finished`` rclpy
+      ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
+    * SIGINT/SIGTERM shut the context down: the node's ``destroy_node`` (which writes its
+      ``stats_file``) still runs.
     """
     rclpy.init(args=args)
+    name = getattr(make_node, 'NODE_NAME', getattr(make_node, '__name__', 'node'))
     try:
         node = make_node()
-    except ValueError as exc:
-        print(f'[{getattr(make_node, "__name__", "node")}] invalid configuration: {exc}', file=sys.stderr)
+    except config_errors as exc:
+        print(f'[{name}] invalid configuration: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
     executor = make_executor()
     executor.add_node(node)
+    finished = getattr(node, 'finished', None)
     try:
-        spin_until_shutdown(executor)
+        if finished is None:
+            spin_until_shutdown(executor)
+        else:
+            # Bounded waits only (see spin_until_shutdown).
+            while rclpy.ok(context=node.context) and not finished.done():
+                executor.spin_until_future_complete(finished, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

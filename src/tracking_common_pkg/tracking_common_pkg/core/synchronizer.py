@@ -214,9 +214,3 @@ class ControllerInputSync:
             estimates=estimates,
             end_of_data_ns=self._end_of_data_ns,
         )
-
-
-def finite_or_none(values) -> np.ndarray | None:
-    """``values`` as a float array if every entry is finite, else None."""
-    arr = np.asarray(values, dtype=float)
-    return arr if arr.size and all(math.isfinite(v) for v in arr.ravel()) else None
