@@ -19,7 +19,7 @@ from regulator_pkg.core.internal_model import (
     rho_inverse,
     rho_inverse_differential,
 )
-from regulator_pkg.core.scalar_robot import inverse_dynamics_floats, joint_motion
+from regulator_pkg.core.scalar_robot import joint_motion
 from robot_sim_pkg.core.kinematics import (
     KinematicsError,
     forward_kinematics,
@@ -28,7 +28,7 @@ from robot_sim_pkg.core.kinematics import (
     jacobian_derivative,
     kinematic_hessian,
 )
-from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics
+from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics, joint_torques
 
 ROBOT = PhantomParams()
 OMEGAS = harmonic_frequencies(2.146, 12.591, ExosystemParams(2, 3, 1))
@@ -70,7 +70,7 @@ def test_scalar_robot_matches_robot_sim():
     for _ in range(5):
         q, dq, ddq = rng.uniform(-0.3, 0.3, 3), rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(
-            inverse_dynamics_floats(tuple(q), tuple(dq), tuple(ddq), ROBOT),
+            joint_torques(tuple(q), tuple(dq), tuple(ddq), ROBOT),
             inverse_dynamics(q, dq, ddq, ROBOT),
             atol=1e-15,
         )

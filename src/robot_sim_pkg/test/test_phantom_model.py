@@ -35,6 +35,8 @@ from robot_sim_pkg.core.phantom_model import (
     inertia_matrix,
     inertia_partials,
     inverse_dynamics,
+    joint_accelerations,
+    joint_torques,
     kinetic_energy,
     potential_energy,
 )
@@ -270,3 +272,16 @@ def test_table_c32_sign_breaks_skew_symmetry_and_energy():
     x0 = np.concatenate((q, dq))
     e0, drift = _energy_drift(table_model, x0, lambda x: kinetic_energy(x[:3], x[3:], PARAMS), seconds=1.0)
     assert drift > 1e-3 * e0
+
+
+def test_scalar_inverse_dynamics_inverts_the_scalar_forward_dynamics():
+    """joint_torques(joint_accelerations(tau)) == tau to rounding, and agrees with inverse_dynamics."""
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.uniform(-0.8, 0.8, 3)
+        dq = rng.normal(scale=2.0, size=3)
+        tau = rng.uniform(-1.0, 1.0, 3)
+        ddq = joint_accelerations(q[1], q[2], *dq, *tau)
+        back = joint_torques(tuple(q), tuple(dq), ddq)
+        np.testing.assert_allclose(back, tau, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(back, inverse_dynamics(q, dq, np.array(ddq)), rtol=0, atol=1e-12)

@@ -49,13 +49,14 @@ from robot_sim_pkg.core.phantom_model import (
     PhantomParams,
     gravity_vector,
     inertia_matrix,
+    joint_torques,
 )
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
 from .batch_kinematics import forward_kinematics_rows
 from .exosystem import ExosystemParams, active_oscillators, harmonic_frequencies, observer_gain, propagate
 from .internal_model import INTERNAL_MODELS, observer_correction
-from .scalar_robot import inverse_dynamics_floats, joint_motion
+from .scalar_robot import joint_motion
 
 #: Paper mode (section IV: "the heart motion model consists of seven harmonics").
 PAPER_EXOSYSTEM = ExosystemParams(n_respiratory=2, n_cardiac=3, n_coupled=1)
@@ -330,7 +331,7 @@ class OutputRegulator:
         else:
             reference = reference[0] + h * reference[1] + 0.5 * h * h * reference[2]
         th_c, dth_c, _ = self._soft_start(t_ns, th_r, dth_r, ddth_f)
-        ff = inverse_dynamics_floats(*self._soft_start(t_ff_ns, *ff_ref), self.phantom)
+        ff = joint_torques(*self._soft_start(t_ff_ns, *ff_ref), self.phantom)
         e = [q[i] - th_c[i] for i in range(3)]
         de = [dq[i] - dth_c[i] for i in range(3)]
         k1, k2 = self._k1_rows, self._k2_rows

@@ -1,8 +1,9 @@
-"""The few robot-model evaluations the control law needs every step, in Python floats.
+"""The joint motion the control law needs every step, in Python floats.
 
-Same equations as ``robot_sim_pkg.core`` (tested against it to rounding), written out because a
-control step evaluates them once on one configuration, where numpy's per-call overhead would
-dominate (the benchmark's 100 us per step budget).
+Same equations as ``robot_sim_pkg.core.kinematics`` (tested against it to rounding), written out
+because a control step evaluates them once on one configuration, where numpy's per-call overhead
+would dominate (the benchmark's 100 us per step budget). The matching inverse dynamics is
+``robot_sim_pkg.core.phantom_model.joint_torques``.
 """
 
 from __future__ import annotations
@@ -57,28 +58,4 @@ def joint_motion(y: Vec3, yd: Vec3, ydd: Vec3, params: PhantomParams) -> tuple[V
     return (t1, t2, t3), (w1, w2, w3), acc
 
 
-def inverse_dynamics_floats(theta: Vec3, dtheta: Vec3, ddtheta: Vec3, params: PhantomParams) -> Vec3:
-    """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) [N m]; C dtheta expanded as in
-    ``robot_sim_pkg.core.phantom_model.joint_accelerations``."""
-    _, t2, t3 = theta
-    w1, w2, w3 = dtheta
-    a1, a2, a3 = ddtheta
-    i0, i1, i2, i3, i4, i5 = params.inertia
-    g0, g1 = params.gravity
-    s2, c2 = math.sin(t2), math.cos(t2)
-    s3, c3 = math.sin(t3), math.cos(t3)
-    cd = math.cos(t2 - t3)
-    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
-    m23 = -i3 * math.sin(t2 - t3)
-    a = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
-    b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
-    w1_sq = w1 * w1
-    n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
-    return (
-        m11 * a1 + (a * w2 + b * w3) * w1,
-        i4 * a2 + m23 * a3 + i3 * cd * w3 * w3 - 0.5 * a * w1_sq + g0 * c2,
-        m23 * a2 + i5 * a3 - i3 * cd * w2 * w2 - 0.5 * b * w1_sq + n3,
-    )
-
-
-__all__ = ['inverse_dynamics_floats', 'joint_motion']
+__all__ = ['joint_motion']

@@ -216,6 +216,35 @@ def kinetic_energy(theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams 
     return 0.5 * float(dq @ inertia_matrix(theta, params) @ dq)
 
 
+def _scalar_terms(t2: float, t3: float, w1: float, w2: float, w3: float, params: PhantomParams):
+    """M11, M23, C(theta, dtheta) dtheta = (h1, h2, h3) and N = (0, n2, n3) in Python floats.
+
+    C dtheta is expanded from the Christoffel symbols of M:
+
+        h1 = (a dt2 + b dt3) dt1
+        h2 = I3 cos(t2 - t3) dt3^2 - a dt1^2 / 2
+        h3 = -I3 cos(t2 - t3) dt2^2 - b dt1^2 / 2
+
+    with a = dM11/dt2 = -2 I1 sin 2t2 - 2 I3 sin t2 sin t3 and
+    b = dM11/dt3 = -2 I2 sin 2t3 + 2 I3 cos t2 cos t3 (theta1 does not enter).
+    """
+    i0, i1, i2, i3, _, _ = params.inertia
+    g0, g1 = params.gravity
+    s2, c2 = math.sin(t2), math.cos(t2)
+    s3, c3 = math.sin(t3), math.cos(t3)
+    cd = math.cos(t2 - t3)
+    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
+    m23 = -i3 * math.sin(t2 - t3)
+    a = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
+    b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
+    w1_sq = w1 * w1
+    h1 = (a * w2 + b * w3) * w1
+    h2 = i3 * cd * w3 * w3 - 0.5 * a * w1_sq
+    h3 = -i3 * cd * w2 * w2 - 0.5 * b * w1_sq
+    n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
+    return m11, m23, h1, h2, h3, g0 * c2, n3
+
+
 def joint_accelerations(
     t2: float,
     t3: float,
@@ -229,33 +258,33 @@ def joint_accelerations(
 ) -> tuple[float, float, float]:
     """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) in scalars [rad/s^2] (theta1 does not enter).
 
-    C(theta, dtheta) dtheta is expanded from the Christoffel symbols of M:
-
-        h1 = (a dt2 + b dt3) dt1
-        h2 = I3 cos(t2 - t3) dt3^2 - a dt1^2 / 2
-        h3 = -I3 cos(t2 - t3) dt2^2 - b dt1^2 / 2
-
-    with a = dM11/dt2 = -2 I1 sin 2t2 - 2 I3 sin t2 sin t3 and
-    b = dM11/dt3 = -2 I2 sin 2t3 + 2 I3 cos t2 cos t3, and M is solved by its block structure
-    (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule).  Agrees with ``forward_dynamics``
-    to rounding (test_phantom_model.py: 1e-12 relative) at a tenth of the cost.
+    M is solved by its block structure (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule).
+    Agrees with ``forward_dynamics`` to rounding (test_phantom_model.py: 1e-12 relative) at a tenth
+    of the cost; the plant integrates with it.
     """
-    i0, i1, i2, i3, i4, i5 = params.inertia
-    g0, g1 = params.gravity
-    s2, c2 = math.sin(t2), math.cos(t2)
-    s3, c3 = math.sin(t3), math.cos(t3)
-    cd = math.cos(t2 - t3)
-    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
-    m23 = -i3 * math.sin(t2 - t3)
-    a = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
-    b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
-    w1_sq = w1 * w1
-    n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
-    r1 = u1 - (a * w2 + b * w3) * w1
-    r2 = u2 - (i3 * cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
-    r3 = u3 - (-i3 * cd * w2 * w2 - 0.5 * b * w1_sq) - n3
+    m11, m23, h1, h2, h3, n2, n3 = _scalar_terms(t2, t3, w1, w2, w3, params)
+    _, _, _, _, i4, i5 = params.inertia
+    r1 = u1 - h1
+    r2 = u2 - h2 - n2
+    r3 = u3 - h3 - n3
     det = i4 * i5 - m23 * m23
     return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+
+
+def joint_torques(
+    theta: tuple[float, float, float],
+    dtheta: tuple[float, float, float],
+    ddtheta: tuple[float, float, float],
+    params: PhantomParams = DEFAULT_PARAMS,
+) -> tuple[float, float, float]:
+    """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
+    configuration without numpy's per-call overhead (the controllers' per-step budget)."""
+    _, t2, t3 = theta
+    w1, w2, w3 = dtheta
+    a1, a2, a3 = ddtheta
+    m11, m23, h1, h2, h3, n2, n3 = _scalar_terms(t2, t3, w1, w2, w3, params)
+    _, _, _, _, i4, i5 = params.inertia
+    return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + n2, m23 * a2 + i5 * a3 + h3 + n3
 
 
 def forward_dynamics_closed_form(
@@ -292,6 +321,7 @@ __all__ = [
     'inertia_partials',
     'inverse_dynamics',
     'joint_accelerations',
+    'joint_torques',
     'kinetic_energy',
     'potential_energy',
 ]
