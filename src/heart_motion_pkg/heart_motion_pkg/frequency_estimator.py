@@ -12,9 +12,7 @@ fitted. The estimation itself is ``core.frequency_estimator.FrequencyEstimator``
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -27,6 +25,7 @@ from std_msgs.msg import Header
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.stats import write_stats_file
 
 from .core.frequency_estimator import MODES, FrequencyEstimator, FrequencyEstimatorParams
 
@@ -298,15 +297,15 @@ class FrequencyEstimatorNode(Node):
             self._next_boundary += 1
 
     def write_stats(self) -> None:
-        if not self._stats_file:
-            return
-        stats = {
-            'node': NODE_NAME,
-            'published': self._published,
-            'received': self._received,
-            'counters': self._counters,
-        }
-        Path(self._stats_file).write_text(json.dumps(stats, indent=2, sort_keys=True))
+        write_stats_file(
+            self._stats_file,
+            {
+                'node': NODE_NAME,
+                'published': self._published,
+                'received': self._received,
+                'counters': self._counters,
+            },
+        )
 
     def destroy_node(self) -> None:
         self.write_stats()

@@ -17,8 +17,6 @@ A bad bag, scenario or parameter is fatal: a message naming it and exit status 1
 from __future__ import annotations
 
 from collections import deque
-import json
-from pathlib import Path
 import time
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -36,6 +34,7 @@ from std_msgs.msg import Header
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.stats import write_stats_file
 
 from .replay import HeartSourceError, source_stream
 
@@ -234,15 +233,15 @@ class HeartSource(Node):
         self.get_logger().info(f'end of data: {self._next} samples, last stamp {self._last_published_ns} ns')
 
     def write_stats(self) -> None:
-        if not self._stats_file:
-            return
-        stats = {
-            'node': NODE_NAME,
-            'published': self._published,
-            'received': self._received,
-            'counters': self._counters,
-        }
-        Path(self._stats_file).write_text(json.dumps(stats, indent=2, sort_keys=True))
+        write_stats_file(
+            self._stats_file,
+            {
+                'node': NODE_NAME,
+                'published': self._published,
+                'received': self._received,
+                'counters': self._counters,
+            },
+        )
 
     def destroy_node(self) -> None:
         self.write_stats()

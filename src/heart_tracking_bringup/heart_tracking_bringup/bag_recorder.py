@@ -19,8 +19,6 @@ wait until the recorder has everything the publishers sent.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 import sys
 
@@ -38,6 +36,7 @@ from std_msgs.msg import Float64MultiArray, Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.stats import write_stats_file
 
 from .core.cdr_stamp import stamp_from_cdr
 
@@ -78,14 +77,6 @@ def rosbags_qos(profile: QoSProfile) -> Qos:
         liveliness_lease_duration=zero,
         avoid_ros_namespace_conventions=False,
     )
-
-
-def write_stats(path: str, stats: dict) -> None:
-    """Write JSON atomically (a reader never sees half a file)."""
-    target = Path(path)
-    tmp = target.with_name(target.name + '.tmp')
-    tmp.write_text(json.dumps(stats, indent=1, sort_keys=True))
-    os.replace(tmp, target)
 
 
 class BagRecorder(Node):
@@ -195,7 +186,7 @@ class BagRecorder(Node):
 
     def _write_progress(self) -> None:
         if self._received != self._last_written_counts:
-            write_stats(self._stats_file, self.stats())
+            write_stats_file(self._stats_file, self.stats())
             self._last_written_counts = dict(self._received)
 
     def close(self) -> None:
@@ -206,7 +197,7 @@ class BagRecorder(Node):
             if self._stats_file:
                 stats = self.stats()
                 stats['closed'] = True
-                write_stats(self._stats_file, stats)
+                write_stats_file(self._stats_file, stats)
             # The context may already be shut down (SIGINT): report on stderr, not through rosout.
             print(f'[bag_recorder] bag closed: {sum(self._received.values())} messages', file=sys.stderr)
 

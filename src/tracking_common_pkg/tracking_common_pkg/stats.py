@@ -36,14 +36,18 @@ class NodeStats:
         }
 
     def write(self, path: str | os.PathLike, extra_counters: Mapping[str, int] | None = None) -> None:
-        """Write atomically (a reader never sees half a file)."""
-        if not path:
-            return
-        target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(target.suffix + '.tmp')
-        tmp.write_text(json.dumps(self.as_dict(extra_counters), indent=1, sort_keys=True))
-        os.replace(tmp, target)
+        write_stats_file(path, self.as_dict(extra_counters))
+
+
+def write_stats_file(path: str | os.PathLike, stats: Mapping) -> None:
+    """Write a stats document atomically (a reader never sees half a file); no-op without a path."""
+    if not path:
+        return
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(target.suffix + '.tmp')
+    tmp.write_text(json.dumps(stats, indent=1, sort_keys=True))
+    os.replace(tmp, target)
 
 
 def read_stats(path: str | os.PathLike) -> dict:
