@@ -54,6 +54,8 @@ EXIT_STALLED = 3
 EXIT_INTEGRATION_FAILED = 4
 #: Rejected commands of each kind logged one by one before logging every 1000th.
 LOGGED_REJECTIONS = 10
+#: Wall clock: most steps one tick integrates to catch up with the wall clock (0.1 s at 1 kHz).
+MAX_CATCH_UP_STEPS = 100
 
 
 def _float_range(low: float, high: float) -> list[FloatingPointRange]:
@@ -105,6 +107,8 @@ class RobotSim(Node):
             'unstamped_commands': 0,
             'watchdog_steps': 0,
             'watchdog_trips': 0,
+            'wall_catch_up_steps': 0,
+            'wall_steps_skipped': 0,
         }
         self._n_clock = self._n_joint_states = self._n_tip = self._n_commands = 0
         self._finished = False
@@ -126,6 +130,8 @@ class RobotSim(Node):
         self._latest_command: np.ndarray | None = None
         self._latest_command_time = 0.0
         self._holding = False
+        self._wall_origin: float | None = None
+        self._wall_origin_ns = 0
         if self.lockstep:
             self._housekeeping = self.create_timer(0.02, self._on_lockstep_housekeeping)
         else:
@@ -375,38 +381,65 @@ class RobotSim(Node):
 
     # -- wall clock -------------------------------------------------------------------------
     def _on_wall_tick(self) -> None:
+        """Keep the plant's time locked to the wall clock, in fixed steps of dt.
+
+        A tick integrates every step whose start time the wall clock has passed (normally one;
+        several after the process was starved, at most ``MAX_CATCH_UP_STEPS``), each with the
+        command held at that moment, and publishes each step's state stamped with the plant's
+        own time on the wall clock. So stamps and physics agree even when ticks come late, as
+        for a real robot, which keeps moving while its computer stalls.
+        """
         if self._finished:
             return
         now = time.monotonic()
+        if self._wall_origin is None:
+            self._wall_origin = now
+            self._wall_origin_ns = self.get_clock().now().nanoseconds - self.plant.time_ns
+        behind = int((now - self._wall_origin) * self.plant_params.control_rate) + 1 - self.plant.step_index
+        if behind > MAX_CATCH_UP_STEPS:
+            # Starved for longer than we replay: drop the excess wall time, say so by the counter.
+            skipped = behind - MAX_CATCH_UP_STEPS
+            self.counters['wall_steps_skipped'] += skipped
+            self._wall_origin += skipped / self.plant_params.control_rate
+            self._wall_origin_ns += round(skipped * NS_PER_S / self.plant_params.control_rate)
+            behind = MAX_CATCH_UP_STEPS
+        if behind > 1:
+            self.counters['wall_catch_up_steps'] += behind - 1
+        for _ in range(behind):
+            if not self._integrate(self._wall_torque(now)):
+                return
+            self._publish_state(self._wall_origin_ns + self.plant.time_ns, False)
+            if self.total_steps and self.plant.step_index >= self.total_steps:
+                self._finish()
+                return
+
+    def _wall_torque(self, now: float) -> np.ndarray:
+        """The latest command, or the watchdog's hold when it is missing or stale."""
         tau = self._latest_command
-        if tau is None or now - self._latest_command_time > self.command_timeout:
-            theta, dtheta = self.plant.state
-            if not self._holding:
-                self._holding = True
-                if tau is None:
-                    self.get_logger().warning(
-                        f'watchdog: no command on {topics.EFFORT_COMMANDS} yet: holding with gravity compensation'
-                    )
-                else:
-                    self.counters['watchdog_trips'] += 1
-                    self.get_logger().warning(
-                        f'watchdog: last command on {topics.EFFORT_COMMANDS} is {now - self._latest_command_time:.3f} s '
-                        f'old (command_timeout {self.command_timeout:g} s): holding with gravity compensation '
-                        f'(watchdog_trips = {self.counters["watchdog_trips"]})'
-                    )
-            tau = watchdog_hold_torque(theta, dtheta, self.phantom, self.watchdog_damping)
-            self.counters['watchdog_steps'] += 1
-        elif self._holding:
-            self._holding = False
-            self.get_logger().info(
-                f'watchdog: commands on {topics.EFFORT_COMMANDS} resumed after '
-                f'{self.counters["watchdog_steps"]} held step(s) in total'
-            )
-        if not self._integrate(tau):
-            return
-        self._publish_state(self.get_clock().now().nanoseconds, False)
-        if self.total_steps and self.plant.step_index >= self.total_steps:
-            self._finish()
+        if tau is not None and now - self._latest_command_time <= self.command_timeout:
+            if self._holding:
+                self._holding = False
+                self.get_logger().info(
+                    f'watchdog: commands on {topics.EFFORT_COMMANDS} resumed after '
+                    f'{self.counters["watchdog_steps"]} held step(s) in total'
+                )
+            return tau
+        if not self._holding:
+            self._holding = True
+            if tau is None:
+                self.get_logger().warning(
+                    f'watchdog: no command on {topics.EFFORT_COMMANDS} yet: holding with gravity compensation'
+                )
+            else:
+                self.counters['watchdog_trips'] += 1
+                self.get_logger().warning(
+                    f'watchdog: last command on {topics.EFFORT_COMMANDS} is {now - self._latest_command_time:.3f} s '
+                    f'old (command_timeout {self.command_timeout:g} s): holding with gravity compensation '
+                    f'(watchdog_trips = {self.counters["watchdog_trips"]})'
+                )
+        self.counters['watchdog_steps'] += 1
+        theta, dtheta = self.plant.state
+        return watchdog_hold_torque(theta, dtheta, self.phantom, self.watchdog_damping)
 
     # -- end --------------------------------------------------------------------------------
     def _rejected_total(self) -> int:

@@ -331,3 +331,19 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
         expected = watchdog_hold_torque(np.array(states[j - 1][2]), np.array(states[j - 1][3]), PHANTOM, 0.05)
         assert np.array_equal(efforts[j], expected), j
     assert np.max(np.abs(states[-1][3])) < 1e-3, 'the damped hold brought the arm to rest'
+
+
+def test_wall_clock_plant_time_stays_locked_to_the_wall_clock(ros_processes, tmp_path, commander_factory):
+    """Every step is integrated and published once, stamped origin + k dt exactly, even when ticks
+    come late (a late tick integrates the steps the wall clock has passed: counted)."""
+    hold = watchdog_hold_torque(np.zeros(3), np.zeros(3), PHANTOM, 0.0)
+    commander = commander_factory(lambda k, stamp: [command_to_msg(hold, stamp)])
+    proc, stats_path = _start_robot_sim(ros_processes, tmp_path, lockstep=False, duration=3.0)
+    code = commander.spin_until_exit(proc, timeout=60.0)
+    assert code == 0, proc.log_tail()
+    counters = json.loads(stats_path.read_text())['counters']
+    assert counters['plant_steps'] == 3000
+    assert 'wall_catch_up_steps' in counters and counters['wall_steps_skipped'] == 0
+    stamps = np.array([s[0] for s in commander.joint_states], dtype=np.int64)
+    assert stamps.size > 2000, 'the commander matched late and missed too much'
+    assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))
