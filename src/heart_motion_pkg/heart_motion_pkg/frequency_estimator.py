@@ -25,7 +25,7 @@ from std_msgs.msg import Header
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
 from tracking_common_pkg.node_main import run_node
-from tracking_common_pkg.stats import write_stats_file
+from tracking_common_pkg.stats import NodeStats
 
 from .core.frequency_estimator import MODES, FrequencyEstimator, FrequencyEstimatorParams
 
@@ -220,17 +220,20 @@ class FrequencyEstimatorNode(Node):
         self._end_ns: int | None = None
         self._pending_t: list[int] = []
         self._pending_p: list[np.ndarray] = []
-        self._received = {topics.HEART_POI: 0, topics.HEART_END_OF_DATA: 0}
-        self._published = {topics.HEART_FREQUENCIES: 0}
-        self._counters = {
-            'non_finite_samples': 0,
-            'non_monotonic_samples': 0,
-            'samples_accepted': 0,
-            'estimates_ok': 0,
-            'estimates_held': 0,
-            'estimates_initial': 0,
-            'estimates_unavailable': 0,
-        }
+        self.stats = NodeStats(NODE_NAME)
+        self.stats.received.update({topics.HEART_POI: 0, topics.HEART_END_OF_DATA: 0})
+        self.stats.published.update({topics.HEART_FREQUENCIES: 0})
+        self.stats.counters.update(
+            {
+                'non_finite_samples': 0,
+                'non_monotonic_samples': 0,
+                'samples_accepted': 0,
+                'estimates_ok': 0,
+                'estimates_held': 0,
+                'estimates_initial': 0,
+                'estimates_unavailable': 0,
+            }
+        )
         self._pub = self.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
         self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS)
         self.create_subscription(Header, topics.HEART_END_OF_DATA, self._on_end, topics.MARKER_QOS)
@@ -244,16 +247,16 @@ class FrequencyEstimatorNode(Node):
         return self._origin_ns + int(round(n * self._cycle_s * _NS))
 
     def _on_poi(self, msg: PointStamped) -> None:
-        self._received[topics.HEART_POI] += 1
+        self.stats.received[topics.HEART_POI] += 1
         stamp_ns, position = point_from_msg(msg)
         if not all(math.isfinite(v) for v in position):
-            self._counters['non_finite_samples'] += 1
+            self.stats.counters['non_finite_samples'] += 1
             self.get_logger().warning(
                 f'{topics.HEART_POI}: non-finite sample at {stamp_ns} ns dropped', throttle_duration_sec=1.0
             )
             return
         if self._last_ns is not None and stamp_ns <= self._last_ns:
-            self._counters['non_monotonic_samples'] += 1
+            self.stats.counters['non_monotonic_samples'] += 1
             self.get_logger().warning(
                 f'{topics.HEART_POI}: sample at {stamp_ns} ns not after {self._last_ns} ns dropped',
                 throttle_duration_sec=1.0,
@@ -264,11 +267,11 @@ class FrequencyEstimatorNode(Node):
         self._last_ns = stamp_ns
         self._pending_t.append(stamp_ns)
         self._pending_p.append(position)
-        self._counters['samples_accepted'] += 1
+        self.stats.counters['samples_accepted'] += 1
         self._advance()
 
     def _on_end(self, msg: Header) -> None:
-        self._received[topics.HEART_END_OF_DATA] += 1
+        self.stats.received[topics.HEART_END_OF_DATA] += 1
         self._end_ns = time_to_ns(msg.stamp)
         self.get_logger().info(f'end of data at {self._end_ns} ns')
         self._advance()
@@ -288,27 +291,16 @@ class FrequencyEstimatorNode(Node):
                 self._pending_p.clear()
             estimate = self._core.estimate(t_b)
             self._pub.publish(estimate_to_msg(estimate))
-            self._published[topics.HEART_FREQUENCIES] += 1
-            self._counters[f'estimates_{estimate.status}'] += 1
+            self.stats.published[topics.HEART_FREQUENCIES] += 1
+            self.stats.counters[f'estimates_{estimate.status}'] += 1
             self.get_logger().info(
                 f't_b={t_b * 1e-9:.3f} s: {estimate.status} w_r={estimate.w_r:.4f} ({estimate.w_r_status}) '
                 f'w_c={estimate.w_c:.4f} ({estimate.w_c_status}) rad/s residual={estimate.residual * 1e3:.3f} mm'
             )
             self._next_boundary += 1
 
-    def write_stats(self) -> None:
-        write_stats_file(
-            self._stats_file,
-            {
-                'node': NODE_NAME,
-                'published': self._published,
-                'received': self._received,
-                'counters': self._counters,
-            },
-        )
-
     def destroy_node(self) -> None:
-        self.write_stats()
+        self.stats.write(self._stats_file)
         super().destroy_node()
 
 

@@ -34,7 +34,7 @@ from std_msgs.msg import Header
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
 from tracking_common_pkg.node_main import run_node
-from tracking_common_pkg.stats import write_stats_file
+from tracking_common_pkg.stats import NodeStats
 
 from .replay import HeartSourceError, source_stream
 
@@ -114,18 +114,23 @@ class HeartSource(Node):
         self._last_published_ns: int | None = None
         self._wall_t0_ns: int | None = None
         self._end_published = False
-        self._published = {
-            topics.HEART_POI: 0,
-            topics.HEART_POI_TRUTH: 0,
-            topics.HEART_FREQUENCIES_TRUTH: 0,
-            topics.HEART_END_OF_DATA: 0,
-        }
-        self._received = {topics.CLOCK: 0}
-        self._counters = {
-            'dropped_non_finite_samples': int(stream.dropped_non_finite),
-            'non_monotonic_clock': 0,
-            'ticks_before_gate': 0,
-        }
+        self.stats = NodeStats(NODE_NAME)
+        self.stats.published.update(
+            {
+                topics.HEART_POI: 0,
+                topics.HEART_POI_TRUTH: 0,
+                topics.HEART_FREQUENCIES_TRUTH: 0,
+                topics.HEART_END_OF_DATA: 0,
+            }
+        )
+        self.stats.received.update({topics.CLOCK: 0})
+        self.stats.counters.update(
+            {
+                'dropped_non_finite_samples': int(stream.dropped_non_finite),
+                'non_monotonic_clock': 0,
+                'ticks_before_gate': 0,
+            }
+        )
         if stream.dropped_non_finite:
             self.get_logger().warning(f'{bag_path}: dropped {stream.dropped_non_finite} non-finite samples')
 
@@ -177,14 +182,14 @@ class HeartSource(Node):
 
     # -- lockstep -----------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
-        self._received[topics.CLOCK] += 1
+        self.stats.received[topics.CLOCK] += 1
         t_ns = time_to_ns(msg.clock)
         if self._last_tick_ns is not None and t_ns <= self._last_tick_ns:
-            self._counters['non_monotonic_clock'] += 1
+            self.stats.counters['non_monotonic_clock'] += 1
             return
         self._last_tick_ns = t_ns
         if not self._gate_open:
-            self._counters['ticks_before_gate'] += 1
+            self.stats.counters['ticks_before_gate'] += 1
             self._pending_ticks.append(t_ns)
             return
         self._advance_to(t_ns)
@@ -209,15 +214,15 @@ class HeartSource(Node):
     # -- publishing ---------------------------------------------------------------------------
     def _publish_sample(self, j: int, stamp_ns: int) -> None:
         self._poi_pub.publish(point_msg(stamp_ns, self._positions[j]))
-        self._published[topics.HEART_POI] += 1
+        self.stats.published[topics.HEART_POI] += 1
         if self._truth_pub is not None:
             self._truth_pub.publish(point_msg(stamp_ns, self._truth[j]))
-            self._published[topics.HEART_POI_TRUTH] += 1
+            self.stats.published[topics.HEART_POI_TRUTH] += 1
         if self._freq_pub is not None:
             self._freq_pub.publish(
                 vector_msg(stamp_ns, (self._frequencies[j, 0], self._frequencies[j, 1], 0.0))
             )
-            self._published[topics.HEART_FREQUENCIES_TRUTH] += 1
+            self.stats.published[topics.HEART_FREQUENCIES_TRUTH] += 1
         self._last_published_ns = stamp_ns
         self._next = j + 1
 
@@ -228,23 +233,12 @@ class HeartSource(Node):
         header.stamp = ns_to_time(self._last_published_ns)
         header.frame_id = self._source_name
         self._eod_pub.publish(header)
-        self._published[topics.HEART_END_OF_DATA] += 1
+        self.stats.published[topics.HEART_END_OF_DATA] += 1
         self._end_published = True
         self.get_logger().info(f'end of data: {self._next} samples, last stamp {self._last_published_ns} ns')
 
-    def write_stats(self) -> None:
-        write_stats_file(
-            self._stats_file,
-            {
-                'node': NODE_NAME,
-                'published': self._published,
-                'received': self._received,
-                'counters': self._counters,
-            },
-        )
-
     def destroy_node(self) -> None:
-        self.write_stats()
+        self.stats.write(self._stats_file)
         super().destroy_node()
 
 

@@ -2,6 +2,7 @@
 and heart source; its commands must equal the core's, fed the same canonical inputs, to the bit.
 (The full graph with heart_source, frequency_estimator and robot_sim is the bringup's system test.)"""
 
+import json
 from pathlib import Path
 import time
 
@@ -9,12 +10,8 @@ import numpy as np
 import pytest
 
 from regulator_pkg.core.output_regulator import OutputRegulator, preset_params
+from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep
 from robot_sim_pkg.core.phantom_model import PhantomParams
-from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from tracking_common_pkg import topics
-from tracking_common_pkg.conversions import command_from_msg, estimate_to_msg, ns_to_time, point_msg
-from tracking_common_pkg.core.synchronizer import ControllerInputSync
-from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import FrequencyEstimate
 
 REPO = Path(__file__).resolve().parents[3]
@@ -40,36 +37,14 @@ def heart_samples():
 def offline_commands(n_steps):
     """The core alone (paper mode, as the node is configured), fed what the synchroniser hands it."""
     stamps, positions = heart_samples()
-    robot = PhantomParams()
-    controller = OutputRegulator(preset_params('paper', control_rate=RATE), robot)
-    plant = PhantomPlant(robot, PlantParams(control_rate=RATE, substeps=4))
-    sync = ControllerInputSync(EstimateSchedule(1.0, 0.01), strict=True)
-    for s, p in zip(stamps, positions, strict=True):
-        sync.add_heart_sample(int(s), p)
-    sync.set_end_of_data(int(stamps[-1]))
-    sync.add_estimate(ESTIMATE)
-    out = []
-    for k in range(n_steps):
-        theta, dtheta = plant.state
-        sync.add_joint_state(int(round(k * 1e9 / RATE)), theta, dtheta)
-        tau = controller.step(sync.next_step()).tau
-        out.append(tau)
-        plant.step(tau)
+    controller = OutputRegulator(preset_params('paper', control_rate=RATE), PhantomParams())
+    commands = run_core_in_lockstep(controller, stamps, positions, [ESTIMATE], RATE, n_steps)
     assert controller.counters['ik_failures'] == 1
-    return np.array(out)
+    return commands
 
 
 @pytest.mark.ros
 def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
-    import json
-
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PointStamped, Vector3Stamped
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray, Header
-
     stats = tmp_path / 'stats.json'
     proc = ros_processes.start_node(
         'regulator_pkg',
@@ -83,75 +58,16 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
         },
         params_files=[REPO / 'config' / 'phantom.yaml'],
     )
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node('regulator_test_harness', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        commands, errors = {}, []
-
-        def on_command(msg):
-            tau, stamp_ns = command_from_msg(msg)
-            commands[stamp_ns] = tau
-
-        node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, on_command, topics.STREAM_QOS)
-        node.create_subscription(Vector3Stamped, topics.TRACKING_ERROR, errors.append, topics.STREAM_QOS)
-        joint_pub = node.create_publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
-        poi_pub = node.create_publisher(PointStamped, topics.HEART_POI, topics.STREAM_QOS)
-        eod_pub = node.create_publisher(Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS)
-        freq_pub = node.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
-
-        deadline = time.monotonic() + 30.0
-        while not (
-            joint_pub.get_subscription_count()
-            and poi_pub.get_subscription_count()
-            and freq_pub.get_subscription_count()
-            and node.count_publishers(topics.EFFORT_COMMANDS)
-        ):
-            assert proc.poll() is None, proc.log_tail()
-            assert time.monotonic() < deadline, 'output_regulator never matched\n' + proc.log_tail()
-            executor.spin_once(timeout_sec=0.05)
-        stamps, positions = heart_samples()
-        for s, p in zip(stamps, positions, strict=True):
-            poi_pub.publish(point_msg(int(s), p))
-        eod_pub.publish(Header(stamp=ns_to_time(int(stamps[-1])), frame_id='test'))
-        freq_pub.publish(estimate_to_msg(ESTIMATE))
-
-        robot = PhantomParams()
-        plant = PhantomPlant(robot, PlantParams(control_rate=RATE, substeps=4))
-        n_steps = int(round(DURATION_S * RATE))
-        sent = []
-        for k in range(n_steps):
-            t_ns = int(round(k * 1e9 / RATE))
-            theta, dtheta = plant.state
-            msg = JointState()
-            msg.header.stamp = ns_to_time(t_ns)
-            msg.name = list(topics.JOINT_NAMES)
-            msg.position, msg.velocity, msg.effort = (
-                list(map(float, theta)),
-                list(map(float, dtheta)),
-                [0.0] * 3,
-            )
-            joint_pub.publish(msg)
-            step_deadline = time.monotonic() + 10.0
-            while t_ns not in commands:
-                assert time.monotonic() < step_deadline, f'no command for step {k}\n' + proc.log_tail()
-                executor.spin_once(timeout_sec=0.01)
-            sent.append(commands[t_ns])
-            plant.step(commands[t_ns])
-        end = time.monotonic() + 2.0
-        while len(errors) < n_steps and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    stamps, positions = heart_samples()
+    n_steps = int(round(DURATION_S * RATE))
+    run = run_node_in_lockstep(proc, stamps, positions, [ESTIMATE], RATE, n_steps)
+    sent, errors = run.commands, run.errors
     assert proc.poll() is None, 'output_regulator exited early\n' + proc.log_tail()
     assert ros_processes.stop(proc) == 0
     log = proc.log_tail(200)
     assert 'output regulator (paper mode, exact internal model): N_r, N_c, N_h = 2, 3, 1' in log
     assert 'outside the workspace' in log  # the core's message about sample 100, logged by the node
-    np.testing.assert_array_equal(np.array(sent), offline_commands(n_steps))
+    np.testing.assert_array_equal(sent, offline_commands(n_steps))
     assert len(errors) == n_steps
     final = np.array([[e.vector.x, e.vector.y, e.vector.z] for e in errors[-50:]])
     assert np.all(np.abs(final) < 1e-3)

@@ -1,0 +1,147 @@
+"""Test harness for controller nodes (TrackingControllerNode subclasses): close the loop in lockstep.
+
+``run_node_in_lockstep`` plays robot and heart source against a real controller process over DDS:
+it publishes the heart samples, the end-of-data marker and the estimates, then steps a
+``PhantomPlant`` on the commands the node answers, one joint state at a time.
+``run_core_in_lockstep`` feeds the same inputs to the controller core alone, through the same
+``ControllerInputSync``, so the two command sequences must be equal to the bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import time
+
+import numpy as np
+
+from tracking_common_pkg import topics
+from tracking_common_pkg.conversions import command_from_msg, estimate_to_msg, ns_to_time, point_msg
+from tracking_common_pkg.core.synchronizer import ControllerInputSync
+from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
+from tracking_common_pkg.core.types import FrequencyEstimate, TrackingController
+
+from .core.phantom_model import PhantomParams
+from .core.phantom_plant import PhantomPlant, PlantParams
+
+#: The plant the harness integrates (the node tests' robot).
+HARNESS_SUBSTEPS = 4
+
+
+def _plant(rate: float) -> PhantomPlant:
+    return PhantomPlant(PhantomParams(), PlantParams(control_rate=rate, substeps=HARNESS_SUBSTEPS))
+
+
+def run_core_in_lockstep(
+    controller: TrackingController,
+    stamps_ns: np.ndarray,
+    positions: np.ndarray,
+    estimates: Sequence[FrequencyEstimate],
+    rate: float,
+    n_steps: int,
+) -> np.ndarray:
+    """The commands (n_steps, 3) of ``controller`` fed what the node's synchroniser hands it."""
+    plant = _plant(rate)
+    sync = ControllerInputSync(EstimateSchedule(1.0, 0.01), strict=True)
+    for s, p in zip(stamps_ns, positions, strict=True):
+        sync.add_heart_sample(int(s), p)
+    sync.set_end_of_data(int(stamps_ns[-1]))
+    for estimate in estimates:
+        sync.add_estimate(estimate)
+    out = []
+    for k in range(n_steps):
+        theta, dtheta = plant.state
+        sync.add_joint_state(step_stamp_ns(k, rate), theta, dtheta)
+        tau = controller.step(sync.next_step()).tau
+        out.append(tau)
+        plant.step(tau)
+    return np.array(out)
+
+
+@dataclass
+class NodeRun:
+    """What the node answered: ``commands`` (n_steps, 3) and the /tracking/error messages."""
+
+    commands: np.ndarray
+    errors: list
+
+
+def run_node_in_lockstep(
+    proc,
+    stamps_ns: np.ndarray,
+    positions: np.ndarray,
+    estimates: Sequence[FrequencyEstimate],
+    rate: float,
+    n_steps: int,
+    *,
+    match_timeout_s: float = 30.0,
+    step_timeout_s: float = 10.0,
+) -> NodeRun:
+    """Close the loop with the controller process ``proc`` (a ``ManagedProcess``) over DDS."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, Vector3Stamped
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, Header
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('controller_test_harness', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        commands, errors = {}, []
+
+        def on_command(msg):
+            tau, stamp_ns = command_from_msg(msg)
+            commands[stamp_ns] = tau
+
+        node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, on_command, topics.STREAM_QOS)
+        node.create_subscription(Vector3Stamped, topics.TRACKING_ERROR, errors.append, topics.STREAM_QOS)
+        joint_pub = node.create_publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
+        poi_pub = node.create_publisher(PointStamped, topics.HEART_POI, topics.STREAM_QOS)
+        eod_pub = node.create_publisher(Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS)
+        freq_pub = node.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
+
+        deadline = time.monotonic() + match_timeout_s
+        while not (
+            joint_pub.get_subscription_count()
+            and poi_pub.get_subscription_count()
+            and freq_pub.get_subscription_count()
+            and node.count_publishers(topics.EFFORT_COMMANDS)
+        ):
+            assert proc.poll() is None, proc.log_tail()
+            assert time.monotonic() < deadline, 'the controller never matched\n' + proc.log_tail()
+            executor.spin_once(timeout_sec=0.05)
+        for s, p in zip(stamps_ns, positions, strict=True):
+            poi_pub.publish(point_msg(int(s), p))
+        eod_pub.publish(Header(stamp=ns_to_time(int(stamps_ns[-1])), frame_id='test'))
+        for estimate in estimates:
+            freq_pub.publish(estimate_to_msg(estimate))
+
+        plant = _plant(rate)
+        sent = []
+        msg = JointState()
+        msg.name = list(topics.JOINT_NAMES)
+        for k in range(n_steps):
+            t_ns = step_stamp_ns(k, rate)
+            theta, dtheta = plant.state
+            msg.header.stamp = ns_to_time(t_ns)
+            msg.position = list(map(float, theta))
+            msg.velocity = list(map(float, dtheta))
+            msg.effort = [0.0] * 3
+            joint_pub.publish(msg)
+            step_deadline = time.monotonic() + step_timeout_s
+            while t_ns not in commands:
+                assert time.monotonic() < step_deadline, f'no command for step {k}\n' + proc.log_tail()
+                executor.spin_once(timeout_sec=0.01)
+            sent.append(commands[t_ns])
+            plant.step(commands[t_ns])
+        end = time.monotonic() + 2.0
+        while len(errors) < n_steps and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    return NodeRun(np.array(sent), errors)
