@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, preset_params
-from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep
+from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import (
@@ -24,15 +24,7 @@ DURATION_S = 1.6
 
 
 def heart_samples():
-    stamps = np.round(np.arange(int(DURATION_S * 257.0) + 1) * 1e9 / 257.0).astype(np.int64)
-    t = stamps * 1e-9
-    positions = np.column_stack(
-        [
-            3e-3 * np.sin(12.591 * t),
-            2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
-            1.5e-3 * np.sin(25.182 * t + 0.3),
-        ]
-    )
+    stamps, positions = scripted_heart(DURATION_S)
     return stamps, positions
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from regulator_pkg.core.output_regulator import OutputRegulator, preset_params
-from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep
+from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate
 
@@ -21,15 +21,7 @@ ESTIMATE = FrequencyEstimate(1_000_000_000, 2.2, 12.5, 1e-5, 'ok', 'fitted', 'fi
 
 
 def heart_samples():
-    stamps = np.round(np.arange(int(DURATION_S * 257.0) + 1) * 1e9 / 257.0).astype(np.int64)
-    t = stamps * 1e-9
-    positions = np.column_stack(
-        [
-            3e-3 * np.sin(12.591 * t),
-            2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
-            1.5e-3 * np.sin(25.182 * t + 0.3),
-        ]
-    )
+    stamps, positions = scripted_heart(DURATION_S)
     positions[100] = [1.0, 0.0, 0.0]  # outside the workspace: counted and ignored by the core
     return stamps, positions
 

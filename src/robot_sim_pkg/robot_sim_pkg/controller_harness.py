@@ -28,6 +28,20 @@ from .core.phantom_plant import PhantomPlant, PlantParams
 HARNESS_SUBSTEPS = 4
 
 
+def scripted_heart(duration_s: float, rate_hz: float = 257.0) -> tuple[np.ndarray, np.ndarray]:
+    """A few-millimetre cardiac-plus-respiratory POI motion: stamps_ns (n,), positions (n, 3) [m]."""
+    stamps = np.round(np.arange(int(duration_s * rate_hz) + 1) * 1e9 / rate_hz).astype(np.int64)
+    t = stamps * 1e-9
+    positions = np.column_stack(
+        [
+            3e-3 * np.sin(12.591 * t),
+            2e-3 * np.sin(12.591 * t + 1.0) + 1e-3 * np.sin(2.146 * t),
+            1.5e-3 * np.sin(25.182 * t + 0.3),
+        ]
+    )
+    return stamps, positions
+
+
 def _plant(rate: float) -> PhantomPlant:
     return PhantomPlant(PhantomParams(), PlantParams(control_rate=rate, substeps=HARNESS_SUBSTEPS))
 
