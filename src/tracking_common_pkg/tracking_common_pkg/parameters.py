@@ -1,11 +1,25 @@
-"""Declare ROS parameters with descriptions and ranges in one line each."""
+"""Declare ROS parameters: from a core dataclass's fields (the one way), or one at a time.
+
+Every node declares its parameters from frozen dataclasses whose fields carry
+``tracking_common_pkg.core.parameter_fields.parameter`` metadata (description, units, range,
+choices): the core's own parameter set, and a node-level dataclass for the ROS-only settings
+(start-up gates, stats file, ...). Defaults therefore live in exactly one place, the dataclass,
+and are never copied by hand into a node.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import MISSING, fields, is_dataclass
+import re
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+
+from .core.parameter_fields import parameter_fields
+
+T = TypeVar('T')
 
 
 def declare(
@@ -44,3 +58,102 @@ def declare(
                 )
             ]
     return node.declare_parameter(name, default, descriptor).value
+
+
+def _to_ros(value: Any) -> Any:
+    """A dataclass default as a ROS parameter value (tuples become lists)."""
+    if isinstance(value, tuple):
+        numeric = value and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if numeric and any(isinstance(v, float) for v in value):
+            return [float(v) for v in value]
+        return list(value)
+    return value
+
+
+def _from_ros(value: Any, default: Any) -> Any:
+    if isinstance(default, tuple):
+        return tuple(value)
+    return value
+
+
+def _default_of(cls: type, name: str, defaults: Any) -> Any:
+    if defaults is not None:
+        if isinstance(defaults, Mapping):
+            if name in defaults:
+                return defaults[name]
+        elif hasattr(defaults, name):
+            return getattr(defaults, name)
+    f = next(f for f in fields(cls) if f.name == name)
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:
+        return f.default_factory()
+    raise ValueError(f'{cls.__name__}.{name} has no default; pass it in defaults=')
+
+
+def declare_fields(
+    node: Node, cls: type, *, prefix: str = '', defaults: Any = None, skip: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """Declare every parameter field of dataclass ``cls`` as ``<prefix><field>``; return the values.
+
+    ``defaults`` (an instance of ``cls`` or a mapping) overrides the dataclass's own defaults, e.g.
+    with a mode preset; fields named in ``skip`` are not declared.
+    """
+    values: dict[str, Any] = {}
+    for f, info in parameter_fields(cls):
+        if f.name in skip:
+            continue
+        default = _default_of(cls, f.name, defaults)
+        value = declare(
+            node,
+            prefix + f.name,
+            _to_ros(default),
+            info.full_description,
+            low=info.low,
+            high=info.high,
+        )
+        values[f.name] = _from_ros(value, default)
+    return values
+
+
+_FIELD_IN_MESSAGE = re.compile(r'\b(\w+)\.(\w+)\b')
+
+
+def parameter_error(exc: ValueError, cls: type, node_name: str, prefix: str = '') -> ValueError:
+    """``exc`` from building ``cls`` as a message naming the node and the ROS parameter."""
+    message = str(exc)
+    names = {f.name for f, _ in parameter_fields(cls)}
+    for owner, name in _FIELD_IN_MESSAGE.findall(message):
+        if owner == cls.__name__ and name in names:
+            return ValueError(f"node {node_name}: parameter '{prefix}{name}' is invalid: {message}")
+    return ValueError(f'node {node_name}: invalid {cls.__name__} parameters: {message}')
+
+
+def declare_dataclass(
+    node: Node,
+    cls: type[T],
+    *,
+    prefix: str = '',
+    defaults: Any = None,
+    fixed: Mapping[str, Any] | None = None,
+) -> T:
+    """Declare ``cls``'s parameter fields (``declare_fields``) and build the validated instance.
+
+    ``fixed`` supplies the fields that are not ROS parameters (or that the node sets itself, such
+    as a control rate shared with other parameter sets); they are not declared.
+
+    Raises:
+        ValueError: the values do not form a valid ``cls``; the message names the node and the
+            parameter (``node robot_sim: parameter 'control_rate' is invalid: ...``).
+    """
+    if not is_dataclass(cls):
+        raise TypeError(f'{cls!r} is not a dataclass')
+    fixed = dict(fixed or {})
+    values = declare_fields(node, cls, prefix=prefix, defaults=defaults, skip=tuple(fixed))
+    try:
+        return cls(**values, **fixed)
+    except ValueError as exc:
+        raise parameter_error(exc, cls, node.get_name(), prefix) from None
+
+
+__all__ = ['declare', 'declare_dataclass', 'declare_fields', 'parameter_error']
