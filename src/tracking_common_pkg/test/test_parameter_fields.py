@@ -75,3 +75,40 @@ def test_declare_dataclass_on_a_node_uses_defaults_overrides_and_names_bad_param
         bad.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+@pytest.mark.ros
+def test_declare_with_presets_selects_block_and_names_block_parameter():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from tracking_common_pkg.parameters import declare_with_presets
+
+    presets = {'a': {'rate': 100.0, 'count': 2}, 'b': {'rate': 500.0, 'count': 4}}
+    rclpy.init()
+    try:
+        node = rclpy.create_node(
+            'preset_probe',
+            parameter_overrides=[Parameter('mode', value='b'), Parameter('b.count', value=7)],
+        )
+        mode, params = declare_with_presets(
+            node, _Example, presets, preset_fields=('rate', 'count'), default_mode='a', fixed={'mode': 'b'}
+        )
+        assert mode == 'b'
+        assert params == _Example(rate=500.0, count=7, mode='b')
+        assert node.get_parameter('a.rate').value == 100.0
+        node.destroy_node()
+        bad = rclpy.create_node('preset_probe_bad', parameter_overrides=[Parameter('a.count', value=0)])
+        with pytest.raises(ValueError, match=r'preset_probe_bad: parameter .a.count. is invalid'):
+            declare_with_presets(
+                bad, _Example, presets, preset_fields=('rate', 'count'), default_mode='a', fixed={'mode': 'a'}
+            )
+        bad.destroy_node()
+        wrong = rclpy.create_node('preset_probe_wrong', parameter_overrides=[Parameter('mode', value='z')])
+        with pytest.raises(ValueError, match=r"parameter 'mode' must be one of \('a', 'b'\), got 'z'"):
+            declare_with_presets(
+                wrong, _Example, presets, preset_fields=('rate',), default_mode='a', fixed={'mode': 'a'}
+            )
+        wrong.destroy_node()
+    finally:
+        rclpy.try_shutdown()

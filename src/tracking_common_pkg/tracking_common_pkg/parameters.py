@@ -15,6 +15,7 @@ import re
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
 from .core.parameter_fields import parameter_fields
@@ -36,6 +37,10 @@ def declare(
 
     Parameters are read-only by default: the nodes read them once at start-up, so changing one
     at run time would silently do nothing.
+
+    Raises:
+        ValueError: the given value is outside the range or of the wrong type (names the node
+            and the parameter), so ``run_node`` reports it as a configuration error.
     """
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if low is not None or high is not None:
@@ -57,7 +62,10 @@ def declare(
                     step=0.0,
                 )
             ]
-    return node.declare_parameter(name, default, descriptor).value
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        raise ValueError(f"node {node.get_name()}: parameter '{name}' is invalid: {exc}") from None
 
 
 def _to_ros(value: Any) -> Any:
@@ -156,4 +164,80 @@ def declare_dataclass(
         raise parameter_error(exc, cls, node.get_name(), prefix) from None
 
 
-__all__ = ['declare', 'declare_dataclass', 'declare_fields', 'parameter_error']
+def declare_with_presets(
+    node: Node,
+    cls: type[T],
+    presets: Mapping[str, Any],
+    *,
+    preset_fields: tuple[str, ...],
+    default_mode: str,
+    mode_parameter: str = 'mode',
+    fixed: Mapping[str, Any] | None = None,
+    defaults: Any = None,
+) -> tuple[str, T]:
+    """Declare a preset selector and one block of parameters per preset; build ``cls``.
+
+    The ROS layout (as in ``config/output_regulator.yaml``)::
+
+        mode: 'default'            # selects the block below
+        default: {observer_decay_rate: 1.0, ...}
+        paper:   {observer_decay_rate: 6.0, ...}
+        shared_field: ...
+
+    ``presets`` maps each mode name to its values (an instance of ``cls`` or a mapping holding at
+    least ``preset_fields``); ``<mode>.<field>`` is declared for every mode and field of
+    ``preset_fields`` (so a user can tune either block), the other parameter fields of ``cls`` once
+    at the top level (defaults from ``defaults`` or the dataclass), and the instance is built from
+    the selected block plus the shared values plus ``fixed``. No sentinel values: every value the
+    node uses is a declared parameter with its real default.
+
+    Returns:
+        (mode, instance).
+
+    Raises:
+        ValueError: an unknown mode, or values that do not form a valid ``cls`` (the message names
+            the node and the parameter, e.g. ``parameter 'paper.observer_decay_rate'``).
+    """
+    modes = tuple(presets)
+    if default_mode not in modes:
+        raise ValueError(f'declare_with_presets: default_mode {default_mode!r} is not one of {modes}')
+    mode = declare(
+        node,
+        mode_parameter,
+        default_mode,
+        f'Preset: selects the block <{mode_parameter}>.*; one of {", ".join(modes)}.',
+    )
+    if mode not in modes:
+        raise ValueError(
+            f"node {node.get_name()}: parameter '{mode_parameter}' must be one of {modes}, got {mode!r}"
+        )
+    infos = dict(parameter_fields(cls))
+    by_name = {f.name: info for f, info in infos.items()}
+    unknown = [name for name in preset_fields if name not in by_name]
+    if unknown:
+        raise ValueError(f'declare_with_presets: {unknown} are not parameter fields of {cls.__name__}')
+    blocks: dict[str, dict[str, Any]] = {}
+    for m in modes:
+        blocks[m] = {}
+        for name in preset_fields:
+            info = by_name[name]
+            default = _default_of(cls, name, presets[m])
+            value = declare(
+                node, f'{m}.{name}', _to_ros(default), info.full_description, low=info.low, high=info.high
+            )
+            blocks[m][name] = _from_ros(value, default)
+    fixed = dict(fixed or {})
+    shared = declare_fields(node, cls, defaults=defaults, skip=tuple(preset_fields) + tuple(fixed))
+    try:
+        return mode, cls(**shared, **blocks[mode], **fixed)
+    except ValueError as exc:
+        error = parameter_error(exc, cls, node.get_name())
+        for name in preset_fields:
+            text = str(error).replace(f"parameter '{name}'", f"parameter '{mode}.{name}'")
+            if text != str(error):
+                return_error = ValueError(text)
+                raise return_error from None
+        raise error from None
+
+
+__all__ = ['declare', 'declare_dataclass', 'declare_fields', 'declare_with_presets', 'parameter_error']
