@@ -91,10 +91,12 @@ def offline_rtf(duration: float) -> None:
 
 def make_controller_core(controller: str, phantom):
     if controller == 'output_regulator':
-        from regulator_pkg.core.output_regulator import OutputRegulator, RegulatorParams
+        from regulator_pkg.core.output_regulator import OutputRegulator
+        from regulator_pkg.core.regulator_params import RegulatorParams
 
         return OutputRegulator(RegulatorParams(control_rate=1000.0), phantom)
-    from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, preset_params
+    from mpc_pkg.core.mpc_params import preset_params
+    from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 
     return RecedingHorizonMpc(phantom, preset_params('tuned', 1000.0))
 

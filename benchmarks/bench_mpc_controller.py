@@ -33,7 +33,8 @@ from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
 from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
 from mpc_pkg.core.heart_predictor import PredictorParams
-from mpc_pkg.core.receding_horizon_mpc import MpcParams, RecedingHorizonMpc, preset_params
+from mpc_pkg.core.mpc_params import MpcParams, preset_params
+from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 

@@ -38,7 +38,8 @@ from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
 from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
 from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
-from regulator_pkg.core.output_regulator import OutputRegulator, RegulatorParams, preset_params
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import RegulatorParams, preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.timing import EstimateSchedule

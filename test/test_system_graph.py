@@ -78,7 +78,8 @@ def _offline_regulator(duration_s: float):
     from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
     from heart_motion_pkg.heart_bag import read_heart_bag
     from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
-    from regulator_pkg.core.output_regulator import OutputRegulator, RegulatorParams
+    from regulator_pkg.core.output_regulator import OutputRegulator
+    from regulator_pkg.core.regulator_params import RegulatorParams
     from robot_sim_pkg.core.phantom_model import PhantomParams
     from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 

@@ -17,7 +17,8 @@ from tracking_common_pkg.node_main import run_node
 from tracking_common_pkg.parameters import declare
 
 from .core.heart_predictor import PredictorParams
-from .core.receding_horizon_mpc import MODES, PRESETS, MpcParams, RecedingHorizonMpc
+from .core.mpc_params import MODES, PRESETS, MpcParams
+from .core.receding_horizon_mpc import RecedingHorizonMpc
 
 NODE_NAME = 'mpc_controller'
 

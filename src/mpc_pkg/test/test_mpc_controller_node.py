@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, preset_params
+from mpc_pkg.core.mpc_params import preset_params
+from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg import topics

@@ -11,13 +11,8 @@ from scipy.optimize import lsq_linear
 from mpc_pkg.core import receding_horizon_mpc as mpc_module
 from mpc_pkg.core.box_qp import INFEASIBLE, BoxQpResult
 from mpc_pkg.core.heart_predictor import PredictorParams
-from mpc_pkg.core.receding_horizon_mpc import (
-    PRESETS,
-    MpcParams,
-    RecedingHorizonMpc,
-    horizon_matrices,
-    preset_params,
-)
+from mpc_pkg.core.mpc_params import PRESETS, MpcParams, preset_params
+from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, horizon_matrices
 from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
 from robot_sim_pkg.core.phantom_model import (
     PhantomParams,

@@ -21,7 +21,8 @@ from tracking_common_pkg.parameters import declare
 
 from .core.exosystem import ExosystemParams
 from .core.internal_model import INTERNAL_MODELS
-from .core.output_regulator import MODE_PRESETS, MODES, OutputRegulator, RegulatorParams
+from .core.output_regulator import OutputRegulator
+from .core.regulator_params import MODE_PRESETS, MODES, RegulatorParams
 
 NODE_NAME = 'output_regulator'
 #: Core messages logged per housekeeping tick at most (the rest are counted only).

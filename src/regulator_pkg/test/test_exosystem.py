@@ -23,7 +23,7 @@ def test_harmonic_frequencies_follow_eq_2():
 
 
 def test_paper_mode_has_seven_harmonics():
-    from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM
+    from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM
 
     assert PAPER_EXOSYSTEM.n_harmonics == 7
 

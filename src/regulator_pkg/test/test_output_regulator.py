@@ -14,7 +14,8 @@ from regulator_pkg.core.exosystem import (
     observer_gain,
     sampled_observer_radius,
 )
-from regulator_pkg.core.output_regulator import PAPER_EXOSYSTEM, OutputRegulator, RegulatorParams
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, RegulatorParams
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.timing import EstimateSchedule

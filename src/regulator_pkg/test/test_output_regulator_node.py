@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from regulator_pkg.core.output_regulator import OutputRegulator, preset_params
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import preset_params
 from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate

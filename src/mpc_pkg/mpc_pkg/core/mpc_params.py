@@ -1,0 +1,146 @@
+"""Parameters of the receding-horizon MPC core: ``MpcParams`` and the two presets.
+
+Symbols as in ``receding_horizon_mpc``'s module docstring (q, r, s, N, N_u).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+from .heart_predictor import PredictorParams
+
+MODES = ('tuned', 'paper')
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """Parameters of the receding-horizon MPC (see module docstring for the symbols).
+
+    Attributes:
+        control_rate: control rate f [Hz]; dt = 1 / f.
+        horizon_s: prediction horizon [s]; N = round(horizon_s * f) steps (>= 2).
+        control_horizon_steps: free moves N_u (1 .. N); 0 means N_u = N.
+        tracking_weight: q [1/m^2], > 0.
+        acceleration_weight: r [s^4/m^2], >= 0.
+        jerk_weight: s [s^6/m^2], >= 0: weight of the jerk (a_i - a_(i-1)) / dt, so the discrete
+            increment weight is s / dt^2 (``increment_weight``) and the cost does not change
+            character with the control rate.
+        torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits.
+        solver_max_iterations: active-set iteration cap of the constrained solve.
+        predictor: previous-cycle predictor parameters.
+    """
+
+    control_rate: float = 1000.0
+    horizon_s: float = 0.05
+    control_horizon_steps: int = 0
+    tracking_weight: float = 1.0
+    acceleration_weight: float = 1e-9
+    jerk_weight: float = 0.0
+    torque_limits: tuple[float, float, float] | None = None
+    solver_max_iterations: int = 100
+    predictor: PredictorParams = field(default_factory=PredictorParams)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
+            raise ValueError(
+                f'MpcParams.control_rate must be a positive rate in Hz, got {self.control_rate!r}'
+            )
+        if not (math.isfinite(self.horizon_s) and self.horizon_s > 0.0):
+            raise ValueError(f'MpcParams.horizon_s must be positive seconds, got {self.horizon_s!r}')
+        if self.horizon_steps < 2:
+            raise ValueError(
+                f'MpcParams.horizon_s = {self.horizon_s} s is {self.horizon_steps} step(s) at '
+                f'{self.control_rate} Hz; the horizon needs at least 2 steps'
+            )
+        if not (
+            isinstance(self.control_horizon_steps, int)
+            and 0 <= self.control_horizon_steps <= self.horizon_steps
+        ):
+            raise ValueError(
+                f'MpcParams.control_horizon_steps must be an integer in [0, {self.horizon_steps}] '
+                f'(0 = whole horizon), got {self.control_horizon_steps!r}'
+            )
+        if not (math.isfinite(self.tracking_weight) and self.tracking_weight > 0.0):
+            raise ValueError(f'MpcParams.tracking_weight must be positive, got {self.tracking_weight!r}')
+        for name in ('acceleration_weight', 'jerk_weight'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'MpcParams.{name} must be finite and >= 0, got {value!r}')
+        if self.torque_limits is not None:
+            limits = tuple(float(v) for v in self.torque_limits)
+            if len(limits) != 3 or not all(math.isfinite(v) and v > 0.0 for v in limits):
+                raise ValueError(
+                    f'MpcParams.torque_limits must be 3 positive N m values, got {self.torque_limits!r}'
+                )
+            object.__setattr__(self, 'torque_limits', limits)
+        if not (isinstance(self.solver_max_iterations, int) and self.solver_max_iterations >= 1):
+            raise ValueError(
+                f'MpcParams.solver_max_iterations must be an integer >= 1, got {self.solver_max_iterations!r}'
+            )
+        if not isinstance(self.predictor, PredictorParams):
+            raise ValueError(
+                f'MpcParams.predictor must be a PredictorParams, got {type(self.predictor).__name__}'
+            )
+        if self.predictor.buffer_s < self.predictor.max_period_s + self.horizon_s:
+            raise ValueError(
+                f'MpcParams.predictor.buffer_s ({self.predictor.buffer_s} s) must cover max_period_s + '
+                f'horizon_s ({self.predictor.max_period_s + self.horizon_s} s)'
+            )
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_rate
+
+    @property
+    def increment_weight(self) -> float:
+        """s / dt^2 [s^4/m^2]: the weight of (a_i - a_(i-1))^2 in the discrete cost."""
+        return self.jerk_weight * self.control_rate**2
+
+    @property
+    def horizon_steps(self) -> int:
+        """N."""
+        return int(round(self.horizon_s * self.control_rate))
+
+    @property
+    def moves(self) -> int:
+        """N_u."""
+        return self.control_horizon_steps or self.horizon_steps
+
+
+#: The two documented presets (src/mpc_pkg/README.md; config/mpc_controller.yaml repeats them).
+#: paper: [6]'s generalised-predictive-control form as the source paper's section IV uses it --
+#:   cost on the predicted error and on the input increments only, no extra filtering of the
+#:   previous cycle; the source paper gives no weights or horizon, so these are ours.
+#: tuned: acceleration (effort) weight instead of the increment weight, 9-sample centred
+#:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py as
+#:   the point that beats the paper mode on both tracking error and torque effort.
+PRESETS = {
+    'paper': dict(
+        horizon_s=0.04,
+        control_horizon_steps=0,
+        tracking_weight=1.0,
+        acceleration_weight=0.0,
+        jerk_weight=1.5e-15,
+        predictor=PredictorParams(),
+    ),
+    'tuned': dict(
+        horizon_s=0.05,
+        control_horizon_steps=0,
+        tracking_weight=1.0,
+        acceleration_weight=3e-10,
+        jerk_weight=0.0,
+        predictor=PredictorParams(history_smoothing_samples=9),
+    ),
+}
+
+
+def preset_params(mode: str, control_rate: float) -> MpcParams:
+    """The ``mode`` preset ('paper' or 'tuned') at ``control_rate`` [Hz]."""
+    if mode not in PRESETS:
+        raise ValueError(f'MPC mode must be one of {MODES}, got {mode!r}')
+    return MpcParams(control_rate=control_rate, **PRESETS[mode])
+
+
+__all__ = ['MODES', 'PRESETS', 'MpcParams', 'preset_params']
