@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-import json
 import os
 from pathlib import Path
 import sys
@@ -108,6 +107,7 @@ def wallclock_latency(duration: float) -> None:
     from heart_tracking_bringup.experiment import load_preset
     from heart_tracking_bringup.run_bag import command_stamp_ns
     from heart_tracking_bringup.runner import GraphRunner
+    from tracking_common_pkg.stats import read_stats
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     for controller in CONTROLLERS:
@@ -118,7 +118,7 @@ def wallclock_latency(duration: float) -> None:
             result = GraphRunner(exp, Path(tmp) / 'run').run()
             if result.exit_code != 0:
                 raise SystemExit(f'wall clock {controller} failed: {result.message}')
-            sim_stats = json.loads((Path(tmp) / 'run' / 'stats' / 'robot_sim.json').read_text())
+            sim_stats = read_stats(Path(tmp) / 'run' / 'stats' / 'robot_sim.json')
             heart_stamp, heart_recv, cmd_stamp, cmd_recv, joint_stamp = [], [], [], [], []
             with Reader(result.bag) as reader:
                 for conn, log_time, raw in reader.messages():

@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from heart_tracking_bringup.experiment import load_preset
 from heart_tracking_bringup.runner import EXIT_BAD_INPUT, EXIT_NODE_FAILED, GraphRunner
+from tracking_common_pkg.stats import read_stats
 
 pytestmark = pytest.mark.ros
 
@@ -116,7 +117,7 @@ def test_node_crashing_mid_run_stops_everything(ros_env, tmp_path):
         stats = out / 'stats' / 'bag_recorder.json'
         while time.monotonic() < deadline:
             try:
-                if json.loads(stats.read_text())['received'].get('/joint_states', 0) >= 500:
+                if read_stats(stats)['received'].get('/joint_states', 0) >= 500:
                     break
             except (OSError, ValueError, KeyError):
                 pass
@@ -170,7 +171,7 @@ def test_ctrl_c_stops_every_node(ros_env, tmp_path):
         stats = out / 'stats' / 'bag_recorder.json'
         while time.monotonic() < deadline:
             try:
-                if json.loads(stats.read_text())['received'].get('/joint_states', 0) >= 300:
+                if read_stats(stats)['received'].get('/joint_states', 0) >= 300:
                     break
             except (OSError, ValueError, KeyError):
                 pass

@@ -5,21 +5,29 @@
   README.md measures 0.175 mm at 1 kHz); measured here 0.112 / 0.175 mm);
 * the recorder's counts equal every publisher's counts, topic by topic;
 * the ROS graph equals the offline core loop to 1e-9 m;
-* two lockstep runs record identical message payloads.
+* two lockstep runs record identical message payloads;
+* the reference MCAP decoder (``mcap`` + ``mcap-ros2-support``) reads every message of both run
+  bags: exactly the per-topic counts the recorder and the publishers wrote in their stats files,
+  the same fields as rosbags, and the counts ``cardiac bag info`` takes from the MCAP summary.
 """
 
+from collections import Counter
+from dataclasses import fields, is_dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
+from heart_tracking_bringup.bag_tools import mcap_files, read_summary
 from heart_tracking_bringup.compare import ACCURACY_BARS_MM
 from heart_tracking_bringup.experiment import load_preset
 from heart_tracking_bringup.run_bag import bag_payloads, read_run_bag
 from heart_tracking_bringup.runner import GraphRunner
 from heart_tracking_bringup.scoring import score_run
 from tracking_common_pkg.ros_env import lease_domain_id
+from tracking_common_pkg.stats import read_stats
 
 pytestmark = pytest.mark.ros
 
@@ -97,13 +105,24 @@ def _offline_regulator(duration_s: float):
     )
 
 
-def test_graph_equals_offline_loop_and_runs_are_identical(tmp_path):
-    """Short bag, 4 s (the first estimates are applied at 3.01 s): two graph runs, compared with each
-    other payload by payload and with the offline core loop to 1e-9 m."""
-    duration = 4.0
-    first = run_graph(tmp_path / 'first', 'output_regulator', SHORT, duration)
+SHORT_DURATION_S = 4.0
+
+
+@pytest.fixture(scope='module')
+def short_runs(tmp_path_factory):
+    """Two 4 s regulator runs on the short bag (the first estimates are applied at 3.01 s)."""
+    out = tmp_path_factory.mktemp('short')
+    return tuple(
+        run_graph(out / name, 'output_regulator', SHORT, SHORT_DURATION_S) for name in ('first', 'second')
+    )
+
+
+def test_graph_equals_offline_loop_and_runs_are_identical(short_runs):
+    """Two graph runs, compared with each other payload by payload and with the offline core loop
+    to 1e-9 m."""
+    duration = SHORT_DURATION_S
+    first, second = short_runs
     _check_complete(first)
-    second = run_graph(tmp_path / 'second', 'output_regulator', SHORT, duration)
     _check_complete(second)
 
     # Determinism: identical payloads topic by topic (deserialised and re-serialised by rosbags,
@@ -135,3 +154,69 @@ def test_graph_equals_offline_loop_and_runs_are_identical(tmp_path):
     assert np.max(np.abs(tip_graph - tip_offline)) <= 1e-9
     np.testing.assert_allclose(record.tau, offline.tau, rtol=0, atol=1e-9)
     assert len(record.estimate_t) == len(offline.estimates)
+
+
+def _plain(value):
+    """A decoded message as nested dicts and lists (rosbags dataclasses, mcap_ros2 namespaces).
+
+    rosbags also stores the type name and the constants (upper case, as ROS 2 requires) as
+    dataclass fields; those are not message fields."""
+    if is_dataclass(value):
+        names = [f.name for f in fields(value) if not (f.name.startswith('__') or f.name.isupper())]
+    elif isinstance(value, SimpleNamespace):
+        names = list(value.__slots__)
+    else:
+        names = None
+    if names is not None:
+        return {name: _plain(getattr(value, name)) for name in names}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def test_reference_decoder_reads_every_recorded_message(short_runs):
+    """Every message of both run bags decodes with mcap + mcap-ros2-support (DecoderFactory); per
+    topic, as many as the recorder received and the publishers published (their stats files) and
+    as the MCAP summary says; log times and, for the first, middle and last message of each topic,
+    every field equal rosbags' reading."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    for result in short_runs:
+        _check_complete(result)
+        stats_dir = result.bag.parent / 'stats'
+        recorded = read_stats(stats_dir / 'bag_recorder.json')['received']
+        published = Counter()
+        for path in sorted(stats_dir.glob('*.json')):
+            if path.name != 'bag_recorder.json':
+                published.update(read_stats(path)['published'])
+        decoded: dict[str, list] = {}
+        for file in mcap_files(result.bag):
+            with file.open('rb') as stream:
+                reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+                for _, channel, message, msg in reader.iter_decoded_messages():
+                    decoded.setdefault(channel.topic, []).append((message.log_time, msg))
+        counts = {topic: len(msgs) for topic, msgs in decoded.items()}
+        assert counts == {t: n for t, n in recorded.items() if n}
+        assert counts == {t: n for t, n in published.items() if n}
+        summary = {c.topic: c.message_count for c in read_summary(result.bag).channels}
+        assert counts == {t: n for t, n in summary.items() if n}
+
+        with Reader(result.bag) as reader:
+            by_rosbags: dict[str, list] = {}
+            for conn, log_time, raw in reader.messages():
+                by_rosbags.setdefault(conn.topic, []).append((log_time, raw, conn.msgtype))
+        assert sorted(by_rosbags) == sorted(decoded)
+        for topic, msgs in decoded.items():
+            theirs = by_rosbags[topic]
+            assert [t for t, _ in msgs] == [t for t, _, _ in theirs], topic
+            for i in sorted({0, len(msgs) // 2, len(msgs) - 1}):
+                _, raw, msgtype = theirs[i]
+                expected = _plain(typestore.deserialize_cdr(raw, msgtype))
+                assert _plain(msgs[i][1]) == expected, f'{topic} message {i}'
+        joint_states = [msg for _, msg in decoded['/joint_states']]
+        assert len(joint_states[-1].position) == 3 and all(np.isfinite(joint_states[-1].position))

@@ -19,12 +19,12 @@ wait until the recorder has everything the publishers sent.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -35,7 +35,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 
 from tracking_common_pkg import topics
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.parameters import declare_dataclass
 from tracking_common_pkg.stats import write_stats_file
 
 from .core.cdr_stamp import stamp_from_cdr
@@ -79,61 +81,55 @@ def rosbags_qos(profile: QoSProfile) -> Qos:
     )
 
 
+@dataclass(frozen=True)
+class BagRecorderParameters:
+    """bag_recorder's ROS parameters (read once at start-up)."""
+
+    bag_path: str = parameter('', 'output bag directory (must not exist yet)')
+    topics: tuple[str, ...] = parameter(
+        tuple(topics.TOPIC_TYPES),
+        'topics to record (each must be a topic of the graph, tracking_common_pkg.topics)',
+    )
+    log_time: str = parameter(
+        'stamp', "'stamp' (message stamp, reproducible) or 'receive' (receive time)", choices=LOG_TIMES
+    )
+    stats_file: str = parameter(
+        '', 'JSON counters written at shutdown and every stats_period s while running'
+    )
+    stats_period: float = parameter(
+        0.5,
+        'time between progress rewrites of stats_file (0: only at shutdown)',
+        units='s',
+        low=0.0,
+        high=60.0,
+    )
+
+    def __post_init__(self) -> None:
+        check_parameters(self)
+        if not self.bag_path:
+            raise ValueError('BagRecorderParameters.bag_path is required (output bag directory)')
+        unknown = [t for t in self.topics if t not in topics.TOPIC_TYPES]
+        if unknown:
+            raise ValueError(
+                f'BagRecorderParameters.topics: {unknown} are not topics of the graph '
+                f'(known: {sorted(topics.TOPIC_TYPES)})'
+            )
+
+
 class BagRecorder(Node):
     """Records ``topics`` (default: every topic of the graph) to ``bag_path``."""
 
     def __init__(self) -> None:
         super().__init__('bag_recorder')
-        self.declare_parameter(
-            'bag_path', '', ParameterDescriptor(description='output bag directory (must not exist yet)')
-        )
-        self.declare_parameter(
-            'topics',
-            list(topics.TOPIC_TYPES),
-            ParameterDescriptor(
-                description='topics to record (each must be a topic of the graph, tracking_common_pkg.topics)'
-            ),
-        )
-        self.declare_parameter(
-            'log_time',
-            'stamp',
-            ParameterDescriptor(
-                description="'stamp' (message stamp, reproducible) or 'receive' (receive time)"
-            ),
-        )
-        self.declare_parameter(
-            'stats_file',
-            '',
-            ParameterDescriptor(
-                description='JSON counters written at shutdown and every stats_period s while running'
-            ),
-        )
-        self.declare_parameter(
-            'stats_period',
-            0.5,
-            ParameterDescriptor(
-                description='s between progress rewrites of stats_file (0: only at shutdown)',
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)],
-            ),
-        )
-        bag_path = str(self.get_parameter('bag_path').value)
-        topic_names = list(self.get_parameter('topics').value)
-        self._log_time = str(self.get_parameter('log_time').value)
-        self._stats_file = str(self.get_parameter('stats_file').value)
-        if not bag_path:
-            raise ValueError("parameter 'bag_path' is required (output bag directory)")
+        params = declare_dataclass(self, BagRecorderParameters)
+        bag_path = params.bag_path
+        topic_names = list(params.topics)
+        self._log_time = params.log_time
+        self._stats_file = params.stats_file
         if Path(bag_path).exists():
             raise ValueError(
                 f"parameter 'bag_path': {bag_path} exists already; the recorder never overwrites"
             )
-        unknown = [t for t in topic_names if t not in topics.TOPIC_TYPES]
-        if unknown:
-            raise ValueError(
-                f"parameter 'topics': {unknown} are not topics of the graph "
-                f'(known: {sorted(topics.TOPIC_TYPES)})'
-            )
-        if self._log_time not in LOG_TIMES:
-            raise ValueError(f"parameter 'log_time' must be one of {LOG_TIMES}, got {self._log_time!r}")
 
         typestore = get_typestore(Stores.ROS2_JAZZY)
         self._writer = Writer(bag_path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -157,9 +153,8 @@ class BagRecorder(Node):
                     raw=True,
                 )
             )
-        period = float(self.get_parameter('stats_period').value)
-        if self._stats_file and period > 0.0:
-            self.create_timer(period, self._write_progress)
+        if self._stats_file and params.stats_period > 0.0:
+            self.create_timer(params.stats_period, self._write_progress)
         self.get_logger().info(
             f'recording {len(topic_names)} topics to {bag_path} (log time: {self._log_time})'
         )

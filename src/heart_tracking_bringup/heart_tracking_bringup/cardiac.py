@@ -18,8 +18,9 @@ Parameters: config/<node>.yaml and config/phantom.yaml, then the preset
 (config/experiments/<name>.yaml), then --set NODE.PARAM=VALUE. Lockstep (deterministic) by
 default; --wall-clock for latency measurements.
 
-Exit codes: 0 ok, 1 usage, 2 bad input (bag, preset, parameter), 3 a node crashed or stalled,
-4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check), 130 Ctrl-C.
+Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node crashed or
+stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check),
+130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
 """
 
 from __future__ import annotations
@@ -101,7 +102,11 @@ def cmd_bag(args) -> int:
     from . import bag_tools
 
     if args.bag_command == 'info':
-        print(bag_tools.bag_info(Path(args.bag)))
+        try:
+            print(bag_tools.bag_info(Path(args.bag)))
+        except bag_tools.BagError as exc:
+            print(f'cardiac bag info: error: {exc}', file=sys.stderr)
+            return EXIT_BAD_INPUT
         return 0
     return bag_tools.play(Path(args.bag), rate=args.rate, topics=args.topics or None, loop=args.loop)
 

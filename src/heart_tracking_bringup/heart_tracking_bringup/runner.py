@@ -41,6 +41,7 @@ from tracking_common_pkg.ros_env import (
     package_executable,
     ros_args,
 )
+from tracking_common_pkg.stats import read_stats
 
 from .experiment import (
     CONTROLLER_PACKAGES,
@@ -302,7 +303,7 @@ class GraphRunner:
 
     def _recorder_counts(self) -> dict[str, int]:
         try:
-            return json.loads((self.out_dir / 'stats' / 'bag_recorder.json').read_text()).get('received', {})
+            return read_stats(self.out_dir / 'stats' / 'bag_recorder.json').get('received', {})
         except (OSError, ValueError):
             return {}
 
@@ -406,7 +407,7 @@ class GraphRunner:
         for node in ('heart_source', 'frequency_estimator', 'robot_sim', self.experiment.controller):
             path = self.out_dir / 'stats' / f'{node}.json'
             try:
-                stats = json.loads(path.read_text())
+                stats = read_stats(path)
             except (OSError, ValueError):
                 raise NodeFailureError(f'{node} wrote no stats_file ({path}) when stopped') from None
             for topic, n in stats.get('published', {}).items():

@@ -93,3 +93,18 @@ def test_recorder_refuses_an_existing_bag(ros_processes, tmp_path):
     )
     assert ros_processes.wait(proc, 30.0) == 2
     assert 'exists already' in proc.log_tail()
+
+
+def test_recorder_parameters_come_from_its_dataclass(ros_processes, tmp_path):
+    from heart_tracking_bringup.bag_recorder import BagRecorderParameters
+
+    with pytest.raises(ValueError, match='bag_path is required'):
+        BagRecorderParameters()
+    with pytest.raises(ValueError, match=r"topics: \['/nope'\] are not topics of the graph"):
+        BagRecorderParameters(bag_path='b', topics=('/nope',))
+    proc = ros_processes.start_node(
+        'heart_tracking_bringup', 'bag_recorder', params={'bag_path': str(tmp_path / 'bag'), 'log_time': 'x'}
+    )
+    assert ros_processes.wait(proc, 30.0) == 2
+    assert "node bag_recorder: parameter 'log_time' is invalid" in proc.log_tail()
+    assert not (tmp_path / 'bag').exists()

@@ -1,1 +1,9 @@
-"""Shared contract of the heart tracking graph: topic names, QoS, message conversions, lockstep timing and input synchronisation, controller node base."""
+"""Shared contract of the heart tracking graph and the helpers every node uses.
+
+``core/`` (ROS-free): the data types exchanged between the cores, the lockstep time base, the
+controller input synchroniser and the parameter metadata of the cores' dataclasses. Node side:
+topic names and QoS, message conversions and serialized hot-path messages, parameter declaration
+from dataclass fields, per-node stats files, the ``main()`` pattern (``run_node``), process
+management on loopback and the pytest fixtures for ROS processes. The controller node base is
+not here: it lives in ``tracking_controller_pkg``.
+"""

@@ -51,4 +51,9 @@ def write_stats_file(path: str | os.PathLike, stats: Mapping) -> None:
 
 
 def read_stats(path: str | os.PathLike) -> dict:
+    """The stats document at ``path`` (the format above).
+
+    Raises:
+        OSError: no such file (yet); ``ValueError`` (``json.JSONDecodeError``): not a stats document.
+    """
     return json.loads(Path(path).read_text())
