@@ -35,10 +35,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 
 from tracking_common_pkg import topics
+from tracking_common_pkg.cdr_codec import stamp_from_cdr
 from tracking_common_pkg.node_main import run_node
 from tracking_common_pkg.stats import write_stats_file
-
-from .core.cdr_stamp import stamp_from_cdr
 
 MESSAGE_CLASSES = {
     'rosgraph_msgs/msg/Clock': Clock,

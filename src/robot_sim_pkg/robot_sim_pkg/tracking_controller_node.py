@@ -33,17 +33,21 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
+from tracking_common_pkg.cdr_codec import (
+    StampedTripleTemplate,
+    command_bytes,
+    parse_joint_state,
+    parse_point_stamped,
+)
 from tracking_common_pkg.conversions import command_to_msg, estimate_from_msg, time_to_ns
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import ControlOutput, StepInputs, TrackingController
 from tracking_common_pkg.parameters import declare
-from tracking_common_pkg.serialized import StampedTripleTemplate, parse_point_stamped
 from tracking_common_pkg.stats import NodeStats
 
 from .core.kinematics import forward_kinematics
 from .core.phantom_model import gravity_hold_torque
-from .serialized_messages import command_bytes, parse_joint_state
 
 
 class TrackingControllerNode(Node):

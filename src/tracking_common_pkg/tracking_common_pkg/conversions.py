@@ -8,6 +8,7 @@ from geometry_msgs.msg import PointStamped, Vector3Stamped
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from .cdr_codec import stamp_from_label
 from .core.timing import NS_PER_S
 from .core.types import FrequencyEstimate
 from .topics import BASE_FRAME
@@ -111,12 +112,5 @@ def command_to_msg(tau, stamp_ns: int | None) -> Float64MultiArray:
 
 def command_from_msg(msg: Float64MultiArray) -> tuple[np.ndarray, int | None]:
     """(tau, stamp_ns or None). tau may have any length or non-finite values: callers check."""
-    stamp_ns = None
-    if msg.layout.dim:
-        label = msg.layout.dim[0].label
-        if '@' in label:
-            try:
-                stamp_ns = int(label.split('@', 1)[1])
-            except ValueError:
-                stamp_ns = None
+    stamp_ns = stamp_from_label(msg.layout.dim[0].label) if msg.layout.dim else None
     return np.asarray(msg.data, dtype=float), stamp_ns
