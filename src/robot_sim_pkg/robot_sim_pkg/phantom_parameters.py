@@ -16,71 +16,40 @@ A model-mismatch experiment passes different ``phantom.*`` values to the control
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields
 import os
 from pathlib import Path
 import re
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 import yaml
 
-from .core.phantom_model import GRAVITY_FORMS, PhantomParams
+from tracking_common_pkg.parameters import declare_dataclass
 
-#: Description of each ``PhantomParams`` field as a ROS parameter (units included).
-PHANTOM_PARAMETER_DESCRIPTIONS = {
-    'l1': 'Link 1 length l1 [m] (kinematics eq. 9; PHANToM 1.5: 0.215).',
-    'l2': 'Link 2 length l2 [m] (PHANToM 1.5: 0.170).',
-    'inertia': 'Inertia parameters (I0, I1, I2, I3, I4, I5) of Table 2 [kg m^2]; must keep M(theta) '
-    'positive definite.',
-    'gravity': 'Gravity coefficients (T0, T1) of Table 2 [N m].',
-    'gravity_form': f'Gravity vector form, one of {GRAVITY_FORMS}: kinematic N3 = T1 sin t3 '
-    '(consistent with the y-up kinematics), paper_table N3 = T1 cos t3 (Table 1 as printed).',
-    'torque_continuous': 'Continuous joint torque limits [N m] (Maxon RE25 through the capstans).',
-    'torque_peak': 'Peak joint torque limits [N m]; the plant saturates here.',
-    'joint_lower': 'Lower joint limits [rad] (counted by the plant, not enforced).',
-    'joint_upper': 'Upper joint limits [rad] (counted by the plant, not enforced).',
-}
+from .core.phantom_model import PhantomParams
 
 _FIELD_IN_MESSAGE = re.compile(r'PhantomParams\.(\w+)')
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=PHANTOM_PARAMETER_DESCRIPTIONS[name], read_only=True)
-    if name in ('l1', 'l2'):
-        descriptor.floating_point_range = [FloatingPointRange(from_value=1e-3, to_value=10.0, step=0.0)]
-    return descriptor
-
-
-def _renamed_error(exc: ValueError, prefix: str, origin: str) -> ValueError:
-    """The dataclass's message, with the field named as the parameter the user set."""
-    message = str(exc)
-    match = _FIELD_IN_MESSAGE.search(message)
-    name = f'{prefix}{match.group(1)}' if match else f'{prefix}*'
-    return ValueError(f"{origin}: parameter '{name}' is invalid: {message}")
-
-
 def declare_phantom_parameters(node: Node, prefix: str = 'phantom.') -> PhantomParams:
-    """Declare every ``PhantomParams`` field as parameter ``<prefix><field>`` and build the set.
+    """Declare every ``PhantomParams`` field as read-only parameter ``<prefix><field>`` (description,
+    units and range from the field's metadata) and build the set.
 
-    Defaults are the PHANToM 1.5 values of Table 2 (``PhantomParams()``); parameters are read-only.
+    Defaults are the PHANToM 1.5 values of Table 2 (``PhantomParams()``).
 
     Raises:
         ValueError: the values do not form a valid set (e.g. M indefinite); the message names the
             node and the parameter, e.g. ``parameter 'phantom.inertia' is invalid: ...``.
     """
-    defaults = PhantomParams()
-    values: dict[str, Any] = {}
-    for f in fields(PhantomParams):
-        default = getattr(defaults, f.name)
-        if isinstance(default, tuple):
-            default = [float(v) for v in default]
-        values[f.name] = node.declare_parameter(prefix + f.name, default, _descriptor(f.name)).value
-    try:
-        return PhantomParams.from_mapping(values)
-    except ValueError as exc:
-        raise _renamed_error(exc, prefix, f'node {node.get_name()}') from None
+    return declare_dataclass(node, PhantomParams, prefix=prefix)
+
+
+def _renamed_error(exc: ValueError, origin: str) -> ValueError:
+    """The dataclass's message, with the field named as the ``phantom.<field>`` parameter."""
+    message = str(exc)
+    match = _FIELD_IN_MESSAGE.search(message)
+    name = f'phantom.{match.group(1)}' if match else 'phantom.*'
+    return ValueError(f"{origin}: parameter '{name}' is invalid: {message}")
 
 
 def phantom_section(document: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -125,11 +94,10 @@ def load_phantom_params(path_or_mapping: str | os.PathLike | Mapping[str, Any]) 
         section = phantom_section(document)
         return PhantomParams.from_mapping(dict(section))
     except ValueError as exc:
-        raise _renamed_error(exc, 'phantom.', origin) from None
+        raise _renamed_error(exc, origin) from None
 
 
 __all__ = [
-    'PHANTOM_PARAMETER_DESCRIPTIONS',
     'declare_phantom_parameters',
     'load_phantom_params',
     'phantom_section',

@@ -144,10 +144,10 @@ def test_per_run_overrides_win_in_either_file_order(own_file_first):
     rclpy.init(context=ctx, args=args)
     try:
         node = RobotSim(context=ctx)
-        assert node.duration == 3.0 and node.total_steps == 3000
-        assert node.min_clock_subscribers == 2
+        assert node.params.duration == 3.0 and node.total_steps == 3000
+        assert node.params.min_clock_subscribers == 2
         assert node.phantom.l1 == 0.3
-        assert node.stall_timeout == (2.5 if own_file_first else 10.0)
+        assert node.params.stall_timeout == (2.5 if own_file_first else 10.0)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

@@ -31,12 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from tracking_common_pkg.core.parameter_fields import parameter
+
 GRAVITY_FORMS = ('kinematic', 'paper_table')
 
 
 @dataclass(frozen=True)
 class PhantomParams:
-    """One validated PHANToM 1.5 parameter set (SI units).
+    """One validated PHANToM 1.5 parameter set (SI units); every field is a ROS parameter
+    ``phantom.<field>`` (``phantom_parameters.declare_phantom_parameters``).
 
     Attributes:
         l1, l2: link lengths [m].
@@ -48,22 +51,38 @@ class PhantomParams:
         joint_lower, joint_upper: joint range [rad].
     """
 
-    l1: float = 0.215
-    l2: float = 0.170
-    inertia: tuple[float, float, float, float, float, float] = (
-        28.328e-4,
-        11.319e-4,
-        -3.9120e-4,
-        4.5615e-4,
-        24.264e-4,
-        9.3189e-4,
+    l1: float = parameter(
+        0.215, 'Link 1 length l1 [m] (kinematics eq. 9; PHANToM 1.5: 0.215).', units='m', low=1e-3, high=10.0
     )
-    gravity: tuple[float, float] = (162.30e-4, 734.47e-4)
-    gravity_form: str = 'kinematic'
-    torque_continuous: tuple[float, float, float] = (0.38, 0.32, 0.32)
-    torque_peak: tuple[float, float, float] = (1.72, 1.44, 1.44)
-    joint_lower: tuple[float, float, float] = (-1.0, -0.6, -0.8)
-    joint_upper: tuple[float, float, float] = (1.0, 1.2, 1.2)
+    l2: float = parameter(0.170, 'Link 2 length l2 [m] (PHANToM 1.5: 0.170).', units='m', low=1e-3, high=10.0)
+    inertia: tuple[float, float, float, float, float, float] = parameter(
+        (28.328e-4, 11.319e-4, -3.9120e-4, 4.5615e-4, 24.264e-4, 9.3189e-4),
+        'Inertia parameters (I0, I1, I2, I3, I4, I5) of Table 2 [kg m^2]; must keep M(theta) positive definite.',
+        units='kg m^2',
+    )
+    gravity: tuple[float, float] = parameter(
+        (162.30e-4, 734.47e-4), 'Gravity coefficients (T0, T1) of Table 2 [N m].', units='N m'
+    )
+    gravity_form: str = parameter(
+        'kinematic',
+        'Gravity vector form: kinematic N3 = T1 sin t3 (consistent with the y-up kinematics), '
+        'paper_table N3 = T1 cos t3 (Table 1 as printed).',
+        choices=GRAVITY_FORMS,
+    )
+    torque_continuous: tuple[float, float, float] = parameter(
+        (0.38, 0.32, 0.32),
+        'Continuous joint torque limits [N m] (Maxon RE25 through the capstans).',
+        units='N m',
+    )
+    torque_peak: tuple[float, float, float] = parameter(
+        (1.72, 1.44, 1.44), 'Peak joint torque limits [N m]; the plant saturates here.', units='N m'
+    )
+    joint_lower: tuple[float, float, float] = parameter(
+        (-1.0, -0.6, -0.8), 'Lower joint limits [rad] (counted by the plant, not enforced).', units='rad'
+    )
+    joint_upper: tuple[float, float, float] = parameter(
+        (1.0, 1.2, 1.2), 'Upper joint limits [rad] (counted by the plant, not enforced).', units='rad'
+    )
 
     def __post_init__(self) -> None:
         def _tuple(name: str, n: int) -> None:

@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from tracking_common_pkg.core.parameter_fields import parameter
 from tracking_common_pkg.core.timing import step_stamp_ns
 
 from .phantom_model import PhantomParams, gravity_hold_torque, joint_accelerations
@@ -40,9 +41,11 @@ class PlantParams:
         saturate_at_peak: clip each joint torque at ``PhantomParams.torque_peak`` [N m].
     """
 
-    control_rate: float = 1000.0
-    substeps: int = 2
-    saturate_at_peak: bool = True
+    control_rate: float = parameter(
+        1000.0, 'Control rate f [Hz]; one step lasts 1/f s.', units='Hz', low=1.0, high=20000.0
+    )
+    substeps: int = parameter(2, 'RK4 substeps per control period.', low=1, high=1000)
+    saturate_at_peak: bool = parameter(True, 'Clip joint torques at phantom.torque_peak [N m].')
 
     def __post_init__(self) -> None:
         rate = self.control_rate

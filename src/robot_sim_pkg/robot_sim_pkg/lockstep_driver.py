@@ -1,0 +1,131 @@
+"""robot_sim's lockstep machine: start-up gate, one step per command stamped t_k, stall detection.
+
+docs/architecture.md "Time".  After start-up (``LockstepGraph.startup_missing`` is empty) the
+driver publishes the state at t_0 with /clock and then, for k = 0 .. K-1, integrates [t_k, t_{k+1}]
+only once the command stamped t_k has arrived, and publishes the state at t_{k+1} (not after the
+last step: the run is over).  Commands stamped for another step are rejected (``rejected_past``,
+``rejected_future``) and never integrated; unstamped ones answer the pending step and are
+counted (``unstamped_commands``).  No valid command within ``stall_timeout`` wall seconds, or a
+graph still not ready after ``startup_timeout``: the stall is logged with who publishes and who
+subscribes, and the run ends with ``EXIT_STALLED``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+from typing import Protocol
+
+import numpy as np
+
+from tracking_common_pkg import topics
+from tracking_common_pkg.stats import NodeStats
+
+from .core.phantom_plant import PhantomPlant
+from .plant_driver import EXIT_STALLED, DriverIO, Logger, PlantDriver
+
+#: Wall period of ``on_housekeeping`` in the node [s].
+HOUSEKEEPING_PERIOD = 0.02
+
+
+class LockstepGraph(Protocol):
+    """What the lockstep driver asks of the ROS graph (the node implements it)."""
+
+    def startup_missing(self) -> list[str]:
+        """What start-up still waits for ('2 matched subscription(s) on /joint_states (have 1)')."""
+
+    def endpoints(self, topic: str, publishers: bool) -> str:
+        """The nodes publishing (or subscribing to) ``topic``: '[/a, /b]' or 'none'."""
+
+
+class LockstepDriver(PlantDriver):
+    """Steps the plant when the command for the pending step arrives (see the module docstring).
+
+    Args (beyond ``PlantDriver``'s):
+        graph: start-up state and endpoint names (``LockstepGraph``).
+        stall_timeout: wall seconds without a valid command before stalling out [s].
+        startup_timeout: wall seconds to wait for the graph at start-up [s]; 0 = forever.
+    """
+
+    def __init__(
+        self,
+        plant: PhantomPlant,
+        total_steps: int,
+        io: DriverIO,
+        stats: NodeStats,
+        logger: Logger,
+        graph: LockstepGraph,
+        *,
+        stall_timeout: float,
+        startup_timeout: float,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        super().__init__(plant, total_steps, io, stats, logger, clock)
+        self.graph = graph
+        self.stall_timeout = stall_timeout
+        self.startup_timeout = startup_timeout
+        self.last_progress = self.wall_start
+
+    def on_command(self, tau: np.ndarray, stamp_ns: int | None) -> None:
+        pending_ns = self.plant.time_ns
+        if stamp_ns is None:
+            self.stats.counters['unstamped_commands'] += 1
+        elif stamp_ns < pending_ns:
+            self.io.reject(
+                'rejected_past', f'stamped {stamp_ns} ns, before the pending step t_k = {pending_ns} ns'
+            )
+            return
+        elif stamp_ns > pending_ns:
+            self.io.reject(
+                'rejected_future', f'stamped {stamp_ns} ns, after the pending step t_k = {pending_ns} ns'
+            )
+            return
+        if not self.integrate(tau):
+            return
+        self.last_progress = self.clock()
+        if self.all_steps_done():
+            self.finish()
+            return
+        self.io.publish_state(self.plant.time_ns, True)
+
+    def on_housekeeping(self) -> None:
+        """Every ``HOUSEKEEPING_PERIOD``: open the start-up gate, or detect a stall."""
+        if self.finished:
+            return
+        now = self.clock()
+        if not self.running:
+            self._check_startup(now)
+            return
+        if now - self.last_progress > self.stall_timeout:
+            graph = self.graph
+            counters = self.stats.counters
+            rejected = sum(v for k, v in counters.items() if k.startswith('rejected_'))
+            self.logger.fatal(
+                f'stalled at step {self.plant.step_index} (t_k = {self.plant.time_ns} ns): no valid command '
+                f'stamped t_k on {topics.EFFORT_COMMANDS} for {now - self.last_progress:.3g} s '
+                f'(stall_timeout {self.stall_timeout:g} s); '
+                f'publishers on {topics.EFFORT_COMMANDS}: {graph.endpoints(topics.EFFORT_COMMANDS, True)}; '
+                f'subscribers on {topics.JOINT_STATES}: {graph.endpoints(topics.JOINT_STATES, False)}, '
+                f'on {topics.CLOCK}: {graph.endpoints(topics.CLOCK, False)}; '
+                f'commands received {self.stats.received[topics.EFFORT_COMMANDS]}, rejected {rejected}'
+            )
+            self.finish(EXIT_STALLED)
+
+    def _check_startup(self, now: float) -> None:
+        missing = self.graph.startup_missing()
+        if not missing:
+            self.running = True
+            self.wall_start = self.last_progress = now
+            self.logger.info('graph ready: stepping')
+            self.io.publish_state(self.plant.time_ns, True)
+        elif self.startup_timeout > 0.0 and now - self.wall_start > self.startup_timeout:
+            graph = self.graph
+            self.logger.fatal(
+                f'stalled at start-up after {self.startup_timeout:g} s: waiting for {"; ".join(missing)}; '
+                f'publishers on {topics.EFFORT_COMMANDS}: {graph.endpoints(topics.EFFORT_COMMANDS, True)}; '
+                f'subscribers on {topics.JOINT_STATES}: {graph.endpoints(topics.JOINT_STATES, False)}'
+            )
+            self.finish(EXIT_STALLED)
+
+
+__all__ = ['HOUSEKEEPING_PERIOD', 'LockstepDriver', 'LockstepGraph']

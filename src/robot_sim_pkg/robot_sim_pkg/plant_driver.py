@@ -1,0 +1,109 @@
+"""What robot_sim's two drivers share: the node interface they talk through, stepping, exit codes.
+
+A driver decides *when* the plant steps and with which torque (``LockstepDriver``: when the
+command stamped t_k arrives; ``WallClockDriver``: when the wall clock passes t_k, with the latest
+command or the watchdog's hold).  It owns no ROS entity: it reaches the node through
+``DriverIO`` (``RobotSim`` implements it, the driver tests fake it), counts into the node's
+``NodeStats`` and reads time from an injected clock, so it runs without DDS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+from typing import Protocol
+
+import numpy as np
+
+from tracking_common_pkg.stats import NodeStats
+
+from .core.phantom_plant import PhantomPlant
+
+EXIT_STALLED = 3
+EXIT_INTEGRATION_FAILED = 4
+
+
+class Logger(Protocol):
+    """The part of rclpy's node logger a driver uses."""
+
+    def info(self, message: str) -> object: ...
+    def warning(self, message: str) -> object: ...
+    def error(self, message: str) -> object: ...
+    def fatal(self, message: str) -> object: ...
+
+
+class DriverIO(Protocol):
+    """What a driver asks of the node."""
+
+    def publish_state(self, stamp_ns: int, with_clock: bool) -> None:
+        """Publish the plant's current state stamped ``stamp_ns`` (and /clock when asked)."""
+
+    def reject(self, counter: str, why: str) -> None:
+        """Count a rejected command under ``counter`` and log it (throttled)."""
+
+    def simulation_finished(self, exit_code: int) -> None:
+        """The simulation ended (``exit_code`` 0: all steps done)."""
+
+
+class PlantDriver:
+    """Common state of the drivers: the plant, the step budget, running / finished flags.
+
+    Args:
+        plant: the plant to step.
+        total_steps: K, the steps to integrate before finishing (0: run until stopped).
+        io: the node (``DriverIO``).
+        stats: the node's counters (``stats.counters``, ``stats.received``).
+        logger: the node's logger.
+        clock: monotonic wall time [s] (``time.monotonic``; a fake one in tests).
+    """
+
+    def __init__(
+        self,
+        plant: PhantomPlant,
+        total_steps: int,
+        io: DriverIO,
+        stats: NodeStats,
+        logger: Logger,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.plant = plant
+        self.total_steps = total_steps
+        self.io = io
+        self.stats = stats
+        self.logger = logger
+        self.clock = clock
+        #: Wall time the stepping started [s] (for the real-time factor of the summary).
+        self.wall_start = clock()
+        self.running = False
+        self.finished = False
+
+    @property
+    def accepting(self) -> bool:
+        """Commands are taken (stepping has started and not ended)."""
+        return self.running and not self.finished
+
+    def on_command(self, tau: np.ndarray, stamp_ns: int | None) -> None:
+        """A command of three finite torques [N m], stamped ``stamp_ns`` (None: unstamped)."""
+        raise NotImplementedError
+
+    def integrate(self, tau) -> bool:
+        """One plant step; on an integration failure log it and finish with exit code 4."""
+        try:
+            self.plant.step(tau)
+        except FloatingPointError as exc:
+            self.logger.fatal(f'{exc}; stopping')
+            self.finish(EXIT_INTEGRATION_FAILED)
+            return False
+        return True
+
+    def all_steps_done(self) -> bool:
+        return bool(self.total_steps) and self.plant.step_index >= self.total_steps
+
+    def finish(self, exit_code: int = 0) -> None:
+        if self.finished:
+            return
+        self.finished = True
+        self.io.simulation_finished(exit_code)
+
+
+__all__ = ['EXIT_INTEGRATION_FAILED', 'EXIT_STALLED', 'DriverIO', 'Logger', 'PlantDriver']
