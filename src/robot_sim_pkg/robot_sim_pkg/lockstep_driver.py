@@ -12,17 +12,13 @@ subscribes, and the run ends with ``EXIT_STALLED``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-import time
 from typing import Protocol
 
 import numpy as np
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.stats import NodeStats
 
-from .core.phantom_plant import PhantomPlant
-from .plant_driver import EXIT_STALLED, DriverIO, Logger, PlantDriver
+from .plant_driver import EXIT_STALLED, DriverContext, PlantDriver
 
 #: Wall period of ``on_housekeeping`` in the node [s].
 HOUSEKEEPING_PERIOD = 0.02
@@ -41,26 +37,17 @@ class LockstepGraph(Protocol):
 class LockstepDriver(PlantDriver):
     """Steps the plant when the command for the pending step arrives (see the module docstring).
 
-    Args (beyond ``PlantDriver``'s):
+    Args:
+        context: plant, step budget, node, counters, logger, clock.
         graph: start-up state and endpoint names (``LockstepGraph``).
         stall_timeout: wall seconds without a valid command before stalling out [s].
         startup_timeout: wall seconds to wait for the graph at start-up [s]; 0 = forever.
     """
 
     def __init__(
-        self,
-        plant: PhantomPlant,
-        total_steps: int,
-        io: DriverIO,
-        stats: NodeStats,
-        logger: Logger,
-        graph: LockstepGraph,
-        *,
-        stall_timeout: float,
-        startup_timeout: float,
-        clock: Callable[[], float] = time.monotonic,
+        self, context: DriverContext, graph: LockstepGraph, *, stall_timeout: float, startup_timeout: float
     ) -> None:
-        super().__init__(plant, total_steps, io, stats, logger, clock)
+        super().__init__(context)
         self.graph = graph
         self.stall_timeout = stall_timeout
         self.startup_timeout = startup_timeout

@@ -10,6 +10,7 @@ command or the watchdog's hold).  It owns no ROS entity: it reaches the node thr
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 import time
 from typing import Protocol
 
@@ -45,10 +46,11 @@ class DriverIO(Protocol):
         """The simulation ended (``exit_code`` 0: all steps done)."""
 
 
-class PlantDriver:
-    """Common state of the drivers: the plant, the step budget, running / finished flags.
+@dataclass(frozen=True)
+class DriverContext:
+    """What every driver is given.
 
-    Args:
+    Attributes:
         plant: the plant to step.
         total_steps: K, the steps to integrate before finishing (0: run until stopped).
         io: the node (``DriverIO``).
@@ -57,23 +59,26 @@ class PlantDriver:
         clock: monotonic wall time [s] (``time.monotonic``; a fake one in tests).
     """
 
-    def __init__(
-        self,
-        plant: PhantomPlant,
-        total_steps: int,
-        io: DriverIO,
-        stats: NodeStats,
-        logger: Logger,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self.plant = plant
-        self.total_steps = total_steps
-        self.io = io
-        self.stats = stats
-        self.logger = logger
-        self.clock = clock
+    plant: PhantomPlant
+    total_steps: int
+    io: DriverIO
+    stats: NodeStats
+    logger: Logger
+    clock: Callable[[], float] = time.monotonic
+
+
+class PlantDriver:
+    """Common state of the drivers: the plant, the step budget, running / finished flags."""
+
+    def __init__(self, context: DriverContext) -> None:
+        self.plant = context.plant
+        self.total_steps = context.total_steps
+        self.io = context.io
+        self.stats = context.stats
+        self.logger = context.logger
+        self.clock = context.clock
         #: Wall time the stepping started [s] (for the real-time factor of the summary).
-        self.wall_start = clock()
+        self.wall_start = self.clock()
         self.running = False
         self.finished = False
 
@@ -106,4 +111,4 @@ class PlantDriver:
         self.io.simulation_finished(exit_code)
 
 
-__all__ = ['EXIT_INTEGRATION_FAILED', 'EXIT_STALLED', 'DriverIO', 'Logger', 'PlantDriver']
+__all__ = ['EXIT_INTEGRATION_FAILED', 'EXIT_STALLED', 'DriverContext', 'DriverIO', 'Logger', 'PlantDriver']

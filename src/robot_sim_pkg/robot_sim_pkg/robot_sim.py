@@ -54,7 +54,7 @@ from .core.kinematics import forward_kinematics
 from .core.phantom_plant import PhantomPlant, PlantParams
 from .lockstep_driver import HOUSEKEEPING_PERIOD, LockstepDriver
 from .phantom_parameters import declare_phantom_parameters
-from .plant_driver import PlantDriver
+from .plant_driver import DriverContext, PlantDriver
 from .wall_clock_driver import WallClockDriver
 
 NODE_NAME = 'robot_sim'
@@ -196,14 +196,11 @@ class RobotSim(Node):
         self._templates = StateMessageTemplates(topics.BASE_FRAME, topics.JOINT_NAMES)
 
         logger = self.get_logger()
+        context = DriverContext(self.plant, self.total_steps, self, self.stats, logger)
         self.driver: PlantDriver
         if params.lockstep:
             self.driver = LockstepDriver(
-                self.plant,
-                self.total_steps,
-                self,
-                self.stats,
-                logger,
+                context,
                 self,
                 stall_timeout=params.stall_timeout,
                 startup_timeout=params.startup_timeout,
@@ -211,11 +208,7 @@ class RobotSim(Node):
             self.create_timer(HOUSEKEEPING_PERIOD, self.driver.on_housekeeping)
         else:
             self.driver = WallClockDriver(
-                self.plant,
-                self.total_steps,
-                self,
-                self.stats,
-                logger,
+                context,
                 self.phantom,
                 command_timeout=params.command_timeout,
                 watchdog_damping=params.watchdog_damping,

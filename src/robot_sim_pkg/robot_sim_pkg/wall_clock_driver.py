@@ -15,17 +15,15 @@ commands resume, counted (``watchdog_trips``, ``watchdog_steps``).
 from __future__ import annotations
 
 from collections.abc import Callable
-import time
 
 import numpy as np
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.core.timing import NS_PER_S
-from tracking_common_pkg.stats import NodeStats
 
 from .core.phantom_model import PhantomParams
-from .core.phantom_plant import PhantomPlant, watchdog_hold_torque
-from .plant_driver import DriverIO, Logger, PlantDriver
+from .core.phantom_plant import watchdog_hold_torque
+from .plant_driver import DriverContext, PlantDriver
 
 #: Most steps one tick integrates to catch up with the wall clock (0.1 s at 1 kHz).
 MAX_CATCH_UP_STEPS = 100
@@ -34,7 +32,8 @@ MAX_CATCH_UP_STEPS = 100
 class WallClockDriver(PlantDriver):
     """Steps the plant on the wall clock (see the module docstring).
 
-    Args (beyond ``PlantDriver``'s):
+    Args:
+        context: plant, step budget, node, counters, logger, clock.
         phantom: the robot whose gravity the watchdog compensates.
         command_timeout: a command older than this trips the watchdog [s].
         watchdog_damping: joint damping of the hold [N m s/rad].
@@ -43,19 +42,14 @@ class WallClockDriver(PlantDriver):
 
     def __init__(
         self,
-        plant: PhantomPlant,
-        total_steps: int,
-        io: DriverIO,
-        stats: NodeStats,
-        logger: Logger,
+        context: DriverContext,
         phantom: PhantomParams,
         *,
         command_timeout: float,
         watchdog_damping: float,
         wall_time_ns: Callable[[], int],
-        clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        super().__init__(plant, total_steps, io, stats, logger, clock)
+        super().__init__(context)
         self.phantom = phantom
         self.command_timeout = command_timeout
         self.watchdog_damping = watchdog_damping

@@ -15,7 +15,7 @@ import pytest
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams, watchdog_hold_torque
 from robot_sim_pkg.lockstep_driver import LockstepDriver
-from robot_sim_pkg.plant_driver import EXIT_INTEGRATION_FAILED, EXIT_STALLED
+from robot_sim_pkg.plant_driver import EXIT_INTEGRATION_FAILED, EXIT_STALLED, DriverContext
 from robot_sim_pkg.wall_clock_driver import MAX_CATCH_UP_STEPS, WallClockDriver
 from tracking_common_pkg.core.timing import step_stamp_ns
 from tracking_common_pkg.stats import NodeStats
@@ -90,15 +90,10 @@ def _lockstep(total_steps=5, stall_timeout=1.0, startup_timeout=6.0):
     plant, clock, logger, stats = _plant(), FakeClock(), FakeLogger(), NodeStats('robot_sim')
     node = FakeNode(plant)
     driver = LockstepDriver(
-        plant,
-        total_steps,
-        node,
-        stats,
-        logger,
+        DriverContext(plant, total_steps, node, stats, logger, clock),
         node,
         stall_timeout=stall_timeout,
         startup_timeout=startup_timeout,
-        clock=clock,
     )
     return driver, node, clock, logger, stats
 
@@ -210,16 +205,11 @@ def _wall_clock(total_steps=0, command_timeout=0.05, damping=0.05):
     plant, clock, logger, stats = _plant(), FakeClock(), FakeLogger(), NodeStats('robot_sim')
     node = FakeNode(plant)
     driver = WallClockDriver(
-        plant,
-        total_steps,
-        node,
-        stats,
-        logger,
+        DriverContext(plant, total_steps, node, stats, logger, clock),
         PHANTOM,
         command_timeout=command_timeout,
         watchdog_damping=damping,
         wall_time_ns=lambda: 7_000_000_000,
-        clock=clock,
     )
     return driver, node, clock, logger, stats
 
