@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator, FrequencyEstimatorParams
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+from heart_motion_pkg.core.frequency_estimator_params import preset_params
 from heart_motion_pkg.heart_bag import read_heart_bag
 
 DEFAULT_BAG = Path(__file__).resolve().parents[1] / 'bags' / 'benchmark_heart'
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
         return 1
     stamps = rec.stamps_ns - rec.stamps_ns[0]
     truth = rec.truth_frequencies
-    modes = {'varpro': FrequencyEstimatorParams(), 'paper': FrequencyEstimatorParams(mode='paper')}
+    modes = {mode: preset_params(mode) for mode in ('varpro', 'paper')}
     results = {
         name: run_mode(stamps, rec.positions, p, args.repeats if name == 'varpro' else 1)
         for name, p in modes.items()

@@ -32,7 +32,8 @@ import time
 
 import numpy as np
 
-from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator, FrequencyEstimatorParams
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+from heart_motion_pkg.core.frequency_estimator_params import preset_params as estimator_preset
 from heart_motion_pkg.core.synthesizer import sample_stamps_ns
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
@@ -222,7 +223,7 @@ def main(argv=None) -> int:
                 measured,
                 truth,
                 params,
-                estimator=FrequencyEstimator(FrequencyEstimatorParams(mode='paper')),
+                estimator=FrequencyEstimator(estimator_preset('paper')),
                 duration_s=duration,
             )
         elif case == 'linearised':

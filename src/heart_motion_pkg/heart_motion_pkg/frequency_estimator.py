@@ -8,37 +8,51 @@ exactly one message per boundary up to the last sample (docs/architecture.md, "T
 
 Non-finite samples and samples whose stamp does not increase are rejected and counted, never
 fitted. The estimation itself is ``core.frequency_estimator.FrequencyEstimator``.
+
+Parameters (config/frequency_estimator.yaml): ``mode`` selects the block ``<mode>.*`` of the
+mode's settings (``PRESET_FIELDS``: window, model orders, start, iteration limit); the other
+``FrequencyEstimatorParams`` fields and ``FrequencyEstimatorNodeParams`` are declared once.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
+from tracking_common_pkg.core.timing import NS_PER_S
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.parameters import declare_dataclass, declare_with_presets
 from tracking_common_pkg.stats import NodeStats
 
-from .core.frequency_estimator import MODES, FrequencyEstimator, FrequencyEstimatorParams
+from .core.frequency_estimator import FrequencyEstimator
+from .core.frequency_estimator_params import MODE_PRESETS, PRESET_FIELDS, FrequencyEstimatorParams
 
 NODE_NAME = 'frequency_estimator'
-_NS = 1_000_000_000
 
 
-class FrequencyEstimatorConfigError(RuntimeError):
-    """A parameter the estimator cannot run with (fatal)."""
+@dataclass(frozen=True)
+class FrequencyEstimatorNodeParams:
+    """The node's own parameters (the estimator's are ``FrequencyEstimatorParams``)."""
 
+    estimator_cycle: float = parameter(
+        1.0, 'Estimator cycle: boundaries t_b = origin + n * cycle', units='s', low=0.01, high=60.0
+    )
+    lockstep: bool = parameter(
+        True, 'true: boundaries at n * cycle from t = 0; false: from the first sample.'
+    )
+    stats_file: str = parameter('', 'If set, JSON counters are written there at shutdown.')
 
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi)]
+    def __post_init__(self) -> None:
+        check_parameters(self)
 
 
 class FrequencyEstimatorNode(Node):
@@ -46,173 +60,20 @@ class FrequencyEstimatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        d = self.declare_parameter
-        d('mode', 'varpro', ParameterDescriptor(description=f'estimation mode, one of {MODES}'))
-        d(
-            'window_s',
-            0.0,
-            ParameterDescriptor(
-                description='fit window ending at each boundary [s]; 0 = mode default (varpro 3, paper 1)',
-                floating_point_range=_range(0.0, 60.0),
-            ),
+        node_params = declare_dataclass(self, FrequencyEstimatorNodeParams)
+        # mode selects the block <mode>.* (window, orders, start, iterations); the rest is shared.
+        _, self._params = declare_with_presets(
+            self,
+            FrequencyEstimatorParams,
+            MODE_PRESETS,
+            preset_fields=PRESET_FIELDS,
+            default_mode='varpro',
+            fixed={'cycle_s': node_params.estimator_cycle},
         )
-        d(
-            'min_window_s',
-            0.0,
-            ParameterDescriptor(
-                description='shortest data span that is fitted [s]; 0 = mode default (varpro 2.5)',
-                floating_point_range=_range(0.0, 60.0),
-            ),
-        )
-        for name, text in (
-            ('n_r', 'respiratory harmonics N_r'),
-            ('n_c', 'cardiac harmonics N_c'),
-            ('n_h', 'coupled pairs N_h (<= N_c)'),
-        ):
-            d(
-                name,
-                -1,
-                ParameterDescriptor(
-                    description=f'model order {text} of eq. (2); -1 = mode default',
-                    integer_range=[IntegerRange(from_value=-1, to_value=50, step=1)],
-                ),
-            )
-        d(
-            'w_r_init',
-            0.0,
-            ParameterDescriptor(
-                description='initial w_r [rad/s]; 0 = mode default (varpro: spectral peak, paper: 2.146)',
-                floating_point_range=_range(0.0, 100.0),
-            ),
-        )
-        d(
-            'w_c_init',
-            0.0,
-            ParameterDescriptor(
-                description='initial w_c [rad/s]; 0 = mode default (varpro: spectral peak, paper: 12.591)',
-                floating_point_range=_range(0.0, 200.0),
-            ),
-        )
-        d('w_r_band', [0.6, 4.0], ParameterDescriptor(description='plausible w_r range [low, high] rad/s'))
-        d('w_c_band', [5.0, 20.0], ParameterDescriptor(description='plausible w_c range [low, high] rad/s'))
-        d(
-            'max_w_r_std',
-            0.1,
-            ParameterDescriptor(
-                description='largest accepted standard error of w_r [rad/s]',
-                floating_point_range=_range(1e-6, 100.0),
-            ),
-        )
-        d(
-            'max_w_c_std',
-            0.05,
-            ParameterDescriptor(
-                description='largest accepted standard error of w_c [rad/s]',
-                floating_point_range=_range(1e-6, 100.0),
-            ),
-        )
-        d(
-            'max_w_r_jump',
-            0.3,
-            ParameterDescriptor(
-                description='largest accepted change of w_r from its last good value per elapsed cycle [rad/s]',
-                floating_point_range=_range(1e-6, 100.0),
-            ),
-        )
-        d(
-            'max_w_c_jump',
-            0.5,
-            ParameterDescriptor(
-                description='largest accepted change of w_c from its last good value per elapsed cycle [rad/s]',
-                floating_point_range=_range(1e-6, 100.0),
-            ),
-        )
-        d(
-            'max_iterations',
-            0,
-            ParameterDescriptor(
-                description='Levenberg-Marquardt iteration limit; 0 = mode default (varpro 30, paper 200)',
-                integer_range=[IntegerRange(from_value=0, to_value=10000, step=1)],
-            ),
-        )
-        d(
-            'estimator_cycle',
-            1.0,
-            ParameterDescriptor(description='estimator cycle [s]', floating_point_range=_range(0.01, 60.0)),
-        )
-        d(
-            'lockstep',
-            True,
-            ParameterDescriptor(
-                description='true: boundaries at n * cycle from t = 0; false: from the first sample'
-            ),
-        )
-        d(
-            'report_fit_time',
-            False,
-            ParameterDescriptor(
-                description='add the wall time of each fit (fit_time_s) to the estimate (not reproducible)'
-            ),
-        )
-        d(
-            'stats_file',
-            '',
-            ParameterDescriptor(description='if set, JSON counters are written there at shutdown'),
-        )
-
-        p = {
-            name: self.get_parameter(name).value
-            for name in (
-                'mode',
-                'window_s',
-                'min_window_s',
-                'n_r',
-                'n_c',
-                'n_h',
-                'w_r_init',
-                'w_c_init',
-                'w_r_band',
-                'w_c_band',
-                'max_w_r_std',
-                'max_w_c_std',
-                'max_w_r_jump',
-                'max_w_c_jump',
-                'max_iterations',
-                'estimator_cycle',
-                'report_fit_time',
-            )
-        }
-        for band in ('w_r_band', 'w_c_band'):
-            if len(p[band]) != 2:
-                raise FrequencyEstimatorConfigError(
-                    f"parameter '{band}' must be [low, high] rad/s, got {p[band]}"
-                )
-        try:
-            self._params = FrequencyEstimatorParams(
-                mode=p['mode'],
-                window_s=p['window_s'] or None,
-                min_window_s=p['min_window_s'] or None,
-                n_r=None if p['n_r'] < 0 else p['n_r'],
-                n_c=None if p['n_c'] < 0 else p['n_c'],
-                n_h=None if p['n_h'] < 0 else p['n_h'],
-                w_r_init=p['w_r_init'] or None,
-                w_c_init=p['w_c_init'] or None,
-                w_r_band=tuple(p['w_r_band']),
-                w_c_band=tuple(p['w_c_band']),
-                max_w_r_std=p['max_w_r_std'],
-                max_w_c_std=p['max_w_c_std'],
-                max_w_r_jump=p['max_w_r_jump'],
-                max_w_c_jump=p['max_w_c_jump'],
-                cycle_s=p['estimator_cycle'],
-                max_iterations=p['max_iterations'] or None,
-                report_fit_time=p['report_fit_time'],
-            )
-        except ValueError as exc:
-            raise FrequencyEstimatorConfigError(f'bad parameter: {exc}') from None
         self._core = FrequencyEstimator(self._params)
-        self._cycle_s = float(p['estimator_cycle'])
-        self._lockstep = bool(self.get_parameter('lockstep').value)
-        self._stats_file = str(self.get_parameter('stats_file').value)
+        self._cycle_s = node_params.estimator_cycle
+        self._lockstep = node_params.lockstep
+        self._stats_file = node_params.stats_file
 
         self._origin_ns: int | None = 0 if self._lockstep else None
         self._next_boundary = 1
@@ -244,7 +105,7 @@ class FrequencyEstimatorNode(Node):
         )
 
     def _boundary_ns(self, n: int) -> int:
-        return self._origin_ns + int(round(n * self._cycle_s * _NS))
+        return self._origin_ns + int(round(n * self._cycle_s * NS_PER_S))
 
     def _on_poi(self, msg: PointStamped) -> None:
         self.stats.received[topics.HEART_POI] += 1
@@ -305,15 +166,7 @@ class FrequencyEstimatorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(
-        FrequencyEstimatorNode,
-        args,
-        config_errors=(
-            FrequencyEstimatorConfigError,
-            InvalidParameterTypeException,
-            InvalidParameterValueException,
-        ),
-    )
+    return run_node(FrequencyEstimatorNode, args, config_errors=(ValueError,))
 
 
 if __name__ == '__main__':

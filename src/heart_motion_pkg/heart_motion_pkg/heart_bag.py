@@ -21,13 +21,14 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 import yaml
 
+from tracking_common_pkg.core.timing import NS_PER_S
+
 POI_TOPIC = '/heart/poi'
 POI_TRUTH_TOPIC = '/heart/poi_truth'
 FREQUENCIES_TRUTH_TOPIC = '/heart/frequencies_truth'
 POINT_TYPE = 'geometry_msgs/msg/PointStamped'
 VECTOR_TYPE = 'geometry_msgs/msg/Vector3Stamped'
 BASE_FRAME = 'base_link'
-_NS = 1_000_000_000
 _META_PREFIX = 'heart.'
 
 _TYPESTORE = None
@@ -82,7 +83,7 @@ class HeartRecording:
 
     @property
     def duration_s(self) -> float:
-        return float(self.stamps_ns[-1] - self.stamps_ns[0]) / _NS if len(self) > 1 else 0.0
+        return float(self.stamps_ns[-1] - self.stamps_ns[0]) / NS_PER_S if len(self) > 1 else 0.0
 
     @property
     def sample_rate_hz(self) -> float:
@@ -141,7 +142,7 @@ def write_heart_bag(path, recording: HeartRecording) -> Path:
         )
         for j in range(len(recording)):
             stamp = int(recording.stamps_ns[j])
-            sec, nanosec = divmod(stamp, _NS)
+            sec, nanosec = divmod(stamp, NS_PER_S)
             header = Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=recording.frame_id)
             x, y, z = (float(v) for v in recording.positions[j])
             writer.write(
@@ -187,7 +188,7 @@ def _read_topic(reader: Reader, path: Path, topic: str, msgtype: str, required: 
     try:
         for connection, _, raw in reader.messages(connections=connections):
             msg = ts.deserialize_cdr(raw, connection.msgtype)
-            stamps.append(int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec))
+            stamps.append(int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec))
             v = msg.point if msgtype == POINT_TYPE else msg.vector
             values.append((v.x, v.y, v.z))
             frame_id = frame_id if frame_id is not None else msg.header.frame_id

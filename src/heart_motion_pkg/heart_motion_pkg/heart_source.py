@@ -11,29 +11,26 @@ the wall time when publishing starts.
 Nothing is published until /heart/poi has ``min_poi_subscribers`` matched subscriptions; clock
 ticks received before that are processed, in order, afterwards. Truth (/heart/poi_truth,
 /heart/frequencies_truth) is published with each sample when the data carries it.
-A bad bag, scenario or parameter is fatal: a message naming it and exit status 1.
+A bad bag, scenario or parameter is fatal: a message naming it and exit status 2 (``run_node``).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 import time
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-)
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.parameters import declare_dataclass
 from tracking_common_pkg.stats import NodeStats
 
 from .replay import HeartSourceError, source_stream
@@ -41,70 +38,47 @@ from .replay import HeartSourceError, source_stream
 NODE_NAME = 'heart_source'
 
 
+@dataclass(frozen=True)
+class HeartSourceParams:
+    """Parameters of the ``heart_source`` node (config/heart_source.yaml)."""
+
+    bag_path: str = parameter(
+        '', 'Heart bag directory to replay (rosbag2, MCAP); exclusive with scenario_path.'
+    )
+    scenario_path: str = parameter(
+        '', 'Scenario YAML to synthesize (config/scenarios/*.yaml); exclusive with bag_path.'
+    )
+    rest_position: tuple[float, float, float] = parameter(
+        (0.0, 0.0, 0.0),
+        "POI rest position in the robot base frame 'base_link', added to the motion",
+        units='m',
+    )
+    lockstep: bool = parameter(
+        True, 'true: driven by /clock (deterministic); false: wall clock at the recorded pace.'
+    )
+    min_poi_subscribers: int = parameter(
+        1, 'Publish nothing until /heart/poi has this many matched subscriptions.', low=0, high=1000
+    )
+    gate_poll_period: float = parameter(
+        0.01, 'Period of the subscriber-count check while waiting', units='s', low=0.001, high=1.0
+    )
+    stats_file: str = parameter('', 'If set, JSON counters are written there at shutdown.')
+
+    def __post_init__(self) -> None:
+        check_parameters(self)
+
+
 class HeartSource(Node):
     """See module docstring."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.declare_parameter(
-            'bag_path',
-            '',
-            ParameterDescriptor(
-                description='heart bag directory to replay (rosbag2, MCAP); exclusive with scenario_path'
-            ),
-        )
-        self.declare_parameter(
-            'scenario_path',
-            '',
-            ParameterDescriptor(
-                description='scenario YAML to synthesize (config/scenarios/*.yaml); exclusive with bag_path'
-            ),
-        )
-        self.declare_parameter(
-            'rest_position',
-            [0.0, 0.0, 0.0],
-            ParameterDescriptor(
-                description="POI rest position in the robot base frame 'base_link' [m], added to the motion"
-            ),
-        )
-        self.declare_parameter(
-            'lockstep',
-            True,
-            ParameterDescriptor(
-                description='true: driven by /clock (deterministic); false: wall clock at the recorded pace'
-            ),
-        )
-        self.declare_parameter(
-            'min_poi_subscribers',
-            1,
-            ParameterDescriptor(
-                description='publish nothing until /heart/poi has this many matched subscriptions',
-                integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)],
-            ),
-        )
-        self.declare_parameter(
-            'gate_poll_period',
-            0.01,
-            ParameterDescriptor(
-                description='period of the subscriber-count check while waiting [s]',
-                floating_point_range=[FloatingPointRange(from_value=0.001, to_value=1.0)],
-            ),
-        )
-        self.declare_parameter(
-            'stats_file',
-            '',
-            ParameterDescriptor(description='if set, JSON counters are written there at shutdown'),
-        )
-
-        self._lockstep = bool(self.get_parameter('lockstep').value)
-        self._min_subscribers = int(self.get_parameter('min_poi_subscribers').value)
-        self._stats_file = str(self.get_parameter('stats_file').value)
-        bag_path = str(self.get_parameter('bag_path').value)
-        stream = source_stream(
-            bag_path,
-            str(self.get_parameter('scenario_path').value),
-            self.get_parameter('rest_position').value,
-        )
+        params = declare_dataclass(self, HeartSourceParams)
+        self._lockstep = params.lockstep
+        self._min_subscribers = params.min_poi_subscribers
+        self._stats_file = params.stats_file
+        bag_path = params.bag_path
+        stream = source_stream(bag_path, params.scenario_path, params.rest_position)
         self._source_name = stream.name
         self._stamps = stream.stamps_ns
         self._positions = stream.positions
@@ -151,10 +125,14 @@ class HeartSource(Node):
         self._last_tick_ns: int | None = None
         if self._lockstep:
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STREAM_QOS)
-        self._wall_timer = None
-        self._gate_timer = self.create_timer(
-            float(self.get_parameter('gate_poll_period').value), self._check_gate
+        # Every timer exists before spinning starts (the EventsExecutor serves only those): the
+        # wall-clock publisher is created stopped and started when the gate opens.
+        self._wall_timer = (
+            None
+            if self._lockstep
+            else self.create_timer(self._wall_period_s(), self._on_wall_timer, autostart=False)
         )
+        self._gate_timer = self.create_timer(params.gate_poll_period, self._check_gate)
         self.get_logger().info(
             f'{self._source_name}: {len(self._stamps)} samples, {self._stamps[-1] * 1e-9:.3f} s, '
             f'{"lockstep on /clock" if self._lockstep else "wall clock"}, waiting for '
@@ -173,12 +151,13 @@ class HeartSource(Node):
                 self._advance_to(self._pending_ticks.popleft())
         else:
             self._wall_t0_ns = time.time_ns()
-            period = (
-                min(0.002, 0.5 * float(np.median(np.diff(self._stamps))) * 1e-9)
-                if len(self._stamps) > 1
-                else 0.002
-            )
-            self._wall_timer = self.create_timer(period, self._on_wall_timer)
+            self._wall_timer.reset()
+
+    def _wall_period_s(self) -> float:
+        """Wall-clock publishing period [s]: at most 2 ms, at most half the sample spacing."""
+        if len(self._stamps) < 2:
+            return 0.002
+        return min(0.002, 0.5 * float(np.median(np.diff(self._stamps))) * 1e-9)
 
     # -- lockstep -----------------------------------------------------------------------------
     def _on_clock(self, msg: Clock) -> None:
@@ -243,11 +222,7 @@ class HeartSource(Node):
 
 
 def main(args=None) -> int:
-    return run_node(
-        HeartSource,
-        args,
-        config_errors=(HeartSourceError, InvalidParameterTypeException, InvalidParameterValueException),
-    )
+    return run_node(HeartSource, args, config_errors=(HeartSourceError, ValueError))
 
 
 if __name__ == '__main__':

@@ -10,13 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from heart_motion_pkg.core.frequency_estimator import (
-    FrequencyEstimator,
-    FrequencyEstimatorParams,
-    fast_design_matrix,
-    spectral_candidates,
-)
-from heart_motion_pkg.core.heart_model import HeartModelParams, design_matrix, fourier_series
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams, preset_params
+from heart_motion_pkg.core.heart_model import HeartModelParams, fourier_series
+from heart_motion_pkg.core.spectral_start import spectral_candidates
 from heart_motion_pkg.core.synthesizer import sample_stamps_ns, scenario_from_dict, synthesize
 from heart_motion_pkg.heart_bag import read_heart_bag
 
@@ -73,7 +70,7 @@ def test_paper_mode_on_the_benchmark_bag(benchmark):
     of a breathing period). The bounds guard those figures and that varpro is far better.
     """
     stamps, positions, truth = benchmark
-    params = FrequencyEstimatorParams(mode='paper')
+    params = preset_params('paper')
     assert (params.window_s, params.n_r, params.n_c, params.n_h) == (1.0, 2, 3, 1)
     assert (params.w_r_init, params.w_c_init) == (2.146, 12.591)
     estimates, err_r, err_c = run(stamps, positions, truth, params, first_cycle=1)
@@ -101,7 +98,7 @@ def test_both_modes_recover_an_exact_eq2_signal():
     w_r, w_c = 2.17, 12.60
     stamps, Y = exact_signal(w_r, w_c)
     for mode, tol_r, tol_c in (('varpro', 1e-9, 1e-9), ('paper', 5e-3, 1e-6)):
-        params = FrequencyEstimatorParams(mode=mode, n_r=2, n_c=3, n_h=1, w_r_init=2.146, w_c_init=12.591)
+        params = preset_params(mode, n_r=2, n_c=3, n_h=1, start='given', w_r_init=2.146, w_c_init=12.591)
         est = FrequencyEstimator(params)
         est.add_samples(stamps, Y)
         for n in range(3, 7):
@@ -156,7 +153,7 @@ def test_a_rejected_frequency_is_held_while_the_other_keeps_tracking(benchmark):
 
 
 def test_initial_guess_is_published_before_the_first_fit():
-    params = FrequencyEstimatorParams(w_r_init=2.0, w_c_init=12.0)
+    params = FrequencyEstimatorParams(start='given', w_r_init=2.0, w_c_init=12.0)
     est = FrequencyEstimator(params)
     stamps, Y = exact_signal(2.17, 12.6, seconds=3)
     est.add_samples(stamps, Y)
@@ -193,15 +190,6 @@ def test_deterministic_across_instances(benchmark):
         est.add_samples(stamps, positions)
         outputs.append([est.estimate(k * S) for k in range(1, 11)])
     assert outputs[0] == outputs[1]
-
-
-def test_fast_design_matrix_equals_the_reference():
-    t = np.linspace(-4.0, 4.0, 2001)
-    for orders in ((4, 6, 2), (1, 1, 0), (5, 10, 10)):
-        p = HeartModelParams(*orders)
-        np.testing.assert_allclose(
-            fast_design_matrix(t, 2.1, 12.6, p), design_matrix(t, 2.1, 12.6, p), rtol=0, atol=2e-13
-        )
 
 
 def test_spectral_candidates_ignore_leakage_at_the_band_edge():

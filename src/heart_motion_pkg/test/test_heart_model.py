@@ -10,6 +10,7 @@ import pytest
 from heart_motion_pkg.core.heart_model import (
     HeartModelParams,
     design_matrix,
+    fast_design_matrix,
     fourier_series,
     fourier_series_jacobian,
     heart_position,
@@ -174,3 +175,12 @@ def test_wrong_parameter_length_is_rejected():
     p = HeartModelParams(2, 3, 1)
     with pytest.raises(ValueError, match='x has 5 entries'):
         fourier_series(np.zeros(3), np.zeros(5), p)
+
+
+def test_fast_design_matrix_equals_the_reference():
+    t = np.linspace(-4.0, 4.0, 2001)
+    for orders in ((4, 6, 2), (1, 1, 0), (5, 10, 10)):
+        p = HeartModelParams(*orders)
+        np.testing.assert_allclose(
+            fast_design_matrix(t, 2.1, 12.6, p), design_matrix(t, 2.1, 12.6, p), rtol=0, atol=2e-13
+        )

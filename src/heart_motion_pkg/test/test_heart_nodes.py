@@ -16,7 +16,8 @@ import time
 import numpy as np
 import pytest
 
-from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator, FrequencyEstimatorParams
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams, preset_params
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_motion_pkg.replay import source_stream
 
@@ -296,9 +297,7 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
     probe.end_pub.publish(Header(stamp=ns_to_time(int(stamps[-1])), frame_id='test'))
     probe.spin_until(lambda: len(probe.estimates) >= 8, TIMEOUT_S, '8 estimates', ros_processes)
     keep = np.array([j not in bad_nan | bad_inf for j in range(len(stamps))])
-    offline = offline_estimates(
-        stamps[keep], positions[keep], int(stamps[-1]), FrequencyEstimatorParams(mode=mode)
-    )
+    offline = offline_estimates(stamps[keep], positions[keep], int(stamps[-1]), preset_params(mode))
     got = [estimate_from_msg(m) for m in probe.estimates]
     assert [(e.stamp_ns, e.status) for e in got] == [(e.stamp_ns, e.status) for e in offline]
     for a, b in zip(got, offline, strict=True):
@@ -424,7 +423,7 @@ def test_nothing_is_published_before_enough_subscribers_then_pending_ticks_are_s
         ({'mode': 'fast'}, 'mode'),
         ({'w_r_band': [4.0, 1.0]}, 'w_r_band'),
         ({'w_c_band': [5.0]}, 'w_c_band'),
-        ({'n_c': 2, 'n_h': 3}, 'n_h'),
+        ({'varpro.n_c': 2, 'varpro.n_h': 3}, 'n_h'),
     ],
 )
 def test_frequency_estimator_bad_parameters_exit_nonzero_naming_them(ros_processes, params, expect):

@@ -188,8 +188,9 @@ def declare_with_presets(
     least ``preset_fields``); ``<mode>.<field>`` is declared for every mode and field of
     ``preset_fields`` (so a user can tune either block), the other parameter fields of ``cls`` once
     at the top level (defaults from ``defaults`` or the dataclass), and the instance is built from
-    the selected block plus the shared values plus ``fixed``. No sentinel values: every value the
-    node uses is a declared parameter with its real default.
+    the selected block plus the shared values plus ``fixed``; a parameter field of ``cls`` named
+    like the selector (``mode``) takes the selected mode unless ``fixed`` sets it. No sentinel
+    values: every value the node uses is a declared parameter with its real default.
 
     Returns:
         (mode, instance).
@@ -227,6 +228,8 @@ def declare_with_presets(
             )
             blocks[m][name] = _from_ros(value, default)
     fixed = dict(fixed or {})
+    if mode_parameter in by_name and mode_parameter not in fixed:
+        fixed[mode_parameter] = mode  # the selector is also the dataclass field of that name
     shared = declare_fields(node, cls, defaults=defaults, skip=tuple(preset_fields) + tuple(fixed))
     try:
         return mode, cls(**shared, **blocks[mode], **fixed)

@@ -16,7 +16,8 @@ w dT as unknowns, which is the same function. The parameter vector follows the p
 
 The three axes share (w_r, w_c) and each has its own linear coefficients and, if wanted, its own
 orders (``heart_position``). ``design_matrix`` gives the linear part A(w) so that
-f = A(w) @ x[2:], which the frequency estimator's variable projection uses.
+f = A(w) @ x[2:]; ``fast_design_matrix`` is the same matrix by complex recurrences, which the
+frequency estimator's variable projection uses.
 """
 
 from __future__ import annotations
@@ -117,12 +118,8 @@ def design_matrix(
     phase = np.multiply.outer(t, freqs)
     s = np.sin(phase)
     c = np.cos(phase)
-    n = t.shape[0]
     nf = freqs.shape[0]
-    A = np.empty((n, 1 + 2 * nf))
-    A[:, 0] = 1.0
-    A[:, 1 : 1 + nf] = s
-    A[:, 1 + nf :] = c
+    A = _linear_columns(s, c)
     if not with_derivatives:
         return A
     tc = t[:, None] * c
@@ -134,6 +131,44 @@ def design_matrix(
     dA_c[:, 1 : 1 + nf] = tc * beta
     dA_c[:, 1 + nf :] = -ts * beta
     return A, dA_r, dA_c
+
+
+def fast_design_matrix(t: np.ndarray, w_r: float, w_c: float, params: HeartModelParams) -> np.ndarray:
+    """``design_matrix`` by complex recurrences: two exponentials instead of 2 (N_r + N_c + 2 N_h)
+    sines and cosines (z_r^i, z_c^j, z_c^m conj(z_r), z_c^m z_r); equal to it within a few 1e-15
+    (tested). The frequency estimator's variable projection evaluates it at every LM trial.
+
+    Args:
+        t: sample times [s] (n,), best centred on the window (the recurrence error grows with |t|).
+        w_r, w_c: respiratory and cardiac frequencies [rad/s].
+    """
+    n = t.shape[0]
+    z_r = np.exp(1j * w_r * t)
+    z_c = np.exp(1j * w_c * t)
+    nf = params.n_frequencies
+    Z = np.empty((n, nf), dtype=complex)
+    Z[:, 0] = z_r
+    for i in range(1, params.n_r):
+        Z[:, i] = Z[:, i - 1] * z_r
+    k = params.n_r
+    Z[:, k] = z_c
+    for j in range(1, params.n_c):
+        Z[:, k + j] = Z[:, k + j - 1] * z_c
+    z_r_conj = np.conj(z_r)
+    for m in range(params.n_h):
+        Z[:, k + params.n_c + m] = Z[:, k + m] * z_r_conj
+        Z[:, k + params.n_c + params.n_h + m] = Z[:, k + m] * z_r
+    return _linear_columns(Z.imag, Z.real)
+
+
+def _linear_columns(sines: np.ndarray, cosines: np.ndarray) -> np.ndarray:
+    """[1, sin(w_k t)..., cos(w_k t)...] (n, 1 + 2 n_frequencies): the column order of x[2:]."""
+    n, nf = sines.shape
+    A = np.empty((n, 1 + 2 * nf))
+    A[:, 0] = 1.0
+    A[:, 1 : 1 + nf] = sines
+    A[:, 1 + nf :] = cosines
+    return A
 
 
 def _split(x: np.ndarray, params: HeartModelParams) -> tuple[float, float, np.ndarray]:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-NS_PER_S = 1_000_000_000
+from tracking_common_pkg.core.timing import NS_PER_S
 
 
 def _amplitude_table(name: str, rows) -> tuple[tuple[float, float, float], ...]:

@@ -1,0 +1,231 @@
+"""Parameters of the frequency estimator: ``FrequencyEstimatorParams`` and the mode presets.
+
+Every field that is a ROS parameter of the ``frequency_estimator`` node carries its description,
+units and range (``tracking_common_pkg.core.parameter_fields.parameter``); the node declares
+``mode`` plus one block ``<mode>.*`` of ``PRESET_FIELDS`` per mode (``declare_with_presets``) and
+the other fields once. The dataclass defaults are the ``varpro`` mode; ``preset_params('paper')``
+gives section IV.A's settings. No field has a "use the mode default" value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+import math
+
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter, parameter_info
+
+from .heart_model import HeartModelParams
+
+MODES = ('varpro', 'paper')
+#: How the first fit starts (and what is published before it).
+STARTS = ('spectral_search', 'given')
+#: Section IV.A: frequency analysis of the pig-heart data [rad/s].
+PAPER_INITIAL_W_R = 2.146
+PAPER_INITIAL_W_C = 12.591
+
+
+@dataclass(frozen=True)
+class FrequencyEstimatorParams:
+    """Configuration of ``FrequencyEstimator`` (modes: ``core/frequency_estimator.py``).
+
+    Attributes:
+        mode: 'varpro' (default) or 'paper'.
+        window_s: fit window ending at the boundary [s] (paper 1.0); varpro: the shortest window (3.0).
+        min_window_s: shortest data span that is fitted [s]; shorter -> initial guess (varpro 2.5).
+        n_r, n_c, n_h: orders of the fitted eq. (2) model (varpro 4/6/2, paper 2/3/1 = 7 harmonics).
+        start: 'spectral_search' (varpro): the first fit starts from the best pair of a coarse
+            search of the data (w_r on a grid over its band, w_c among the strongest spectral peaks
+            of its band), nothing is published before it; 'given' (paper): from w_r_init /
+            w_c_init, published as 'initial' until the first good fit.
+        w_r_init, w_c_init: initial frequencies [rad/s] with ``start`` 'given' (2.146 / 12.591).
+        window_periods: varpro: the window holds at least this many breathing periods of the last
+            good w_r (1.0 -> 2.93 s at 2.146 rad/s, 5.2 s at 1.2 rad/s) ...
+        max_window_s: ... up to this length [s] (8.0); the first fit uses all data up to it.
+        min_window_periods: varpro: a fitted w_r is accepted only if the window spans at least
+            this many of its periods (0.8): a shorter window cannot identify it.
+        w_r_band, w_c_band: plausible ranges [rad/s] for gating and the spectral search.
+        max_w_r_std, max_w_c_std: largest accepted standard error of a fitted frequency [rad/s].
+        max_w_r_jump, max_w_c_jump: largest accepted change from the last good value per cycle
+            elapsed since it [rad/s].
+        cycle_s: estimator cycle [s], scales the jump gate (the node's ``estimator_cycle``).
+        max_iterations: Levenberg-Marquardt iteration limit (varpro 30, paper 200).
+        report_fit_time: put the fit's wall time into ``extra['fit_time_s']`` (breaks payload
+            reproducibility; no decision uses it).
+    """
+
+    mode: str = parameter(
+        'varpro',
+        'Estimation method: varpro = sliding window fitted by variable projection, gated per '
+        'frequency; paper = section IV.A, the previous window fitted by eq. (5) over all parameters.',
+        choices=MODES,
+    )
+    window_s: float = parameter(
+        3.0,
+        'Fit window ending at each boundary (varpro: the shortest window)',
+        units='s',
+        low=0.01,
+        high=60.0,
+    )
+    min_window_s: float = parameter(
+        2.5,
+        'Shortest data span that is fitted; shorter gives the initial guess',
+        units='s',
+        low=0.01,
+        high=60.0,
+    )
+    n_r: int = parameter(4, 'Respiratory harmonics N_r of the fitted eq. (2) model.', low=1, high=50)
+    n_c: int = parameter(6, 'Cardiac harmonics N_c of the fitted eq. (2) model.', low=1, high=50)
+    n_h: int = parameter(
+        2, 'Coupled pairs N_h (m w_c -+ w_r) of the fitted model, at most N_c.', low=0, high=50
+    )
+    start: str = parameter(
+        'spectral_search',
+        'Start of the first fit: spectral_search = coarse search of the data (w_r grid, w_c '
+        'spectral peaks), nothing published before it; given = w_r_init / w_c_init, published '
+        'as initial until the first good fit.',
+        choices=STARTS,
+    )
+    w_r_init: float = parameter(
+        PAPER_INITIAL_W_R, 'Initial w_r when start is given', units='rad/s', low=0.01, high=100.0
+    )
+    w_c_init: float = parameter(
+        PAPER_INITIAL_W_C, 'Initial w_c when start is given', units='rad/s', low=0.01, high=200.0
+    )
+    window_periods: float = parameter(
+        1.0,
+        'varpro: the window holds this many breathing periods of the last good w_r.',
+        low=0.01,
+        high=100.0,
+    )
+    min_window_periods: float = parameter(
+        0.8, 'varpro: a fitted w_r needs a window of at least this many of its periods.', low=1e-3, high=100.0
+    )
+    max_window_s: float = parameter(8.0, 'varpro: longest fit window', units='s', low=0.01, high=60.0)
+    w_r_band: tuple[float, float] = parameter(
+        (0.6, 4.0), 'Plausible w_r range [low, high] (gate and spectral search)', units='rad/s', low=0.0
+    )
+    w_c_band: tuple[float, float] = parameter(
+        (5.0, 20.0), 'Plausible w_c range [low, high] (gate and spectral search)', units='rad/s', low=0.0
+    )
+    max_w_r_std: float = parameter(
+        0.1, 'Largest accepted standard error of a fitted w_r', units='rad/s', low=1e-6, high=100.0
+    )
+    max_w_c_std: float = parameter(
+        0.05, 'Largest accepted standard error of a fitted w_c', units='rad/s', low=1e-6, high=100.0
+    )
+    max_w_r_jump: float = parameter(
+        0.3,
+        'Largest accepted change of w_r from its last good value per elapsed cycle',
+        units='rad/s',
+        low=1e-6,
+        high=100.0,
+    )
+    max_w_c_jump: float = parameter(
+        0.5,
+        'Largest accepted change of w_c from its last good value per elapsed cycle',
+        units='rad/s',
+        low=1e-6,
+        high=100.0,
+    )
+    cycle_s: float = parameter(1.0, 'Estimator cycle (scales the jump gate)', units='s', low=0.01, high=60.0)
+    max_iterations: int = parameter(30, 'Levenberg-Marquardt iteration limit.', low=1, high=10000)
+    report_fit_time: bool = parameter(
+        False, 'Add the wall time of each fit (fit_time_s) to the estimate (not reproducible).'
+    )
+
+    def __post_init__(self) -> None:
+        check_parameters(self)
+        for f in fields(self):
+            if isinstance(f.default, float) and parameter_info(f) is not None:
+                object.__setattr__(self, f.name, float(getattr(self, f.name)))
+        for name in ('w_r_band', 'w_c_band'):
+            object.__setattr__(self, name, _band(name, getattr(self, name)))
+        if self.min_window_s > self.window_s:
+            raise ValueError(
+                f'FrequencyEstimatorParams.min_window_s ({self.min_window_s}) must not exceed '
+                f'window_s ({self.window_s})'
+            )
+        for name, band in (('w_r_init', self.w_r_band), ('w_c_init', self.w_c_band)):
+            value = getattr(self, name)
+            if not band[0] <= value <= band[1]:
+                raise ValueError(
+                    f'FrequencyEstimatorParams.{name} = {value!r} rad/s lies outside its band {band}'
+                )
+        if self.mode == 'paper' and self.start != 'given':
+            raise ValueError(
+                "FrequencyEstimatorParams.start must be 'given' in paper mode (eq. 5 starts from "
+                f'x(0) = [w_r_init, w_c_init, 0, ...]), got {self.start!r}'
+            )
+        if not isinstance(self.max_iterations, int) or isinstance(self.max_iterations, bool):
+            raise ValueError(
+                f'FrequencyEstimatorParams.max_iterations must be an integer >= 1, got {self.max_iterations!r}'
+            )
+        try:
+            HeartModelParams(self.n_r, self.n_c, self.n_h)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace('HeartModelParams.', 'FrequencyEstimatorParams.')) from None
+
+    @property
+    def model(self) -> HeartModelParams:
+        return HeartModelParams(self.n_r, self.n_c, self.n_h)
+
+
+def _band(name: str, value) -> tuple[float, float]:
+    values = tuple(float(v) for v in value)
+    if len(values) != 2 or not (
+        math.isfinite(values[0]) and math.isfinite(values[1]) and 0.0 < values[0] < values[1]
+    ):
+        raise ValueError(
+            f'FrequencyEstimatorParams.{name} must be (low, high) with 0 < low < high rad/s, got {value!r}'
+        )
+    return values
+
+
+#: The fields each mode sets (the node's ``<mode>.*`` parameter blocks).
+PRESET_FIELDS = (
+    'window_s',
+    'min_window_s',
+    'n_r',
+    'n_c',
+    'n_h',
+    'start',
+    'w_r_init',
+    'w_c_init',
+    'max_iterations',
+)
+#: varpro: the dataclass defaults; paper: section IV.A (previous 1 s, seven harmonics, eq. 5 from
+#: x(0) = [2.146, 12.591, 0, ...], at most 200 iterations).
+MODE_PRESETS = {
+    'varpro': FrequencyEstimatorParams(),
+    'paper': FrequencyEstimatorParams(
+        mode='paper',
+        window_s=1.0,
+        min_window_s=1.0,
+        n_r=2,
+        n_c=3,
+        n_h=1,
+        start='given',
+        w_r_init=PAPER_INITIAL_W_R,
+        w_c_init=PAPER_INITIAL_W_C,
+        max_iterations=200,
+    ),
+}
+
+
+def preset_params(mode: str = 'varpro', **overrides) -> FrequencyEstimatorParams:
+    """``FrequencyEstimatorParams`` of a mode preset (``MODES``), with any field overridden."""
+    if mode not in MODE_PRESETS:
+        raise ValueError(f'FrequencyEstimatorParams.mode must be one of {MODES}, got {mode!r}')
+    return replace(MODE_PRESETS[mode], **overrides)
+
+
+__all__ = [
+    'MODES',
+    'MODE_PRESETS',
+    'PAPER_INITIAL_W_C',
+    'PAPER_INITIAL_W_R',
+    'PRESET_FIELDS',
+    'STARTS',
+    'FrequencyEstimatorParams',
+    'preset_params',
+]

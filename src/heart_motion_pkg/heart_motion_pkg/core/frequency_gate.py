@@ -1,0 +1,90 @@
+"""Plausibility gate of one estimated frequency (w_r or w_c), with its last good and initial value.
+
+A fitted value is accepted if it lies in the band and, when its standard error is known (varpro
+mode), if the error is small enough, the change since the last good value is at most
+``max_jump`` per cycle elapsed since it, and (w_r only) the window spans ``min_window_periods``
+of its periods. The published value of a frequency is the accepted fit (``fitted``), else the
+last good value (``held``), else the initial value (``initial``), else NaN (``unavailable``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from tracking_common_pkg.core.timing import NS_PER_S
+
+#: Per-frequency statuses (docs/architecture.md).
+FITTED = 'fitted'
+HELD = 'held'
+INITIAL = 'initial'
+UNAVAILABLE = 'unavailable'
+
+
+class FrequencyGate:
+    """Gate and memory of one frequency (module docstring).
+
+    Args:
+        band: plausible range (low, high) [rad/s].
+        max_std: largest accepted standard error [rad/s].
+        max_jump: largest accepted change from the last good value per elapsed cycle [rad/s].
+        cycle_s: estimator cycle [s].
+        min_window_periods: the window must span this many periods of the value (None: no check).
+        initial: value published before the first good fit [rad/s], or None (found by the search).
+    """
+
+    def __init__(
+        self,
+        band: tuple[float, float],
+        max_std: float,
+        max_jump: float,
+        cycle_s: float,
+        min_window_periods: float | None = None,
+        initial: float | None = None,
+    ) -> None:
+        self.band = band
+        self.max_std = max_std
+        self.max_jump = max_jump
+        self.cycle_s = cycle_s
+        self.min_window_periods = min_window_periods
+        self.initial = initial
+        self.good: float | None = None  # last accepted value [rad/s] ...
+        self.good_ns: int | None = None  # ... and the boundary it was fitted at [ns]
+
+    def plausible(self, w: float, std: float | None, boundary_ns: int, span_s: float = math.inf) -> bool:
+        """Whether fit ``w`` [rad/s] with standard error ``std`` (None: band check only, paper mode)
+        of a window spanning ``span_s`` [s] that ends at ``boundary_ns`` passes the gate."""
+        if not (math.isfinite(w) and self.band[0] <= w <= self.band[1]):
+            return False
+        if std is None:
+            return True
+        if self.min_window_periods is not None and span_s * w / (2.0 * math.pi) < self.min_window_periods:
+            return False
+        if not (math.isfinite(std) and std <= self.max_std):
+            return False
+        if self.good is not None:
+            cycles = max((boundary_ns - self.good_ns) / (self.cycle_s * NS_PER_S), 1.0)
+            if abs(w - self.good) > self.max_jump * cycles:
+                return False
+        return True
+
+    def accept(self, w: float, boundary_ns: int) -> None:
+        """Remember ``w`` as the last good value, fitted at ``boundary_ns``."""
+        self.good = w
+        self.good_ns = boundary_ns
+
+    def known(self) -> float | None:
+        """The value a fit starts from: the last good one, else the initial one, else None."""
+        return self.good if self.good is not None else self.initial
+
+    def published(self, accepted: bool, w: float) -> tuple[float, str]:
+        """(value [rad/s], status) to publish after a fit giving ``w`` (``accepted`` by the gate)."""
+        if accepted:
+            return w, FITTED
+        if self.good is not None:
+            return self.good, HELD
+        if self.initial is not None:
+            return self.initial, INITIAL
+        return math.nan, UNAVAILABLE
+
+
+__all__ = ['FITTED', 'HELD', 'INITIAL', 'UNAVAILABLE', 'FrequencyGate']
