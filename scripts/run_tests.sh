@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Lint, then every test of the workspace (core, node and system tests), on loopback DDS.
+# Lint, type-check the ROS-free cores, then every test of the workspace (core, node and system tests), on loopback DDS.
 # Extra arguments go to pytest, e.g. `scripts/run_tests.sh -m "not ros"` or `-k estimator`.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -9,5 +9,7 @@ cd "$root"
 echo "[tests] ruff check"
 ruff check .
 ruff format --check . > /dev/null || { ruff format --check . | tail -20; echo "[tests] run 'ruff format .'" >&2; exit 1; }
+echo "[tests] mypy (cores, configured in pyproject.toml)"
+mypy || { echo "[tests] mypy found type errors in the cores" >&2; exit 1; }
 echo "[tests] pytest"
 exec python -m pytest -q -ra "$@"

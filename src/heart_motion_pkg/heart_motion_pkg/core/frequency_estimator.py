@@ -194,7 +194,9 @@ class FrequencyEstimator:
             w0 = [fit.w_r, fit.w_c]
             held = self.gates[bad].good
             w0[bad] = held if held is not None else start[bad]
-            refit = varpro_fit(t, Y, tuple(w0), self._model, (bad != 0, bad != 1), self.params.max_iterations)
+            refit = varpro_fit(
+                t, Y, (w0[0], w0[1]), self._model, (bad != 0, bad != 1), self.params.max_iterations
+            )
             w_good = (refit.w_r, refit.w_c)[good]
             std_good = (refit.w_r_std, refit.w_c_std)[good]
             ok = [False, False]

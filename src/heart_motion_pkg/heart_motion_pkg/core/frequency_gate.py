@@ -62,6 +62,7 @@ class FrequencyGate:
         if not (math.isfinite(std) and std <= self.max_std):
             return False
         if self.good is not None:
+            assert self.good_ns is not None  # set together with ``good`` by accept()
             cycles = max((boundary_ns - self.good_ns) / (self.cycle_s * NS_PER_S), 1.0)
             if abs(w - self.good) > self.max_jump * cycles:
                 return False

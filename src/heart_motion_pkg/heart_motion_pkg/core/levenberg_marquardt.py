@@ -95,6 +95,7 @@ def levenberg_marquardt(
     status = MAX_ITERATIONS
     iterations = 0
     for iterations in range(1, max_iterations + 1):  # noqa: B007 - reported
+        assert J is not None  # ``evaluate`` returns J whenever it returns r (checked or accepted)
         JtJ = J.T @ J
         g = J.T @ r
         if damping == 'marquardt':
