@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
+from heart_motion_pkg.core.rhythm import Rhythm
 from heart_motion_pkg.core.synthesizer import (
     HeartScenario,
-    RateDrift,
     sample_stamps_ns,
     scenario_from_dict,
     synthesize,
@@ -68,7 +68,7 @@ def test_seeded_and_short_heart_is_a_prefix_of_the_benchmark():
 
 
 def test_phase_is_the_exact_integral_of_the_drifting_rate():
-    drift = RateDrift(2.0, 0.3, 7.0, 0.4)
+    drift = Rhythm(2.0, 0.3, 7.0, 0.4)
     t = np.linspace(0.0, 20.0, 2001)
     h = 1e-5
     np.testing.assert_allclose(

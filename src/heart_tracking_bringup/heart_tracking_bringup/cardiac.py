@@ -223,7 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
         'import',
         help='turn a CSV/.mat POI series into a heart bag (heart_bag_tool import)',
         description='Delegates to heart_motion_pkg: cardiac import INPUT OUT_BAG [--units mm] '
-        '[--rate HZ] [--time-column C] [--columns X,Y,Z] [--variable V].',
+        '[--rate HZ] [--time-column C] [--columns X,Y,Z] [--variable V] [--point P] '
+        '[--time-axis auto|rows|columns] [--centre auto|mean|none] [--description TEXT].',
         add_help=False,
     )
     p.add_argument('rest', nargs=argparse.REMAINDER)
