@@ -1,6 +1,6 @@
 """Import of recorded multi-point data as it is: the phantom's (12, N) .mat layout, either time
 axis, CSV with several points, centring on the rest position, the rate never assumed, and every
-bad input named. Fixtures are small slices written to tmp_path (never /work/shared)."""
+bad input named. Fixtures are small slices written to tmp_path, from the copy in bags/sources."""
 
 from __future__ import annotations
 
