@@ -8,7 +8,7 @@ Prints:
 * real-time factor (simulated s / wall s, from the first step to robot_sim's exit) of the
   lockstep graph -- five processes over DDS, recorder included, exactly what ``cardiac run``
   starts -- at 1 kHz and 257 Hz with each controller (target 2.5x at 1 kHz);
-* real-time factor of the offline core loop (``heart_tracking_bringup.core.offline_loop``, same
+* real-time factor of the offline core loop (``tracking_controller_pkg.core.lockstep_loop``, same
   cores, no ROS) with each controller at 1 kHz (target 20x);
 * wall-clock mode: heart-sample-to-torque latency p50 / p99 -- from a sample's stamp (its publish
   time on the wall clock) to the recorder's receipt of the first command after the recorder
@@ -61,9 +61,9 @@ def lockstep_rtf(duration: float, rates=(1000.0, 257.0)) -> list[tuple[str, floa
 def offline_rtf(duration: float) -> None:
     from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
     from heart_motion_pkg.heart_bag import read_heart_bag
-    from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
     from robot_sim_pkg.core.phantom_model import PhantomParams
     from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+    from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
     rec = read_heart_bag(BAG)
     stamps = rec.stamps_ns - rec.stamps_ns[0]
@@ -72,13 +72,13 @@ def offline_rtf(duration: float) -> None:
         core = make_controller_core(controller, phantom)
         plant = PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2))
         start = time.perf_counter()
-        run_offline(
+        run_lockstep(
             stamps,
             rec.positions,
             core,
             plant,
             FrequencyEstimator(),
-            OfflineConfig(control_rate=1000.0, duration_s=duration),
+            LoopConfig(control_rate=1000.0, duration_s=duration),
             phantom,
         )
         wall = time.perf_counter() - start

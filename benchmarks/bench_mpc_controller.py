@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the MPC baseline on the benchmark heart: accuracy, torque effort, solve time.
 
-Closed loop without ROS (``heart_tracking_bringup.core.offline_loop.run_offline``, which equals the
+Closed loop without ROS (``tracking_controller_pkg.core.lockstep_loop.run_lockstep``, which equals the
 lockstep graph to the bit): heart bag -> frequency estimator core -> MPC core -> PHANToM plant.
 
 Printed per mode: 3-D RMS and peak tracking error after the 2 s transient (scored by
@@ -31,12 +31,11 @@ import numpy as np
 from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
-from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
-from mpc_pkg.core.heart_predictor import PredictorParams
 from mpc_pkg.core.mpc_params import MpcParams, preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BAG = REPO / 'bags' / 'benchmark_heart'
@@ -66,13 +65,13 @@ class TimedController:
 def run(recording, params: MpcParams, robot: PhantomParams, duration_s: float | None, substeps: int) -> dict:
     controller = TimedController(RecedingHorizonMpc(robot, params))
     plant = PhantomPlant(robot, PlantParams(control_rate=params.control_rate, substeps=substeps))
-    result = run_offline(
+    result = run_lockstep(
         recording.stamps_ns,
         recording.positions,
         controller,
         plant,
         FrequencyEstimator(),
-        OfflineConfig(control_rate=params.control_rate, duration_s=duration_s),
+        LoopConfig(control_rate=params.control_rate, duration_s=duration_s),
         robot,
     )
     t_joint = result.stamps_ns * 1e-9
@@ -146,9 +145,7 @@ def main(argv=None) -> int:
         runs.append(
             (
                 'tuned, no offset correction',
-                dataclasses.replace(
-                    tuned, predictor=dataclasses.replace(tuned.predictor, offset_correction=False)
-                ),
+                dataclasses.replace(tuned, offset_correction=False),
             )
         )
     for label, params in runs:
@@ -165,7 +162,7 @@ def main(argv=None) -> int:
                         control_rate=args.rate,
                         horizon_s=horizon,
                         acceleration_weight=r,
-                        predictor=PredictorParams(history_smoothing_samples=smoothing),
+                        history_smoothing_samples=smoothing,
                     )
                     print_row(
                         f'r={r:g} h={horizon:g} w={smoothing}',

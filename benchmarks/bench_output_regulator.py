@@ -1,6 +1,6 @@
 """Benchmark of the output regulator (issue 4): closed-loop accuracy and compute time per step.
 
-Closed loop without ROS (``heart_tracking_bringup.core.offline_loop.run_offline``: the same cores
+Closed loop without ROS (``tracking_controller_pkg.core.lockstep_loop.run_lockstep``: the same cores
 in the same order as the lockstep graph) on the benchmark heart bag: frequency estimator ->
 output regulator -> PhantomPlant. Scored as the 3-D RMS of p(theta) - y_true at the heart sample
 times after the 2 s transient (``heart_tracking_bringup.core.metrics.tracking_score``).
@@ -36,14 +36,14 @@ from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator, Freque
 from heart_motion_pkg.core.synthesizer import sample_stamps_ns
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
-from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
 from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import RegulatorParams, preset_params
+from regulator_pkg.core.regulator_params import ORDER_FIELDS, RegulatorParams, preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'benchmark_heart'
@@ -102,10 +102,10 @@ def run_case(
     phantom = phantom if phantom is not None else PhantomParams()
     core = TimedController(OutputRegulator(regulator_params, phantom))
     plant = PhantomPlant(phantom, PlantParams(control_rate=CONTROL_RATE, substeps=2))
-    config = OfflineConfig(control_rate=CONTROL_RATE, duration_s=duration_s)
-    result = run_offline(
-        stamps_ns, measured, core, plant, estimator, config, phantom, oracle_estimates=oracle
-    )
+    config = LoopConfig(control_rate=CONTROL_RATE, duration_s=duration_s)
+    if oracle is not None:
+        estimator = ScriptedEstimates(oracle)
+    result = run_lockstep(stamps_ns, measured, core, plant, estimator, config, phantom)
     t = result.stamps_ns * 1e-9
     score = tracking_score(
         t, result.theta, result.dtheta, stamps_ns * 1e-9, truth, MetricsParams(robot=phantom)
@@ -200,7 +200,7 @@ def main(argv=None) -> int:
     if args.sweep:
         for orders in ((2, 3, 1), (3, 5, 2), (4, 6, 2), (4, 6, 3), (5, 6, 3), (5, 7, 4)):
             for final in (0.7, 1.0, 2.0):
-                params = replace(default, exosystem=ExosystemParams(*orders), observer_decay_rate=final)
+                params = replace(default, **dict(zip(ORDER_FIELDS, orders)), observer_decay_rate=final)
                 r = run_case(stamps, measured, truth, params, oracle=oracle, duration_s=duration)
                 label = (
                     f'sweep orders {orders} decay {default.observer_initial_decay_rate:g} -> {final:g} 1/s'

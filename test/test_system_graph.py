@@ -77,22 +77,22 @@ def test_controller_reaches_its_bar_and_nothing_is_lost(benchmark_runs, controll
 def _offline_regulator(duration_s: float):
     from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
     from heart_motion_pkg.heart_bag import read_heart_bag
-    from heart_tracking_bringup.core.offline_loop import OfflineConfig, run_offline
     from regulator_pkg.core.output_regulator import OutputRegulator
     from regulator_pkg.core.regulator_params import RegulatorParams
     from robot_sim_pkg.core.phantom_model import PhantomParams
     from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+    from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
     rec = read_heart_bag(SHORT)
     stamps = rec.stamps_ns - rec.stamps_ns[0]
     phantom = PhantomParams()
-    return run_offline(
+    return run_lockstep(
         stamps,
         rec.positions,
         OutputRegulator(RegulatorParams(control_rate=1000.0), phantom),
         PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2)),
         FrequencyEstimator(),
-        OfflineConfig(control_rate=1000.0, duration_s=duration_s),
+        LoopConfig(control_rate=1000.0, duration_s=duration_s),
         phantom,
     )
 

@@ -16,6 +16,7 @@
   <exec_depend>tracking_common_pkg</exec_depend>
   <exec_depend>heart_motion_pkg</exec_depend>
   <exec_depend>robot_sim_pkg</exec_depend>
+  <exec_depend>tracking_controller_pkg</exec_depend>
   <exec_depend>regulator_pkg</exec_depend>
   <exec_depend>mpc_pkg</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

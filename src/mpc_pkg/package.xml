@@ -14,6 +14,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>tracking_common_pkg</exec_depend>
   <exec_depend>robot_sim_pkg</exec_depend>
+  <exec_depend>tracking_controller_pkg</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

@@ -9,7 +9,6 @@ import pytest
 
 from mpc_pkg.core.mpc_params import preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
-from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import (
@@ -18,6 +17,11 @@ from tracking_common_pkg.conversions import (
     point_msg,
 )
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.controller_harness import (
+    run_core_in_lockstep,
+    run_node_in_lockstep,
+    scripted_heart,
+)
 
 REPO = Path(__file__).resolve().parents[3]
 RATE = 257.0
@@ -73,7 +77,7 @@ def test_invalid_mode_exits_with_a_clear_error(ros_processes):
     while proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
     assert proc.poll() == 2, proc.log_tail()
-    assert "parameter mode must be one of ('tuned', 'paper'), got 'fast'" in proc.log_tail()
+    assert "parameter 'mode' must be one of ('tuned', 'paper'), got 'fast'" in proc.log_tail()
 
 
 @pytest.mark.ros

@@ -1,6 +1,7 @@
 """The MPC core without rclpy: horizon model, unconstrained and constrained solutions against
 independent closed forms / scipy, bad inputs, and a closed-loop accuracy bar on a seeded heart."""
 
+from dataclasses import asdict, replace
 import math
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from robot_sim_pkg.core.phantom_model import (
 )
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
 ROBOT = PhantomParams()
 RATE = 257.0
@@ -320,38 +322,40 @@ def synthetic_heart(duration_s, seed, fs=257.0):
     return stamps, truth + 5e-5 * rng.normal(size=truth.shape), truth, w_c
 
 
+class DriftingCardiacRate:
+    """Estimator stand-in: the true w_c at each boundary (the synthetic heart's rate drifts)."""
+
+    def __init__(self, stamps, w_c):
+        self.t, self.w_c = stamps * 1e-9, w_c
+
+    def add_samples(self, stamps_ns, positions):
+        pass
+
+    def estimate(self, boundary_ns):
+        return estimate(boundary_ns * 1e-9, w_c=float(np.interp(boundary_ns * 1e-9, self.t, self.w_c)))
+
+
 def closed_loop(params, duration_s=6.0, seed=5):
-    """A minimal lockstep loop: samples with stamp <= t_k, estimate of boundary n applied at n + 0.01 s."""
+    """The project's lockstep loop: samples with stamp <= t_k, estimate of boundary n applied at n + 0.01 s."""
     stamps, measured, truth, w_c = synthetic_heart(duration_s, seed)
     controller = RecedingHorizonMpc(ROBOT, params)
     plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=4))
-    fed, boundary, errors, dynamic = 0, 1, [], []
-    for k in range(int(round(duration_s * RATE))):
-        t_ns = int(round(k * 1e9 / RATE))
-        upto = int(np.searchsorted(stamps, t_ns, side='right'))
-        estimates = ()
-        if t_ns >= int((boundary + 0.01) * 1e9):
-            estimates = (estimate(boundary, w_c=float(np.interp(boundary, stamps * 1e-9, w_c))),)
-            boundary += 1
-        theta, dtheta = plant.state
-        out = controller.step(
-            StepInputs(
-                t_ns,
-                np.array(theta),
-                np.array(dtheta),
-                HeartSamples(stamps[fed:upto], measured[fed:upto]),
-                estimates,
-            )
-        )
-        fed = upto
-        assert np.all(np.isfinite(out.tau))
-        if t_ns >= 2e9:
-            y = np.array([np.interp(t_ns * 1e-9, stamps * 1e-9, truth[:, i]) for i in range(3)])
-            errors.append(np.linalg.norm(forward_kinematics(np.array(theta), ROBOT) - y))
-            dynamic.append(out.tau - gravity_vector(np.array(theta), ROBOT))
-        plant.step(out.tau)
-    errors = np.array(errors)
-    return float(np.sqrt(np.mean(errors**2))), float(errors.max()), np.array(dynamic), controller
+    config = LoopConfig(control_rate=RATE, duration_s=duration_s)
+    result = run_lockstep(
+        stamps, measured, controller, plant, DriftingCardiacRate(stamps, w_c), config, ROBOT
+    )
+    assert result.counters['safe_commands'] == 0  # every torque the core returned was finite
+    after = result.stamps_ns >= 2e9
+    t = result.stamps_ns[after] * 1e-9
+    y = np.column_stack([np.interp(t, stamps * 1e-9, truth[:, i]) for i in range(3)])
+    theta = result.theta[after]
+    errors = np.array(
+        [np.linalg.norm(forward_kinematics(q, ROBOT) - yk) for q, yk in zip(theta, y, strict=True)]
+    )
+    dynamic = np.array(
+        [tau - gravity_vector(q, ROBOT) for q, tau in zip(theta, result.tau[after], strict=True)]
+    )
+    return float(np.sqrt(np.mean(errors**2))), float(errors.max()), dynamic, controller
 
 
 def test_closed_loop_tracks_a_synthetic_heart_below_the_bar():
@@ -364,7 +368,7 @@ def test_closed_loop_tracks_a_synthetic_heart_below_the_bar():
 
 def test_without_offset_correction_the_previous_cycle_predictor_fails():
     tuned = preset_params('tuned', RATE)
-    uncorrected = MpcParams(**{**tuned.__dict__, 'predictor': PredictorParams(offset_correction=False)})
+    uncorrected = replace(tuned, **asdict(PredictorParams(offset_correction=False)))
     rms, _, _, _ = closed_loop(uncorrected)
     assert rms > 1.5e-3, f'RMS error {rms * 1e3:.3f} mm'
 
@@ -382,7 +386,6 @@ def test_config_file_repeats_the_presets():
     config = yaml.safe_load(path.read_text())['mpc_controller']['ros__parameters']
     for mode, preset in PRESETS.items():
         block = config[mode]
-        predictor = preset['predictor']
         for key in (
             'horizon_s',
             'control_horizon_steps',
@@ -392,5 +395,5 @@ def test_config_file_repeats_the_presets():
         ):
             assert block[key] == preset[key], f'{path}: {mode}.{key}'
         for key in ('offset_correction', 'offset_samples', 'history_smoothing_samples'):
-            assert block[key] == getattr(predictor, key), f'{path}: {mode}.{key}'
+            assert block[key] == preset[key], f'{path}: {mode}.{key}'
     assert tuple(config['torque_limits']) == ROBOT.torque_peak

@@ -7,19 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from regulator_pkg.core.closed_loop import rms_error_mm, run_closed_loop
 from regulator_pkg.core.exosystem import (
-    ExosystemParams,
     harmonic_frequencies,
     observer_gain,
     sampled_observer_radius,
 )
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, RegulatorParams
+from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, PAPER_ORDERS, RegulatorParams
+from robot_sim_pkg.core.kinematics import forward_kinematics
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
+from tracking_controller_pkg.core.lockstep_loop import ConstantFrequencies, LoopConfig, run_lockstep
 
 ROBOT = PhantomParams()
 W_R, W_C = 2.146, 12.591
@@ -45,17 +44,31 @@ def modelled_heart(exo, duration_s, scale=1.0, offset=(0.4e-3, -0.8e-3, 0.3e-3),
     return stamps, y
 
 
-def closed_loop(params, stamps, y, duration_s, estimate_for=lambda b, s: estimate(b)):
+def closed_loop(params, stamps, y, duration_s):
+    """The project's lockstep loop, the true constant frequencies estimated at every boundary."""
     controller = OutputRegulator(params, ROBOT)
     plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
-    result = run_closed_loop(controller, plant, stamps, y, duration_s, RATE, EstimateSchedule(), estimate_for)
+    config = LoopConfig(control_rate=RATE, duration_s=duration_s)
+    result = run_lockstep(stamps, y, controller, plant, ConstantFrequencies(W_R, W_C), config, ROBOT)
     return controller, result
+
+
+def rms_error_mm(result, stamps_ns, truth, transient_s=2.0):
+    """3-D RMS of p(theta) - y_true at the heart sample times after ``transient_s`` [mm] (p(theta_k)
+    linearly interpolated between the control steps)."""
+    stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+    keep = (stamps_ns >= int(round(transient_s * 1e9))) & (stamps_ns <= result.stamps_ns[-1])
+    tip = np.array([forward_kinematics(q, ROBOT) for q in result.theta])
+    t = result.stamps_ns.astype(float)
+    at = np.column_stack([np.interp(stamps_ns[keep].astype(float), t, tip[:, i]) for i in range(3)])
+    err = at - truth[keep]
+    return float(np.sqrt(np.mean(np.sum(err * err, axis=1)))) * 1e3
 
 
 def test_regulation_property_exact_model_structure():
     """Section III's claim: with a heart made of the modelled harmonics only, exact frequencies and no
     noise, p(theta) - y_ref -> 0. Over 6-8 s the error is at the numerical floor (< 0.01 mm)."""
-    params = RegulatorParams(exosystem=PAPER_EXOSYSTEM)
+    params = RegulatorParams(**PAPER_ORDERS)
     stamps, y = modelled_heart(PAPER_EXOSYSTEM, 8.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     late = rms_error_mm(result, stamps, y, transient_s=6.0)
@@ -74,7 +87,7 @@ def test_linearised_internal_model_agrees_for_small_motion_and_is_worse_for_larg
     for scale in (1.0, 0.5):
         stamps, y = modelled_heart(exo, 6.0, scale=scale)
         for model in ('exact', 'linearised'):
-            params = RegulatorParams(exosystem=exo, internal_model=model)
+            params = RegulatorParams(**PAPER_ORDERS, internal_model=model)
             _, result = closed_loop(params, stamps, y, 6.0)
             errors[model, scale] = rms_error_mm(result, stamps, y, transient_s=4.5)
     assert errors['exact', 1.0] < 0.01
@@ -86,7 +99,7 @@ def test_soft_start_from_a_displaced_heart_gives_no_torque_spike():
     """Robot at theta = 0, heart resting 6 mm away: the first seconds stay within the continuous limits."""
     exo = PAPER_EXOSYSTEM
     stamps, y = modelled_heart(exo, 3.0, offset=(3e-3, -4e-3, 3e-3))
-    controller, result = closed_loop(RegulatorParams(exosystem=exo), stamps, y, 3.0)
+    controller, result = closed_loop(RegulatorParams(**PAPER_ORDERS), stamps, y, 3.0)
     hold = np.array([gravity_vector(q, ROBOT) for q in result.theta])
     assert np.all(np.abs(result.tau - hold) < np.array(ROBOT.torque_continuous) * 0.5)
     assert controller.counters['saturated_steps'] == 0
@@ -96,8 +109,8 @@ def test_soft_start_from_a_displaced_heart_gives_no_torque_spike():
 
 def test_runs_are_deterministic():
     stamps, y = modelled_heart(PAPER_EXOSYSTEM, 1.5)
-    _, a = closed_loop(RegulatorParams(exosystem=PAPER_EXOSYSTEM), stamps, y, 1.5)
-    _, b = closed_loop(RegulatorParams(exosystem=PAPER_EXOSYSTEM), stamps, y, 1.5)
+    _, a = closed_loop(RegulatorParams(**PAPER_ORDERS), stamps, y, 1.5)
+    _, b = closed_loop(RegulatorParams(**PAPER_ORDERS), stamps, y, 1.5)
     assert np.array_equal(a.tau, b.tau) and np.array_equal(a.reference, b.reference)
 
 
@@ -114,7 +127,7 @@ class Driver:
     """Feeds a regulator the lockstep inputs of a modelled heart and a PHANToM plant, step by step."""
 
     def __init__(self, params=None, duration_s=3.0):
-        self.params = params or RegulatorParams(exosystem=PAPER_EXOSYSTEM)
+        self.params = params or RegulatorParams(**PAPER_ORDERS)
         self.controller = OutputRegulator(self.params, ROBOT)
         self.plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
         self.stamps, self.y = modelled_heart(self.params.exosystem, duration_s)
@@ -214,7 +227,7 @@ def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
 
 def test_coinciding_oscillators_are_merged_and_the_reference_stays_continuous():
     """w_c = 4 w_r makes w_c - w_r = 3 w_r with N_r = 3: unobservable pair, merged, counted."""
-    params = RegulatorParams(exosystem=ExosystemParams(3, 2, 1))
+    params = RegulatorParams(n_respiratory=3, n_cardiac=2, n_coupled=1)
     d = Driver(params)
     d.run(800)
     twin = copy.deepcopy(d.controller)
@@ -272,7 +285,7 @@ def test_saturation_is_clipped_counted_and_does_not_wind_up():
     observer has converged."""
     exo = PAPER_EXOSYSTEM
     stamps, y = modelled_heart(exo, 8.0, offset=(15e-3, -15e-3, 15e-3))
-    params = RegulatorParams(exosystem=exo, soft_start_duration=0.0)
+    params = RegulatorParams(**PAPER_ORDERS, soft_start_duration=0.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     assert controller.counters['saturated_steps'] > 0
     assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))

@@ -11,9 +11,13 @@ import pytest
 
 from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_params import preset_params
-from robot_sim_pkg.controller_harness import run_core_in_lockstep, run_node_in_lockstep, scripted_heart
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.controller_harness import (
+    run_core_in_lockstep,
+    run_node_in_lockstep,
+    scripted_heart,
+)
 
 REPO = Path(__file__).resolve().parents[3]
 RATE = 250.0
@@ -72,7 +76,7 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
 @pytest.mark.parametrize(
     'params,message',
     [
-        ({'mode': 'fast'}, "parameter mode must be one of ('default', 'paper'), got 'fast'"),
+        ({'mode': 'fast'}, "parameter 'mode' must be one of ('default', 'paper'), got 'fast'"),
         ({'default.n_cardiac': 1, 'default.n_coupled': 2}, 'n_coupled (2) must not exceed n_cardiac (1)'),
         ({'w_c_range': [30.0, 20.0]}, 'w_c_range must be (low, high)'),
     ],
@@ -109,12 +113,16 @@ def test_config_file_holds_exactly_the_node_parameters():
     would be silently ignored), and floats are written as floats."""
     import yaml
 
-    from regulator_pkg import output_regulator
+    from regulator_pkg.core.regulator_params import RegulatorParams
+    from tracking_common_pkg.core.parameter_fields import parameter_fields
+    from tracking_controller_pkg.controller_node_params import ControllerNodeParams
 
     params = yaml.safe_load((REPO / 'config' / 'output_regulator.yaml').read_text())['output_regulator'][
         'ros__parameters'
     ]
-    source = Path(output_regulator.__file__).read_text()
+    declared = {'mode'} | {
+        f.name for cls in (RegulatorParams, ControllerNodeParams) for f, _ in parameter_fields(cls)
+    }
     flat = {}
     for key, value in params.items():
         if isinstance(value, dict):
@@ -123,7 +131,7 @@ def test_config_file_holds_exactly_the_node_parameters():
         else:
             flat[key] = value
     block_keys = {k.split('.', 1)[1] for k in flat if '.' in k}
-    undeclared = {k for k in flat if "'" + k.split('.')[-1] + "'" not in source}
+    undeclared = {k for k in flat if k.split('.')[-1] not in declared}
     assert not undeclared, undeclared
     assert block_keys == {
         'n_respiratory',

@@ -5,20 +5,33 @@ Symbols as in ``receding_horizon_mpc``'s module docstring (q, r, s, N, N_u).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
+
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 
 from .heart_predictor import PredictorParams
 
 MODES = ('tuned', 'paper')
+#: The ``PredictorParams`` fields, flattened into ``MpcParams`` (``MpcParams.predictor`` rebuilds it).
+PREDICTOR_FIELDS = (
+    'buffer_s',
+    'offset_correction',
+    'offset_samples',
+    'history_smoothing_samples',
+    'min_period_s',
+    'max_period_s',
+)
+_PREDICTOR_DEFAULTS = PredictorParams()
 
 
 @dataclass(frozen=True)
 class MpcParams:
-    """Parameters of the receding-horizon MPC (see module docstring for the symbols).
+    """Parameters of the receding-horizon MPC (see module docstring for the symbols); each field
+    but ``control_rate`` is also a ROS parameter of the ``mpc_controller`` node.
 
     Attributes:
-        control_rate: control rate f [Hz]; dt = 1 / f.
+        control_rate: control rate f [Hz]; dt = 1 / f (the node's ``control_rate``).
         horizon_s: prediction horizon [s]; N = round(horizon_s * f) steps (>= 2).
         control_horizon_steps: free moves N_u (1 .. N); 0 means N_u = N.
         tracking_weight: q [1/m^2], > 0.
@@ -26,20 +39,63 @@ class MpcParams:
         jerk_weight: s [s^6/m^2], >= 0: weight of the jerk (a_i - a_(i-1)) / dt, so the discrete
             increment weight is s / dt^2 (``increment_weight``) and the cost does not change
             character with the control rate.
-        torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits.
+        torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits
+            (the node's default).
         solver_max_iterations: active-set iteration cap of the constrained solve.
-        predictor: previous-cycle predictor parameters.
+        buffer_s, offset_correction, offset_samples, history_smoothing_samples, min_period_s,
+            max_period_s: the previous-cycle predictor's parameters, as ``predictor``
+            (``PredictorParams``) returns them.
     """
 
     control_rate: float = 1000.0
-    horizon_s: float = 0.05
-    control_horizon_steps: int = 0
-    tracking_weight: float = 1.0
-    acceleration_weight: float = 1e-9
-    jerk_weight: float = 0.0
-    torque_limits: tuple[float, float, float] | None = None
-    solver_max_iterations: int = 100
-    predictor: PredictorParams = field(default_factory=PredictorParams)
+    horizon_s: float = parameter(
+        0.05, 'Prediction horizon (N = round(horizon_s * control_rate) >= 2)', units='s', low=0.0, high=10.0
+    )
+    control_horizon_steps: int = parameter(0, 'Free moves N_u (0 = whole horizon).', low=0, high=100000)
+    tracking_weight: float = parameter(
+        1.0, 'q: weight of the predicted tracking error', units='1/m^2', low=0.0, high=1e12
+    )
+    acceleration_weight: float = parameter(
+        1e-9, 'r: weight of the tip acceleration', units='s^4/m^2', low=0.0, high=1e12
+    )
+    jerk_weight: float = parameter(
+        0.0,
+        's: weight of the jerk (a_i - a_i-1) / dt, the GPC Delta-u penalty',
+        units='s^6/m^2',
+        low=0.0,
+        high=1e12,
+    )
+    torque_limits: tuple[float, float, float] | None = parameter(
+        None, 'Torque constraints |tau_i| <= limit_i, at most the robot peak limits', units='N m'
+    )
+    solver_max_iterations: int = parameter(
+        100, 'Active-set iteration cap of the constrained solve.', low=1, high=10000
+    )
+    buffer_s: float = parameter(
+        _PREDICTOR_DEFAULTS.buffer_s, 'Heart history kept by the predictor', units='s', low=0.5, high=60.0
+    )
+    offset_correction: bool = parameter(
+        _PREDICTOR_DEFAULTS.offset_correction,
+        'Anchor the previous-cycle prediction at the latest measurement.',
+    )
+    offset_samples: int = parameter(
+        _PREDICTOR_DEFAULTS.offset_samples,
+        'Latest samples averaged into the respiratory offset.',
+        low=1,
+        high=1000,
+    )
+    history_smoothing_samples: int = parameter(
+        _PREDICTOR_DEFAULTS.history_smoothing_samples,
+        'Odd width of the centred moving average of the past cycle.',
+        low=1,
+        high=101,
+    )
+    min_period_s: float = parameter(
+        _PREDICTOR_DEFAULTS.min_period_s, 'Shortest heart period accepted', units='s', low=0.05, high=10.0
+    )
+    max_period_s: float = parameter(
+        _PREDICTOR_DEFAULTS.max_period_s, 'Longest heart period accepted', units='s', low=0.05, high=10.0
+    )
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
@@ -78,15 +134,21 @@ class MpcParams:
             raise ValueError(
                 f'MpcParams.solver_max_iterations must be an integer >= 1, got {self.solver_max_iterations!r}'
             )
-        if not isinstance(self.predictor, PredictorParams):
+        try:
+            PredictorParams(**{name: getattr(self, name) for name in PREDICTOR_FIELDS})
+        except ValueError as exc:
+            raise ValueError(str(exc).replace('PredictorParams.', 'MpcParams.')) from None
+        if self.buffer_s < self.max_period_s + self.horizon_s:
             raise ValueError(
-                f'MpcParams.predictor must be a PredictorParams, got {type(self.predictor).__name__}'
+                f'MpcParams.buffer_s ({self.buffer_s} s) must cover max_period_s + '
+                f'horizon_s ({self.max_period_s + self.horizon_s} s)'
             )
-        if self.predictor.buffer_s < self.predictor.max_period_s + self.horizon_s:
-            raise ValueError(
-                f'MpcParams.predictor.buffer_s ({self.predictor.buffer_s} s) must cover max_period_s + '
-                f'horizon_s ({self.predictor.max_period_s + self.horizon_s} s)'
-            )
+        check_parameters(self)
+
+    @property
+    def predictor(self) -> PredictorParams:
+        """The previous-cycle predictor's parameters."""
+        return PredictorParams(**{name: getattr(self, name) for name in PREDICTOR_FIELDS})
 
     @property
     def dt(self) -> float:
@@ -117,23 +179,29 @@ class MpcParams:
 #:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py as
 #:   the point that beats the paper mode on both tracking error and torque effort.
 PRESETS = {
-    'paper': dict(
-        horizon_s=0.04,
-        control_horizon_steps=0,
-        tracking_weight=1.0,
-        acceleration_weight=0.0,
-        jerk_weight=1.5e-15,
-        predictor=PredictorParams(),
-    ),
     'tuned': dict(
         horizon_s=0.05,
         control_horizon_steps=0,
         tracking_weight=1.0,
         acceleration_weight=3e-10,
         jerk_weight=0.0,
-        predictor=PredictorParams(history_smoothing_samples=9),
+        offset_correction=True,
+        offset_samples=1,
+        history_smoothing_samples=9,
+    ),
+    'paper': dict(
+        horizon_s=0.04,
+        control_horizon_steps=0,
+        tracking_weight=1.0,
+        acceleration_weight=0.0,
+        jerk_weight=1.5e-15,
+        offset_correction=True,
+        offset_samples=1,
+        history_smoothing_samples=1,
     ),
 }
+#: The fields each mode sets (the ``<mode>.*`` blocks of config/mpc_controller.yaml).
+PRESET_FIELDS = tuple(PRESETS['tuned'])
 
 
 def preset_params(mode: str, control_rate: float) -> MpcParams:
@@ -143,4 +211,4 @@ def preset_params(mode: str, control_rate: float) -> MpcParams:
     return MpcParams(control_rate=control_rate, **PRESETS[mode])
 
 
-__all__ = ['MODES', 'PRESETS', 'MpcParams', 'preset_params']
+__all__ = ['MODES', 'PREDICTOR_FIELDS', 'PRESETS', 'PRESET_FIELDS', 'MpcParams', 'preset_params']

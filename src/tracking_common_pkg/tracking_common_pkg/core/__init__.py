@@ -7,7 +7,6 @@ from .types import (
     FrequencyEstimate,
     HeartSamples,
     StepInputs,
-    TrackingController,
 )
 
 __all__ = [
@@ -19,7 +18,6 @@ __all__ = [
     'HeartSamples',
     'StepInputs',
     'SyncCounters',
-    'TrackingController',
     'ns_to_seconds',
     'seconds_to_ns',
     'step_stamp_ns',

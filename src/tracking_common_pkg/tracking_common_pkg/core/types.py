@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 import math
-from typing import Protocol
 
 import numpy as np
 
@@ -116,11 +115,3 @@ class ControlOutput:
 
     tau: np.ndarray
     reference: np.ndarray
-
-
-class TrackingController(Protocol):
-    """What the controller node base and the offline loop need from a controller core."""
-
-    counters: Mapping[str, int]
-
-    def step(self, inputs: StepInputs) -> ControlOutput: ...

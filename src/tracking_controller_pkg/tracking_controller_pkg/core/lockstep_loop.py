@@ -10,12 +10,18 @@ lockstep graph steps them (docs/architecture.md, "Time"):
 * a controller failure or non-finite torque is answered with the safe command
   (``gravity_hold_torque``), as ``TrackingControllerNode`` does.
 
-Because the ControllerInputSync hands the controller the same canonical batches the node gets,
-the result equals the ROS graph's to the last bit for a deterministic controller.
+Because the ``ControllerInputSync`` hands the controller the same canonical batches the node
+gets, the result equals the ROS graph's to the last bit for a deterministic controller (tested
+to 1e-9 m in test/test_system_graph.py). This is the project's one lockstep loop: the offline
+benchmarks, the controllers' closed-loop tests and the node test harness all run it.
+
+The estimator is anything with ``add_samples`` and ``estimate`` (``Estimator``): the frequency
+estimator core of heart_motion_pkg, or ``ScriptedEstimates`` / ``ConstantFrequencies`` here.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 from typing import Protocol
@@ -25,16 +31,25 @@ import numpy as np
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
-from tracking_common_pkg.core.types import FrequencyEstimate, TrackingController
+from tracking_common_pkg.core.types import FrequencyEstimate
+
+from .controller_protocol import TrackingController
 
 
 class Estimator(Protocol):
+    """Once-per-cycle frequency estimates from the heart samples (the frequency_estimator node's
+    core): samples are added in stamp order, ``estimate(t_b)`` is asked once per boundary, in order,
+    after every sample with stamp <= t_b was added."""
+
     def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> None: ...
 
     def estimate(self, boundary_ns: int) -> FrequencyEstimate: ...
 
 
 class Plant(Protocol):
+    """The robot: the joint state at t_k, and ``step(tau)`` integrating [t_k, t_k+1] (returns
+    the torque applied, after saturation)."""
+
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]: ...
 
@@ -42,7 +57,38 @@ class Plant(Protocol):
 
 
 @dataclass(frozen=True)
-class OfflineConfig:
+class ScriptedEstimates:
+    """An ``Estimator`` handing out given estimates, looked up by boundary stamp (an oracle, or what
+    a test publishes on /heart/frequencies). A boundary without one is a ``ValueError``."""
+
+    estimates: Sequence[FrequencyEstimate]
+
+    def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> None:
+        pass
+
+    def estimate(self, boundary_ns: int) -> FrequencyEstimate:
+        for estimate in self.estimates:
+            if estimate.stamp_ns == boundary_ns:
+                return estimate
+        raise ValueError(f'ScriptedEstimates: no estimate for boundary t_b={boundary_ns} ns')
+
+
+@dataclass(frozen=True)
+class ConstantFrequencies:
+    """An ``Estimator`` that reports the same fitted w_r, w_c [rad/s] at every boundary."""
+
+    w_r: float
+    w_c: float
+
+    def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> None:
+        pass
+
+    def estimate(self, boundary_ns: int) -> FrequencyEstimate:
+        return FrequencyEstimate(boundary_ns, self.w_r, self.w_c, 0.0, 'ok', 'fitted', 'fitted')
+
+
+@dataclass(frozen=True)
+class LoopConfig:
     """How to step the loop.
 
     Attributes:
@@ -57,13 +103,13 @@ class OfflineConfig:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
-            raise ValueError(f'OfflineConfig.control_rate must be positive Hz, got {self.control_rate!r}')
+            raise ValueError(f'LoopConfig.control_rate must be positive Hz, got {self.control_rate!r}')
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
-            raise ValueError(f'OfflineConfig.duration_s must be positive seconds, got {self.duration_s!r}')
+            raise ValueError(f'LoopConfig.duration_s must be positive seconds, got {self.duration_s!r}')
 
 
 @dataclass
-class OfflineResult:
+class LoopResult:
     """Per step k: what robot_sim publishes at t_k and what the controller answers.
 
     Attributes:
@@ -91,16 +137,15 @@ def step_count(duration_s: float, control_rate: float) -> int:
     return int(round(duration_s * control_rate))
 
 
-def run_offline(
+def run_lockstep(
     heart_stamps_ns: np.ndarray,
     heart_positions: np.ndarray,
     controller: TrackingController,
     plant: Plant,
-    estimator: Estimator | None,
-    config: OfflineConfig,
+    estimator: Estimator,
+    config: LoopConfig,
     phantom: PhantomParams,
-    oracle_estimates: list[FrequencyEstimate] | None = None,
-) -> OfflineResult:
+) -> LoopResult:
     """Run the closed loop.
 
     Args:
@@ -108,19 +153,16 @@ def run_offline(
         heart_positions: (n, 3) POI positions as heart_source publishes them [m] (rest position added).
         controller: a controller core (``TrackingController``).
         plant: a ``PhantomPlant`` (or anything with ``state`` and ``step(tau)``).
-        estimator: a ``FrequencyEstimator`` core, or None to use ``oracle_estimates``.
+        estimator: the frequency estimator core, ``ScriptedEstimates`` or ``ConstantFrequencies``.
         config: rates, duration and estimate schedule.
         phantom: the controller's robot model (for the safe command).
-        oracle_estimates: estimates to hand out instead of fitting (one per boundary, in order).
     """
     stamps = np.asarray(heart_stamps_ns, dtype=np.int64)
     positions = np.asarray(heart_positions, dtype=float).reshape(-1, 3)
     if stamps.size == 0:
-        raise ValueError('run_offline: no heart samples')
+        raise ValueError('run_lockstep: no heart samples')
     if np.any(np.diff(stamps) <= 0):
-        raise ValueError('run_offline: heart stamps must increase strictly')
-    if (estimator is None) == (oracle_estimates is None):
-        raise ValueError('run_offline: give exactly one of estimator and oracle_estimates')
+        raise ValueError('run_lockstep: heart stamps must increase strictly')
     schedule = config.schedule
     last_ns = int(stamps[-1])
     duration = config.duration_s if config.duration_s is not None else last_ns * 1e-9
@@ -150,20 +192,17 @@ def run_offline(
         due = min(schedule.due_index(t_k), last_boundary)
         while next_boundary <= due:
             boundary_ns = schedule.boundary_ns(next_boundary)
-            if estimator is not None:
-                upto = int(np.searchsorted(stamps, boundary_ns, side='right'))
-                if upto > fed:
-                    estimator.add_samples(stamps[fed:upto], positions[fed:upto])
-                    fed = upto
-                estimate = estimator.estimate(boundary_ns)
-            else:
-                estimate = oracle_estimates[next_boundary - 1]
+            upto = int(np.searchsorted(stamps, boundary_ns, side='right'))
+            if upto > fed:
+                estimator.add_samples(stamps[fed:upto], positions[fed:upto])
+                fed = upto
+            estimate = estimator.estimate(boundary_ns)
             sync.add_estimate(estimate)
             estimates.append(estimate)
             next_boundary += 1
         inputs = sync.next_step()
         if inputs is None:  # cannot happen with all inputs present; guard the contract
-            raise RuntimeError(f'run_offline: step {k} not ready: {sync.waiting_for()}')
+            raise RuntimeError(f'run_lockstep: step {k} not ready: {sync.waiting_for()}')
         try:
             output = controller.step(inputs)
             tau = np.asarray(output.tau, dtype=float).reshape(3)
@@ -182,6 +221,18 @@ def run_offline(
         out_reference[k] = reference
     counters = dict(getattr(controller, 'counters', {}))
     counters['safe_commands'] = safe_commands
-    return OfflineResult(
+    return LoopResult(
         out_stamps, out_theta, out_dtheta, out_tau, out_applied, out_reference, estimates, counters
     )
+
+
+__all__ = [
+    'ConstantFrequencies',
+    'Estimator',
+    'LoopConfig',
+    'LoopResult',
+    'Plant',
+    'ScriptedEstimates',
+    'run_lockstep',
+    'step_count',
+]

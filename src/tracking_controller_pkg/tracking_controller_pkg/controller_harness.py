@@ -3,8 +3,9 @@
 ``run_node_in_lockstep`` plays robot and heart source against a real controller process over DDS:
 it publishes the heart samples, the end-of-data marker and the estimates, then steps a
 ``PhantomPlant`` on the commands the node answers, one joint state at a time.
-``run_core_in_lockstep`` feeds the same inputs to the controller core alone, through the same
-``ControllerInputSync``, so the two command sequences must be equal to the bit.
+``run_core_in_lockstep`` runs the controller core alone in the project's lockstep loop
+(``core.lockstep_loop.run_lockstep``: the same ``ControllerInputSync``, the same plant), so the two
+command sequences must be equal to the bit.
 """
 
 from __future__ import annotations
@@ -15,14 +16,15 @@ import time
 
 import numpy as np
 
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import command_from_msg, estimate_to_msg, ns_to_time, point_msg
-from tracking_common_pkg.core.synchronizer import ControllerInputSync
-from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
-from tracking_common_pkg.core.types import FrequencyEstimate, TrackingController
+from tracking_common_pkg.core.timing import step_stamp_ns
+from tracking_common_pkg.core.types import FrequencyEstimate
 
-from .core.phantom_model import PhantomParams
-from .core.phantom_plant import PhantomPlant, PlantParams
+from .core.controller_protocol import TrackingController
+from .core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
 
 #: The plant the harness integrates (the node tests' robot).
 HARNESS_SUBSTEPS = 4
@@ -42,7 +44,8 @@ def scripted_heart(duration_s: float, rate_hz: float = 257.0) -> tuple[np.ndarra
     return stamps, positions
 
 
-def _plant(rate: float) -> PhantomPlant:
+def harness_plant(rate: float) -> PhantomPlant:
+    """The robot both runs close the loop with: the default PHANToM, ``HARNESS_SUBSTEPS`` RK4 substeps."""
     return PhantomPlant(PhantomParams(), PlantParams(control_rate=rate, substeps=HARNESS_SUBSTEPS))
 
 
@@ -54,22 +57,18 @@ def run_core_in_lockstep(
     rate: float,
     n_steps: int,
 ) -> np.ndarray:
-    """The commands (n_steps, 3) of ``controller`` fed what the node's synchroniser hands it."""
-    plant = _plant(rate)
-    sync = ControllerInputSync(EstimateSchedule(1.0, 0.01), strict=True)
-    for s, p in zip(stamps_ns, positions, strict=True):
-        sync.add_heart_sample(int(s), p)
-    sync.set_end_of_data(int(stamps_ns[-1]))
-    for estimate in estimates:
-        sync.add_estimate(estimate)
-    out = []
-    for k in range(n_steps):
-        theta, dtheta = plant.state
-        sync.add_joint_state(step_stamp_ns(k, rate), theta, dtheta)
-        tau = controller.step(sync.next_step()).tau
-        out.append(tau)
-        plant.step(tau)
-    return np.array(out)
+    """The commands (n_steps, 3) of ``controller`` in ``run_lockstep`` on the harness plant, fed what
+    ``run_node_in_lockstep`` publishes (these samples, end of data, these estimates)."""
+    result = run_lockstep(
+        stamps_ns,
+        positions,
+        controller,
+        harness_plant(rate),
+        ScriptedEstimates(tuple(estimates)),
+        LoopConfig(control_rate=rate, duration_s=n_steps / rate),
+        PhantomParams(),
+    )
+    return result.tau
 
 
 @dataclass
@@ -134,7 +133,7 @@ def run_node_in_lockstep(
         for estimate in estimates:
             freq_pub.publish(estimate_to_msg(estimate))
 
-        plant = _plant(rate)
+        plant = harness_plant(rate)
         sent = []
         msg = JointState()
         msg.name = list(topics.JOINT_NAMES)

@@ -1,20 +1,30 @@
-"""ROS plumbing shared by every tracking controller of the PHANToM (output regulator, MPC, ...).
+"""The controller node base: every tracking controller of the PHANToM is a subclass.
 
-It lives with the robot (like ros2_control's controller interface) because it needs the robot's
-model: the forward kinematics for ``/tracking/error`` and gravity for the safe command.
+Like ros2_control's controller interface it is a package of its own; it needs the robot's model
+(``robot_sim_pkg``) for the forward kinematics of ``/tracking/error`` and for the safe command.
 
 ``TrackingControllerNode`` subscribes to ``/heart/poi``, ``/heart/end_of_data``, ``/joint_states``
 and ``/heart/frequencies``, converts and checks the messages, feeds a ``ControllerInputSync`` and,
 for each complete control step, calls the controller core and publishes the stamped command on
 ``/effort_controller/commands`` and ``p(theta_k) - reference`` on ``/tracking/error``.
 
-A subclass implements only ``make_controller()``: declare its own parameters, build its core from
-``self.phantom`` (the controller's robot model) and ``self.control_rate``. The core never sees a
-message, and a core that raises or returns a non-finite torque is answered by the safe command
-(gravity compensation at the measured pose), logged and counted.
+A subclass is declarative (README.md of this package, "Add a controller")::
+
+    class MyControllerNode(TrackingControllerNode):
+        spec = ControllerSpec('my_controller', MyParams)      # + presets=, preset_fields=, ...
+
+        def build_controller(self, params: MyParams) -> MyController:
+            return MyController(params, self.phantom)
+
+The base declares the node-level parameters (``ControllerNodeParams``), the robot model
+(``phantom.*``) and the core's parameter dataclass from its ``parameter()`` field metadata (with a
+``mode`` selector and ``<mode>.*`` blocks when the spec has presets), builds the core, logs
+``describe_controller`` and, if the core has ``pop_messages()``, logs and counts its messages.
+The core never sees a message, and a core that raises or returns a non-finite torque is answered
+by the safe command (gravity compensation at the measured pose), logged and counted.
 
 The per-step path builds no Python message objects: ``/joint_states`` and ``/heart/poi`` arrive
-serialized and are read with ``serialized_messages.parse_joint_state`` and
+serialized and are read with ``robot_sim_pkg.serialized_messages.parse_joint_state`` and
 ``tracking_common_pkg.serialized.parse_point_stamped``
 (the same floats rclpy would deserialise), and the command and ``/tracking/error`` are published
 as bytes equal to rclpy's serialisation of ``command_to_msg`` / ``vector_msg``.
@@ -22,8 +32,11 @@ as bytes equal to rclpy's serialisation of ``command_to_msg`` / ``vector_msg``.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields, is_dataclass
 import math
 import time
+from typing import Any, ClassVar
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -32,79 +45,87 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from robot_sim_pkg.core.kinematics import forward_kinematics
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
+from robot_sim_pkg.phantom_parameters import declare_phantom_parameters
+from robot_sim_pkg.serialized_messages import command_bytes, parse_joint_state
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import command_to_msg, estimate_from_msg, time_to_ns
+from tracking_common_pkg.core.parameter_fields import parameter_fields
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
-from tracking_common_pkg.core.timing import EstimateSchedule
-from tracking_common_pkg.core.types import ControlOutput, StepInputs, TrackingController
-from tracking_common_pkg.parameters import declare
+from tracking_common_pkg.core.types import ControlOutput, StepInputs
+from tracking_common_pkg.parameters import declare_dataclass, declare_with_presets
 from tracking_common_pkg.serialized import StampedTripleTemplate, parse_point_stamped
 from tracking_common_pkg.stats import NodeStats
 
-from .core.kinematics import forward_kinematics
-from .core.phantom_model import gravity_hold_torque
-from .serialized_messages import command_bytes, parse_joint_state
+from .controller_node_params import ControllerNodeParams
+from .core.controller_protocol import TrackingController
+
+#: Core messages logged per tick at most (the rest are counted only).
+MAX_MESSAGES_PER_TICK = 5
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What a controller node declares about its core.
+
+    Attributes:
+        node_name: the node's (and executable's and module's) name.
+        params: the core's frozen parameter dataclass; its ``parameter()`` fields become the
+            node's parameters, with their defaults, descriptions, units and ranges.
+        presets: mode name -> values of ``preset_fields`` (a mapping or a ``params`` instance);
+            with presets the node has a ``mode`` parameter and one ``<mode>.*`` block per mode
+            (``declare_with_presets``); the first mode is the default. None: no modes.
+        preset_fields: the fields that differ per mode; the other parameter fields are shared.
+        node_fields: non-parameter fields of ``params`` filled from the node-level parameters of
+            the same name (``ControllerNodeParams``, e.g. ``control_rate``), when ``params`` has them.
+        robot_defaults: defaults that depend on the robot model (``phantom``), e.g. torque limits.
+    """
+
+    node_name: str
+    params: type
+    presets: Mapping[str, Any] | None = None
+    preset_fields: tuple[str, ...] = ()
+    node_fields: tuple[str, ...] = ('control_rate',)
+    robot_defaults: Callable[[PhantomParams], Mapping[str, Any]] | None = None
+
+    def __post_init__(self) -> None:
+        if not is_dataclass(self.params):
+            raise TypeError(f'ControllerSpec.params must be a dataclass, got {self.params!r}')
+        if bool(self.presets) != bool(self.preset_fields):
+            raise ValueError('ControllerSpec: give presets and preset_fields together')
+        node_names = {f.name for f, _ in parameter_fields(ControllerNodeParams)}
+        unknown = set(self.node_fields) - node_names
+        if unknown:
+            raise ValueError(
+                f'ControllerSpec.node_fields {sorted(unknown)} are not ControllerNodeParams fields'
+            )
 
 
 class TrackingControllerNode(Node):
-    """Base node: see module docstring. Subclasses implement ``make_controller``."""
+    """Base node: see module docstring. Subclasses set ``spec`` and implement ``build_controller``."""
 
-    def __init__(self, node_name: str, **kwargs) -> None:
-        super().__init__(node_name, **kwargs)
-        from .phantom_parameters import declare_phantom_parameters
+    spec: ClassVar[ControllerSpec]
 
-        self.lockstep = declare(self, 'lockstep', True, 'Lockstep (deterministic) or wall-clock mode.')
-        self.control_rate = declare(self, 'control_rate', 1000.0, 'Control rate [Hz].', low=1.0, high=20000.0)
-        cycle = declare(self, 'estimator_cycle', 1.0, 'Frequency estimator cycle [s].', low=0.05, high=60.0)
-        latency = declare(
-            self,
-            'estimate_latency',
-            0.01,
-            'Lockstep: an estimate for boundary t_b is applied from the first step >= t_b + this [s].',
-            low=0.0,
-            high=60.0,
-        )
-        self._min_command_subscribers = declare(
-            self,
-            'min_command_subscribers',
-            1,
-            'Wait for this many matched subscriptions on /effort_controller/commands before publishing.',
-            low=0,
-            high=64,
-        )
-        self._min_error_subscribers = declare(
-            self,
-            'min_error_subscribers',
-            0,
-            'Wait for this many matched subscriptions on /tracking/error before publishing.',
-            low=0,
-            high=64,
-        )
-        self._stats_file = declare(self, 'stats_file', '', 'Write JSON message counters here at shutdown.')
-        self._stall_report_s = declare(
-            self,
-            'stall_report_period',
-            5.0,
-            'Lockstep: report what a waiting step needs after this many wall seconds.',
-            low=0.1,
-            high=3600.0,
-        )
-        self._counter_report_s = declare(
-            self,
-            'counter_report_period',
-            5.0,
-            'Log the controller counters that changed at most this often [wall s].',
-            low=0.01,
-            high=3600.0,
-        )
+    def __init__(self, **kwargs) -> None:
+        spec = self.spec
+        super().__init__(spec.node_name, **kwargs)
+        self.node_params = declare_dataclass(self, ControllerNodeParams)
+        self.lockstep = self.node_params.lockstep
+        self.control_rate = self.node_params.control_rate
         try:
-            self.schedule = EstimateSchedule(cycle_s=cycle, latency_s=latency)
+            self.schedule = self.node_params.schedule
         except ValueError as exc:
-            raise ValueError(f'{node_name}: {exc}') from None
+            raise ValueError(f'{spec.node_name}: {exc}') from None
         self.phantom = declare_phantom_parameters(self)
-        self.stats = NodeStats(node_name)
+        self.stats = NodeStats(spec.node_name)
         self.sync = ControllerInputSync(self.schedule, strict=self.lockstep)
-        self.controller: TrackingController = self.make_controller()
+        self.mode, self.params = self._declare_core_parameters()
+        try:
+            self.controller: TrackingController = self.build_controller(self.params)
+        except ValueError as exc:
+            raise ValueError(f'{spec.node_name}: {exc}') from None
+        self.get_logger().info(self.describe_controller(self.params, self.mode))
         self._reported_counters: dict[str, int] = {}
         self._next_counter_report = 0.0
 
@@ -125,14 +146,42 @@ class TrackingControllerNode(Node):
         self._gate_open = False
         self._waiting_since: float | None = None
         self.create_timer(0.01, self._on_housekeeping)
+        if callable(getattr(self.controller, 'pop_messages', None)):
+            self.create_timer(0.05, self._log_core_messages)
+        p = self.node_params
         self.get_logger().info(
             f'{"lockstep" if self.lockstep else "wall-clock"} controller at {self.control_rate:g} Hz, '
-            f'estimates every {cycle:g} s applied {latency:g} s after each boundary'
+            f'estimates every {p.estimator_cycle:g} s applied {p.estimate_latency:g} s after each boundary'
         )
 
     # -- to implement ---------------------------------------------------------------------
-    def make_controller(self) -> TrackingController:
+    def build_controller(self, params: Any) -> TrackingController:
+        """The core from its validated parameters (and ``self.phantom``, ``self.control_rate``)."""
         raise NotImplementedError
+
+    def describe_controller(self, params: Any, mode: str | None) -> str:
+        """One log line about the built controller (override for a shorter, richer one)."""
+        mode_text = f' ({mode} mode)' if mode is not None else ''
+        values = ', '.join(f'{f.name}={getattr(params, f.name)!r}' for f, _ in parameter_fields(params))
+        return f'{type(self.controller).__name__}{mode_text}: {values}'
+
+    # -- parameters -----------------------------------------------------------------------
+    def _declare_core_parameters(self) -> tuple[str | None, Any]:
+        spec = self.spec
+        names = {f.name for f in fields(spec.params)}
+        fixed = {name: getattr(self.node_params, name) for name in spec.node_fields if name in names}
+        defaults = dict(spec.robot_defaults(self.phantom)) if spec.robot_defaults else None
+        if spec.presets:
+            return declare_with_presets(
+                self,
+                spec.params,
+                spec.presets,
+                preset_fields=spec.preset_fields,
+                default_mode=next(iter(spec.presets)),
+                fixed=fixed,
+                defaults=defaults,
+            )
+        return None, declare_dataclass(self, spec.params, defaults=defaults, fixed=fixed)
 
     # -- message callbacks: convert, check, buffer ----------------------------------------
     def _on_poi(self, raw: bytes) -> None:
@@ -194,8 +243,8 @@ class TrackingControllerNode(Node):
     def _gates_ready(self) -> bool:
         if not self._gate_open:
             self._gate_open = (
-                self._command_pub.get_subscription_count() >= self._min_command_subscribers
-                and self._error_pub.get_subscription_count() >= self._min_error_subscribers
+                self._command_pub.get_subscription_count() >= self.node_params.min_command_subscribers
+                and self._error_pub.get_subscription_count() >= self.node_params.min_error_subscribers
             )
         return self._gate_open
 
@@ -248,7 +297,7 @@ class TrackingControllerNode(Node):
         now = time.monotonic()
         if self._waiting_since is None:
             self._waiting_since = now
-        elif now - self._waiting_since > self._stall_report_s:
+        elif now - self._waiting_since > self.node_params.stall_report_period:
             self.get_logger().warning(f'lockstep step waiting for {self.sync.waiting_for()}')
             self._waiting_since = now
 
@@ -257,12 +306,23 @@ class TrackingControllerNode(Node):
         now = time.monotonic()
         if not force and now < self._next_counter_report:
             return
-        self._next_counter_report = now + self._counter_report_s
+        self._next_counter_report = now + self.node_params.counter_report_period
         counters = self.all_counters()
         changed = {k: v for k, v in counters.items() if v and self._reported_counters.get(k) != v}
         if changed:
             self.get_logger().info('counters: ' + ', '.join(f'{k}={v}' for k, v in sorted(changed.items())))
             self._reported_counters.update(changed)
+
+    def _log_core_messages(self) -> None:
+        """Log the core's messages about rejected or adjusted inputs (a few per tick) and count them."""
+        messages = self.controller.pop_messages()
+        if not messages:
+            return
+        self.stats.counters['core_messages'] += len(messages)
+        for text in messages[:MAX_MESSAGES_PER_TICK]:
+            self.get_logger().warning(text)
+        if len(messages) > MAX_MESSAGES_PER_TICK:
+            self.get_logger().warning(f'... and {len(messages) - MAX_MESSAGES_PER_TICK} more (see counters)')
 
     def _warn_once(self, key: str, text: str) -> None:
         self.stats.counters[f'warned_{key}'] += 1
@@ -276,5 +336,5 @@ class TrackingControllerNode(Node):
 
     def destroy_node(self) -> None:
         self._report_counters(force=True)
-        self.stats.write(self._stats_file, self.all_counters())
+        self.stats.write(self.node_params.stats_file, self.all_counters())
         super().destroy_node()

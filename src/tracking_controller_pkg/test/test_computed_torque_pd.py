@@ -1,0 +1,94 @@
+"""Computed-torque PD core: closed loop on the harness's scripted heart, the tracker, bad inputs."""
+
+from dataclasses import replace
+import math
+
+import numpy as np
+import pytest
+
+from robot_sim_pkg.core.kinematics import forward_kinematics
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
+from tracking_common_pkg.core.types import HeartSamples, StepInputs
+from tracking_controller_pkg.controller_harness import harness_plant, scripted_heart
+from tracking_controller_pkg.core.computed_torque_pd import ComputedTorquePd, ComputedTorquePdParams
+from tracking_controller_pkg.core.lockstep_loop import ConstantFrequencies, LoopConfig, run_lockstep
+
+ROBOT = PhantomParams()
+RATE = 1000.0
+
+
+def closed_loop(duration_s=4.0, params=None):
+    stamps, positions = scripted_heart(duration_s)
+    core = ComputedTorquePd(params or ComputedTorquePdParams(control_rate=RATE), ROBOT)
+    config = LoopConfig(control_rate=RATE, duration_s=duration_s)
+    result = run_lockstep(
+        stamps, positions, core, harness_plant(RATE), ConstantFrequencies(2.146, 12.591), config, ROBOT
+    )
+    return stamps, positions, core, result
+
+
+def test_closed_loop_tracks_the_scripted_heart_to_a_fraction_of_its_motion():
+    """2.85 mm RMS of motion; after 1 s the PD follows it within 0.25 mm RMS (measured 0.209 mm,
+    peak 0.283 mm): the lag of a controller without a heart model."""
+    stamps, positions, core, result = closed_loop()
+    t = result.stamps_ns * 1e-9
+    truth = np.column_stack([np.interp(t, stamps * 1e-9, positions[:, i]) for i in range(3)])
+    tip = np.array([forward_kinematics(q, ROBOT) for q in result.theta])
+    error = np.linalg.norm(tip - truth, axis=1)[t >= 1.0]
+    motion = np.linalg.norm(truth, axis=1)[t >= 1.0]
+    rms = float(np.sqrt(np.mean(error**2)))
+    assert rms < 0.25e-3, f'{rms * 1e3:.3f} mm'
+    assert float(error.max()) < 0.35e-3
+    assert rms < 0.1 * float(np.sqrt(np.mean(motion**2)))
+    assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))
+    assert result.counters['safe_commands'] == 0 and core.counters['saturated_steps'] == 0
+    assert core.counters['heart_samples_used'] == np.count_nonzero(stamps <= result.stamps_ns[-1])
+
+
+def test_runs_are_deterministic():
+    a = closed_loop(1.0)[3]
+    b = closed_loop(1.0)[3]
+    assert np.array_equal(a.tau, b.tau) and np.array_equal(a.reference, b.reference)
+
+
+def test_tracker_follows_a_ramp_without_lag():
+    """The alpha-beta tracker is a constant-velocity observer: a POI moving at constant velocity is
+    estimated exactly once the start-up transient has decayed (both poles at exp(-omega_f T))."""
+    core = ComputedTorquePd(ComputedTorquePdParams(), ROBOT)
+    velocity = np.array([5e-3, -3e-3, 2e-3])  # m/s
+    stamps = np.round(np.arange(300) * 1e9 / 257.0).astype(np.int64)
+    for s in stamps:
+        core._track(int(s), velocity * s * 1e-9)
+    np.testing.assert_allclose(core._v, velocity, atol=1e-9)
+    np.testing.assert_allclose(core._y, velocity * stamps[-1] * 1e-9, atol=1e-12)
+
+
+def test_before_any_sample_the_robot_is_held_by_gravity_compensation():
+    core = ComputedTorquePd(ComputedTorquePdParams(), ROBOT)
+    theta = np.array([0.1, 0.2, -0.1])
+    out = core.step(StepInputs(0, theta, np.zeros(3), HeartSamples.empty()))
+    np.testing.assert_array_equal(out.tau, gravity_hold_torque(theta, ROBOT))
+    assert np.all(np.isnan(out.reference)) and core.counters['waiting_for_heart_steps'] == 1
+
+
+def test_unreachable_sample_is_ignored_and_reported_non_finite_state_gets_the_safe_command():
+    core = ComputedTorquePd(ComputedTorquePdParams(), ROBOT)
+    good = HeartSamples(np.array([0]), np.array([[1e-3, 0.0, 0.0]]))
+    core.step(StepInputs(0, np.zeros(3), np.zeros(3), good))
+    far = HeartSamples(np.array([1_000_000]), np.array([[1.0, 0.0, 0.0]]))  # 1 m away
+    out = core.step(StepInputs(1_000_000, np.zeros(3), np.zeros(3), far))
+    assert core.counters['unreachable_heart_samples'] == 1
+    assert any('ignored' in m for m in core.pop_messages())
+    np.testing.assert_allclose(out.reference, [1e-3, 0.0, 0.0])  # the tracker did not move
+    out = core.step(StepInputs(2_000_000, np.array([math.nan, 0.0, 0.0]), np.zeros(3), HeartSamples.empty()))
+    np.testing.assert_array_equal(out.tau, gravity_hold_torque(np.zeros(3), ROBOT))  # last finite pose
+    assert core.counters['non_finite_joint_states'] == 1 and core.counters['safe_commands'] == 1
+
+
+@pytest.mark.parametrize(
+    'field,value',
+    [('feedback_natural_frequency', 0.0), ('tracker_bandwidth', math.nan), ('max_extrapolation', -1.0)],
+)
+def test_invalid_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f'ComputedTorquePdParams.{field}'):
+        replace(ComputedTorquePdParams(), **{field: value})

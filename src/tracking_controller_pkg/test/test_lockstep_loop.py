@@ -1,0 +1,65 @@
+"""The one lockstep loop: estimate order, the safe-command policy, scripted estimates."""
+
+import numpy as np
+import pytest
+
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
+from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate
+from tracking_controller_pkg.controller_harness import harness_plant, scripted_heart
+from tracking_controller_pkg.core.lockstep_loop import (
+    ConstantFrequencies,
+    LoopConfig,
+    ScriptedEstimates,
+    run_lockstep,
+)
+
+ROBOT = PhantomParams()
+
+
+class Recorder:
+    """A controller core that records what it is handed and fails on request."""
+
+    def __init__(self, fail_at=()):
+        self.inputs, self.fail_at, self.counters = [], set(fail_at), {'steps': 0}
+
+    def step(self, inputs):
+        self.inputs.append(inputs)
+        self.counters['steps'] += 1
+        if len(self.inputs) - 1 in self.fail_at:
+            raise RuntimeError('deliberate')
+        return ControlOutput(gravity_hold_torque(inputs.theta, ROBOT), np.zeros(3))
+
+
+def test_inputs_are_canonical_and_failures_get_the_safe_command():
+    stamps, positions = scripted_heart(2.5)
+    core = Recorder(fail_at={5})
+    result = run_lockstep(
+        stamps,
+        positions,
+        core,
+        harness_plant(100.0),
+        ConstantFrequencies(2.0, 12.0),
+        LoopConfig(100.0),
+        ROBOT,
+    )
+    assert len(core.inputs) == result.stamps_ns.size == 250
+    handed = np.concatenate([i.heart.stamps_ns for i in core.inputs])
+    np.testing.assert_array_equal(handed, stamps[stamps <= result.stamps_ns[-1]])
+    for i in core.inputs:
+        assert np.all(i.heart.stamps_ns <= i.stamp_ns)
+    applied_at = {e.stamp_ns: i.stamp_ns for i in core.inputs for e in i.estimates}
+    assert applied_at == {1_000_000_000: 1_010_000_000, 2_000_000_000: 2_010_000_000}
+    assert [e.stamp_ns for e in result.estimates] == [1_000_000_000, 2_000_000_000]
+    assert result.counters['safe_commands'] == 1
+    np.testing.assert_array_equal(result.tau[5], gravity_hold_torque(result.theta[5], ROBOT))
+
+
+def test_scripted_estimates_must_cover_every_boundary():
+    stamps, positions = scripted_heart(2.5)
+    only_first = ScriptedEstimates(
+        [FrequencyEstimate(1_000_000_000, 2.0, 12.0, 0.0, 'ok', 'fitted', 'fitted')]
+    )
+    with pytest.raises(ValueError, match='no estimate for boundary t_b=2000000000 ns'):
+        run_lockstep(
+            stamps, positions, Recorder(), harness_plant(100.0), only_first, LoopConfig(100.0), ROBOT
+        )
