@@ -2,7 +2,7 @@
 experiment:
   bag: 'bags/short_heart'
   controller: 'output_regulator'
-  controllers: ['output_regulator', 'mpc_controller']
+  controllers: ['output_regulator', 'mpc_controller', 'computed_torque_pd']
   duration: 0.0
   control_rate: 1000.0
   lockstep: true

@@ -17,8 +17,9 @@ from .runner import GraphRunner, print_progress
 from .scoring import format_table, score_run
 
 #: Accuracy bars (RMS tracking error after the transient, mm) from the controllers' issues and
-#: their engineers' measurements (src/mpc_pkg/README.md); --check exits 5 when one is missed.
-ACCURACY_BARS_MM = {'output_regulator': 0.15, 'mpc_controller': 0.20}
+#: their engineers' measurements (src/mpc_pkg/README.md, src/tracking_controller_pkg/README.md);
+#: --check exits 5 when one is missed.
+ACCURACY_BARS_MM = {'output_regulator': 0.15, 'mpc_controller': 0.20, 'computed_torque_pd': 0.45}
 EXIT_MISSED_BAR = 5
 
 

@@ -17,8 +17,12 @@ from pathlib import Path
 
 import yaml
 
-CONTROLLERS = ('output_regulator', 'mpc_controller')
-CONTROLLER_PACKAGES = {'output_regulator': 'regulator_pkg', 'mpc_controller': 'mpc_pkg'}
+CONTROLLERS = ('output_regulator', 'mpc_controller', 'computed_torque_pd')
+CONTROLLER_PACKAGES = {
+    'output_regulator': 'regulator_pkg',
+    'mpc_controller': 'mpc_pkg',
+    'computed_torque_pd': 'tracking_controller_pkg',
+}
 NODE_PACKAGES = {
     'heart_source': 'heart_motion_pkg',
     'frequency_estimator': 'heart_motion_pkg',
@@ -94,7 +98,7 @@ class Experiment:
 
     Attributes:
         bag: heart bag directory (absolute).
-        controller: 'output_regulator' or 'mpc_controller'.
+        controller: one of ``CONTROLLERS``.
         controllers: controllers ``compare`` runs.
         duration: simulated time [s]; 0 = the bag's duration (last minus first sample stamp).
         control_rate: robot_sim and controller rate [Hz].

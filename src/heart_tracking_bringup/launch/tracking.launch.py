@@ -1,6 +1,6 @@
 """Launch the tracking graph with ``ros2 launch heart_tracking_bringup tracking.launch.py``.
 
-Arguments: controller (output_regulator | mpc_controller), bag (heart bag directory),
+Arguments: controller (output_regulator | mpc_controller | computed_torque_pd), bag (heart bag directory),
 duration [s] (robot_sim; 0 = run until stopped -- give the bag's duration to stop with it),
 control_rate [Hz], lockstep (true | false), record (true | false), bag_out (recorder output).
 Parameters come from the installed config/ (share/heart_tracking_bringup/config): phantom.yaml,
@@ -20,7 +20,11 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-CONTROLLER_PACKAGES = {'output_regulator': 'regulator_pkg', 'mpc_controller': 'mpc_pkg'}
+CONTROLLER_PACKAGES = {
+    'output_regulator': 'regulator_pkg',
+    'mpc_controller': 'mpc_pkg',
+    'computed_torque_pd': 'tracking_controller_pkg',
+}
 
 
 def _as_bool(text: str) -> bool:
@@ -129,7 +133,7 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument(
                 'controller',
                 default_value='output_regulator',
-                description='output_regulator | mpc_controller',
+                description='output_regulator | mpc_controller | computed_torque_pd',
             ),
             DeclareLaunchArgument(
                 'bag', default_value='bags/benchmark_heart', description='heart bag directory'

@@ -1,1 +1,1 @@
-"""Shared contract of the heart tracking graph: topic names, QoS, message conversions, lockstep timing and input synchronisation, controller node base."""
+"""Shared contract of the heart tracking graph: topic names, QoS, message conversions, lockstep timing and input synchronisation, parameter, stats and main() helpers."""

@@ -1,7 +1,7 @@
 """The simulated PHANToM 1.5: eq. (6) integrated at a fixed control period with saturated torque.
 
 ``PhantomPlant`` is the one object every simulation uses: the ``robot_sim`` node, the controller
-tests and the offline closed loop (``heart_tracking_bringup.core.offline_loop``).  Calling
+tests and the offline closed loop (``tracking_controller_pkg.core.lockstep_loop``).  Calling
 ``step(tau)`` with the same torques from the same initial state gives the same floats whoever
 calls it, which is what makes the ROS graph reproducible offline to the last bit.
 
