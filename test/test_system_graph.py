@@ -128,10 +128,10 @@ def test_graph_equals_offline_loop_and_runs_are_identical(tmp_path):
     offline = _offline_regulator(duration)
     assert record.joint_t.size == offline.stamps_ns.size == 4000
     np.testing.assert_array_equal(np.round(record.joint_t * 1e9).astype(np.int64), offline.stamps_ns)
-    from heart_tracking_bringup.core.metrics import tip_positions
+    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
-    tip_graph = tip_positions(record.theta)
-    tip_offline = tip_positions(offline.theta)
+    tip_graph = forward_kinematics_rows(record.theta)
+    tip_offline = forward_kinematics_rows(offline.theta)
     assert np.max(np.abs(tip_graph - tip_offline)) <= 1e-9
     np.testing.assert_allclose(record.tau, offline.tau, rtol=0, atol=1e-9)
     assert len(record.estimate_t) == len(offline.estimates)

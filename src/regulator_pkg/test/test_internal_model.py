@@ -3,12 +3,6 @@
 import numpy as np
 import pytest
 
-from regulator_pkg.core.batch_kinematics import (
-    forward_kinematics_rows,
-    inverse_kinematics_rows,
-    jacobian_rows,
-    second_derivative_rows,
-)
 from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies, propagate
 from regulator_pkg.core.internal_model import (
     gamma,
@@ -19,16 +13,8 @@ from regulator_pkg.core.internal_model import (
     rho_inverse,
     rho_inverse_differential,
 )
-from regulator_pkg.core.scalar_robot import joint_motion
-from robot_sim_pkg.core.kinematics import (
-    KinematicsError,
-    forward_kinematics,
-    inverse_kinematics,
-    jacobian,
-    jacobian_derivative,
-    kinematic_hessian,
-)
-from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics, joint_torques
+from robot_sim_pkg.core.kinematics import inverse_kinematics, jacobian
+from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics
 
 ROBOT = PhantomParams()
 OMEGAS = harmonic_frequencies(2.146, 12.591, ExosystemParams(2, 3, 1))
@@ -40,47 +26,6 @@ def heart_state(rng, scale=1.0):
     pos = rng.normal(scale=1.5e-3 * scale, size=(N + 1, 3))
     vel = rng.normal(scale=1.5e-3 * scale, size=(N, 3)) * OMEGAS[:, None]
     return pos, vel
-
-
-def test_batch_kinematics_match_robot_sim():
-    rng = np.random.default_rng(0)
-    theta = rng.uniform(-0.4, 0.4, size=(6, 3))
-    a, b = rng.normal(size=(6, 3)), rng.normal(size=(6, 3))
-    fk = forward_kinematics_rows(theta, ROBOT)
-    jac = jacobian_rows(theta, ROBOT)
-    h_ab = second_derivative_rows(theta, a, b, ROBOT)
-    for i, q in enumerate(theta):
-        np.testing.assert_allclose(fk[i], forward_kinematics(q, ROBOT), atol=1e-15)
-        np.testing.assert_allclose(jac[i], jacobian(q, ROBOT), atol=1e-15)
-        np.testing.assert_allclose(
-            h_ab[i], np.einsum('ijk,j,k->i', kinematic_hessian(q, ROBOT), a[i], b[i]), atol=1e-14
-        )
-    np.testing.assert_allclose(
-        inverse_kinematics_rows(fk, ROBOT), np.array([inverse_kinematics(p, ROBOT) for p in fk]), atol=1e-14
-    )
-
-
-def test_batch_inverse_kinematics_rejects_unreachable_rows():
-    with pytest.raises(KinematicsError):
-        inverse_kinematics_rows(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), ROBOT)
-
-
-def test_scalar_robot_matches_robot_sim():
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        q, dq, ddq = rng.uniform(-0.3, 0.3, 3), rng.normal(size=3), rng.normal(size=3)
-        np.testing.assert_allclose(
-            joint_torques(tuple(q), tuple(dq), tuple(ddq), ROBOT),
-            inverse_dynamics(q, dq, ddq, ROBOT),
-            atol=1e-15,
-        )
-        y = forward_kinematics(q, ROBOT)
-        yd = jacobian(q, ROBOT) @ dq
-        ydd = jacobian(q, ROBOT) @ ddq + jacobian_derivative(q, dq, ROBOT) @ dq
-        th, dth, ddth = joint_motion(tuple(y), tuple(yd), tuple(ydd), ROBOT)
-        np.testing.assert_allclose(th, q, atol=1e-13)
-        np.testing.assert_allclose(dth, dq, atol=1e-12)
-        np.testing.assert_allclose(ddth, ddq, atol=1e-11)
 
 
 def test_rho_is_inverted_by_eq_35():

@@ -1,4 +1,4 @@
-"""Scores of one recorded run: tracking error, torque effort, estimator error (numpy only).
+"""Scores of one recorded run: tracking error, torque effort, estimator error (numpy/scipy only).
 
 Tracking error is scored at the *heart truth sample times* (the paper's Figs. 3 and 5 plot the
 error at the 257 Hz data rate): the robot tip at a truth time t is p(theta(t)) with theta(t) the
@@ -21,9 +21,10 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 
-from robot_sim_pkg.core.kinematics import forward_kinematics
-from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams, gravity_vector
+from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams, gravity_vector_rows
 
 M_TO_MM = 1e3
 
@@ -51,11 +52,10 @@ class MetricsParams:
 def hermite_interpolate(
     t_knots: np.ndarray, x: np.ndarray, dx: np.ndarray, t_query: np.ndarray
 ) -> np.ndarray:
-    """Piecewise cubic Hermite interpolant of samples ``x`` (n, d) with derivatives ``dx`` (n, d).
+    """Piecewise cubic Hermite interpolant of samples ``x`` (n, d) with derivatives ``dx`` (n, d)
+    (``scipy.interpolate.CubicHermiteSpline``).
 
     ``t_knots`` (n,) strictly increasing [s]; ``t_query`` (m,) inside [t_knots[0], t_knots[-1]].
-    On [t_i, t_i+1] with h = t_i+1 - t_i and s = (t - t_i) / h:
-    x(t) = h00(s) x_i + h h10(s) dx_i + h01(s) x_i+1 + h h11(s) dx_i+1.
     """
     t_knots = np.asarray(t_knots, dtype=float)
     x = np.asarray(x, dtype=float).reshape(t_knots.size, -1)
@@ -70,14 +70,7 @@ def hermite_interpolate(
             f'hermite_interpolate: query times [{t_query.min()}, {t_query.max()}] s outside the knots '
             f'[{t_knots[0]}, {t_knots[-1]}] s'
         )
-    i = np.clip(np.searchsorted(t_knots, t_query, side='right') - 1, 0, t_knots.size - 2)
-    h = (t_knots[i + 1] - t_knots[i])[:, None]
-    s = ((t_query - t_knots[i]) / h[:, 0])[:, None]
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    return h00 * x[i] + h * h10 * dx[i] + h01 * x[i + 1] + h * h11 * dx[i + 1]
+    return CubicHermiteSpline(t_knots, x, dx, axis=0, extrapolate=False)(t_query)
 
 
 @dataclass(frozen=True)
@@ -107,11 +100,6 @@ def _peak(values: np.ndarray) -> float:
     return float(np.max(np.abs(values))) if values.size else math.nan
 
 
-def tip_positions(theta: np.ndarray, robot: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
-    """p(theta) for each row of ``theta`` (n, 3) [m]."""
-    return np.array([forward_kinematics(q, robot) for q in np.asarray(theta, dtype=float).reshape(-1, 3)])
-
-
 def tracking_score(
     t_joint: np.ndarray,
     theta: np.ndarray,
@@ -134,7 +122,7 @@ def tracking_score(
     inside = (t_truth >= t_joint[0]) & (t_truth <= t_joint[-1])
     times = t_truth[inside]
     theta_at = hermite_interpolate(t_joint, theta, dtheta, times)
-    error = tip_positions(theta_at, params.robot) - y_truth[inside]
+    error = forward_kinematics_rows(theta_at, params.robot) - y_truth[inside]
     norm_mm = np.linalg.norm(error, axis=1) * M_TO_MM
     after = norm_mm[times >= t_truth[0] + params.transient_s] if t_truth.size else norm_mm[:0]
     return TrackingScore(
@@ -176,7 +164,7 @@ def effort_score(theta: np.ndarray, tau: np.ndarray, robot: PhantomParams = DEFA
         raise ValueError(f'effort_score: {theta.shape[0]} joint states but {tau.shape[0]} torques')
     if tau.shape[0] == 0:
         raise ValueError('effort_score: no torques to score')
-    gravity = np.array([gravity_vector(q, robot) for q in theta])
+    gravity = gravity_vector_rows(theta, robot)
     dynamic = tau - gravity
     limit = np.array(robot.torque_continuous)
     return EffortScore(

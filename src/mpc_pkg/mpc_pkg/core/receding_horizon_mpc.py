@@ -27,7 +27,8 @@ one matrix product, a = K_ref (Y_hat - P_free) + K_prev a_{-1}.
 
 Constraints: the peak torque limits |tau_i| <= tau_max,i on every move of the control horizon,
 with the model frozen at the current state (tau_i = B a_i + c, B = M J^-1, c = C dtheta + N - B Jdot
-dtheta).  When the unconstrained moves respect them (the usual case), they are the solution;
+dtheta; C dtheta + N is ``joint_torques`` at zero acceleration, Jdot dtheta = H[dtheta, dtheta] is
+``hessian_product``).  When the unconstrained moves respect them (the usual case), they are the solution;
 otherwise the same cost is minimised over the torques x = (tau_0 .. tau_{N_u-1}) with box bounds
 by ``box_qp.solve_box_qp``, warm-started from the previous constrained solution shifted by one
 move.  Only tau_0 is applied (receding horizon), every control step.
@@ -47,14 +48,8 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
-from robot_sim_pkg.core.phantom_model import (
-    PhantomParams,
-    coriolis_matrix,
-    gravity_hold_torque,
-    gravity_vector,
-    inertia_matrix,
-)
+from robot_sim_pkg.core.kinematics import forward_kinematics, hessian_product, jacobian
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, inertia_matrix, joint_torques
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
 from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
@@ -217,10 +212,9 @@ class RecedingHorizonMpc:
         v0 = jac @ dtheta
         mass = inertia_matrix(theta, self.robot)
         b = mass @ jac_inv  # tau = B a + c
-        c = (
-            coriolis_matrix(theta, dtheta, self.robot) @ dtheta
-            + gravity_vector(theta, self.robot)
-            - b @ (jacobian_derivative(theta, dtheta, self.robot) @ dtheta)
+        q, dq = theta.tolist(), dtheta.tolist()
+        c = np.subtract(  # C dtheta + N - B Jdot dtheta, Jdot dtheta = H[dtheta, dtheta]
+            joint_torques(q, dq, (0.0, 0.0, 0.0), self.robot), b @ hessian_product(q, dq, dq, self.robot)
         )
 
         m = self.matrices

@@ -31,24 +31,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot_sim_pkg.core.phantom_model import PhantomParams, inverse_dynamics
-
-from .batch_kinematics import (
+from robot_sim_pkg.core.kinematics import (
+    arm_terms_rows,
     forward_kinematics_rows,
+    hessian_product_rows,
+    hessian_product_terms,
     inverse_kinematics_rows,
-    jacobian_rows,
-    second_derivative_rows,
+    jacobian_product_rows,
+    jacobian_product_terms,
+    jacobian_solve_rows,
+    jacobian_solve_terms,
+    joint_motion,
 )
+from robot_sim_pkg.core.phantom_model import PhantomParams, joint_torques
 
 INTERNAL_MODELS = ('exact', 'linearised')
 
 
 def _with_zero_row(rows: np.ndarray) -> np.ndarray:
     return np.vstack((np.zeros((1, 3)), rows))
-
-
-def _solve_rows(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    return np.linalg.solve(jac, rhs[:, :, None])[:, :, 0]
 
 
 def partial_sums(positions: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +63,7 @@ def rho(
     """z = rho(w), the inverse of eq. (35). Raises ``KinematicsError`` outside the workspace."""
     y_sum, yd_sum = partial_sums(positions, velocities)
     z_sum = inverse_kinematics_rows(y_sum, params)
-    v_sum = _with_zero_row(_solve_rows(jacobian_rows(z_sum[1:], params), yd_sum[1:]))
+    v_sum = _with_zero_row(jacobian_solve_rows(z_sum[1:], yd_sum[1:], params))
     return np.diff(z_sum, axis=0, prepend=0.0), np.diff(v_sum, axis=0)
 
 
@@ -71,7 +72,7 @@ def rho_inverse(z_pos: np.ndarray, z_vel: np.ndarray, params: PhantomParams) -> 
     z_sum = np.cumsum(z_pos, axis=0)
     v_sum = _with_zero_row(np.cumsum(z_vel, axis=0))
     y_sum = forward_kinematics_rows(z_sum, params)
-    yd_sum = np.einsum('nij,nj->ni', jacobian_rows(z_sum, params), v_sum)
+    yd_sum = jacobian_product_rows(z_sum, v_sum, params)
     return np.diff(y_sum, axis=0, prepend=0.0), np.diff(yd_sum, axis=0)
 
 
@@ -84,9 +85,10 @@ def rho_inverse_differential(
     v_sum = _with_zero_row(np.cumsum(z_vel, axis=0))
     dz_sum = np.cumsum(dz_pos, axis=0)
     dv_sum = _with_zero_row(np.cumsum(dz_vel, axis=0))
-    jac = jacobian_rows(z_sum, params)
-    dy_sum = np.einsum('nij,nj->ni', jac, dz_sum)
-    dyd_sum = np.einsum('nij,nj->ni', jac, dv_sum) + second_derivative_rows(z_sum, dz_sum, v_sum, params)
+    dy_sum = jacobian_product_rows(z_sum, dz_sum, params)
+    dyd_sum = jacobian_product_rows(z_sum, dv_sum, params) + hessian_product_rows(
+        z_sum, dz_sum, v_sum, params
+    )
     return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
 
 
@@ -107,37 +109,14 @@ def observer_correction(
 
     Raises ``KinematicsError`` if a partial sum of w is outside the workspace.
     """
-    l1, l2 = params.l1, params.l2
     y_sum = np.cumsum(positions, axis=0)
     yd_sum = _with_zero_row(np.cumsum(velocities, axis=0))
     z_sum = inverse_kinematics_rows(y_sum, params)
-    s1, c1 = np.sin(z_sum[:, 0]), np.cos(z_sum[:, 0])
-    s2, c2 = np.sin(z_sum[:, 1]), np.cos(z_sum[:, 1])
-    s3, c3 = np.sin(z_sum[:, 2]), np.cos(z_sum[:, 2])
-    r = l1 * c2 + l2 * s3
-    r2, r3 = -l1 * s2, l2 * c3
-    a22, a23, a32, a33 = r2, r3, l1 * c2, l2 * s3
-    det = a22 * a33 - a23 * a32  # -l1 l2 cos(t2 - t3), nonzero away from the elbow singularity
-    # V_i = J(Z_i)^-1 Yd_i by the Jacobian's structure (scalar_robot.joint_motion)
-    va = c1 * yd_sum[:, 0] - s1 * yd_sum[:, 2]
-    vb = s1 * yd_sum[:, 0] + c1 * yd_sum[:, 2]
-    v1 = va / r
-    v2 = (vb * a33 - a23 * yd_sum[:, 1]) / det
-    v3 = (a22 * yd_sum[:, 1] - a32 * vb) / det
-    e1, e2, e3 = (float(v) for v in theta_measured - z_sum[-1])
-    # J(Z_i) e and H(Z_i)[e, V_i]
-    dr_e = r2 * e2 + r3 * e3
-    je = np.column_stack((c1 * r * e1 + s1 * dr_e, a32 * e2 + a33 * e3, -s1 * r * e1 + c1 * dr_e))
-    dr_v = r2 * v2 + r3 * v3
-    ddr = -l1 * c2 * e2 * v2 - l2 * s3 * e3 * v3
-    cross = e1 * dr_v + v1 * dr_e
-    he = np.column_stack(
-        (
-            -s1 * r * e1 * v1 + c1 * cross + s1 * ddr,
-            l2 * c3 * e3 * v3 - l1 * s2 * e2 * v2,
-            -c1 * r * e1 * v1 - s1 * cross + c1 * ddr,
-        )
-    )
+    arm = arm_terms_rows(z_sum, params)  # evaluated once for the three products below
+    v = jacobian_solve_terms(arm, (yd_sum[:, 0], yd_sum[:, 1], yd_sum[:, 2]))  # V_i = J(Z_i)^-1 Yd_i
+    e = tuple(float(x) for x in theta_measured - z_sum[-1])
+    je = np.column_stack(jacobian_product_terms(arm, e))  # J(Z_i) e
+    he = np.column_stack(hessian_product_terms(arm, e, v))  # H(Z_i)[e, V_i]
     dy_sum = gain_pos_sums[:, None] * je
     dyd_sum = gain_vel_sums[:, None] * je + gain_pos_sums[:, None] * he
     return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
@@ -151,8 +130,8 @@ def phi(
     v_sum = _with_zero_row(np.cumsum(z_vel, axis=0))
     positions, _ = rho_inverse(z_pos, z_vel, params)
     ydd_sum = _with_zero_row(np.cumsum(-(omegas**2)[:, None] * positions[1:], axis=0))
-    rhs = ydd_sum - second_derivative_rows(z_sum, v_sum, v_sum, params)
-    dv_sum = _with_zero_row(_solve_rows(jacobian_rows(z_sum[1:], params), rhs[1:]))
+    rhs = ydd_sum - hessian_product_rows(z_sum, v_sum, v_sum, params)
+    dv_sum = _with_zero_row(jacobian_solve_rows(z_sum[1:], rhs[1:], params))
     dz_pos = np.vstack((np.zeros((1, 3)), z_vel))
     return dz_pos, np.diff(dv_sum, axis=0)
 
@@ -168,13 +147,8 @@ def joint_reference(
     y = positions.sum(axis=0)
     yd = velocities.sum(axis=0)
     ydd = -(omegas**2) @ positions[1:]
-    theta = inverse_kinematics_rows(y[None, :], params)
-    jac = jacobian_rows(theta, params)[0]
-    dtheta = np.linalg.solve(jac, yd)
-    ddtheta = np.linalg.solve(
-        jac, ydd - second_derivative_rows(theta, dtheta[None, :], dtheta[None, :], params)[0]
-    )
-    return theta[0], dtheta, ddtheta
+    theta, dtheta, ddtheta = joint_motion(tuple(y.tolist()), tuple(yd.tolist()), tuple(ydd.tolist()), params)
+    return np.array(theta), np.array(dtheta), np.array(ddtheta)
 
 
 def linearised_joint_reference(
@@ -190,7 +164,7 @@ def gamma(z_pos: np.ndarray, z_vel: np.ndarray, omegas: np.ndarray, params: Phan
     _, dz_vel = phi(z_pos, z_vel, omegas, params)
     theta = z_pos.sum(axis=0)
     dtheta = z_vel.sum(axis=0)
-    return inverse_dynamics(theta, dtheta, dz_vel.sum(axis=0), params)
+    return np.array(joint_torques(theta, dtheta, dz_vel.sum(axis=0), params))
 
 
 __all__ = [

@@ -127,25 +127,63 @@ class PhantomParams:
 DEFAULT_PARAMS = PhantomParams()
 
 
+def _dynamics_terms(t2, t3, w1, w2, w3, params: PhantomParams, xp=math) -> tuple:
+    """The configuration-dependent terms of eq. (6) (theta1 does not enter), by components:
+
+        M11 = I0 + I1 cos 2t2 + I2 cos 2t3 + 2 I3 cos t2 sin t3,   M23 = -I3 sin(t2 - t3),
+        a = dM11/dt2 = -2 I1 sin 2t2 - 2 I3 sin t2 sin t3,  b = dM11/dt3 = -2 I2 sin 2t3 + 2 I3 cos t2 cos t3,
+        dM23/dt3 = -dM23/dt2 = I3 cos(t2 - t3),  N2 = T0 cos t2,  N3 = T1 sin t3 (or cos t3),
+
+    and C(theta, dtheta) dtheta = (h1, h2, h3) expanded from the Christoffel symbols of M:
+
+        h1 = (a dt2 + b dt3) dt1,  h2 = I3 cos(t2 - t3) dt3^2 - a dt1^2 / 2,  h3 = -I3 cos(t2 - t3) dt2^2 - b dt1^2 / 2.
+
+    Returns (M11, M23, a, b, I3 cos(t2 - t3), h1, h2, h3, N2, N3) as floats (``xp = math``: one
+    configuration, no numpy per-call overhead) or arrays (``xp = numpy``: many); M22 = I4 and
+    M33 = I5 are constants.
+    """
+    i0, i1, i2, i3, _, _ = params.inertia
+    g0, g1 = params.gravity
+    s2, c2 = xp.sin(t2), xp.cos(t2)
+    s3, c3 = xp.sin(t3), xp.cos(t3)
+    m11 = i0 + i1 * xp.cos(2.0 * t2) + i2 * xp.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
+    m23 = -i3 * xp.sin(t2 - t3)
+    a = -2.0 * i1 * xp.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
+    b = -2.0 * i2 * xp.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
+    i3_cd = i3 * xp.cos(t2 - t3)
+    w1_sq = w1 * w1
+    h1 = (a * w2 + b * w3) * w1
+    h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
+    h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
+    n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
+    return m11, m23, a, b, i3_cd, h1, h2, h3, g0 * c2, n3
+
+
+def _torque_terms(t2, t3, w, acc, params: PhantomParams, xp=math) -> tuple:
+    """tau = M ddtheta + C dtheta + N by components (floats or arrays, as ``_dynamics_terms``)."""
+    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, *w, params, xp)
+    a1, a2, a3 = acc
+    _, _, _, _, i4, i5 = params.inertia
+    return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + n2, m23 * a2 + i5 * a3 + h3 + n3
+
+
 def inertia_matrix(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """M(theta) of eq. (6), Table 1 [kg m^2]."""
     _, t2, t3 = theta
-    i0, i1, i2, i3, i4, i5 = params.inertia
-    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * math.cos(t2) * math.sin(t3)
-    m23 = -i3 * math.sin(t2 - t3)
+    m11, m23 = _dynamics_terms(t2, t3, 0.0, 0.0, 0.0, params)[:2]
+    _, _, _, _, i4, i5 = params.inertia
     return np.array([[m11, 0.0, 0.0], [0.0, i4, m23], [0.0, m23, i5]])
 
 
 def inertia_partials(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """dM/dtheta_k stacked as an array of shape (3, 3, 3): ``out[k] = dM/dtheta_k``."""
     _, t2, t3 = theta
-    _, i1, i2, i3, _, _ = params.inertia
+    _, _, a, b, i3_cd = _dynamics_terms(t2, t3, 0.0, 0.0, 0.0, params)[:5]
     out = np.zeros((3, 3, 3))
-    out[1, 0, 0] = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * math.sin(t2) * math.sin(t3)
-    out[2, 0, 0] = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * math.cos(t2) * math.cos(t3)
-    c23 = math.cos(t2 - t3)
-    out[1, 1, 2] = out[1, 2, 1] = -i3 * c23
-    out[2, 1, 2] = out[2, 2, 1] = i3 * c23
+    out[1, 0, 0] = a
+    out[2, 0, 0] = b
+    out[1, 1, 2] = out[1, 2, 1] = -i3_cd
+    out[2, 1, 2] = out[2, 2, 1] = i3_cd
     return out
 
 
@@ -154,7 +192,8 @@ def coriolis_matrix(
 ) -> np.ndarray:
     """C(theta, dtheta) from Christoffel symbols of M [N m s]; Mdot - 2C is skew-symmetric.
 
-    C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k.
+    C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k (the general definition, the
+    reference the closed form ``_dynamics_terms`` of ``joint_torques`` is tested against).
     """
     dm = inertia_partials(theta, params)  # dm[k, i, j] = dM_ij / dq_k
     dq = np.asarray(dtheta, dtype=float)
@@ -167,9 +206,14 @@ def coriolis_matrix(
 def gravity_vector(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """N(theta) of eq. (6) [N m] in the configured ``gravity_form``."""
     _, t2, t3 = theta
-    t0, t1 = params.gravity
-    n3 = t1 * (math.sin(t3) if params.gravity_form == 'kinematic' else math.cos(t3))
-    return np.array([0.0, t0 * math.cos(t2), n3])
+    return np.array([0.0, *_dynamics_terms(t2, t3, 0.0, 0.0, 0.0, params)[8:]])
+
+
+def gravity_vector_rows(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+    """N(theta) for each row of ``theta`` (n, 3) [rad] -> (n, 3) [N m]."""
+    theta = np.asarray(theta, dtype=float).reshape(-1, 3)
+    n2, n3 = _dynamics_terms(theta[:, 1], theta[:, 2], 0.0, 0.0, 0.0, params, np)[8:]
+    return np.column_stack((np.zeros(theta.shape[0]), n2, n3))
 
 
 def gravity_hold_torque(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
@@ -181,13 +225,35 @@ def gravity_hold_torque(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAM
 def inverse_dynamics(
     theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
 ) -> np.ndarray:
-    """tau = M ddtheta + C dtheta + N (eq. 6, and the feedforward c(w) of eq. 33) [N m]."""
+    """tau = M ddtheta + C dtheta + N (eq. 6, and the feedforward c(w) of eq. 33) [N m], in matrix
+    form (C from the Christoffel symbols): the reference ``joint_torques`` is tested against."""
     dq = np.asarray(dtheta, dtype=float)
     return (
         inertia_matrix(theta, params) @ np.asarray(ddtheta, dtype=float)
         + coriolis_matrix(theta, dq, params) @ dq
         + gravity_vector(theta, params)
     )
+
+
+def joint_torques(
+    theta: tuple[float, float, float],
+    dtheta: tuple[float, float, float],
+    ddtheta: tuple[float, float, float],
+    params: PhantomParams = DEFAULT_PARAMS,
+) -> tuple[float, float, float]:
+    """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
+    configuration without numpy's per-call overhead (the controllers' per-step budget)."""
+    _, t2, t3 = theta
+    return _torque_terms(t2, t3, dtheta, ddtheta, params)
+
+
+def joint_torques_rows(
+    theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
+    """``joint_torques`` for each row of ``theta``, ``dtheta``, ``ddtheta`` (n, 3) -> (n, 3) [N m]."""
+    theta, dtheta, ddtheta = (np.asarray(v, dtype=float).reshape(-1, 3) for v in (theta, dtheta, ddtheta))
+    terms = _torque_terms(theta[:, 1], theta[:, 2], dtheta.T, ddtheta.T, params, np)
+    return np.column_stack(terms)
 
 
 def forward_dynamics(
@@ -216,35 +282,6 @@ def kinetic_energy(theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams 
     return 0.5 * float(dq @ inertia_matrix(theta, params) @ dq)
 
 
-def _scalar_terms(t2: float, t3: float, w1: float, w2: float, w3: float, params: PhantomParams):
-    """M11, M23, C(theta, dtheta) dtheta = (h1, h2, h3) and N = (0, n2, n3) in Python floats.
-
-    C dtheta is expanded from the Christoffel symbols of M:
-
-        h1 = (a dt2 + b dt3) dt1
-        h2 = I3 cos(t2 - t3) dt3^2 - a dt1^2 / 2
-        h3 = -I3 cos(t2 - t3) dt2^2 - b dt1^2 / 2
-
-    with a = dM11/dt2 = -2 I1 sin 2t2 - 2 I3 sin t2 sin t3 and
-    b = dM11/dt3 = -2 I2 sin 2t3 + 2 I3 cos t2 cos t3 (theta1 does not enter).
-    """
-    i0, i1, i2, i3, _, _ = params.inertia
-    g0, g1 = params.gravity
-    s2, c2 = math.sin(t2), math.cos(t2)
-    s3, c3 = math.sin(t3), math.cos(t3)
-    cd = math.cos(t2 - t3)
-    m11 = i0 + i1 * math.cos(2.0 * t2) + i2 * math.cos(2.0 * t3) + 2.0 * i3 * c2 * s3
-    m23 = -i3 * math.sin(t2 - t3)
-    a = -2.0 * i1 * math.sin(2.0 * t2) - 2.0 * i3 * s2 * s3
-    b = -2.0 * i2 * math.sin(2.0 * t3) + 2.0 * i3 * c2 * c3
-    w1_sq = w1 * w1
-    h1 = (a * w2 + b * w3) * w1
-    h2 = i3 * cd * w3 * w3 - 0.5 * a * w1_sq
-    h3 = -i3 * cd * w2 * w2 - 0.5 * b * w1_sq
-    n3 = g1 * (s3 if params.gravity_form == 'kinematic' else c3)
-    return m11, m23, h1, h2, h3, g0 * c2, n3
-
-
 def joint_accelerations(
     t2: float,
     t3: float,
@@ -262,29 +299,13 @@ def joint_accelerations(
     Agrees with ``forward_dynamics`` to rounding (test_phantom_model.py: 1e-12 relative) at a tenth
     of the cost; the plant integrates with it.
     """
-    m11, m23, h1, h2, h3, n2, n3 = _scalar_terms(t2, t3, w1, w2, w3, params)
+    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, w1, w2, w3, params)
     _, _, _, _, i4, i5 = params.inertia
     r1 = u1 - h1
     r2 = u2 - h2 - n2
     r3 = u3 - h3 - n3
     det = i4 * i5 - m23 * m23
     return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
-
-
-def joint_torques(
-    theta: tuple[float, float, float],
-    dtheta: tuple[float, float, float],
-    ddtheta: tuple[float, float, float],
-    params: PhantomParams = DEFAULT_PARAMS,
-) -> tuple[float, float, float]:
-    """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
-    configuration without numpy's per-call overhead (the controllers' per-step budget)."""
-    _, t2, t3 = theta
-    w1, w2, w3 = dtheta
-    a1, a2, a3 = ddtheta
-    m11, m23, h1, h2, h3, n2, n3 = _scalar_terms(t2, t3, w1, w2, w3, params)
-    _, _, _, _, i4, i5 = params.inertia
-    return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + n2, m23 * a2 + i5 * a3 + h3 + n3
 
 
 def forward_dynamics_closed_form(
@@ -317,11 +338,13 @@ __all__ = [
     'forward_dynamics_closed_form',
     'gravity_hold_torque',
     'gravity_vector',
+    'gravity_vector_rows',
     'inertia_matrix',
     'inertia_partials',
     'inverse_dynamics',
     'joint_accelerations',
     'joint_torques',
+    'joint_torques_rows',
     'kinetic_energy',
     'potential_energy',
 ]

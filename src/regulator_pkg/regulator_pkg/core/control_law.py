@@ -1,0 +1,137 @@
+"""Control law of eq. (42) with feedforward, soft start and the peak-torque limit.
+
+    tau = gamma(z) + K_1 (theta - R_1 z) + K_2 (dtheta - R_2 z),
+    K_1 = -omega_n^2 M(0),  K_2 = -2 zeta omega_n M(0)
+
+(negative definite: the paper's sign convention puts the minus sign in the gains). gamma(z) of
+eq. (41) is the inverse dynamics ``joint_torques`` on the joint reference at t_k + command_lead
+(half a control period by default: the middle of the interval over which the zero-order-held
+torque acts); R_1 z and R_2 z at t_k follow from it by Taylor (``shift_back``).
+
+Departure: the velocity and acceleration references are the exact time derivatives of R_1 z
+along the observer trajectory (R_2 z plus the held correction R_1 G e, ``HarmonicObserver.sums_at``),
+so the robot is asked for a motion consistent with its position reference; with R_2 z as printed
+the innovation makes them inconsistent and the benchmark error grows (oracle run, 12 harmonics,
+omega_n = 150 rad/s: 0.165 -> 0.220 mm).
+
+Soft start: the reference is blended from the robot's configuration at the first sample to R_1 z
+with a quintic (C^2) ramp over ``soft_start_duration``, exact derivatives included. The torque is
+clipped at the peak limits; nothing in the regulator integrates the tracking error (the internal
+model is driven by the heart measurement only), so clipping cannot wind up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector, inertia_matrix, joint_torques
+from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
+
+from .quintic_ramp import quintic_ramp
+from .regulator_params import RegulatorParams
+
+Vec3 = tuple[float, float, float]
+
+
+def shift_back(x: Vec3, dx: Vec3, ddx: Vec3, h: float) -> tuple[Vec3, Vec3]:
+    """(x, dx/dt) a time h earlier by second-order Taylor: x - h dx + h^2/2 ddx, dx - h ddx.
+
+    At h = 0.5 ms the error, h^3/6 and h^2/2 times the reference's jerk, is below 1e-8 rad on the
+    benchmark heart."""
+    return (
+        tuple(x[i] - h * dx[i] + 0.5 * h * h * ddx[i] for i in range(3)),
+        tuple(dx[i] - h * ddx[i] for i in range(3)),
+    )
+
+
+class ControlLaw:
+    """Eq. (42) on a joint reference, with soft start and peak-torque clipping.
+
+    Args:
+        params: the regulator's parameters (feedback, command lead, soft start).
+        phantom: the controller's PHANToM model (M(0) for the gains, inverse dynamics, limits).
+        count: ``count(name, message=None)`` records a handled condition (``saturated_steps``).
+    """
+
+    def __init__(self, params: RegulatorParams, phantom: PhantomParams, count: Callable[..., None]) -> None:
+        self.phantom = phantom
+        self._count = count
+        m0 = inertia_matrix(np.zeros(3), phantom)
+        wn, zeta = params.feedback_natural_frequency, params.feedback_damping_ratio
+        self.k1 = -wn * wn * m0
+        self.k2 = -2.0 * zeta * wn * m0
+        self._gains = np.hstack((self.k1, self.k2))  # [K_1 K_2] on the error (theta - R_1 z, dtheta - R_2 z)
+        self.lead_ns = seconds_to_ns(params.command_lead)
+        self.lead_s = ns_to_seconds(self.lead_ns)
+        self._soft_start_s = params.soft_start_duration
+        self._peak = tuple(float(v) for v in phantom.torque_peak)
+        self._start_ns: int | None = None
+        self._theta_start = (0.0, 0.0, 0.0)
+
+    @property
+    def started(self) -> bool:
+        return self._start_ns is not None
+
+    def start(self, t_ns: int, theta: Vec3) -> None:
+        """Begin the soft start from the robot's configuration ``theta`` at t_ns."""
+        self._start_ns = t_ns
+        self._theta_start = tuple(float(v) for v in theta)
+
+    def torque(
+        self,
+        t_ns: int,
+        theta: Vec3,
+        dtheta: Vec3,
+        reference: tuple[Vec3, Vec3],
+        feedforward_reference: tuple[Vec3, Vec3, Vec3],
+    ) -> np.ndarray:
+        """tau of eq. (42) [N m], before clipping.
+
+        ``reference`` = (R_1 z, R_2 z) at t_ns; ``feedforward_reference`` = (R_1 z, R_2 z, Phi(z))
+        at t_ns + lead, for gamma; both blended by the soft start. Vectors are float triples (the
+        per-step path: numpy's per-call overhead would dominate on three numbers)."""
+        th_c, dth_c, _ = self._soft_start(t_ns, *reference, feedforward_reference[2])
+        ff = joint_torques(*self._soft_start(t_ns + self.lead_ns, *feedforward_reference), self.phantom)
+        return np.add(ff, self._gains @ np.subtract((*theta, *dtheta), (*th_c, *dth_c)))
+
+    def _soft_start(self, t_ns: int, th: Vec3, dth: Vec3, ddth: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+        """Blend theta_start -> reference with the quintic ramp sigma, exact derivatives:
+        theta_c = theta_0 + sigma d, dtheta_c = sigma dtheta + sigma' d,
+        ddtheta_c = sigma ddtheta + 2 sigma' dtheta + sigma'' d, with d = theta_ref - theta_0."""
+        duration = self._soft_start_s
+        elapsed = ns_to_seconds(t_ns - self._start_ns)
+        if duration <= 0.0 or elapsed >= duration:
+            return th, dth, ddth
+        sig, dsig, ddsig = quintic_ramp(elapsed / duration)
+        dsig /= duration
+        ddsig /= duration * duration
+        th0 = self._theta_start
+        d = [th[i] - th0[i] for i in range(3)]
+        return (
+            tuple(th0[i] + sig * d[i] for i in range(3)),
+            tuple(sig * dth[i] + dsig * d[i] for i in range(3)),
+            tuple(sig * ddth[i] + 2.0 * dsig * dth[i] + ddsig * d[i] for i in range(3)),
+        )
+
+    def clip(self, tau: np.ndarray) -> np.ndarray:
+        """tau clipped at the peak limits (``saturated_steps`` counted when a joint was clipped) [N m]."""
+        values = tau.tolist()
+        clipped = [min(max(v, -lim), lim) for v, lim in zip(values, self._peak)]
+        if clipped != values:
+            self._count('saturated_steps')
+        return np.array(clipped)
+
+    def hold(self, theta: np.ndarray, dtheta: np.ndarray | None) -> np.ndarray:
+        """The safe command: gravity compensation plus damping K_2 dtheta at ``theta`` (zero if
+        that is non-finite), clipped [N m]."""
+        tau = gravity_vector(theta, self.phantom)
+        if dtheta is not None:
+            tau = tau + self.k2 @ dtheta
+        if not np.all(np.isfinite(tau)):
+            tau = np.zeros(3)
+        return self.clip(tau)
+
+
+__all__ = ['ControlLaw', 'shift_back']
