@@ -213,10 +213,12 @@ class PreviousCyclePredictor:
         """delta [m]: mean one-period difference of the latest m samples (zero without correction)."""
         if not self.params.offset_correction or self.status() != PREVIOUS_CYCLE:
             return np.zeros(3)
+        period = self.period_s
+        assert period is not None  # status() is PREVIOUS_CYCLE only with a period
         m = min(self.params.offset_samples, self._end - self._start)
         t_last = self._t[self._end - m : self._end]
         y_last = self._y[self._end - m : self._end]
-        return np.mean(y_last - self._interp(t_last - self.period_s, smooth=True), axis=0)
+        return np.mean(y_last - self._interp(t_last - period, smooth=True), axis=0)
 
     def predict(self, t_query: np.ndarray) -> tuple[np.ndarray, str]:
         """Predicted POI (m, 3) [m] at times ``t_query`` (m,) [s], and the status used.
@@ -230,6 +232,7 @@ class PreviousCyclePredictor:
         if status != PREVIOUS_CYCLE:
             return np.tile(self._y[self._end - 1], (t_query.size, 1)), status
         period = self.period_s
+        assert period is not None  # status() is PREVIOUS_CYCLE only with a period
         t_s = self._t[self._end - 1]
         n_periods = np.maximum(1.0, np.ceil((t_query - t_s) / period))
         if not self.params.offset_correction:

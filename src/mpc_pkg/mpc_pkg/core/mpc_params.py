@@ -5,8 +5,10 @@ Symbols as in ``receding_horizon_mpc``'s module docstring (q, r, s, N, N_u).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 import math
+from typing import Any
 
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 
@@ -178,7 +180,7 @@ class MpcParams:
 #: tuned: acceleration (effort) weight instead of the increment weight, 9-sample centred
 #:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py as
 #:   the point that beats the paper mode on both tracking error and torque effort.
-PRESETS = {
+PRESETS: Mapping[str, Mapping[str, Any]] = {
     'tuned': dict(
         horizon_s=0.05,
         control_horizon_steps=0,

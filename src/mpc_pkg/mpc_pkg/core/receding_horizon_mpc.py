@@ -295,6 +295,7 @@ class RecedingHorizonMpc:
         if result.status == MAX_ITERATIONS:
             self._counters['solver_max_iterations'] += 1
         self._clear_condition('infeasible')
+        assert result.x is not None  # solve_box_qp gives x for every status but INFEASIBLE
         solution = result.x.reshape(nu, 3)
         self._warm_start = solution
         return solution[0]

@@ -28,21 +28,24 @@ import numpy as np
 
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector, inertia_matrix, joint_torques
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
+from tracking_common_pkg.core.types import FloatTriple, Vector3
 
 from .quintic_ramp import quintic_ramp
 from .regulator_params import RegulatorParams
 
-Vec3 = tuple[float, float, float]
 
-
-def shift_back(x: Vec3, dx: Vec3, ddx: Vec3, h: float) -> tuple[Vec3, Vec3]:
+def shift_back(x: Vector3, dx: Vector3, ddx: Vector3, h: float) -> tuple[FloatTriple, FloatTriple]:
     """(x, dx/dt) a time h earlier by second-order Taylor: x - h dx + h^2/2 ddx, dx - h ddx.
 
     At h = 0.5 ms the error, h^3/6 and h^2/2 times the reference's jerk, is below 1e-8 rad on the
     benchmark heart."""
     return (
-        tuple(x[i] - h * dx[i] + 0.5 * h * h * ddx[i] for i in range(3)),
-        tuple(dx[i] - h * ddx[i] for i in range(3)),
+        (
+            x[0] - h * dx[0] + 0.5 * h * h * ddx[0],
+            x[1] - h * dx[1] + 0.5 * h * h * ddx[1],
+            x[2] - h * dx[2] + 0.5 * h * h * ddx[2],
+        ),
+        (dx[0] - h * ddx[0], dx[1] - h * ddx[1], dx[2] - h * ddx[2]),
     )
 
 
@@ -68,24 +71,25 @@ class ControlLaw:
         self._soft_start_s = params.soft_start_duration
         self._peak = tuple(float(v) for v in phantom.torque_peak)
         self._start_ns: int | None = None
-        self._theta_start = (0.0, 0.0, 0.0)
+        self._theta_start: FloatTriple = (0.0, 0.0, 0.0)
 
     @property
     def started(self) -> bool:
         return self._start_ns is not None
 
-    def start(self, t_ns: int, theta: Vec3) -> None:
+    def start(self, t_ns: int, theta: Vector3) -> None:
         """Begin the soft start from the robot's configuration ``theta`` at t_ns."""
         self._start_ns = t_ns
-        self._theta_start = tuple(float(v) for v in theta)
+        t1, t2, t3 = theta
+        self._theta_start = (float(t1), float(t2), float(t3))
 
     def torque(
         self,
         t_ns: int,
-        theta: Vec3,
-        dtheta: Vec3,
-        reference: tuple[Vec3, Vec3],
-        feedforward_reference: tuple[Vec3, Vec3, Vec3],
+        theta: Vector3,
+        dtheta: Vector3,
+        reference: tuple[FloatTriple, FloatTriple],
+        feedforward_reference: tuple[FloatTriple, FloatTriple, FloatTriple],
     ) -> np.ndarray:
         """tau of eq. (42) [N m], before clipping.
 
@@ -96,10 +100,14 @@ class ControlLaw:
         ff = joint_torques(*self._soft_start(t_ns + self.lead_ns, *feedforward_reference), self.phantom)
         return np.add(ff, self._gains @ np.subtract((*theta, *dtheta), (*th_c, *dth_c)))
 
-    def _soft_start(self, t_ns: int, th: Vec3, dth: Vec3, ddth: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+    def _soft_start(
+        self, t_ns: int, th: FloatTriple, dth: FloatTriple, ddth: FloatTriple
+    ) -> tuple[FloatTriple, FloatTriple, FloatTriple]:
         """Blend theta_start -> reference with the quintic ramp sigma, exact derivatives:
         theta_c = theta_0 + sigma d, dtheta_c = sigma dtheta + sigma' d,
         ddtheta_c = sigma ddtheta + 2 sigma' dtheta + sigma'' d, with d = theta_ref - theta_0."""
+        # ``torque`` (the only caller) needs ``start`` first: OutputRegulator.step calls it.
+        assert self._start_ns is not None, 'ControlLaw.torque before ControlLaw.start'
         duration = self._soft_start_s
         elapsed = ns_to_seconds(t_ns - self._start_ns)
         if duration <= 0.0 or elapsed >= duration:
@@ -107,12 +115,18 @@ class ControlLaw:
         sig, dsig, ddsig = quintic_ramp(elapsed / duration)
         dsig /= duration
         ddsig /= duration * duration
-        th0 = self._theta_start
-        d = [th[i] - th0[i] for i in range(3)]
+        a1, a2, a3 = self._theta_start
+        d1, d2, d3 = th[0] - a1, th[1] - a2, th[2] - a3
+        v1, v2, v3 = dth
+        j1, j2, j3 = ddth
         return (
-            tuple(th0[i] + sig * d[i] for i in range(3)),
-            tuple(sig * dth[i] + dsig * d[i] for i in range(3)),
-            tuple(sig * ddth[i] + 2.0 * dsig * dth[i] + ddsig * d[i] for i in range(3)),
+            (a1 + sig * d1, a2 + sig * d2, a3 + sig * d3),
+            (sig * v1 + dsig * d1, sig * v2 + dsig * d2, sig * v3 + dsig * d3),
+            (
+                sig * j1 + 2.0 * dsig * v1 + ddsig * d1,
+                sig * j2 + 2.0 * dsig * v2 + ddsig * d2,
+                sig * j3 + 2.0 * dsig * v3 + ddsig * d3,
+            ),
         )
 
     def clip(self, tau: np.ndarray) -> np.ndarray:

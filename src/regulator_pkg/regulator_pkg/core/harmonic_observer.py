@@ -38,7 +38,7 @@ from robot_sim_pkg.core.kinematics import (
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
-from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
+from tracking_common_pkg.core.types import FloatTriple, FrequencyEstimate, HeartSamples
 
 from .exosystem import active_oscillators, harmonic_frequencies, observer_gain, propagate
 from .internal_model import observer_correction
@@ -49,6 +49,8 @@ from .regulator_params import RegulatorParams
 RAMP_UPDATE_S = 0.05
 
 Count = Callable[..., None]
+#: (position, velocity, acceleration) as float triples.
+Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
 
 
 class HarmonicObserver:
@@ -137,7 +139,7 @@ class HarmonicObserver:
             self._reanchor(stamp_ns)
             self._last_sample_ns = stamp_ns
             if self._ramp_start_ns is not None:
-                self._ramp_decay(stamp_ns)
+                self._ramp_decay(ns_to_seconds(stamp_ns - self._ramp_start_ns))
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
             except (KinematicsError, np.linalg.LinAlgError) as exc:
@@ -173,11 +175,11 @@ class HarmonicObserver:
         e_theta = theta_meas - self._pos.sum(axis=0)
         return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
 
-    def _ramp_decay(self, stamp_ns: int) -> None:
-        """Start-up: decay rate from observer_initial_decay_rate to observer_decay_rate along a
-        quintic ramp over observer_settling_time; G is redesigned every RAMP_UPDATE_S."""
+    def _ramp_decay(self, elapsed: float) -> None:
+        """Start-up, ``elapsed`` [s] after the ramp began: decay rate from observer_initial_decay_rate
+        to observer_decay_rate along a quintic ramp over observer_settling_time; G is redesigned
+        every RAMP_UPDATE_S."""
         p = self.params
-        elapsed = ns_to_seconds(stamp_ns - self._ramp_start_ns)
         if elapsed < self._ramp_next_update_s:
             return
         self._ramp_next_update_s = elapsed + RAMP_UPDATE_S
@@ -191,18 +193,21 @@ class HarmonicObserver:
         self._design_gains()
 
     # -- propagation ----------------------------------------------------------------------
-    def _hold_s(self, t_ns: int) -> float:
+    def _hold_s(self, t_ns: int, anchor_ns: int) -> float:
         """How long [s] after the anchor the held correction acts, up to t_ns."""
         return min(
-            max(ns_to_seconds(self._hold_until_ns - self.anchor_ns), 0.0),
-            ns_to_seconds(t_ns - self.anchor_ns),
+            max(ns_to_seconds(self._hold_until_ns - anchor_ns), 0.0),
+            ns_to_seconds(t_ns - anchor_ns),
         )
 
     def _propagated(self, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
         """State at t_ns >= anchor: eq. (43) with the correction G e of the last sample held
         (until ``max_correction_interval`` after it), then the free flow of the internal model."""
-        dt = ns_to_seconds(t_ns - self.anchor_ns)
-        hold = self._hold_s(t_ns)
+        anchor_ns = self.anchor_ns
+        # Callers: _reanchor (checks the anchor) and sums_at (asked only once ``started``).
+        assert anchor_ns is not None, 'observer state before the first heart sample'
+        dt = ns_to_seconds(t_ns - anchor_ns)
+        hold = self._hold_s(t_ns, anchor_ns)
         pos, vel = self._pos, self._vel
         if hold > 0.0:
             pos, vel = propagate(pos, vel, self._omegas, hold, self._corr_pos, self._corr_vel)
@@ -301,7 +306,10 @@ class HarmonicObserver:
         if t_ns > self._hold_until_ns:
             pos, vel = self._propagated(t_ns)  # sensor gap: correction over, free flow (rare)
             return pos.sum(axis=0), vel.sum(axis=0), -(om * om) @ pos[1:]
-        dt = ns_to_seconds(t_ns - self.anchor_ns)
+        anchor_ns = self.anchor_ns
+        # The first sample sets the anchor; the owner asks for output only once ``started``.
+        assert anchor_ns is not None, 'observer output before the first heart sample'
+        dt = ns_to_seconds(t_ns - anchor_ns)
         c = np.cos(om * dt)
         s = np.sin(om * dt)
         om_sq, minus_om, minus_om_sq = self._omega_powers
@@ -312,13 +320,14 @@ class HarmonicObserver:
         sums[1] += self._corr_pos[0]
         return sums[0], sums[1], sums[2]
 
-    def joint_reference_at(self, t_ns: int) -> tuple[tuple, tuple | None]:
+    def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion | None]:
         """((theta_ref, dtheta_ref, ddtheta_ref), (y, dy/dt, d2y/dt2)) at t_ns: R_1 z, R_2 z,
         Phi(z) of eqs. (38)-(40), and (exact model only, else None) the POI estimate Q w_hat with
         its derivatives, as float triples.
 
         Raises ``KinematicsError`` if the exact model's Q w_hat is outside the workspace."""
-        sums = tuple(tuple(v.tolist()) for v in self.sums_at(t_ns))
+        position, velocity, acceleration = self.sums_at(t_ns)
+        sums = (tuple(position.tolist()), tuple(velocity.tolist()), tuple(acceleration.tolist()))
         if self._exact:
             return joint_motion(*sums, self.phantom), sums
         return sums, None
@@ -331,7 +340,7 @@ class HarmonicObserver:
         return forward_kinematics(position_sum, self.phantom)
 
 
-def _partner(omegas: np.ndarray, active: np.ndarray, i: int, sep: float) -> int | None:
+def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: float) -> int | None:
     for j in np.flatnonzero(active):
         if abs(omegas[i] - omegas[j]) < sep:
             return int(j)

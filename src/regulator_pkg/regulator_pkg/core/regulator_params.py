@@ -6,8 +6,10 @@ eq. (43); the control law of eq. (42) with K_1 = -omega_n^2 M(0), K_2 = -2 zeta 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 import math
+from typing import Any
 
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 
@@ -192,7 +194,7 @@ PRESET_FIELDS = (
     'observer_initial_decay_rate',
     'observer_settling_time',
 )
-MODE_PRESETS = {
+MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
         **{name: getattr(_EXOSYSTEM_DEFAULTS, name) for name in ORDER_FIELDS},
         'observer_decay_rate': 1.0,

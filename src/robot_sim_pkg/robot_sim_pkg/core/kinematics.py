@@ -16,7 +16,8 @@ One implementation of each formula, two kinds of entry point:
   no numpy per-call overhead -- the controllers' per-step budget) and on numpy arrays
   (``arm_terms_rows``: the columns of an (n, 3) array of configurations); components may
   broadcast (one vector against many configurations).
-* scalar entry points take one configuration theta (3,) [rad] (``forward_kinematics``,
+* scalar entry points take one configuration theta [rad] as a float triple, list or (3,) array
+  (``Vector3``: ``forward_kinematics``,
   ``jacobian``, ``kinematic_hessian``, ``jacobian_derivative``, ``hessian_product``,
   ``inverse_kinematics``, ``joint_motion``); batch entry points (``*_rows``) take rows of an
   (n, 3) array (the internal model's N + 1 partial sums of eq. 35, the metrics).
@@ -28,13 +29,16 @@ from __future__ import annotations
 
 import math
 from types import SimpleNamespace
-from typing import NamedTuple
+from typing import Generic, NamedTuple, TypeVar
 
 import numpy as np
 
+from tracking_common_pkg.core.types import FloatTriple, Vector3
+
 from .phantom_model import DEFAULT_PARAMS, PhantomParams
 
-Vec3 = tuple[float, float, float]
+#: What the terms are: Python floats (one configuration) or numpy arrays (many).
+_Terms = TypeVar('_Terms', float, np.ndarray)
 _UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
@@ -42,21 +46,21 @@ class KinematicsError(ValueError):
     """A position outside the workspace, or too close to a kinematic singularity."""
 
 
-class ArmTerms(NamedTuple):
-    """The configuration terms every formula below is written in: floats (one configuration) or
-    arrays (many).
+class ArmTerms(NamedTuple, Generic[_Terms]):
+    """The configuration terms every formula below is written in: floats (one configuration,
+    ``ArmTerms[float]``) or arrays (many, ``ArmTerms[np.ndarray]``).
 
     s1, c1 = sin t1, cos t1; r = l1 cos t2 + l2 sin t3 (the tip's distance from the t1 axis);
     r2 = dr/dt2 = -l1 sin t2, r3 = dr/dt3 = l2 cos t3; y2 = dy/dt2 = l1 cos t2, y3 = dy/dt3 = l2 sin t3.
     """
 
-    s1: float | np.ndarray
-    c1: float | np.ndarray
-    r: float | np.ndarray
-    r2: float | np.ndarray
-    r3: float | np.ndarray
-    y2: float | np.ndarray
-    y3: float | np.ndarray
+    s1: _Terms
+    c1: _Terms
+    r: _Terms
+    r2: _Terms
+    r3: _Terms
+    y2: _Terms
+    y3: _Terms
 
 
 def _arm_terms(s1, c1, s2, c2, s3, c3, params: PhantomParams) -> ArmTerms:
@@ -64,7 +68,7 @@ def _arm_terms(s1, c1, s2, c2, s3, c3, params: PhantomParams) -> ArmTerms:
     return ArmTerms(s1, c1, l1 * c2 + l2 * s3, -l1 * s2, l2 * c3, l1 * c2, l2 * s3)
 
 
-def arm_terms(theta, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms:
+def arm_terms(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms[float]:
     """``ArmTerms`` of one configuration (3,) [rad], in Python floats (math.sin / cos)."""
     t1, t2, t3 = theta
     return _arm_terms(
@@ -72,7 +76,7 @@ def arm_terms(theta, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms:
     )
 
 
-def arm_terms_rows(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms:
+def arm_terms_rows(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms[np.ndarray]:
     """``ArmTerms`` of each row of ``theta`` (n, 3) [rad], as (n,) arrays."""
     t1, t2, t3 = theta[:, 0], theta[:, 1], theta[:, 2]
     return _arm_terms(np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2), np.sin(t3), np.cos(t3), params)
@@ -177,24 +181,26 @@ def _inverse_kinematics_terms(x, y, z, position, params: PhantomParams, margin: 
 
 
 # -- one configuration ----------------------------------------------------------------------------
-def forward_kinematics(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def forward_kinematics(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """Tip position p(theta) [m], eq. (9)."""
     return np.array(tip_position_terms(arm_terms(theta, params), params))
 
 
-def jacobian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def jacobian(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """J(theta) = dp/dtheta [m/rad], shape (3, 3)."""
     arm = arm_terms(theta, params)
     columns = [jacobian_product_terms(arm, e) for e in _UNIT]
     return np.array(columns).T.copy()
 
 
-def hessian_product(theta: np.ndarray, a, b, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def hessian_product(
+    theta: Vector3, a: Vector3, b: Vector3, params: PhantomParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """H(theta)[a, b] [m] (``hessian_product_terms``); with a = b = dtheta: dJ/dt dtheta."""
     return np.array(hessian_product_terms(arm_terms(theta, params), tuple(a), tuple(b)))
 
 
-def kinematic_hessian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
+def kinematic_hessian(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """Second derivatives H[i, j, k] = d^2 p_i / dtheta_j dtheta_k [m/rad^2], shape (3, 3, 3)."""
     arm = arm_terms(theta, params)
     h = np.array([[hessian_product_terms(arm, ej, ek) for ek in _UNIT] for ej in _UNIT])
@@ -202,7 +208,7 @@ def kinematic_hessian(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS)
 
 
 def jacobian_derivative(
-    theta: np.ndarray, dtheta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS
+    theta: Vector3, dtheta: Vector3, params: PhantomParams = DEFAULT_PARAMS
 ) -> np.ndarray:
     """dJ/dt = sum_k dJ/dtheta_k dtheta_k [m/s per rad], shape (3, 3): column k is H[e_k, dtheta]."""
     arm = arm_terms(theta, params)
@@ -211,7 +217,7 @@ def jacobian_derivative(
 
 
 def inverse_kinematics(
-    position: np.ndarray, params: PhantomParams = DEFAULT_PARAMS, singularity_margin: float = 1e-3
+    position: Vector3, params: PhantomParams = DEFAULT_PARAMS, singularity_margin: float = 1e-3
 ) -> np.ndarray:
     """Closed-form theta = p^-1(position) [rad] on the branch r > 0, |t3 - t2| < pi/2.
 
@@ -222,14 +228,18 @@ def inverse_kinematics(
     return np.array(_inverse_kinematics_floats(position, params, singularity_margin))
 
 
-def _inverse_kinematics_floats(position, params: PhantomParams, singularity_margin: float) -> Vec3:
+def _inverse_kinematics_floats(
+    position: Vector3, params: PhantomParams, singularity_margin: float
+) -> FloatTriple:
     x, y, z = (float(v) for v in position)
     if not all(math.isfinite(v) for v in (x, y, z)):
         raise KinematicsError(f'inverse_kinematics: non-finite position {position!r}')
     return _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _FLOAT_MATH)
 
 
-def joint_motion(y: Vec3, yd: Vec3, ydd: Vec3, params: PhantomParams) -> tuple[Vec3, Vec3, Vec3]:
+def joint_motion(
+    y: Vector3, yd: Vector3, ydd: Vector3, params: PhantomParams
+) -> tuple[FloatTriple, FloatTriple, FloatTriple]:
     """Joint position, velocity and acceleration that move the tip along (y, dy/dt, d2y/dt2), in
     Python floats (the control step's path):
 

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from tracking_common_pkg.core.parameter_fields import parameter
+from tracking_common_pkg.core.types import FloatTriple, Vector3
 
 GRAVITY_FORMS = ('kinematic', 'paper_table')
 
@@ -136,7 +137,10 @@ class PhantomParams:
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f'PhantomParams: unknown parameter(s) {unknown}; known: {sorted(known)}')
-        return cls(**{k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()})
+        fields_values: dict[str, Any] = {
+            k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()
+        }
+        return cls(**fields_values)
 
     def with_changes(self, **changes: Any) -> PhantomParams:
         """A validated copy with some fields replaced (e.g. for model-mismatch experiments)."""
@@ -180,7 +184,8 @@ def _dynamics_terms(t2, t3, w1, w2, w3, params: PhantomParams, xp=math) -> tuple
 
 def _torque_terms(t2, t3, w, acc, params: PhantomParams, xp=math) -> tuple:
     """tau = M ddtheta + C dtheta + N by components (floats or arrays, as ``_dynamics_terms``)."""
-    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, *w, params, xp)
+    w1, w2, w3 = w  # not f(*w, params): mypy cannot know w has 3 entries ("too many arguments")
+    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, w1, w2, w3, params, xp)
     a1, a2, a3 = acc
     _, _, _, _, i4, i5 = params.inertia
     return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + n2, m23 * a2 + i5 * a3 + h3 + n3
@@ -255,11 +260,8 @@ def inverse_dynamics(
 
 
 def joint_torques(
-    theta: tuple[float, float, float],
-    dtheta: tuple[float, float, float],
-    ddtheta: tuple[float, float, float],
-    params: PhantomParams = DEFAULT_PARAMS,
-) -> tuple[float, float, float]:
+    theta: Vector3, dtheta: Vector3, ddtheta: Vector3, params: PhantomParams = DEFAULT_PARAMS
+) -> FloatTriple:
     """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
     configuration without numpy's per-call overhead (the controllers' per-step budget)."""
     _, t2, t3 = theta

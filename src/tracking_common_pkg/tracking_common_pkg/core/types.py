@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 import math
 
 import numpy as np
+
+#: One 3-vector (a point [m], a joint configuration [rad], ...) in Python floats: what the per-step
+#: scalar code (``kinematics.joint_motion``, the regulator's control law) passes around.
+FloatTriple = tuple[float, float, float]
+#: A 3-vector as the scalar entry points accept it: a float triple, a list or a (3,) array (they
+#: only unpack or index it, so one formula serves all three).
+Vector3 = Sequence[float] | np.ndarray
 
 ESTIMATE_STATUSES = ('ok', 'held', 'initial', 'unavailable')
 FREQUENCY_STATUSES = ('fitted', 'held', 'initial', 'unavailable')
