@@ -8,6 +8,7 @@ _ws_had_u=0; case $- in *u*) _ws_had_u=1; set +u;; esac
 # shellcheck disable=SC1091
 . "$_ws_root/install/local_setup.bash"
 [ "$_ws_had_u" = 1 ] && set -u
-export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST  # always: nothing we start leaves this machine
+unset ROS_STATIC_PEERS
 export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 unset _ws_had_u

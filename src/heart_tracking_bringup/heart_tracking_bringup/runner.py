@@ -15,8 +15,10 @@ Output directory layout::
     <out>/params/<node>.yaml the runner's parameters for the node (given after config/<node>.yaml)
     <out>/run.json        the experiment, timings, counts and exit status
 
-Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
-crashed or stalled, 4 the recorder's counts differ from the publishers', 130 interrupted.
+Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, a parameter a node refused:
+the node's own exit code 2, a ROS_DOMAIN_ID that is invalid or leased by another run, a foreign
+publisher on the run's topics, see ``graph_guard``), 3 a node crashed (any other non-zero code) or
+stalled, 4 the recorder's counts differ from the publishers', 130 interrupted.
 """
 
 from __future__ import annotations
@@ -35,8 +37,9 @@ import time
 import yaml
 
 from tracking_common_pkg.ros_env import (
+    DomainTakenError,
     ProcessGroup,
-    lease_domain_id,
+    claim_domain,
     loopback_env,
     package_executable,
     ros_args,
@@ -210,16 +213,21 @@ class GraphRunner:
             result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
             return result
         result.sim_duration_s = duration
+        # A domain_id given to the runner is the caller's (leased by it); a user's ROS_DOMAIN_ID
+        # is leased like a free one, so two runs never share a domain.
+        lease, domain = None, self.domain_id
+        if domain is None:
+            try:
+                lease, domain = claim_domain(os.environ.get('ROS_DOMAIN_ID'))
+            except (ValueError, DomainTakenError) as exc:
+                result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
+                return result
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / 'stats').mkdir(exist_ok=True)
-        lease = None
-        domain = self.domain_id
-        user_domain = os.environ.get('ROS_DOMAIN_ID')
-        if domain is None and not user_domain:
-            lease = lease_domain_id()
-            domain = lease.domain_id
         env = loopback_env(domain, self.out_dir / 'logs' / 'ros')
-        result.domain_id = int(env['ROS_DOMAIN_ID']) if env.get('ROS_DOMAIN_ID') else None
+        if lease is not None:
+            lease.mark(env)
+        result.domain_id = domain
         self._say(
             f'  ROS_DOMAIN_ID={result.domain_id} ({env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}); '
             f'node logs in {self.out_dir / "logs"}'
@@ -296,6 +304,8 @@ class GraphRunner:
     def _failed(self, result: RunResult, proc, what: str) -> None:
         tail = proc.log_tail(25)
         result.exit_code = EXIT_NODE_FAILED
+        if proc.poll() == EXIT_BAD_INPUT:  # run_node: the node refused its configuration
+            result.exit_code, what = EXIT_BAD_INPUT, 'refused its configuration'
         result.message = (
             f'{proc.name} {what} (exit code {proc.poll()}); last lines of {proc.log_path}:\n'
             + '\n'.join('    ' + line for line in tail.splitlines())
@@ -308,8 +318,18 @@ class GraphRunner:
             return {}
 
     def _run_graph(self, result: RunResult, duration: float) -> None:
+        from .graph_guard import GraphGuard
+
+        guard = GraphGuard(int(result.domain_id or 0), self.experiment.controller)
+        try:
+            self._run_guarded(result, duration, guard)
+        finally:
+            guard.close()
+
+    def _run_guarded(self, result: RunResult, duration: float, guard) -> None:
         exp = self.experiment
         procs = {}
+        guard.check(())  # before anything of ours exists, every publisher is foreign
         for node in self.nodes():
             procs[node] = self._start(node, duration)
             result.pids[node] = procs[node].pid
@@ -325,6 +345,7 @@ class GraphRunner:
                     return
             if robot.poll() == 0:
                 break
+            guard.check(result.pids.values())
             now = time.monotonic()
             steps = self._recorder_counts().get('/joint_states', 0)
             if steps and t_first_step is None:

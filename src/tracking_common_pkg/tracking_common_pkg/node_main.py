@@ -44,6 +44,24 @@ def spin_until_shutdown(executor) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def node_name_of(make_node: Callable[[], Node]) -> str:
+    """The ROS node name ``make_node`` builds, for messages printed before the node exists.
+
+    Looked up as: ``make_node.NODE_NAME``, ``make_node.spec.node_name`` (controllers), the defining
+    module's ``NODE_NAME``, else the executable's name (executable and node names agree).
+    """
+    module = sys.modules.get(getattr(make_node, '__module__', '') or '')
+    spec = getattr(make_node, 'spec', None)
+    for name in (
+        getattr(make_node, 'NODE_NAME', None),
+        getattr(spec, 'node_name', None),
+        getattr(module, 'NODE_NAME', None),
+    ):
+        if isinstance(name, str) and name:
+            return name
+    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else 'node'
+
+
 def run_node(
     make_node: Callable[[], Node],
     args=None,
@@ -53,14 +71,16 @@ def run_node(
     """Init, build the node, spin until shutdown (or until the node says it is done); return the exit code.
 
     * A configuration error (``config_errors`` raised by the constructor: invalid parameters, a
-      bad bag or scenario) is printed and exits with code 2; nothing is spun.
+      bad bag or scenario) is printed as ``[<node name>] invalid configuration: <why>`` and exits
+      with code 2; nothing is spun. Exit code 2 means exactly this (the runner reports it as a
+      bad input, not as a node failure).
     * A node that finishes by itself (robot_sim after its last step) has a ``finished`` rclpy
       ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
     * SIGINT/SIGTERM shut the context down: the node's ``destroy_node`` (which writes its
       ``stats_file``) still runs.
     """
     rclpy.init(args=args)
-    name = getattr(make_node, 'NODE_NAME', getattr(make_node, '__name__', 'node'))
+    name = node_name_of(make_node)
     try:
         node = make_node()
     except config_errors as exc:
@@ -69,6 +89,7 @@ def run_node(
         return 2
     executor = make_executor()
     executor.add_node(node)
+    node.get_logger().info(f'executor: {type(executor).__name__}')
     finished = getattr(node, 'finished', None)
     try:
         if finished is None:

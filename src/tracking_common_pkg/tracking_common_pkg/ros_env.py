@@ -5,7 +5,7 @@ Used by the runner (``cardiac``) and by the pytest fixtures in ``tracking_common
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 from dataclasses import dataclass, field
 import fcntl
 import os
@@ -17,7 +17,13 @@ from typing import IO
 
 #: Domain ids handed out here (Linux port ranges allow 0..101 with the default participant range).
 DOMAIN_RANGE = range(1, 102)
+#: Every ROS_DOMAIN_ID a user may give (ROS 2 accepts 0..232 on Linux).
+USER_DOMAIN_RANGE = range(0, 233)
 _LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp')) / 'heart_tracking_domain_locks'
+
+
+class DomainTakenError(RuntimeError):
+    """A user-given ROS_DOMAIN_ID is leased by another run or test of ours on this machine."""
 
 
 class DomainLease:
@@ -33,21 +39,93 @@ class DomainLease:
             self._handle.close()
             self._handle = None
 
+    def mark(self, env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+        """Record in ``env`` that this process holds the lease (children then do not re-lease it)."""
+        env[LEASE_HOLDER_ENV] = f'{self.domain_id}:{os.getpid()}'
+        return env
 
-def lease_domain_id(start: int | None = None) -> DomainLease:
-    """Take a ROS_DOMAIN_ID no other process of ours holds (tests and runs may go concurrently)."""
+
+def _try_lock(domain_id: int) -> DomainLease | None:
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    handle = open(_LOCK_DIR / f'{domain_id}.lock', 'w')  # noqa: SIM115 - held until release()
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    return DomainLease(domain_id, handle)
+
+
+def lease_domain_id(start: int | None = None, *, domain_id: int | str | None = None) -> DomainLease:
+    """Take a ROS_DOMAIN_ID no other process of ours holds (tests and runs may go concurrently).
+
+    With ``domain_id`` (a user's choice, e.g. their ``ROS_DOMAIN_ID``) exactly that id is leased:
+    ``ValueError`` if it is not an integer in 0..232, ``DomainTakenError`` if another run or test
+    of ours holds it (two experiments on one domain would answer each other's ``/clock``).
+    """
+    if domain_id is not None:
+        text = str(domain_id).strip()
+        if not text.isdigit() or int(text) not in USER_DOMAIN_RANGE:
+            raise ValueError(f'ROS_DOMAIN_ID must be an integer in 0..232, got {domain_id!r}')
+        lease = _try_lock(int(text))
+        if lease is None:
+            raise DomainTakenError(
+                f'ROS_DOMAIN_ID {int(text)} is in use by another run or test of this workspace on this '
+                f'machine (lock {_LOCK_DIR / f"{int(text)}.lock"}); choose another id, or unset '
+                'ROS_DOMAIN_ID to get a free one'
+            )
+        return lease
     ids = list(DOMAIN_RANGE)
     offset = (os.getpid() if start is None else start) % len(ids)
-    for domain_id in ids[offset:] + ids[:offset]:
-        handle = open(_LOCK_DIR / f'{domain_id}.lock', 'w')  # noqa: SIM115 - held until release()
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        return DomainLease(domain_id, handle)
+    for candidate in ids[offset:] + ids[:offset]:
+        lease = _try_lock(candidate)
+        if lease is not None:
+            return lease
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_RANGE} (locks in {_LOCK_DIR})')
+
+
+#: ``<domain id>:<pid>``: the process ``pid`` (a pytest session, a runner) holds the lease of that
+#: domain for the processes it starts; set by ``DomainLease.mark``.
+LEASE_HOLDER_ENV = 'HEART_TRACKING_DOMAIN_LEASE'
+
+
+def _ancestors(pid: int) -> list[int]:
+    chain = []
+    while pid > 1 and len(chain) < 64:
+        chain.append(pid)
+        try:
+            pid = int(Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            break
+    return chain
+
+
+def lease_held_for_us(domain_id: int, env: Mapping[str, str] | None = None) -> bool:
+    """True if ``LEASE_HOLDER_ENV`` says this process or one of its ancestors leased ``domain_id``."""
+    text = (os.environ if env is None else env).get(LEASE_HOLDER_ENV, '')
+    domain, _, holder = text.partition(':')
+    if not (domain.isdigit() and holder.isdigit()) or int(domain) != domain_id:
+        return False
+    return int(holder) in _ancestors(os.getpid())
+
+
+def claim_domain(
+    requested: int | str | None, env: Mapping[str, str] | None = None
+) -> tuple[DomainLease | None, int]:
+    """The domain for a run: ``(lease or None, domain_id)``.
+
+    ``requested`` None or '' -> a free leased id. A user-given id is leased too, unless the
+    environment says an ancestor of ours (the pytest fixture, a ``cardiac compare``) leased it
+    for us; ``ValueError`` if it is not 0..232, ``DomainTakenError`` if another run holds it.
+    """
+    text = '' if requested is None else str(requested).strip()
+    if not text:
+        lease = lease_domain_id()
+        return lease, lease.domain_id
+    if text.isdigit() and lease_held_for_us(int(text), env):
+        return None, int(text)
+    lease = lease_domain_id(domain_id=text)
+    return lease, lease.domain_id
 
 
 def loopback_env(
@@ -55,21 +133,29 @@ def loopback_env(
 ) -> dict[str, str]:
     """An environment for ROS processes: loopback discovery, the given domain, unbuffered output.
 
-    A ``ROS_AUTOMATIC_DISCOVERY_RANGE`` or ``ROS_DOMAIN_ID`` already in ``base`` is kept only when
-    ``domain_id`` is None (the user chose them).
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is always ``LOCALHOST`` and ``ROS_STATIC_PEERS`` is removed,
+    whatever ``base`` says (the developers' guide: every process we start stays on this machine;
+    a user's ``SUBNET`` is not honoured). A ``ROS_DOMAIN_ID`` in ``base`` is kept only when
+    ``domain_id`` is None.
     """
     env = dict(os.environ if base is None else base)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None) if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST' else None
     env.setdefault('OMP_NUM_THREADS', '1')
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     if log_dir is not None:
         env['ROS_LOG_DIR'] = str(log_dir)
     return env
+
+
+def process_environment(pid: int) -> dict[str, str]:
+    """The environment a running process was started with (``/proc/<pid>/environ``, Linux)."""
+    raw = Path(f'/proc/{pid}/environ').read_bytes()
+    pairs = (item.split(b'=', 1) for item in raw.split(b'\0') if b'=' in item)
+    return {k.decode(errors='replace'): v.decode(errors='replace') for k, v in pairs}
 
 
 def ros_args(

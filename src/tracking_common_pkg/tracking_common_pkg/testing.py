@@ -2,7 +2,9 @@
 
 Fixtures:
     ros_env      -- environment dict with a leased ROS_DOMAIN_ID, LOCALHOST discovery and a
-                    temporary ROS_LOG_DIR; also applied to this process's os.environ.
+                    temporary ROS_LOG_DIR; also applied to this process's os.environ. It names
+                    this process as the lease's holder (``LEASE_HOLDER_ENV``), so a runner or
+                    ``cardiac`` started by the test uses the domain without leasing it again.
     ros_processes -- a ``ProcessGroup`` whose processes are stopped at teardown whatever happens.
 """
 
@@ -12,7 +14,7 @@ import os
 
 import pytest
 
-from .ros_env import ProcessGroup, lease_domain_id, loopback_env
+from .ros_env import LEASE_HOLDER_ENV, ProcessGroup, lease_domain_id, loopback_env
 
 # Nothing in a test session may leave loopback, even code that never asks for a fixture.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -24,6 +26,7 @@ def _session_domain():
     """A domain for in-process rclpy use during the whole session."""
     lease = lease_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
+    lease.mark(os.environ)
     yield lease.domain_id
     lease.release()
 
@@ -34,7 +37,8 @@ def ros_env(tmp_path, monkeypatch):
     log_dir = tmp_path / 'ros_log'
     log_dir.mkdir()
     env = loopback_env(lease.domain_id, log_dir)
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR'):
+    lease.mark(env)
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR', LEASE_HOLDER_ENV):
         monkeypatch.setenv(key, env[key])
     yield env
     lease.release()
