@@ -100,9 +100,10 @@ def test_wrong_topic_type_in_heart_bag(ros_env, tmp_path):
 def test_node_failing_at_start_is_named_with_its_log(ros_env, tmp_path):
     exp = _experiment(SHORT, duration=2.0).with_overrides(['output_regulator.mode=bogus'])
     result = GraphRunner(exp, tmp_path / 'run').run()
-    assert result.exit_code == EXIT_NODE_FAILED, result.message
-    assert result.message.startswith('output_regulator failed')
-    assert 'bogus' in result.message  # the tail of the node's log says why
+    # The node's exit code 2 (run_node: invalid configuration) is a bad input, not a node failure.
+    assert result.exit_code == EXIT_BAD_INPUT, result.message
+    assert result.message.startswith('output_regulator refused its configuration (exit code 2)')
+    assert "parameter 'mode' must be one of ('default', 'paper'), got 'bogus'" in result.message
     assert result.pids and not any(_alive(pid) for pid in result.pids.values())
 
 

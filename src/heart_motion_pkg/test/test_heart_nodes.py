@@ -20,6 +20,7 @@ from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
 from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams, preset_params
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_motion_pkg.replay import source_stream
+from tracking_common_pkg.testing import assert_config_error
 
 WORKSPACE = Path(__file__).resolve().parents[3]
 SHORT_BAG = WORKSPACE / 'bags' / 'short_heart'
@@ -314,12 +315,12 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
 
 
 @pytest.mark.parametrize('case', ['missing', 'corrupt', 'both_sources', 'bad_scenario'])
-def test_heart_source_bad_input_exits_nonzero_naming_it(ros_processes, tmp_path, case):
+def test_heart_source_bad_input_exits_2_naming_it(ros_processes, tmp_path, case):
     import shutil
 
     if case == 'missing':
         params = {'bag_path': str(tmp_path / 'no_such_bag')}
-        expect = 'no_such_bag'
+        expect = ("parameter 'bag_path'", 'no_such_bag')
     elif case == 'corrupt':
         bag = tmp_path / 'corrupt_bag'
         shutil.copytree(SHORT_BAG, bag)
@@ -327,10 +328,10 @@ def test_heart_source_bad_input_exits_nonzero_naming_it(ros_processes, tmp_path,
         data = mcap.read_bytes()
         mcap.write_bytes(data[: len(data) // 2])
         params = {'bag_path': str(bag)}
-        expect = 'corrupt_bag'
+        expect = ("parameter 'bag_path'", 'corrupt_bag')
     elif case == 'both_sources':
         params = {'bag_path': str(SHORT_BAG), 'scenario_path': str(CONFIG / 'scenarios' / 'short_heart.yaml')}
-        expect = 'exactly one'
+        expect = ('bag_path', 'scenario_path', 'exactly one')
     else:
         scenario = tmp_path / 'bad.yaml'
         scenario.write_text(
@@ -339,11 +340,9 @@ def test_heart_source_bad_input_exits_nonzero_naming_it(ros_processes, tmp_path,
             .replace('sample_rate_hz: 257.0', 'sample_rate_hz: -5.0')
         )
         params = {'scenario_path': str(scenario)}
-        expect = 'sample_rate_hz'
+        expect = ("parameter 'scenario_path'", 'bad.yaml', 'sample_rate_hz')
     proc = ros_processes.start_node('heart_motion_pkg', 'heart_source', params=params)
-    code = ros_processes.wait(proc, TIMEOUT_S)
-    assert code not in (None, 0), proc.log_tail()
-    assert expect in proc.log_tail(), proc.log_tail()
+    assert_config_error(proc, 'heart_source', *expect, timeout=TIMEOUT_S)
 
 
 def test_wall_clock_synthesis_at_recorded_pace(ros_processes, probe_factory, tmp_path):
@@ -426,8 +425,6 @@ def test_nothing_is_published_before_enough_subscribers_then_pending_ticks_are_s
         ({'varpro.n_c': 2, 'varpro.n_h': 3}, 'n_h'),
     ],
 )
-def test_frequency_estimator_bad_parameters_exit_nonzero_naming_them(ros_processes, params, expect):
+def test_frequency_estimator_bad_parameters_exit_2_naming_them(ros_processes, params, expect):
     proc = ros_processes.start_node('heart_motion_pkg', 'frequency_estimator', params=params)
-    code = ros_processes.wait(proc, TIMEOUT_S)
-    assert code not in (None, 0), proc.log_tail()
-    assert expect in proc.log_tail(), proc.log_tail()
+    assert_config_error(proc, 'frequency_estimator', expect, timeout=TIMEOUT_S)

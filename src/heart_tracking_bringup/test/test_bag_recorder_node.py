@@ -7,6 +7,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+from tracking_common_pkg.testing import assert_config_error
+
 pytestmark = pytest.mark.ros
 
 N = 400
@@ -91,8 +93,7 @@ def test_recorder_refuses_an_existing_bag(ros_processes, tmp_path):
     proc = ros_processes.start_node(
         'heart_tracking_bringup', 'bag_recorder', params={'bag_path': str(tmp_path / 'bag')}
     )
-    assert ros_processes.wait(proc, 30.0) == 2
-    assert 'exists already' in proc.log_tail()
+    assert_config_error(proc, 'bag_recorder', "parameter 'bag_path'", 'exists already')
 
 
 def test_recorder_parameters_come_from_its_dataclass(ros_processes, tmp_path):
@@ -105,6 +106,5 @@ def test_recorder_parameters_come_from_its_dataclass(ros_processes, tmp_path):
     proc = ros_processes.start_node(
         'heart_tracking_bringup', 'bag_recorder', params={'bag_path': str(tmp_path / 'bag'), 'log_time': 'x'}
     )
-    assert ros_processes.wait(proc, 30.0) == 2
-    assert "node bag_recorder: parameter 'log_time' is invalid" in proc.log_tail()
+    assert_config_error(proc, 'bag_recorder', "node bag_recorder: parameter 'log_time' is invalid")
     assert not (tmp_path / 'bag').exists()

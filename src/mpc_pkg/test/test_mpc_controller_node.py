@@ -17,6 +17,7 @@ from tracking_common_pkg.conversions import (
     point_msg,
 )
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
     run_core_in_lockstep,
     run_node_in_lockstep,
@@ -73,11 +74,9 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
 @pytest.mark.ros
 def test_invalid_mode_exits_with_a_clear_error(ros_processes):
     proc = ros_processes.start_node('mpc_pkg', 'mpc_controller', params={'mode': 'fast'})
-    deadline = time.monotonic() + 30.0
-    while proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert proc.poll() == 2, proc.log_tail()
-    assert "parameter 'mode' must be one of ('tuned', 'paper'), got 'fast'" in proc.log_tail()
+    assert_config_error(
+        proc, 'mpc_controller', "parameter 'mode' must be one of ('tuned', 'paper'), got 'fast'"
+    )
 
 
 @pytest.mark.ros

@@ -13,6 +13,7 @@ from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_params import preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
     run_core_in_lockstep,
     run_node_in_lockstep,
@@ -83,11 +84,7 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
 )
 def test_invalid_parameters_exit_with_a_clear_error(ros_processes, params, message):
     proc = ros_processes.start_node('regulator_pkg', 'output_regulator', params=params)
-    deadline = time.monotonic() + 30.0
-    while proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert proc.poll() == 2, proc.log_tail()
-    assert message in proc.log_tail()
+    assert_config_error(proc, 'output_regulator', f"parameter '{list(params)[-1]}'", message)
 
 
 @pytest.mark.ros

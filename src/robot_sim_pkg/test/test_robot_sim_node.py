@@ -33,6 +33,7 @@ from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams, watchdog
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import command_to_msg, time_to_ns
 from tracking_common_pkg.core.timing import step_stamp_ns
+from tracking_common_pkg.testing import assert_config_error
 
 pytestmark = pytest.mark.ros
 
@@ -266,10 +267,9 @@ def test_indefinite_inertia_parameter_set_exits_with_a_clear_message(ros_process
     proc, _ = _start_robot_sim(
         ros_processes, tmp_path, **{'phantom.inertia': [28e-4, 11e-4, -4e-4, 0.01, 24e-4, 9e-4]}
     )
-    assert ros_processes.wait(proc, 30.0) == 2
-    log = proc.log_path.read_text()
-    assert "invalid configuration: node robot_sim: parameter 'phantom.inertia' is invalid" in log
-    assert 'indefinite' in log
+    assert_config_error(
+        proc, 'robot_sim', "node robot_sim: parameter 'phantom.inertia' is invalid", 'indefinite'
+    )
 
 
 @pytest.mark.parametrize(
@@ -286,9 +286,7 @@ def test_indefinite_inertia_parameter_set_exits_with_a_clear_message(ros_process
 )
 def test_bad_configuration_exits_2_naming_the_parameter(ros_processes, tmp_path, params, message):
     proc, _ = _start_robot_sim(ros_processes, tmp_path, **params)
-    assert ros_processes.wait(proc, 30.0) == 2
-    log = proc.log_path.read_text()
-    assert 'invalid configuration' in log and message in log, log
+    assert_config_error(proc, 'robot_sim', message, f"'{next(iter(params))}'")
 
 
 def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_path, commander_factory):

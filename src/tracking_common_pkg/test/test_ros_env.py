@@ -55,9 +55,9 @@ def test_user_given_domain_is_leased_and_refused_when_taken():
         assert claim_domain('230', env={LEASE_HOLDER_ENV: '230:1'})[0] is not None
     finally:
         lease.release()
-    with pytest.raises(ValueError, match='0..232'):
+    with pytest.raises(ValueError, match=r'0\.\.232'):
         claim_domain('233', env={})
-    with pytest.raises(ValueError, match='0..232'):
+    with pytest.raises(ValueError, match=r'0\.\.232'):
         claim_domain('-1', env={})
     auto, domain = claim_domain('', env={})
     assert auto is not None and domain in range(1, 102)

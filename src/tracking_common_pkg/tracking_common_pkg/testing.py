@@ -51,3 +51,22 @@ def ros_processes(ros_env, tmp_path):
         yield group
     finally:
         group.stop_all()
+
+
+def assert_config_error(proc, node: str, *fragments: str, timeout: float = 30.0) -> str:
+    """``proc`` (a started node) refused its configuration as ``run_node`` defines it: exit code
+    exactly 2, ``[<node>] invalid configuration: ...`` naming every fragment (the parameter, the
+    file), no traceback. Returns the log."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    log = proc.log_path.read_text(errors='replace')
+    assert proc.poll() == 2, f'{node}: exit code {proc.poll()}, expected 2\n{log}'
+    lines = [line for line in log.splitlines() if line.startswith(f'[{node}] invalid configuration: ')]
+    assert len(lines) == 1, f'no "[{node}] invalid configuration:" line\n{log}'
+    for fragment in fragments:
+        assert fragment in lines[0], f'{fragment!r} not in {lines[0]!r}'
+    assert 'Traceback' not in log, log
+    return log

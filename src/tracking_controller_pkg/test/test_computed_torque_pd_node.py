@@ -3,7 +3,6 @@ lockstep loop to the bit; its parameters are ComputedTorquePdParams' fields; bad
 
 import json
 from pathlib import Path
-import time
 
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ import pytest
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.parameter_fields import parameter_fields
 from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
     run_core_in_lockstep,
     run_node_in_lockstep,
@@ -69,11 +69,7 @@ def test_invalid_parameter_exits_with_a_clear_error(ros_processes):
     proc = ros_processes.start_node(
         'tracking_controller_pkg', 'computed_torque_pd', params={'max_extrapolation': 5.0}
     )
-    deadline = time.monotonic() + 30.0
-    while proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert proc.poll() == 2, proc.log_tail()
-    assert "parameter 'max_extrapolation' is invalid" in proc.log_tail()
+    assert_config_error(proc, 'computed_torque_pd', "parameter 'max_extrapolation' is invalid")
 
 
 def test_config_file_holds_exactly_the_node_parameters():
