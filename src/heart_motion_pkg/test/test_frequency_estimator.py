@@ -24,6 +24,11 @@ S = 1_000_000_000
 #: Issue 2 targets for the default mode (RMS over cycles after the first window).
 W_R_RMS_TARGET = 0.05
 W_C_RMS_TARGET = 0.02
+#: What the tests guard: the measured RMS errors [rad/s] times about 1.5, so a 2x regression fails
+#: (benchmark bag, default mode: w_r 0.0107, w_c 0.0078 measured; printed by
+#: benchmarks/bench_frequency_estimator.py).
+W_R_RMS_BAR = 0.016
+W_C_RMS_BAR = 0.012
 
 
 def run(stamps, positions, truth, params, first_cycle=None):
@@ -56,8 +61,8 @@ def test_default_mode_meets_the_issue_targets_on_the_benchmark_bag(benchmark):
     estimates, err_r, err_c = run(stamps, positions, truth, params)
     assert len(estimates) == 30
     assert all(e.status == 'ok' for e in estimates[2:]), [e.status for e in estimates]
-    assert rms(err_r) <= W_R_RMS_TARGET, err_r
-    assert rms(err_c) <= W_C_RMS_TARGET, err_c
+    assert rms(err_r) <= min(W_R_RMS_BAR, W_R_RMS_TARGET), err_r
+    assert rms(err_c) <= min(W_C_RMS_BAR, W_C_RMS_TARGET), err_c
     # Before 2.5 s of data there is no fit and (no initial frequencies given) nothing to publish.
     assert [e.status for e in estimates[:2]] == ['unavailable', 'unavailable']
     assert all(math.isnan(e.w_r) and math.isnan(e.w_c) for e in estimates[:2])
@@ -107,8 +112,12 @@ def test_both_modes_recover_an_exact_eq2_signal():
             assert abs(e.w_r - w_r) < tol_r and abs(e.w_c - w_c) < tol_c, (mode, n, e.w_r, e.w_c)
 
 
-@pytest.mark.parametrize(('w_r', 'w_c'), [(1.6, 9.0), (3.0, 15.0), (1.2, 7.0)])
-def test_other_rates_are_found_from_the_data(w_r, w_c):
+@pytest.mark.parametrize(
+    ('w_r', 'w_c', 'bar_r', 'bar_c'),
+    # bars: measured RMS x ~1.5 (measured w_r / w_c: 0.0216 / 0.0090, 0.0085 / 0.0067, 0.0143 / 0.0112)
+    [(1.6, 9.0, 0.033, 0.014), (3.0, 15.0, 0.013, 0.010), (1.2, 7.0, 0.022, 0.017)],
+)
+def test_other_rates_are_found_from_the_data(w_r, w_c, bar_r, bar_c):
     """User data with other rates: no initial frequencies, spectral start, adaptive window."""
     d = yaml.safe_load((SCENARIOS / 'benchmark_heart.yaml').read_text())
     d['scenario']['respiratory']['rate_rad_s'] = w_r
@@ -118,7 +127,7 @@ def test_other_rates_are_found_from_the_data(w_r, w_c):
         m.stamps_ns, m.positions, m.frequencies, FrequencyEstimatorParams(), first_cycle=8
     )
     assert all(e.status == 'ok' for e in estimates[7:])
-    assert rms(err_r) <= W_R_RMS_TARGET and rms(err_c) <= W_C_RMS_TARGET, (err_r, err_c)
+    assert rms(err_r) <= bar_r and rms(err_c) <= bar_c, (rms(err_r), rms(err_c))
 
 
 def test_short_window_does_not_accept_an_unidentifiable_w_r():
@@ -148,7 +157,7 @@ def test_a_rejected_frequency_is_held_while_the_other_keeps_tracking(benchmark):
     assert {e.w_c_status for e in fitted[1:]} == {'fitted'}
     assert {e.status for e in fitted[1:]} == {'held'}
     assert len({e.w_r for e in fitted}) == 1
-    assert rms(err_c) <= W_C_RMS_TARGET
+    assert rms(err_c) <= 0.015  # measured 0.0097 rad/s
     assert len({round(e.w_c, 6) for e in fitted}) > 20  # not frozen
 
 

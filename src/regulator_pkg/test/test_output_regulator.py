@@ -67,12 +67,13 @@ def rms_error_mm(result, stamps_ns, truth, transient_s=2.0):
 
 def test_regulation_property_exact_model_structure():
     """Section III's claim: with a heart made of the modelled harmonics only, exact frequencies and no
-    noise, p(theta) - y_ref -> 0. Over 6-8 s the error is at the numerical floor (< 0.01 mm)."""
+    noise, p(theta) - y_ref -> 0. Over 6-8 s the error is at the numerical floor: 0.00044 mm
+    measured, bar 0.0007 mm (x1.6)."""
     params = RegulatorParams(**PAPER_ORDERS)
     stamps, y = modelled_heart(PAPER_EXOSYSTEM, 8.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     late = rms_error_mm(result, stamps, y, transient_s=6.0)
-    assert late < 0.01, late
+    assert late < 0.0007, late
     assert rms_error_mm(result, stamps, y, transient_s=0.5) > 10 * late  # it did converge from far away
     assert controller.counters['safe_commands'] == 0
     assert controller.counters['saturated_steps'] == 0
@@ -90,7 +91,7 @@ def test_linearised_internal_model_agrees_for_small_motion_and_is_worse_for_larg
             params = RegulatorParams(**PAPER_ORDERS, internal_model=model)
             _, result = closed_loop(params, stamps, y, 6.0)
             errors[model, scale] = rms_error_mm(result, stamps, y, transient_s=4.5)
-    assert errors['exact', 1.0] < 0.01
+    assert errors['exact', 1.0] < 0.007  # measured 0.0045 mm (linearised 0.0155 mm)
     assert errors['linearised', 1.0] > 2 * errors['exact', 1.0]
     assert errors['linearised', 0.5] < errors['linearised', 1.0] / 3.0
 
@@ -281,12 +282,12 @@ def test_initial_frequencies_must_be_plausible():
 
 def test_saturation_is_clipped_counted_and_does_not_wind_up():
     """No soft start and a heart resting 25 mm away: the first steps saturate at the peak limits
-    (counted); nothing integrates the tracking error, so tracking is back within 0.01 mm once the
-    observer has converged."""
+    (counted); nothing integrates the tracking error, so tracking is back at the exact-structure
+    floor (0.0007 mm) once the observer has converged."""
     exo = PAPER_EXOSYSTEM
     stamps, y = modelled_heart(exo, 8.0, offset=(15e-3, -15e-3, 15e-3))
     params = RegulatorParams(**PAPER_ORDERS, soft_start_duration=0.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     assert controller.counters['saturated_steps'] > 0
     assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))
-    assert rms_error_mm(result, stamps, y, transient_s=6.0) < 0.01
+    assert rms_error_mm(result, stamps, y, transient_s=6.0) < 0.0007  # measured 0.00042 mm

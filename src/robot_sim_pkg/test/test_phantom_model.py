@@ -285,3 +285,29 @@ def test_scalar_inverse_dynamics_inverts_the_scalar_forward_dynamics():
         back = joint_torques(tuple(q), tuple(dq), ddq)
         np.testing.assert_allclose(back, tau, rtol=0, atol=1e-12)
         np.testing.assert_allclose(back, inverse_dynamics(q, dq, np.array(ddq)), rtol=0, atol=1e-12)
+
+
+#: Table 2's inertia parameters I0..I5 [1e-4 kg m^2], typed in from the paper.
+TABLE2_INERTIA_E4 = (28.328, 11.319, -3.9120, 4.5615, 24.264, 9.3189)
+
+
+@pytest.mark.parametrize(
+    ('theta', 'm11_e4', 'm23_e4'),
+    [
+        # Hand-computed from Table 1 as phantom_model states it: M11 = I0 + I1 cos 2t2 + I2 cos 2t3
+        # + 2 I3 cos t2 sin t3, M22 = I4, M33 = I5, M23 = M32 = -I3 sin(t2 - t3), M12 = M13 = 0.
+        ((0.0, 0.0, 0.0), 28.328 + 11.319 - 3.9120, 0.0),  # 35.735
+        ((0.7, math.pi / 2, 0.0), 28.328 - 11.319 - 3.9120, -4.5615),  # 13.097
+        ((-0.4, 0.0, math.pi / 2), 28.328 + 11.319 + 3.9120 + 2 * 4.5615, 4.5615),  # 52.682
+        ((0.0, math.pi / 3, math.pi / 6), 28.328 - 11.319 / 2 - 3.9120 / 2 + 4.5615 / 2, -4.5615 / 2),
+    ],
+    ids=['zero', 't2_90deg', 't3_90deg', 't2_60_t3_30'],
+)
+def test_inertia_matrix_equals_table_1_at_hand_computed_poses(theta, m11_e4, m23_e4):
+    """M(theta) pinned to Table 1's entries with Table 2's numbers, at poses whose trigonometry is
+    exact (values worked by hand, not by the model's code); theta1 does not enter."""
+    params = PhantomParams()
+    assert params.inertia == pytest.approx([v * 1e-4 for v in TABLE2_INERTIA_E4], rel=1e-15)
+    i4, i5 = TABLE2_INERTIA_E4[4] * 1e-4, TABLE2_INERTIA_E4[5] * 1e-4
+    expected = np.array([[m11_e4 * 1e-4, 0.0, 0.0], [0.0, i4, m23_e4 * 1e-4], [0.0, m23_e4 * 1e-4, i5]])
+    np.testing.assert_allclose(inertia_matrix(np.array(theta), params), expected, rtol=1e-12, atol=1e-17)
