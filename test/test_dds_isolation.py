@@ -64,7 +64,10 @@ def test_foreign_heart_source_on_the_domain_stops_the_run(ros_processes, tmp_pat
     assert result.pids and not any(_alive(pid) for pid in result.pids.values())
     assert foreign.pid not in result.pids.values() and foreign.poll() is None
     # Stopped at start-up: the 2 s run (2000 steps) did not go on with the foreign source.
-    recorded = read_stats(out / 'stats' / 'bag_recorder.json')['received'].get('/joint_states', 0)
+    try:
+        recorded = read_stats(out / 'stats' / 'bag_recorder.json')['received'].get('/joint_states', 0)
+    except OSError:  # stopped before the recorder wrote its first stats
+        recorded = 0
     assert recorded < 2000
 
 

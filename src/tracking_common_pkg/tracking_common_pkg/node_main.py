@@ -87,6 +87,9 @@ def run_node(
         print(f'[{name}] invalid configuration: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
+    except KeyboardInterrupt:  # SIGINT while the node was being built: stopped, as when spinning
+        rclpy.try_shutdown()
+        return 0
     executor = make_executor()
     executor.add_node(node)
     node.get_logger().info(f'executor: {type(executor).__name__}')
