@@ -23,9 +23,18 @@ frequency_estimator:
       w_r_init: 2.146
       w_c_init: 12.591
       max_iterations: 200
-    window_periods: 1.0           # varpro: window = this many periods of the last good w_r ...
-    max_window_s: 8.0             # ... up to this [s]
-    min_window_periods: 0.8       # varpro: w_r accepted only if the window spans this many periods
+    window_periods: 2.0           # varpro: tracking window = this many periods of the last good w_r ...
+    max_window_s: 21.0            # ... up to this [s] (also the buffer: two breaths at 0.6 rad/s)
+    min_window_periods: 0.8       # varpro: a tracked w_r needs a window of this many periods
+    claim_breaths: 2.0            # varpro: w_r first claimed (or claimed again) from this many breaths
+    heart_periods: 4.0            # varpro: w_c window = this many cardiac periods (>= window_s)
+    acquisition_window_s: 6.0     # varpro: data searched for w_c (harmonic sum of the velocity spectrum) [s]
+    absence_window_s: 8.0         # varpro: 'absent' when this much data holds no breathing [s] ...
+    absent_slow_share: 0.05       # ... i.e. less than this share of the motion is slower than the heart
+    min_breathing_share: 0.2      # varpro: a w_r counts if its harmonics explain this share of the non-cardiac motion
+    recent_weight_power: 4.0      # varpro: tracking fits weight samples by u^p (u = 0 .. 1 over the window)
+    max_held_cycles: 2            # varpro: rejected this many cycles in a row -> searched for again
+    fit_rate_hz: 40.0             # varpro: block-average the samples to at least this rate [Hz]
     w_r_band: [0.6, 4.0]          # plausible w_r [rad/s]
     w_c_band: [5.0, 20.0]         # plausible w_c [rad/s]
     max_w_r_std: 0.1              # [rad/s]

@@ -26,13 +26,19 @@ W_R_RMS_TARGET = 0.05
 W_C_RMS_TARGET = 0.02
 
 
+#: varpro: w_r is first claimed from two breaths: 2 x 2.93 s on the benchmark -> t_b = 6 s.
+FIRST_CLAIM_S = 6
+
+
 def run(stamps, positions, truth, params, first_cycle=None):
-    """Estimates at every boundary n * 1 s and their errors against the truth at t_b."""
+    """Estimates at every boundary n * 1 s and their errors against the truth at t_b (from
+    ``first_cycle``: paper mode ceil(window_s), varpro the first claim of w_r)."""
     est = FrequencyEstimator(params)
     est.add_samples(stamps, positions)
     n_cycles = int(stamps[-1] // S)
     estimates = [est.estimate(n * S) for n in range(1, n_cycles + 1)]
-    first = first_cycle if first_cycle is not None else int(math.ceil(params.window_s))
+    default = int(math.ceil(params.window_s)) if params.mode == 'paper' else FIRST_CLAIM_S
+    first = first_cycle if first_cycle is not None else default
     scored = [e for e in estimates if e.stamp_ns >= first * S]
     idx = [int(np.searchsorted(stamps, e.stamp_ns)) for e in scored]
     err_r = np.array([e.w_r for e in scored]) - truth[idx, 0]
@@ -55,12 +61,19 @@ def test_default_mode_meets_the_issue_targets_on_the_benchmark_bag(benchmark):
     params = FrequencyEstimatorParams()
     estimates, err_r, err_c = run(stamps, positions, truth, params)
     assert len(estimates) == 30
-    assert all(e.status == 'ok' for e in estimates[2:]), [e.status for e in estimates]
+    assert all(e.status == 'ok' for e in estimates[FIRST_CLAIM_S - 1 :]), [e.status for e in estimates]
     assert rms(err_r) <= W_R_RMS_TARGET, err_r
     assert rms(err_c) <= W_C_RMS_TARGET, err_c
-    # Before 2.5 s of data there is no fit and (no initial frequencies given) nothing to publish.
+    # Issue 9: no worse than the issue-2 figures (0.011 / 0.008 rad/s; measured 0.0104 / 0.0073
+    # against the instantaneous truth at t_b, w_c scored from its first fit at 3 s).
+    _, _, err_c3 = run(stamps, positions, truth, params, first_cycle=3)
+    assert rms(err_r) <= 0.011 and rms(err_c3) <= 0.008, (rms(err_r), rms(err_c3))
+    # Before 2.5 s of data there is no fit and (no initial frequencies given) nothing to publish;
+    # w_c is fitted from 3 s, w_r is not claimed before the window spans two breaths.
     assert [e.status for e in estimates[:2]] == ['unavailable', 'unavailable']
     assert all(math.isnan(e.w_r) and math.isnan(e.w_c) for e in estimates[:2])
+    assert all(e.w_c_status == 'fitted' for e in estimates[2:])
+    assert all(e.w_r_status == 'unavailable' and math.isnan(e.w_r) for e in estimates[2 : FIRST_CLAIM_S - 1])
 
 
 def test_paper_mode_on_the_benchmark_bag(benchmark):
@@ -78,7 +91,7 @@ def test_paper_mode_on_the_benchmark_bag(benchmark):
     assert all(e.status == 'ok' for e in estimates)
     assert 0.2 < rms(err_r) < 0.5
     assert 0.1 < rms(err_c) < 0.2
-    _, var_r, var_c = run(stamps, positions, truth, FrequencyEstimatorParams())
+    _, var_r, var_c = run(stamps, positions, truth, FrequencyEstimatorParams(), first_cycle=FIRST_CLAIM_S)
     assert rms(var_r) < rms(err_r) / 10 and rms(var_c) < rms(err_c) / 5
 
 
@@ -93,15 +106,19 @@ def exact_signal(w_r, w_c, orders=(2, 3, 1), seconds=6, seed=5):
 
 
 def test_both_modes_recover_an_exact_eq2_signal():
-    """Noise-free data from the fitted model itself: varpro exact to 1e-9, paper LM to its
-    slow convergence (w_c 1e-6, w_r 5e-3 rad/s after 200 iterations of eq. 5)."""
+    """Noise-free data from the fitted model itself: varpro exact to 1e-9 once the window spans
+    two breaths (t_b >= 6 s at 2.17 rad/s), paper LM to its slow convergence (w_c 1e-6, w_r 5e-3
+    rad/s after 200 iterations of eq. 5) from 3 s."""
     w_r, w_c = 2.17, 12.60
-    stamps, Y = exact_signal(w_r, w_c)
-    for mode, tol_r, tol_c in (('varpro', 1e-9, 1e-9), ('paper', 5e-3, 1e-6)):
+    stamps, Y = exact_signal(w_r, w_c, seconds=10)
+    for mode, tol_r, tol_c, cycles in (
+        ('varpro', 1e-9, 1e-9, range(6, 11)),
+        ('paper', 5e-3, 1e-6, range(3, 7)),
+    ):
         params = preset_params(mode, n_r=2, n_c=3, n_h=1, start='given', w_r_init=2.146, w_c_init=12.591)
         est = FrequencyEstimator(params)
         est.add_samples(stamps, Y)
-        for n in range(3, 7):
+        for n in cycles:
             e = est.estimate(n * S)
             assert e.status == 'ok', (mode, n, e)
             assert abs(e.w_r - w_r) < tol_r and abs(e.w_c - w_c) < tol_c, (mode, n, e.w_r, e.w_c)
@@ -114,42 +131,51 @@ def test_other_rates_are_found_from_the_data(w_r, w_c):
     d['scenario']['respiratory']['rate_rad_s'] = w_r
     d['scenario']['cardiac']['rate_rad_s'] = w_c
     m = synthesize(scenario_from_dict(d))
+    first = int(math.ceil(2 * 2 * math.pi / w_r)) + 1  # two breaths, then the next boundary
     estimates, err_r, err_c = run(
-        m.stamps_ns, m.positions, m.frequencies, FrequencyEstimatorParams(), first_cycle=8
+        m.stamps_ns, m.positions, m.frequencies, FrequencyEstimatorParams(), first_cycle=first
     )
-    assert all(e.status == 'ok' for e in estimates[7:])
+    assert all(e.status == 'ok' for e in estimates[first - 1 :]), [e.status for e in estimates]
     assert rms(err_r) <= W_R_RMS_TARGET and rms(err_c) <= W_C_RMS_TARGET, (err_r, err_c)
 
 
-def test_short_window_does_not_accept_an_unidentifiable_w_r():
-    """At 1.2 rad/s (5.2 s period) a 3 s window spans 0.57 periods: w_r stays 'initial' while w_c
-    is fitted with w_r fixed -- one frequency's rejection does not stop the other."""
+def test_w_r_is_not_claimed_before_two_breaths_and_never_from_a_band_edge():
+    """At 1.2 rad/s (5.2 s period) two breaths take 10.5 s: before that w_r is 'unavailable'
+    (NaN, never a band edge labelled 'initial') while w_c is published (fitted without a
+    breathing model: errors up to 0.104 rad/s measured at 4-7 s, bar 0.15); at 11 s w_r is
+    claimed and w_c is within 0.05."""
     d = yaml.safe_load((SCENARIOS / 'benchmark_heart.yaml').read_text())
     d['scenario']['respiratory']['rate_rad_s'] = 1.2
     d['scenario']['cardiac']['rate_rad_s'] = 7.0
-    d['scenario']['duration_s'] = 4.0
+    d['scenario']['duration_s'] = 12.0
     m = synthesize(scenario_from_dict(d))
     est = FrequencyEstimator(FrequencyEstimatorParams())
     est.add_samples(m.stamps_ns, m.positions)
-    e = [est.estimate(n * S) for n in (1, 2, 3)][-1]
-    assert (e.status, e.w_r_status, e.w_c_status) == ('initial', 'initial', 'fitted')
-    assert abs(e.w_c - m.frequencies[np.searchsorted(m.stamps_ns, 3 * S), 1]) < 0.05
+    estimates = [est.estimate(n * S) for n in range(1, 12)]
+    truth_c = [m.frequencies[np.searchsorted(m.stamps_ns, e.stamp_ns), 1] for e in estimates]
+    for e, w_c in zip(estimates[2:9], truth_c[2:9], strict=True):
+        assert (e.status, e.w_r_status) == ('unavailable', 'unavailable'), e
+        assert e.w_c_status in ('fitted', 'held') and math.isnan(e.w_r)
+        assert abs(e.w_c - w_c) < 0.15
+    assert estimates[9].status == 'ok' and abs(estimates[9].w_r - 1.2) < 0.1, estimates[9]
+    assert abs(estimates[10].w_c - truth_c[10]) < 0.05
 
 
-def test_a_rejected_frequency_is_held_while_the_other_keeps_tracking(benchmark):
-    """A jump gate too tight for the drifting w_r: w_r is held at its first value, w_c stays
-    'fitted' every cycle and still meets its target."""
+def test_a_rejected_frequency_is_held_a_bounded_time_then_searched_again(benchmark):
+    """A jump gate too tight for the drifting w_r: w_r is held at most max_held_cycles (2) in a
+    row, then searched for again in the data (no freeze, no ratchet) and stays near the truth;
+    w_c stays 'fitted' every cycle and meets its target."""
     stamps, positions, truth = benchmark
     params = FrequencyEstimatorParams(max_w_r_jump=1e-6)
-    estimates, _, err_c = run(stamps, positions, truth, params)
-    fitted = estimates[2:]
-    assert fitted[0].status == 'ok'
-    assert {e.w_r_status for e in fitted[1:]} == {'held'}
-    assert {e.w_c_status for e in fitted[1:]} == {'fitted'}
-    assert {e.status for e in fitted[1:]} == {'held'}
-    assert len({e.w_r for e in fitted}) == 1
+    estimates, err_r, err_c = run(stamps, positions, truth, params)
+    tracked = estimates[FIRST_CLAIM_S - 1 :]
+    statuses = ''.join(e.w_r_status[0] for e in tracked)
+    assert 'hhh' not in statuses and 'h' in statuses, statuses
+    assert {e.w_c_status for e in tracked} == {'fitted'}
     assert rms(err_c) <= W_C_RMS_TARGET
-    assert len({round(e.w_c, 6) for e in fitted}) > 20  # not frozen
+    assert len({round(e.w_r, 6) for e in tracked if e.w_r_status == 'fitted'}) > 5  # not frozen
+    finite = err_r[np.isfinite(err_r)]
+    assert rms(finite) <= W_R_RMS_TARGET, finite
 
 
 def test_initial_guess_is_published_before_the_first_fit():

@@ -51,6 +51,20 @@ def test_estimate_round_trip_is_exact():
     assert estimate_from_msg(estimate_to_msg(est)) == est
 
 
+def test_absent_breathing_round_trips_and_is_usable_without_breathing():
+    est = FrequencyEstimate(7_000_000_000, 0.0, 9.36, 1e-4, 'ok', 'absent', 'fitted', {'window_s': 3.0})
+    back = estimate_from_msg(estimate_to_msg(est))
+    assert back == est
+    assert back.usable and not back.breathing
+    assert FrequencyEstimate(0, 1.4, 7.3, 0.0, 'ok', 'fitted', 'fitted').breathing
+    unclaimed = FrequencyEstimate(0, math.nan, 7.3, 0.0, 'unavailable', 'unavailable', 'fitted')
+    assert not unclaimed.usable and not unclaimed.breathing
+    with pytest.raises(ValueError, match=r'absent w_r is published as 0\.0'):
+        FrequencyEstimate(0, 1.4, 7.3, 0.0, 'ok', 'absent', 'fitted')
+    with pytest.raises(ValueError, match="w_c_status 'absent'"):
+        FrequencyEstimate(0, 1.4, 7.3, 0.0, 'ok', 'fitted', 'absent')
+
+
 def test_malformed_estimate_names_the_problem():
     msg = estimate_to_msg(FrequencyEstimate(0, 1.0, 2.0, 0.0, 'ok', 'fitted', 'fitted'))
     msg.status[0].values = [v for v in msg.status[0].values if v.key != 'w_c']

@@ -54,6 +54,8 @@ def vector_msg(stamp_ns: int, vector, frame_id: str = BASE_FRAME) -> Vector3Stam
 
 
 def estimate_to_msg(est: FrequencyEstimate) -> DiagnosticArray:
+    """``/heart/frequencies`` (docs/architecture.md); an absent w_r travels as w_r = '0.0' with
+    w_r_status 'absent' (overall status 'ok' when w_c is fitted)."""
     msg = DiagnosticArray()
     msg.header.stamp = ns_to_time(est.stamp_ns)
     status = DiagnosticStatus(
@@ -73,7 +75,8 @@ def estimate_to_msg(est: FrequencyEstimate) -> DiagnosticArray:
 
 
 def estimate_from_msg(msg: DiagnosticArray) -> FrequencyEstimate:
-    """Parse ``/heart/frequencies``; raises ``ValueError`` naming what is malformed."""
+    """Parse ``/heart/frequencies``; raises ``ValueError`` naming what is malformed (also an
+    'absent' w_r that is not 0.0, or an absent w_c: ``FrequencyEstimate`` checks the contract)."""
     status = next((s for s in msg.status if s.name == ESTIMATOR_NAME), None)
     if status is None:
         raise ValueError(f"/heart/frequencies: no DiagnosticStatus named '{ESTIMATOR_NAME}'")

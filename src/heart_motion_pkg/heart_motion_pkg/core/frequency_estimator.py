@@ -10,18 +10,16 @@ Two modes (``FrequencyEstimatorParams.mode``, presets in ``frequency_estimator_p
     period, so w_r is poorly identified there; this mode exists to show it.
 
 ``varpro`` (default)
-    A sliding window ending at t_b that holds one breathing period of the last good w_r (clipped
-    to [window_s, max_window_s] = [3, 8] s), fitted once per cycle by variable projection:
-    Levenberg-Marquardt on (w_r, w_c) only, the linear coefficients of all three axes solved
-    inside by least squares (``frequency_fits``). Warm-started from the last good frequencies; the
-    first fit starts from the given initial frequencies (``start`` 'given') or from the best pair
-    of a coarse search (``spectral_start``). Each frequency is gated on its own
-    (``frequency_gate``); a rejected one is held at its last good value while the other is
-    refitted with it fixed, so one frequency is never frozen because the other was rejected.
+    Both fundamentals found in the data and tracked by variable projection (Levenberg-Marquardt
+    on the frequencies only, the linear coefficients of all three axes solved inside by least
+    squares, ``frequency_fits``): w_c on a window of a few beats, w_r on one breath (two before
+    it is first claimed), each gated on its own, searched for again after repeated rejections,
+    and w_r reported ``absent`` when the data holds no breathing (``frequency_tracker``).
 
 Statuses (docs/architecture.md): per frequency ``fitted`` | ``held`` | ``initial`` |
-``unavailable``; overall ``unavailable`` if a frequency is NaN, else ``initial`` if one is still
-its initial guess, else ``held`` if one is held, else ``ok``.
+``unavailable`` | ``absent`` (w_r only, published 0.0); overall ``unavailable`` if a frequency is
+NaN, else ``initial`` if one is still its initial guess, else ``held`` if one is held, else ``ok``
+(both fitted, or w_c fitted and w_r absent).
 
 Everything is a pure function of the samples and the boundaries: no decision depends on the
 wall clock (``fit_time_s`` is reported in ``extra`` only when ``report_fit_time`` is set).
@@ -38,9 +36,9 @@ from tracking_common_pkg.core import FrequencyEstimate
 from tracking_common_pkg.core.timing import NS_PER_S
 
 from .frequency_estimator_params import FrequencyEstimatorParams
-from .frequency_fits import FitResult, paper_lm_fit, varpro_fit
+from .frequency_fits import paper_lm_fit
 from .frequency_gate import HELD, INITIAL, UNAVAILABLE, FrequencyGate
-from .spectral_start import search_start
+from .frequency_tracker import VarproTracker
 
 
 # -- the estimator ----------------------------------------------------------------------------
@@ -69,18 +67,14 @@ class FrequencyEstimator:
         #: one gate per frequency: 0 = w_r, 1 = w_c
         self.gates = (
             FrequencyGate(
-                p.w_r_band,
-                p.max_w_r_std,
-                p.max_w_r_jump,
-                p.cycle_s,
-                min_window_periods=p.min_window_periods,
-                initial=p.w_r_init if given else None,
+                p.w_r_band, p.max_w_r_std, p.max_w_r_jump, p.cycle_s, initial=p.w_r_init if given else None
             ),
             FrequencyGate(
                 p.w_c_band, p.max_w_c_std, p.max_w_c_jump, p.cycle_s, initial=p.w_c_init if given else None
             ),
         )
         self.fits = 0
+        self._tracker = VarproTracker(p, self.gates)
 
     # -- samples ------------------------------------------------------------------------------
     def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> None:
@@ -106,18 +100,9 @@ class FrequencyEstimator:
             self._chunks_p.clear()
 
     def window_ns(self) -> int:
-        """Length of the next fit's window [ns].
-
-        paper: ``window_s``. varpro: ``window_periods`` breathing periods of the last good w_r,
-        clipped to [window_s, max_window_s]; before any good w_r, everything up to max_window_s.
-        """
-        if self.params.mode == 'paper':
-            return self._window_ns
-        w_r = self.gates[0].good
-        if w_r is None:
-            return self._max_window_ns
-        wanted = int(round(self.params.window_periods * 2.0 * math.pi / w_r * NS_PER_S))
-        return min(max(wanted, self._window_ns), self._max_window_ns)
+        """Length of the data handed to the next fit [ns]: paper ``window_s``; varpro everything up
+        to ``max_window_s`` (the tracker picks its windows inside)."""
+        return self._window_ns if self.params.mode == 'paper' else self._max_window_ns
 
     # -- estimate -----------------------------------------------------------------------------
     def estimate(self, boundary_ns: int) -> FrequencyEstimate:
@@ -141,18 +126,23 @@ class FrequencyEstimator:
         if span_ns < self._min_span_ns * 0.98 or n_in < 4 * self._model.n_linear:
             return self._publishable(boundary_ns, (False, False), math.nan, extra)
         clock = time.perf_counter() if self.params.report_fit_time else 0.0
-        if self.params.mode == 'paper':
-            t = (stamps - stamps[0]) * 1e-9
-            fit = paper_lm_fit(
-                t, Y, (self.params.w_r_init, self.params.w_c_init), self._model, self.params.max_iterations
-            )
-            accepted = (
-                self.gates[0].plausible(fit.w_r, None, boundary_ns),
-                self.gates[1].plausible(fit.w_c, None, boundary_ns),
-            )
-        else:
-            fit, accepted = self._varpro_estimate(stamps, Y, boundary_ns)
         self.fits += 1
+        if self.params.mode != 'paper':
+            out = self._tracker.update((stamps - boundary_ns) * 1e-9, Y, boundary_ns)
+            extra.update(out.extra)
+            if self.params.report_fit_time:
+                extra['fit_time_s'] = time.perf_counter() - clock
+            return _estimate(
+                boundary_ns, (out.w_r, out.w_c), (out.w_r_status, out.w_c_status), out.residual, extra
+            )
+        t = (stamps - stamps[0]) * 1e-9
+        fit = paper_lm_fit(
+            t, Y, (self.params.w_r_init, self.params.w_c_init), self._model, self.params.max_iterations
+        )
+        accepted = (
+            self.gates[0].plausible(fit.w_r, None, boundary_ns),
+            self.gates[1].plausible(fit.w_c, None, boundary_ns),
+        )
         extra.update(
             iterations=float(fit.iterations),
             w_r_std=fit.w_r_std,
@@ -167,77 +157,32 @@ class FrequencyEstimator:
                 gate.accept(w, boundary_ns)
         return self._publishable(boundary_ns, accepted, fit.residual, extra, values)
 
-    def _start(self, t: np.ndarray, Y: np.ndarray) -> tuple[float, float]:
-        """Warm start from the last good values, else the initial ones, else ``search_start``; a
-        searched value becomes the frequency's initial value (published until a good fit)."""
-        known = (self.gates[0].known(), self.gates[1].known())
-        start = search_start(t, Y, self._model, self.params.w_r_band, self.params.w_c_band, known)
-        for gate, value, w in zip(self.gates, known, start, strict=True):
-            if value is None:
-                gate.initial = w
-        return start
-
-    def _varpro_estimate(self, stamps: np.ndarray, Y: np.ndarray, boundary_ns: int):
-        centre_ns = (int(stamps[0]) + int(stamps[-1])) // 2
-        t = (stamps - centre_ns) * 1e-9
-        start = self._start(t, Y)
-        fit = varpro_fit(t, Y, start, self._model, (True, True), self.params.max_iterations)
-        span_s = (int(stamps[-1]) - int(stamps[0])) * 1e-9
-        ok = [
-            self.gates[0].plausible(fit.w_r, fit.w_r_std, boundary_ns, span_s),
-            self.gates[1].plausible(fit.w_c, fit.w_c_std, boundary_ns, span_s),
-        ]
-        if ok[0] != ok[1]:
-            # Refit the acceptable frequency with the rejected one fixed at its held/initial value.
-            bad = 0 if not ok[0] else 1
-            good = 1 - bad
-            w0 = [fit.w_r, fit.w_c]
-            held = self.gates[bad].good
-            w0[bad] = held if held is not None else start[bad]
-            refit = varpro_fit(
-                t, Y, (w0[0], w0[1]), self._model, (bad != 0, bad != 1), self.params.max_iterations
-            )
-            w_good = (refit.w_r, refit.w_c)[good]
-            std_good = (refit.w_r_std, refit.w_c_std)[good]
-            ok = [False, False]
-            ok[good] = self.gates[good].plausible(w_good, std_good, boundary_ns, span_s)
-            values = [math.nan, math.nan]
-            values[good] = w_good
-            stds = [fit.w_r_std, fit.w_c_std]
-            stds[good] = std_good
-            fit = FitResult(
-                values[0],
-                values[1],
-                stds[0],
-                stds[1],
-                refit.residual,
-                fit.iterations + refit.iterations,
-                refit.status,
-            )
-        return fit, ok
-
     def _publishable(
         self, boundary_ns: int, accepted, residual: float, extra: dict, values=(math.nan, math.nan)
     ) -> FrequencyEstimate:
         (w_r, w_r_status), (w_c, w_c_status) = (
             gate.published(ok, w) for gate, ok, w in zip(self.gates, accepted, values, strict=True)
         )
-        statuses = (w_r_status, w_c_status)
-        if UNAVAILABLE in statuses:
-            overall = UNAVAILABLE
-        elif INITIAL in statuses:
-            overall = INITIAL
-        elif HELD in statuses:
-            overall = HELD
-        else:
-            overall = 'ok'
-        return FrequencyEstimate(
-            stamp_ns=boundary_ns,
-            w_r=float(w_r),
-            w_c=float(w_c),
-            residual=float(residual),
-            status=overall,
-            w_r_status=w_r_status,
-            w_c_status=w_c_status,
-            extra=extra,
-        )
+        return _estimate(boundary_ns, (w_r, w_c), (w_r_status, w_c_status), residual, extra)
+
+
+def _estimate(boundary_ns: int, values, statuses, residual: float, extra: dict) -> FrequencyEstimate:
+    """The published estimate; overall status from the per-frequency ones (module docstring)."""
+    if UNAVAILABLE in statuses:
+        overall = UNAVAILABLE
+    elif INITIAL in statuses:
+        overall = INITIAL
+    elif HELD in statuses:
+        overall = HELD
+    else:
+        overall = 'ok'  # fitted, or w_c fitted and w_r absent
+    return FrequencyEstimate(
+        stamp_ns=boundary_ns,
+        w_r=float(values[0]),
+        w_c=float(values[1]),
+        residual=float(residual),
+        status=overall,
+        w_r_status=statuses[0],
+        w_c_status=statuses[1],
+        extra=extra,
+    )

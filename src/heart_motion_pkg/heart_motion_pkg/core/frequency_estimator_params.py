@@ -38,11 +38,33 @@ class FrequencyEstimatorParams:
             of its band), nothing is published before it; 'given' (paper): from w_r_init /
             w_c_init, published as 'initial' until the first good fit.
         w_r_init, w_c_init: initial frequencies [rad/s] with ``start`` 'given' (2.146 / 12.591).
-        window_periods: varpro: the window holds at least this many breathing periods of the last
-            good w_r (1.0 -> 2.93 s at 2.146 rad/s, 5.2 s at 1.2 rad/s) ...
-        max_window_s: ... up to this length [s] (8.0); the first fit uses all data up to it.
-        min_window_periods: varpro: a fitted w_r is accepted only if the window spans at least
+        window_periods: varpro: while w_r is tracked its fit window holds this many breathing
+            periods of the last good w_r (2.0 -> 5.9 s at 2.146 rad/s, 10.5 s at 1.2 rad/s;
+            one period is too few for an irregular breath) ...
+        max_window_s: ... up to this length [s] (21.0: two breaths at the band's 0.6 rad/s); the
+            buffer holds this much data.
+        min_window_periods: varpro: a tracked w_r is accepted only if the window spans at least
             this many of its periods (0.8): a shorter window cannot identify it.
+        claim_breaths: varpro: w_r is first claimed (and claimed again after it was lost) only
+            from a window of at least this many of its periods (2.0).
+        heart_periods: varpro: the w_c fit window holds this many cardiac periods (4.0), clipped
+            to [window_s, max_window_s].
+        acquisition_window_s: varpro: w_c is searched (harmonic sum) on this much data [s] (6.0).
+        absence_window_s: varpro: 'absent' (no breathing) is reported when this much data [s]
+            (8.0) holds no breathing ...
+        absent_slow_share: ... that is, less than this share (0.05) of its motion's variance is
+            slower than the heart (``frequency_tracker.slow_share``; 0.65-0.77 with breathing,
+            0.001 without); breathing is looked for again once the share exceeds twice it.
+        min_breathing_share: varpro: breathing is present if its harmonics explain at least this
+            share (0.2) of the motion the cardiac-only model leaves.
+        recent_weight_power: varpro: a tracking fit weights its samples by u^p, u = 0 at the
+            window's start to 1 at t_b (4.0: the weighted centroid lies a fifth of the window
+            before t_b, less lag than a one-breath window, with the conditioning of two; on the
+            benchmark w_r RMS 0.0124 / 0.0112 / 0.0105 rad/s at p = 2 / 3 / 4; 0 = uniform).
+        max_held_cycles: varpro: a frequency rejected this many cycles in a row (2) is searched
+            for again in the data (the bounded recovery: no ratchet, no freeze).
+        fit_rate_hz: varpro: samples are block-averaged to at least this rate [Hz] (40) before
+            fitting (a 500 Hz sensor is fitted at 41.7 Hz, 257 Hz at 42.8 Hz, 100 Hz at 50 Hz).
         w_r_band, w_c_band: plausible ranges [rad/s] for gating and the spectral search.
         max_w_r_std, max_w_c_std: largest accepted standard error of a fitted frequency [rad/s].
         max_w_r_jump, max_w_c_jump: largest accepted change from the last good value per cycle
@@ -92,7 +114,7 @@ class FrequencyEstimatorParams:
         PAPER_INITIAL_W_C, 'Initial w_c when start is given', units='rad/s', low=0.01, high=200.0
     )
     window_periods: float = parameter(
-        1.0,
+        2.0,
         'varpro: the window holds this many breathing periods of the last good w_r.',
         low=0.01,
         high=100.0,
@@ -100,7 +122,58 @@ class FrequencyEstimatorParams:
     min_window_periods: float = parameter(
         0.8, 'varpro: a fitted w_r needs a window of at least this many of its periods.', low=1e-3, high=100.0
     )
-    max_window_s: float = parameter(8.0, 'varpro: longest fit window', units='s', low=0.01, high=60.0)
+    max_window_s: float = parameter(
+        21.0, 'varpro: longest fit window (and buffered data)', units='s', low=0.01, high=120.0
+    )
+    claim_breaths: float = parameter(
+        2.0,
+        'varpro: w_r is claimed only from a window spanning this many of its periods.',
+        low=0.5,
+        high=20.0,
+    )
+    heart_periods: float = parameter(
+        4.0, 'varpro: the w_c fit window holds this many cardiac periods.', low=0.5, high=100.0
+    )
+    acquisition_window_s: float = parameter(
+        6.0, 'varpro: data searched for w_c (harmonic sum)', units='s', low=0.5, high=120.0
+    )
+    absence_window_s: float = parameter(
+        8.0,
+        'varpro: absent is reported when this much data holds no breathing',
+        units='s',
+        low=0.5,
+        high=120.0,
+    )
+    min_breathing_share: float = parameter(
+        0.2,
+        'varpro: breathing is present if its harmonics explain this share of the motion the '
+        'cardiac-only model leaves.',
+        low=0.0,
+        high=1.0,
+    )
+    absent_slow_share: float = parameter(
+        0.05,
+        'varpro: absent when less than this share of the motion is slower than the heart '
+        '(breathing is looked for again above twice it).',
+        low=0.0,
+        high=1.0,
+    )
+    recent_weight_power: float = parameter(
+        4.0,
+        'varpro: tracking fits weight sample u of the window (0 at its start, 1 at t_b) by u^power.',
+        low=0.0,
+        high=10.0,
+    )
+    max_held_cycles: int = parameter(
+        2, 'varpro: a frequency rejected this many cycles in a row is searched for again.', low=1, high=1000
+    )
+    fit_rate_hz: float = parameter(
+        40.0,
+        'varpro: samples are block-averaged to at least this rate before fitting',
+        units='Hz',
+        low=1.0,
+        high=1e6,
+    )
     w_r_band: tuple[float, float] = parameter(
         (0.6, 4.0), 'Plausible w_r range [low, high] (gate and spectral search)', units='rad/s', low=0.0
     )
@@ -156,10 +229,10 @@ class FrequencyEstimatorParams:
                 "FrequencyEstimatorParams.start must be 'given' in paper mode (eq. 5 starts from "
                 f'x(0) = [w_r_init, w_c_init, 0, ...]), got {self.start!r}'
             )
-        if not isinstance(self.max_iterations, int) or isinstance(self.max_iterations, bool):
-            raise ValueError(
-                f'FrequencyEstimatorParams.max_iterations must be an integer >= 1, got {self.max_iterations!r}'
-            )
+        for name in ('max_iterations', 'max_held_cycles'):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ValueError(f'FrequencyEstimatorParams.{name} must be an integer >= 1, got {value!r}')
         try:
             HeartModelParams(self.n_r, self.n_c, self.n_h)
         except ValueError as exc:

@@ -4,6 +4,10 @@
 of all three axes solved inside by least squares (Kaufman's Jacobian of the projected residual),
 Marquardt damping. ``paper_lm_fit``: section IV.A's eq. (5) over all parameters jointly (two
 shared frequencies, every axis' linear coefficients), lambda I damping, zero-coefficient start.
+
+Helpers of the varpro tracker: ``FitModel`` (eq. 2's orders, N_r = N_h = 0 allowed: the
+cardiac-only model of a heart without breathing), ``linear_fit`` (the best linear coefficients and
+cost at fixed frequencies), ``harmonic_amplitudes`` and ``block_average`` (decimation).
 """
 
 from __future__ import annotations
@@ -16,6 +20,33 @@ from scipy.linalg import cho_factor, cho_solve
 
 from .heart_model import HeartModelParams, design_matrix, fast_design_matrix
 from .levenberg_marquardt import CONVERGED, FAILED, levenberg_marquardt, standard_errors
+
+
+@dataclass(frozen=True)
+class FitModel(HeartModelParams):
+    """Orders of a fitted eq. (2) model; unlike ``HeartModelParams`` N_r may be 0 (then N_h = 0):
+    the cardiac-only model, fitted when there is no breathing. ``fast_design_matrix`` builds
+    its columns unchanged (without respiratory and coupled columns)."""
+
+    def __post_init__(self) -> None:
+        if self.n_r == 0 and self.n_h == 0 and isinstance(self.n_c, (int, np.integer)) and self.n_c >= 1:
+            return
+        super().__post_init__()
+
+    @property
+    def cardiac_only(self) -> FitModel:
+        """The same cardiac order without breathing (N_r = N_h = 0)."""
+        return FitModel(0, self.n_c, 0)
+
+    def limited(self, w_r: float, w_c: float, w_max: float) -> FitModel:
+        """The largest model of these orders whose sinusoids all stay below ``w_max`` [rad/s] (a
+        fraction of the Nyquist frequency of the fitted samples): N_c, N_h, N_r reduced as needed."""
+        n_c = max(1, min(self.n_c, int(w_max // max(w_c, 1e-9))))
+        if self.n_r == 0:
+            return FitModel(0, n_c, 0)
+        n_h = min(self.n_h, n_c, max(0, int((w_max - w_r) // max(w_c, 1e-9))))
+        n_r = max(1, min(self.n_r, int(w_max // max(w_r, 1e-9))))
+        return self if (n_r, n_c, n_h) == (self.n_r, self.n_c, self.n_h) else FitModel(n_r, n_c, n_h)
 
 
 @dataclass(frozen=True)
@@ -49,15 +80,20 @@ def _projected(
     model: HeartModelParams,
     free: tuple[bool, bool],
     jacobian: bool = True,
+    sqrt_weights: np.ndarray | None = None,
 ):
     """Residual (3L,) of the best linear fit at (w_r, w_c) and Kaufman's Jacobian (3L, n_free).
 
     The linear coefficients C solve the normal equations (Cholesky of A^T A, A = eq. 2's design
     matrix); the Jacobian column of frequency k is -P_perp (dA/dw_k) C with P_perp = I - A A^+.
     dA/dw_k C is formed without dA: d sin(f t)/dw_k = mult_k t cos(f t), d cos(f t)/dw_k = -mult_k t sin(f t).
-    Returns (None, None) if A^T A is not positive definite (coinciding harmonics).
+    Returns (None, None) if A^T A is not positive definite (coinciding harmonics). With
+    ``sqrt_weights`` s (L,) every row of A (and so of dA/dw) is scaled by s: weighted least
+    squares when Y's rows are scaled by s too (the caller's job).
     """
     A = fast_design_matrix(t, w_r, w_c, model)
+    if sqrt_weights is not None:
+        A = A * sqrt_weights[:, None]
     gram = A.T @ A
     try:
         factor = cho_factor(gram, check_finite=False)
@@ -88,6 +124,7 @@ def varpro_fit(
     model: HeartModelParams,
     free: tuple[bool, bool] = (True, True),
     max_iterations: int = 30,
+    weights: np.ndarray | None = None,
 ) -> FitResult:
     """LM on the free frequencies of eq. (2) with the linear coefficients projected out.
 
@@ -95,14 +132,18 @@ def varpro_fit(
         t: sample times [s] (L,), ideally centred on the window.
         Y: positions (L, 3) [m].
         w0: start (w_r, w_c) [rad/s]; a frequency with ``free`` False stays at its start value.
+        weights: optional per-sample weights (L,) >= 0 (weighted least squares; the residual and
+            standard errors are those of the weighted problem).
     """
     start = np.array(w0, dtype=float)
     idx = [i for i in range(2) if free[i]]
+    sw = None if weights is None else np.sqrt(weights)
+    Yw = Y if sw is None else Y * sw[:, None]
 
     def evaluate(x):
         w = start.copy()
         w[idx] = x
-        return _projected(t, Y, w[0], w[1], model, free)
+        return _projected(t, Yw, w[0], w[1], model, free, sqrt_weights=sw)
 
     lm = levenberg_marquardt(
         evaluate,
@@ -126,6 +167,44 @@ def projected_cost(t: np.ndarray, Y: np.ndarray, w_r: float, w_c: float, model: 
     """Sum of squared residuals [m^2] of the best linear fit of eq. (2) at (w_r, w_c)."""
     r, _ = _projected(t, Y, w_r, w_c, model, (True, True), jacobian=False)
     return math.inf if r is None else float(r @ r)
+
+
+def linear_fit(
+    t: np.ndarray, Y: np.ndarray, w_r: float, w_c: float, model: HeartModelParams
+) -> tuple[np.ndarray, float]:
+    """Best linear coefficients C (n_linear, axes) of eq. (2) at (w_r, w_c) and their cost (sum of
+    squared residuals [m^2]); C of NaN and cost inf if the design is singular."""
+    A = fast_design_matrix(t, w_r, w_c, model)
+    try:
+        factor = cho_factor(A.T @ A, check_finite=False)
+    except np.linalg.LinAlgError:
+        return np.full((model.n_linear, Y.shape[1]), math.nan), math.inf
+    C = cho_solve(factor, A.T @ Y, check_finite=False)
+    res = Y - A @ C
+    return C, float(np.sum(res * res))
+
+
+def harmonic_amplitudes(C: np.ndarray, model: HeartModelParams) -> np.ndarray:
+    """3-D amplitude [m] of each sinusoid of eq. (2) (x's order: r, c, h1, h2) from ``linear_fit``'s C."""
+    nf = model.n_frequencies
+    return np.sqrt(np.sum(C[1 : 1 + nf] ** 2 + C[1 + nf :] ** 2, axis=1))
+
+
+def block_average(t: np.ndarray, Y: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Means of consecutive blocks of ``factor`` samples (times and positions; a trailing partial
+    block is dropped from the start, so the newest sample is always in a full block).
+
+    A block mean of a sinusoid of frequency w sampled at rate fs is the sinusoid at the block's
+    mean time scaled by sin(w D / 2 fs) / (D sin(w / 2 fs)): frequencies are unchanged, amplitudes
+    (absorbed by the linear coefficients) shrink slightly; white noise shrinks by sqrt(D).
+    """
+    if factor <= 1:
+        return t, Y
+    n = (t.shape[0] // factor) * factor
+    start = t.shape[0] - n
+    tb = t[start:].reshape(-1, factor).mean(axis=1)
+    Yb = Y[start:].reshape(-1, factor, Y.shape[1]).mean(axis=1)
+    return tb, Yb
 
 
 # -- paper mode: eq. (5) over all parameters --------------------------------------------------
@@ -182,4 +261,13 @@ def _result(w: np.ndarray, idx: list[int], lm, model: HeartModelParams, n_axes: 
     )
 
 
-__all__ = ['FitResult', 'paper_lm_fit', 'projected_cost', 'varpro_fit']
+__all__ = [
+    'FitModel',
+    'FitResult',
+    'block_average',
+    'harmonic_amplitudes',
+    'linear_fit',
+    'paper_lm_fit',
+    'projected_cost',
+    'varpro_fit',
+]

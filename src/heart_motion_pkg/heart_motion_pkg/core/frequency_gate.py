@@ -1,10 +1,12 @@
 """Plausibility gate of one estimated frequency (w_r or w_c), with its last good and initial value.
 
 A fitted value is accepted if it lies in the band and, when its standard error is known (varpro
-mode), if the error is small enough, the change since the last good value is at most
-``max_jump`` per cycle elapsed since it, and (w_r only) the window spans ``min_window_periods``
-of its periods. The published value of a frequency is the accepted fit (``fitted``), else the
-last good value (``held``), else the initial value (``initial``), else NaN (``unavailable``).
+mode), if the error is small enough and the change since the last good value is at most
+``max_jump`` per cycle elapsed since it (unless the caller re-searched the value: then the jump
+check is skipped, so a wrong last value can never lock the gate). The published value of a
+frequency is the accepted fit (``fitted``), else the last good value (``held``), else the initial
+value (``initial``, only with configured initial frequencies), else NaN (``unavailable``); the
+varpro tracker adds ``absent`` for w_r (no breathing, published as 0.0).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ FITTED = 'fitted'
 HELD = 'held'
 INITIAL = 'initial'
 UNAVAILABLE = 'unavailable'
+ABSENT = 'absent'  # w_r only: no breathing in the data (published w_r = 0.0)
 
 
 class FrequencyGate:
@@ -28,7 +31,6 @@ class FrequencyGate:
         max_std: largest accepted standard error [rad/s].
         max_jump: largest accepted change from the last good value per elapsed cycle [rad/s].
         cycle_s: estimator cycle [s].
-        min_window_periods: the window must span this many periods of the value (None: no check).
         initial: value published before the first good fit [rad/s], or None (found by the search).
     """
 
@@ -38,29 +40,39 @@ class FrequencyGate:
         max_std: float,
         max_jump: float,
         cycle_s: float,
-        min_window_periods: float | None = None,
         initial: float | None = None,
     ) -> None:
         self.band = band
         self.max_std = max_std
         self.max_jump = max_jump
         self.cycle_s = cycle_s
-        self.min_window_periods = min_window_periods
         self.initial = initial
         self.good: float | None = None  # last accepted value [rad/s] ...
         self.good_ns: int | None = None  # ... and the boundary it was fitted at [ns]
+        self.rejections = 0  # consecutive rejections since the last accepted value
 
-    def plausible(self, w: float, std: float | None, boundary_ns: int, span_s: float = math.inf) -> bool:
+    def plausible(
+        self,
+        w: float,
+        std: float | None,
+        boundary_ns: int,
+        jump_from: float | None = None,
+        check_jump: bool = True,
+    ) -> bool:
         """Whether fit ``w`` [rad/s] with standard error ``std`` (None: band check only, paper mode)
-        of a window spanning ``span_s`` [s] that ends at ``boundary_ns`` passes the gate."""
+        of a window ending at ``boundary_ns`` passes the gate. The jump is measured from the last
+        good value, or from ``jump_from`` (a freshly searched start: at most one cycle's jump);
+        ``check_jump`` False skips it (a first claim)."""
         if not (math.isfinite(w) and self.band[0] <= w <= self.band[1]):
             return False
         if std is None:
             return True
-        if self.min_window_periods is not None and span_s * w / (2.0 * math.pi) < self.min_window_periods:
-            return False
         if not (math.isfinite(std) and std <= self.max_std):
             return False
+        if not check_jump:
+            return True
+        if jump_from is not None:
+            return abs(w - jump_from) <= self.max_jump
         if self.good is not None:
             assert self.good_ns is not None  # set together with ``good`` by accept()
             cycles = max((boundary_ns - self.good_ns) / (self.cycle_s * NS_PER_S), 1.0)
@@ -72,6 +84,12 @@ class FrequencyGate:
         """Remember ``w`` as the last good value, fitted at ``boundary_ns``."""
         self.good = w
         self.good_ns = boundary_ns
+        self.rejections = 0
+
+    def forget(self) -> None:
+        """Drop the last good and the initial value (lost: the next fit searches the data)."""
+        self.good = self.good_ns = self.initial = None
+        self.rejections = 0
 
     def known(self) -> float | None:
         """The value a fit starts from: the last good one, else the initial one, else None."""
@@ -88,4 +106,4 @@ class FrequencyGate:
         return math.nan, UNAVAILABLE
 
 
-__all__ = ['FITTED', 'HELD', 'INITIAL', 'UNAVAILABLE', 'FrequencyGate']
+__all__ = ['ABSENT', 'FITTED', 'HELD', 'INITIAL', 'UNAVAILABLE', 'FrequencyGate']

@@ -1,8 +1,13 @@
-"""Start of the first variable-projection fit when no frequency is known (``start`` 'spectral_search').
+"""Finding the fundamentals in the data when no frequency is known (``start`` 'spectral_search'),
+and again whenever a tracked frequency is lost.
 
-The spectral resolution of a 3 s window, 2 pi / 3 s = 2.1 rad/s, is about w_r itself, so w_r is
-searched on a grid over its band; w_c is among the strongest interior spectral peaks of its band. The pair with the lowest projected cost (the best
-linear fit of eq. 2 at that pair) starts the fit.
+w_c: ``fundamental`` -- the harmonic-sum maximum of the amplitude spectrum over the w_c band,
+refined below the FFT bin, with a sub-harmonic test (the strongest spectral peak is often 2 w_c,
+and a harmonic sum alone may prefer w_c / 2). w_r: ``respiratory_candidates`` -- the harmonic-sum
+maxima of what the cardiac-only model leaves; the caller compares them (and their halves and
+doubles) by the projected cost of eq. (2) and judges the winner by how much motion its terms
+explain (``frequency_tracker``). Neither returns a band edge as an answer: no interior maximum
+is "no fundamental" (None, or no candidate).
 """
 
 from __future__ import annotations
@@ -11,12 +16,11 @@ import math
 
 import numpy as np
 
-from .frequency_fits import projected_cost
-from .heart_model import HeartModelParams
-
-#: Grid points of the w_r search over its band; spectral peaks tried for w_c.
-W_R_GRID_POINTS = 35
+#: Spectral peaks ``spectral_candidates`` returns.
 W_C_CANDIDATES = 3
+#: A fundamental whose odd harmonics hold less than this share of its even harmonics' amplitude
+#: is a sub-harmonic (the motion repeats at twice it).
+SUBHARMONIC_ODD_SHARE = 0.25
 
 
 def power_spectrum(t: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,30 +55,86 @@ def spectral_candidates(t: np.ndarray, Y: np.ndarray, band, count: int = W_C_CAN
     return out or [0.5 * (band[0] + band[1])]
 
 
-def search_start(
+def harmonic_sum(
+    w: np.ndarray, amplitude: np.ndarray, f0: np.ndarray, n_harmonics: int, w_max: float
+) -> np.ndarray:
+    """Harmonic-sum score of fundamentals ``f0`` [rad/s]: sum over h = 1..n_harmonics (h f0 <
+    ``w_max``) of the amplitude spectrum at h f0 (linear interpolation)."""
+    score = np.zeros(f0.shape[0])
+    for h in range(1, n_harmonics + 1):
+        inside = h * f0 < w_max
+        score[inside] += np.interp(h * f0[inside], w, amplitude)
+    return score
+
+
+def fundamental(
     t: np.ndarray,
     Y: np.ndarray,
-    model: HeartModelParams,
-    w_r_band: tuple[float, float],
-    w_c_band: tuple[float, float],
-    known: tuple[float | None, float | None],
-) -> tuple[float, float]:
-    """Start (w_r, w_c) [rad/s]: a ``known`` value is kept; an unknown w_r is searched on a grid
-    over its band, an unknown w_c among its band's strongest spectral peaks; of all pairs the one
-    with the lowest ``projected_cost`` wins (the first on a tie)."""
-    if known[0] is not None and known[1] is not None:
-        return known[0], known[1]
-    w_r_candidates = [known[0]] if known[0] is not None else list(np.linspace(*w_r_band, W_R_GRID_POINTS))
-    w_c_candidates = [known[1]] if known[1] is not None else spectral_candidates(t, Y, w_c_band)
-    best = min(
-        (
-            (projected_cost(t, Y, w_r, w_c, model), w_r, w_c)
-            for w_c in w_c_candidates
-            for w_r in w_r_candidates
-        ),
-        key=lambda item: item[0],
-    )
-    return float(best[1]), float(best[2])
+    band: tuple[float, float],
+    n_harmonics: int,
+    w_max: float,
+    min_odd_share: float = SUBHARMONIC_ODD_SHARE,
+) -> float | None:
+    """The fundamental [rad/s] in ``band`` of the periodic motion in (t, Y), or None if the band
+    holds no peak. The spectrum is that of the velocity (first differences): it weights harmonic
+    h by h w and suppresses the slower breathing, whose leakage at the low edge of the band
+    would otherwise pass for a fundamental at w_c / 2 or w_c / 3 (measured on the suite at 3-4 s
+    of data). The maximum of the harmonic sum (so a strong 2nd harmonic adds to its
+    fundamental's score instead of winning on its own), refined by a parabola through the score
+    (below the FFT bin), then tested for being a sub-harmonic: if the odd harmonics h = 1, 3, ...
+    of the winner hold less than ``min_odd_share`` of the amplitude of its even ones, the motion
+    repeats at twice the winner, which is taken instead (repeatedly, while inside the band).
+    """
+    if t.shape[0] < 8:
+        return None
+    dt = np.diff(t)
+    w, power = power_spectrum(0.5 * (t[1:] + t[:-1]), np.diff(Y, axis=0) / dt[:, None])
+    amplitude = np.sqrt(power)
+    dw = float(w[1] - w[0])
+    grid = np.arange(band[0], band[1] + 0.5 * dw, dw)
+    if grid.size < 3:
+        return None
+    score = harmonic_sum(w, amplitude, grid, n_harmonics, w_max)
+    k = int(np.argmax(score))
+    if not 0 < k < grid.size - 1:
+        return None  # no interior maximum: the band holds no fundamental
+    a, b, c = score[k - 1 : k + 2]
+    denom = a - 2.0 * b + c
+    f0 = float(grid[k] + (0.5 * (a - c) / denom if denom < 0 else 0.0) * dw)
+    while 2.0 * f0 <= band[1]:
+        hs = np.arange(1, n_harmonics + 1)
+        hs = hs[hs * f0 < w_max]
+        amp = np.interp(hs * f0, w, amplitude)
+        odd, even = float(np.sum(amp[hs % 2 == 1])), float(np.sum(amp[hs % 2 == 0]))
+        if even <= 0.0 or odd >= min_odd_share * even:
+            break
+        f0 = 2.0 * f0
+    return f0
 
 
-__all__ = ['power_spectrum', 'search_start', 'spectral_candidates']
+def respiratory_candidates(
+    t: np.ndarray, R: np.ndarray, band: tuple[float, float], n_harmonics: int, w_max: float, count: int = 2
+) -> list[float]:
+    """Up to ``count`` fundamentals [rad/s] of the breathing in ``R`` (the motion the cardiac-only
+    model leaves), best first: interior maxima of the harmonic sum of its amplitude spectrum over
+    ``band`` (harmonics below ``w_max``, under the cardiac band), refined by a parabola."""
+    if t.shape[0] < 8:
+        return []
+    w, power = power_spectrum(t, R)
+    amplitude = np.sqrt(power)
+    dw = float(w[1] - w[0])
+    grid = np.arange(band[0], band[1] + 0.5 * dw, dw)
+    if grid.size < 3:
+        return []
+    score = harmonic_sum(w, amplitude, grid, n_harmonics, w_max)
+    peaks = [k for k in range(1, grid.size - 1) if score[k] > score[k - 1] and score[k] >= score[k + 1]]
+    peaks.sort(key=lambda k: -score[k])
+    out: list[float] = []
+    for k in peaks[:count]:
+        a, b, c = score[k - 1 : k + 2]
+        denom = a - 2.0 * b + c
+        out.append(float(grid[k] + (0.5 * (a - c) / denom if denom < 0 else 0.0) * dw))
+    return out
+
+
+__all__ = ['fundamental', 'harmonic_sum', 'power_spectrum', 'respiratory_candidates', 'spectral_candidates']

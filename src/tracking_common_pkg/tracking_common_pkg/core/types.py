@@ -16,7 +16,9 @@ FloatTriple = tuple[float, float, float]
 Vector3 = Sequence[float] | np.ndarray
 
 ESTIMATE_STATUSES = ('ok', 'held', 'initial', 'unavailable')
-FREQUENCY_STATUSES = ('fitted', 'held', 'initial', 'unavailable')
+#: Per-frequency statuses; 'absent' is w_r only: no breathing in the data, published as w_r = 0.0
+#: (the overall status is then 'ok' when w_c is fitted).
+FREQUENCY_STATUSES = ('fitted', 'held', 'initial', 'unavailable', 'absent')
 
 
 @dataclass(frozen=True)
@@ -25,7 +27,8 @@ class FrequencyEstimate:
 
     Attributes:
         stamp_ns: end t_b of the data window the fit used [ns].
-        w_r, w_c: respiratory and cardiac fundamental frequencies [rad/s] (NaN if unavailable).
+        w_r, w_c: respiratory and cardiac fundamental frequencies [rad/s] (NaN if unavailable;
+            w_r = 0.0 with w_r_status 'absent': no breathing).
         residual: RMS fit residual over the window [m] (NaN if no fit).
         status: overall status, one of ``ESTIMATE_STATUSES``.
         w_r_status, w_c_status: per-frequency status, one of ``FREQUENCY_STATUSES``.
@@ -51,6 +54,10 @@ class FrequencyEstimate:
                 raise ValueError(
                     f'FrequencyEstimate.{name} must be one of {FREQUENCY_STATUSES}, got {getattr(self, name)!r}'
                 )
+        if self.w_c_status == 'absent':
+            raise ValueError("FrequencyEstimate.w_c_status 'absent' is not allowed (only w_r may be absent)")
+        if self.w_r_status == 'absent' and self.w_r != 0.0:
+            raise ValueError(f'FrequencyEstimate: an absent w_r is published as 0.0, got {self.w_r!r}')
         object.__setattr__(self, 'stamp_ns', int(self.stamp_ns))
 
     @property
@@ -60,8 +67,17 @@ class FrequencyEstimate:
 
     @property
     def usable(self) -> bool:
-        """Both frequencies finite and positive."""
-        return all(math.isfinite(w) and w > 0.0 for w in (self.w_r, self.w_c))
+        """w_c finite and positive, and w_r finite and positive or absent (no breathing)."""
+        return _positive(self.w_c) and (_positive(self.w_r) or self.w_r_status == 'absent')
+
+    @property
+    def breathing(self) -> bool:
+        """w_r usable and not absent: the motion has a respiratory component at w_r."""
+        return _positive(self.w_r) and self.w_r_status != 'absent'
+
+
+def _positive(w: float) -> bool:
+    return math.isfinite(w) and w > 0.0
 
 
 @dataclass(frozen=True)
