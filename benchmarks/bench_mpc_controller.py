@@ -103,7 +103,7 @@ def describe(params: MpcParams) -> str:
         f'horizon {params.horizon_s * 1e3:g} ms ({params.horizon_steps} steps, {params.moves} moves), '
         f'q={params.tracking_weight:g} 1/m^2, r={params.acceleration_weight:g} s^4/m^2, '
         f's={params.jerk_weight:g} s^6/m^2, offset correction {p.offset_correction}, '
-        f'smoothing {p.history_smoothing_samples}'
+        f'smoothing {p.history_smoothing_s * 1e3:g} ms'
     )
 
 
@@ -155,17 +155,18 @@ def main(argv=None) -> int:
         print(f'   counters: {row["counters"]}')
     if args.sweep:
         print('-- sweep (tuned family): r [s^4/m^2] x horizon [s] x smoothing; s = 0')
-        for smoothing in (1, 5, 9):
+        fs = recording.sample_rate_hz
+        for smoothing in (0.0, 5 / fs, 9 / fs):  # 1, 5, 9 samples of the heart data
             for horizon in (0.04, 0.1):
                 for r in (3e-11, 1e-10, 3e-10, 1e-9):
                     params = MpcParams(
                         control_rate=args.rate,
                         horizon_s=horizon,
                         acceleration_weight=r,
-                        history_smoothing_samples=smoothing,
+                        history_smoothing_s=smoothing,
                     )
                     print_row(
-                        f'r={r:g} h={horizon:g} w={smoothing}',
+                        f'r={r:g} h={horizon:g} w={smoothing * 1e3:.0f} ms',
                         run(recording, params, robot, args.duration, args.substeps),
                     )
         print('-- sweep (paper family): s [s^6/m^2], r = 0, horizon 40 ms, no smoothing')

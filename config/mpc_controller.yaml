@@ -23,8 +23,9 @@ mpc_controller:
       jerk_weight: 1.5e-15          # s [s^6/m^2] (jerk: rate-independent Delta-u penalty)
       offset_correction: true
       offset_samples: 1
-      history_smoothing_samples: 1
-    # Tuned mode: acceleration (effort) penalty, 9-sample centred smoothing of the past cycle;
+      history_smoothing_s: 0.0     # [s] no smoothing of the past cycle
+    # Tuned mode: acceleration (effort) penalty, 35 ms centred smoothing of the past cycle (9 samples
+    # at 257 Hz; none at 25 Hz, where one sample is 40 ms);
     # chosen by benchmarks/bench_mpc_controller.py --sweep as the point that beats paper mode on
     # both RMS error and dynamic-torque RMS (the horizon beyond ~40 ms changes nothing).
     tuned:
@@ -35,4 +36,4 @@ mpc_controller:
       jerk_weight: 0.0
       offset_correction: true
       offset_samples: 1
-      history_smoothing_samples: 9
+      history_smoothing_s: 0.035   # [s] centred moving average of the past cycle: 2 floor(0.035 fs / 2) + 1 samples

@@ -3,6 +3,7 @@
 Typical session (from the workspace root, after `. scripts/env.sh`):
 
   cardiac compare                          # both controllers on bags/benchmark_heart, table + report
+  cardiac suite                            # every controller on every suite bag + the phantom, one table
   cardiac run --controller mpc_controller  # one run, recorded to runs/<timestamp>/mpc_controller/bag
   cardiac run --preset short --set output_regulator.observer_decay_rate=3.0
   cardiac report runs/<timestamp>          # markdown + PNG figures from the recorded bags
@@ -20,7 +21,7 @@ default; --wall-clock for latency measurements.
 
 Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node crashed or
 stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check),
-130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
+6 a controller diverged (suite), 130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
 """
 
 from __future__ import annotations
@@ -86,6 +87,49 @@ def cmd_compare(args) -> int:
     exp = _experiment_from_args(args)
     out = Path(args.out) if args.out else Path('runs') / _timestamp()
     return run_compare(exp, out, report=not args.no_report, check=args.check)
+
+
+def _names(text: str | None) -> list[str] | None:
+    return [v.strip() for v in text.split(',') if v.strip()] if text else None
+
+
+def cmd_suite(args) -> int:
+    from .suite import load_suite, run_suite
+
+    suite = load_suite(args.suite)
+    suite = suite.select(_names(args.bags), _names(args.controllers))
+    if args.rate is not None:
+        from dataclasses import replace
+
+        suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
+    if args.jobs < 1:
+        raise ExperimentError(f'--jobs must be >= 1, got {args.jobs}')
+    out = Path(args.out) if args.out else Path('runs') / f'suite-{_timestamp()}'
+    command = (
+        'scripts/cardiac suite'
+        + ''.join(
+            f' {flag} {value}'
+            for flag, value in (
+                ('--suite', args.suite if args.suite != 'suite' else None),
+                ('--bags', args.bags),
+                ('--controllers', args.controllers),
+                ('--duration', args.duration),
+                ('--rate', args.rate),
+            )
+            if value is not None
+        )
+        + (' --graph' if args.graph else '')
+        + ''.join(f' --set {o}' for o in args.set or [])
+    )
+    return run_suite(
+        suite,
+        out,
+        graph=args.graph,
+        duration=args.duration,
+        overrides=tuple(args.set or ()),
+        jobs=args.jobs,
+        command=command,
+    )
 
 
 def cmd_report(args) -> int:
@@ -182,6 +226,33 @@ def build_parser() -> argparse.ArgumentParser:
         help='exit 5 if a controller misses its accuracy bar (regulator 0.15 mm RMS after transient)',
     )
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser(
+        'suite',
+        help='every controller on every suite bag and the recorded phantom: one table',
+        description='Scores every case of the suite (config/experiments/suite.yaml: bags x controllers '
+        '+ extra cases) through the offline core loop (equal to the lockstep graph) or, with --graph, '
+        'the real ROS graph: RMS / peak error after the transient, against the truth or (recordings) '
+        'the measured POI, dynamic torque, estimator error where the truth is known, diverged. '
+        'Writes table.txt, table.md and results.csv to --out; exit 6 if a controller diverged.',
+    )
+    p.add_argument(
+        '--suite', default='suite', help='suite file: a name in config/experiments/ or a .yaml path'
+    )
+    p.add_argument('--bags', help='comma-separated scenarios (bag names) to run (default: all)')
+    p.add_argument('--controllers', help='comma-separated controllers to run (default: all)')
+    p.add_argument('--duration', type=float, help='simulated seconds per case (default: each whole bag)')
+    p.add_argument('--rate', type=float, help="control rate [Hz] (default: the suite file's, 1000)")
+    p.add_argument('--graph', action='store_true', help='run the cases through the real ROS graph (slow)')
+    p.add_argument('--jobs', type=int, default=1, help='offline cases run in parallel processes (default 1)')
+    p.add_argument(
+        '--set',
+        action='append',
+        metavar='NODE.PARAM=VALUE',
+        help='override a node parameter in every case (repeatable)',
+    )
+    p.add_argument('--out', help='output directory (default: runs/suite-<UTC timestamp>)')
+    p.set_defaults(func=cmd_suite)
 
     p = sub.add_parser(
         'report',

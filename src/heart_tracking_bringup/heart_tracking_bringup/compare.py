@@ -14,7 +14,7 @@ import sys
 
 from .experiment import Experiment
 from .runner import GraphRunner, print_progress
-from .scoring import format_table, score_run
+from .scoring import format_table, score_run, scored_against_sentence
 
 #: Accuracy bars (RMS tracking error after the transient, mm) from the controllers' issues and
 #: their engineers' measurements (src/mpc_pkg/README.md, src/tracking_controller_pkg/README.md);
@@ -38,8 +38,9 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
         scores.append(score_run(result.bag, exp.transient_s, result.real_time_factor, controller))
     table = format_table(scores)
     print(
-        f'\nTracking error at the heart truth samples (after = t >= {exp.transient_s:g} s), '
-        'dynamic torque tau - N(theta), estimator error vs truth, real-time factor:'
+        f'\nTracking error {scored_against_sentence(scores)} '
+        f'(after = t >= {exp.transient_s:g} s), dynamic torque tau - N(theta), estimator error vs '
+        'truth, real-time factor:'
     )
     print(table)
     (out / 'table.txt').write_text(table + '\n')

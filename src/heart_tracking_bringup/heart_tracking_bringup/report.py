@@ -19,7 +19,7 @@ import numpy as np
 
 from .core.metrics import M_TO_MM, amplitude_spectrum
 from .run_bag import RunBagError
-from .scoring import RunScore, format_table, score_run
+from .scoring import RunScore, format_table, score_run, scored_against_sentence
 
 FIGURE_NUMBERS = {'output_regulator': 3, 'mpc_controller': 5}
 
@@ -178,10 +178,15 @@ def write_report(
         f'Heart bag replayed: {first.record.heart_t.size} samples, {first.record.heart_t[-1]:.2f} s. '
         f'Runs: {", ".join(f"`{s.label}` ({s.bag})" for s in scores)}.',
         '',
-        f'Tracking error scored at the heart truth samples; "after" = t >= {transient_s:g} s. Torque '
+        f'Tracking error {scored_against_sentence(scores)}; "after" = t >= {transient_s:g} s. Torque '
         'effort: RMS of the dynamic torque tau - N(theta) and peak |tau| per joint (continuous limits '
-        '0.38 / 0.32 / 0.32 N m). Estimator error: estimate at each boundary minus the true '
-        'instantaneous frequency [rad/s]. RTF: simulated / wall seconds of the lockstep graph.',
+        '0.38 / 0.32 / 0.32 N m). Estimator error: '
+        + (
+            'estimate at each boundary minus the true instantaneous frequency [rad/s]'
+            if first.record.freq_truth_t.size
+            else 'not scored (the heart data carry no /heart/frequencies_truth)'
+        )
+        + '. RTF: simulated / wall seconds of the lockstep graph.',
         '',
         format_table(scores, markdown=True),
         '',

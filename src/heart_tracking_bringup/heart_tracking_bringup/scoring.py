@@ -6,13 +6,18 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+import numpy as np
+
 from .core.metrics import (
+    SCORED_AGAINST_TEXT,
+    SCORED_AGAINST_TRUTH,
     EffortScore,
     EstimatorScore,
     MetricsParams,
     TrackingScore,
     effort_score,
     estimator_score,
+    scoring_reference,
     tracking_score,
 )
 from .run_bag import RunRecord, read_run_bag
@@ -27,6 +32,8 @@ class RunScore:
     effort: EffortScore | None
     estimator: EstimatorScore
     real_time_factor: float = math.nan
+    #: ``core.metrics.SCORED_AGAINST_TRUTH`` or ``SCORED_AGAINST_MEASURED``.
+    scored_against: str = SCORED_AGAINST_TRUTH
 
     def as_dict(self) -> dict:
         return {
@@ -44,29 +51,88 @@ class RunScore:
             'estimator_rms_w_c': self.estimator.rms_w_c,
             'estimates': self.estimator.count,
             'real_time_factor': self.real_time_factor,
+            'scored_against': self.scored_against,
         }
+
+
+@dataclass(frozen=True)
+class Scores:
+    """The three scores of one run and what the tracking error was scored against."""
+
+    tracking: TrackingScore
+    effort: EffortScore | None
+    estimator: EstimatorScore
+    scored_against: str
+
+
+def score_arrays(
+    joint: tuple[np.ndarray, np.ndarray, np.ndarray],
+    steps: tuple[np.ndarray, np.ndarray],
+    heart: tuple[np.ndarray, np.ndarray],
+    truth: tuple[np.ndarray, np.ndarray],
+    estimates: tuple[np.ndarray, np.ndarray],
+    frequency_truth: tuple[np.ndarray, np.ndarray],
+    params: MetricsParams,
+) -> Scores:
+    """Score one run from arrays (a run bag's, or the offline loop's): ``joint`` = (t [s], theta,
+    dtheta), ``steps`` = (theta, tau) at the control steps, ``heart`` / ``truth`` = (t [s],
+    positions [m]) measured / noise-free (empty truth: scored against the measured POI),
+    ``estimates`` = (t_b [s], (w_r, w_c)), ``frequency_truth`` = (t [s], (w_r, w_c))."""
+    t_ref, y_ref, against = scoring_reference(*truth, *heart)
+    tracking = tracking_score(*joint, t_ref, y_ref, params)
+    theta, tau = steps
+    effort = effort_score(theta, tau, params.robot) if np.asarray(tau).shape[0] else None
+    return Scores(tracking, effort, estimator_score(*estimates, *frequency_truth), against)
 
 
 def score_run(
     bag: str | Path, transient_s: float = 2.0, real_time_factor: float = math.nan, label: str | None = None
 ) -> RunScore:
-    """Read ``bag`` and score it (truth: /heart/poi_truth, or /heart/poi when the bag has no truth)."""
+    """Read ``bag`` and score it (against /heart/poi_truth, or /heart/poi when the bag has no truth:
+    ``RunScore.scored_against`` says which)."""
     record = read_run_bag(bag)
-    params = MetricsParams(transient_s=transient_s)
-    t_truth, y_truth = (
-        (record.truth_t, record.truth_p) if record.truth_t.size else (record.heart_t, record.heart_p)
+    scores = score_arrays(
+        (record.joint_t, record.theta, record.dtheta),
+        record.step_torques(),
+        (record.heart_t, record.heart_p),
+        (record.truth_t, record.truth_p),
+        (record.estimate_t, record.estimate_w),
+        (record.freq_truth_t, record.freq_truth),
+        MetricsParams(transient_s=transient_s),
     )
-    tracking = tracking_score(record.joint_t, record.theta, record.dtheta, t_truth, y_truth, params)
-    theta, tau = record.step_torques()
-    effort = effort_score(theta, tau, params.robot) if tau.shape[0] else None
-    estimator = estimator_score(record.estimate_t, record.estimate_w, record.freq_truth_t, record.freq_truth)
     return RunScore(
-        label or Path(bag).parent.name, Path(bag), record, tracking, effort, estimator, real_time_factor
+        label or Path(bag).parent.name,
+        Path(bag),
+        record,
+        scores.tracking,
+        scores.effort,
+        scores.estimator,
+        real_time_factor,
+        scores.scored_against,
     )
 
 
-def _f(value: float, digits: int = 3) -> str:
+def format_number(value: float | None, digits: int = 3) -> str:
     return '-' if value is None or not math.isfinite(value) else f'{value:.{digits}f}'
+
+
+def render_table(head: list[str], rows: list[list[str]], markdown: bool = False) -> str:
+    """A table of strings: right-aligned columns for the terminal, or a markdown table."""
+    if markdown:
+        lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+        lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+        return '\n'.join(lines)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
+    lines = ['  '.join(h.rjust(w) for h, w in zip(head, widths))]
+    lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return '\n'.join(lines)
+
+
+def scored_against_sentence(scores: list[RunScore]) -> str:
+    """What the runs' tracking errors were scored against (``core.metrics.SCORED_AGAINST_TEXT``),
+    e.g. 'scored against the noise-free heart truth (/heart/poi_truth) at its samples'."""
+    kinds = sorted({s.scored_against for s in scores})
+    return '; '.join(SCORED_AGAINST_TEXT[k] for k in kinds)
 
 
 def format_table(scores: list[RunScore], markdown: bool = False) -> str:
@@ -82,6 +148,7 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
         'w_r err RMS',
         'w_c err RMS [rad/s]',
         'RTF',
+        'scored against',
     ]
     rows = []
     for s in scores:
@@ -89,25 +156,28 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
         rows.append(
             [
                 s.label,
-                _f(s.tracking.rms_mm),
-                _f(s.tracking.peak_mm),
-                _f(s.tracking.rms_after_mm),
-                _f(s.tracking.peak_after_mm),
-                _f(s.effort.dynamic_rms if s.effort else math.nan, 4),
+                format_number(s.tracking.rms_mm),
+                format_number(s.tracking.peak_mm),
+                format_number(s.tracking.rms_after_mm),
+                format_number(s.tracking.peak_after_mm),
+                format_number(s.effort.dynamic_rms if s.effort else math.nan, 4),
                 peaks,
-                _f(s.estimator.rms_w_r, 4),
-                _f(s.estimator.rms_w_c, 4),
-                _f(s.real_time_factor, 2),
+                format_number(s.estimator.rms_w_r, 4),
+                format_number(s.estimator.rms_w_c, 4),
+                format_number(s.real_time_factor, 2),
+                s.scored_against,
             ]
         )
-    if markdown:
-        lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
-        lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
-        return '\n'.join(lines)
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
-    lines = ['  '.join(h.rjust(w) for h, w in zip(head, widths))]
-    lines += ['  '.join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    return '\n'.join(lines)
+    return render_table(head, rows, markdown)
 
 
-__all__ = ['EffortScore', 'RunScore', 'format_table', 'score_run']
+__all__ = [
+    'EffortScore',
+    'RunScore',
+    'Scores',
+    'format_table',
+    'render_table',
+    'score_arrays',
+    'score_run',
+    'scored_against_sentence',
+]

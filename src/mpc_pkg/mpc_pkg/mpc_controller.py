@@ -41,8 +41,8 @@ class MpcController(TrackingControllerNode):
             f'MPC mode {mode}: horizon {params.horizon_s:g} s ({params.horizon_steps} steps, {params.moves} '
             f'moves), q={params.tracking_weight:g} r={params.acceleration_weight:g} s={params.jerk_weight:g}, '
             f'offset correction {"on" if params.offset_correction else "off"}, '
-            f'smoothing {params.history_smoothing_samples} samples; period from /heart/frequencies w_c '
-            '(the heart data carry no ECG)'
+            f'past-cycle smoothing over {params.history_smoothing_s * 1e3:g} ms; period from '
+            '/heart/frequencies w_c (the heart data carry no ECG; w_r is not used)'
         )
 
 

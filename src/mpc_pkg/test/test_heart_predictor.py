@@ -1,7 +1,8 @@
 """Previous-cycle predictor against analytic periodic signals (no rclpy).
 
-Tolerances: the predictor interpolates the buffered samples linearly, whose error is bounded by
-h^2 / 8 max|y''| (h the sample spacing); the prediction uses two interpolated values (the past
+Tolerances: linear interpolation of the buffered samples errs at most h^2 / 8 max|y''| (h the
+sample spacing); the predictor's cubic Hermite interpolant (test_mpc_low_rate.py compares the two
+at 25 Hz) stays within that bound at 257 Hz. The prediction uses two interpolated values (the past
 cycle and the offset's y(t_s - T)), so wherever it is exact in continuous time the bar is
 2 h^2 / 8 max|y''| (5.4e-6 m for the signal below at h = 1/257 s).
 """
@@ -81,7 +82,8 @@ def test_look_ahead_beyond_one_period_uses_whole_periods_back():
 def test_centred_smoothing_has_no_phase_lag():
     # A 5-sample centred mean scales a harmonic at f by sin(5 pi f/fs) / (5 sin(pi f/fs)) and adds
     # no delay; the latest-sample offset is unsmoothed, so compare y(t - T) directly.
-    predictor, t_s = filled(cardiac, history_smoothing_samples=5)
+    predictor, t_s = filled(cardiac, history_smoothing_s=5 / FS)  # 5 samples at 257 Hz
+    assert predictor.smoothing_width() == 5
     t_query = t_s - 0.5 * PERIOD + np.linspace(0.0, 0.05, 14)
     past = predictor._interp(t_query - PERIOD, smooth=True)
 
@@ -152,7 +154,8 @@ def test_buffer_is_trimmed_over_long_runs():
     [
         ('buffer_s', -1.0),
         ('offset_samples', 0),
-        ('history_smoothing_samples', 4),
+        ('history_smoothing_s', -0.01),
+        ('history_smoothing_s', 2.0),
         ('min_period_s', 3.0),
         ('buffer_s', 1.5),
     ],

@@ -394,6 +394,6 @@ def test_config_file_repeats_the_presets():
             'jerk_weight',
         ):
             assert block[key] == preset[key], f'{path}: {mode}.{key}'
-        for key in ('offset_correction', 'offset_samples', 'history_smoothing_samples'):
+        for key in ('offset_correction', 'offset_samples', 'history_smoothing_s'):
             assert block[key] == preset[key], f'{path}: {mode}.{key}'
     assert tuple(config['torque_limits']) == ROBOT.torque_peak

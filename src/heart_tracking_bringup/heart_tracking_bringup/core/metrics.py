@@ -1,10 +1,14 @@
 """Scores of one recorded run: tracking error, torque effort, estimator error (numpy/scipy only).
 
-Tracking error is scored at the *heart truth sample times* (the paper's Figs. 3 and 5 plot the
-error at the 257 Hz data rate): the robot tip at a truth time t is p(theta(t)) with theta(t) the
+Tracking error is scored at the heart sample times (the paper's Figs. 3 and 5 plot the error at
+the 257 Hz data rate) against a *reference*: the noise-free truth (``/heart/poi_truth``) when the
+heart data have one (synthetic bags), else the measured POI itself (``/heart/poi``: a recording has
+no noise-free truth, so its figures include the sensor noise). ``scoring_reference`` makes that
+choice and names it (``SCORED_AGAINST_TRUTH`` | ``SCORED_AGAINST_MEASURED``); every table and
+report says which it was. The robot tip at a sample time t is p(theta(t)) with theta(t) the
 cubic Hermite interpolant of the recorded joint states (positions and velocities at the control
 steps, so the interpolant is C1 and exact for cubic motion), mapped through the forward
-kinematics of eq. (9); the error is e(t) = p(theta(t)) - y_truth(t) and its 3-D norm |e(t)| is
+kinematics of eq. (9); the error is e(t) = p(theta(t)) - y_ref(t) and its 3-D norm |e(t)| is
 reported in millimetres, RMS and peak, over the whole run and after a transient (2 s default).
 
 Torque effort is the dynamic torque tau - N(theta) (the part not spent holding the links against
@@ -12,7 +16,10 @@ gravity, eq. 6) of the commanded torques at the control steps: RMS norm and RMS 
 the peak |tau| per joint against the continuous limits of the motors (0.38 / 0.32 / 0.32 N m).
 
 Estimator error compares each once-per-cycle estimate stamped t_b with the true instantaneous
-frequencies at t_b (``/heart/frequencies_truth``), in rad/s.
+frequencies at t_b (``/heart/frequencies_truth``), in rad/s, each frequency on its own (a NaN
+w_r does not hide a good w_c). No breathing is w_r = 0 on both sides (bags/README.md): an
+estimate reporting "absent" (w_r = 0) is counted (``absent_w_r``) and scored against the truth,
+so it is right during apnoea and wrong by the true w_r when the heart does breathe.
 """
 
 from __future__ import annotations
@@ -27,6 +34,17 @@ from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams, gravity_vector_rows
 
 M_TO_MM = 1e3
+
+#: What a tracking error was scored against (``scoring_reference``).
+SCORED_AGAINST_TRUTH = 'truth'
+SCORED_AGAINST_MEASURED = 'measured POI'
+SCORED_AGAINST_TEXT = {
+    SCORED_AGAINST_TRUTH: 'scored against the noise-free heart truth (/heart/poi_truth) at its samples',
+    SCORED_AGAINST_MEASURED: (
+        'scored against the measured POI (/heart/poi) at its samples: the recording has no '
+        'noise-free truth, so the figures include the sensor noise'
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -73,6 +91,21 @@ def hermite_interpolate(
     return CubicHermiteSpline(t_knots, x, dx, axis=0, extrapolate=False)(t_query)
 
 
+def scoring_reference(
+    truth_t: np.ndarray, truth_p: np.ndarray, measured_t: np.ndarray, measured_p: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """(times [s], positions [m], label): the truth if there is any, else the measured POI.
+
+    ``label`` is ``SCORED_AGAINST_TRUTH`` or ``SCORED_AGAINST_MEASURED``; ``SCORED_AGAINST_TEXT``
+    has the sentence a report prints for it.
+    """
+    truth_t = np.asarray(truth_t, dtype=float).reshape(-1)
+    if truth_t.size:
+        return truth_t, np.asarray(truth_p, dtype=float).reshape(-1, 3), SCORED_AGAINST_TRUTH
+    measured_t = np.asarray(measured_t, dtype=float).reshape(-1)
+    return measured_t, np.asarray(measured_p, dtype=float).reshape(-1, 3), SCORED_AGAINST_MEASURED
+
+
 @dataclass(frozen=True)
 class TrackingScore:
     """3-D tracking error at the truth sample times.
@@ -108,7 +141,8 @@ def tracking_score(
     y_truth: np.ndarray,
     params: MetricsParams = MetricsParams(),
 ) -> TrackingScore:
-    """Score the tip against the truth at the truth times covered by the joint states.
+    """Score the tip against the reference (the truth, or the measured POI of a recording: see
+    ``scoring_reference``) at its sample times covered by the joint states.
 
     ``t_joint`` (n,) [s] with ``theta``, ``dtheta`` (n, 3) [rad, rad/s]; ``t_truth`` (m,) [s] with
     ``y_truth`` (m, 3) [m]. Truth samples outside [t_joint[0], t_joint[-1]] are not scored. The transient is
@@ -184,9 +218,13 @@ class EstimatorScore:
     Attributes:
         stamps: boundary times t_b of the scored estimates [s] (n,).
         error: estimate - truth, columns (w_r, w_c) [rad/s] (n, 2).
-        rms_w_r, rms_w_c: RMS errors over estimates with finite values [rad/s].
+        rms_w_r, rms_w_c: RMS errors over the estimates where that frequency is finite [rad/s]
+            (NaN if none).
         max_w_c: peak |w_c error| [rad/s].
-        count: estimates scored; unavailable: estimates with a non-finite frequency (not scored).
+        count: estimates with both frequencies finite; unavailable: estimates with a non-finite
+            frequency (that frequency is not scored).
+        absent_w_r: estimates reporting no breathing (w_r = 0; scored against the truth).
+        scored_w_r, scored_w_c: estimates scored per frequency.
     """
 
     stamps: np.ndarray
@@ -196,6 +234,9 @@ class EstimatorScore:
     max_w_c: float
     count: int
     unavailable: int
+    absent_w_r: int = 0
+    scored_w_r: int = 0
+    scored_w_c: int = 0
 
 
 def estimator_score(
@@ -211,7 +252,16 @@ def estimator_score(
     w_truth = np.asarray(w_truth, dtype=float).reshape(-1, 2)
     if t_truth.size == 0 or t_estimate.size == 0:
         empty = np.zeros((0, 2))
-        return EstimatorScore(np.zeros(0), empty, math.nan, math.nan, math.nan, 0, int(t_estimate.size))
+        return EstimatorScore(
+            np.zeros(0),
+            empty,
+            math.nan,
+            math.nan,
+            math.nan,
+            0,
+            int(t_estimate.size),
+            absent_w_r=int(np.sum(w_estimate[:, 0] == 0.0)),
+        )
     j = (
         np.clip(np.searchsorted(t_truth, t_estimate), 1, t_truth.size - 1)
         if t_truth.size > 1
@@ -219,16 +269,22 @@ def estimator_score(
     )
     if t_truth.size > 1:
         j = np.where(np.abs(t_truth[j - 1] - t_estimate) <= np.abs(t_truth[j] - t_estimate), j - 1, j)
-    finite = np.all(np.isfinite(w_estimate), axis=1)
-    error = w_estimate[finite] - w_truth[j[finite]]
+    finite = np.isfinite(w_estimate)
+    both = np.all(finite, axis=1)
+    error = w_estimate[both] - w_truth[j[both]]
+    err_r = w_estimate[finite[:, 0], 0] - w_truth[j[finite[:, 0]], 0]
+    err_c = w_estimate[finite[:, 1], 1] - w_truth[j[finite[:, 1]], 1]
     return EstimatorScore(
-        stamps=t_estimate[finite],
+        stamps=t_estimate[both],
         error=error,
-        rms_w_r=_rms(error[:, 0]),
-        rms_w_c=_rms(error[:, 1]),
-        max_w_c=_peak(error[:, 1]),
-        count=int(finite.sum()),
-        unavailable=int((~finite).sum()),
+        rms_w_r=_rms(err_r),
+        rms_w_c=_rms(err_c),
+        max_w_c=_peak(err_c),
+        count=int(both.sum()),
+        unavailable=int((~both).sum()),
+        absent_w_r=int(np.sum(w_estimate[:, 0] == 0.0)),
+        scored_w_r=int(err_r.size),
+        scored_w_c=int(err_c.size),
     )
 
 

@@ -6,16 +6,26 @@ shifted by the respiratory offset, is the prediction:
     y_hat(t) = y(t - n T) + delta,      n = max(1, ceil((t - t_s) / T)),
     delta    = mean_{i in last m samples} [ y_i - y(t_i - T) ]          (offset correction)
 
-where t_s is the stamp of the latest measurement, y(.) at past times is the linear interpolant
-of the buffered samples, and n T is the smallest whole number of periods that reaches back into
-measured data (n = 1 for every query up to one period after t_s).  ``delta`` anchors the
+where t_s is the stamp of the latest measurement, y(.) at past times is the cubic Hermite
+interpolant of the buffered samples with central-difference slopes (Catmull-Rom on a uniform
+grid: exact for quadratics, error O(h^3) for a sample spacing h, where linear interpolation errs
+h^2 / 8 max|y''| -- at a 25 Hz video-rate sensor, h = 40 ms, that is 1-13 % of a harmonic's
+amplitude between 8 and 25 rad/s, against 0.2-2 % for the cubic), and n T is the smallest whole
+number of periods that reaches back into measured data (n = 1 for every query up to one period
+after t_s). The period T need not be a whole number of samples.  ``delta`` anchors the
 prediction at the latest measurement: breathing moves the heart by millimetres between two
 beats, and without the correction the previous-cycle predictor carries that drift straight
 into the tracking error (about 4.5 mm RMS in a prototype against about 0.23 mm with it).
 
-The period comes from the frequency estimator's w_c (once per cycle).  [6] aligns cycles on the
-ECG's R-waves instead; our heart data carries no ECG channel, so the estimated w_c is the only
-period source.
+The period comes from the frequency estimator's w_c (once per cycle); the respiratory frequency
+is not used (an estimate reporting no breathing, w_r "absent", is as good as any).  [6] aligns
+cycles on the ECG's R-waves instead; our heart data carries no ECG channel, so the estimated w_c
+is the only period source.
+
+Optional smoothing of the past cycle is a centred moving average over a fixed *time* span
+(``history_smoothing_s``), so it means the same at every sensor rate: w = 2 floor(span fs / 2) + 1
+samples at the buffer's mean sample rate fs (9 samples at 257 Hz for 35 ms, none at 25 Hz, where
+9 samples would span 360 ms and take a third off an 8 rad/s heart).
 
 Measurement delay is handled here: the controller asks for y_hat at the times its torque acts
 (t_k + j dt), and the latest sample may be up to one sample period older than t_k; the
@@ -51,10 +61,11 @@ class PredictorParams:
         offset_correction: anchor the prediction at the latest measurement (respiratory offset).
         offset_samples: number m of latest samples whose one-period difference is averaged into
             the offset (1 = the latest sample only; more averages measurement noise).
-        history_smoothing_samples: odd width w of a centred moving average applied to the past
-            cycle before it is interpolated (1 = none).  Centred, so no phase lag: the data one
-            period back has neighbours on both sides.  It attenuates white measurement noise by
-            sqrt(w) and a harmonic at f by |sin(w pi f / fs) / (w sin(pi f / fs))|.
+        history_smoothing_s: time span [s] of a centred moving average applied to the past cycle
+            before it is interpolated (0 = none): w = 2 floor(span fs / 2) + 1 samples at the
+            buffer's mean sample rate fs (``smoothing_width``).  Centred, so no phase lag: the
+            data one period back has neighbours on both sides.  It attenuates white measurement
+            noise by sqrt(w) and a harmonic at f by |sin(w pi f / fs) / (w sin(pi f / fs))|.
         min_period_s, max_period_s: heart periods accepted from the estimator [s]; an estimate
             outside is rejected (counted) and the previous period kept.
     """
@@ -62,7 +73,7 @@ class PredictorParams:
     buffer_s: float = 4.0
     offset_correction: bool = True
     offset_samples: int = 1
-    history_smoothing_samples: int = 1
+    history_smoothing_s: float = 0.0
     min_period_s: float = 0.25
     max_period_s: float = 2.0
 
@@ -79,11 +90,9 @@ class PredictorParams:
             raise ValueError(
                 f'PredictorParams.offset_samples must be an integer >= 1, got {self.offset_samples!r}'
             )
-        w = self.history_smoothing_samples
-        if not (isinstance(w, int) and w >= 1 and w % 2 == 1):
-            raise ValueError(
-                f'PredictorParams.history_smoothing_samples must be an odd integer >= 1, got {w!r}'
-            )
+        span = self.history_smoothing_s
+        if not (isinstance(span, (int, float)) and math.isfinite(span) and 0.0 <= span <= 1.0):
+            raise ValueError(f'PredictorParams.history_smoothing_s must be in [0, 1] s, got {span!r}')
         if self.min_period_s >= self.max_period_s:
             raise ValueError(
                 f'PredictorParams.min_period_s ({self.min_period_s}) must be below max_period_s '
@@ -191,23 +200,33 @@ class PreviousCyclePredictor:
             return HOLD_SHORT_BUFFER
         return PREVIOUS_CYCLE
 
+    def smoothing_width(self) -> int:
+        """w: samples of the past-cycle moving average at the buffer's mean rate (odd, >= 1)."""
+        n = self._end - self._start
+        span = self.params.history_smoothing_s
+        if span <= 0.0 or n < 2:
+            return 1
+        rate = (n - 1) / (self._t[self._end - 1] - self._t[self._start])
+        return 2 * int(math.floor(span * rate / 2.0 + 1e-9)) + 1
+
     # -- prediction -------------------------------------------------------------------------
     def _interp(self, t_query: np.ndarray, smooth: bool = False) -> np.ndarray:
-        """Linear interpolant of the buffer at ``t_query`` (optionally of its centred moving average)."""
+        """Cubic Hermite interpolant (module docstring) of the buffer at ``t_query``, optionally of
+        its centred moving average; only the samples around the queries are touched."""
         t = self._t[self._start : self._end]
         y = self._y[self._start : self._end]
-        w = self.params.history_smoothing_samples
-        if smooth and w > 1:
-            half = w // 2
-            n = t.size
-            i0 = max(int(np.searchsorted(t, t_query.min(), side='right')) - 1, 0)
-            i1 = min(int(np.searchsorted(t, t_query.max(), side='left')), n - 1)
-            lo, hi = max(i0 - half, 0), min(i1 + half + 1, n)
-            if hi - lo >= w:
-                kernel = np.full(w, 1.0 / w)
-                y = np.column_stack([np.convolve(y[lo:hi, i], kernel, mode='valid') for i in range(3)])
-                t = t[lo + half : hi - half]
-        return np.column_stack([np.interp(t_query, t, y[:, i]) for i in range(3)])
+        n = t.size
+        w = self.smoothing_width() if smooth else 1
+        half = w // 2
+        i0 = max(int(np.searchsorted(t, t_query.min(), side='right')) - 1, 0)
+        i1 = min(int(np.searchsorted(t, t_query.max(), side='left')), n - 1)
+        lo, hi = max(i0 - half - 1, 0), min(i1 + half + 2, n)
+        t, y = t[lo:hi], y[lo:hi]
+        if w > 1 and hi - lo >= w:
+            kernel = np.full(w, 1.0 / w)
+            y = np.column_stack([np.convolve(y[:, i], kernel, mode='valid') for i in range(3)])
+            t = t[half : t.size - half]
+        return cubic_hermite(t, y, t_query)
 
     def offset(self) -> np.ndarray:
         """delta [m]: mean one-period difference of the latest m samples (zero without correction)."""
@@ -245,6 +264,30 @@ class PreviousCyclePredictor:
         return past[: t_query.size] + offset, status
 
 
+def cubic_hermite(t: np.ndarray, y: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolant of samples ``y`` (n, d) at strictly increasing ``t`` (n,) [s],
+    slopes by central differences (one-sided at the ends), evaluated at ``t_query`` (m,) and held
+    constant outside [t_0, t_n-1] as ``np.interp`` does. Fewer than 3 samples: linear."""
+    n = t.size
+    if n < 3:
+        return np.column_stack([np.interp(t_query, t, y[:, i]) for i in range(y.shape[1])])
+    slope = np.empty_like(y)
+    slope[1:-1] = (y[2:] - y[:-2]) / (t[2:] - t[:-2])[:, None]
+    slope[0] = (y[1] - y[0]) / (t[1] - t[0])
+    slope[-1] = (y[-1] - y[-2]) / (t[-1] - t[-2])
+    tq = np.clip(t_query, t[0], t[-1])
+    i = np.clip(np.searchsorted(t, tq, side='right') - 1, 0, n - 2)
+    h = (t[i + 1] - t[i])[:, None]
+    s = ((tq - t[i]) / h[:, 0])[:, None]
+    s2, s3 = s * s, s * s * s
+    return (
+        (2 * s3 - 3 * s2 + 1) * y[i]
+        + (s3 - 2 * s2 + s) * h * slope[i]
+        + (-2 * s3 + 3 * s2) * y[i + 1]
+        + (s3 - s2) * h * slope[i + 1]
+    )
+
+
 __all__ = [
     'HOLD_NO_PERIOD',
     'HOLD_SHORT_BUFFER',
@@ -253,4 +296,5 @@ __all__ = [
     'PREVIOUS_CYCLE',
     'PredictorParams',
     'PreviousCyclePredictor',
+    'cubic_hermite',
 ]

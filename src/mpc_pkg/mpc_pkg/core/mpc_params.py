@@ -20,7 +20,7 @@ PREDICTOR_FIELDS = (
     'buffer_s',
     'offset_correction',
     'offset_samples',
-    'history_smoothing_samples',
+    'history_smoothing_s',
     'min_period_s',
     'max_period_s',
 )
@@ -44,7 +44,7 @@ class MpcParams:
         torque_limits: |tau_i| bounds [N m] used as constraints; None = the robot's peak limits
             (the node's default).
         solver_max_iterations: active-set iteration cap of the constrained solve.
-        buffer_s, offset_correction, offset_samples, history_smoothing_samples, min_period_s,
+        buffer_s, offset_correction, offset_samples, history_smoothing_s, min_period_s,
             max_period_s: the previous-cycle predictor's parameters, as ``predictor``
             (``PredictorParams``) returns them.
     """
@@ -86,11 +86,13 @@ class MpcParams:
         low=1,
         high=1000,
     )
-    history_smoothing_samples: int = parameter(
-        _PREDICTOR_DEFAULTS.history_smoothing_samples,
-        'Odd width of the centred moving average of the past cycle.',
-        low=1,
-        high=101,
+    history_smoothing_s: float = parameter(
+        _PREDICTOR_DEFAULTS.history_smoothing_s,
+        'Time span of the centred moving average of the past cycle (2 floor(span fs / 2) + 1 samples '
+        'at the heart data rate fs; 0 = none)',
+        units='s',
+        low=0.0,
+        high=1.0,
     )
     min_period_s: float = parameter(
         _PREDICTOR_DEFAULTS.min_period_s, 'Shortest heart period accepted', units='s', low=0.05, high=10.0
@@ -177,8 +179,8 @@ class MpcParams:
 #: paper: [6]'s generalised-predictive-control form as the source paper's section IV uses it --
 #:   cost on the predicted error and on the input increments only, no extra filtering of the
 #:   previous cycle; the source paper gives no weights or horizon, so these are ours.
-#: tuned: acceleration (effort) weight instead of the increment weight, 9-sample centred
-#:   smoothing of the previous cycle; chosen by the sweep in benchmarks/bench_mpc_controller.py as
+#: tuned: acceleration (effort) weight instead of the increment weight, 35 ms centred smoothing
+#:   of the previous cycle (9 samples at 257 Hz, none at 25 Hz); chosen by the sweep in benchmarks/bench_mpc_controller.py as
 #:   the point that beats the paper mode on both tracking error and torque effort.
 PRESETS: Mapping[str, Mapping[str, Any]] = {
     'tuned': dict(
@@ -189,7 +191,7 @@ PRESETS: Mapping[str, Mapping[str, Any]] = {
         jerk_weight=0.0,
         offset_correction=True,
         offset_samples=1,
-        history_smoothing_samples=9,
+        history_smoothing_s=0.035,
     ),
     'paper': dict(
         horizon_s=0.04,
@@ -199,7 +201,7 @@ PRESETS: Mapping[str, Mapping[str, Any]] = {
         jerk_weight=1.5e-15,
         offset_correction=True,
         offset_samples=1,
-        history_smoothing_samples=1,
+        history_smoothing_s=0.0,
     ),
 }
 #: The fields each mode sets (the ``<mode>.*`` blocks of config/mpc_controller.yaml).

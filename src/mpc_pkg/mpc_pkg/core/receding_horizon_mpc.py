@@ -107,6 +107,7 @@ COUNTER_NAMES = (
     'steps',
     'estimates_applied',
     'estimates_rejected',
+    'estimates_without_breathing',
     'constrained_solves',
     'solver_iterations',
     'solver_max_iterations',
@@ -245,8 +246,12 @@ class RecedingHorizonMpc:
 
     # -- pieces ---------------------------------------------------------------------------
     def _apply_estimate(self, estimate: FrequencyEstimate) -> None:
+        # Only w_c matters (the period); w_r may be NaN, held or 'absent' (w_r = 0, no breathing:
+        # apnoea, a phantom), and the overall status follows w_r too, so it is not consulted.
         w_c = estimate.w_c
-        ok = estimate.status != 'unavailable' and math.isfinite(w_c) and w_c > 0.0
+        ok = estimate.w_c_status != 'unavailable' and math.isfinite(w_c) and w_c > 0.0
+        if estimate.w_r_status == 'absent':
+            self._counters['estimates_without_breathing'] += 1
         if ok and self.predictor.set_period(2.0 * math.pi / w_c):
             self._counters['estimates_applied'] += 1
             self._clear_condition('estimate')
@@ -256,7 +261,7 @@ class RecedingHorizonMpc:
         self._note_condition(
             'estimate',
             True,
-            f'frequency estimate at t_b={estimate.stamp:.3f} s rejected (status {estimate.status}, '
+            f'frequency estimate at t_b={estimate.stamp:.3f} s rejected (w_c status {estimate.w_c_status}, '
             f'w_c={w_c!r} rad/s; accepted periods {p.min_period_s}-{p.max_period_s} s); '
             f'keeping period {self.predictor.period_s}',
         )

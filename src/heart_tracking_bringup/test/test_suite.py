@@ -1,0 +1,161 @@
+"""``cardiac suite`` end to end on a small subset (offline loop), without DDS.
+
+The table the command writes must equal metrics computed here independently: the loop run with
+cores built from their dataclass defaults (which config/*.yaml repeat), scored with
+``core.metrics`` directly. Also: the scored-against column and sentence for a truth bag and for
+the recorded phantom, the suite file's cases, and the exit code of a diverged case.
+"""
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+from heart_motion_pkg.heart_bag import read_heart_bag
+from heart_tracking_bringup import cardiac
+from heart_tracking_bringup.core.metrics import (
+    SCORED_AGAINST_MEASURED,
+    SCORED_AGAINST_TEXT,
+    SCORED_AGAINST_TRUTH,
+    MetricsParams,
+    effort_score,
+    estimator_score,
+    tracking_score,
+)
+from heart_tracking_bringup.suite import DIVERGED_RMS_MM, EXIT_DIVERGED, load_suite
+from mpc_pkg.core.mpc_params import preset_params
+from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_controller_pkg.core.computed_torque_pd import ComputedTorquePd, ComputedTorquePdParams
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
+
+WORKSPACE = Path(__file__).resolve().parents[3]
+BAGS = ('short_heart', 'phantom_heart_p0_25hz')
+CONTROLLERS = ('mpc_controller', 'computed_torque_pd')  # the suite file's order
+DURATION_S = 3.0
+
+
+def independent(bag: str, controller: str) -> dict:
+    rec = read_heart_bag(WORKSPACE / 'bags' / bag)
+    stamps = rec.stamps_ns - rec.stamps_ns[0]
+    robot = PhantomParams()
+    core = (
+        ComputedTorquePd(ComputedTorquePdParams(control_rate=1000.0), robot)
+        if controller == 'computed_torque_pd'
+        else RecedingHorizonMpc(robot, preset_params('tuned', 1000.0))
+    )
+    res = run_lockstep(
+        stamps,
+        rec.positions,
+        core,
+        PhantomPlant(robot, PlantParams(control_rate=1000.0, substeps=2)),
+        FrequencyEstimator(),
+        LoopConfig(control_rate=1000.0, duration_s=DURATION_S),
+        robot,
+    )
+    t = stamps * 1e-9
+    reference = rec.truth_positions if rec.truth_positions is not None else rec.positions
+    tracking = tracking_score(res.stamps_ns * 1e-9, res.theta, res.dtheta, t, reference, MetricsParams())
+    effort = effort_score(res.theta, res.tau, robot)
+    w = np.array([[e.w_r, e.w_c] for e in res.estimates]).reshape(-1, 2)
+    truth_w = rec.truth_frequencies if rec.truth_frequencies is not None else np.zeros((0, 2))
+    estimator = estimator_score(
+        np.array([e.stamp for e in res.estimates]), w, t if truth_w.size else np.zeros(0), truth_w
+    )
+    return {
+        'rms_after_mm': tracking.rms_after_mm,
+        'peak_after_mm': tracking.peak_after_mm,
+        'rms_mm': tracking.rms_mm,
+        'dynamic_torque_rms_nm': effort.dynamic_rms,
+        'w_c_rms_rad_s': estimator.rms_w_c,
+        'scored_against': SCORED_AGAINST_TRUTH
+        if rec.truth_positions is not None
+        else SCORED_AGAINST_MEASURED,
+    }
+
+
+@pytest.fixture(scope='module')
+def suite_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('suite') / 'out'
+    argv = ['suite', '--bags', ','.join(BAGS), '--controllers', ','.join(CONTROLLERS)]
+    code = cardiac.main([*argv, '--duration', str(DURATION_S), '--out', str(out)])
+    with (out / 'results.csv').open() as stream:
+        rows = list(csv.DictReader(stream))
+    return code, out, rows
+
+
+def test_suite_table_equals_independently_computed_metrics(suite_run):
+    code, out, rows = suite_run
+    assert code == 0
+    assert [(r['scenario'], r['controller']) for r in rows] == [(b, c) for b in BAGS for c in CONTROLLERS]
+    for row in rows:
+        expected = independent(row['scenario'], row['controller'])
+        assert row['run'] == 'offline' and row['diverged'] == 'False'
+        assert row['scored_against'] == expected['scored_against']
+        for key in ('rms_after_mm', 'peak_after_mm', 'rms_mm', 'dynamic_torque_rms_nm'):
+            assert float(row[key]) == pytest.approx(expected[key], rel=1e-12, abs=0.0), (row['scenario'], key)
+        if row['scenario'] == 'phantom_heart_p0_25hz':
+            assert math.isnan(float(row['w_c_rms_rad_s']))  # no frequency truth: not scored
+        else:
+            assert float(row['w_c_rms_rad_s']) == pytest.approx(
+                expected['w_c_rms_rad_s'], rel=1e-12, nan_ok=True
+            )
+    # The printed/markdown table holds the same figures, three decimals, and says what it scored against.
+    table = (out / 'table.md').read_text()
+    for row in rows:
+        line = next(
+            ln
+            for ln in table.splitlines()
+            if ln.startswith(f'| {row["scenario"]} |') and row['controller'] in ln
+        )
+        cells = [c.strip() for c in line.strip('|').split('|')]
+        assert cells[4] == row['scored_against']
+        assert cells[5] == f'{float(row["rms_after_mm"]):.3f}'
+        assert cells[10] == 'no'
+    assert (out / 'table.txt').is_file()
+
+
+def test_scored_against_wording_for_truth_and_recording():
+    assert SCORED_AGAINST_TEXT[SCORED_AGAINST_TRUTH].startswith('scored against the noise-free heart truth')
+    text = SCORED_AGAINST_TEXT[SCORED_AGAINST_MEASURED]
+    assert text.startswith('scored against the measured POI') and 'no noise-free truth' in text
+
+
+def test_suite_file_lists_every_bundled_bag_for_every_controller():
+    suite = load_suite('suite')
+    bags = sorted(p.name for p in (WORKSPACE / 'bags').iterdir() if (p / 'metadata.yaml').is_file())
+    assert sorted({c.bag.name for c in suite.cases}) == bags
+    assert len(suite.cases) == 3 * len(bags)
+
+
+def test_a_diverged_case_exits_6(tmp_path):
+    # A computed-torque PD with a feedback far too fast for its sample period at 100 Hz control
+    # goes unstable; the suite must say so and exit 6.
+    out = tmp_path / 'out'
+    code = cardiac.main(
+        [
+            'suite',
+            '--bags',
+            'short_heart',
+            '--controllers',
+            'computed_torque_pd',
+            '--duration',
+            '2.5',
+            '--rate',
+            '100',
+            '--set',
+            'computed_torque_pd.feedback_natural_frequency=1500.0',
+            '--out',
+            str(out),
+        ]
+    )
+    with (out / 'results.csv').open() as stream:
+        (row,) = list(csv.DictReader(stream))
+    assert row['diverged'] == 'True'
+    rms = float(row['rms_after_mm'])
+    assert not math.isfinite(rms) or rms > DIVERGED_RMS_MM
+    assert code == EXIT_DIVERGED

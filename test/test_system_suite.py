@@ -1,0 +1,86 @@
+"""System test over DDS: ``cardiac suite --graph`` runs the MPC through the real ROS graph on the
+25 Hz video-rate bag and on the recorded phantom (5 s each, one module-scoped run).
+
+* the MPC tracks the 25 Hz heart (RMS after 2 s against the truth, read from the recorded bag).
+  The estimator starts from the scenario's configured rates (``start: given``, 8.378 / 1.257
+  rad/s, published as 'initial' from t = 1 s): from the data alone its first w_c comes at 5 s
+  on this bag, and before a period the MPC only holds the latest sample (1.04 mm);
+* the graph equals the suite's offline loop (``offline.run_offline``, same parameters) to 1e-9 m;
+* the suite table, ``cardiac report`` and the scores say what they scored against: the truth for
+  the synthetic bag, the measured POI for the recording (it has no /heart/poi_truth).
+"""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heart_tracking_bringup import cardiac
+from heart_tracking_bringup.offline import run_offline
+from heart_tracking_bringup.report import write_report
+from heart_tracking_bringup.run_bag import read_run_bag
+from heart_tracking_bringup.scoring import score_run
+from heart_tracking_bringup.suite import load_suite
+from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+
+pytestmark = pytest.mark.ros
+
+BAGS = ('video_rate_25hz', 'phantom_heart_p0_25hz')
+DURATION_S = 5.0
+ESTIMATOR_HINT = (
+    'frequency_estimator.varpro.start=given',
+    'frequency_estimator.varpro.w_c_init=8.378',
+    'frequency_estimator.varpro.w_r_init=1.257',
+)
+
+
+@pytest.fixture(scope='module')
+def graph_suite(tmp_path_factory):
+    out = tmp_path_factory.mktemp('suite_graph') / 'out'
+    code = cardiac.main(
+        ['suite', '--graph', '--bags', ','.join(BAGS), '--controllers', 'mpc_controller']
+        + ['--duration', str(DURATION_S), '--out', str(out)]
+        + [arg for text in ESTIMATOR_HINT for arg in ('--set', text)]
+    )
+    with (out / 'results.csv').open() as stream:
+        rows = {r['scenario']: r for r in csv.DictReader(stream)}
+    return code, out, rows
+
+
+def test_mpc_tracks_25_hz_through_the_graph_and_equals_the_offline_loop(graph_suite):
+    code, out, rows = graph_suite
+    assert code == 0
+    suite = load_suite('suite').select(list(BAGS), ['mpc_controller'])
+    for case in suite.cases:
+        row = rows[case.scenario]
+        assert row['run'] == 'graph'
+        bag = out / case.scenario / 'mpc_controller' / 'bag'
+        record = read_run_bag(bag)
+        assert record.joint_t.size == round(DURATION_S * 1000.0)
+        offline = run_offline(suite.experiment(case, DURATION_S, ESTIMATOR_HINT)).result
+        np.testing.assert_array_equal(np.round(record.joint_t * 1e9).astype(np.int64), offline.stamps_ns)
+        gap = np.max(np.abs(forward_kinematics_rows(record.theta) - forward_kinematics_rows(offline.theta)))
+        assert gap <= 1e-9, f'{case.scenario}: graph and offline loop differ by {gap:.3g} m'
+        # The table's figure is the bag's own score.
+        assert float(row['rms_after_mm']) == pytest.approx(
+            score_run(bag, 2.0).tracking.rms_after_mm, rel=1e-12
+        )
+    # Measured 0.397 mm over [2 s, 5 s) (offline, equal to the graph).
+    assert float(rows['video_rate_25hz']['rms_after_mm']) <= 0.55
+
+
+def test_table_and_report_say_what_they_scored_against(graph_suite):
+    _, out, rows = graph_suite
+    assert rows['video_rate_25hz']['scored_against'] == 'truth'
+    assert rows['phantom_heart_p0_25hz']['scored_against'] == 'measured POI'
+    truth_report = write_report([out / 'video_rate_25hz' / 'mpc_controller']).read_text()
+    assert 'scored against the noise-free heart truth (/heart/poi_truth)' in truth_report
+    assert 'measured POI' not in truth_report.split('\n|')[0]
+    phantom_dir = out / 'phantom_heart_p0_25hz' / 'mpc_controller'
+    phantom_report = write_report([phantom_dir]).read_text()
+    intro = phantom_report.split('\n|')[0]
+    assert 'scored against the measured POI (/heart/poi)' in intro and 'no noise-free truth' in intro
+    assert 'heart truth' not in intro
+    assert 'Estimator error: not scored' in intro
+    assert score_run(Path(phantom_dir) / 'bag', 2.0).scored_against == 'measured POI'
