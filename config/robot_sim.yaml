@@ -8,6 +8,7 @@
 #   min_joint_state_subscribers: 1    # lockstep start-up: matched subscriptions to wait for
 #   min_clock_subscribers: 0
 #   min_tip_subscribers: 0
+#   min_diagnostics_subscribers: 0    # matched /diagnostics subscriptions (the recorder)
 #   min_command_publishers: 1         # matched publishers on /effort_controller/commands
 #   stats_file: ''                    # JSON counters written at the end when set
 robot_sim:
@@ -20,3 +21,22 @@ robot_sim:
     startup_timeout: 60.0             # [s wall] lockstep: graph not ready for this long -> exit 3; 0 = wait forever
     command_timeout: 0.05             # [s wall] wall clock: stale-command watchdog
     watchdog_damping: 0.05            # [N m s/rad] wall clock: damping of the gravity-compensated hold
+    safety:                           # the safety supervisor on the command path (docs/architecture.md "Safety supervisor")
+      enabled: true                   # false only for robot_sim tests without a heart source
+      envelope: 0.003                 # [m] largest tip distance from the latest measured /heart/poi sample
+      acquisition_time: 1.0           # [s] start-up: acquisition_envelope (or initial distance + 1 mm) applies
+      acquisition_envelope: 0.006     # [m]
+      workspace_min: [-0.03, -0.03, -0.03]  # [m] workspace box, base frame (the POI rest position is the origin)
+      workspace_max: [0.03, 0.03, 0.03]     # [m]
+      max_tip_speed: 1.0              # [m/s]
+      max_tip_acceleration: 300.0     # [m/s^2] under the commanded torque
+      max_joint_velocity: [5.0, 5.0, 5.0]  # [rad/s]
+      heart_timeout: 0.2              # [s] no valid /heart/poi sample for this long: heart_data_stopped
+      command_timeout: 0.05           # [s wall] wall clock: stale command
+      resumption: latched             # latched (until /safety/reset) | automatic
+      healthy_time: 0.5               # [s] passing commands before resuming / accepting a reset
+      safe_natural_frequency: 60.0    # [rad/s] safe law: Cartesian spring to the latest POI
+      safe_damping_ratio: 1.0
+      safe_max_acceleration: 100.0    # [m/s^2] safe law's largest tip acceleration (and the braking the envelope check assumes)
+      max_torque_rate: 500.0          # [N m/s] torque change limit in and out of the safe state (0.5 N m per 1 kHz step)
+      diagnostics_period: 0.1         # [s step time] /diagnostics period (and on every state change)

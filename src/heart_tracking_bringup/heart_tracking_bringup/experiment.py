@@ -215,17 +215,18 @@ def phantom_params_file() -> Path | None:
 def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, dict[str, int]]:
     """min_*_subscribers for the graph the runner starts (docs/architecture.md "Start-up").
 
-    Subscribers per topic: /heart/poi: estimator, controller (+ recorder); /joint_states:
-    controller (+ recorder); /clock: heart_source (+ recorder); /robot/tip: recorder;
-    commands: robot_sim (+ recorder); /tracking/error: recorder.
+    Subscribers per topic: /heart/poi: estimator, controller, robot_sim's safety supervisor (+
+    recorder); /joint_states: controller (+ recorder); /clock: heart_source (+ recorder);
+    /robot/tip, /diagnostics: recorder; commands: robot_sim (+ recorder); /tracking/error: recorder.
     """
     rec = 1 if with_recorder else 0
     return {
-        'heart_source': {'min_poi_subscribers': 2 + rec},
+        'heart_source': {'min_poi_subscribers': 3 + rec},
         'robot_sim': {
             'min_joint_state_subscribers': 1 + rec,
             'min_clock_subscribers': 1 + rec,
             'min_tip_subscribers': rec,
+            'min_diagnostics_subscribers': rec,
             'min_command_publishers': 1,
         },
         controller: {'min_command_subscribers': 1 + rec, 'min_error_subscribers': rec},

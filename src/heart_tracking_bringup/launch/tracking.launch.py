@@ -61,6 +61,7 @@ def _graph(context, *args, **kwargs):
                 'min_joint_state_subscribers': 1 + rec,
                 'min_clock_subscribers': 1 + rec,
                 'min_tip_subscribers': rec,
+                'min_diagnostics_subscribers': rec,
                 'min_command_publishers': 1,
             },
         ],
@@ -77,7 +78,7 @@ def _graph(context, *args, **kwargs):
                 {
                     'bag_path': LaunchConfiguration('bag').perform(context),
                     'scenario_path': '',
-                    'min_poi_subscribers': 2 + rec,
+                    'min_poi_subscribers': 3 + rec,  # estimator, controller, robot_sim (+ recorder)
                 },
             ],
         ),

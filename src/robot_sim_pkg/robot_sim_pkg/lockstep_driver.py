@@ -2,7 +2,9 @@
 
 docs/architecture.md "Time".  After start-up (``LockstepGraph.startup_missing`` is empty) the
 driver publishes the state at t_0 with /clock and then, for k = 0 .. K-1, integrates [t_k, t_{k+1}]
-only once the command stamped t_k has arrived, and publishes the state at t_{k+1} (not after the
+only once the command stamped t_k has arrived (and, with the safety supervisor, every /heart/poi
+sample with stamp <= t_k: a sample after t_k or the end of data; then the supervised torque is
+integrated), and publishes the state at t_{k+1} (not after the
 last step: the run is over).  Commands stamped for another step are rejected (``rejected_past``,
 ``rejected_future``) and never integrated; unstamped ones answer the pending step and are
 counted (``unstamped_commands``).  No valid command within ``stall_timeout`` wall seconds, or a
@@ -52,9 +54,16 @@ class LockstepDriver(PlantDriver):
         self.stall_timeout = stall_timeout
         self.startup_timeout = startup_timeout
         self.last_progress = self.wall_start
+        #: The command for t_k while the heart data of step k is incomplete: (tau, failed).
+        self._held: tuple[np.ndarray, bool] | None = None
 
-    def on_command(self, tau: np.ndarray, stamp_ns: int | None) -> None:
+    def on_command(self, tau: np.ndarray, stamp_ns: int | None, failed: bool = False) -> None:
         pending_ns = self.plant.time_ns
+        if self._held is not None:
+            self.io.reject(
+                'rejected_duplicate', f'a command for t_k = {pending_ns} ns is already waiting for heart data'
+            )
+            return
         if stamp_ns is None:
             self.stats.counters['unstamped_commands'] += 1
         elif stamp_ns < pending_ns:
@@ -67,6 +76,24 @@ class LockstepDriver(PlantDriver):
                 'rejected_future', f'stamped {stamp_ns} ns, after the pending step t_k = {pending_ns} ns'
             )
             return
+        self._held = (tau, failed)
+        self._step()
+
+    def on_heart_data(self) -> None:
+        if self.running and not self.finished:
+            self._step()
+
+    def _step(self) -> None:
+        """Integrate the held command once the supervisor's heart inputs for t_k are complete."""
+        if self._held is None:
+            return
+        t_ns = self.plant.time_ns
+        if self.heart_ready is not None and not self.heart_ready(t_ns):
+            return
+        tau, failed = self._held
+        self._held = None
+        if self.supervise is not None:
+            tau = self.supervise(t_ns, tau, 0.0, failed)
         if not self.integrate(tau):
             return
         self.last_progress = self.clock()
@@ -95,6 +122,13 @@ class LockstepDriver(PlantDriver):
                 f'subscribers on {topics.JOINT_STATES}: {graph.endpoints(topics.JOINT_STATES, False)}, '
                 f'on {topics.CLOCK}: {graph.endpoints(topics.CLOCK, False)}; '
                 f'commands received {self.stats.received[topics.EFFORT_COMMANDS]}, rejected {rejected}'
+                + (
+                    f'; the command for t_k is held: the safety supervisor waits for {topics.HEART_POI} '
+                    f'samples after t_k or {topics.HEART_END_OF_DATA} '
+                    f'(publishers: {graph.endpoints(topics.HEART_POI, True)})'
+                    if self._held is not None
+                    else ''
+                )
             )
             self.finish(EXIT_STALLED)
 

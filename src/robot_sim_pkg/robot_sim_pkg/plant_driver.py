@@ -57,6 +57,11 @@ class DriverContext:
         stats: the node's counters (``stats.counters``, ``stats.received``).
         logger: the node's logger.
         clock: monotonic wall time [s] (``time.monotonic``; a fake one in tests).
+        supervise: the safety supervisor on the command path (``RobotSim.supervise``):
+            ``supervise(t_ns, tau or None, command_age_s, controller_failed) -> tau`` for the plant;
+            None: commands go to the plant unsupervised.
+        heart_ready: lockstep: every /heart/poi sample with stamp <= t_ns has arrived (the
+            supervisor's inputs for step t_ns are complete); None: never wait.
     """
 
     plant: PhantomPlant
@@ -65,6 +70,8 @@ class DriverContext:
     stats: NodeStats
     logger: Logger
     clock: Callable[[], float] = time.monotonic
+    supervise: Callable[[int, np.ndarray | None, float, bool], np.ndarray] | None = None
+    heart_ready: Callable[[int], bool] | None = None
 
 
 class PlantDriver:
@@ -77,6 +84,8 @@ class PlantDriver:
         self.stats = context.stats
         self.logger = context.logger
         self.clock = context.clock
+        self.supervise = context.supervise
+        self.heart_ready = context.heart_ready
         #: Wall time the stepping started [s] (for the real-time factor of the summary).
         self.wall_start = self.clock()
         self.running = False
@@ -87,9 +96,13 @@ class PlantDriver:
         """Commands are taken (stepping has started and not ended)."""
         return self.running and not self.finished
 
-    def on_command(self, tau: np.ndarray, stamp_ns: int | None) -> None:
-        """A command of three finite torques [N m], stamped ``stamp_ns`` (None: unstamped)."""
+    def on_command(self, tau: np.ndarray, stamp_ns: int | None, failed: bool = False) -> None:
+        """A command of three torques [N m] (finite unless a supervisor handles it), stamped
+        ``stamp_ns`` (None: unstamped); ``failed``: the controller's failure fallback."""
         raise NotImplementedError
+
+    def on_heart_data(self) -> None:
+        """New /heart/poi data or end of data arrived (lockstep: a held step may go on)."""
 
     def integrate(self, tau) -> bool:
         """One plant step; on an integration failure log it and finish with exit code 4."""

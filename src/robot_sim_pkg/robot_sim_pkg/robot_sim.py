@@ -19,8 +19,13 @@ and the command subscription; a driver decides when the plant steps:
   latest command; a command older than ``command_timeout`` (or none yet) is replaced by the
   watchdog hold (gravity compensation plus joint damping), which is logged and counted.
 
-Commands of the wrong length or with non-finite values are rejected here, those stamped for
+Every command goes through the safety supervisor before the plant (``safety.*`` parameters,
+``core.safety_supervisor``, ``safety_channel``: /heart/poi in, /diagnostics and /safety/reset out;
+docs/architecture.md "Safety supervisor"); in lockstep step k waits for the heart samples up to
+t_k as the controller does.  Commands of the wrong length are rejected here, those stamped for
 another step by the lockstep driver; each is logged (throttled) and counted, never integrated.
+A non-finite command is counted (``rejected_nonfinite``) and, supervised, answers its step with
+the supervisor's safe state (unsupervised: rejected like the others).
 
 Exit codes: 0 done (or SIGINT), 2 invalid configuration, 3 stalled graph (lockstep), 4 integration
 failure.  The hot path takes the command serialized and publishes serialized messages
@@ -43,7 +48,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.cdr_codec import StateMessageTemplates, parse_command
+from tracking_common_pkg.cdr_codec import StateMessageTemplates, command_failed, parse_command
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 from tracking_common_pkg.core.timing import NS_PER_S
 from tracking_common_pkg.node_main import run_node
@@ -52,9 +57,11 @@ from tracking_common_pkg.stats import NodeStats
 
 from .core.kinematics import forward_kinematics
 from .core.phantom_plant import PhantomPlant, PlantParams
+from .core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
 from .lockstep_driver import HOUSEKEEPING_PERIOD, LockstepDriver
 from .phantom_parameters import declare_phantom_parameters
 from .plant_driver import DriverContext, PlantDriver
+from .safety_channel import SafetyChannel
 from .wall_clock_driver import WallClockDriver
 
 NODE_NAME = 'robot_sim'
@@ -68,6 +75,7 @@ COUNTERS = (
     'rejected_future',
     'rejected_not_running',
     'rejected_malformed',
+    'rejected_duplicate',
     'unstamped_commands',
     'watchdog_steps',
     'watchdog_trips',
@@ -112,6 +120,9 @@ class RobotSimParams:
     )
     min_tip_subscribers: int = parameter(
         0, 'Lockstep: matched /robot/tip subscriptions to wait for.', low=0, high=64
+    )
+    min_diagnostics_subscribers: int = parameter(
+        0, 'Lockstep: matched /diagnostics subscriptions to wait for.', low=0, high=64
     )
     min_command_publishers: int = parameter(
         1, 'Lockstep: publishers on /effort_controller/commands to wait for.', low=1, high=64
@@ -166,6 +177,7 @@ class RobotSim(Node):
         self.params = declare_dataclass(self, RobotSimParams)
         self.plant_params = declare_dataclass(self, PlantParams)
         self.phantom = declare_phantom_parameters(self)
+        self.safety_params = declare_dataclass(self, SafetySupervisorParams, prefix='safety.')
         params, rate = self.params, self.plant_params.control_rate
         self.plant = PhantomPlant(
             self.phantom, self.plant_params, params.initial_position, params.initial_velocity
@@ -196,7 +208,20 @@ class RobotSim(Node):
         self._templates = StateMessageTemplates(topics.BASE_FRAME, topics.JOINT_NAMES)
 
         logger = self.get_logger()
-        context = DriverContext(self.plant, self.total_steps, self, self.stats, logger)
+        self.safety: SafetyChannel | None = None
+        if self.safety_params.enabled:
+            supervisor = SafetySupervisor(self.safety_params, self.phantom, rate)
+            self.safety = SafetyChannel(self, supervisor, self.plant, self.stats)
+        safety = self.safety
+        context = DriverContext(
+            self.plant,
+            self.total_steps,
+            self,
+            self.stats,
+            logger,
+            supervise=safety.supervise if safety else None,
+            heart_ready=safety.heart_ready if safety and params.lockstep else None,
+        )
         self.driver: PlantDriver
         if params.lockstep:
             self.driver = LockstepDriver(
@@ -215,6 +240,19 @@ class RobotSim(Node):
                 wall_time_ns=lambda: self.get_clock().now().nanoseconds,
             )
             self.create_timer(1.0 / rate, self.driver.on_tick)
+        if safety is not None:
+            safety.on_heart_data = self.driver.on_heart_data
+            sp = self.safety_params
+            logger.info(
+                f'safety supervisor: envelope {sp.envelope * 1e3:g} mm ({sp.acquisition_envelope * 1e3:g} mm '
+                f'for the first {sp.acquisition_time:g} s), tip <= {sp.max_tip_speed:g} m/s and '
+                f'{sp.max_tip_acceleration:g} m/s^2, heart timeout {sp.heart_timeout:g} s, resumption '
+                f'{sp.resumption}; state on {topics.DIAGNOSTICS}, reset {topics.SAFETY_RESET}'
+            )
+        else:
+            logger.warning(
+                'safety supervisor disabled (safety.enabled: false): commands go to the plant as they are'
+            )
         theta0 = self.plant.state[0]
         logger.info(
             f'{"lockstep" if params.lockstep else "wall-clock"} PHANToM at {rate:g} Hz '
@@ -251,6 +289,8 @@ class RobotSim(Node):
 
     def simulation_finished(self, exit_code: int) -> None:
         self.exit_code = exit_code
+        if self.safety is not None:  # the final state, stamped with the last step's time
+            self.safety.publish_diagnostics(self.safety.last_step_ns)
         wall = self.driver.clock() - self.driver.wall_start
         sim = self.plant.step_index * self.plant.dt
         published = self.stats.published
@@ -263,7 +303,10 @@ class RobotSim(Node):
         self._write_stats()
         # Added by the bringup (issue 6): let every subscriber -- the recorder too -- acknowledge
         # the last step before the writers go, or a lagging reader loses it (seen: 29999 of 30000).
-        for pub in (self._clock_pub, self._joint_pub, self._tip_pub):
+        pubs = [self._clock_pub, self._joint_pub, self._tip_pub]
+        if self.safety is not None:
+            pubs.append(self.safety.diagnostics_pub)
+        for pub in pubs:
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
         if exit_code == 0:
             self.get_logger().info(f'done: {summary}')
@@ -279,6 +322,11 @@ class RobotSim(Node):
             (topics.JOINT_STATES, self._joint_pub, params.min_joint_state_subscribers),
             (topics.CLOCK, self._clock_pub, params.min_clock_subscribers),
             (topics.ROBOT_TIP, self._tip_pub, params.min_tip_subscribers),
+            *(
+                ((topics.DIAGNOSTICS, self.safety.diagnostics_pub, params.min_diagnostics_subscribers),)
+                if self.safety is not None
+                else ()
+            ),
         ):
             have = pub.get_subscription_count()
             if have < need:
@@ -317,12 +365,19 @@ class RobotSim(Node):
             return
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
             self.reject('rejected_nonfinite', f'non-finite torque {tau.tolist()}')
-            return
-        self.driver.on_command(tau, stamp_ns)
+            if self.safety is None:
+                return
+            # Supervised: the step goes on; the supervisor replaces it (non_finite_command).
+        self.driver.on_command(tau, stamp_ns, command_failed(raw))
 
     # -- end ----------------------------------------------------------------------------------
     def _all_counters(self) -> dict[str, int]:
-        return {**{f'plant_{k}': v for k, v in self.plant.counters.items()}, **self.stats.counters}
+        counters = {**{f'plant_{k}': v for k, v in self.plant.counters.items()}, **self.stats.counters}
+        if self.safety is not None:
+            supervisor = self.safety.supervisor
+            counters.update(supervisor.counters)
+            counters['safety_max_tip_poi_distance_um'] = round(supervisor.max_distance * 1e6)
+        return counters
 
     def _write_stats(self) -> None:
         if self._stats_written:

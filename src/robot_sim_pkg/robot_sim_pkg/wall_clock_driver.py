@@ -9,7 +9,9 @@ even when ticks come late, as for a real robot, which keeps moving while its com
 
 A command older than ``command_timeout`` (or none yet) is replaced by the watchdog hold (gravity
 compensation plus joint damping, ``watchdog_hold_torque``): logged when it engages and when
-commands resume, counted (``watchdog_trips``, ``watchdog_steps``).
+commands resume, counted (``watchdog_trips``, ``watchdog_steps``).  With the safety supervisor
+(``DriverContext.supervise``) the supervisor judges the latest command and its age instead (a
+stale one is its ``stale_command`` safe state); before the first command it passes the hold.
 """
 
 from __future__ import annotations
@@ -57,13 +59,15 @@ class WallClockDriver(PlantDriver):
         self.running = True
         self._latest_command: np.ndarray | None = None
         self._latest_command_time = 0.0
+        self._latest_failed = False
         self._holding = False
         self._origin: float | None = None
         self._origin_ns = 0
 
-    def on_command(self, tau: np.ndarray, stamp_ns: int | None) -> None:
+    def on_command(self, tau: np.ndarray, stamp_ns: int | None, failed: bool = False) -> None:
         self._latest_command = tau
         self._latest_command_time = self.clock()
+        self._latest_failed = failed
 
     def on_tick(self) -> None:
         """Integrate and publish the steps the wall clock has passed (see the module docstring)."""
@@ -86,12 +90,25 @@ class WallClockDriver(PlantDriver):
         if behind > 1:
             counters['wall_catch_up_steps'] += behind - 1
         for _ in range(behind):
-            if not self.integrate(self._torque(now)):
+            tau = self._torque(now)
+            if self.supervise is not None:
+                tau = self._supervised(now, tau)
+            if not self.integrate(tau):
                 return
             self.io.publish_state(self._origin_ns + self.plant.time_ns, False)
             if self.all_steps_done():
                 self.finish()
                 return
+
+    def _supervised(self, now: float, hold: np.ndarray) -> np.ndarray:
+        """The supervisor's torque: it judges the latest command and its age (before the first
+        command it is given the watchdog hold, which passes)."""
+        assert self.supervise is not None
+        t_ns = self._origin_ns + self.plant.time_ns
+        if self._latest_command is None:
+            return self.supervise(t_ns, hold, 0.0, False)
+        age = now - self._latest_command_time
+        return self.supervise(t_ns, self._latest_command, age, self._latest_failed)
 
     def _torque(self, now: float) -> np.ndarray:
         """The latest command, or the watchdog's hold when it is missing or stale."""

@@ -97,6 +97,8 @@ def test_robot_sim_yaml_matches_the_node_defaults(context):
     text = (CONFIG / 'robot_sim.yaml').read_text()
     document = yaml.safe_load(text)
     values = dict(document['robot_sim']['ros__parameters'])
+    for name, value in values.pop('safety').items():  # the nested safety.* block
+        values[f'safety.{name}'] = value
     per_run = _commented_parameters(text)
     assert set(per_run) == {
         'lockstep',
@@ -105,6 +107,7 @@ def test_robot_sim_yaml_matches_the_node_defaults(context):
         'min_joint_state_subscribers',
         'min_clock_subscribers',
         'min_tip_subscribers',
+        'min_diagnostics_subscribers',
         'min_command_publishers',
         'stats_file',
     }

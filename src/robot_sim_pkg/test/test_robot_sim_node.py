@@ -117,6 +117,7 @@ def commander_factory():
 def _start_robot_sim(ros_processes, tmp_path, **params):
     stats = tmp_path / 'robot_sim_stats.json'
     params.setdefault('stats_file', str(stats))
+    params.setdefault('safety.enabled', False)  # no heart source here: the plant alone
     proc = ros_processes.start_node(
         'robot_sim_pkg',
         'robot_sim',

@@ -60,6 +60,9 @@ _UINT = struct.Struct('<I')
 _COMMAND_HEAD = _ENCAPSULATION_LE + _UINT.pack(1)  # layout.dim count 1
 _SIZE_STRIDE_OFFSET_COUNT = struct.Struct('<IIII')
 _LABEL_PREFIX = b'effort@'
+#: Label prefix of a controller's failure fallback (``command_bytes(..., failed=True)``):
+#: ``safe@<stamp_ns>`` tells robot_sim's safety supervisor the controller failed this step.
+FAILED_LABEL_PREFIX = b'safe@'
 
 
 def stamp_from_label(label: str) -> int | None:
@@ -186,9 +189,16 @@ class StampedTripleTemplate:
         return bytes(buf)
 
 
-def command_bytes(tau, stamp_ns: int | None) -> bytes:
-    """``serialize_message(command_to_msg(tau, stamp_ns))`` for three torques, built directly."""
-    label = b'effort' if stamp_ns is None else b'effort@%d' % int(stamp_ns)
+def command_bytes(tau, stamp_ns: int | None, failed: bool = False) -> bytes:
+    """``serialize_message(command_to_msg(tau, stamp_ns))`` for three torques, built directly.
+
+    ``failed``: the controller's failure fallback, labelled ``safe@<stamp_ns>`` (docs/architecture.md,
+    "Command stamp"), so robot_sim's supervisor knows the controller failed.
+    """
+    if failed:
+        label = FAILED_LABEL_PREFIX + b'%d' % int(stamp_ns or 0)
+    else:
+        label = b'effort' if stamp_ns is None else b'effort@%d' % int(stamp_ns)
     size = len(label) + 1  # CDR strings carry their terminating NUL
     out = bytearray(_COMMAND_HEAD)
     out += _UINT.pack(size)
@@ -351,6 +361,11 @@ def parse_command(raw: bytes) -> tuple[np.ndarray, int | None]:
     return _decode_command(raw)
 
 
+def command_failed(raw: bytes) -> bool:
+    """The serialized command is a controller's failure fallback (label ``safe@<stamp_ns>``)."""
+    return raw[12 : 12 + len(FAILED_LABEL_PREFIX)] == FAILED_LABEL_PREFIX
+
+
 def parse_joint_state(raw: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
     """(stamp_ns, position, velocity) of a serialized ``sensor_msgs/JointState`` (any lengths).
 
@@ -401,11 +416,13 @@ def stamp_from_cdr(msgtype: str, data: bytes | memoryview) -> int | None:
 
 __all__ = [
     'COMMAND_TYPE',
+    'FAILED_LABEL_PREFIX',
     'STAMPED_TRIPLE_TYPES',
     'TIME_FIRST_TYPES',
     'StampedTripleTemplate',
     'StateMessageTemplates',
     'command_bytes',
+    'command_failed',
     'parse_command',
     'parse_joint_state',
     'parse_point_stamped',

@@ -12,6 +12,10 @@ JOINT_STATES = '/joint_states'
 ROBOT_TIP = '/robot/tip'
 EFFORT_COMMANDS = '/effort_controller/commands'
 TRACKING_ERROR = '/tracking/error'
+#: robot_sim's safety supervisor state (diagnostic_msgs/DiagnosticArray, status 'safety_supervisor').
+DIAGNOSTICS = '/diagnostics'
+#: std_srvs/srv/Trigger: reset a latched safety supervisor (robot_sim).
+SAFETY_RESET = '/safety/reset'
 
 JOINT_NAMES = ('joint1', 'joint2', 'joint3')
 BASE_FRAME = 'base_link'
@@ -49,6 +53,7 @@ TOPIC_QOS = {
     ROBOT_TIP: STREAM_QOS,
     EFFORT_COMMANDS: STREAM_QOS,
     TRACKING_ERROR: STREAM_QOS,
+    DIAGNOSTICS: STREAM_QOS,
 }
 
 #: ROS type names per topic (rosbag2 / rosbags spelling).
@@ -63,4 +68,5 @@ TOPIC_TYPES = {
     ROBOT_TIP: 'geometry_msgs/msg/PointStamped',
     EFFORT_COMMANDS: 'std_msgs/msg/Float64MultiArray',
     TRACKING_ERROR: 'geometry_msgs/msg/Vector3Stamped',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }

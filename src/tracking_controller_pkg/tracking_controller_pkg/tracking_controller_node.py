@@ -21,7 +21,8 @@ The base declares the node-level parameters (``ControllerNodeParams``), the robo
 ``mode`` selector and ``<mode>.*`` blocks when the spec has presets), builds the core, logs
 ``describe_controller`` and, if the core has ``pop_messages()``, logs and counts its messages.
 The core never sees a message, and a core that raises or returns a non-finite torque is answered
-by the safe command (gravity compensation at the measured pose), logged and counted.
+by the safe command (gravity compensation at the measured pose), logged, counted and labelled
+``safe@<stamp>`` so robot_sim's safety supervisor takes over (cause ``controller_failure``).
 
 The per-step path builds no Python message objects: ``/joint_states`` and ``/heart/poi`` arrive
 serialized and are read with ``tracking_common_pkg.cdr_codec.parse_joint_state`` and
@@ -272,6 +273,9 @@ class TrackingControllerNode(Node):
                 f'controller core failed at t={inputs.stamp_ns} ns: {exc!r}; safe command'
             )
             tau, reference = self._safe_torque(inputs.theta), np.full(3, math.nan)
+            failed = True
+        else:
+            failed = False
         isfinite = math.isfinite
         t0, t1, t2 = tau.tolist()
         if not (isfinite(t0) and isfinite(t1) and isfinite(t2)):
@@ -283,7 +287,9 @@ class TrackingControllerNode(Node):
             )
             tau = self._safe_torque(inputs.theta)
             t0, t1, t2 = tau.tolist()
-        self._command_pub.publish(command_bytes((t0, t1, t2), inputs.stamp_ns))
+            failed = True
+        # A failure's fallback is labelled safe@<stamp>: robot_sim's safety supervisor acts on it.
+        self._command_pub.publish(command_bytes((t0, t1, t2), inputs.stamp_ns, failed))
         self.stats.published[topics.EFFORT_COMMANDS] += 1
         r0, r1, r2 = reference.tolist()
         if isfinite(r0) and isfinite(r1) and isfinite(r2):

@@ -8,7 +8,10 @@ lockstep graph steps them (docs/architecture.md, "Time"):
 * the estimator fits boundary n (t_b = n * cycle) on the samples with stamp <= t_b, boundaries
   in order, one per boundary up to the last sample, as the estimator node does;
 * a controller failure or non-finite torque is answered with the safe command
-  (``gravity_hold_torque``), as ``TrackingControllerNode`` does.
+  (``gravity_hold_torque``), as ``TrackingControllerNode`` does;
+* with a ``supervisor`` (``robot_sim_pkg.core.safety_supervisor.SafetySupervisor``, what robot_sim
+  runs on every command), the command goes through it before the plant, with every heart sample
+  it would have received (stamp <= t_k) and the controller's failure flag, as in robot_sim.
 
 Because the ``ControllerInputSync`` hands the controller the same canonical batches the node
 gets, the result equals the ROS graph's to the last bit for a deterministic controller (tested
@@ -29,6 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
+from robot_sim_pkg.core.safety_supervisor import SafetySupervisor
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
 from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
@@ -119,7 +123,10 @@ class LoopResult:
         applied: (K, 3) torque the plant applied (saturated) [N m].
         reference: (K, 3) the controller's POI estimate at t_k [m] (NaN where it gave none).
         estimates: every estimate the estimator produced, in boundary order.
-        counters: the controller's counters at the end, plus ``safe_commands``.
+        counters: the controller's counters at the end, plus ``safe_commands`` (and the
+            supervisor's ``safety_*`` counters when there is one).
+        supervised: (K, 3) torque after the supervisor [N m] (None without one).
+        safety_states: (K,) supervisor state after each step (None without one).
     """
 
     stamps_ns: np.ndarray
@@ -130,6 +137,8 @@ class LoopResult:
     reference: np.ndarray
     estimates: list[FrequencyEstimate]
     counters: dict[str, int]
+    supervised: np.ndarray | None = None
+    safety_states: list[str] | None = None
 
 
 def step_count(duration_s: float, control_rate: float) -> int:
@@ -145,6 +154,7 @@ def run_lockstep(
     estimator: Estimator,
     config: LoopConfig,
     phantom: PhantomParams,
+    supervisor: SafetySupervisor | None = None,
 ) -> LoopResult:
     """Run the closed loop.
 
@@ -156,6 +166,8 @@ def run_lockstep(
         estimator: the frequency estimator core, ``ScriptedEstimates`` or ``ConstantFrequencies``.
         config: rates, duration and estimate schedule.
         phantom: the controller's robot model (for the safe command).
+        supervisor: robot_sim's safety supervisor, fed every heart sample; None: commands go to
+            the plant unsupervised.
     """
     stamps = np.asarray(heart_stamps_ns, dtype=np.int64)
     positions = np.asarray(heart_positions, dtype=float).reshape(-1, 3)
@@ -172,6 +184,11 @@ def run_lockstep(
         sync.add_heart_sample(int(stamp), position)
     sync.set_end_of_data(last_ns)
     last_boundary = schedule.last_boundary_at_or_before(last_ns)
+    out_supervised = np.empty((n_steps, 3))
+    out_states: list[str] = []
+    if supervisor is not None:
+        for stamp_ns, poi in zip(stamps.tolist(), positions.tolist(), strict=True):
+            supervisor.add_poi(stamp_ns, poi)
 
     out_theta = np.empty((n_steps, 3))
     out_dtheta = np.empty((n_steps, 3))
@@ -209,10 +226,17 @@ def run_lockstep(
             reference = np.asarray(output.reference, dtype=float).reshape(3)
         except Exception:  # same policy as TrackingControllerNode
             tau, reference = np.full(3, np.nan), np.full(3, np.nan)
-        if not all(map(math.isfinite, tau.tolist())):
+        failed = not all(map(math.isfinite, tau.tolist()))
+        if failed:
             tau = gravity_hold_torque(theta, phantom)
             safe_commands += 1
-        applied = plant.step(tau)
+        if supervisor is not None:
+            command = supervisor.filter(t_k, theta, dtheta, tau, controller_failed=failed)
+            out_supervised[k] = command.tau
+            out_states.append(command.state)
+            applied = plant.step(command.tau)
+        else:
+            applied = plant.step(tau)
         out_stamps[k] = t_k
         out_theta[k] = theta
         out_dtheta[k] = dtheta
@@ -221,8 +245,19 @@ def run_lockstep(
         out_reference[k] = reference
     counters = dict(getattr(controller, 'counters', {}))
     counters['safe_commands'] = safe_commands
+    if supervisor is not None:
+        counters.update(supervisor.counters)
     return LoopResult(
-        out_stamps, out_theta, out_dtheta, out_tau, out_applied, out_reference, estimates, counters
+        out_stamps,
+        out_theta,
+        out_dtheta,
+        out_tau,
+        out_applied,
+        out_reference,
+        estimates,
+        counters,
+        out_supervised if supervisor is not None else None,
+        out_states if supervisor is not None else None,
     )
 
 

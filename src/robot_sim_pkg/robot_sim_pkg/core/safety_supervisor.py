@@ -1,0 +1,458 @@
+"""The safety supervisor: between any controller's command and the PHANToM's actuators.
+
+It lives in robot_sim's command path (docs/architecture.md, "Safety supervisor"), as a hardware
+interface's limits would, so no controller -- ours or a user's subclass, diverged, crashed or
+buggy -- can bypass it, and it adds no DDS round trip. ROS-free: robot_sim's drivers and the
+offline loop (``tracking_controller_pkg.core.lockstep_loop``) call the same object.
+
+Per control step k (``filter``), with the joint state at t_k, the controller's command and the
+latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
+
+1. **Check** the command. Its one-step prediction (theta, dtheta at t_k+1 under the saturated
+   torque, second-order Taylor step with eq. 8's acceleration) must keep: the tip within the
+   tracking envelope of the latest POI -- the current tip, and the point where the predicted tip
+   would stop relative to the POI if the safe law braked at ``safe_max_acceleration`` (so a
+   divergence is caught while it can still be stopped inside); the predicted tip inside the workspace box (base frame); the tip speed,
+   tip acceleration and every joint velocity under their limits. A command that is non-finite,
+   stale (wall clock), or marked as the controller's failure fallback fails too, as does heart
+   data that stopped (no valid sample for ``heart_timeout``) once it has started.
+2. **Tracking**: a command that passes is returned unchanged (bit for bit).
+3. **Safe state** (first failed check = the cause, an event, counted): the safe law, a
+   critically damped Cartesian spring (computed torque through the robot model, gravity
+   compensated) towards the latest POI, moved on by its velocity, clipped into the workspace
+   box -- so the tip comes to rest *on the heart* and stays inside the envelope while the heart
+   moves; without fresh heart data it holds the tip where it was. Its acceleration is bounded, its
+   torque clipped at the peak limits and rate limited (``max_torque_rate``) from the torque of
+   the previous step: never a torque step, into the safe state or out of it.
+4. **Resumption**: the controller's commands keep being checked; after ``healthy_time`` of passing
+   commands the supervisor returns to ``tracking`` (``resumption: automatic``) or goes to
+   ``latched`` (``resumption: latched``: the safe law holds until ``reset()``). The return
+   is rate limited too, until the output meets the command.
+
+States: ``tracking``, ``safe_state`` (with its cause), ``latched``. Causes: ``CAUSES``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
+
+from .kinematics import (
+    arm_terms,
+    hessian_product_terms,
+    jacobian_product_terms,
+    jacobian_solve_terms,
+    tip_position_terms,
+)
+from .phantom_model import PhantomParams, joint_accelerations, joint_torques
+
+TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
+STATES = (TRACKING, SAFE_STATE, LATCHED)
+#: Causes of a safe state, in the order they are checked (the first failed one is reported).
+CAUSES = (
+    'controller_failure',
+    'non_finite_command',
+    'stale_command',
+    'heart_data_stopped',
+    'envelope',
+    'workspace',
+    'tip_speed',
+    'tip_acceleration',
+    'joint_velocity',
+)
+#: During acquisition the tip may also be this much farther than it started [m].
+ACQUISITION_SLACK = 0.001
+_SAMPLES_KEPT = 64  # recent valid POI samples kept for the velocity estimate
+
+
+def _vector3(name: str, value) -> tuple[float, float, float]:
+    array = np.asarray(value, dtype=float).reshape(-1)
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        raise ValueError(f'SafetySupervisorParams.{name} must be three finite numbers, got {value!r}')
+    return tuple(array.tolist())
+
+
+@dataclass(frozen=True)
+class SafetySupervisorParams:
+    """Limits, safe-state law and resumption of the supervisor (robot_sim parameters ``safety.*``)."""
+
+    enabled: bool = parameter(
+        True,
+        'Supervise every command before the plant; false only for robot_sim tests without a heart source.',
+    )
+    envelope: float = parameter(
+        0.003,
+        'Tracking envelope: largest allowed distance of the tip from the latest measured POI',
+        units='m',
+        low=1e-4,
+        high=0.1,
+    )
+    acquisition_time: float = parameter(
+        1.0,
+        'Start-up: for this long after the first step the envelope is acquisition_envelope '
+        '(or the initial distance plus 1 mm, if larger) while the controller converges',
+        units='s',
+        low=0.0,
+        high=60.0,
+    )
+    acquisition_envelope: float = parameter(
+        0.006, 'Tracking envelope during acquisition', units='m', low=1e-4, high=0.2
+    )
+    workspace_min: tuple[float, float, float] = parameter(
+        (-0.03, -0.03, -0.03),
+        'Workspace box, lower corner, in the base frame (the default POI rest position is its origin)',
+        units='m',
+        low=-1.0,
+        high=1.0,
+    )
+    workspace_max: tuple[float, float, float] = parameter(
+        (0.03, 0.03, 0.03), 'Workspace box, upper corner, in the base frame', units='m', low=-1.0, high=1.0
+    )
+    max_tip_speed: float = parameter(1.0, 'Largest tip speed', units='m/s', low=1e-3, high=100.0)
+    max_tip_acceleration: float = parameter(
+        300.0, 'Largest tip acceleration under the commanded torque', units='m/s^2', low=0.1, high=1e5
+    )
+    max_joint_velocity: tuple[float, float, float] = parameter(
+        (5.0, 5.0, 5.0), 'Largest joint velocity per joint', units='rad/s', low=1e-3, high=1000.0
+    )
+    heart_timeout: float = parameter(
+        0.2,
+        'Heart data stopped: no valid /heart/poi sample for this long (once the first one came)',
+        units='s',
+        low=1e-3,
+        high=100.0,
+    )
+    command_timeout: float = parameter(
+        0.05, 'Wall clock: a command older than this is stale', units='s', low=1e-4, high=100.0
+    )
+    resumption: str = parameter(
+        'latched',
+        'After healthy_time of passing commands: latched = hold until /safety/reset, automatic = resume',
+        choices=('latched', 'automatic'),
+    )
+    healthy_time: float = parameter(
+        0.5,
+        'Passing commands needed before resuming (or before a reset is accepted)',
+        units='s',
+        low=0.0,
+        high=600.0,
+    )
+    safe_natural_frequency: float = parameter(
+        60.0, 'Safe law: natural frequency of the Cartesian spring', units='rad/s', low=1.0, high=1000.0
+    )
+    safe_damping_ratio: float = parameter(1.0, 'Safe law: damping ratio', low=0.1, high=10.0)
+    safe_max_acceleration: float = parameter(
+        100.0, 'Safe law: largest commanded tip acceleration', units='m/s^2', low=0.1, high=1e4
+    )
+    max_torque_rate: float = parameter(
+        500.0,
+        'Safe state and the return from it: largest torque change per joint (x dt per step)',
+        units='N m/s',
+        low=1.0,
+        high=1e6,
+    )
+    diagnostics_period: float = parameter(
+        0.1,
+        'robot_sim: /diagnostics period in step time (and on every state change)',
+        units='s',
+        low=1e-3,
+        high=60.0,
+    )
+
+    def __post_init__(self) -> None:
+        for name in ('workspace_min', 'workspace_max', 'max_joint_velocity'):
+            object.__setattr__(self, name, _vector3(name, getattr(self, name)))
+        check_parameters(self)
+        if any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max)):
+            raise ValueError(
+                f'SafetySupervisorParams.workspace_min {self.workspace_min} must be below '
+                f'workspace_max {self.workspace_max} on every axis'
+            )
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """A state change: ``kind`` is the new state or 'reset'; ``cause`` why (for ``safe_state``)."""
+
+    t_ns: int
+    kind: str
+    cause: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class SupervisedCommand:
+    """What the plant gets for this step, and the supervisor's view of it.
+
+    Attributes:
+        tau: torque [N m] (the command itself while tracking).
+        state: ``tracking``, ``safe_state`` or ``latched`` after this step.
+        cause: cause of the current safe state ('' while tracking).
+        events: state changes during this step.
+        distance: |p(theta_k) - latest POI| [m] (NaN before the first POI).
+    """
+
+    tau: np.ndarray
+    state: str
+    cause: str
+    events: tuple[SafetyEvent, ...]
+    distance: float
+
+
+@dataclass
+class _Poi:
+    stamps: deque = field(default_factory=deque)  # pending (not yet used) samples, stamp order
+    positions: deque = field(default_factory=deque)
+    recent: deque = field(default_factory=lambda: deque(maxlen=_SAMPLES_KEPT))  # (stamp, x, y, z) valid
+    first_ns: int | None = None
+
+
+class SafetySupervisor:
+    """See the module docstring. One instance per run; deterministic given its inputs' order."""
+
+    def __init__(self, params: SafetySupervisorParams, phantom: PhantomParams, control_rate: float) -> None:
+        self.params = params
+        self.phantom = phantom
+        self.dt = 1.0 / float(control_rate)
+        self.state = TRACKING
+        self.cause = ''
+        self.max_distance = 0.0
+        self.last_distance = math.nan
+        self.counters: dict[str, int] = {
+            'safety_events': 0,
+            'safety_state_steps': 0,
+            'safety_resumptions': 0,
+            'safety_resets': 0,
+            'safety_refused_resets': 0,
+            'safety_non_finite_poi': 0,
+            **{f'safety_cause_{c}': 0 for c in CAUSES},
+        }
+        self._poi = _Poi()
+        self._peak = tuple(phantom.torque_peak)
+        self._last_tau: tuple[float, ...] | None = None
+        self._blending = False
+        self._healthy_since: int | None = None
+        self._t0_ns: int | None = None
+        self._d0: float | None = None  # tip-to-POI distance at the first step with a POI [m]
+        self._now_ns = 0
+        self._hold: tuple[float, ...] | None = None
+        self._events: list[SafetyEvent] = []
+
+    # -- inputs ---------------------------------------------------------------------------
+    def add_poi(self, stamp_ns: int, position) -> None:
+        """Buffer one /heart/poi sample (in stamp order); used by the first step with t_k >= stamp."""
+        poi = self._poi
+        if poi.stamps and stamp_ns <= poi.stamps[-1]:
+            return
+        poi.stamps.append(int(stamp_ns))
+        poi.positions.append(tuple(float(v) for v in position))
+
+    def reset(self, t_ns: int) -> tuple[bool, str]:
+        """Explicit reset of a latched supervisor: (accepted, why)."""
+        if self.state == TRACKING:
+            return True, 'already tracking'
+        if self.state == SAFE_STATE:
+            self.counters['safety_refused_resets'] += 1
+            return (
+                False,
+                f'still in safe_state ({self.cause}): the controller has not been healthy for healthy_time',
+            )
+        self.counters['safety_resets'] += 1
+        self._resume(t_ns, 'reset')
+        return True, 'reset: tracking again'
+
+    # -- the step -------------------------------------------------------------------------
+    def filter(
+        self,
+        t_ns: int,
+        theta,
+        dtheta,
+        tau_command,
+        *,
+        command_age_s: float = 0.0,
+        controller_failed: bool = False,
+    ) -> SupervisedCommand:
+        """The torque for [t_k, t_k+1] (see the module docstring); ``tau_command`` may be None."""
+        self._events = []
+        self._now_ns = int(t_ns)
+        q = tuple(float(v) for v in theta)
+        w = tuple(float(v) for v in dtheta)
+        poi, fresh = self._latest_poi(t_ns)
+        arm = arm_terms(q, self.phantom)
+        tip = tip_position_terms(arm, self.phantom)
+        distance = math.dist(tip, poi) if poi is not None else math.nan
+        if self._t0_ns is None:
+            self._t0_ns = t_ns
+        if self._d0 is None and poi is not None:
+            self._d0 = distance
+        cause = self._check(t_ns, q, w, tip, poi, fresh, tau_command, command_age_s, controller_failed)
+        self._advance(t_ns, cause, tip)
+        if self.state == TRACKING and not self._blending:
+            tau = tuple(float(v) for v in tau_command)
+        else:
+            target = self._safe_torque(q, w, arm, tip, poi, fresh) if self.state != TRACKING else tau_command
+            tau = self._rate_limited(target)
+        if self.state != TRACKING:
+            self.counters['safety_state_steps'] += 1
+        self._last_tau = tau
+        if distance == distance:
+            self.last_distance = distance
+            self.max_distance = max(self.max_distance, distance)
+        return SupervisedCommand(np.array(tau), self.state, self.cause, tuple(self._events), distance)
+
+    # -- checks ---------------------------------------------------------------------------
+    def _latest_poi(self, t_ns: int):
+        """(latest valid POI with stamp <= t_ns or None, whether it is fresh)."""
+        poi = self._poi
+        while poi.stamps and poi.stamps[0] <= t_ns:
+            stamp = poi.stamps.popleft()
+            x, y, z = poi.positions.popleft()
+            if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+                poi.recent.append((stamp, x, y, z))
+                if poi.first_ns is None:
+                    poi.first_ns = stamp
+            else:
+                self.counters['safety_non_finite_poi'] += 1
+        if not poi.recent:
+            return None, False
+        stamp, x, y, z = poi.recent[-1]
+        return (x, y, z), (t_ns - stamp) * 1e-9 <= self.params.heart_timeout
+
+    def _allowed_distance(self, t_ns: int) -> float:
+        p = self.params
+        if self._t0_ns is not None and (t_ns - self._t0_ns) * 1e-9 < p.acquisition_time:
+            return max(p.acquisition_envelope, (self._d0 or 0.0) + ACQUISITION_SLACK)
+        return p.envelope
+
+    def _check(self, t_ns, q, w, tip, poi, fresh, tau, age, failed) -> str:
+        """The first failed check's cause, or '' (the command may go to the plant)."""
+        p = self.params
+        if failed:
+            return 'controller_failure'
+        if tau is None or len(tau) != 3 or not all(math.isfinite(float(v)) for v in tau):
+            return 'non_finite_command'
+        if age > p.command_timeout:
+            return 'stale_command'
+        if poi is not None and not fresh:
+            return 'heart_data_stopped'
+        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8).
+        u = [min(max(float(v), -pk), pk) for v, pk in zip(tau, self._peak)]
+        acc = joint_accelerations(q[1], q[2], w[0], w[1], w[2], u[0], u[1], u[2], self.phantom)
+        dt = self.dt
+        q1 = tuple(qi + dt * wi + 0.5 * dt * dt * ai for qi, wi, ai in zip(q, w, acc))
+        w1 = tuple(wi + dt * ai for wi, ai in zip(w, acc))
+        arm1 = arm_terms(q1, self.phantom)
+        tip1 = tip_position_terms(arm1, self.phantom)
+        v1 = jacobian_product_terms(arm1, w1)
+        if poi is not None:
+            # Where the tip would come to rest relative to the heart if the safe law braked from
+            # the predicted state (relative speed s, deceleration a: s^2 / 2a further on).
+            vp = self._poi_velocity()
+            rel = [a - b for a, b in zip(v1, vp)]
+            reach = math.hypot(*rel) / (2.0 * p.safe_max_acceleration)
+            stop = [x + reach * r for x, r in zip(tip1, rel)]
+            allowed = self._allowed_distance(t_ns)
+            if math.dist(tip, poi) > allowed or math.dist(stop, poi) > allowed:
+                return 'envelope'
+        if any(not lo <= x <= hi for x, lo, hi in zip(tip1, p.workspace_min, p.workspace_max)):
+            return 'workspace'
+        if math.hypot(*v1) > p.max_tip_speed:
+            return 'tip_speed'
+        jacc = jacobian_product_terms(arm_terms(q, self.phantom), acc)
+        hess = hessian_product_terms(arm_terms(q, self.phantom), w, w)
+        if math.hypot(*(a + b for a, b in zip(jacc, hess))) > p.max_tip_acceleration:
+            return 'tip_acceleration'
+        if any(abs(v) > lim for v, lim in zip(w1, p.max_joint_velocity)):
+            return 'joint_velocity'
+        return ''
+
+    # -- state machine --------------------------------------------------------------------
+    def _event(self, t_ns: int, kind: str, cause: str, detail: str) -> None:
+        self._events.append(SafetyEvent(int(t_ns), kind, cause, detail))
+
+    def _advance(self, t_ns: int, cause: str, tip) -> None:
+        p = self.params
+        if cause:
+            self._healthy_since = None
+            if self.state != SAFE_STATE:
+                self.counters['safety_events'] += 1
+                self.counters[f'safety_cause_{cause}'] += 1
+                self.state, self.cause = SAFE_STATE, cause
+                self._hold = tuple(tip)
+                self._event(t_ns, SAFE_STATE, cause, f'tip {self.last_distance * 1e3:.3f} mm from the POI')
+            return
+        if self.state == TRACKING:
+            return
+        if self._healthy_since is None:
+            self._healthy_since = t_ns
+        if self.state == SAFE_STATE and (t_ns - self._healthy_since) * 1e-9 >= p.healthy_time - 1e-12:
+            if p.resumption == 'automatic':
+                self.counters['safety_resumptions'] += 1
+                self._resume(t_ns, 'automatic')
+            else:
+                self.state = LATCHED
+                self._event(t_ns, LATCHED, self.cause, 'controller healthy again: waiting for a reset')
+
+    def _resume(self, t_ns: int, how: str) -> None:
+        cause = self.cause
+        self.state, self.cause, self._healthy_since = TRACKING, '', None
+        self._blending = True
+        self._event(t_ns, TRACKING, cause, f'resumed ({how}) after {cause}')
+
+    # -- safe law -------------------------------------------------------------------------
+    def _poi_velocity(self) -> tuple[float, float, float]:
+        """Velocity of the POI [m/s]: the latest sample against the newest one >= 30 ms older."""
+        recent = self._poi.recent
+        if len(recent) < 2:
+            return 0.0, 0.0, 0.0
+        t1, x1, y1, z1 = recent[-1]
+        for t0, x0, y0, z0 in reversed(recent):
+            if t1 - t0 >= 30_000_000:
+                h = (t1 - t0) * 1e-9
+                return (x1 - x0) / h, (y1 - y0) / h, (z1 - z0) / h
+        return 0.0, 0.0, 0.0
+
+    def _safe_torque(self, q, w, arm, tip, poi, fresh) -> tuple[float, ...]:
+        p = self.params
+        if poi is not None and fresh:
+            vel = self._poi_velocity()
+            age = min((self._now_ns - self._poi.recent[-1][0]) * 1e-9, 0.05)
+            target = tuple(c + v * age for c, v in zip(poi, vel))
+        else:
+            target = self._hold if self._hold is not None else tuple(tip)
+            vel = (0.0, 0.0, 0.0)
+        inset = 0.1 * min(hi - lo for lo, hi in zip(p.workspace_min, p.workspace_max))
+        target = tuple(
+            min(max(c, lo + inset), hi - inset) for c, lo, hi in zip(target, p.workspace_min, p.workspace_max)
+        )
+        wn = p.safe_natural_frequency
+        kp, kd = wn * wn, 2.0 * p.safe_damping_ratio * wn
+        v_tip = jacobian_product_terms(arm, w)
+        a = [kp * (t - x) + kd * (vt - v) for t, x, vt, v in zip(target, tip, vel, v_tip)]
+        norm = math.hypot(*a)
+        if norm > p.safe_max_acceleration:
+            a = [c * p.safe_max_acceleration / norm for c in a]
+        h = hessian_product_terms(arm, w, w)
+        ddq = jacobian_solve_terms(arm, (a[0] - h[0], a[1] - h[1], a[2] - h[2]))
+        tau = joint_torques(q, w, ddq, self.phantom)
+        if not all(math.isfinite(v) for v in tau):  # at a singularity: damped gravity hold
+            tau = joint_torques(q, w, (0.0, 0.0, 0.0), self.phantom)
+            tau = tuple(t - kd * 1e-3 * wi for t, wi in zip(tau, w))
+        return tuple(min(max(v, -pk), pk) for v, pk in zip(tau, self._peak))
+
+    def _rate_limited(self, target) -> tuple[float, ...]:
+        """``target`` approached from the previous output by at most max_torque_rate * dt per joint."""
+        target = tuple(float(v) for v in target)
+        previous = self._last_tau
+        if previous is None:
+            return target
+        step = self.params.max_torque_rate * self.dt
+        out = tuple(prev + min(max(t - prev, -step), step) for t, prev in zip(target, previous))
+        if self.state == TRACKING and out == target:
+            self._blending = False
+        return out
