@@ -35,8 +35,9 @@ robot_sim:
       command_timeout: 0.05           # [s wall] wall clock: stale command
       resumption: latched             # latched (until /safety/reset) | automatic
       healthy_time: 0.5               # [s] passing commands before resuming / accepting a reset
-      safe_natural_frequency: 60.0    # [rad/s] safe law: Cartesian spring to the latest POI
+      safe_natural_frequency: 100.0   # [rad/s] safe law: Cartesian spring to the latest POI
       safe_damping_ratio: 1.0
-      safe_max_acceleration: 100.0    # [m/s^2] safe law's largest tip acceleration (and the braking the envelope check assumes)
+      safe_max_acceleration: 100.0    # [m/s^2] safe law's largest commanded tip acceleration
+      braking_deceleration: 50.0      # [m/s^2] envelope check: braking the safe law is assumed to achieve
       max_torque_rate: 500.0          # [N m/s] torque change limit in and out of the safe state (0.5 N m per 1 kHz step)
       diagnostics_period: 0.1         # [s step time] /diagnostics period (and on every state change)

@@ -20,7 +20,9 @@ default; --wall-clock for latency measurements.
 
 Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node crashed or
 stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check),
-130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
+6 the safety supervisor had to act (the robot's safe state: envelope 3 mm around the measured
+POI, workspace, speed, acceleration, stale or non-finite commands, heart data stopped, controller
+failure; run and compare print the events and the largest tip-to-POI distance), 130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from pathlib import Path
 import sys
 
 from .experiment import CONTROLLERS, ExperimentError, load_preset
-from .runner import EXIT_BAD_INPUT, GraphRunner, print_progress
+from .runner import EXIT_BAD_INPUT, EXIT_SAFETY, GraphRunner, print_progress
 
 
 def _timestamp() -> str:
@@ -72,7 +74,7 @@ def cmd_run(args) -> int:
     runner = GraphRunner(exp, out, progress=None if args.quiet else print_progress)
     result = runner.run()
     print(result.message, file=sys.stderr if result.exit_code else sys.stdout)
-    if result.exit_code == 0:
+    if result.exit_code in (0, EXIT_SAFETY):
         from .scoring import format_table, score_run
 
         print(format_table([score_run(result.bag, exp.transient_s, result.real_time_factor, exp.controller)]))

@@ -2,6 +2,10 @@
 
 Layout: ``<out>/<controller>/`` per run (bag, logs, stats, run.json, see ``runner``), then
 ``<out>/summary.json``, ``<out>/table.txt`` and the report (``<out>/report.md`` + figures).
+
+Exit: the first failed run's code (2, 3, 4) and nothing more; otherwise, after the table and
+the report, 6 (``EXIT_SAFETY``) if robot_sim's safety supervisor had to act in any run (each
+is named with its causes), else 5 with ``--check`` if a controller missed its bar, else 0.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from pathlib import Path
 import sys
 
 from .experiment import Experiment
-from .runner import GraphRunner, print_progress
+from .runner import EXIT_SAFETY, GraphRunner, print_progress
 from .scoring import format_table, score_run
 
 #: Accuracy bars (RMS tracking error after the transient, mm) from the controllers' issues and
@@ -30,7 +34,7 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
         run_exp = replace(exp, controller=controller)
         result = GraphRunner(run_exp, out / controller, progress=print_progress).run()
         print(result.message, file=sys.stderr)
-        if result.exit_code != 0:
+        if result.exit_code not in (0, EXIT_SAFETY):
             print(
                 f'cardiac compare: {controller} failed; logs in {out / controller / "logs"}', file=sys.stderr
             )
@@ -39,7 +43,8 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
     table = format_table(scores)
     print(
         f'\nTracking error at the heart truth samples (after = t >= {exp.transient_s:g} s), '
-        'dynamic torque tau - N(theta), estimator error vs truth, real-time factor:'
+        'dynamic torque tau - N(theta), estimator error vs truth, real-time factor, safety '
+        'supervisor events and largest tip-to-POI distance:'
     )
     print(table)
     (out / 'table.txt').write_text(table + '\n')
@@ -49,6 +54,11 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
 
         path = write_report([out], out, transient_s=exp.transient_s, scores=scores)
         print(f'report: {path}')
+    acted = [s for s in scores if s.safety is not None and s.safety.acted]
+    for s in acted:
+        print(f'cardiac compare: {s.label}: {s.safety.summary()}', file=sys.stderr)
+    if acted:
+        return EXIT_SAFETY
     if check:
         missed = [
             (s.label, s.tracking.rms_after_mm, ACCURACY_BARS_MM[s.label])

@@ -2,7 +2,9 @@
 
 Figures (the paper's numbering): 1 heart data, 2 its spectrum with the estimated frequencies,
 3 / 5 3-D tracking error of the regulator / the MPC (one figure per controller), 4 the
-regulator's torque, 6 error versus effort of every run side by side.
+regulator's torque, 6 error versus effort of every run side by side. The safety supervisor's
+safe-state entries (from /diagnostics) are dashed red lines on the error figures, and the table
+has its events and the largest tip-to-POI distance per run.
 """
 
 from __future__ import annotations
@@ -104,14 +106,26 @@ def _fig_spectrum(score: RunScore, out: Path) -> str:
 def _fig_error(score: RunScore, out: Path, number: int) -> str:
     tr = score.tracking
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 6))
+    events = score.safety.event_times if score.safety else []
     for i, (ax, name) in enumerate(zip(axes, 'xyz')):
         ax.plot(tr.times, tr.error[:, i] * M_TO_MM, lw=0.6)
+        for k, (t, cause) in enumerate(events):  # the safety supervisor's safe-state entries
+            ax.axvline(
+                t,
+                color='tab:red',
+                ls='--',
+                lw=0.9,
+                label=f'safe state ({cause})' if i == 0 and k < 3 else None,
+            )
         ax.set_ylabel(f'e_{name} [mm]')
         ax.grid(alpha=0.3)
+    if events:
+        axes[0].legend(loc='upper right', fontsize=8)
     axes[-1].set_xlabel('t [s]')
+    safety = f'; {len(events)} safety event(s), dashed' if events else ''
     fig.suptitle(
         f'Fig. {number}  Tracking error, {score.label}: RMS {tr.rms_mm:.3f} mm '
-        f'({tr.rms_after_mm:.3f} mm after the transient)'
+        f'({tr.rms_after_mm:.3f} mm after the transient){safety}'
     )
     name = f'fig{number}_error_{score.label}.png'
     fig.savefig(out / name, dpi=110, bbox_inches='tight')

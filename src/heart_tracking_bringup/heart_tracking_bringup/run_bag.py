@@ -66,6 +66,10 @@ class RunRecord:
     error_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     error: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     clock_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    safety_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    safety_state: list[str] = field(default_factory=list)
+    safety_cause: list[str] = field(default_factory=list)
+    safety_events: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     end_of_data_t: float = math.nan
     counts: dict[str, int] = field(default_factory=dict)
 
@@ -86,8 +90,9 @@ def _check_types(reader: Reader, path: Path) -> None:
             raise RunBagError(f'{path}: topic {conn.topic} has type {conn.msgtype}, expected {want}')
 
 
-def read_run_bag(path: str | Path) -> RunRecord:
-    """Read every topic of the graph from the bag directory ``path``; raises ``RunBagError``."""
+def read_run_bag(path: str | Path, only: tuple[str, ...] | None = None) -> RunRecord:
+    """Read every topic of the graph (or those in ``only``) from the bag directory ``path``;
+    raises ``RunBagError``."""
     path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise RunBagError(f'{path}: not a rosbag2 directory (no metadata.yaml)')
@@ -96,7 +101,8 @@ def read_run_bag(path: str | Path) -> RunRecord:
         with Reader(path) as reader:
             _check_types(reader, path)
             record = RunRecord(path=path)
-            wanted = [c for c in reader.connections if c.topic in topics.TOPIC_TYPES]
+            names = topics.TOPIC_TYPES if only is None else set(only) & set(topics.TOPIC_TYPES)
+            wanted = [c for c in reader.connections if c.topic in names]
             for conn, _, raw in reader.messages(connections=wanted):
                 rows[conn.topic].append(_TYPESTORE.deserialize_cdr(raw, conn.msgtype))
     except RunBagError:
@@ -131,7 +137,30 @@ def _estimate_values(msg) -> tuple[float, float, str]:
     return math.nan, math.nan, 'unavailable'
 
 
+def _safety_values(msg) -> tuple[str, str, int] | None:
+    """(state, cause, events) of robot_sim's ``safety_supervisor`` status, or None."""
+    for status in msg.status:
+        if status.name == 'safety_supervisor':
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                events = int(values.get('events', '0'))
+            except ValueError:
+                events = 0
+            return status.message, values.get('cause', ''), events
+    return None
+
+
+def _fill_safety(record: RunRecord, msgs: list) -> None:
+    parsed = [(stamp_s(m.header.stamp), _safety_values(m)) for m in msgs]
+    parsed = [(t, v) for t, v in parsed if v is not None]
+    record.safety_t = np.array([t for t, _ in parsed], dtype=float)
+    record.safety_state = [v[0] for _, v in parsed]
+    record.safety_cause = [v[1] for _, v in parsed]
+    record.safety_events = np.array([v[2] for _, v in parsed], dtype=np.int64)
+
+
 def _fill(record: RunRecord, rows: dict[str, list]) -> None:
+    _fill_safety(record, rows[topics.DIAGNOSTICS])
     record.heart_t, record.heart_p = _points(rows[topics.HEART_POI])
     record.truth_t, record.truth_p = _points(rows[topics.HEART_POI_TRUTH])
     record.tip_t, record.tip = _points(rows[topics.ROBOT_TIP])

@@ -16,7 +16,12 @@ Output directory layout::
     <out>/run.json        the experiment, timings, counts and exit status
 
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
-crashed or stalled, 4 the recorder's counts differ from the publishers', 130 interrupted.
+crashed or stalled, 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
+run completed but robot_sim's safety supervisor had to act (a safe-state event: envelope,
+workspace, speed, acceleration, joint velocity, non-finite or stale command, heart data stopped,
+controller failure; docs/architecture.md "Safety supervisor"), 130 interrupted. Every completed
+run reports the supervisor's events (robot_sim's stats and /diagnostics) and the largest
+tip-to-POI distance recomputed from the bag (``safety_outcome``).
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ from .experiment import (
 )
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+EXIT_SAFETY = 6
 POI_TYPE = 'geometry_msgs/msg/PointStamped'
 
 
@@ -73,6 +79,9 @@ class RunResult:
     counts: dict[str, tuple[int, int]] = field(default_factory=dict)
     node_exit_codes: dict[str, int] = field(default_factory=dict)
     pids: dict[str, int] = field(default_factory=dict)
+    safety_events: int = 0
+    safety_causes: dict[str, int] = field(default_factory=dict)
+    max_tip_poi_distance_mm: float = math.nan
 
     @property
     def bag(self) -> Path:
@@ -390,6 +399,26 @@ class GraphRunner:
                 f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
                 f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
             )
+        if result.exit_code == EXIT_OK:
+            self._check_safety(result)
+
+    def _check_safety(self, result: RunResult) -> None:
+        """Events from robot_sim's stats and the bag's /diagnostics, distance from the bag: exit 6 if it acted."""
+        from .safety_outcome import read_safety_outcome
+
+        counters = read_stats(self.out_dir / 'stats' / 'robot_sim.json').get('counters', {})
+        result.safety_causes = {
+            k.removeprefix('safety_cause_'): int(v)
+            for k, v in counters.items()
+            if k.startswith('safety_cause_') and v
+        }
+        outcome = read_safety_outcome(result.bag)
+        result.safety_events = max(int(counters.get('safety_events', 0)), outcome.events)
+        result.max_tip_poi_distance_mm = outcome.max_distance_mm
+        outcome.events = result.safety_events
+        result.message += f'; {outcome.summary()}'
+        if result.safety_events:
+            result.exit_code = EXIT_SAFETY
 
     def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
         deadline = time.monotonic() + self.drain_timeout
@@ -425,4 +454,4 @@ def print_progress(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-__all__ = ['CONTROLLER_PACKAGES', 'GraphRunner', 'RunResult', 'heart_bag_duration']
+__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult', 'heart_bag_duration']

@@ -16,6 +16,7 @@ from .core.metrics import (
     tracking_score,
 )
 from .run_bag import RunRecord, read_run_bag
+from .safety_outcome import SafetyOutcome, safety_outcome
 
 
 @dataclass
@@ -27,6 +28,7 @@ class RunScore:
     effort: EffortScore | None
     estimator: EstimatorScore
     real_time_factor: float = math.nan
+    safety: SafetyOutcome | None = None
 
     def as_dict(self) -> dict:
         return {
@@ -44,6 +46,9 @@ class RunScore:
             'estimator_rms_w_c': self.estimator.rms_w_c,
             'estimates': self.estimator.count,
             'real_time_factor': self.real_time_factor,
+            'safety_events': self.safety.events if self.safety else 0,
+            'safety_event_times_s': [t for t, _ in self.safety.event_times] if self.safety else [],
+            'max_tip_poi_distance_mm': self.safety.max_distance_mm if self.safety else math.nan,
         }
 
 
@@ -61,7 +66,14 @@ def score_run(
     effort = effort_score(theta, tau, params.robot) if tau.shape[0] else None
     estimator = estimator_score(record.estimate_t, record.estimate_w, record.freq_truth_t, record.freq_truth)
     return RunScore(
-        label or Path(bag).parent.name, Path(bag), record, tracking, effort, estimator, real_time_factor
+        label or Path(bag).parent.name,
+        Path(bag),
+        record,
+        tracking,
+        effort,
+        estimator,
+        real_time_factor,
+        safety_outcome(record),
     )
 
 
@@ -82,6 +94,8 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
         'w_r err RMS',
         'w_c err RMS [rad/s]',
         'RTF',
+        'safety events',
+        'max tip-POI [mm]',
     ]
     rows = []
     for s in scores:
@@ -98,6 +112,8 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
                 _f(s.estimator.rms_w_r, 4),
                 _f(s.estimator.rms_w_c, 4),
                 _f(s.real_time_factor, 2),
+                str(s.safety.events) if s.safety else '-',
+                _f(s.safety.max_distance_mm, 2) if s.safety else '-',
             ]
         )
     if markdown:

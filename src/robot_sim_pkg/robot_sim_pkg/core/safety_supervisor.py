@@ -11,16 +11,17 @@ latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
 1. **Check** the command. Its one-step prediction (theta, dtheta at t_k+1 under the saturated
    torque, second-order Taylor step with eq. 8's acceleration) must keep: the tip within the
    tracking envelope of the latest POI -- the current tip, and the point where the predicted tip
-   would stop relative to the POI if the safe law braked at ``safe_max_acceleration`` (so a
-   divergence is caught while it can still be stopped inside); the predicted tip inside the workspace box (base frame); the tip speed,
+   would come to rest relative to the POI if the safe state began now (the torque ramp of the rate
+   limiter, then braking at ``braking_deceleration``: ``_stop_point``), so a divergence is caught
+   while it can still be stopped inside; the predicted tip inside the workspace box (base frame); the tip speed,
    tip acceleration and every joint velocity under their limits. A command that is non-finite,
    stale (wall clock), or marked as the controller's failure fallback fails too, as does heart
    data that stopped (no valid sample for ``heart_timeout``) once it has started.
 2. **Tracking**: a command that passes is returned unchanged (bit for bit).
 3. **Safe state** (first failed check = the cause, an event, counted): the safe law, a
    critically damped Cartesian spring (computed torque through the robot model, gravity
-   compensated) towards the latest POI, moved on by its velocity, clipped into the workspace
-   box -- so the tip comes to rest *on the heart* and stays inside the envelope while the heart
+   compensated) towards the latest measured POI, with its velocity fed forward, clipped into the
+   workspace box -- so the tip comes to rest *on the heart* and stays inside the envelope while the heart
    moves; without fresh heart data it holds the tip where it was. Its acceleration is bounded, its
    torque clipped at the peak limits and rate limited (``max_torque_rate``) from the torque of
    the previous step: never a torque step, into the safe state or out of it.
@@ -29,7 +30,10 @@ latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
    ``latched`` (``resumption: latched``: the safe law holds until ``reset()``). The return
    is rate limited too, until the output meets the command.
 
-States: ``tracking``, ``safe_state`` (with its cause), ``latched``. Causes: ``CAUSES``.
+States: ``tracking``, ``safe_state`` (with its cause), ``latched``. Causes: ``CAUSES``. An *event*
+is a departure from ``tracking`` (counted, ``safety_events`` and ``safety_cause_<cause>``); a
+failed check while latched goes back to ``safe_state`` (the healthy time restarts) without a new
+event.
 """
 
 from __future__ import annotations
@@ -143,11 +147,18 @@ class SafetySupervisorParams:
         high=600.0,
     )
     safe_natural_frequency: float = parameter(
-        60.0, 'Safe law: natural frequency of the Cartesian spring', units='rad/s', low=1.0, high=1000.0
+        100.0, 'Safe law: natural frequency of the Cartesian spring', units='rad/s', low=1.0, high=1000.0
     )
     safe_damping_ratio: float = parameter(1.0, 'Safe law: damping ratio', low=0.1, high=10.0)
     safe_max_acceleration: float = parameter(
         100.0, 'Safe law: largest commanded tip acceleration', units='m/s^2', low=0.1, high=1e4
+    )
+    braking_deceleration: float = parameter(
+        50.0,
+        'Envelope check: tip deceleration the safe law is assumed to achieve when braking',
+        units='m/s^2',
+        low=0.1,
+        high=1e4,
     )
     max_torque_rate: float = parameter(
         500.0,
@@ -350,14 +361,11 @@ class SafetySupervisor:
         tip1 = tip_position_terms(arm1, self.phantom)
         v1 = jacobian_product_terms(arm1, w1)
         if poi is not None:
-            # Where the tip would come to rest relative to the heart if the safe law braked from
-            # the predicted state (relative speed s, deceleration a: s^2 / 2a further on).
-            vp = self._poi_velocity()
-            rel = [a - b for a, b in zip(v1, vp)]
-            reach = math.hypot(*rel) / (2.0 * p.safe_max_acceleration)
-            stop = [x + reach * r for x, r in zip(tip1, rel)]
             allowed = self._allowed_distance(t_ns)
-            if math.dist(tip, poi) > allowed or math.dist(stop, poi) > allowed:
+            if (
+                math.dist(tip, poi) > allowed
+                or math.dist(self._stop_point(q, w, u, acc, tip1, v1), poi) > allowed
+            ):
                 return 'envelope'
         if any(not lo <= x <= hi for x, lo, hi in zip(tip1, p.workspace_min, p.workspace_max)):
             return 'workspace'
@@ -371,6 +379,28 @@ class SafetySupervisor:
             return 'joint_velocity'
         return ''
 
+    def _stop_point(self, q, w, u, acc, tip1, v1) -> list[float]:
+        """Where the tip would come to rest relative to the heart if the safe state began now.
+
+        The rate limiter needs T = max_j |u_j - N_j| / max_torque_rate to take the torque from the
+        command u to gravity compensation, the commanded tip acceleration a fading linearly
+        meanwhile (the tip moves on by v T + a T^2 / 3 and speeds up by a T / 2); then the safe law
+        brakes the speed s relative to the heart at ``braking_deceleration`` (s^2 / 2 b further).
+        """
+        p = self.params
+        n = joint_torques(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), self.phantom)
+        ramp = max(abs(a - b) for a, b in zip(u, n)) / p.max_torque_rate
+        arm = arm_terms(q, self.phantom)
+        h = hessian_product_terms(arm, w, w)
+        a_tip = [a + b for a, b in zip(jacobian_product_terms(arm, acc), h)]
+        vp = self._poi_velocity()
+        rel = [a - b for a, b in zip(v1, vp)]
+        after = [r + 0.5 * ramp * a for r, a in zip(rel, a_tip)]
+        reach = math.hypot(*after) / (2.0 * p.braking_deceleration)
+        return [
+            x + ramp * r + ramp * ramp * a / 3.0 + reach * s for x, r, a, s in zip(tip1, rel, a_tip, after)
+        ]
+
     # -- state machine --------------------------------------------------------------------
     def _event(self, t_ns: int, kind: str, cause: str, detail: str) -> None:
         self._events.append(SafetyEvent(int(t_ns), kind, cause, detail))
@@ -379,12 +409,15 @@ class SafetySupervisor:
         p = self.params
         if cause:
             self._healthy_since = None
-            if self.state != SAFE_STATE:
+            if self.state == TRACKING:  # an event: the robot leaves tracking
                 self.counters['safety_events'] += 1
                 self.counters[f'safety_cause_{cause}'] += 1
                 self.state, self.cause = SAFE_STATE, cause
                 self._hold = tuple(tip)
                 self._event(t_ns, SAFE_STATE, cause, f'tip {self.last_distance * 1e3:.3f} mm from the POI')
+            elif self.state == LATCHED:  # still under the safe law: the healthy time restarts
+                self.state = SAFE_STATE
+                self._event(t_ns, SAFE_STATE, self.cause, f'{cause} again while latched (not a new event)')
             return
         if self.state == TRACKING:
             return
@@ -421,8 +454,7 @@ class SafetySupervisor:
         p = self.params
         if poi is not None and fresh:
             vel = self._poi_velocity()
-            age = min((self._now_ns - self._poi.recent[-1][0]) * 1e-9, 0.05)
-            target = tuple(c + v * age for c, v in zip(poi, vel))
+            target = poi
         else:
             target = self._hold if self._hold is not None else tuple(tip)
             vel = (0.0, 0.0, 0.0)
