@@ -203,7 +203,7 @@ def test_a_diverging_command_is_caught_inside_the_envelope_and_brought_to_rest(p
     """The push is caught 0-3 steps after it starts, by the envelope's stopping-point check; the
     largest distance afterwards, measured: 1.94 / 2.32 / 0.59 mm (bar: the envelope itself); the
     tip is back within 0.27 mm of the heart in the last 0.5 s (bar 1 mm)."""
-    distance, torques, states, sup, measured = closed_loop(_bang(500, push), 1.5)
+    _distance, torques, states, sup, measured = closed_loop(_bang(500, push), 1.5)
     assert states[499] == TRACKING and TRACKING not in states[504:]  # then latched under the safe law
     assert sup.counters['safety_events'] == 1 and sup.counters['safety_cause_envelope'] == 1
     assert measured[500:].max() <= PARAMS.envelope, f'{measured[500:].max() * 1e3:.3f} mm'
@@ -219,7 +219,7 @@ def test_automatic_resumption_after_healthy_time_then_exact_commands():
     def command(k, theta, dtheta):
         return _good(k, theta, dtheta), k in sick
 
-    distance, torques, states, sup, measured = closed_loop(command, 2.0, params=params)
+    _distance, torques, states, sup, measured = closed_loop(command, 2.0, params=params)
     assert states[499] == TRACKING and states[500] == SAFE_STATE
     back = states.index(TRACKING, 500)
     assert back == 600 + 200  # healthy from step 600, 0.2 s later
