@@ -89,6 +89,7 @@ def _offline_regulator(duration_s: float):
     from regulator_pkg.core.regulator_params import RegulatorParams
     from robot_sim_pkg.core.phantom_model import PhantomParams
     from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
     from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
     rec = read_heart_bag(SHORT)
@@ -102,6 +103,7 @@ def _offline_regulator(duration_s: float):
         FrequencyEstimator(),
         LoopConfig(control_rate=1000.0, duration_s=duration_s),
         phantom,
+        supervisor=SafetySupervisor(SafetySupervisorParams(), phantom, 1000.0),  # robot_sim's
     )
 
 

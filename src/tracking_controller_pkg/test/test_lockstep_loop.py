@@ -63,3 +63,44 @@ def test_scripted_estimates_must_cover_every_boundary():
         run_lockstep(
             stamps, positions, Recorder(), harness_plant(100.0), only_first, LoopConfig(100.0), ROBOT
         )
+
+
+def _pd_run(supervisor):
+    from tracking_controller_pkg.core.computed_torque_pd import ComputedTorquePd, ComputedTorquePdParams
+
+    stamps, positions = scripted_heart(1.5)
+    return run_lockstep(
+        stamps,
+        positions,
+        ComputedTorquePd(ComputedTorquePdParams(), ROBOT),
+        harness_plant(1000.0),
+        ConstantFrequencies(2.0, 12.0),
+        LoopConfig(1000.0),
+        ROBOT,
+        supervisor=supervisor,
+    )
+
+
+def test_a_supervisor_that_never_acts_changes_nothing_and_a_failure_goes_through_it():
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
+
+    plain = _pd_run(None)
+    supervised = _pd_run(SafetySupervisor(SafetySupervisorParams(), ROBOT, 1000.0))
+    assert supervised.counters['safety_events'] == 0 and set(supervised.safety_states) == {'tracking'}
+    assert np.array_equal(plain.theta, supervised.theta) and np.array_equal(plain.applied, supervised.applied)
+    assert np.array_equal(supervised.supervised, supervised.tau)
+    # A core that raises: the loop's safe command is flagged as the controller's failure.
+    sup = SafetySupervisor(SafetySupervisorParams(), ROBOT, 100.0)
+    stamps, positions = scripted_heart(1.0)
+    result = run_lockstep(
+        stamps,
+        positions,
+        Recorder(fail_at={5}),
+        harness_plant(100.0),
+        ConstantFrequencies(2.0, 12.0),
+        LoopConfig(100.0),
+        ROBOT,
+        supervisor=sup,
+    )
+    assert result.safety_states[4] == 'tracking' and result.safety_states[5] == 'safe_state'
+    assert result.counters['safety_cause_controller_failure'] == 1

@@ -1,0 +1,136 @@
+"""The safety supervisor over DDS: a diverging controller is caught in robot_sim's command path.
+
+The output regulator's observer diverges on a heart sampled at 25 Hz (bags/video_rate_25hz; issue
+10: unsupervised, its tip ended 180-530 mm from the heart). One 1.5 s lockstep run of the real
+graph through ``cardiac compare``'s code (``run_compare``, report included), and from its bag
+and exit codes, read here:
+
+* the run exits 6 (``EXIT_SAFETY``) and so does compare; one event, cause ``envelope``;
+* /diagnostics is recorded (every message robot_sim published), ``tracking`` at t = 0, then
+  ``safe_state`` for the rest of the run (its commands keep failing the checks);
+* the tip never left the envelope in force (acquisition: 6 mm, or the start distance + 1 mm) by
+  more than 0.1 mm, recomputed from /robot/tip and /heart/poi; after the event it comes back to
+  the heart (last 0.5 s within the 3 mm envelope);
+* no non-finite torque reached the plant and, from the event on, no applied-torque step exceeded
+  max_torque_rate * dt (0.5 N m);
+* the graph equals the offline loop with the same supervisor to 1e-9 m (robot_sim waited for the
+  heart samples <= t_k at every step, as the controller does).
+"""
+
+from dataclasses import replace
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heart_tracking_bringup.compare import run_compare
+from heart_tracking_bringup.experiment import load_preset
+from heart_tracking_bringup.run_bag import read_run_bag
+from heart_tracking_bringup.runner import EXIT_SAFETY
+from heart_tracking_bringup.safety_outcome import tip_poi_distance
+from tracking_common_pkg.stats import read_stats
+
+pytestmark = pytest.mark.ros
+
+WORKSPACE = Path(__file__).resolve().parents[1]
+BAG_25HZ = WORKSPACE / 'bags' / 'video_rate_25hz'
+DURATION_S = 1.5
+
+
+@pytest.fixture(scope='module')
+def diverging(tmp_path_factory):
+    out = tmp_path_factory.mktemp('safety')
+    exp = replace(
+        load_preset('benchmark'),
+        bag=BAG_25HZ,
+        controllers=('output_regulator',),
+        controller='output_regulator',
+        duration=DURATION_S,
+    )
+    code = run_compare(exp, out, report=True)
+    run = json.loads((out / 'output_regulator' / 'run.json').read_text())['result']
+    return code, run, out / 'output_regulator', read_run_bag(out / 'output_regulator' / 'bag')
+
+
+def test_the_run_and_compare_exit_6_naming_the_cause(diverging):
+    code, run, run_dir, _ = diverging
+    assert code == EXIT_SAFETY == 6
+    assert run['exit_code'] == EXIT_SAFETY, run['message']
+    assert run['safety_events'] == 1 and run['safety_causes'] == {'envelope': 1}
+    assert 'safety supervisor acted: 1 event(s) (envelope at 0.2' in run['message']
+    stats = read_stats(run_dir / 'stats' / 'robot_sim.json')
+    assert stats['counters']['safety_events'] == 1 and stats['counters']['safety_cause_envelope'] == 1
+    report = (run_dir.parent / 'report.md').read_text()
+    assert '| safety events | max tip-POI [mm] |' in report
+
+
+def test_diagnostics_are_recorded_with_every_state_change(diverging):
+    _, run, run_dir, record = diverging
+    published = read_stats(run_dir / 'stats' / 'robot_sim.json')['published']['/diagnostics']
+    assert record.counts['/diagnostics'] == published == run['counts']['/diagnostics'][1]
+    assert published >= DURATION_S / 0.1  # at least one per 0.1 s of step time
+    assert record.safety_state[0] == 'tracking'
+    changes = [
+        (t, s, c)
+        for t, s, c, prev in zip(record.safety_t, record.safety_state, record.safety_cause, [''] + record.safety_state)
+        if s != prev
+    ]
+    # the regulator's commands keep failing the checks: the safe state holds (never tracking again)
+    assert [s for _, s, _ in changes][:2] == ['tracking', 'safe_state']
+    assert 'tracking' not in [s for _, s, _ in changes[1:]]
+    t_event = changes[1][0]
+    assert changes[1][2] == 'envelope' and 0.1 < t_event < 0.5
+    assert record.safety_events[-1] == 1
+
+
+def test_the_tip_stays_within_the_envelope_and_comes_back(diverging):
+    _, run, _, record = diverging
+    d = tip_poi_distance(record.tip_t, record.tip, record.heart_t, record.heart_p)
+    assert np.all(np.isfinite(d))
+    allowed = max(0.006, d[0] + 0.001)  # acquisition (first 1 s, the whole event): 6.07 mm here
+    assert d.max() <= allowed + 1e-4, f'{d.max() * 1e3:.3f} mm > {allowed * 1e3:.3f} mm + 0.1 mm'
+    assert d[record.tip_t >= DURATION_S - 0.5].max() <= 0.003
+    assert math.isclose(run['max_tip_poi_distance_mm'], d.max() * 1e3, rel_tol=1e-12)
+
+
+def test_no_torque_step_and_nothing_non_finite_reaches_the_plant(diverging):
+    _, _, _, record = diverging
+    applied = record.effort[1:]  # effort at t_k+1 = the torque applied over [t_k, t_k+1]
+    assert np.all(np.isfinite(applied))
+    t_event = record.safety_t[record.safety_state.index('safe_state')]
+    k = int(round(t_event * 1000.0))
+    steps = np.abs(np.diff(applied[k - 1 :], axis=0))
+    assert steps.max() <= 0.5 + 1e-9, steps.max()
+
+
+def test_graph_equals_the_offline_loop_with_the_supervisor(diverging):
+    from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
+    from heart_motion_pkg.heart_bag import read_heart_bag
+    from regulator_pkg.core.output_regulator import OutputRegulator
+    from regulator_pkg.core.regulator_params import RegulatorParams
+    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+    from robot_sim_pkg.core.phantom_model import PhantomParams
+    from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
+    from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
+
+    _, _, _, record = diverging
+    heart = read_heart_bag(BAG_25HZ)
+    phantom = PhantomParams()
+    offline = run_lockstep(
+        heart.stamps_ns - heart.stamps_ns[0],
+        heart.positions,
+        OutputRegulator(RegulatorParams(control_rate=1000.0), phantom),
+        PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2)),
+        FrequencyEstimator(),
+        LoopConfig(control_rate=1000.0, duration_s=DURATION_S),
+        phantom,
+        supervisor=SafetySupervisor(SafetySupervisorParams(), phantom, 1000.0),
+    )
+    assert offline.counters['safety_events'] == 1 and offline.counters['safety_cause_envelope'] == 1
+    assert record.joint_t.size == offline.stamps_ns.size == 1500
+    tips = forward_kinematics_rows(record.theta) - forward_kinematics_rows(offline.theta)
+    assert np.max(np.abs(tips)) <= 1e-9
+    np.testing.assert_allclose(record.effort[1:], offline.applied[:-1], rtol=0, atol=1e-9)
