@@ -74,7 +74,9 @@ def test_diagnostics_are_recorded_with_every_state_change(diverging):
     assert record.safety_state[0] == 'tracking'
     changes = [
         (t, s, c)
-        for t, s, c, prev in zip(record.safety_t, record.safety_state, record.safety_cause, [''] + record.safety_state)
+        for t, s, c, prev in zip(
+            record.safety_t, record.safety_state, record.safety_cause, ['', *record.safety_state]
+        )
         if s != prev
     ]
     # the regulator's commands keep failing the checks: the safe state holds (never tracking again)
