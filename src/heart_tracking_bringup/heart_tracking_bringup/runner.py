@@ -17,11 +17,9 @@ Output directory layout::
 
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
 crashed or stalled, 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
-run completed but robot_sim's safety supervisor had to act (a safe-state event: envelope,
-workspace, speed, acceleration, joint velocity, non-finite or stale command, heart data stopped,
-controller failure; docs/architecture.md "Safety supervisor"), 130 interrupted. Every completed
-run reports the supervisor's events (robot_sim's stats and /diagnostics) and the largest
-tip-to-POI distance recomputed from the bag (``safety_outcome``).
+run completed but robot_sim's safety supervisor had to act (docs/architecture.md "Safety
+supervisor"; the message names each event's cause and the largest tip-to-POI distance, recomputed
+from the bag by ``safety_outcome``), 130 interrupted.
 """
 
 from __future__ import annotations

@@ -44,8 +44,6 @@ import math
 
 import numpy as np
 
-from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
-
 from .kinematics import (
     arm_terms,
     hessian_product_terms,
@@ -54,6 +52,7 @@ from .kinematics import (
     tip_position_terms,
 )
 from .phantom_model import PhantomParams, joint_accelerations, joint_torques
+from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
 STATES = (TRACKING, SAFE_STATE, LATCHED)
@@ -69,121 +68,7 @@ CAUSES = (
     'tip_acceleration',
     'joint_velocity',
 )
-#: During acquisition the tip may also be this much farther than it started [m].
-ACQUISITION_SLACK = 0.001
 _SAMPLES_KEPT = 64  # recent valid POI samples kept for the velocity estimate
-
-
-def _vector3(name: str, value) -> tuple[float, float, float]:
-    array = np.asarray(value, dtype=float).reshape(-1)
-    if array.shape != (3,) or not np.all(np.isfinite(array)):
-        raise ValueError(f'SafetySupervisorParams.{name} must be three finite numbers, got {value!r}')
-    return tuple(array.tolist())
-
-
-@dataclass(frozen=True)
-class SafetySupervisorParams:
-    """Limits, safe-state law and resumption of the supervisor (robot_sim parameters ``safety.*``)."""
-
-    enabled: bool = parameter(
-        True,
-        'Supervise every command before the plant; false only for robot_sim tests without a heart source.',
-    )
-    envelope: float = parameter(
-        0.003,
-        'Tracking envelope: largest allowed distance of the tip from the latest measured POI',
-        units='m',
-        low=1e-4,
-        high=0.1,
-    )
-    acquisition_time: float = parameter(
-        1.0,
-        'Start-up: for this long after the first step the envelope is acquisition_envelope '
-        '(or the initial distance plus 1 mm, if larger) while the controller converges',
-        units='s',
-        low=0.0,
-        high=60.0,
-    )
-    acquisition_envelope: float = parameter(
-        0.006, 'Tracking envelope during acquisition', units='m', low=1e-4, high=0.2
-    )
-    workspace_min: tuple[float, float, float] = parameter(
-        (-0.03, -0.03, -0.03),
-        'Workspace box, lower corner, in the base frame (the default POI rest position is its origin)',
-        units='m',
-        low=-1.0,
-        high=1.0,
-    )
-    workspace_max: tuple[float, float, float] = parameter(
-        (0.03, 0.03, 0.03), 'Workspace box, upper corner, in the base frame', units='m', low=-1.0, high=1.0
-    )
-    max_tip_speed: float = parameter(1.0, 'Largest tip speed', units='m/s', low=1e-3, high=100.0)
-    max_tip_acceleration: float = parameter(
-        300.0, 'Largest tip acceleration under the commanded torque', units='m/s^2', low=0.1, high=1e5
-    )
-    max_joint_velocity: tuple[float, float, float] = parameter(
-        (5.0, 5.0, 5.0), 'Largest joint velocity per joint', units='rad/s', low=1e-3, high=1000.0
-    )
-    heart_timeout: float = parameter(
-        0.2,
-        'Heart data stopped: no valid /heart/poi sample for this long (once the first one came)',
-        units='s',
-        low=1e-3,
-        high=100.0,
-    )
-    command_timeout: float = parameter(
-        0.05, 'Wall clock: a command older than this is stale', units='s', low=1e-4, high=100.0
-    )
-    resumption: str = parameter(
-        'latched',
-        'After healthy_time of passing commands: latched = hold until /safety/reset, automatic = resume',
-        choices=('latched', 'automatic'),
-    )
-    healthy_time: float = parameter(
-        0.5,
-        'Passing commands needed before resuming (or before a reset is accepted)',
-        units='s',
-        low=0.0,
-        high=600.0,
-    )
-    safe_natural_frequency: float = parameter(
-        100.0, 'Safe law: natural frequency of the Cartesian spring', units='rad/s', low=1.0, high=1000.0
-    )
-    safe_damping_ratio: float = parameter(1.0, 'Safe law: damping ratio', low=0.1, high=10.0)
-    safe_max_acceleration: float = parameter(
-        100.0, 'Safe law: largest commanded tip acceleration', units='m/s^2', low=0.1, high=1e4
-    )
-    braking_deceleration: float = parameter(
-        50.0,
-        'Envelope check: tip deceleration the safe law is assumed to achieve when braking',
-        units='m/s^2',
-        low=0.1,
-        high=1e4,
-    )
-    max_torque_rate: float = parameter(
-        500.0,
-        'Safe state and the return from it: largest torque change per joint (x dt per step)',
-        units='N m/s',
-        low=1.0,
-        high=1e6,
-    )
-    diagnostics_period: float = parameter(
-        0.1,
-        'robot_sim: /diagnostics period in step time (and on every state change)',
-        units='s',
-        low=1e-3,
-        high=60.0,
-    )
-
-    def __post_init__(self) -> None:
-        for name in ('workspace_min', 'workspace_max', 'max_joint_velocity'):
-            object.__setattr__(self, name, _vector3(name, getattr(self, name)))
-        check_parameters(self)
-        if any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max)):
-            raise ValueError(
-                f'SafetySupervisorParams.workspace_min {self.workspace_min} must be below '
-                f'workspace_max {self.workspace_max} on every axis'
-            )
 
 
 @dataclass(frozen=True)
@@ -488,3 +373,17 @@ class SafetySupervisor:
         if self.state == TRACKING and out == target:
             self._blending = False
         return out
+
+
+__all__ = [
+    'ACQUISITION_SLACK',
+    'CAUSES',
+    'LATCHED',
+    'SAFE_STATE',
+    'STATES',
+    'TRACKING',
+    'SafetyEvent',
+    'SafetySupervisor',
+    'SafetySupervisorParams',
+    'SupervisedCommand',
+]
