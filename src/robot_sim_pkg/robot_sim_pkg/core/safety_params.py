@@ -40,7 +40,7 @@ class SafetySupervisorParams:
     )
     acquisition_time: float = parameter(
         1.0,
-        'Start-up: for this long after the first step the envelope is acquisition_envelope '
+        'Start-up: for this long from the first step with a POI the envelope is acquisition_envelope '
         '(or the initial distance plus 1 mm, if larger) while the controller converges',
         units='s',
         low=0.0,

@@ -182,10 +182,8 @@ class SafetySupervisor:
         arm = arm_terms(q, self.phantom)
         tip = tip_position_terms(arm, self.phantom)
         distance = math.dist(tip, poi) if poi is not None else math.nan
-        if self._t0_ns is None:
-            self._t0_ns = t_ns
-        if self._d0 is None and poi is not None:
-            self._d0 = distance
+        if self._d0 is None and poi is not None:  # acquisition starts with the heart data
+            self._t0_ns, self._d0 = t_ns, distance
         cause = self._check(t_ns, q, w, tip, poi, fresh, tau_command, command_age_s, controller_failed)
         self._advance(t_ns, cause, tip)
         if self.state == TRACKING and not self._blending:
