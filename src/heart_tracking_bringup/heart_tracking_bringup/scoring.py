@@ -21,6 +21,7 @@ from .core.metrics import (
     tracking_score,
 )
 from .run_bag import RunRecord, read_run_bag
+from .safety_outcome import SafetyOutcome, safety_outcome
 
 
 @dataclass
@@ -34,6 +35,7 @@ class RunScore:
     real_time_factor: float = math.nan
     #: ``core.metrics.SCORED_AGAINST_TRUTH`` or ``SCORED_AGAINST_MEASURED``.
     scored_against: str = SCORED_AGAINST_TRUTH
+    safety: SafetyOutcome | None = None
 
     def as_dict(self) -> dict:
         return {
@@ -52,6 +54,9 @@ class RunScore:
             'estimates': self.estimator.count,
             'real_time_factor': self.real_time_factor,
             'scored_against': self.scored_against,
+            'safety_events': self.safety.events if self.safety else 0,
+            'safety_event_times_s': [t for t, _ in self.safety.event_times] if self.safety else [],
+            'max_tip_poi_distance_mm': self.safety.max_distance_mm if self.safety else math.nan,
         }
 
 
@@ -109,6 +114,7 @@ def score_run(
         scores.estimator,
         real_time_factor,
         scores.scored_against,
+        safety_outcome(record),
     )
 
 
@@ -149,6 +155,8 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
         'w_c err RMS [rad/s]',
         'RTF',
         'scored against',
+        'safety events',
+        'max tip-POI [mm]',
     ]
     rows = []
     for s in scores:
@@ -166,6 +174,8 @@ def format_table(scores: list[RunScore], markdown: bool = False) -> str:
                 format_number(s.estimator.rms_w_c, 4),
                 format_number(s.real_time_factor, 2),
                 s.scored_against,
+                str(s.safety.events) if s.safety else '-',
+                format_number(s.safety.max_distance_mm, 2) if s.safety else '-',
             ]
         )
     return render_table(head, rows, markdown)
