@@ -371,15 +371,7 @@ class GraphRunner:
         if bad_exit:
             name = next(iter(bad_exit))
             self._failed(result, procs[name], 'failed at shutdown')
-        elif lost and not exp.lockstep:
-            # Wall clock: robot_sim and heart_source do not wait for subscribers (the start-up
-            # gates are a lockstep contract), so what they publish before the recorder matches is
-            # not recorded. Reported, not an error.
-            result.message = (
-                'wall-clock run complete; not recorded (published before the recorder matched, '
-                'or dropped): ' + ', '.join(f'{t} {p - r} of {p}' for t, (p, r) in lost.items())
-            )
-        elif lost:
+        elif lost:  # both modes: every publisher waits for the recorder (start-up gates)
             result.exit_code = EXIT_LOST_MESSAGES
             result.message = 'recorder counts differ from publishers: ' + ', '.join(
                 f'{t} published {p} recorded {r}' for t, (p, r) in lost.items()

@@ -15,8 +15,8 @@ and the command subscription; a driver decides when the plant steps:
   whatever the machine's load.  No valid command within ``stall_timeout`` wall seconds: the node
   reports what it waits for and who publishes, and exits 3.  After step K-1 it logs a summary,
   writes ``stats_file`` and exits 0.
-* ``WallClockDriver`` (``lockstep: false``): a timer at ``control_rate`` steps the plant with the
-  latest command; a command older than ``command_timeout`` (or none yet) is replaced by the
+* ``WallClockDriver`` (``lockstep: false``): after the same start-up gate, a timer at
+  ``control_rate`` steps the plant with the latest command; a command older than ``command_timeout`` (or none yet) is replaced by the
   watchdog hold (gravity compensation plus joint damping), which is logged and counted.
 
 Commands of the wrong length or with non-finite values are rejected here, those stamped for
@@ -105,16 +105,22 @@ class RobotSimParams:
         (0.0, 0.0, 0.0), 'Initial joint velocities [rad/s].', units='rad/s'
     )
     min_joint_state_subscribers: int = parameter(
-        1, 'Lockstep: matched /joint_states subscriptions to wait for.', low=0, high=64
+        1,
+        'Matched /joint_states subscriptions to wait for before the first step (both modes).',
+        low=0,
+        high=64,
     )
     min_clock_subscribers: int = parameter(
-        0, 'Lockstep: matched /clock subscriptions to wait for.', low=0, high=64
+        0,
+        'Lockstep: matched /clock subscriptions to wait for (wall clock publishes no /clock).',
+        low=0,
+        high=64,
     )
     min_tip_subscribers: int = parameter(
-        0, 'Lockstep: matched /robot/tip subscriptions to wait for.', low=0, high=64
+        0, 'Matched /robot/tip subscriptions to wait for before the first step (both modes).', low=0, high=64
     )
     min_command_publishers: int = parameter(
-        1, 'Lockstep: publishers on /effort_controller/commands to wait for.', low=1, high=64
+        1, 'Matched publishers on /effort_controller/commands to wait for (both modes).', low=1, high=64
     )
     stall_timeout: float = parameter(
         10.0,
@@ -124,7 +130,7 @@ class RobotSimParams:
     )
     startup_timeout: float = parameter(
         60.0,
-        'Lockstep: wall seconds to wait for subscribers/publishers at start; 0 = forever.',
+        'Wall seconds to wait for subscribers/publishers at start (both modes); 0 = forever.',
         low=0.0,
         high=1e6,
     )
@@ -213,6 +219,8 @@ class RobotSim(Node):
                 command_timeout=params.command_timeout,
                 watchdog_damping=params.watchdog_damping,
                 wall_time_ns=lambda: self.get_clock().now().nanoseconds,
+                startup_missing=self.startup_missing,
+                startup_timeout=params.startup_timeout,
             )
             self.create_timer(1.0 / rate, self.driver.on_tick)
         theta0 = self.plant.state[0]
@@ -277,7 +285,8 @@ class RobotSim(Node):
         missing = []
         for topic, pub, need in (
             (topics.JOINT_STATES, self._joint_pub, params.min_joint_state_subscribers),
-            (topics.CLOCK, self._clock_pub, params.min_clock_subscribers),
+            # No /clock in wall-clock mode: its gate is a lockstep one.
+            (topics.CLOCK, self._clock_pub, params.min_clock_subscribers if params.lockstep else 0),
             (topics.ROBOT_TIP, self._tip_pub, params.min_tip_subscribers),
         ):
             have = pub.get_subscription_count()

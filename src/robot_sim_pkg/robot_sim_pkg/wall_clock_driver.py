@@ -1,6 +1,13 @@
-"""robot_sim's wall-clock machine: the plant's time locked to the wall clock, with a watchdog.
+"""robot_sim's wall-clock machine: start-up gate, the plant's time locked to the wall clock, watchdog.
 
-A timer at the control rate calls ``on_tick``; each tick integrates every step whose start time
+Start-up is gated as in lockstep (docs/architecture.md "Start-up"): nothing is integrated or
+published until ``startup_missing()`` is empty (the ``min_*_subscribers`` matched subscriptions
+and ``min_command_publishers`` matched publishers), so no subscriber -- the recorder included --
+misses the first states; a graph still not ready after ``startup_timeout`` wall seconds is logged
+with what is missing and the run ends with ``EXIT_STALLED``.  The plant's clock starts at the tick
+the gate opens.
+
+After start-up a timer at the control rate calls ``on_tick``; each tick integrates every step whose start time
 the wall clock has passed (normally one; several after the process was starved, at most
 ``MAX_CATCH_UP_STEPS``, counted as ``wall_catch_up_steps``; wall time beyond that is dropped and
 counted as ``wall_steps_skipped``), each with the command held at that moment, and publishes each
@@ -23,7 +30,7 @@ from tracking_common_pkg.core.timing import NS_PER_S
 
 from .core.phantom_model import PhantomParams
 from .core.phantom_plant import watchdog_hold_torque
-from .plant_driver import DriverContext, PlantDriver
+from .plant_driver import EXIT_STALLED, DriverContext, PlantDriver
 
 #: Most steps one tick integrates to catch up with the wall clock (0.1 s at 1 kHz).
 MAX_CATCH_UP_STEPS = 100
@@ -38,6 +45,9 @@ class WallClockDriver(PlantDriver):
         command_timeout: a command older than this trips the watchdog [s].
         watchdog_damping: joint damping of the hold [N m s/rad].
         wall_time_ns: the node clock's time now [ns] (the stamps' origin is taken from it).
+        startup_missing: what start-up still waits for (``LockstepGraph.startup_missing``; empty
+            when the graph is ready).
+        startup_timeout: wall seconds to wait for the graph at start-up [s]; 0 = forever.
     """
 
     def __init__(
@@ -48,13 +58,16 @@ class WallClockDriver(PlantDriver):
         command_timeout: float,
         watchdog_damping: float,
         wall_time_ns: Callable[[], int],
+        startup_missing: Callable[[], list[str]],
+        startup_timeout: float,
     ) -> None:
         super().__init__(context)
         self.phantom = phantom
         self.command_timeout = command_timeout
         self.watchdog_damping = watchdog_damping
         self.wall_time_ns = wall_time_ns
-        self.running = True
+        self.startup_missing = startup_missing
+        self.startup_timeout = startup_timeout
         self._latest_command: np.ndarray | None = None
         self._latest_command_time = 0.0
         self._holding = False
@@ -70,6 +83,8 @@ class WallClockDriver(PlantDriver):
         if self.finished:
             return
         now = self.clock()
+        if not self.running and not self._check_startup(now):
+            return
         rate = self.plant.params.control_rate
         counters = self.stats.counters
         if self._origin is None:
@@ -92,6 +107,21 @@ class WallClockDriver(PlantDriver):
             if self.all_steps_done():
                 self.finish()
                 return
+
+    def _check_startup(self, now: float) -> bool:
+        """Open the start-up gate when nothing is missing (True), or stall out after the timeout."""
+        missing = self.startup_missing()
+        if not missing:
+            self.running = True
+            self.wall_start = now
+            self.logger.info('graph ready: stepping on the wall clock')
+            return True
+        if self.startup_timeout > 0.0 and now - self.wall_start > self.startup_timeout:
+            self.logger.fatal(
+                f'stalled at start-up after {self.startup_timeout:g} s: waiting for {"; ".join(missing)}'
+            )
+            self.finish(EXIT_STALLED)
+        return False
 
     def _torque(self, now: float) -> np.ndarray:
         """The latest command, or the watchdog's hold when it is missing or stale."""

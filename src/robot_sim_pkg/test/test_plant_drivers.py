@@ -201,17 +201,55 @@ def test_integration_failure_exits_4():
     assert len(node.published) == 1
 
 
-def _wall_clock(total_steps=0, command_timeout=0.05, damping=0.05):
+def _wall_clock(total_steps=0, command_timeout=0.05, damping=0.05, ready=True, startup_timeout=60.0):
     plant, clock, logger, stats = _plant(), FakeClock(), FakeLogger(), NodeStats('robot_sim')
     node = FakeNode(plant)
+    if ready:
+        node.missing = []
     driver = WallClockDriver(
         DriverContext(plant, total_steps, node, stats, logger, clock),
         PHANTOM,
         command_timeout=command_timeout,
         watchdog_damping=damping,
-        wall_time_ns=lambda: 7_000_000_000,
+        wall_time_ns=lambda: 7_000_000_000 + round((clock.now - 100.0) * 1e9),
+        startup_missing=node.startup_missing,
+        startup_timeout=startup_timeout,
     )
     return driver, node, clock, logger, stats
+
+
+def test_wall_clock_publishes_nothing_until_the_startup_gate_opens():
+    """As in lockstep, the recorder (a gated subscriber) misses no state: nothing is integrated or
+    published while a gate is missing; the plant's clock starts at the tick the gate opens."""
+    driver, node, clock, logger, _ = _wall_clock(ready=False)
+    for _ in range(50):
+        clock.now += 0.001
+        driver.on_tick()
+    assert node.published == [] and driver.plant.step_index == 0 and not driver.accepting
+    node.missing = []
+    clock.now += 0.0005
+    driver.on_tick()
+    assert driver.accepting and driver.plant.step_index == 1
+    assert 'graph ready: stepping on the wall clock' in logger.text('info')
+    # Stamps: the wall time at the gate's tick (7 s + 50.5 ms) plus the plant's time.
+    assert [p[0] for p in node.published] == [7_050_500_000 + DT_NS]
+    clock.now += 0.001
+    driver.on_tick()
+    assert driver.plant.step_index == 2, 'the wait is not caught up: one step per period'
+
+
+def test_wall_clock_startup_timeout_names_what_is_missing():
+    driver, node, clock, logger, _ = _wall_clock(ready=False, startup_timeout=6.0)
+    clock.now += 5.9
+    driver.on_tick()
+    assert node.exit_codes == []
+    clock.now += 0.2
+    driver.on_tick()
+    assert node.exit_codes == [EXIT_STALLED] and node.published == []
+    assert (
+        'stalled at start-up after 6 s: waiting for 1 matched subscription(s) on /joint_states (have 0)'
+        in logger.text('fatal')
+    )
 
 
 def test_wall_clock_integrates_the_steps_the_wall_clock_has_passed_and_catches_up():

@@ -12,7 +12,7 @@ lockstep graph steps them (docs/architecture.md, "Time"):
 
 Because the ``ControllerInputSync`` hands the controller the same canonical batches the node
 gets, the result equals the ROS graph's to the last bit for a deterministic controller (tested
-to 1e-9 m in test/test_system_graph.py). This is the project's one lockstep loop: the offline
+to 1e-9 m in test/test_system_lockstep.py). This is the project's one lockstep loop: the offline
 benchmarks, the controllers' closed-loop tests and the node test harness all run it.
 
 The estimator is anything with ``add_samples`` and ``estimate`` (``Estimator``): the frequency
