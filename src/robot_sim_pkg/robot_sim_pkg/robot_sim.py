@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import sys
+import time
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -60,6 +61,8 @@ from .wall_clock_driver import WallClockDriver
 NODE_NAME = 'robot_sim'
 #: Rejected commands of each kind logged one by one before logging every 1000th.
 LOGGED_REJECTIONS = 10
+#: At the end, longest wait (all publishers together) for every subscriber to acknowledge the last messages [s].
+FINAL_ACK_TIMEOUT_S = 10.0
 #: Every counter of the stats file (both modes; the plant's are added as ``plant_<name>``).
 COUNTERS = (
     'rejected_wrong_length',
@@ -271,8 +274,16 @@ class RobotSim(Node):
         self._write_stats()
         # Added by the bringup (issue 6): let every subscriber -- the recorder too -- acknowledge
         # the last step before the writers go, or a lagging reader loses it (seen: 29999 of 30000).
+        # (2 s was not enough for the niced recorder on a 2-core machine at load 10: seen 275 of
+        # 5100 /robot/tip lost; a subscriber that does not acknowledge is named.)
+        deadline = time.monotonic() + FINAL_ACK_TIMEOUT_S
         for pub in (self._clock_pub, self._joint_pub, self._tip_pub):
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+            left = max(deadline - time.monotonic(), 0.0)
+            if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left)):
+                self.get_logger().warning(
+                    f'{pub.topic_name}: not every subscriber acknowledged the last messages within '
+                    f'{FINAL_ACK_TIMEOUT_S:g} s in all; a lagging one (the recorder?) may lose them'
+                )
         if exit_code == 0:
             self.get_logger().info(f'done: {summary}')
         else:
