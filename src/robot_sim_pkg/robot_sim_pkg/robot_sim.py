@@ -15,8 +15,8 @@ and the command subscription; a driver decides when the plant steps:
   whatever the machine's load.  No valid command within ``stall_timeout`` wall seconds: the node
   reports what it waits for and who publishes, and exits 3.  After step K-1 it logs a summary,
   writes ``stats_file`` and exits 0.
-* ``WallClockDriver`` (``lockstep: false``): a timer at ``control_rate`` steps the plant with the
-  latest command; a command older than ``command_timeout`` (or none yet) is replaced by the
+* ``WallClockDriver`` (``lockstep: false``): after the same start-up gate, a timer at
+  ``control_rate`` steps the plant with the latest command; a command older than ``command_timeout`` (or none yet) is replaced by the
   watchdog hold (gravity compensation plus joint damping), which is logged and counted.
 
 Every command goes through the safety supervisor before the plant (``safety.*`` parameters,
@@ -37,6 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import sys
+import time
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -67,6 +68,8 @@ from .wall_clock_driver import WallClockDriver
 NODE_NAME = 'robot_sim'
 #: Rejected commands of each kind logged one by one before logging every 1000th.
 LOGGED_REJECTIONS = 10
+#: At the end, longest wait (all publishers together) for every subscriber to acknowledge the last messages [s].
+FINAL_ACK_TIMEOUT_S = 10.0
 #: Every counter of the stats file (both modes; the plant's are added as ``plant_<name>``).
 COUNTERS = (
     'rejected_wrong_length',
@@ -113,19 +116,25 @@ class RobotSimParams:
         (0.0, 0.0, 0.0), 'Initial joint velocities [rad/s].', units='rad/s'
     )
     min_joint_state_subscribers: int = parameter(
-        1, 'Lockstep: matched /joint_states subscriptions to wait for.', low=0, high=64
+        1,
+        'Matched /joint_states subscriptions to wait for before the first step (both modes).',
+        low=0,
+        high=64,
     )
     min_clock_subscribers: int = parameter(
-        0, 'Lockstep: matched /clock subscriptions to wait for.', low=0, high=64
+        0,
+        'Lockstep: matched /clock subscriptions to wait for (wall clock publishes no /clock).',
+        low=0,
+        high=64,
     )
     min_tip_subscribers: int = parameter(
-        0, 'Lockstep: matched /robot/tip subscriptions to wait for.', low=0, high=64
+        0, 'Matched /robot/tip subscriptions to wait for before the first step (both modes).', low=0, high=64
     )
     min_diagnostics_subscribers: int = parameter(
         0, 'Lockstep: matched /diagnostics subscriptions to wait for.', low=0, high=64
     )
     min_command_publishers: int = parameter(
-        1, 'Lockstep: publishers on /effort_controller/commands to wait for.', low=1, high=64
+        1, 'Matched publishers on /effort_controller/commands to wait for (both modes).', low=1, high=64
     )
     stall_timeout: float = parameter(
         10.0,
@@ -135,7 +144,7 @@ class RobotSimParams:
     )
     startup_timeout: float = parameter(
         60.0,
-        'Lockstep: wall seconds to wait for subscribers/publishers at start; 0 = forever.',
+        'Wall seconds to wait for subscribers/publishers at start (both modes); 0 = forever.',
         low=0.0,
         high=1e6,
     )
@@ -238,6 +247,8 @@ class RobotSim(Node):
                 command_timeout=params.command_timeout,
                 watchdog_damping=params.watchdog_damping,
                 wall_time_ns=lambda: self.get_clock().now().nanoseconds,
+                startup_missing=self.startup_missing,
+                startup_timeout=params.startup_timeout,
             )
             self.create_timer(1.0 / rate, self.driver.on_tick)
         if safety is not None:
@@ -303,11 +314,19 @@ class RobotSim(Node):
         self._write_stats()
         # Added by the bringup (issue 6): let every subscriber -- the recorder too -- acknowledge
         # the last step before the writers go, or a lagging reader loses it (seen: 29999 of 30000).
+        # (2 s was not enough for the niced recorder on a 2-core machine at load 10: seen 275 of
+        # 5100 /robot/tip lost; a subscriber that does not acknowledge is named.)
+        deadline = time.monotonic() + FINAL_ACK_TIMEOUT_S
         pubs = [self._clock_pub, self._joint_pub, self._tip_pub]
         if self.safety is not None:
             pubs.append(self.safety.diagnostics_pub)
         for pub in pubs:
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+            left = max(deadline - time.monotonic(), 0.0)
+            if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left)):
+                self.get_logger().warning(
+                    f'{pub.topic_name}: not every subscriber acknowledged the last messages within '
+                    f'{FINAL_ACK_TIMEOUT_S:g} s in all; a lagging one (the recorder?) may lose them'
+                )
         if exit_code == 0:
             self.get_logger().info(f'done: {summary}')
         else:
@@ -320,7 +339,8 @@ class RobotSim(Node):
         missing = []
         for topic, pub, need in (
             (topics.JOINT_STATES, self._joint_pub, params.min_joint_state_subscribers),
-            (topics.CLOCK, self._clock_pub, params.min_clock_subscribers),
+            # No /clock in wall-clock mode: its gate is a lockstep one.
+            (topics.CLOCK, self._clock_pub, params.min_clock_subscribers if params.lockstep else 0),
             (topics.ROBOT_TIP, self._tip_pub, params.min_tip_subscribers),
             *(
                 ((topics.DIAGNOSTICS, self.safety.diagnostics_pub, params.min_diagnostics_subscribers),)
