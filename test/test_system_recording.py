@@ -22,7 +22,13 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from heart_tracking_bringup.experiment import load_preset
-from heart_tracking_bringup.runner import EXIT_BAD_INPUT, EXIT_LOST_MESSAGES, EXIT_OK, GraphRunner
+from heart_tracking_bringup.runner import (
+    EXIT_BAD_INPUT,
+    EXIT_LOST_MESSAGES,
+    EXIT_OK,
+    EXIT_SAFETY,
+    GraphRunner,
+)
 from tracking_common_pkg import topics
 from tracking_common_pkg.ros_env import lease_domain_id
 from tracking_common_pkg.stats import read_stats
@@ -81,7 +87,10 @@ def test_a_wall_clock_run_records_every_message(tmp_path):
     lose what is still in flight: rcl gives no drain after SIGINT)."""
     exp = replace(load_preset('wall_clock'), bag=load_preset('short').bag)
     result = run(tmp_path / 'run', exp)
-    assert result.exit_code == EXIT_OK, result.message
+    # What this test proves is the recording: no loss (exit 4). On a loaded 2-core machine a
+    # wall-clock command can arrive more than safety.command_timeout late, and the supervisor then
+    # rightly takes the safe state (exit 6); the run is still recorded in full.
+    assert result.exit_code in (EXIT_OK, EXIT_SAFETY), result.message
     published = publisher_counts(result.out_dir)
     assert bag_counts(result.bag) == published
     assert published[topics.JOINT_STATES] == published[topics.ROBOT_TIP] == 8000
