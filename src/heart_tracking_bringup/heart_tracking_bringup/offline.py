@@ -191,6 +191,15 @@ def build_plant(values: Mapping[str, Any]) -> PhantomPlant:
     return PhantomPlant(phantom, plant, sim.initial_position, sim.initial_velocity)
 
 
+def build_supervisor(values: Mapping[str, Any], phantom: PhantomParams, control_rate: float):
+    """robot_sim's safety supervisor (its ``safety.*`` parameters, the plant's robot), or None
+    when ``safety.enabled`` is false."""
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
+
+    _, params = build_dataclass(SafetySupervisorParams, values, prefix='safety.')
+    return SafetySupervisor(params, phantom, control_rate) if params.enabled else None
+
+
 def build_source(values: Mapping[str, Any]) -> SourceStream:
     """What heart_source publishes."""
     from heart_motion_pkg.heart_source import HeartSourceParams
@@ -228,12 +237,15 @@ def run_offline(experiment: Experiment) -> OfflineRun:
         core, phantom, params = build_controller(controller, values[controller])
         plant = build_plant(values['robot_sim'])
         node_params = build_dataclass(ControllerNodeParams, values[controller])[1]
+        supervisor = build_supervisor(values['robot_sim'], plant.phantom, node_params.control_rate)
     except (ValueError, RuntimeError) as exc:
         raise ExperimentError(f'{experiment.bag.name} / {controller}: {exc}') from None
     config = LoopConfig(
         control_rate=node_params.control_rate, duration_s=duration, schedule=node_params.schedule
     )
-    result = run_lockstep(stream.stamps_ns, stream.positions, core, plant, estimator, config, phantom)
+    result = run_lockstep(
+        stream.stamps_ns, stream.positions, core, plant, estimator, config, phantom, supervisor=supervisor
+    )
     return OfflineRun(experiment, duration, stream, result, phantom, params)
 
 
@@ -245,6 +257,7 @@ __all__ = [
     'build_estimator',
     'build_plant',
     'build_source',
+    'build_supervisor',
     'flatten',
     'node_values',
     'run_offline',

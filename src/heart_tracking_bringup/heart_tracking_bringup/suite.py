@@ -45,6 +45,7 @@ from .scoring import Scores, format_number, render_table, score_arrays, score_ru
 
 #: RMS tracking error after the transient above which a case counts as diverged [mm].
 DIVERGED_RMS_MM = 10.0
+#: Exit code when a case diverged or needed the safety supervisor (the runner's EXIT_SAFETY).
 EXIT_DIVERGED = 6
 EXIT_GRAPH_FAILED = 3
 
@@ -162,6 +163,8 @@ class CaseResult:
     duration_s: float
     wall_s: float
     has_frequency_truth: bool
+    #: robot_sim's safety supervisor events (it acted: the run is not green, exit 6).
+    safety_events: int = 0
 
     @property
     def diverged(self) -> bool:
@@ -199,16 +202,25 @@ def run_case_offline(
         (np.zeros(0), np.zeros((0, 2))) if freq is None else (t_heart, freq),
         MetricsParams(transient_s=exp.transient_s, robot=run.phantom),
     )
-    return CaseResult(case, 'offline', scores, _rate(t_heart), run.duration_s, wall, freq is not None)
+    return CaseResult(
+        case,
+        'offline',
+        scores,
+        _rate(t_heart),
+        run.duration_s,
+        wall,
+        freq is not None,
+        int(res.counters.get('safety_events', 0)),
+    )
 
 
 def run_case_graph(suite: Suite, case: SuiteCase, out: Path, duration: float | None = None, overrides=()):
     """``case`` through the ROS graph (``cardiac run``), scored from its bag; (result or None, run result)."""
-    from .runner import GraphRunner, print_progress
+    from .runner import EXIT_SAFETY, GraphRunner, print_progress
 
     exp = suite.experiment(case, duration, overrides)
     run = GraphRunner(exp, out, progress=print_progress).run()
-    if run.exit_code != 0:
+    if run.exit_code not in (0, EXIT_SAFETY):
         return None, run
     score = score_run(run.bag, exp.transient_s, run.real_time_factor, case.controller)
     scores = Scores(score.tracking, score.effort, score.estimator, score.scored_against)
@@ -222,6 +234,7 @@ def run_case_graph(suite: Suite, case: SuiteCase, out: Path, duration: float | N
             run.sim_duration_s,
             run.wall_time_s,
             rec.freq_truth_t.size > 0,
+            run.safety_events,
         ),
         run,
     )
@@ -238,6 +251,7 @@ HEAD = [
     'tau_dyn RMS [N m]',
     'w_r err RMS [rad/s]',
     'w_c err RMS [rad/s]',
+    'safety events',
     'diverged',
 ]
 
@@ -266,6 +280,7 @@ def table_rows(results: list[CaseResult]) -> list[list[str]]:
                 format_number(effort.dynamic_rms if effort else math.nan),
                 _w_r_cell(r),
                 format_number(r.scores.estimator.rms_w_c, 3) if r.has_frequency_truth else 'no truth',
+                str(r.safety_events),
                 'YES' if r.diverged else 'no',
             ]
         )
@@ -281,7 +296,7 @@ CSV_FIELDS = [
     'scenario', 'bag', 'sample_rate_hz', 'controller', 'run', 'scored_against', 'duration_s', 'rms_mm',
     'peak_mm', 'rms_after_mm', 'peak_after_mm', 'dynamic_torque_rms_nm', 'peak_tau_j1_nm', 'peak_tau_j2_nm',
     'peak_tau_j3_nm', 'w_r_rms_rad_s', 'w_c_rms_rad_s', 'estimates_w_r_scored', 'estimates_w_c_scored',
-    'estimates_absent_w_r', 'estimates_unavailable', 'diverged', 'wall_s', 'parameters',
+    'estimates_absent_w_r', 'estimates_unavailable', 'safety_events', 'diverged', 'wall_s', 'parameters',
 ]  # fmt: skip
 
 
@@ -310,6 +325,7 @@ def csv_row(r: CaseResult) -> dict[str, Any]:
         'estimates_w_c_scored': est.scored_w_c,
         'estimates_absent_w_r': est.absent_w_r,
         'estimates_unavailable': est.unavailable,
+        'safety_events': r.safety_events,
         'diverged': r.diverged,
         'wall_s': r.wall_s,
         'parameters': json.dumps(r.case.parameters, sort_keys=True),
@@ -383,7 +399,9 @@ def run_suite(
         f'`{command}`: {len(results)} cases through {mode}, {wall:.0f} s wall. Tracking error after '
         f't = {suite.base.transient_s:g} s against the truth (synthetic bags) or the measured POI '
         f'(recordings: no noise-free truth); tau_dyn = RMS of tau - N(theta); estimator error vs the '
-        f'true instantaneous frequency; diverged = non-finite or RMS after > {DIVERGED_RMS_MM:g} mm.'
+        f"true instantaneous frequency; safety events = robot_sim's safety supervisor had to act "
+        f'(the tip was brought to rest in its envelope); diverged = non-finite or RMS after > '
+        f'{DIVERGED_RMS_MM:g} mm.'
     )
     write_outputs(results, out, header)
     print(header)
@@ -398,7 +416,14 @@ def run_suite(
             f'({r.scores.tracking.rms_after_mm:.3g} mm RMS after the transient)',
             file=sys.stderr,
         )
-    return EXIT_DIVERGED if diverged else 0
+    supervised = [r for r in results if r.safety_events and not r.diverged]
+    for r in supervised:
+        print(
+            f'cardiac suite: the safety supervisor had to act for {r.case.controller} on '
+            f'{r.case.scenario} ({r.safety_events} event(s))',
+            file=sys.stderr,
+        )
+    return EXIT_DIVERGED if diverged or supervised else 0
 
 
 __all__ = [
