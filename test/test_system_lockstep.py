@@ -94,6 +94,7 @@ def compare_run(tmp_path_factory):
             '--duration',
             str(DURATION_S),
             '--check',
+            *[arg for text in ESTIMATOR_HINT for arg in ('--set', text)],
             '--out',
             str(out),
         ],
@@ -115,7 +116,7 @@ def scores(compare_run):
 @pytest.fixture(scope='module')
 def second_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp('second')
-    exp = replace(load_preset('short'), duration=DURATION_S)
+    exp = replace(load_preset('short'), duration=DURATION_S).with_overrides(list(ESTIMATOR_HINT))
     results = {}
     for controller in CONTROLLERS:
         lease = lease_domain_id()
@@ -126,6 +127,21 @@ def second_runs(tmp_path_factory):
         finally:
             lease.release()
     return results
+
+
+#: The estimator starts from given frequencies (the benchmark's 2.146 / 12.591 rad/s) so that a
+#: 5.1 s run applies several estimates: from data alone w_r is claimed only after two breaths (6 s).
+ESTIMATOR_HINT = (
+    'frequency_estimator.varpro.start=given',
+    'frequency_estimator.varpro.w_r_init=2.146',
+    'frequency_estimator.varpro.w_c_init=12.591',
+)
+
+
+def _estimator_params():
+    from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams
+
+    return FrequencyEstimatorParams(start='given', w_r_init=2.146, w_c_init=12.591)
 
 
 def _offline(controller: str):
@@ -157,7 +173,7 @@ def _offline(controller: str):
         rec.positions,
         core,
         PhantomPlant(phantom, PlantParams(control_rate=RATE, substeps=2)),
-        FrequencyEstimator(),
+        FrequencyEstimator(_estimator_params()),
         LoopConfig(control_rate=RATE, duration_s=DURATION_S),
         phantom,
     )
@@ -323,7 +339,7 @@ def _table_rows(text: str) -> dict[str, list[float]]:
         if cells and cells[0] in CONTROLLERS:
             label, *rest = cells
             peaks = rest[5].split('/')
-            rows[label] = [float(v) for v in (*rest[:5], *peaks, *rest[6:8])]
+            rows[label] = [math.nan if v == '-' else float(v) for v in (*rest[:5], *peaks, *rest[6:8])]
     return rows
 
 
@@ -332,6 +348,9 @@ def _assert_table_matches(rows: dict[str, list[float]], scores, controllers=CONT
     for controller, values in rows.items():
         expected = _figures(scores[controller])
         for value, want, decimals in zip(values, expected, DECIMALS, strict=True):
+            if math.isnan(want):  # printed as '-' (e.g. no w_r estimate scored in a short run)
+                assert math.isnan(value), (controller, values, expected)
+                continue
             assert abs(value - want) <= 0.5 * 10.0**-decimals + 1e-12, (controller, values, expected)
 
 
