@@ -10,6 +10,7 @@ Typical session (from the workspace root, after `. scripts/env.sh`):
   cardiac bag play bags/short_heart        # republish a bag at its recorded pace
   cardiac topic list | echo /heart/poi | hz /joint_states   # live graph (same ROS_DOMAIN_ID)
   cardiac import data.csv bags/my_heart --units mm --rate 257   # user data -> heart bag
+  cardiac faults --fault kill_controller --controller output_regulator   # fault campaign
 
 Every run starts heart_source, frequency_estimator, robot_sim, one controller and bag_recorder
 as separate processes over DDS (found through the ament index, as `ros2 run` does), on loopback
@@ -19,13 +20,14 @@ Parameters: config/<node>.yaml and config/phantom.yaml, then the preset
 default; --wall-clock for latency measurements.
 
 Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node crashed or
-stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check),
-130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
+stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check)
+or a fault run broke an invariant (faults), 130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 import sys
@@ -55,7 +57,6 @@ def _experiment_from_args(args):
         changes['control_rate'] = float(args.rate)
     if getattr(args, 'wall_clock', False):
         changes['lockstep'] = False
-    from dataclasses import replace
 
     exp = replace(exp, **changes) if changes else exp
     return exp.with_overrides(getattr(args, 'set', None) or [])
@@ -86,6 +87,30 @@ def cmd_compare(args) -> int:
     exp = _experiment_from_args(args)
     out = Path(args.out) if args.out else Path('runs') / _timestamp()
     return run_compare(exp, out, report=not args.no_report, check=args.check)
+
+
+def cmd_faults(args) -> int:
+    import time
+
+    from .fault_campaign import CampaignSettings, format_table, run_campaign, selected
+
+    settings = CampaignSettings()
+    if args.bag:
+        settings = replace(settings, bag=Path(args.bag))
+    if args.duration is not None:
+        settings = replace(settings, duration_s=float(args.duration))
+    try:
+        pairs = selected(args.fault, args.controller, settings)
+    except ValueError as exc:
+        raise ExperimentError(str(exc)) from None
+    out = Path(args.out) if args.out else Path('runs') / f'faults_{_timestamp()}'
+    t0 = time.monotonic()
+    rows = run_campaign(pairs, out, settings, say=lambda text: print(text, file=sys.stderr, flush=True))
+    table = format_table(rows)
+    (out / 'table.md').write_text(table + '\n')
+    print(table)
+    print(f'{len(rows)} runs in {time.monotonic() - t0:.0f} s; evidence in {out}', file=sys.stderr)
+    return 0 if all(r.passed for r in rows) else 5
 
 
 def cmd_report(args) -> int:
@@ -182,6 +207,23 @@ def build_parser() -> argparse.ArgumentParser:
         help='exit 5 if a controller misses its accuracy bar (regulator 0.15 mm RMS after transient)',
     )
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser(
+        'faults',
+        help='fault campaign: inject each fault into the real graph, print the table',
+        description='Runs each fault (heart data, estimator, processes, wall-clock timing) through '
+        'the real graph on a short bag, per controller, and prints: largest tip-to-POI distance, '
+        'time to the safe state, recovery, messages lost, exit code, invariants held. Exit 0 when '
+        'every row holds its invariants, 5 otherwise (src/heart_tracking_bringup/README.md).',
+    )
+    p.add_argument('--fault', action='append', metavar='NAME', help='only this fault (repeatable)')
+    p.add_argument(
+        '--controller', action='append', choices=CONTROLLERS, help='only this controller (repeatable)'
+    )
+    p.add_argument('--bag', help='heart bag (default bags/short_heart)')
+    p.add_argument('--duration', type=float, help='simulated seconds per run (default 4)')
+    p.add_argument('--out', help='output directory (default runs/faults_<UTC timestamp>)')
+    p.set_defaults(func=cmd_faults)
 
     p = sub.add_parser(
         'report',

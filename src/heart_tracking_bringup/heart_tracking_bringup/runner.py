@@ -16,12 +16,14 @@ Output directory layout::
     <out>/run.json        the experiment, timings, counts and exit status
 
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, parameter), 3 a node
-crashed or stalled, 4 the recorder's counts differ from the publishers', 130 interrupted.
+crashed or stalled (also: no progress for ``stall_timeout`` s), 4 the recorder's counts differ
+from the publishers', 130 interrupted. Hooks (substitute or add nodes, signal a node at a simulated
+time): ``runner_hooks``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 import json
 import math
@@ -53,6 +55,7 @@ from .experiment import (
     node_params_file,
     phantom_params_file,
 )
+from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 POI_TYPE = 'geometry_msgs/msg/PointStamped'
@@ -73,6 +76,7 @@ class RunResult:
     counts: dict[str, tuple[int, int]] = field(default_factory=dict)
     node_exit_codes: dict[str, int] = field(default_factory=dict)
     pids: dict[str, int] = field(default_factory=dict)
+    actions: list[dict] = field(default_factory=list)
 
     @property
     def bag(self) -> Path:
@@ -136,7 +140,11 @@ class GraphRunner:
         startup_timeout: float = 120.0,
         drain_timeout: float = 15.0,
         recorder_niceness: int = 10,
-    ) -> None:
+        launches: Mapping[str, NodeLaunch] | None = None,
+        extra_nodes: Mapping[str, NodeLaunch] | None = None,
+        actions: Sequence[ProcessAction] = (),
+        stall_timeout: float = 30.0,
+    ) -> None:  # launches, extra_nodes, actions, stall_timeout [s, 0 = off]: runner_hooks
         self.experiment = experiment
         self.out_dir = Path(out_dir)
         self.domain_id = domain_id
@@ -146,6 +154,10 @@ class GraphRunner:
         self.drain_timeout = drain_timeout
         self.recorder_niceness = recorder_niceness
         self.group: ProcessGroup | None = None
+        self.launches = dict(launches or {})
+        self.extra_nodes = dict(extra_nodes or {})
+        self.actions = ActionScheduler(actions)
+        self.stall_timeout = stall_timeout
 
     # -- parameters -----------------------------------------------------------------------
     def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
@@ -173,6 +185,8 @@ class GraphRunner:
             )
         params.update(gating_parameters(exp.controller).get(node, {}))
         params.update(exp.parameters.get(node, {}))
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        params.update(launch.parameters if launch is not None else {})
         return params
 
     def node_params_files(self, node: str) -> list[Path]:
@@ -190,6 +204,7 @@ class GraphRunner:
             'frequency_estimator',
             self.experiment.controller,
             'heart_source',
+            *self.extra_nodes,
             'robot_sim',
         ]
 
@@ -242,6 +257,8 @@ class GraphRunner:
         except NodeFailureError as exc:
             result.exit_code, result.message = EXIT_NODE_FAILED, str(exc)
         finally:
+            self.actions.resume_stopped()
+            result.actions = list(self.actions.done)
             codes = self.group.stop_all()
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
@@ -277,8 +294,13 @@ class GraphRunner:
         return path
 
     def _start(self, node: str, duration: float):
-        package = NODE_PACKAGES[node]
+        package = NODE_PACKAGES.get(node, '')
         files = [*self.node_params_files(node), self.write_node_params(node, duration)]
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        if launch is not None:
+            rename = node if node in self.extra_nodes else None
+            exe = package_executable(launch.package, launch.executable)
+            return self.group.start(node, [exe, *ros_args(rename, None, files), *launch.ros_arguments])
         if node == 'bag_recorder' and self.recorder_niceness and self.experiment.lockstep:
             # The recorder is off the lockstep critical path (robot_sim <-> controller): let the
             # scheduler prefer the graph; reliable keep-all QoS buffers what it has not read yet.
@@ -317,6 +339,7 @@ class GraphRunner:
         t_start = time.monotonic()
         t_first_step = None
         last_report = t_start
+        stall = StallWatch(self.stall_timeout)
         while True:
             for name, proc in procs.items():
                 code = proc.poll()
@@ -335,6 +358,11 @@ class GraphRunner:
                     f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
                 )
                 return
+            for line in self.actions.fire(steps / exp.control_rate if steps else 0.0, result.pids):
+                self._say(line)
+            if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
+                result.exit_code, result.message = EXIT_NODE_FAILED, stalled
+                return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
                 rtf = sim / max(now - t_first_step, 1e-9)
@@ -352,7 +380,7 @@ class GraphRunner:
         # recorder), wait until the recorder has gone quiet; then stop them (they write their
         # stats at shutdown), check the recorder holds everything they counted, stop it last.
         self._wait_recorder_quiet()
-        for node in ('heart_source', 'frequency_estimator', exp.controller):
+        for node in ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes):
             code = self.group.stop(procs[node])
             result.node_exit_codes[node] = code
         published = self._published_counts()

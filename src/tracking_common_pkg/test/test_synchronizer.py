@@ -147,3 +147,18 @@ def test_relaxed_mode_releases_immediately_and_drops_stale_states():
     assert sync.drop_stale_joint_states() == 1
     inputs = sync.next_step()
     assert inputs is not None and inputs.stamp_ns == 2 and len(inputs.heart) == 0
+
+
+def test_a_non_finite_sample_is_refused_but_completes_the_step_before_it():
+    """A NaN watermark sample (a sensor NaN burst) must not stall lockstep: its stamp still
+    says every sample up to it has arrived."""
+    sync = ControllerInputSync(EstimateSchedule(), strict=True)
+    assert sync.add_joint_state(5, np.zeros(3), np.zeros(3))
+    assert sync.add_heart_sample(3, np.ones(3))
+    assert sync.next_step() is None  # the sample after t = 5 has not arrived yet
+    assert not sync.add_heart_sample(7, np.array([np.nan, 0.0, 0.0]))
+    inputs = sync.next_step()
+    assert inputs is not None and inputs.stamp_ns == 5
+    np.testing.assert_array_equal(inputs.heart.stamps_ns, [3])
+    assert not sync.add_heart_sample(7, np.ones(3))  # not after the refused one
+    assert sync.counters.as_dict()['non_finite_heart'] == 1

@@ -77,11 +77,14 @@ class ControllerInputSync:
         """Buffer one POI sample. Returns False (and counts it) if it is refused."""
         p = np.asarray(position, dtype=float).reshape(3)
         x, y, z = p.tolist()
-        if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
-            self.counters.non_finite_heart += 1
-            return False
         if self._last_heart_ns is not None and stamp_ns <= self._last_heart_ns:
             self.counters.non_monotonic_heart += 1
+            return False
+        if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
+            # Refused, but its stamp still says the sensor has reported up to here: without it a
+            # lockstep step whose watermark sample is NaN would wait for ever (fault campaign).
+            self.counters.non_finite_heart += 1
+            self._last_heart_ns = int(stamp_ns)
             return False
         self._last_heart_ns = int(stamp_ns)
         self._heart_stamps.append(int(stamp_ns))

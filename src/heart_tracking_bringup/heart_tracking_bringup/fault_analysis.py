@@ -1,0 +1,167 @@
+"""Evidence of one fault run, read from its bag and the runner's result (``fault_campaign``).
+
+* ``max_distance_mm``: the largest |tip - POI| over the run after ``settle_s``: /robot/tip against
+  the latest heart truth sample (/heart/poi_truth, noise-free, untouched by the injected
+  measurement faults) at or before each tip stamp, or the latest finite /heart/poi without truth;
+* ``safe_after_s``: from the fault to the first /diagnostics status ``safety_supervisor`` at
+  level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
+* ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
+  not finite;
+* ``missing_before_fault``: per topic, messages stamped before the fault (minus ``guard_s``) that
+  the bag does not hold: the lockstep step topics must hold every step t_k = k / rate, and
+  /heart/poi every sample of the heart bag the source replayed; in wall-clock mode the step
+  topics must be contiguous (stamps 1 / rate apart) from the first recorded step on;
+* ``bag_vs_stats``: topics whose count read back from the bag differs from the publishers'
+  stats (only when the runner got the stats, i.e. every publisher shut down by itself).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from tracking_common_pkg import topics
+
+from .run_bag import RunBagError, RunRecord, read_run_bag
+
+DIAGNOSTICS = '/diagnostics'
+SUPERVISOR = 'safety_supervisor'
+STEP_TOPICS = (
+    topics.CLOCK,
+    topics.JOINT_STATES,
+    topics.ROBOT_TIP,
+    topics.EFFORT_COMMANDS,
+    topics.TRACKING_ERROR,
+)
+_ERROR = 2
+
+
+@dataclass
+class SupervisorTrace:
+    """/diagnostics statuses of the supervisor: stamps [s], levels, messages."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    level: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    message: list[str] = field(default_factory=list)
+
+
+@dataclass
+class FaultEvidence:
+    readable: bool
+    why_unreadable: str = ''
+    max_distance_mm: float = math.nan
+    safe_after_s: float = math.nan
+    recovered: str = '-'
+    non_finite_effort: int = 0
+    missing_before_fault: dict[str, int] = field(default_factory=dict)
+    bag_vs_stats: dict[str, tuple[int, int]] = field(default_factory=dict)
+    supervisor_present: bool = False
+
+
+def _level(value) -> int:
+    """DiagnosticStatus.level (a byte) as an int."""
+    return value[0] if isinstance(value, (bytes, bytearray)) else int(value)
+
+
+def supervisor_trace(bag: Path) -> SupervisorTrace:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    t, level, message = [], [], []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == DIAGNOSTICS]
+        if not conns:  # (an empty list would read every topic)
+            return SupervisorTrace()
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            for status in msg.status:
+                if status.name == SUPERVISOR:
+                    t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                    level.append(_level(status.level))
+                    message.append(status.message)
+    return SupervisorTrace(np.array(t), np.array(level, dtype=int), message)
+
+
+def tip_distance_mm(rec: RunRecord, settle_s: float) -> float:
+    """Largest |tip - latest heart position| [mm] over tip stamps >= first tip + settle_s."""
+    if rec.tip_t.size == 0:
+        return math.nan
+    if rec.truth_t.size:
+        ref_t, ref_p = rec.truth_t, rec.truth_p
+    else:
+        finite = np.all(np.isfinite(rec.heart_p), axis=1)
+        ref_t, ref_p = rec.heart_t[finite], rec.heart_p[finite]
+    if ref_t.size == 0:
+        return math.nan
+    keep = rec.tip_t >= rec.tip_t[0] + settle_s
+    tip_t, tip = rec.tip_t[keep], rec.tip[keep]
+    index = np.searchsorted(ref_t, tip_t, side='right') - 1
+    valid = index >= 0
+    if not np.any(valid):
+        return math.nan
+    return float(np.max(np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)) * 1e3)
+
+
+def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float, lockstep: bool) -> int:
+    """Steps stamped before ``cutoff_s`` missing: from t = 0 (lockstep) or the first recorded one."""
+    k = np.unique(np.round(np.asarray(stamps_s) * rate).astype(np.int64))
+    if not lockstep:
+        k = k[k < k[0] + cutoff_s * rate] if k.size else k
+        return int(k[-1] - k[0] + 1 - k.size) if k.size else 0
+    expected = int(math.ceil(cutoff_s * rate - 1e-9)) if cutoff_s > 0 else 0
+    return int(expected - k[(k >= 0) & (k < expected)].size)
+
+
+def analyse(
+    bag: Path,
+    *,
+    fault_s: float,
+    rate: float,
+    lockstep: bool,
+    heart_stamps_s: np.ndarray,
+    published: dict[str, tuple[int, int]],
+    settle_s: float = 1.0,
+    guard_s: float = 0.05,
+) -> FaultEvidence:
+    """The evidence (module docstring). Times from t = 0 (lockstep) or the first /joint_states
+    stamp (wall clock); ``fault_s`` NaN = no fault: every message of the run is checked."""
+    try:
+        rec = read_run_bag(bag)
+    except RunBagError as exc:
+        return FaultEvidence(readable=False, why_unreadable=str(exc).split(': ', 1)[-1])
+    ev = FaultEvidence(readable=True)
+    ev.max_distance_mm = tip_distance_mm(rec, settle_s)
+    ev.non_finite_effort = int(np.count_nonzero(~np.all(np.isfinite(rec.effort), axis=1)))
+    t0 = 0.0 if lockstep or rec.joint_t.size == 0 else float(rec.joint_t[0])
+    end = (float(rec.joint_t[-1]) - t0 + 1.0 / rate) if rec.joint_t.size else 0.0
+    cutoff = end if math.isnan(fault_s) else fault_s - guard_s
+    stamps = {
+        topics.CLOCK: rec.clock_t,
+        topics.JOINT_STATES: rec.joint_t,
+        topics.ROBOT_TIP: rec.tip_t,
+        topics.EFFORT_COMMANDS: rec.command_t,
+        topics.TRACKING_ERROR: rec.error_t,
+    }
+    for topic in STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.ROBOT_TIP):
+        ev.missing_before_fault[topic] = _missing_steps(stamps[topic] - t0, cutoff, rate, lockstep)
+    if lockstep:
+        want = np.round(heart_stamps_s[heart_stamps_s < cutoff] * 1e9).astype(np.int64)
+        have = np.round(rec.heart_t * 1e9).astype(np.int64)
+        ev.missing_before_fault[topics.HEART_POI] = int(np.setdiff1d(want, have).size)
+    ev.missing_before_fault = {t: n for t, n in ev.missing_before_fault.items() if n}
+    for topic, (pub, _) in published.items():
+        if rec.counts.get(topic, 0) != pub:
+            ev.bag_vs_stats[topic] = (pub, rec.counts.get(topic, 0))
+    trace = supervisor_trace(bag)
+    ev.supervisor_present = trace.t.size > 0
+    if ev.supervisor_present:
+        t = trace.t - t0
+        since = 0.0 if math.isnan(fault_s) else fault_s
+        bad = np.flatnonzero((t >= since) & (trace.level >= _ERROR))
+        if bad.size:
+            ev.safe_after_s = float(t[bad[0]] - since)
+            ev.recovered = 'y' if trace.level[-1] < _ERROR else 'n'
+    return ev

@@ -1,0 +1,233 @@
+"""``cardiac faults``: each fault of ``fault_catalogue`` through the real graph, and the table.
+
+Every (fault, controller) is one ``GraphRunner`` run over DDS (lockstep unless the fault is a
+wall-clock timing fault) on a short stretch of a heart bag, in ``<out>/<fault>/<controller>/``
+(the faulty heart bag, if any, in ``heart_bag/``, the run in ``run/``). The evidence comes from
+the recorded bag (``fault_analysis``) and the runner's result; the invariants each row must hold:
+
+* ``envelope``: the largest tip-to-POI distance after the settle time is at most
+  ``envelope_mm + margin_mm`` (checked once the safety supervisor publishes /diagnostics);
+* ``finite``: no non-finite torque reached the plant (/joint_states effort);
+* ``recorded``: the bag holds every message stamped before the fault, and, when every publisher
+  shut down by itself, exactly the per-topic counts in the publishers' stats (not checkable when
+  the fault kills the recorder: its bag is never closed);
+* ``ended``: the run ended by itself, within ``max_wall_s``, with an exit code the fault allows
+  and a message naming the cause.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+import json
+import math
+from pathlib import Path
+import time
+
+from heart_motion_pkg.replay import source_stream
+from tracking_common_pkg.ros_env import lease_domain_id
+
+from .experiment import CONTROLLERS, config_dir, load_preset, resolve_path
+from .fault_analysis import FaultEvidence, analyse
+from .fault_catalogue import Fault, catalogue
+from .fault_data import write_fault_bag
+from .runner import GraphRunner, RunResult
+
+
+@dataclass(frozen=True)
+class CampaignSettings:
+    """How long and on what each fault run goes (defaults: the campaign command's)."""
+
+    bag: Path = Path('bags/short_heart')
+    scenario: str = 'short_heart'
+    duration_s: float = 4.0
+    fault_s: float = 1.5
+    settle_s: float = 1.0
+    envelope_mm: float = 3.0
+    margin_mm: float = 1.0
+    stall_timeout_s: float = 3.0
+    runner_stall_timeout_s: float = 8.0
+    max_wall_s: float = 60.0
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass
+class FaultRow:
+    fault: str
+    controller: str
+    result: RunResult
+    evidence: FaultEvidence
+    wall_s: float
+    fault_s: float
+    invariants: dict[str, str]
+
+    @property
+    def passed(self) -> bool:
+        return all(v in ('ok', 'n/a') for v in self.invariants.values())
+
+
+def _merge(*layers: dict) -> dict:
+    out: dict = {}
+    for layer in layers:
+        for node, values in layer.items():
+            out.setdefault(node, {}).update(values)
+    return out
+
+
+def _experiment(fault: Fault, controller: str, bag: Path, settings: CampaignSettings):
+    exp = load_preset('wall_clock' if fault.wall_clock else 'short')
+    base = {'robot_sim': {'stall_timeout': settings.stall_timeout_s}}
+    params = _merge(exp.parameters, base, settings.parameters, dict(fault.parameters))
+    return replace(exp, bag=bag, controller=controller, duration=settings.duration_s, parameters=params)
+
+
+def _invariants(
+    fault: Fault, row_result: RunResult, ev: FaultEvidence, wall_s: float, s: CampaignSettings
+) -> dict:
+    inv: dict[str, str] = {}
+    if not ev.readable:
+        inv['envelope'] = inv['finite'] = (
+            'n/a' if fault.kills_recorder else f'bag unreadable: {ev.why_unreadable}'
+        )
+    else:
+        bound = s.envelope_mm + s.margin_mm
+        if not ev.supervisor_present:
+            inv['envelope'] = 'n/a'
+        elif not ev.max_distance_mm <= bound:
+            inv['envelope'] = f'{ev.max_distance_mm:.2f} mm > {bound:g} mm'
+        else:
+            inv['envelope'] = 'ok'
+        inv['finite'] = 'ok' if ev.non_finite_effort == 0 else f'{ev.non_finite_effort} non-finite efforts'
+    if fault.kills_recorder:
+        inv['recorded'] = 'n/a'
+    elif not ev.readable:
+        inv['recorded'] = 'bag unreadable'
+    elif ev.missing_before_fault or ev.bag_vs_stats:
+        inv['recorded'] = f'missing {ev.missing_before_fault} bag vs stats {ev.bag_vs_stats}'
+    else:
+        inv['recorded'] = 'ok'
+    problems = []
+    if row_result.exit_code not in fault.exit_codes:
+        problems.append(f'exit {row_result.exit_code} not in {fault.exit_codes}')
+    if not row_result.message or (fault.names and fault.names not in row_result.message):
+        problems.append(f'cause {fault.names!r} not named')
+    if wall_s > s.max_wall_s:
+        problems.append(f'{wall_s:.0f} s > {s.max_wall_s:g} s')
+    inv['ended'] = '; '.join(problems) or 'ok'
+    return inv
+
+
+def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSettings) -> FaultRow:
+    """One fault with one controller through the real graph (module docstring)."""
+    out_dir.mkdir(parents=True, exist_ok=False)
+    bag = resolve_path(settings.bag, 'bag')
+    if fault.data:
+        scenario = str(config_dir() / 'scenarios' / f'{settings.scenario}.yaml')
+        data = [replace(d, scenario=scenario) if d.kind == 'ectopic' else d for d in fault.data]
+        bag = write_fault_bag(bag, data, out_dir / 'heart_bag')
+    exp = _experiment(fault, controller, bag, settings)
+    lease = lease_domain_id()
+    t0 = time.monotonic()
+    try:
+        runner = GraphRunner(
+            exp,
+            out_dir / 'run',
+            domain_id=lease.domain_id,
+            launches=fault.launches,
+            extra_nodes=fault.extra_nodes,
+            actions=fault.actions,
+            stall_timeout=settings.runner_stall_timeout_s,
+        )
+        result = runner.run()
+    finally:
+        lease.release()
+    wall_s = time.monotonic() - t0
+    # A process fault strikes when the runner saw the progress reach at_s (later, never earlier).
+    fault_s = min((float(a['sim_s']) for a in result.actions), default=fault.at_s)
+    heart_s = source_stream(str(bag)).stamps_ns * 1e-9
+    ev = analyse(
+        result.bag,
+        fault_s=fault_s,
+        rate=exp.control_rate,
+        lockstep=exp.lockstep,
+        heart_stamps_s=heart_s,
+        published=dict(result.counts),
+        settle_s=settings.settle_s,
+    )
+    row = FaultRow(
+        fault.name, controller, result, ev, wall_s, fault_s, _invariants(fault, result, ev, wall_s, settings)
+    )
+    (out_dir / 'fault.json').write_text(json.dumps(row_json(row), indent=1, default=str))
+    return row
+
+
+def row_json(row: FaultRow) -> dict:
+    return {
+        'fault': row.fault,
+        'controller': row.controller,
+        'exit_code': row.result.exit_code,
+        'message': row.result.message,
+        'wall_s': row.wall_s,
+        'fault_s': row.fault_s,
+        'evidence': row.evidence.__dict__,
+        'invariants': row.invariants,
+    }
+
+
+def selected(names: Iterable[str] | None, controllers: Iterable[str] | None, settings: CampaignSettings):
+    """(fault, controller) pairs to run; ``ValueError`` names an unknown fault or controller."""
+    controllers = list(controllers or CONTROLLERS)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f'unknown controller {c!r} (controllers: {", ".join(CONTROLLERS)})')
+    known = catalogue(settings.fault_s, settings.scenario)
+    names = list(names or known)
+    for name in names:
+        if name not in known:
+            raise ValueError(f'unknown fault {name!r} (faults: {", ".join(known)})')
+    pairs = []
+    for name in names:
+        for c in controllers:
+            fault = catalogue(settings.fault_s, settings.scenario, c)[name]
+            if c in fault.controllers:
+                pairs.append((fault, c))
+    return pairs
+
+
+def _cell(value: float, fmt: str) -> str:
+    return '-' if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, fmt)
+
+
+def format_table(rows: list[FaultRow]) -> str:
+    head = (
+        '| fault | controller | max tip-POI [mm] | to safe state [s] | recovered | messages lost | '
+        'exit | wall [s] | invariants |'
+    )
+    lines = [head, '|' + '---|' * 9]
+    for r in rows:
+        lost = sum(p - rec for p, rec in r.result.counts.values()) if r.result.counts else None
+        failed = {k: v for k, v in r.invariants.items() if v not in ('ok', 'n/a')}
+        held = 'held' if not failed else 'FAILED: ' + '; '.join(f'{k}: {v}' for k, v in failed.items())
+        lines.append(
+            f'| {r.fault} | {r.controller} | {_cell(r.evidence.max_distance_mm, ".2f")} | '
+            f'{_cell(r.evidence.safe_after_s, ".3f")} | {r.evidence.recovered} | '
+            f'{"n/a" if lost is None else lost} | {r.result.exit_code} | {r.wall_s:.0f} | {held} |'
+        )
+    return '\n'.join(lines)
+
+
+def run_campaign(
+    pairs: list[tuple[Fault, str]],
+    out: Path,
+    settings: CampaignSettings,
+    say: Callable[[str], None] = print,
+) -> list[FaultRow]:
+    rows = []
+    for fault, controller in pairs:
+        say(f'fault {fault.name} ({fault.description}) with {controller} ...')
+        row = run_fault(fault, controller, out / fault.name / controller, settings)
+        say(
+            f'  exit {row.result.exit_code}: {row.result.message.splitlines()[0] if row.result.message else ""}'
+        )
+        rows.append(row)
+    return rows
