@@ -27,7 +27,9 @@ from heart_tracking_bringup.run_bag import read_run_bag
 pytestmark = pytest.mark.ros
 
 WORKSPACE = Path(__file__).resolve().parents[1]
-SETTINGS = CampaignSettings(bag=WORKSPACE / 'bags' / 'short_heart', duration_s=2.5, fault_s=1.0, max_wall_s=45.0)
+SETTINGS = CampaignSettings(
+    bag=WORKSPACE / 'bags' / 'short_heart', duration_s=2.5, fault_s=1.0, max_wall_s=45.0
+)
 #: Largest tip-to-truth distance of a fault-free regulator run after 1 s (measured 0.54 mm).
 REFERENCE_MM = 0.54
 
@@ -93,7 +95,9 @@ def test_fault_invariants(case, controller, tmp_path):
 
 
 def test_reference_run_is_clean_and_near_its_measured_distance(tmp_path):
-    row = run_fault(catalogue(SETTINGS.fault_s, SETTINGS.scenario)['none'], 'output_regulator', tmp_path / 'ref', SETTINGS)
+    row = run_fault(
+        catalogue(SETTINGS.fault_s, SETTINGS.scenario)['none'], 'output_regulator', tmp_path / 'ref', SETTINGS
+    )
     assert row.result.exit_code == 0, row.result.message
     assert row.passed, row.invariants
     assert row.evidence.max_distance_mm <= 2.0 * REFERENCE_MM

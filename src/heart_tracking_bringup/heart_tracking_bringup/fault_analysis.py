@@ -1,18 +1,21 @@
 """Evidence of one fault run, read from its bag and the runner's result (``fault_campaign``).
 
-* ``max_distance_mm``: the largest |tip - POI| over the run after ``settle_s``: /robot/tip against
-  the latest heart truth sample (/heart/poi_truth, noise-free, untouched by the injected
-  measurement faults) at or before each tip stamp, or the latest finite /heart/poi without truth;
+* ``max_distance_mm``: the largest |tip - POI| from ``settle_s`` after both exist: /robot/tip
+  against the latest heart truth sample at or before each tip stamp: ``truth`` when given (the
+  heart that really moved, e.g. during a sensor dropout), else /heart/poi_truth (noise-free,
+  untouched by measurement faults), else the latest finite /heart/poi;
 * ``safe_after_s``: from the fault to the first /diagnostics status ``safety_supervisor`` at
   level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
 * ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
   not finite;
 * ``missing_before_fault``: per topic, messages stamped before the fault (minus ``guard_s``) that
-  the bag does not hold: the lockstep step topics must hold every step t_k = k / rate, and
-  /heart/poi every sample of the heart bag the source replayed; in wall-clock mode the step
-  topics must be contiguous (stamps 1 / rate apart) from the first recorded step on;
+  the bag does not hold (lockstep): the step topics must hold every step t_k = k / rate, and
+  /heart/poi every sample of the heart bag the source replayed; not checked in wall-clock mode,
+  where robot_sim skips steps when starved (documented) and what is published before the
+  recorder matches is reported by the runner, not an error;
 * ``bag_vs_stats``: topics whose count read back from the bag differs from the publishers'
-  stats (only when the runner got the stats, i.e. every publisher shut down by itself).
+  stats (lockstep) or the recorder's received count (wall clock), when the runner got them
+  (every publisher shut down by itself).
 """
 
 from __future__ import annotations
@@ -85,18 +88,22 @@ def supervisor_trace(bag: Path) -> SupervisorTrace:
     return SupervisorTrace(np.array(t), np.array(level, dtype=int), message)
 
 
-def tip_distance_mm(rec: RunRecord, settle_s: float) -> float:
-    """Largest |tip - latest heart position| [mm] over tip stamps >= first tip + settle_s."""
+def tip_distance_mm(
+    rec: RunRecord, settle_s: float, truth: tuple[np.ndarray, np.ndarray] | None = None
+) -> float:
+    """Largest |tip - latest heart position| [mm] from settle_s after both tip and heart exist."""
     if rec.tip_t.size == 0:
         return math.nan
-    if rec.truth_t.size:
+    if truth is not None:
+        ref_t, ref_p = truth
+    elif rec.truth_t.size:
         ref_t, ref_p = rec.truth_t, rec.truth_p
     else:
         finite = np.all(np.isfinite(rec.heart_p), axis=1)
         ref_t, ref_p = rec.heart_t[finite], rec.heart_p[finite]
     if ref_t.size == 0:
         return math.nan
-    keep = rec.tip_t >= rec.tip_t[0] + settle_s
+    keep = rec.tip_t >= max(rec.tip_t[0], ref_t[0]) + settle_s
     tip_t, tip = rec.tip_t[keep], rec.tip[keep]
     index = np.searchsorted(ref_t, tip_t, side='right') - 1
     valid = index >= 0
@@ -105,12 +112,9 @@ def tip_distance_mm(rec: RunRecord, settle_s: float) -> float:
     return float(np.max(np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)) * 1e3)
 
 
-def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float, lockstep: bool) -> int:
-    """Steps stamped before ``cutoff_s`` missing: from t = 0 (lockstep) or the first recorded one."""
+def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:
+    """Lockstep steps t_k = k / rate stamped before ``cutoff_s`` that are not in ``stamps_s``."""
     k = np.unique(np.round(np.asarray(stamps_s) * rate).astype(np.int64))
-    if not lockstep:
-        k = k[k < k[0] + cutoff_s * rate] if k.size else k
-        return int(k[-1] - k[0] + 1 - k.size) if k.size else 0
     expected = int(math.ceil(cutoff_s * rate - 1e-9)) if cutoff_s > 0 else 0
     return int(expected - k[(k >= 0) & (k < expected)].size)
 
@@ -125,6 +129,7 @@ def analyse(
     published: dict[str, tuple[int, int]],
     settle_s: float = 1.0,
     guard_s: float = 0.05,
+    truth: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> FaultEvidence:
     """The evidence (module docstring). Times from t = 0 (lockstep) or the first /joint_states
     stamp (wall clock); ``fault_s`` NaN = no fault: every message of the run is checked."""
@@ -133,7 +138,7 @@ def analyse(
     except RunBagError as exc:
         return FaultEvidence(readable=False, why_unreadable=str(exc).split(': ', 1)[-1])
     ev = FaultEvidence(readable=True)
-    ev.max_distance_mm = tip_distance_mm(rec, settle_s)
+    ev.max_distance_mm = tip_distance_mm(rec, settle_s, truth)
     ev.non_finite_effort = int(np.count_nonzero(~np.all(np.isfinite(rec.effort), axis=1)))
     t0 = 0.0 if lockstep or rec.joint_t.size == 0 else float(rec.joint_t[0])
     end = (float(rec.joint_t[-1]) - t0 + 1.0 / rate) if rec.joint_t.size else 0.0
@@ -145,16 +150,17 @@ def analyse(
         topics.EFFORT_COMMANDS: rec.command_t,
         topics.TRACKING_ERROR: rec.error_t,
     }
-    for topic in STEP_TOPICS if lockstep else (topics.JOINT_STATES, topics.ROBOT_TIP):
-        ev.missing_before_fault[topic] = _missing_steps(stamps[topic] - t0, cutoff, rate, lockstep)
     if lockstep:
+        for topic in STEP_TOPICS:
+            ev.missing_before_fault[topic] = _missing_steps(stamps[topic], cutoff, rate)
         want = np.round(heart_stamps_s[heart_stamps_s < cutoff] * 1e9).astype(np.int64)
         have = np.round(rec.heart_t * 1e9).astype(np.int64)
         ev.missing_before_fault[topics.HEART_POI] = int(np.setdiff1d(want, have).size)
     ev.missing_before_fault = {t: n for t, n in ev.missing_before_fault.items() if n}
-    for topic, (pub, _) in published.items():
-        if rec.counts.get(topic, 0) != pub:
-            ev.bag_vs_stats[topic] = (pub, rec.counts.get(topic, 0))
+    for topic, (pub, received) in published.items():
+        want = pub if lockstep else received  # wall clock: the start-up loss is reported, not checked
+        if rec.counts.get(topic, 0) != want:
+            ev.bag_vs_stats[topic] = (want, rec.counts.get(topic, 0))
     trace = supervisor_trace(bag)
     ev.supervisor_present = trace.t.size > 0
     if ev.supervisor_present:

@@ -5,12 +5,14 @@ wall-clock timing fault) on a short stretch of a heart bag, in ``<out>/<fault>/<
 (the faulty heart bag, if any, in ``heart_bag/``, the run in ``run/``). The evidence comes from
 the recorded bag (``fault_analysis``) and the runner's result; the invariants each row must hold:
 
-* ``envelope``: the largest tip-to-POI distance after the settle time is at most
+* ``envelope``: the largest tip-to-POI distance after the settle time (against the real heart:
+  for a sensor fault, the original bag's truth) is at most
   ``envelope_mm + margin_mm`` (checked once the safety supervisor publishes /diagnostics);
 * ``finite``: no non-finite torque reached the plant (/joint_states effort);
 * ``recorded``: the bag holds every message stamped before the fault, and, when every publisher
-  shut down by itself, exactly the per-topic counts in the publishers' stats (not checkable when
-  the fault kills the recorder: its bag is never closed);
+  shut down by itself, exactly the per-topic counts in the publishers' stats (lockstep; in
+  wall-clock mode the recorder's own counts, the start-up loss being in "messages lost"); not
+  checkable when the fault kills the recorder (its bag is never closed);
 * ``ended``: the run ended by itself, within ``max_wall_s``, with an exit code the fault allows
   and a message naming the cause.
 """
@@ -48,6 +50,7 @@ class CampaignSettings:
     stall_timeout_s: float = 3.0
     runner_stall_timeout_s: float = 8.0
     max_wall_s: float = 60.0
+    wall_clock_extra_s: float = 3.0
     parameters: dict = field(default_factory=dict)
 
 
@@ -78,7 +81,9 @@ def _experiment(fault: Fault, controller: str, bag: Path, settings: CampaignSett
     exp = load_preset('wall_clock' if fault.wall_clock else 'short')
     base = {'robot_sim': {'stall_timeout': settings.stall_timeout_s}}
     params = _merge(exp.parameters, base, settings.parameters, dict(fault.parameters))
-    return replace(exp, bag=bag, controller=controller, duration=settings.duration_s, parameters=params)
+    # Wall clock: robot_sim starts at once, the heart when its subscribers matched (seconds here).
+    duration = settings.duration_s + (settings.wall_clock_extra_s if fault.wall_clock else 0.0)
+    return replace(exp, bag=bag, controller=controller, duration=duration, parameters=params)
 
 
 def _invariants(
@@ -120,7 +125,7 @@ def _invariants(
 def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSettings) -> FaultRow:
     """One fault with one controller through the real graph (module docstring)."""
     out_dir.mkdir(parents=True, exist_ok=False)
-    bag = resolve_path(settings.bag, 'bag')
+    bag = original = resolve_path(settings.bag, 'bag')
     if fault.data:
         scenario = str(config_dir() / 'scenarios' / f'{settings.scenario}.yaml')
         data = [replace(d, scenario=scenario) if d.kind == 'ectopic' else d for d in fault.data]
@@ -145,6 +150,13 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
     # A process fault strikes when the runner saw the progress reach at_s (later, never earlier).
     fault_s = min((float(a['sim_s']) for a in result.actions), default=fault.at_s)
     heart_s = source_stream(str(bag)).stamps_ns * 1e-9
+    truth = None
+    if fault.data and all(d.sensor_only for d in fault.data):  # the heart went on moving
+        real = source_stream(str(original))
+        truth = (
+            real.stamps_ns * 1e-9,
+            real.positions if real.truth_positions is None else real.truth_positions,
+        )
     ev = analyse(
         result.bag,
         fault_s=fault_s,
@@ -153,6 +165,7 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
         heart_stamps_s=heart_s,
         published=dict(result.counts),
         settle_s=settings.settle_s,
+        truth=truth,
     )
     row = FaultRow(
         fault.name, controller, result, ev, wall_s, fault_s, _invariants(fault, result, ev, wall_s, settings)

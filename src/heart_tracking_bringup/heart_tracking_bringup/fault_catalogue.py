@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import math
 import signal
 
-from .experiment import CONTROLLERS
+from .experiment import CONTROLLERS, gating_parameters
 from .fault_data import DataFault
 from .runner_hooks import NodeLaunch, ProcessAction
 
@@ -71,13 +71,15 @@ def _relay(kind: str, message_type: str, at_s: float, length_s: float, min_out: 
 
 def _poi_relay(kind: str, at_s: float, length_s: float, **extra) -> dict:
     """heart_source -> /heart/poi_raw -> fault_relay -> /heart/poi (estimator, controller, recorder)."""
+    # the relay waits for every /heart/poi subscriber the source would have waited for
+    subscribers = gating_parameters(CONTROLLERS[0])['heart_source']['min_poi_subscribers']
     return {
         'launches': {
             'heart_source': NodeLaunch(
                 'heart_motion_pkg', 'heart_source', ('-r', '/heart/poi:=/heart/poi_raw')
             )
         },
-        'extra_nodes': {'poi_fault_relay': _relay(kind, 'point', at_s, length_s, 3, **extra)},
+        'extra_nodes': {'poi_fault_relay': _relay(kind, 'point', at_s, length_s, subscribers, **extra)},
         'parameters': {'heart_source': {'min_poi_subscribers': 1}},
     }
 
@@ -87,9 +89,10 @@ def _command_relay(kind: str, at_s: float, length_s: float, controller: str, **e
     from .experiment import CONTROLLER_PACKAGES
 
     remap = ('-r', '/effort_controller/commands:=/effort_controller/commands_raw')
+    subscribers = gating_parameters(controller)[controller]['min_command_subscribers']
     return {
         'launches': {controller: NodeLaunch(CONTROLLER_PACKAGES[controller], controller, remap)},
-        'extra_nodes': {'command_fault_relay': _relay(kind, 'command', at_s, length_s, 2, **extra)},
+        'extra_nodes': {'command_fault_relay': _relay(kind, 'command', at_s, length_s, subscribers, **extra)},
         'parameters': {controller: {'min_command_subscribers': 1}},
     }
 
@@ -176,9 +179,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
         Fault(
             'sensor_25hz', 'heart data', 'the sensor at 25 Hz', 0.0, (DataFault('resample', rate_hz=25.0),)
         ),
-        Fault(
-            'initial_x2', 'heart data', 'initial frequencies x2 (regulator)', 0.0, **_initial(2.0)
-        ),
+        Fault('initial_x2', 'heart data', 'initial frequencies x2 (regulator)', 0.0, **_initial(2.0)),
         Fault('initial_x0.5', 'heart data', 'initial frequencies x0.5 (regulator)', 0.0, **_initial(0.5)),
         Fault('ends_early', 'heart data', f'the heart bag ends at {t:g} s', t, (DataFault('ends_early', t),)),
         Fault(

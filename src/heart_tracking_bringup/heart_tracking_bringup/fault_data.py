@@ -45,6 +45,11 @@ class DataFault:
     rate_hz: float = 25.0
     scenario: str = ''
 
+    @property
+    def sensor_only(self) -> bool:
+        """The heart moved as recorded; only the sensor's view of it is faulty."""
+        return self.kind in ('dropout', 'outlier', 'resample', 'ends_early')
+
     def __post_init__(self) -> None:
         if self.kind not in DATA_FAULTS:
             raise ValueError(f'DataFault.kind must be one of {DATA_FAULTS}, got {self.kind!r}')

@@ -345,6 +345,7 @@ class GraphRunner:
                 code = proc.poll()
                 if code is not None and (code != 0 or name != 'robot_sim'):
                     self._failed(result, proc, 'exited during the run' if code == 0 else 'failed')
+                    self._wait_recorder_quiet()  # what was published before it reaches the bag
                     return
             if robot.poll() == 0:
                 break
@@ -362,6 +363,7 @@ class GraphRunner:
                 self._say(line)
             if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
                 result.exit_code, result.message = EXIT_NODE_FAILED, stalled
+                self._wait_recorder_quiet()
                 return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
