@@ -10,9 +10,8 @@ share a run (``fault_catalogue.combine``). For each run the test reads the evide
 * the recorder lost nothing published before the fault: every lockstep step (t_k = k / rate) and
   every heart sample of the replayed bag stamped before the fault is in the bag, and when every
   publisher shut down by itself the bag's per-topic counts equal the publishers' stats;
-* the tip stayed within the envelope + margin (``CampaignSettings``) once the safety supervisor
-  publishes /diagnostics; where the supervisor cannot act (a fault that stops the simulation) the
-  distance up to the fault is the controller's own.
+* the tip stayed within the envelope + margin (``CampaignSettings``) of the latest valid measured
+  POI once the safety supervisor publishes /diagnostics (``fault_analysis.envelope_distance_mm``).
 """
 
 from pathlib import Path
@@ -86,7 +85,7 @@ def test_fault_invariants(case, controller, tmp_path):
     assert ev.non_finite_effort == 0 and (record.effort == record.effort).all()
     assert ev.missing_before_fault == {}, ev.missing_before_fault
     assert ev.bag_vs_stats == {}, ev.bag_vs_stats
-    if result.exit_code == 0:
+    if result.exit_code == 0 and not fault.wall_clock:  # wall clock: start-up loss reported
         assert result.counts and all(p == r for p, r in result.counts.values()), result.counts
     assert row.invariants['ended'] == 'ok' and row.invariants['recorded'] == 'ok'
     if ev.supervisor_present:

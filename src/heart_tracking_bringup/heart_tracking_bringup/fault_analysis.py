@@ -1,9 +1,12 @@
 """Evidence of one fault run, read from its bag and the runner's result (``fault_campaign``).
 
-* ``max_distance_mm``: the largest |tip - POI| from ``settle_s`` after both exist: /robot/tip
-  against the latest heart truth sample at or before each tip stamp: ``truth`` when given (the
-  heart that really moved, e.g. during a sensor dropout), else /heart/poi_truth (noise-free,
-  untouched by measurement faults), else the latest finite /heart/poi;
+* ``max_distance_mm``: the largest |tip - POI| from ``settle_s`` after both exist, /robot/tip
+  against the latest valid measured /heart/poi at or before each tip stamp (finite, within 5 mm
+  of the truth): the envelope the supervisor enforces (``envelope_distance_mm``); up to
+  ``envelope_until_s`` for a fault that hides the heart (after a gap the heart has moved unseen:
+  the first new sample can be farther than the envelope from a tip held at rest);
+* ``max_heart_distance_mm``: the same against the heart that really moved: ``truth`` when given
+  (the original bag's truth for a sensor fault, e.g. during a dropout), else /heart/poi_truth;
 * ``safe_after_s``: from the fault to the first /diagnostics status ``safety_supervisor`` at
   level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
 * ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
@@ -58,6 +61,7 @@ class FaultEvidence:
     readable: bool
     why_unreadable: str = ''
     max_distance_mm: float = math.nan
+    max_heart_distance_mm: float = math.nan
     safe_after_s: float = math.nan
     recovered: str = '-'
     non_finite_effort: int = 0
@@ -89,7 +93,10 @@ def supervisor_trace(bag: Path) -> SupervisorTrace:
 
 
 def tip_distance_mm(
-    rec: RunRecord, settle_s: float, truth: tuple[np.ndarray, np.ndarray] | None = None
+    rec: RunRecord,
+    settle_s: float,
+    truth: tuple[np.ndarray, np.ndarray] | None = None,
+    until_s: float = math.inf,
 ) -> float:
     """Largest |tip - latest heart position| [mm] from settle_s after both tip and heart exist."""
     if rec.tip_t.size == 0:
@@ -103,13 +110,25 @@ def tip_distance_mm(
         ref_t, ref_p = rec.heart_t[finite], rec.heart_p[finite]
     if ref_t.size == 0:
         return math.nan
-    keep = rec.tip_t >= max(rec.tip_t[0], ref_t[0]) + settle_s
+    keep = (rec.tip_t >= max(rec.tip_t[0], ref_t[0]) + settle_s) & (rec.tip_t < until_s)
     tip_t, tip = rec.tip_t[keep], rec.tip[keep]
     index = np.searchsorted(ref_t, tip_t, side='right') - 1
     valid = index >= 0
     if not np.any(valid):
         return math.nan
     return float(np.max(np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)) * 1e3)
+
+
+def envelope_distance_mm(
+    rec: RunRecord, settle_s: float, outlier_m: float = 0.005, until_s: float = math.inf
+) -> float:
+    """Largest |tip - latest valid measured POI| [mm] from ``settle_s`` after both exist: the
+    supervisor's envelope. Valid: finite, and (when the bag has the truth at the same stamps)
+    within ``outlier_m`` of it: an injected outlier is a sample the tip must not follow."""
+    valid = np.all(np.isfinite(rec.heart_p), axis=1)
+    if rec.truth_t.size == rec.heart_t.size and np.array_equal(rec.truth_t, rec.heart_t):
+        valid &= ~(np.linalg.norm(rec.heart_p - rec.truth_p, axis=1) > outlier_m)
+    return tip_distance_mm(rec, settle_s, (rec.heart_t[valid], rec.heart_p[valid]), until_s)
 
 
 def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:
@@ -130,6 +149,7 @@ def analyse(
     settle_s: float = 1.0,
     guard_s: float = 0.05,
     truth: tuple[np.ndarray, np.ndarray] | None = None,
+    envelope_until_s: float = math.inf,
 ) -> FaultEvidence:
     """The evidence (module docstring). Times from t = 0 (lockstep) or the first /joint_states
     stamp (wall clock); ``fault_s`` NaN = no fault: every message of the run is checked."""
@@ -138,7 +158,8 @@ def analyse(
     except RunBagError as exc:
         return FaultEvidence(readable=False, why_unreadable=str(exc).split(': ', 1)[-1])
     ev = FaultEvidence(readable=True)
-    ev.max_distance_mm = tip_distance_mm(rec, settle_s, truth)
+    ev.max_distance_mm = envelope_distance_mm(rec, settle_s, until_s=envelope_until_s)
+    ev.max_heart_distance_mm = tip_distance_mm(rec, settle_s, truth)
     ev.non_finite_effort = int(np.count_nonzero(~np.all(np.isfinite(rec.effort), axis=1)))
     t0 = 0.0 if lockstep or rec.joint_t.size == 0 else float(rec.joint_t[0])
     end = (float(rec.joint_t[-1]) - t0 + 1.0 / rate) if rec.joint_t.size else 0.0

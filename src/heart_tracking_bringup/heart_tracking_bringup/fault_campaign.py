@@ -5,9 +5,11 @@ wall-clock timing fault) on a short stretch of a heart bag, in ``<out>/<fault>/<
 (the faulty heart bag, if any, in ``heart_bag/``, the run in ``run/``). The evidence comes from
 the recorded bag (``fault_analysis``) and the runner's result; the invariants each row must hold:
 
-* ``envelope``: the largest tip-to-POI distance after the settle time (against the real heart:
-  for a sensor fault, the original bag's truth) is at most
-  ``envelope_mm + margin_mm`` (checked once the safety supervisor publishes /diagnostics);
+* ``envelope``: the largest distance from the tip to the latest valid measured POI after the
+  settle time (``fault_analysis``; the distance to the real heart is reported too) is at most
+  ``envelope_mm + margin_mm`` (checked once the safety supervisor publishes /diagnostics); for a
+  fault that hides the heart, up to the fault + ``heart_timeout_s``, and the safe state must come
+  within ``heart_timeout_s`` + 50 ms of the fault;
 * ``finite``: no non-finite torque reached the plant (/joint_states effort);
 * ``recorded``: the bag holds every message stamped before the fault, and, when every publisher
   shut down by itself, exactly the per-topic counts in the publishers' stats (lockstep; in
@@ -51,6 +53,7 @@ class CampaignSettings:
     runner_stall_timeout_s: float = 8.0
     max_wall_s: float = 60.0
     wall_clock_extra_s: float = 3.0
+    heart_timeout_s: float = 0.2  # robot_sim safety.heart_timeout: the safe state is due by then
     parameters: dict = field(default_factory=dict)
 
 
@@ -98,6 +101,8 @@ def _invariants(
         bound = s.envelope_mm + s.margin_mm
         if not ev.supervisor_present:
             inv['envelope'] = 'n/a'
+        elif fault.hides_heart and not ev.safe_after_s <= s.heart_timeout_s + 0.05:
+            inv['envelope'] = f'safe state after {ev.safe_after_s:.3f} s > heart_timeout + 50 ms'
         elif not ev.max_distance_mm <= bound:
             inv['envelope'] = f'{ev.max_distance_mm:.2f} mm > {bound:g} mm'
         else:
@@ -166,6 +171,7 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
         published=dict(result.counts),
         settle_s=settings.settle_s,
         truth=truth,
+        envelope_until_s=fault_s + settings.heart_timeout_s if fault.hides_heart else math.inf,
     )
     row = FaultRow(
         fault.name, controller, result, ev, wall_s, fault_s, _invariants(fault, result, ev, wall_s, settings)
@@ -213,16 +219,17 @@ def _cell(value: float, fmt: str) -> str:
 
 def format_table(rows: list[FaultRow]) -> str:
     head = (
-        '| fault | controller | max tip-POI [mm] | to safe state [s] | recovered | messages lost | '
-        'exit | wall [s] | invariants |'
+        '| fault | controller | max tip-POI [mm] | max tip-heart [mm] | to safe state [s] | recovered | '
+        'messages lost | exit | wall [s] | invariants |'
     )
-    lines = [head, '|' + '---|' * 9]
+    lines = [head, '|' + '---|' * 10]
     for r in rows:
         lost = sum(p - rec for p, rec in r.result.counts.values()) if r.result.counts else None
         failed = {k: v for k, v in r.invariants.items() if v not in ('ok', 'n/a')}
         held = 'held' if not failed else 'FAILED: ' + '; '.join(f'{k}: {v}' for k, v in failed.items())
         lines.append(
             f'| {r.fault} | {r.controller} | {_cell(r.evidence.max_distance_mm, ".2f")} | '
+            f'{_cell(r.evidence.max_heart_distance_mm, ".2f")} | '
             f'{_cell(r.evidence.safe_after_s, ".3f")} | {r.evidence.recovered} | '
             f'{"n/a" if lost is None else lost} | {r.result.exit_code} | {r.wall_s:.0f} | {held} |'
         )
@@ -243,4 +250,6 @@ def run_campaign(
             f'  exit {row.result.exit_code}: {row.result.message.splitlines()[0] if row.result.message else ""}'
         )
         rows.append(row)
+        if row.result.exit_code == 130:  # Ctrl-C: the runner stopped every node; so do we
+            raise KeyboardInterrupt
     return rows

@@ -48,6 +48,7 @@ class Fault:
     controllers: tuple[str, ...] = CONTROLLERS
     exit_codes: tuple[int, ...] = (EXIT_OK, EXIT_SAFETY)
     names: str = ''  # a word the run's message must contain (the cause), '' = any
+    hides_heart: bool = False  # the heart moves unseen from at_s (dropout, NaN burst, early end)
 
     @property
     def kills_recorder(self) -> bool:
@@ -137,6 +138,7 @@ def combine(name: str, faults: Sequence[Fault], controllers: tuple[str, ...] | N
         controllers or faults[0].controllers,
         tuple(sorted(codes)),
         next((f.names for f in faults if f.names), ''),
+        any(f.hides_heart for f in faults),
     )
 
 
@@ -153,6 +155,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             f'no heart samples for 0.5 s from {t:g} s',
             t,
             (DataFault('dropout', t, 0.5),),
+            hides_heart=True,
         ),
         Fault('outlier', 'heart data', f'one sample 10 mm off at {t:g} s', t, (DataFault('outlier', t),)),
         Fault(
@@ -161,6 +164,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             f'/heart/poi NaN for 0.2 s from {t:g} s',
             t,
             **_poi_relay('nan_values', t, 0.2),
+            hides_heart=True,
         ),
         Fault(
             'rate_step',
@@ -181,7 +185,14 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
         ),
         Fault('initial_x2', 'heart data', 'initial frequencies x2 (regulator)', 0.0, **_initial(2.0)),
         Fault('initial_x0.5', 'heart data', 'initial frequencies x0.5 (regulator)', 0.0, **_initial(0.5)),
-        Fault('ends_early', 'heart data', f'the heart bag ends at {t:g} s', t, (DataFault('ends_early', t),)),
+        Fault(
+            'ends_early',
+            'heart data',
+            f'the heart bag ends at {t:g} s',
+            t,
+            (DataFault('ends_early', t),),
+            hides_heart=True,
+        ),
         Fault(
             'no_estimates',
             'estimator',
