@@ -96,7 +96,7 @@ def test_fault_invariants(case, controller, tmp_path):
     assert row.invariants['ended'] == 'ok' and row.invariants['recorded'] == 'ok'
     if ev.supervisor_present and case not in ENVELOPE_OPEN:
         assert row.invariants['envelope'] == 'ok', row.invariants
-    assert ev.max_distance_mm == ev.max_distance_mm  # a distance was measured
+    assert ev.max_heart_distance_mm == ev.max_heart_distance_mm  # a distance was measured
 
 
 def test_reference_run_is_clean_and_near_its_measured_distance(tmp_path):
