@@ -18,15 +18,16 @@ Output directory layout::
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, a parameter a node refused:
 the node's own exit code 2, a ROS_DOMAIN_ID that is invalid or leased by another run, a foreign
 publisher on the run's topics, see ``graph_guard``), 3 a node crashed (any other non-zero code) or
-stalled, 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
+stalled (also: no progress for ``stall_timeout`` s), 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
 run completed but robot_sim's safety supervisor had to act (docs/architecture.md "Safety
 supervisor"; the message names each event's cause and the largest tip-to-POI distance, recomputed
-from the bag by ``safety_outcome``), 130 interrupted.
+from the bag by ``safety_outcome``), 130 interrupted. Hooks (substitute or add
+nodes, signal a node at a simulated time): ``runner_hooks``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 import json
 import math
@@ -59,6 +60,7 @@ from .experiment import (
     node_params_file,
     phantom_params_file,
 )
+from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 EXIT_SAFETY = 6
@@ -83,6 +85,7 @@ class RunResult:
     safety_events: int = 0
     safety_causes: dict[str, int] = field(default_factory=dict)
     max_tip_poi_distance_mm: float = math.nan
+    actions: list[dict] = field(default_factory=list)
 
     @property
     def bag(self) -> Path:
@@ -146,7 +149,11 @@ class GraphRunner:
         startup_timeout: float = 120.0,
         drain_timeout: float = 15.0,
         recorder_niceness: int = 10,
-    ) -> None:
+        launches: Mapping[str, NodeLaunch] | None = None,
+        extra_nodes: Mapping[str, NodeLaunch] | None = None,
+        actions: Sequence[ProcessAction] = (),
+        stall_timeout: float = 30.0,
+    ) -> None:  # launches, extra_nodes, actions, stall_timeout [s, 0 = off]: runner_hooks
         self.experiment = experiment
         self.out_dir = Path(out_dir)
         self.domain_id = domain_id
@@ -156,6 +163,10 @@ class GraphRunner:
         self.drain_timeout = drain_timeout
         self.recorder_niceness = recorder_niceness
         self.group: ProcessGroup | None = None
+        self.launches = dict(launches or {})
+        self.extra_nodes = dict(extra_nodes or {})
+        self.actions = ActionScheduler(actions)
+        self.stall_timeout = stall_timeout
 
     # -- parameters -----------------------------------------------------------------------
     def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
@@ -183,6 +194,8 @@ class GraphRunner:
             )
         params.update(gating_parameters(exp.controller).get(node, {}))
         params.update(exp.parameters.get(node, {}))
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        params.update(launch.parameters if launch is not None else {})
         return params
 
     def node_params_files(self, node: str) -> list[Path]:
@@ -200,6 +213,7 @@ class GraphRunner:
             'frequency_estimator',
             self.experiment.controller,
             'heart_source',
+            *self.extra_nodes,
             'robot_sim',
         ]
 
@@ -257,6 +271,8 @@ class GraphRunner:
         except NodeFailureError as exc:
             result.exit_code, result.message = EXIT_NODE_FAILED, str(exc)
         finally:
+            self.actions.resume_stopped()
+            result.actions = list(self.actions.done)
             codes = self.group.stop_all()
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
@@ -292,8 +308,13 @@ class GraphRunner:
         return path
 
     def _start(self, node: str, duration: float):
-        package = NODE_PACKAGES[node]
+        package = NODE_PACKAGES.get(node, '')
         files = [*self.node_params_files(node), self.write_node_params(node, duration)]
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        if launch is not None:
+            rename = node if node in self.extra_nodes else None
+            exe = package_executable(launch.package, launch.executable)
+            return self.group.start(node, [exe, *ros_args(rename, None, files), *launch.ros_arguments])
         if node == 'bag_recorder' and self.recorder_niceness and self.experiment.lockstep:
             # The recorder is off the lockstep critical path (robot_sim <-> controller): let the
             # scheduler prefer the graph; reliable keep-all QoS buffers what it has not read yet.
@@ -344,11 +365,13 @@ class GraphRunner:
         t_start = time.monotonic()
         t_first_step = None
         last_report = t_start
+        stall = StallWatch(self.stall_timeout)
         while True:
             for name, proc in procs.items():
                 code = proc.poll()
                 if code is not None and (code != 0 or name != 'robot_sim'):
                     self._failed(result, proc, 'exited during the run' if code == 0 else 'failed')
+                    self._wait_recorder_quiet()  # what was published before it reaches the bag
                     return
             if robot.poll() == 0:
                 break
@@ -362,6 +385,12 @@ class GraphRunner:
                 result.message = (
                     f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
                 )
+                return
+            for line in self.actions.fire(steps / exp.control_rate if steps else 0.0, result.pids):
+                self._say(line)
+            if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
+                result.exit_code, result.message = EXIT_NODE_FAILED, stalled
+                self._wait_recorder_quiet()
                 return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
@@ -380,7 +409,7 @@ class GraphRunner:
         # recorder), wait until the recorder has gone quiet; then stop them (they write their
         # stats at shutdown), check the recorder holds everything they counted, stop it last.
         self._wait_recorder_quiet()
-        for node in ('heart_source', 'frequency_estimator', exp.controller):
+        for node in ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes):
             code = self.group.stop(procs[node])
             result.node_exit_codes[node] = code
         published = self._published_counts()

@@ -1,0 +1,194 @@
+"""Evidence of one fault run, read from its bag and the runner's result (``fault_campaign``).
+
+* ``max_distance_mm``: the largest |tip - POI| from ``settle_s`` after both exist, /robot/tip
+  against the latest valid measured /heart/poi at or before each tip stamp (finite, within 5 mm
+  of the truth): the envelope the supervisor enforces (``envelope_distance_mm``); up to
+  ``envelope_until_s`` for a fault that hides the heart (after a gap the heart has moved unseen:
+  the first new sample can be farther than the envelope from a tip held at rest);
+* ``max_heart_distance_mm``: the same against the heart that really moved: ``truth`` when given
+  (the original bag's truth for a sensor fault, e.g. during a dropout), else /heart/poi_truth;
+* ``safe_after_s``: from the fault to the first /diagnostics status ``safety_supervisor`` at
+  level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
+* ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
+  not finite;
+* ``missing_before_fault``: per topic, messages stamped before the fault (minus ``guard_s``) that
+  the bag does not hold (lockstep): the step topics must hold every step t_k = k / rate, and
+  /heart/poi every sample of the heart bag the source replayed; not checked in wall-clock mode,
+  where robot_sim skips steps when starved (documented) and what is published before the
+  recorder matches is reported by the runner, not an error;
+* ``bag_vs_stats``: topics whose count read back from the bag differs from the publishers'
+  stats (lockstep) or the recorder's received count (wall clock), when the runner got them
+  (every publisher shut down by itself).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from tracking_common_pkg import topics
+
+from .run_bag import RunBagError, RunRecord, read_run_bag
+
+DIAGNOSTICS = '/diagnostics'
+SUPERVISOR = 'safety_supervisor'
+STEP_TOPICS = (
+    topics.CLOCK,
+    topics.JOINT_STATES,
+    topics.ROBOT_TIP,
+    topics.EFFORT_COMMANDS,
+    topics.TRACKING_ERROR,
+)
+_ERROR = 2
+
+
+@dataclass
+class SupervisorTrace:
+    """/diagnostics statuses of the supervisor: stamps [s], levels, messages."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    level: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    message: list[str] = field(default_factory=list)
+
+
+@dataclass
+class FaultEvidence:
+    readable: bool
+    why_unreadable: str = ''
+    max_distance_mm: float = math.nan
+    max_heart_distance_mm: float = math.nan
+    safe_after_s: float = math.nan
+    recovered: str = '-'
+    non_finite_effort: int = 0
+    missing_before_fault: dict[str, int] = field(default_factory=dict)
+    bag_vs_stats: dict[str, tuple[int, int]] = field(default_factory=dict)
+    supervisor_present: bool = False
+
+
+def _level(value) -> int:
+    """DiagnosticStatus.level (a byte) as an int."""
+    return value[0] if isinstance(value, (bytes, bytearray)) else int(value)
+
+
+def supervisor_trace(bag: Path) -> SupervisorTrace:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    t, level, message = [], [], []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == DIAGNOSTICS]
+        if not conns:  # (an empty list would read every topic)
+            return SupervisorTrace()
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            for status in msg.status:
+                if status.name == SUPERVISOR:
+                    t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                    level.append(_level(status.level))
+                    message.append(status.message)
+    return SupervisorTrace(np.array(t), np.array(level, dtype=int), message)
+
+
+def tip_distance_mm(
+    rec: RunRecord,
+    settle_s: float,
+    truth: tuple[np.ndarray, np.ndarray] | None = None,
+    until_s: float = math.inf,
+) -> float:
+    """Largest |tip - latest heart position| [mm] from settle_s after both tip and heart exist."""
+    if rec.tip_t.size == 0:
+        return math.nan
+    if truth is not None:
+        ref_t, ref_p = truth
+    elif rec.truth_t.size:
+        ref_t, ref_p = rec.truth_t, rec.truth_p
+    else:
+        finite = np.all(np.isfinite(rec.heart_p), axis=1)
+        ref_t, ref_p = rec.heart_t[finite], rec.heart_p[finite]
+    if ref_t.size == 0:
+        return math.nan
+    keep = (rec.tip_t >= max(rec.tip_t[0], ref_t[0]) + settle_s) & (rec.tip_t < until_s)
+    tip_t, tip = rec.tip_t[keep], rec.tip[keep]
+    index = np.searchsorted(ref_t, tip_t, side='right') - 1
+    valid = index >= 0
+    if not np.any(valid):
+        return math.nan
+    return float(np.max(np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)) * 1e3)
+
+
+def envelope_distance_mm(
+    rec: RunRecord, settle_s: float, outlier_m: float = 0.005, until_s: float = math.inf
+) -> float:
+    """Largest |tip - latest valid measured POI| [mm] from ``settle_s`` after both exist: the
+    supervisor's envelope. Valid: finite, and (when the bag has the truth at the same stamps)
+    within ``outlier_m`` of it: an injected outlier is a sample the tip must not follow."""
+    valid = np.all(np.isfinite(rec.heart_p), axis=1)
+    if rec.truth_t.size == rec.heart_t.size and np.array_equal(rec.truth_t, rec.heart_t):
+        valid &= ~(np.linalg.norm(rec.heart_p - rec.truth_p, axis=1) > outlier_m)
+    return tip_distance_mm(rec, settle_s, (rec.heart_t[valid], rec.heart_p[valid]), until_s)
+
+
+def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:
+    """Lockstep steps t_k = k / rate stamped before ``cutoff_s`` that are not in ``stamps_s``."""
+    k = np.unique(np.round(np.asarray(stamps_s) * rate).astype(np.int64))
+    expected = int(math.ceil(cutoff_s * rate - 1e-9)) if cutoff_s > 0 else 0
+    return int(expected - k[(k >= 0) & (k < expected)].size)
+
+
+def analyse(
+    bag: Path,
+    *,
+    fault_s: float,
+    rate: float,
+    lockstep: bool,
+    heart_stamps_s: np.ndarray,
+    published: dict[str, tuple[int, int]],
+    settle_s: float = 1.0,
+    guard_s: float = 0.05,
+    truth: tuple[np.ndarray, np.ndarray] | None = None,
+    envelope_until_s: float = math.inf,
+) -> FaultEvidence:
+    """The evidence (module docstring). Times from t = 0 (lockstep) or the first /joint_states
+    stamp (wall clock); ``fault_s`` NaN = no fault: every message of the run is checked."""
+    try:
+        rec = read_run_bag(bag)
+    except RunBagError as exc:
+        return FaultEvidence(readable=False, why_unreadable=str(exc).split(': ', 1)[-1])
+    ev = FaultEvidence(readable=True)
+    ev.max_distance_mm = envelope_distance_mm(rec, settle_s, until_s=envelope_until_s)
+    ev.max_heart_distance_mm = tip_distance_mm(rec, settle_s, truth)
+    ev.non_finite_effort = int(np.count_nonzero(~np.all(np.isfinite(rec.effort), axis=1)))
+    t0 = 0.0 if lockstep or rec.joint_t.size == 0 else float(rec.joint_t[0])
+    end = (float(rec.joint_t[-1]) - t0 + 1.0 / rate) if rec.joint_t.size else 0.0
+    cutoff = end if math.isnan(fault_s) else fault_s - guard_s
+    stamps = {
+        topics.CLOCK: rec.clock_t,
+        topics.JOINT_STATES: rec.joint_t,
+        topics.ROBOT_TIP: rec.tip_t,
+        topics.EFFORT_COMMANDS: rec.command_t,
+        topics.TRACKING_ERROR: rec.error_t,
+    }
+    if lockstep:
+        for topic in STEP_TOPICS:
+            ev.missing_before_fault[topic] = _missing_steps(stamps[topic], cutoff, rate)
+        want = np.round(heart_stamps_s[heart_stamps_s < cutoff] * 1e9).astype(np.int64)
+        have = np.round(rec.heart_t * 1e9).astype(np.int64)
+        ev.missing_before_fault[topics.HEART_POI] = int(np.setdiff1d(want, have).size)
+    ev.missing_before_fault = {t: n for t, n in ev.missing_before_fault.items() if n}
+    for topic, (pub, received) in published.items():
+        want = pub if lockstep else received  # wall clock: the start-up loss is reported, not checked
+        if rec.counts.get(topic, 0) != want:
+            ev.bag_vs_stats[topic] = (want, rec.counts.get(topic, 0))
+    trace = supervisor_trace(bag)
+    ev.supervisor_present = trace.t.size > 0
+    if ev.supervisor_present:
+        t = trace.t - t0
+        since = 0.0 if math.isnan(fault_s) else fault_s
+        bad = np.flatnonzero((t >= since) & (trace.level >= _ERROR))
+        if bad.size:
+            ev.safe_after_s = float(t[bad[0]] - since)
+            ev.recovered = 'y' if trace.level[-1] < _ERROR else 'n'
+    return ev
