@@ -231,3 +231,36 @@ def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, 
         },
         controller: {'min_command_subscribers': 1 + rec, 'min_error_subscribers': rec},
     }
+
+
+POI_TYPE = 'geometry_msgs/msg/PointStamped'
+
+
+def heart_bag_duration(bag: Path) -> float:
+    """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
+    from rosbags.rosbag2 import Reader
+
+    if not bag.exists():
+        raise ExperimentError(f'heart bag {bag} does not exist')
+    if not (bag / 'metadata.yaml').is_file():
+        raise ExperimentError(f'heart bag {bag} is not a rosbag2 directory (no metadata.yaml)')
+    try:
+        from heart_motion_pkg.heart_bag import HeartBagError, read_heart_bag
+    except ImportError:  # pragma: no cover - heart_motion_pkg is a dependency
+        HeartBagError, read_heart_bag = ValueError, None
+    try:
+        with Reader(bag) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+    except Exception as exc:
+        raise ExperimentError(f'heart bag {bag}: cannot read ({type(exc).__name__}: {exc})') from None
+    if '/heart/poi' not in types:
+        raise ExperimentError(f'heart bag {bag}: no /heart/poi topic (topics: {sorted(types)})')
+    if types['/heart/poi'] != POI_TYPE:
+        raise ExperimentError(
+            f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}'
+        )
+    try:
+        recording = read_heart_bag(bag)
+    except (HeartBagError, ValueError) as exc:
+        raise ExperimentError(f'heart bag {bag}: {exc}') from None
+    return float(recording.duration_s)

@@ -37,8 +37,8 @@ from tracking_common_pkg.parameters import _default_of, _from_ros
 from tracking_controller_pkg.controller_node_params import ControllerNodeParams
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, LoopResult, run_lockstep
 
-from .experiment import Experiment, ExperimentError
-from .runner import GraphRunner, heart_bag_duration
+from .experiment import Experiment, ExperimentError, heart_bag_duration
+from .runner import GraphRunner
 
 #: The node class of each controller (imported for its ``spec`` and ``build_controller`` only).
 CONTROLLER_NODES = {

@@ -57,14 +57,15 @@ from .experiment import (
     Experiment,
     ExperimentError,
     gating_parameters,
+    heart_bag_duration,
     node_params_file,
     phantom_params_file,
 )
 from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
+from .safety_outcome import apply_safety_outcome
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 EXIT_SAFETY = 6
-POI_TYPE = 'geometry_msgs/msg/PointStamped'
 
 
 @dataclass
@@ -103,36 +104,6 @@ class NodeFailureError(RuntimeError):
 
 class RunInterrupted(Exception):  # noqa: N818 - a signal, not an error
     """SIGINT/SIGTERM to the runner."""
-
-
-def heart_bag_duration(bag: Path) -> float:
-    """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
-    from rosbags.rosbag2 import Reader
-
-    if not bag.exists():
-        raise ExperimentError(f'heart bag {bag} does not exist')
-    if not (bag / 'metadata.yaml').is_file():
-        raise ExperimentError(f'heart bag {bag} is not a rosbag2 directory (no metadata.yaml)')
-    try:
-        from heart_motion_pkg.heart_bag import HeartBagError, read_heart_bag
-    except ImportError:  # pragma: no cover - heart_motion_pkg is a dependency
-        HeartBagError, read_heart_bag = ValueError, None
-    try:
-        with Reader(bag) as reader:
-            types = {c.topic: c.msgtype for c in reader.connections}
-    except Exception as exc:
-        raise ExperimentError(f'heart bag {bag}: cannot read ({type(exc).__name__}: {exc})') from None
-    if '/heart/poi' not in types:
-        raise ExperimentError(f'heart bag {bag}: no /heart/poi topic (topics: {sorted(types)})')
-    if types['/heart/poi'] != POI_TYPE:
-        raise ExperimentError(
-            f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}'
-        )
-    try:
-        recording = read_heart_bag(bag)
-    except (HeartBagError, ValueError) as exc:
-        raise ExperimentError(f'heart bag {bag}: {exc}') from None
-    return float(recording.duration_s)
 
 
 class GraphRunner:
@@ -440,25 +411,8 @@ class GraphRunner:
                 f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
             )
         if result.exit_code == EXIT_OK:
-            self._check_safety(result)
-
-    def _check_safety(self, result: RunResult) -> None:
-        """Events from robot_sim's stats and the bag's /diagnostics, distance from the bag: exit 6 if it acted."""
-        from .safety_outcome import read_safety_outcome
-
-        counters = read_stats(self.out_dir / 'stats' / 'robot_sim.json').get('counters', {})
-        result.safety_causes = {
-            k.removeprefix('safety_cause_'): int(v)
-            for k, v in counters.items()
-            if k.startswith('safety_cause_') and v
-        }
-        outcome = read_safety_outcome(result.bag)
-        result.safety_events = max(int(counters.get('safety_events', 0)), outcome.events)
-        result.max_tip_poi_distance_mm = outcome.max_distance_mm
-        outcome.events = result.safety_events
-        result.message += f'; {outcome.summary()}'
-        if result.safety_events:
-            result.exit_code = EXIT_SAFETY
+            if apply_safety_outcome(result, read_stats(self.out_dir / 'stats' / 'robot_sim.json')):
+                result.exit_code = EXIT_SAFETY
 
     def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
         deadline = time.monotonic() + self.drain_timeout
@@ -494,4 +448,4 @@ def print_progress(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult', 'heart_bag_duration']
+__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult']

@@ -128,4 +128,4 @@ class StallWatch:
         why = (f'; stopped (not answering): {", ".join(hung)}' if hung else '') + (
             f'; not running: {", ".join(gone)}' if gone else ''
         )
-        return f'the graph made no progress for {self.timeout:g} s (last progress {self._last}){why or "; every node is running"}'
+        return f'the graph stalled: no progress for {self.timeout:g} s (last progress {self._last}){why or "; every node is running"}'

@@ -99,4 +99,29 @@ def read_safety_outcome(bag: str | Path) -> SafetyOutcome:
     return safety_outcome(read_run_bag(bag, only=SAFETY_TOPICS))
 
 
-__all__ = ['SAFETY_TOPICS', 'SafetyOutcome', 'read_safety_outcome', 'safety_outcome', 'tip_poi_distance']
+def apply_safety_outcome(result, robot_sim_stats: dict) -> bool:
+    """Fill a ``runner.RunResult``'s safety fields from robot_sim's stats (``robot_sim_stats``) and
+    the bag's /diagnostics and tip/POI (``read_safety_outcome``); append the summary to its
+    message. True when the supervisor acted (the runner then exits ``EXIT_SAFETY``)."""
+    counters = robot_sim_stats.get('counters', {})
+    result.safety_causes = {
+        k.removeprefix('safety_cause_'): int(v)
+        for k, v in counters.items()
+        if k.startswith('safety_cause_') and v
+    }
+    outcome = read_safety_outcome(result.bag)
+    result.safety_events = max(int(counters.get('safety_events', 0)), outcome.events)
+    result.max_tip_poi_distance_mm = outcome.max_distance_mm
+    outcome.events = result.safety_events
+    result.message += f'; {outcome.summary()}'
+    return bool(result.safety_events)
+
+
+__all__ = [
+    'SAFETY_TOPICS',
+    'SafetyOutcome',
+    'apply_safety_outcome',
+    'read_safety_outcome',
+    'safety_outcome',
+    'tip_poi_distance',
+]

@@ -8,10 +8,11 @@ import yaml
 from heart_tracking_bringup.experiment import (
     ExperimentError,
     gating_parameters,
+    heart_bag_duration,
     load_preset,
     parse_override,
 )
-from heart_tracking_bringup.runner import GraphRunner, heart_bag_duration
+from heart_tracking_bringup.runner import GraphRunner
 
 WORKSPACE = Path(__file__).resolve().parents[3]
 
