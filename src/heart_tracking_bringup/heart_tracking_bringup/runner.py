@@ -410,9 +410,9 @@ class GraphRunner:
                 f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
                 f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
             )
-        if result.exit_code == EXIT_OK:
-            if apply_safety_outcome(result, read_stats(self.out_dir / 'stats' / 'robot_sim.json')):
-                result.exit_code = EXIT_SAFETY
+        stats = self.out_dir / 'stats' / 'robot_sim.json'
+        if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(stats)):
+            result.exit_code = EXIT_SAFETY
 
     def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
         deadline = time.monotonic() + self.drain_timeout
