@@ -52,17 +52,15 @@ def _fault(case: str, controller: str):
 #: delays with a heart clock jump (7.5 mm). Their other invariants are asserted.
 ENVELOPE_OPEN = {'heart_data', 'heart_sensor', 'wall_clock_timing'}
 
+#: One run per fault kind (heart data, heart rhythm, sensor, estimator, processes, wall-clock
+#: timing), grouped so the README's test command stays lean; `cardiac faults` runs every fault.
 CASES = [
     ('heart_data', 'output_regulator'),
     ('heart_rhythm', 'output_regulator'),
     ('heart_sensor', 'mpc_controller'),
     ('negative_estimates', 'output_regulator'),
-    ('estimates_10x', 'mpc_controller'),
-    ('no_estimates', 'output_regulator'),
     ('kill_controller', 'computed_torque_pd'),
     ('hang_controller', 'output_regulator'),
-    ('kill_recorder', 'output_regulator'),
-    ('kill_heart_source', 'output_regulator'),
     ('wall_clock_timing', 'output_regulator'),
 ]
 
