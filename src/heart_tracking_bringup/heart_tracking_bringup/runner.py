@@ -18,15 +18,16 @@ Output directory layout::
 Exit codes (``RunResult.exit_code``): 0 ok, 2 bad input (bag, preset, a parameter a node refused:
 the node's own exit code 2, a ROS_DOMAIN_ID that is invalid or leased by another run, a foreign
 publisher on the run's topics, see ``graph_guard``), 3 a node crashed (any other non-zero code) or
-stalled, 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
+stalled (also: no progress for ``stall_timeout`` s), 4 the recorder's counts differ from the publishers', 6 (``EXIT_SAFETY``) the
 run completed but robot_sim's safety supervisor had to act (docs/architecture.md "Safety
 supervisor"; the message names each event's cause and the largest tip-to-POI distance, recomputed
-from the bag by ``safety_outcome``), 130 interrupted.
+from the bag by ``safety_outcome``), 130 interrupted. Hooks (substitute or add
+nodes, signal a node at a simulated time): ``runner_hooks``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 import json
 import math
@@ -56,13 +57,15 @@ from .experiment import (
     Experiment,
     ExperimentError,
     gating_parameters,
+    heart_bag_duration,
     node_params_file,
     phantom_params_file,
 )
+from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
+from .safety_outcome import apply_safety_outcome
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 EXIT_SAFETY = 6
-POI_TYPE = 'geometry_msgs/msg/PointStamped'
 
 
 @dataclass
@@ -83,6 +86,7 @@ class RunResult:
     safety_events: int = 0
     safety_causes: dict[str, int] = field(default_factory=dict)
     max_tip_poi_distance_mm: float = math.nan
+    actions: list[dict] = field(default_factory=list)
 
     @property
     def bag(self) -> Path:
@@ -102,36 +106,6 @@ class RunInterrupted(Exception):  # noqa: N818 - a signal, not an error
     """SIGINT/SIGTERM to the runner."""
 
 
-def heart_bag_duration(bag: Path) -> float:
-    """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
-    from rosbags.rosbag2 import Reader
-
-    if not bag.exists():
-        raise ExperimentError(f'heart bag {bag} does not exist')
-    if not (bag / 'metadata.yaml').is_file():
-        raise ExperimentError(f'heart bag {bag} is not a rosbag2 directory (no metadata.yaml)')
-    try:
-        from heart_motion_pkg.heart_bag import HeartBagError, read_heart_bag
-    except ImportError:  # pragma: no cover - heart_motion_pkg is a dependency
-        HeartBagError, read_heart_bag = ValueError, None
-    try:
-        with Reader(bag) as reader:
-            types = {c.topic: c.msgtype for c in reader.connections}
-    except Exception as exc:
-        raise ExperimentError(f'heart bag {bag}: cannot read ({type(exc).__name__}: {exc})') from None
-    if '/heart/poi' not in types:
-        raise ExperimentError(f'heart bag {bag}: no /heart/poi topic (topics: {sorted(types)})')
-    if types['/heart/poi'] != POI_TYPE:
-        raise ExperimentError(
-            f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}'
-        )
-    try:
-        recording = read_heart_bag(bag)
-    except (HeartBagError, ValueError) as exc:
-        raise ExperimentError(f'heart bag {bag}: {exc}') from None
-    return float(recording.duration_s)
-
-
 class GraphRunner:
     """Runs one ``Experiment``; ``run()`` always stops every process it started."""
 
@@ -146,7 +120,11 @@ class GraphRunner:
         startup_timeout: float = 120.0,
         drain_timeout: float = 15.0,
         recorder_niceness: int = 10,
-    ) -> None:
+        launches: Mapping[str, NodeLaunch] | None = None,
+        extra_nodes: Mapping[str, NodeLaunch] | None = None,
+        actions: Sequence[ProcessAction] = (),
+        stall_timeout: float = 30.0,
+    ) -> None:  # launches, extra_nodes, actions, stall_timeout [s, 0 = off]: runner_hooks
         self.experiment = experiment
         self.out_dir = Path(out_dir)
         self.domain_id = domain_id
@@ -156,6 +134,10 @@ class GraphRunner:
         self.drain_timeout = drain_timeout
         self.recorder_niceness = recorder_niceness
         self.group: ProcessGroup | None = None
+        self.launches = dict(launches or {})
+        self.extra_nodes = dict(extra_nodes or {})
+        self.actions = ActionScheduler(actions)
+        self.stall_timeout = stall_timeout
 
     # -- parameters -----------------------------------------------------------------------
     def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
@@ -183,6 +165,8 @@ class GraphRunner:
             )
         params.update(gating_parameters(exp.controller).get(node, {}))
         params.update(exp.parameters.get(node, {}))
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        params.update(launch.parameters if launch is not None else {})
         return params
 
     def node_params_files(self, node: str) -> list[Path]:
@@ -200,6 +184,7 @@ class GraphRunner:
             'frequency_estimator',
             self.experiment.controller,
             'heart_source',
+            *self.extra_nodes,
             'robot_sim',
         ]
 
@@ -257,6 +242,8 @@ class GraphRunner:
         except NodeFailureError as exc:
             result.exit_code, result.message = EXIT_NODE_FAILED, str(exc)
         finally:
+            self.actions.resume_stopped()
+            result.actions = list(self.actions.done)
             codes = self.group.stop_all()
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
@@ -292,8 +279,13 @@ class GraphRunner:
         return path
 
     def _start(self, node: str, duration: float):
-        package = NODE_PACKAGES[node]
+        package = NODE_PACKAGES.get(node, '')
         files = [*self.node_params_files(node), self.write_node_params(node, duration)]
+        launch = self.launches.get(node) or self.extra_nodes.get(node)
+        if launch is not None:
+            rename = node if node in self.extra_nodes else None
+            exe = package_executable(launch.package, launch.executable)
+            return self.group.start(node, [exe, *ros_args(rename, None, files), *launch.ros_arguments])
         if node == 'bag_recorder' and self.recorder_niceness and self.experiment.lockstep:
             # The recorder is off the lockstep critical path (robot_sim <-> controller): let the
             # scheduler prefer the graph; reliable keep-all QoS buffers what it has not read yet.
@@ -344,11 +336,13 @@ class GraphRunner:
         t_start = time.monotonic()
         t_first_step = None
         last_report = t_start
+        stall = StallWatch(self.stall_timeout)
         while True:
             for name, proc in procs.items():
                 code = proc.poll()
                 if code is not None and (code != 0 or name != 'robot_sim'):
                     self._failed(result, proc, 'exited during the run' if code == 0 else 'failed')
+                    self._wait_recorder_quiet()  # what was published before it reaches the bag
                     return
             if robot.poll() == 0:
                 break
@@ -362,6 +356,12 @@ class GraphRunner:
                 result.message = (
                     f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
                 )
+                return
+            for line in self.actions.fire(steps / exp.control_rate if steps else 0.0, result.pids):
+                self._say(line)
+            if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
+                result.exit_code, result.message = EXIT_NODE_FAILED, stalled
+                self._wait_recorder_quiet()
                 return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
@@ -380,7 +380,7 @@ class GraphRunner:
         # recorder), wait until the recorder has gone quiet; then stop them (they write their
         # stats at shutdown), check the recorder holds everything they counted, stop it last.
         self._wait_recorder_quiet()
-        for node in ('heart_source', 'frequency_estimator', exp.controller):
+        for node in ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes):
             code = self.group.stop(procs[node])
             result.node_exit_codes[node] = code
         published = self._published_counts()
@@ -410,25 +410,8 @@ class GraphRunner:
                 f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
                 f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
             )
-        if result.exit_code == EXIT_OK:
-            self._check_safety(result)
-
-    def _check_safety(self, result: RunResult) -> None:
-        """Events from robot_sim's stats and the bag's /diagnostics, distance from the bag: exit 6 if it acted."""
-        from .safety_outcome import read_safety_outcome
-
-        counters = read_stats(self.out_dir / 'stats' / 'robot_sim.json').get('counters', {})
-        result.safety_causes = {
-            k.removeprefix('safety_cause_'): int(v)
-            for k, v in counters.items()
-            if k.startswith('safety_cause_') and v
-        }
-        outcome = read_safety_outcome(result.bag)
-        result.safety_events = max(int(counters.get('safety_events', 0)), outcome.events)
-        result.max_tip_poi_distance_mm = outcome.max_distance_mm
-        outcome.events = result.safety_events
-        result.message += f'; {outcome.summary()}'
-        if result.safety_events:
+        stats = self.out_dir / 'stats' / 'robot_sim.json'
+        if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(stats)):
             result.exit_code = EXIT_SAFETY
 
     def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
@@ -465,4 +448,4 @@ def print_progress(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult', 'heart_bag_duration']
+__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult']
