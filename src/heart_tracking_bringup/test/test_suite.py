@@ -30,6 +30,7 @@ from mpc_pkg.core.mpc_params import preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
 from tracking_controller_pkg.core.computed_torque_pd import ComputedTorquePd, ComputedTorquePdParams
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
@@ -56,6 +57,7 @@ def independent(bag: str, controller: str) -> dict:
         FrequencyEstimator(),
         LoopConfig(control_rate=1000.0, duration_s=DURATION_S),
         robot,
+        supervisor=SafetySupervisor(SafetySupervisorParams(), robot, 1000.0),  # robot_sim's, as the graph
     )
     t = stamps * 1e-9
     reference = rec.truth_positions if rec.truth_positions is not None else rec.positions
@@ -90,7 +92,8 @@ def suite_run(tmp_path_factory):
 
 def test_suite_table_equals_independently_computed_metrics(suite_run):
     code, out, rows = suite_run
-    assert code == 0
+    # 6: on the recorded phantom at 25 Hz robot_sim's supervisor acts (a 40 ms old POI; README).
+    assert code in (0, EXIT_DIVERGED)
     assert [(r['scenario'], r['controller']) for r in rows] == [(b, c) for b in BAGS for c in CONTROLLERS]
     for row in rows:
         expected = independent(row['scenario'], row['controller'])
@@ -115,7 +118,7 @@ def test_suite_table_equals_independently_computed_metrics(suite_run):
         cells = [c.strip() for c in line.strip('|').split('|')]
         assert cells[4] == row['scored_against']
         assert cells[5] == f'{float(row["rms_after_mm"]):.3f}'
-        assert cells[10] == 'no'
+        assert cells[10] == row['safety_events'] and cells[11] == 'no'
     assert (out / 'table.txt').is_file()
 
 
@@ -155,7 +158,10 @@ def test_a_diverged_case_exits_6(tmp_path):
     )
     with (out / 'results.csv').open() as stream:
         (row,) = list(csv.DictReader(stream))
-    assert row['diverged'] == 'True'
+    assert code == EXIT_DIVERGED
+    # robot_sim's supervisor (in the loop, as in the graph) brings the unstable PD to rest: counted;
+    # had it not, the case would be marked diverged.
     rms = float(row['rms_after_mm'])
-    assert not math.isfinite(rms) or rms > DIVERGED_RMS_MM
+    assert int(row['safety_events']) >= 1 or row['diverged'] == 'True'
+    assert row['diverged'] == 'False' or not math.isfinite(rms) or rms > DIVERGED_RMS_MM
     assert code == EXIT_DIVERGED
