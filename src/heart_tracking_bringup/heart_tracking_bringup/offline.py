@@ -33,7 +33,7 @@ from heart_motion_pkg.replay import SourceStream, source_stream
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.parameter_fields import parameter_fields
-from tracking_common_pkg.parameters import _default_of, _from_ros
+from tracking_common_pkg.parameters import field_default, from_parameter_value
 from tracking_controller_pkg.controller_node_params import ControllerNodeParams
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, LoopResult, run_lockstep
 
@@ -89,7 +89,7 @@ def _value(values: Mapping[str, Any], name: str, default: Any) -> Any:
     value = values[name]
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
-    return _from_ros(value, default)
+    return from_parameter_value(value, default)
 
 
 def build_dataclass(
@@ -116,11 +116,11 @@ def build_dataclass(
         if mode not in presets:
             raise ValueError(f'{cls.__name__}: parameter mode must be one of {tuple(presets)}, got {mode!r}')
         for name in preset_fields:
-            block[name] = _value(values, f'{mode}.{name}', _default_of(cls, name, presets[mode]))
+            block[name] = _value(values, f'{mode}.{name}', field_default(cls, name, presets[mode]))
         if 'mode' in {f.name for f in fields(cls)} and 'mode' not in fixed:
             fixed['mode'] = mode
     shared = {
-        f.name: _value(values, prefix + f.name, _default_of(cls, f.name, defaults))
+        f.name: _value(values, prefix + f.name, field_default(cls, f.name, defaults))
         for f, _ in parameter_fields(cls)
         if f.name not in block and f.name not in fixed
     }

@@ -78,13 +78,15 @@ def _to_ros(value: Any) -> Any:
     return value
 
 
-def _from_ros(value: Any, default: Any) -> Any:
+def from_parameter_value(value: Any, default: Any) -> Any:
+    """A declared ROS parameter's value in the dataclass field's type (lists back to tuples)."""
     if isinstance(default, tuple):
         return tuple(value)
     return value
 
 
-def _default_of(cls: type, name: str, defaults: Any) -> Any:
+def field_default(cls: type, name: str, defaults: Any) -> Any:
+    """Field ``name``'s default: from ``defaults`` (an instance or a mapping) if it has it, else the dataclass's."""
     if defaults is not None:
         if isinstance(defaults, Mapping):
             if name in defaults:
@@ -111,7 +113,7 @@ def declare_fields(
     for f, info in parameter_fields(cls):
         if f.name in skip:
             continue
-        default = _default_of(cls, f.name, defaults)
+        default = field_default(cls, f.name, defaults)
         value = declare(
             node,
             prefix + f.name,
@@ -120,7 +122,7 @@ def declare_fields(
             low=info.low,
             high=info.high,
         )
-        values[f.name] = _from_ros(value, default)
+        values[f.name] = from_parameter_value(value, default)
     return values
 
 
@@ -222,11 +224,11 @@ def declare_with_presets(
         blocks[m] = {}
         for name in preset_fields:
             info = by_name[name]
-            default = _default_of(cls, name, presets[m])
+            default = field_default(cls, name, presets[m])
             value = declare(
                 node, f'{m}.{name}', _to_ros(default), info.full_description, low=info.low, high=info.high
             )
-            blocks[m][name] = _from_ros(value, default)
+            blocks[m][name] = from_parameter_value(value, default)
     fixed = dict(fixed or {})
     if mode_parameter in by_name and mode_parameter not in fixed:
         fixed[mode_parameter] = mode  # the selector is also the dataclass field of that name
@@ -243,4 +245,12 @@ def declare_with_presets(
         raise error from None
 
 
-__all__ = ['declare', 'declare_dataclass', 'declare_fields', 'declare_with_presets', 'parameter_error']
+__all__ = [
+    'declare',
+    'declare_dataclass',
+    'declare_fields',
+    'declare_with_presets',
+    'field_default',
+    'from_parameter_value',
+    'parameter_error',
+]
