@@ -1,9 +1,10 @@
 # heart_source: replays a heart bag (bag_path) or synthesizes a scenario (scenario_path) onto
-# /heart/poi (+ truth). Set exactly one of bag_path / scenario_path (paths relative to the
-# working directory; the runner passes absolute ones).
+# /heart/poi (+ truth). Set at most one of bag_path / scenario_path; neither = the bundled
+# benchmark bag. A relative bag_path is the working directory's, else the bundled bag of that
+# name (share/heart_motion_pkg/bags/<name>); the runner and the launch files pass absolute ones.
 heart_source:
   ros__parameters:
-    bag_path: 'bags/benchmark_heart'
+    bag_path: ''                      # '' = share/heart_motion_pkg/bags/benchmark_heart
     scenario_path: ''
     rest_position: [0.0, 0.0, 0.0]   # POI rest position in base_link [m]
     lockstep: true                    # driven by /clock; false = wall clock at the recorded pace

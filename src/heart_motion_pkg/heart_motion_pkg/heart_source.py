@@ -43,7 +43,10 @@ class HeartSourceParams:
     """Parameters of the ``heart_source`` node (config/heart_source.yaml)."""
 
     bag_path: str = parameter(
-        '', 'Heart bag directory to replay (rosbag2, MCAP); exclusive with scenario_path.'
+        '',
+        'Heart bag directory to replay (rosbag2, MCAP); exclusive with scenario_path. Relative: the '
+        "working directory's, else the bundled bag of that name; '' (and no scenario_path): the "
+        'bundled benchmark_heart (share/heart_motion_pkg/bags).',
     )
     scenario_path: str = parameter(
         '', 'Scenario YAML to synthesize (config/scenarios/*.yaml); exclusive with bag_path.'
@@ -133,10 +136,15 @@ class HeartSource(Node):
             else self.create_timer(self._wall_period_s(), self._on_wall_timer, autostart=False)
         )
         self._gate_timer = self.create_timer(params.gate_poll_period, self._check_gate)
+        waits = (
+            'lockstep: publishes on each /clock tick (robot_sim); run alone, pass -p lockstep:=false '
+            'for wall clock at the recorded pace'
+            if self._lockstep
+            else 'wall clock at the recorded pace'
+        )
         self.get_logger().info(
-            f'{self._source_name}: {len(self._stamps)} samples, {self._stamps[-1] * 1e-9:.3f} s, '
-            f'{"lockstep on /clock" if self._lockstep else "wall clock"}, waiting for '
-            f'{self._min_subscribers} /heart/poi subscriber(s)'
+            f'{self._source_name}: {len(self._stamps)} samples, {self._stamps[-1] * 1e-9:.3f} s, {waits}; '
+            f'waiting for {self._min_subscribers} /heart/poi subscriber(s) (min_poi_subscribers)'
         )
 
     # -- gating -------------------------------------------------------------------------------

@@ -48,14 +48,46 @@ class SourceStream:
         return HeartSamples(self.stamps_ns, self.positions)
 
 
+DEFAULT_BAG = 'benchmark_heart'
+
+
+def bundled_bags_dir() -> Path | None:
+    """share/heart_motion_pkg/bags, the heart bags installed with this package (None if not installed)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory('heart_motion_pkg')) / 'bags'
+    except (ImportError, LookupError):
+        return None
+
+
+def resolve_bag_path(bag_path: str) -> str:
+    """``bag_path`` as given if it exists (relative to the working directory), else the bundled
+    bag of that name (``bags/short_heart`` or ``short_heart`` -> share/heart_motion_pkg/bags/...);
+    '' is the bundled benchmark bag. Unchanged when neither exists (the reader names it)."""
+    path = Path(bag_path or DEFAULT_BAG).expanduser()
+    if bag_path and (path.is_absolute() or path.exists()):
+        return bag_path
+    share = bundled_bags_dir()
+    parts = path.parts
+    if share is not None and parts and (len(parts) == 1 or (len(parts) == 2 and parts[0] == 'bags')):
+        candidate = share / parts[-1]
+        if (candidate / 'metadata.yaml').is_file():
+            return str(candidate)
+    return bag_path or str(path)
+
+
 def load_recording(bag_path: str = '', scenario_path: str = '') -> HeartRecording:
-    """The recording named by exactly one of the two (``HeartSourceError`` names the parameter)."""
-    if bool(bag_path) == bool(scenario_path):
+    """The recording named by at most one of the two (``HeartSourceError`` names the parameter);
+    neither: the bundled benchmark bag; a relative bag path not found in the working directory:
+    the bundled bag of that name (``resolve_bag_path``)."""
+    if bag_path and scenario_path:
         raise HeartSourceError(
             "set exactly one of the parameters 'bag_path' and 'scenario_path' "
             f'(got bag_path={bag_path!r}, scenario_path={scenario_path!r})'
         )
-    if bag_path:
+    if not scenario_path:
+        bag_path = resolve_bag_path(bag_path)
         try:
             return read_heart_bag(bag_path)
         except HeartBagError as exc:
@@ -74,7 +106,7 @@ def source_stream(bag_path: str = '', scenario_path: str = '', rest_position=(0.
             f"parameter 'rest_position' must be three finite numbers [m], got {np.asarray(rest_position).tolist()}"
         )
     rec = load_recording(bag_path, scenario_path)
-    name = Path(bag_path).name if bag_path else Path(scenario_path).stem
+    name = Path(resolve_bag_path(bag_path)).name if not scenario_path else Path(scenario_path).stem
     return SourceStream(
         stamps_ns=rec.stamps_ns - rec.stamps_ns[0],
         positions=rec.positions + rest,

@@ -24,6 +24,7 @@ from tracking_common_pkg.testing import assert_config_error
 
 WORKSPACE = Path(__file__).resolve().parents[3]
 SHORT_BAG = WORKSPACE / 'bags' / 'short_heart'
+BENCHMARK_BAG = WORKSPACE / 'bags' / 'benchmark_heart'
 CONFIG = WORKSPACE / 'config'
 #: Targets of issue 2 (RMS over cycles after the first window, t_b >= 3 s).
 W_R_RMS_TARGET = 0.05
@@ -430,3 +431,32 @@ def test_nothing_is_published_before_enough_subscribers_then_pending_ticks_are_s
 def test_frequency_estimator_bad_parameters_exit_2_naming_them(ros_processes, params, expect):
     proc = ros_processes.start_node('heart_motion_pkg', 'frequency_estimator', params=params)
     assert_config_error(proc, 'frequency_estimator', expect, timeout=TIMEOUT_S)
+
+
+def test_alone_in_wall_clock_mode_it_replays_the_bundled_bag(
+    ros_processes, probe_factory, tmp_path, monkeypatch
+):
+    """`ros2 run heart_motion_pkg heart_source --ros-args -p lockstep:=false` from any directory:
+    the bundled benchmark bag (share/heart_motion_pkg/bags), and the log says what it waits for."""
+    from tracking_common_pkg.conversions import point_from_msg
+
+    monkeypatch.chdir(tmp_path)  # the process inherits this working directory: not the checkout
+    probe = probe_factory(with_clock=False)
+    proc = ros_processes.start_node('heart_motion_pkg', 'heart_source', params={'lockstep': False})
+    probe.spin_until(lambda: len(probe.poi) >= 50, TIMEOUT_S, '50 samples', ros_processes)
+    expected = read_heart_bag(BENCHMARK_BAG)
+    got = np.array([point_from_msg(m)[1] for m in probe.poi[:50]])
+    np.testing.assert_allclose(got, expected.positions[:50], atol=1e-12)
+    log = proc.log_tail(50)
+    assert 'benchmark_heart' in log and 'wall clock at the recorded pace' in log
+    assert 'waiting for 1 /heart/poi subscriber(s) (min_poi_subscribers)' in log
+
+
+def test_in_lockstep_it_says_it_waits_for_clock_and_how_to_use_the_wall_clock(ros_processes, tmp_path):
+    proc = ros_processes.start_node('heart_motion_pkg', 'heart_source', params={'bag_path': str(SHORT_BAG)})
+    deadline = time.monotonic() + TIMEOUT_S
+    while 'lockstep:=false' not in proc.log_tail(50) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert 'publishes on each /clock tick (robot_sim); run alone, pass -p lockstep:=false' in proc.log_tail(
+        50
+    )

@@ -118,8 +118,8 @@ class BagRecorderParameters:
 class BagRecorder(Node):
     """Records ``topics`` (default: every topic of the graph) to ``bag_path``."""
 
-    def __init__(self) -> None:
-        super().__init__('bag_recorder')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('bag_recorder', **kwargs)
         params = declare_dataclass(self, BagRecorderParameters)
         bag_path = params.bag_path
         topic_names = list(params.topics)

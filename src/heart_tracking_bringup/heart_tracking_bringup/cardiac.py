@@ -5,7 +5,8 @@ Typical session (from the workspace root, after `. scripts/env.sh`):
   cardiac compare                          # both controllers on bags/benchmark_heart, table + report
   cardiac suite                            # every controller on every suite bag + the phantom, one table
   cardiac run --controller mpc_controller  # one run, recorded to runs/<timestamp>/mpc_controller/bag
-  cardiac run --preset short --set output_regulator.observer_decay_rate=3.0
+  cardiac run --preset short --set output_regulator.default.observer_decay_rate=3.0
+  cardiac params output_regulator          # the parameters a node declares (names for --set)
   cardiac report runs/<timestamp>          # markdown + PNG figures from the recorded bags
   cardiac bag info runs/<timestamp>/output_regulator/bag
   cardiac bag play bags/short_heart        # republish a bag at its recorded pace
@@ -169,9 +170,18 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_params(args) -> int:
+    from .parameter_names import declared_parameters
+
+    print('\n'.join(sorted(declared_parameters(args.node))))
+    return 0
+
+
 def cmd_bag(args) -> int:
     from . import bag_tools
+    from .experiment import resolve_path
 
+    args.bag = str(resolve_path(args.bag, 'bag'))
     if args.bag_command == 'info':
         try:
             print(bag_tools.bag_info(Path(args.bag)))
@@ -225,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
             '--set',
             action='append',
             metavar='NODE.PARAM=VALUE',
-            help='override a node parameter, e.g. output_regulator.observer_decay_rate=3.0 (repeatable)',
+            help='override a node parameter, e.g. output_regulator.default.observer_decay_rate=3.0 '
+            '(repeatable; `cardiac params NODE` lists the names; an undeclared name is exit 2)',
         )
         p.add_argument('--out', help='output directory (default: runs/<UTC timestamp>[/<controller>])')
 
@@ -309,6 +320,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument('--transient', type=float, default=2.0, help='transient excluded from "after" figures [s]')
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser(
+        'params',
+        help='the parameters a node declares (the names --set, presets and params files may use)',
+        description='Lists every parameter NODE declares, dotted as in a params file '
+        '(mode blocks: <mode>.<name>, e.g. default.observer_decay_rate).',
+    )
+    from .experiment import NODE_PACKAGES
+
+    p.add_argument('node', choices=sorted(NODE_PACKAGES))
+    p.set_defaults(func=cmd_params)
 
     p = sub.add_parser('bag', help='inspect or replay a bag (info | play)')
     bag_sub = p.add_subparsers(dest='bag_command', required=True, metavar='SUBCOMMAND')

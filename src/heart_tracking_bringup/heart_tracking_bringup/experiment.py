@@ -61,10 +61,21 @@ def workspace_root() -> Path:
 
 
 def resolve_path(text: str | os.PathLike, what: str) -> Path:
-    """A path as given if it exists, else relative to the workspace root; absolute either way."""
+    """A path as given if it exists; else a bundled heart bag (``bags/<name>`` or ``<name>``, from
+    the installed share/heart_motion_pkg/bags), else relative to the workspace root; absolute."""
     path = Path(text).expanduser()
     if path.is_absolute() or path.exists():
         return path.resolve()
+    parts = path.parts
+    if parts and len(parts) <= 2 and (len(parts) == 1 or parts[0] == 'bags'):
+        from .graph import bundled_bags_dir
+
+        try:
+            candidate = bundled_bags_dir() / parts[-1]
+        except ExperimentError:
+            candidate = None
+        if candidate is not None and candidate.exists():
+            return candidate
     candidate = workspace_root() / path
     return candidate.resolve() if candidate.exists() else path.resolve()
 

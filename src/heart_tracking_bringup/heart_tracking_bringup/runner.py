@@ -50,17 +50,15 @@ from tracking_common_pkg.ros_env import (
 )
 from tracking_common_pkg.stats import read_stats
 
+from . import graph
 from .experiment import (
     CONTROLLER_PACKAGES,
     NODE_PACKAGES,
-    ROBOT_MODEL_NODES,
     Experiment,
     ExperimentError,
-    gating_parameters,
     heart_bag_duration,
-    node_params_file,
-    phantom_params_file,
 )
+from .graph import GraphSettings
 from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
 from .safety_outcome import apply_safety_outcome
 
@@ -140,53 +138,56 @@ class GraphRunner:
         self.stall_timeout = stall_timeout
 
     # -- parameters -----------------------------------------------------------------------
-    def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
+    def graph_settings(self, duration_s: float) -> GraphSettings:
+        """This run as the graph description (``graph``) the launch files use too."""
         exp = self.experiment
-        params: dict[str, object] = {
-            'lockstep': exp.lockstep,
-            'control_rate': float(exp.control_rate),
-            'estimator_cycle': float(exp.estimator_cycle),
-            'estimate_latency': float(exp.estimate_latency),
-            'stats_file': str(self.out_dir / 'stats' / f'{node}.json'),
-        }
-        if node == 'heart_source':
-            params['bag_path'] = str(exp.bag)
-            params['scenario_path'] = ''
-        if node == 'robot_sim':
-            params['duration'] = float(duration_s)
-        if node == 'bag_recorder':
-            params['bag_path'] = str(self.out_dir / 'bag')
-            params['log_time'] = 'stamp' if exp.lockstep else 'receive'
-            del (
-                params['control_rate'],
-                params['estimator_cycle'],
-                params['estimate_latency'],
-                params['lockstep'],
-            )
-        params.update(gating_parameters(exp.controller).get(node, {}))
-        params.update(exp.parameters.get(node, {}))
+        return GraphSettings(
+            controller=exp.controller,
+            bag=str(exp.bag),
+            duration=float(duration_s),
+            control_rate=float(exp.control_rate),
+            lockstep=exp.lockstep,
+            estimator_cycle=float(exp.estimator_cycle),
+            estimate_latency=float(exp.estimate_latency),
+            record=True,
+            bag_out=str(self.out_dir / 'bag'),
+        )
+
+    def node_parameters(self, node: str, duration_s: float) -> dict[str, object]:
+        """``graph.node_parameters`` (nodes of the graph), the stats file, then the preset's and
+        ``--set`` overrides and a hook's parameters (later wins)."""
+        params: dict[str, object] = {}
+        if node in NODE_PACKAGES:
+            params.update(graph.node_parameters(node, self.graph_settings(duration_s)))
+        params['stats_file'] = str(self.out_dir / 'stats' / f'{node}.json')
+        params.update(self.experiment.parameters.get(node, {}))
         launch = self.launches.get(node) or self.extra_nodes.get(node)
         params.update(launch.parameters if launch is not None else {})
         return params
 
     def node_params_files(self, node: str) -> list[Path]:
-        files = []
-        if node in ROBOT_MODEL_NODES and phantom_params_file() is not None:
-            files.append(phantom_params_file())
-        own = node_params_file(node)
-        if own is not None:
-            files.append(own)
-        return files
+        return graph.params_files(node)
+
+    def check_parameters(self, duration_s: float) -> None:
+        """Every parameter a params file, the preset or ``--set`` gives a node of the graph is one it
+        declares (``parameter_names``); else ``ExperimentError`` naming it and the closest names.
+        Nodes substituted or added through ``runner_hooks`` are not checked."""
+        from .offline import file_values, flatten
+        from .parameter_names import check_parameters
+
+        exp = self.experiment
+        for node in self.nodes():
+            if node in self.launches or node in self.extra_nodes:
+                continue
+            for path in self.node_params_files(node):
+                check_parameters(node, file_values(path, node), f'params file {path}')
+            overrides = flatten(exp.parameters.get(node, {}))
+            check_parameters(node, overrides, f'--set / preset {exp.name!r} parameters')
+            check_parameters(node, flatten(self.node_parameters(node, duration_s)), 'the runner')
 
     def nodes(self) -> list[str]:
-        return [
-            'bag_recorder',
-            'frequency_estimator',
-            self.experiment.controller,
-            'heart_source',
-            *self.extra_nodes,
-            'robot_sim',
-        ]
+        order = graph.node_order(self.experiment.controller)
+        return [*order[:-1], *self.extra_nodes, order[-1]]
 
     # -- run ------------------------------------------------------------------------------
     def _say(self, text: str) -> None:
@@ -201,6 +202,7 @@ class GraphRunner:
             duration = exp.duration if exp.duration > 0.0 else bag_duration
             if self.out_dir.exists() and any(self.out_dir.iterdir()):
                 raise ExperimentError(f'output directory {self.out_dir} exists and is not empty')
+            self.check_parameters(duration)
         except ExperimentError as exc:
             result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
             return result

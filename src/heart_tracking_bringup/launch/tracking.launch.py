@@ -1,155 +1,83 @@
-"""Launch the tracking graph with ``ros2 launch heart_tracking_bringup tracking.launch.py``.
+"""Launch the tracking graph: ``ros2 launch heart_tracking_bringup tracking.launch.py [ARG:=VALUE ...]``.
 
-Arguments: controller (output_regulator | mpc_controller | computed_torque_pd), bag (heart bag directory),
-duration [s] (robot_sim; 0 = run until stopped -- give the bag's duration to stop with it),
-control_rate [Hz], lockstep (true | false), record (true | false), bag_out (recorder output).
-Parameters come from the installed config/ (share/heart_tracking_bringup/config): phantom.yaml,
-<node>.yaml; the start-up gates min_*_subscribers match the graph started here, as `cardiac run`
-sets them. Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of your own before
-launching. (`cardiac run` is the runner used in this workspace; this file is for users with a
-full ROS 2 install.)
+``ros2 launch heart_tracking_bringup tracking.launch.py --show-args`` lists the arguments
+(``heart_tracking_bringup.graph.LAUNCH_ARGUMENTS``: controller, bag, duration, control_rate,
+lockstep, record, bag_out, heart_source). Works from any directory: the default heart bag is the
+installed share/heart_motion_pkg/bags/benchmark_heart, the parameters the installed
+share/heart_tracking_bringup/config, and the recorder writes a fresh ``tracking_<date>-<time>``
+bag in the working directory. The nodes and their parameters come from
+``heart_tracking_bringup.graph``, the description ``cardiac run`` uses too.
+
+Every node has an ``OnProcessExit`` handler (``graph.exit_outcome``): robot_sim's exit 0 ends the
+run (``Shutdown``); any node's non-zero exit, or another node's exit before the shutdown, shuts
+the graph down with the reason and makes ``ros2 launch`` exit 1 (launch returns 1 when an event
+handler raises). Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of your own.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-CONTROLLER_PACKAGES = {
-    'output_regulator': 'regulator_pkg',
-    'mpc_controller': 'mpc_pkg',
-    'computed_torque_pd': 'tracking_controller_pkg',
-}
+from heart_tracking_bringup import graph
 
 
-def _as_bool(text: str) -> bool:
-    return text.strip().lower() in ('1', 'true', 'yes', 'on')
+class GraphFailedError(RuntimeError):
+    """A node of the graph failed: launch logs this, shuts down and exits 1."""
+
+
+def _on_exit(node_name):
+    def handler(event, context):
+        shutting_down = bool(getattr(context, 'is_shutdown', False))
+        reason, failed = graph.exit_outcome(node_name, event.returncode, shutting_down)
+        if failed:
+            raise GraphFailedError(reason)
+        if shutting_down:
+            return None
+        return [
+            LogInfo(msg=f'[tracking.launch] {reason}: shutting down'),
+            EmitEvent(event=Shutdown(reason=reason)),
+        ]
+
+    return handler
 
 
 def _graph(context, *args, **kwargs):
-    config = os.path.join(get_package_share_directory('heart_tracking_bringup'), 'config')
-    controller = LaunchConfiguration('controller').perform(context)
-    if controller not in CONTROLLER_PACKAGES:
-        raise RuntimeError(f'controller must be one of {sorted(CONTROLLER_PACKAGES)}, got {controller!r}')
-    record = _as_bool(LaunchConfiguration('record').perform(context))
-    lockstep = _as_bool(LaunchConfiguration('lockstep').perform(context))
-    rate = float(LaunchConfiguration('control_rate').perform(context))
-    rec = 1 if record else 0
-    common = {'lockstep': lockstep, 'control_rate': rate, 'estimator_cycle': 1.0, 'estimate_latency': 0.01}
-    phantom = os.path.join(config, 'phantom.yaml')
-
-    def files(node):
-        path = os.path.join(config, f'{node}.yaml')
-        return [path] if os.path.exists(path) else []
-
-    robot_sim = Node(
-        package='robot_sim_pkg',
-        executable='robot_sim',
-        name='robot_sim',
-        output='screen',
-        parameters=[
-            phantom,
-            *files('robot_sim'),
-            common,
-            {
-                'duration': float(LaunchConfiguration('duration').perform(context)),
-                'min_joint_state_subscribers': 1 + rec,
-                'min_clock_subscribers': 1 + rec,
-                'min_tip_subscribers': rec,
-                'min_diagnostics_subscribers': rec,
-                'min_command_publishers': 1,
-            },
-        ],
-    )
+    values = {a.name: LaunchConfiguration(a.name).perform(context) for a in graph.LAUNCH_ARGUMENTS}
+    settings = graph.launch_settings(values)
     actions = [
-        Node(
-            package='heart_motion_pkg',
-            executable='heart_source',
-            name='heart_source',
-            output='screen',
-            parameters=[
-                *files('heart_source'),
-                common,
-                {
-                    'bag_path': LaunchConfiguration('bag').perform(context),
-                    'scenario_path': '',
-                    'min_poi_subscribers': 3 + rec,  # estimator, controller, robot_sim (+ recorder)
-                },
-            ],
-        ),
-        Node(
-            package='heart_motion_pkg',
-            executable='frequency_estimator',
-            name='frequency_estimator',
-            output='screen',
-            parameters=[*files('frequency_estimator'), common],
-        ),
-        Node(
-            package=CONTROLLER_PACKAGES[controller],
-            executable=controller,
-            name=controller,
-            output='screen',
-            parameters=[
-                phantom,
-                *files(controller),
-                common,
-                {'min_command_subscribers': 1 + rec, 'min_error_subscribers': rec},
-            ],
-        ),
-        robot_sim,
-        # robot_sim is the time master: when it finishes, the run is over.
-        RegisterEventHandler(
-            OnProcessExit(
-                target_action=robot_sim, on_exit=[EmitEvent(event=Shutdown(reason='robot_sim finished'))]
-            )
-        ),
-    ]
-    if record:
-        actions.insert(
-            0,
-            Node(
-                package='heart_tracking_bringup',
-                executable='bag_recorder',
-                name='bag_recorder',
-                output='screen',
-                parameters=[
-                    {
-                        'bag_path': LaunchConfiguration('bag_out').perform(context),
-                        'log_time': 'stamp' if lockstep else 'receive',
-                    }
-                ],
-            ),
+        LogInfo(
+            msg=f'[tracking.launch] {settings.controller} on {settings.bag}, '
+            f'{"lockstep" if settings.lockstep else "wall clock"}, {settings.duration:g} s'
+            + (f', recording to {settings.bag_out}' if settings.record else '')
         )
+    ]
+    for spec in graph.graph_nodes(settings):
+        node = Node(
+            package=spec.package,
+            executable=spec.executable,
+            name=spec.name,
+            output='screen',
+            parameters=[*(str(p) for p in spec.params_files), spec.parameters],
+        )
+        actions += [
+            node,
+            RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_exit(spec.name))),
+        ]
     return actions
 
 
 def generate_launch_description() -> LaunchDescription:
     return LaunchDescription(
         [
-            DeclareLaunchArgument(
-                'controller',
-                default_value='output_regulator',
-                description='output_regulator | mpc_controller | computed_torque_pd',
+            *(
+                DeclareLaunchArgument(
+                    a.name, default_value=a.default, description=a.description, choices=a.choices
+                )
+                for a in graph.LAUNCH_ARGUMENTS
             ),
-            DeclareLaunchArgument(
-                'bag', default_value='bags/benchmark_heart', description='heart bag directory'
-            ),
-            DeclareLaunchArgument(
-                'duration',
-                default_value='30.0',
-                description='simulated seconds (robot_sim); the benchmark bag lasts 30 s',
-            ),
-            DeclareLaunchArgument('control_rate', default_value='1000.0', description='control rate [Hz]'),
-            DeclareLaunchArgument(
-                'lockstep', default_value='true', description='lockstep (true) or wall clock'
-            ),
-            DeclareLaunchArgument('record', default_value='true', description='start bag_recorder'),
-            DeclareLaunchArgument('bag_out', default_value='tracking_run', description='recorder output bag'),
             OpaqueFunction(function=_graph),
         ]
     )

@@ -1,0 +1,66 @@
+"""declared_parameters equals what each real node declares; overrides of undeclared names stop the run."""
+
+import importlib
+from pathlib import Path
+
+import pytest
+import rclpy
+
+from heart_tracking_bringup.experiment import ExperimentError, load_preset
+from heart_tracking_bringup.parameter_names import check_parameters, declared_parameters
+
+ROOT = Path(__file__).resolve().parents[3]
+NODES = {
+    'heart_source': ('heart_motion_pkg.heart_source', 'HeartSource'),
+    'frequency_estimator': ('heart_motion_pkg.frequency_estimator', 'FrequencyEstimatorNode'),
+    'robot_sim': ('robot_sim_pkg.robot_sim', 'RobotSim'),
+    'bag_recorder': ('heart_tracking_bringup.bag_recorder', 'BagRecorder'),
+    'output_regulator': ('regulator_pkg.output_regulator', 'OutputRegulatorNode'),
+    'mpc_controller': ('mpc_pkg.mpc_controller', 'MpcController'),
+    'computed_torque_pd': ('tracking_controller_pkg.computed_torque_pd', 'ComputedTorquePdNode'),
+}
+
+
+@pytest.mark.parametrize('node', sorted(NODES))
+def test_declared_parameters_are_the_names_the_real_node_declares(node, tmp_path):
+    module, name = NODES[node]
+    cls = getattr(importlib.import_module(module), name)
+    args = ['--ros-args']
+    if node == 'heart_source':
+        args += ['-p', f'bag_path:={ROOT / "bags" / "short_heart"}']
+    if node == 'bag_recorder':
+        args += ['-p', f'bag_path:={tmp_path / "bag"}']
+    context = rclpy.Context()
+    rclpy.init(context=context, args=args)
+    try:
+        instance = cls(context=context)
+        try:
+            assert set(instance._parameters) == set(declared_parameters(node))
+        finally:
+            instance.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_unknown_parameter_names_the_closest_declared_names():
+    with pytest.raises(ExperimentError) as err:
+        check_parameters('output_regulator', ['observer_decay_rate'], '--set')
+    text = str(err.value)
+    assert "declares no parameter 'observer_decay_rate'" in text
+    assert 'default.observer_decay_rate' in text and 'paper.observer_decay_rate' in text
+    with pytest.raises(ExperimentError, match=r"'lockstp'.*did you mean lockstep"):
+        check_parameters('heart_source', ['lockstp'], 'preset x.yaml')
+    check_parameters('output_regulator', ['default.observer_decay_rate', 'phantom.l1', 'mode'], '--set')
+
+
+def test_every_preset_and_config_file_names_declared_parameters():
+    from heart_tracking_bringup.runner import GraphRunner
+
+    presets = sorted(p.stem for p in (ROOT / 'config' / 'experiments').glob('*.yaml') if p.stem != 'suite')
+    assert 'benchmark' in presets and 'short' in presets
+    for preset in presets:
+        exp = load_preset(preset)
+        for controller in exp.controllers:
+            from dataclasses import replace
+
+            GraphRunner(replace(exp, controller=controller), ROOT / 'unused').check_parameters(1.0)
