@@ -77,17 +77,11 @@ class GraphSettings:
     estimate_latency: float = 0.01
     record: bool = True
     bag_out: str = ''
-    heart_source: bool = True  # False: the user's own player publishes /heart/poi (wall clock)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ExperimentError(
                 f'controller must be one of {", ".join(CONTROLLERS)}, got {self.controller!r}'
-            )
-        if not self.heart_source and self.lockstep:
-            raise ExperimentError(
-                'without heart_source the heart data comes from a bag player: use wall clock '
-                '(lockstep:=false), as lockstep needs heart_source on /clock'
             )
 
 
@@ -102,13 +96,10 @@ class GraphNode:
     parameters: dict = field(default_factory=dict)
 
 
-def node_order(controller: str, *, heart_source: bool = True, record: bool = True) -> list[str]:
+def node_order(controller: str, *, record: bool = True) -> list[str]:
     """Start order (each node waits for its peers through its gates: order only saves time)."""
     names = ['bag_recorder'] if record else []
-    names += ['frequency_estimator', controller]
-    if heart_source:
-        names.append('heart_source')
-    return [*names, 'robot_sim']
+    return [*names, 'frequency_estimator', controller, 'heart_source', 'robot_sim']
 
 
 def installed_config_dir() -> Path:
@@ -152,10 +143,7 @@ def node_parameters(node: str, settings: GraphSettings) -> dict[str, object]:
     if node == 'bag_recorder':
         params['bag_path'] = str(settings.bag_out)
         params['log_time'] = 'stamp' if settings.lockstep else 'receive'
-    gates = gating_parameters(settings.controller, with_recorder=settings.record)
-    if not settings.heart_source:
-        gates['robot_sim']['min_clock_subscribers'] = 1 if settings.record else 0
-    params.update(gates.get(node, {}))
+    params.update(gating_parameters(settings.controller, with_recorder=settings.record).get(node, {}))
     return params
 
 
@@ -169,9 +157,7 @@ def graph_nodes(settings: GraphSettings) -> list[GraphNode]:
             params_files=tuple(params_files(node)),
             parameters=node_parameters(node, settings),
         )
-        for node in node_order(
-            settings.controller, heart_source=settings.heart_source, record=settings.record
-        )
+        for node in node_order(settings.controller, record=settings.record)
     ]
 
 
@@ -205,7 +191,7 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument(
         'lockstep',
         'true',
-        'true: deterministic lockstep on /clock; false: wall clock (needed with heart_source:=false)',
+        'true: deterministic lockstep on /clock (robot_sim); false: wall clock at the recorded pace',
         _BOOL,
     ),
     LaunchArgument('record', 'true', 'start bag_recorder (every topic to an MCAP bag)', _BOOL),
@@ -213,12 +199,6 @@ LAUNCH_ARGUMENTS = (
         'bag_out',
         '',
         "recorder output bag (must not exist); '' = a fresh tracking_<YYYYmmdd-HHMMSS> in the working directory",
-    ),
-    LaunchArgument(
-        'heart_source',
-        'true',
-        'false: leave heart_source out and play a heart bag yourself (ros2 bag play BAG, wall clock)',
-        _BOOL,
     ),
 )
 
@@ -253,7 +233,6 @@ def launch_settings(values: dict[str, str], cwd: str | os.PathLike | None = None
             f"launch argument 'bag': {args['bag']}: no such heart bag in {Path.cwd()} nor among the "
             f'bundled ones ({bundled_bags_dir()})'
         )
-    heart_source = _bool_argument('heart_source', args['heart_source'])
     try:
         duration = heart_bag_duration(bag) if args['duration'] == 'auto' else float(args['duration'])
         rate = float(args['control_rate'])
@@ -268,7 +247,6 @@ def launch_settings(values: dict[str, str], cwd: str | os.PathLike | None = None
         lockstep=_bool_argument('lockstep', args['lockstep']),
         record=_bool_argument('record', args['record']),
         bag_out=str(Path(cwd) / bag_out) if not Path(bag_out).is_absolute() else bag_out,
-        heart_source=heart_source,
     )
 
 

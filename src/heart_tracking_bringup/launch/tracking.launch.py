@@ -2,7 +2,7 @@
 
 ``ros2 launch heart_tracking_bringup tracking.launch.py --show-args`` lists the arguments
 (``heart_tracking_bringup.graph.LAUNCH_ARGUMENTS``: controller, bag, duration, control_rate,
-lockstep, record, bag_out, heart_source). Works from any directory: the default heart bag is the
+lockstep, record, bag_out). Works from any directory: the default heart bag is the
 installed share/heart_motion_pkg/bags/benchmark_heart, the parameters the installed
 share/heart_tracking_bringup/config, and the recorder writes a fresh ``tracking_<date>-<time>``
 bag in the working directory. The nodes and their parameters come from

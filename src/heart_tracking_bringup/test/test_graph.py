@@ -70,7 +70,7 @@ def test_launch_file_declares_every_argument_it_reads_with_a_description(name):
         assert a.description and a.default is not None
     choices = {a.name: a.choices for a in graph.LAUNCH_ARGUMENTS}
     assert choices['controller'] == CONTROLLERS
-    assert all(choices[b] == ('true', 'false') for b in ('lockstep', 'record', 'heart_source'))
+    assert all(choices[b] == ('true', 'false') for b in ('lockstep', 'record'))
 
 
 def test_tracking_launch_wires_exit_handlers_on_every_node():
@@ -144,11 +144,10 @@ def test_launch_defaults_resolve_to_installed_paths_from_outside_the_checkout(tm
     assert out['files'] and all(Path(f).is_file() for f in out['files'])
     assert all(f.startswith(str(INSTALL)) for f in out['files'])
     assert out['params']['heart_source']['bag_path'] == str(share)
-    # A bundled bag by name, wall clock without heart_source (the user's player feeds the graph).
-    out = _outside(tmp_path, {'bag': 'bags/short_heart', 'lockstep': 'false', 'heart_source': 'false'})
-    assert (
-        out['bag'].endswith('share/heart_motion_pkg/bags/short_heart') and 'heart_source' not in out['nodes']
-    )
+    # A bundled bag by name, wall clock; a given output directory is kept (relative: the cwd's).
+    out = _outside(tmp_path, {'bag': 'bags/short_heart', 'lockstep': 'false', 'bag_out': 'mine'})
+    assert out['bag'].endswith('share/heart_motion_pkg/bags/short_heart')
+    assert out['bag_out'] == str(tmp_path / 'mine')
     assert out['params']['robot_sim']['lockstep'] is False and 7.9 < out['duration'] < 8.1
 
 
@@ -159,8 +158,8 @@ def test_launch_settings_reject_bad_arguments():
         graph.launch_settings({'bag': 'bags/no_such_bag'})
     with pytest.raises(ExperimentError, match='unknown launch argument'):
         graph.launch_settings({'duraton': '3'})
-    with pytest.raises(ExperimentError, match='use wall clock'):
-        graph.launch_settings({'heart_source': 'false'})
+    with pytest.raises(ExperimentError, match="'lockstep' must be one of true, false"):
+        graph.launch_settings({'lockstep': 'yes'})
 
 
 def test_timestamped_dir_is_fresh(tmp_path):
