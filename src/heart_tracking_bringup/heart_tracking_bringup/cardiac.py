@@ -189,7 +189,9 @@ def cmd_bag(args) -> int:
             print(f'cardiac bag info: error: {exc}', file=sys.stderr)
             return EXIT_BAD_INPUT
         return 0
-    return bag_tools.play(Path(args.bag), rate=args.rate, topics=args.topics or None, loop=args.loop)
+    return bag_tools.play(
+        Path(args.bag), rate=args.rate, topics=args.topics or None, loop=args.loop, clock=args.clock
+    )
 
 
 def cmd_topic(args) -> int:
@@ -198,7 +200,12 @@ def cmd_topic(args) -> int:
     if args.topic_command == 'list':
         return topic_tools.topic_list(wait=args.wait)
     if args.topic_command == 'echo':
-        return topic_tools.topic_echo(args.topic, count=args.count)
+        return topic_tools.topic_echo(
+            args.topic,
+            count=1 if args.once else args.count,
+            no_arr=args.no_arr,
+            truncate_length=args.truncate_length,
+        )
     return topic_tools.topic_hz(args.topic, window=args.window, duration=args.duration)
 
 
@@ -341,6 +348,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1.0)')
     q.add_argument('--topics', nargs='*', help='only these topics')
     q.add_argument('--loop', action='store_true', help='play again and again until Ctrl-C')
+    q.add_argument(
+        '--clock',
+        type=float,
+        nargs='?',
+        const=40.0,
+        default=0.0,
+        metavar='HZ',
+        help='also publish /clock at the bag time, HZ times a second (default 40 when given)',
+    )
     p.set_defaults(func=cmd_bag)
 
     p = sub.add_parser('topic', help='live topics of the graph (list | echo | hz), in this ROS_DOMAIN_ID')
@@ -350,6 +366,14 @@ def build_parser() -> argparse.ArgumentParser:
     q = topic_sub.add_parser('echo', help='print messages of a topic')
     q.add_argument('topic')
     q.add_argument('--count', type=int, default=0, help='stop after this many messages (0: until Ctrl-C)')
+    q.add_argument('--once', action='store_true', help='print the first message and exit')
+    q.add_argument('--no-arr', action='store_true', help="print arrays' type and length only")
+    q.add_argument(
+        '--truncate-length',
+        type=int,
+        default=128,
+        help='arrays longer than this end in "..." (0: no limit; default 128)',
+    )
     q = topic_sub.add_parser('hz', help='message rate of a topic')
     q.add_argument('topic')
     q.add_argument('--window', type=int, default=1000, help='messages per rate estimate')
