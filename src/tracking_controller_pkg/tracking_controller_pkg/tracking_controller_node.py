@@ -35,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, is_dataclass
 import math
+import sys
 import time
 from typing import Any, ClassVar
 
@@ -319,7 +320,11 @@ class TrackingControllerNode(Node):
         counters = self.all_counters()
         changed = {k: v for k, v in counters.items() if v and self._reported_counters.get(k) != v}
         if changed:
-            self.get_logger().info('counters: ' + ', '.join(f'{k}={v}' for k, v in sorted(changed.items())))
+            text = 'counters: ' + ', '.join(f'{k}={v}' for k, v in sorted(changed.items()))
+            if self.context.ok():
+                self.get_logger().info(text)
+            else:  # at shutdown after SIGINT: no logging (rosout) once the context is invalid
+                print(f'[{self.get_name()}] {text}', file=sys.stderr, flush=True)
             self._reported_counters.update(changed)
 
     def _log_core_messages(self) -> None:
