@@ -247,3 +247,22 @@ def test_the_help_and_readme_set_example_is_a_declared_parameter():
     exp = load_preset('short').with_overrides([example])
     assert exp.parameters['output_regulator'] == {'default.observer_decay_rate': 3.0}
     GraphRunner(exp, Path('unused')).check_parameters(8.0)
+
+
+def test_readme_launch_lines_use_declared_arguments_and_resolve(tmp_path, monkeypatch):
+    import re
+
+    monkeypatch.chdir(tmp_path)
+    text = (ROOT / 'README.md').read_text() + (
+        ROOT / 'src' / 'heart_tracking_bringup' / 'README.md'
+    ).read_text()
+    lines = re.findall(r'ros2 launch heart_tracking_bringup (\S+\.launch\.py)([^`|\n]*)', text)
+    assert {name for name, _ in lines} == {'tracking.launch.py', 'compare_controllers.launch.py'}
+    for name, rest in lines:
+        values = dict(re.findall(r'\[?(\w+):=([\w./]+)', rest))
+        values = {k: v for k, v in values.items() if not v.isupper()}  # placeholders (C, DIR, ...)
+        values.pop('out', None)  # compare_controllers' own argument
+        if name == 'compare_controllers.launch.py':
+            assert 'bag_out' not in values
+        settings = graph.launch_settings(values)
+        assert Path(settings.bag, 'metadata.yaml').is_file()
