@@ -103,6 +103,10 @@ class FrequencyEstimatorNode(Node):
             f'N_r={self._params.n_r} N_c={self._params.n_c} N_h={self._params.n_h}, '
             f'cycle {self._cycle_s} s'
         )
+        self.get_logger().info(
+            f'waiting for samples on {topics.HEART_POI} (heart_source or a bag player); one estimate on '
+            f'{topics.HEART_FREQUENCIES} per {self._cycle_s:g} s of heart data'
+        )
 
     def _boundary_ns(self, n: int) -> int:
         return self._origin_ns + int(round(n * self._cycle_s * NS_PER_S))

@@ -264,9 +264,10 @@ class GraphRunner:
     def write_node_params(self, node: str, duration: float) -> Path:
         """The runner's parameters for ``node`` as a node-specific params file (given last).
 
-        A node-specific entry in a params file outranks a global ``-p`` override in rcl, so the
-        runner's values (and the user's --set) go into ``<out>/params/<node>.yaml`` under the node's
-        own key, after config/<node>.yaml: later files win.
+        rcl applies params files and ``-p`` overrides in command-line order, later wins
+        (docs/architecture.md "Parameter precedence"); the runner's values (and the user's --set)
+        go into ``<out>/params/<node>.yaml`` under the node's own key, given after
+        config/phantom.yaml and config/<node>.yaml.
         """
         nested: dict = {}
         for name, value in self.node_parameters(node, duration).items():

@@ -52,8 +52,8 @@ def test_bad_preset_names_the_problem(tmp_path):
 
 
 def test_runner_params_file_is_node_specific_and_user_wins(tmp_path):
-    """The runner's parameters go under the node's own key (which outranks global -p in rcl),
-    gating matches the graph, and --set comes last."""
+    """The runner's parameters go under the node's own key, in a file given after the config
+    files (later wins), gating matches the graph, and --set comes last."""
     exp = load_preset('short').with_overrides(['robot_sim.duration=1.5', 'output_regulator.phantom.l1=0.2'])
     runner = GraphRunner(exp, tmp_path / 'run')
     doc = yaml.safe_load(runner.write_node_params('robot_sim', 8.0).read_text())

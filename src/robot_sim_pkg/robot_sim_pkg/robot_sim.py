@@ -271,6 +271,13 @@ class RobotSim(Node):
             f'{f"{self.total_steps} steps ({params.duration:g} s)" if self.total_steps else "running until stopped"}, '
             f'theta0 = {theta0.tolist()} rad, tip at {forward_kinematics(theta0, self.phantom).tolist()} m'
         )
+        waits = self.startup_missing()
+        if waits:
+            logger.info(
+                f'before the first step it waits (startup_timeout {params.startup_timeout:g} s) for: '
+                + '; '.join(waits)
+                + ' (parameters min_*_subscribers, min_command_publishers)'
+            )
 
     # -- DriverIO -----------------------------------------------------------------------------
     def publish_state(self, stamp_ns: int, with_clock: bool) -> None:

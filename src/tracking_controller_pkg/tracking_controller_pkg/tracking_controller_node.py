@@ -158,6 +158,14 @@ class TrackingControllerNode(Node):
             f'{"lockstep" if self.lockstep else "wall-clock"} controller at {self.control_rate:g} Hz, '
             f'estimates every {p.estimator_cycle:g} s applied {p.estimate_latency:g} s after each boundary'
         )
+        self.get_logger().info(
+            f'steps on each {topics.JOINT_STATES} from robot_sim, with the samples of {topics.HEART_POI} '
+            f'(heart_source) and the estimates on {topics.HEART_FREQUENCIES} (frequency_estimator); '
+            f'publishes once {p.min_command_subscribers} subscriber(s) on {topics.EFFORT_COMMANDS} '
+            f'(min_command_subscribers) and {p.min_error_subscribers} on {topics.TRACKING_ERROR} '
+            '(min_error_subscribers) are matched'
+            + ('; lockstep: -p lockstep:=false for the wall clock' if self.lockstep else '')
+        )
 
     # -- to implement ---------------------------------------------------------------------
     def build_controller(self, params: Any) -> TrackingController:
