@@ -229,6 +229,7 @@ def run_offline(experiment: Experiment) -> OfflineRun:
     duration = experiment.duration if experiment.duration > 0.0 else bag_duration
     with tempfile.TemporaryDirectory(prefix='cardiac_offline_') as tmp:
         runner = GraphRunner(experiment, Path(tmp))  # for its parameter sources only; never run
+        runner.check_parameters(duration)  # an undeclared name: ExperimentError, as the graph's exit 2
         values = {node: node_values(runner, node, duration) for node in runner.nodes()}
     controller = experiment.controller
     try:

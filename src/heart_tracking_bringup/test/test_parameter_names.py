@@ -64,3 +64,16 @@ def test_every_preset_and_config_file_names_declared_parameters():
             from dataclasses import replace
 
             GraphRunner(replace(exp, controller=controller), ROOT / 'unused').check_parameters(1.0)
+
+
+def test_the_offline_loop_refuses_an_undeclared_override_too():
+    """`cardiac suite --set ...` runs the offline loop: the same check as the graph (exit 2)."""
+    from dataclasses import replace
+
+    from heart_tracking_bringup.offline import run_offline
+
+    exp = replace(load_preset('short'), duration=0.5).with_overrides(
+        ['output_regulator.observer_decay_rate=3.0']
+    )
+    with pytest.raises(ExperimentError, match="declares no parameter 'observer_decay_rate'; did you mean"):
+        run_offline(exp)
