@@ -35,7 +35,10 @@ def generate_launch_description() -> LaunchDescription:
         [
             *(
                 DeclareLaunchArgument(
-                    a.name, default_value=a.default, description=a.description, choices=a.choices
+                    a.name,
+                    default_value=a.default,
+                    description=a.description,
+                    choices=list(a.choices) if a.choices else None,
                 )
                 for a in PASSED
             ),
