@@ -29,6 +29,7 @@ setup(
         'console_scripts': [
             'cardiac = heart_tracking_bringup.cardiac:main',
             'bag_recorder = heart_tracking_bringup.bag_recorder:main',
+            'bag_player = heart_tracking_bringup.bag_player:main',
             'estimate_fault_injector = heart_tracking_bringup.estimate_fault_injector:main',
             'fault_relay = heart_tracking_bringup.fault_relay:main',
         ],

@@ -14,11 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 import sys
-import time
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from rosbags.rosbag2 import Reader
 
 
 class BagError(ValueError):
@@ -123,10 +121,10 @@ def play(
     loop: bool = False,
     clock: float = 0.0,
 ) -> int:
-    """Republish ``path`` as ``ros2 bag play`` does: each message's recorded bytes at the pace of
-    its log time, scaled by ``rate``; ``loop`` plays it again until Ctrl-C / SIGTERM; ``clock``
-    [Hz] > 0 also publishes /clock (rosgraph_msgs/Clock) at the bag's log time, that often, as
-    ``ros2 bag play --clock`` does. Ctrl-C and SIGTERM end it quietly (exit 0)."""
+    """``cardiac bag play``: the ``bag_player`` node run as ``ros2 bag play`` runs: each message's
+    recorded bytes at the pace of its log time x ``rate``, ``loop`` until Ctrl-C / SIGTERM,
+    ``clock`` [Hz] > 0 also the bag's time on /clock; exits 0 after the last message (or on
+    Ctrl-C / SIGTERM), 2 for a bad bag or option."""
     if not path.exists():
         print(f'cardiac bag play: bag {path} does not exist', file=sys.stderr)
         return 2
@@ -136,50 +134,17 @@ def play(
     if not clock >= 0.0:
         print(f'cardiac bag play: --clock must be >= 0 Hz, got {clock}', file=sys.stderr)
         return 2
-    import rclpy
-    from rosgraph_msgs.msg import Clock
+    from .bag_player import main as player_main
 
-    from tracking_common_pkg import topics as graph_topics
-
-    from .topic_tools import _run_tool, message_class
-
-    def body(node) -> int:
-        with Reader(path) as reader:
-            conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            publishers = {}
-            for conn in conns:
-                qos = graph_topics.TOPIC_QOS.get(conn.topic, graph_topics.STREAM_QOS)
-                publishers[conn.id] = node.create_publisher(message_class(conn.msgtype), conn.topic, qos)
-            clock_pub = node.create_publisher(Clock, '/clock', graph_topics.STREAM_QOS) if clock else None
-            clock_period_ns = int(1e9 / clock) if clock else 0
-            time.sleep(1.0)  # discovery
-            while True:
-                start_wall = time.monotonic()
-                start_log = None
-                next_clock_ns = None
-                count = 0
-                for conn, log_time, raw in reader.messages(connections=conns):
-                    if start_log is None:
-                        start_log = next_clock_ns = log_time
-                    due = start_wall + (log_time - start_log) * 1e-9 / rate
-                    while clock_pub is not None and next_clock_ns <= log_time:
-                        clock_due = start_wall + (next_clock_ns - start_log) * 1e-9 / rate
-                        if clock_due > time.monotonic():
-                            time.sleep(clock_due - time.monotonic())
-                        msg = Clock()
-                        msg.clock.sec, msg.clock.nanosec = divmod(int(next_clock_ns), 1_000_000_000)
-                        clock_pub.publish(msg)
-                        next_clock_ns += clock_period_ns
-                    delay = due - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                    publishers[conn.id].publish(bytes(raw))
-                    count += 1
-                print(f'cardiac bag play: {count} messages published', file=sys.stderr, flush=True)
-                if not loop:
-                    break
-            for pub in publishers.values():
-                pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
-        return 0
-
-    return _run_tool('cardiac_bag_play', body)
+    args = ['--ros-args', '-p', f'bag_path:={path}', '-p', f'rate:={float(rate)!r}']
+    args += [
+        '-p',
+        f'clock_rate:={float(clock)!r}',
+        '-p',
+        f'loop:={str(loop).lower()}',
+        '-p',
+        'exit_when_done:=true',
+    ]
+    if topics:
+        args += ['-p', f'topics:={",".join(topics)}']
+    return player_main(['cardiac_bag_play', *args])

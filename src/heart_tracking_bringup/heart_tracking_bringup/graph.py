@@ -32,6 +32,9 @@ from .experiment import (
 #: nodes"); each node is given those it declares.
 SHARED_PARAMETERS = ('lockstep', 'control_rate', 'estimator_cycle', 'estimate_latency')
 DEFAULT_BAG = 'benchmark_heart'
+#: With a bag player, robot_sim's 'auto' duration is the bag's less this [s]: it steps on the
+#: player's /clock, which stops with the last message (robot_sim starts a little after it).
+PLAYER_MARGIN_S = 0.5
 
 
 def bundled_bags_dir() -> Path:
@@ -77,11 +80,19 @@ class GraphSettings:
     estimate_latency: float = 0.01
     record: bool = True
     bag_out: str = ''
+    #: False: no heart_source; the user plays a heart bag (``ros2 bag play BAG --clock 1000`` or
+    #: ``cardiac bag play BAG --clock 1000``): wall clock, robot_sim on the player's /clock.
+    heart_source: bool = True
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ExperimentError(
                 f'controller must be one of {", ".join(CONTROLLERS)}, got {self.controller!r}'
+            )
+        if not self.heart_source and self.lockstep:
+            raise ExperimentError(
+                'heart_source:=false (a bag player feeds the graph) needs lockstep:=false: in lockstep '
+                'robot_sim is the time master and heart_source follows its /clock'
             )
 
 
@@ -96,10 +107,11 @@ class GraphNode:
     parameters: dict = field(default_factory=dict)
 
 
-def node_order(controller: str, *, record: bool = True) -> list[str]:
+def node_order(controller: str, *, record: bool = True, heart_source: bool = True) -> list[str]:
     """Start order (each node waits for its peers through its gates: order only saves time)."""
     names = ['bag_recorder'] if record else []
-    return [*names, 'frequency_estimator', controller, 'heart_source', 'robot_sim']
+    names += ['frequency_estimator', controller]
+    return [*names, 'heart_source', 'robot_sim'] if heart_source else [*names, 'robot_sim']
 
 
 def installed_config_dir() -> Path:
@@ -140,9 +152,11 @@ def node_parameters(node: str, settings: GraphSettings) -> dict[str, object]:
         params['scenario_path'] = ''
     if node == 'robot_sim':
         params['duration'] = float(settings.duration)
+        if not settings.heart_source:  # its stamps on the player's /clock: the heart bag's time
+            params['use_sim_time'] = True
     if node == 'bag_recorder':
         params['bag_path'] = str(settings.bag_out)
-        params['log_time'] = 'stamp' if settings.lockstep else 'receive'
+        params['log_time'] = 'stamp' if settings.lockstep or not settings.heart_source else 'receive'
     params.update(gating_parameters(settings.controller, with_recorder=settings.record).get(node, {}))
     return params
 
@@ -157,7 +171,9 @@ def graph_nodes(settings: GraphSettings) -> list[GraphNode]:
             params_files=tuple(params_files(node)),
             parameters=node_parameters(node, settings),
         )
-        for node in node_order(settings.controller, record=settings.record)
+        for node in node_order(
+            settings.controller, record=settings.record, heart_source=settings.heart_source
+        )
     ]
 
 
@@ -185,7 +201,8 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument(
         'duration',
         'auto',
-        "simulated seconds robot_sim runs [s]; 'auto' = the heart bag's duration; 0 = until stopped",
+        "simulated seconds robot_sim runs [s]; 'auto' = the heart bag's duration (0.5 s less with "
+        'heart_source:=false); 0 = until stopped',
     ),
     LaunchArgument('control_rate', '1000.0', 'robot_sim and controller rate [Hz]'),
     LaunchArgument(
@@ -195,6 +212,13 @@ LAUNCH_ARGUMENTS = (
         _BOOL,
     ),
     LaunchArgument('record', 'true', 'start bag_recorder (every topic to an MCAP bag)', _BOOL),
+    LaunchArgument(
+        'heart_source',
+        'true',
+        'false: no heart_source; play a heart bag yourself once the graph is up, '
+        '`ros2 bag play BAG --clock 1000` (needs lockstep:=false; robot_sim follows its /clock)',
+        _BOOL,
+    ),
     LaunchArgument(
         'bag_out',
         '',
@@ -233,8 +257,12 @@ def launch_settings(values: dict[str, str], cwd: str | os.PathLike | None = None
             f"launch argument 'bag': {args['bag']}: no such heart bag in {Path.cwd()} nor among the "
             f'bundled ones ({bundled_bags_dir()})'
         )
+    heart_source = _bool_argument('heart_source', args['heart_source'])
     try:
         duration = heart_bag_duration(bag) if args['duration'] == 'auto' else float(args['duration'])
+        if args['duration'] == 'auto' and not heart_source:
+            # robot_sim steps on the player's /clock, which stops with the bag's last message.
+            duration = max(duration - PLAYER_MARGIN_S, 0.0)
         rate = float(args['control_rate'])
     except ValueError as exc:
         raise ExperimentError(f'launch argument: {exc}') from None
@@ -246,6 +274,7 @@ def launch_settings(values: dict[str, str], cwd: str | os.PathLike | None = None
         control_rate=rate,
         lockstep=_bool_argument('lockstep', args['lockstep']),
         record=_bool_argument('record', args['record']),
+        heart_source=heart_source,
         bag_out=str(Path(cwd) / bag_out) if not Path(bag_out).is_absolute() else bag_out,
     )
 

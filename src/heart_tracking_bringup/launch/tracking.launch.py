@@ -2,11 +2,13 @@
 
 ``ros2 launch heart_tracking_bringup tracking.launch.py --show-args`` lists the arguments
 (``heart_tracking_bringup.graph.LAUNCH_ARGUMENTS``: controller, bag, duration, control_rate,
-lockstep, record, bag_out). Works from any directory: the default heart bag is the
+lockstep, record, bag_out, heart_source). Works from any directory: the default heart bag is the
 installed share/heart_motion_pkg/bags/benchmark_heart, the parameters the installed
 share/heart_tracking_bringup/config, and the recorder writes a fresh ``tracking_<date>-<time>``
 bag in the working directory. The nodes and their parameters come from
 ``heart_tracking_bringup.graph``, the description ``cardiac run`` uses too.
+``heart_source:=false lockstep:=false`` leaves heart_source out: play the heart bag yourself once
+the graph is up, ``ros2 bag play BAG --clock 1000`` (robot_sim follows its /clock).
 
 Every node has an ``OnProcessExit`` handler (``graph.exit_outcome``): robot_sim's exit 0 ends the
 run (``Shutdown``); any node's non-zero exit, or another node's exit before the shutdown, shuts

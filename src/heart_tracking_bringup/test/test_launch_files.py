@@ -207,3 +207,18 @@ def test_compare_launch_includes_tracking_with_every_argument_declared(load, tmp
     out = Path(args['bag_out'])
     assert out.name == 'computed_torque_pd' and out.parent.parent == tmp_path
     assert out.parent.name.startswith('compare_') and not out.exists()
+
+
+def test_tracking_launch_without_heart_source_puts_robot_sim_on_the_players_clock(load):
+    from heart_tracking_bringup.experiment import ExperimentError
+
+    _, declared, build = load('tracking.launch.py')
+    actions = build(Context(declared, {'heart_source': 'false', 'lockstep': 'false', 'bag': 'short_heart'}))
+    nodes = {a.name: a for a in actions if isinstance(a, Node)}
+    assert 'heart_source' not in nodes and len(nodes) == 4
+    robot = nodes['robot_sim'].parameters[-1]
+    assert robot['use_sim_time'] is True and robot['lockstep'] is False
+    assert 7.4 < robot['duration'] < 7.6  # the bag's 8 s less the player margin
+    assert nodes['bag_recorder'].parameters[-1]['log_time'] == 'stamp'
+    with pytest.raises(ExperimentError, match='needs lockstep:=false'):
+        build(Context(declared, {'heart_source': 'false'}))

@@ -178,12 +178,13 @@ class RobotSim(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        if self.get_parameter('use_sim_time').value:
-            raise ValueError(
-                f"{NODE_NAME}: parameter 'use_sim_time' must be false: robot_sim is the time master "
-                '(it publishes /clock in lockstep and runs on the wall clock otherwise)'
-            )
         self.params = declare_dataclass(self, RobotSimParams)
+        if self.get_parameter('use_sim_time').value and self.params.lockstep:
+            raise ValueError(
+                f"{NODE_NAME}: parameter 'use_sim_time' must be false in lockstep: robot_sim is the time "
+                'master (it publishes /clock); in wall-clock mode use_sim_time follows the /clock of a '
+                'bag player (ros2 bag play --clock) for its stamps'
+            )
         self.plant_params = declare_dataclass(self, PlantParams)
         self.phantom = declare_phantom_parameters(self)
         self.safety_params = declare_dataclass(self, SafetySupervisorParams, prefix='safety.')
