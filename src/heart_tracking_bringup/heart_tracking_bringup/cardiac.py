@@ -1,6 +1,6 @@
 """cardiac: run, record, compare and report beating-heart tracking experiments.
 
-Typical session (from the workspace root, after `. scripts/env.sh`):
+Typical session (from any directory, after `. scripts/env.sh` in the workspace):
 
   cardiac compare                          # both controllers on bags/benchmark_heart, table + report
   cardiac suite                            # every controller on every suite bag + the phantom, one table
@@ -9,7 +9,7 @@ Typical session (from the workspace root, after `. scripts/env.sh`):
   cardiac params output_regulator          # the parameters a node declares (names for --set)
   cardiac report runs/<timestamp>          # markdown + PNG figures from the recorded bags
   cardiac bag info runs/<timestamp>/output_regulator/bag
-  cardiac bag play bags/short_heart        # republish a bag at its recorded pace
+  cardiac bag play bags/short_heart        # republish a bag at its recorded pace (--rate, --loop, --clock)
   cardiac topic list | echo /heart/poi | hz /joint_states   # live graph (same ROS_DOMAIN_ID)
   cardiac import data.csv bags/my_heart --units mm --rate 257   # user data -> heart bag
   cardiac faults --fault kill_controller --controller output_regulator   # fault campaign
@@ -18,7 +18,10 @@ Every run starts heart_source, frequency_estimator, robot_sim, one controller an
 as separate processes over DDS (found through the ament index, as `ros2 run` does), on loopback
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and a fresh ROS_DOMAIN_ID unless you set one.
 Parameters: config/<node>.yaml and config/phantom.yaml, then the preset
-(config/experiments/<name>.yaml), then --set NODE.PARAM=VALUE. Lockstep (deterministic) by
+(config/experiments/<name>.yaml), then --set NODE.PARAM=VALUE; a name the node does not declare
+stops the run before it starts (exit 2, with the closest names; `cardiac params NODE` lists them).
+Works from any directory: relative paths are yours, bags not found there are the bundled ones
+(share/heart_motion_pkg/bags), outputs go to runs/... there. Lockstep (deterministic) by
 default; --wall-clock for latency measurements.
 
 Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node crashed or
