@@ -77,3 +77,21 @@ def test_the_offline_loop_refuses_an_undeclared_override_too():
     )
     with pytest.raises(ExperimentError, match="declares no parameter 'observer_decay_rate'; did you mean"):
         run_offline(exp)
+
+
+def test_every_suite_case_and_fault_names_declared_parameters():
+    from heart_tracking_bringup.experiment import resolve_path
+    from heart_tracking_bringup.fault_campaign import CampaignSettings, _experiment, selected
+    from heart_tracking_bringup.runner import GraphRunner
+    from heart_tracking_bringup.suite import load_suite
+
+    suite = load_suite('suite')
+    for case in suite.cases:
+        GraphRunner(suite.experiment(case, 1.0), ROOT / 'unused').check_parameters(1.0)
+    settings = CampaignSettings()
+    pairs = selected(None, None, settings)
+    for fault, controller in pairs:
+        exp = _experiment(fault, controller, resolve_path(settings.bag, 'bag'), settings)
+        runner = GraphRunner(exp, ROOT / 'unused', launches=fault.launches, extra_nodes=fault.extra_nodes)
+        runner.check_parameters(4.0)
+    assert len(suite.cases) >= 20 and len(pairs) >= 50
