@@ -4,6 +4,7 @@ Typical session (from the workspace root, after `. scripts/env.sh`):
 
   cardiac compare                          # both controllers on bags/benchmark_heart, table + report
   cardiac suite                            # every controller on every suite bag + the phantom, one table
+  cardiac sweep                            # bags x controllers x a gain grid on a Dask LocalCluster, cached
   cardiac run --controller mpc_controller  # one run, recorded to runs/<timestamp>/mpc_controller/bag
   cardiac run --preset short --set output_regulator.observer_decay_rate=3.0
   cardiac report runs/<timestamp>          # markdown + PNG figures from the recorded bags
@@ -132,7 +133,47 @@ def cmd_suite(args) -> int:
         overrides=tuple(args.set or ()),
         jobs=args.jobs,
         command=command,
+        cache_dir=Path(args.cache) if args.cache else None,
+        scheduler=args.scheduler,
     )
+
+
+def cmd_sweep(args) -> int:
+    import os
+
+    from .suite import load_suite
+    from .sweep import default_cache_dir, run_sweep, with_grid
+
+    suite = load_suite(args.sweep)
+    suite = with_grid(suite.select(_names(args.bags), _names(args.controllers)), args.grid or ())
+    if args.rate is not None:
+        suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
+    if args.graph:
+        suite = replace(suite, cases=tuple(replace(c, graph=True) for c in suite.cases))
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ExperimentError(f'--workers must be >= 1, got {workers}')
+    if args.scheduler and not args.scheduler.startswith(('tcp://', 'tls://', 'inproc://', 'ws://', 'wss://')):
+        raise ExperimentError(f'--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}')
+    out = Path(args.out) if args.out else Path('runs') / f'sweep-{_timestamp()}'
+    cache = None if args.no_cache else Path(args.cache) if args.cache else default_cache_dir()
+    command = (
+        'scripts/cardiac sweep ' + ' '.join(sys.argv[2:]) if sys.argv[1:2] == ['sweep'] else 'cardiac sweep'
+    )
+    code, _ = run_sweep(
+        suite,
+        out,
+        duration=args.duration,
+        overrides=tuple(args.set or ()),
+        cache_dir=cache,
+        scheduler=args.scheduler,
+        workers=workers,
+        host=args.host,
+        command=command.strip(),
+        strict=args.strict,
+        figures=not args.no_figures,
+    )
+    return code
 
 
 def cmd_faults(args) -> int:
@@ -279,7 +320,60 @@ def build_parser() -> argparse.ArgumentParser:
         help='override a node parameter in every case (repeatable)',
     )
     p.add_argument('--out', help='output directory (default: runs/suite-<UTC timestamp>)')
+    p.add_argument('--cache', help='reuse / store case results in this directory (default: no cache)')
+    p.add_argument('--scheduler', help='run the offline cases on the Dask cluster at tcp://HOST:PORT')
     p.set_defaults(func=cmd_suite)
+
+    p = sub.add_parser(
+        'sweep',
+        help='a grid of cases (bags x controllers x parameters) on a Dask cluster: table + figures',
+        description='Expands the sweep file (config/experiments/gain_sweep.yaml by default; '
+        'suite.yaml is the suite as a sweep) into cases, runs them through the offline core loop on a '
+        'Dask LocalCluster bound to 127.0.0.1 (or --scheduler tcp://HOST:PORT), reuses cached results '
+        '(keyed by the inputs, the bag content and the code version), prints the table grouped by '
+        'scenario and writes results.csv, table.txt/.md and figures to --out. A failing case is a row.',
+    )
+    p.add_argument(
+        '--sweep', default='gain_sweep', help='sweep file: a name in config/experiments/ or a .yaml'
+    )
+    p.add_argument('--bags', help='comma-separated scenarios (bag names) to run (default: all)')
+    p.add_argument('--controllers', help='comma-separated controllers to run (default: all)')
+    p.add_argument(
+        '--grid',
+        action='append',
+        metavar='NODE.PARAM=V1,V2',
+        help='add a grid axis, e.g. output_regulator.observer_decay_rate=2,3,4 (repeatable)',
+    )
+    p.add_argument('--duration', type=float, help="simulated seconds per case (default: the file's)")
+    p.add_argument('--rate', type=float, help="control rate [Hz] (default: the sweep file's)")
+    p.add_argument('--graph', action='store_true', help='run every case through the real ROS graph (slow)')
+    p.add_argument(
+        '--workers', type=int, help='LocalCluster worker processes (default: the cores; 1 = in process)'
+    )
+    p.add_argument(
+        '--scheduler', help='an existing Dask scheduler, tcp://HOST:PORT, instead of a LocalCluster'
+    )
+    p.add_argument(
+        '--host', default='127.0.0.1', help='address the LocalCluster binds to (default 127.0.0.1)'
+    )
+    p.add_argument(
+        '--cache', help='result cache directory (default $CARDIAC_CACHE_DIR or ~/.cache/cardiac/cases)'
+    )
+    p.add_argument('--no-cache', action='store_true', help='compute every case, store nothing')
+    p.add_argument(
+        '--set',
+        action='append',
+        metavar='NODE.PARAM=VALUE',
+        help='override a node parameter in every case (repeatable)',
+    )
+    p.add_argument(
+        '--strict',
+        action='store_true',
+        help='exit 6 if a case diverged or needed the supervisor, 3 if one failed',
+    )
+    p.add_argument('--no-figures', action='store_true', help='only the table and the CSV')
+    p.add_argument('--out', help='output directory (default: runs/sweep-<UTC timestamp>)')
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser(
         'faults',

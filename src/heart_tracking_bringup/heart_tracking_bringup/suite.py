@@ -58,10 +58,19 @@ class SuiteCase:
     controller: str
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     label: str = ''
+    #: The grid values of this case, ``(('node.parameter', value), ...)`` (``cardiac sweep``).
+    swept: tuple[tuple[str, Any], ...] = ()
+    #: Run through the real ROS graph (a spot check) instead of the offline core loop.
+    graph: bool = False
 
     @property
     def scenario(self) -> str:
         return self.label or self.bag.name
+
+    @property
+    def swept_text(self) -> str:
+        """The grid values as ``node.parameter=value, ...`` ('' when the case has none)."""
+        return ', '.join(f'{name}={value}' for name, value in self.swept)
 
 
 @dataclass(frozen=True)
@@ -109,31 +118,27 @@ class Suite:
         return exp.with_overrides(list(overrides))
 
 
-_CASE_KEYS = {'bag', 'controller', 'parameters', 'label'}
+_CASE_KEYS = {'bag', 'controller', 'parameters', 'label', 'graph'}
 
 
 def load_suite(name_or_path: str = 'suite') -> Suite:
-    """Read a suite file (module docstring); raises ``ExperimentError`` naming the file and key."""
+    """Read a suite or sweep file (module docstring, ``sweep.expand_cases``); raises
+    ``ExperimentError`` naming the file and key."""
+    from .sweep import expand_cases
+
     path = preset_path(name_or_path)
     base = load_preset(str(path))
     doc = yaml.safe_load(path.read_text())
-    spec = doc.get('suite')
+    key = 'sweep' if 'sweep' in doc else 'suite'
+    spec = doc.get(key)
     if not isinstance(spec, dict):
-        raise ExperimentError(f"{path}: expected a top-level 'suite:' mapping (bags, controllers, cases)")
-    unknown = sorted(set(spec) - {'bags', 'controllers', 'cases'})
-    if unknown:
-        raise ExperimentError(f'{path}: unknown suite key(s) {unknown} (known: bags, controllers, cases)')
-    cases: list[SuiteCase] = []
-    for bag in spec.get('bags') or []:
-        for controller in spec.get('controllers') or base.controllers:
-            cases.append(_case(path, {'bag': bag, 'controller': controller}))
-    cases += [_case(path, entry) for entry in spec.get('cases') or []]
-    if not cases:
-        raise ExperimentError(f'{path}: the suite has no case (give suite.bags or suite.cases)')
-    return Suite(base, tuple(cases), path)
+        raise ExperimentError(
+            f"{path}: expected a top-level 'sweep:' or 'suite:' mapping (bags, controllers, grid, cases)"
+        )
+    return Suite(base, expand_cases(spec, base, path), path)
 
 
-def _case(path: Path, entry: Any) -> SuiteCase:
+def _case(path: Path, entry: Any, swept: tuple[tuple[str, Any], ...] = ()) -> SuiteCase:
     if not isinstance(entry, dict) or 'bag' not in entry or 'controller' not in entry:
         raise ExperimentError(f'{path}: a case needs bag and controller, got {entry!r}')
     unknown = sorted(set(entry) - _CASE_KEYS)
@@ -149,7 +154,11 @@ def _case(path: Path, entry: Any) -> SuiteCase:
     parameters = entry.get('parameters') or {}
     if not isinstance(parameters, dict) or not all(isinstance(v, dict) for v in parameters.values()):
         raise ExperimentError(f'{path}: case parameters must map nodes to mappings, got {parameters!r}')
-    return SuiteCase(bag, entry['controller'], parameters, str(entry.get('label') or ''))
+    if not isinstance(entry.get('graph', False), bool):
+        raise ExperimentError(f'{path}: case graph must be true or false, got {entry["graph"]!r}')
+    return SuiteCase(
+        bag, entry['controller'], parameters, str(entry.get('label') or ''), swept, bool(entry.get('graph'))
+    )
 
 
 @dataclass
@@ -343,11 +352,6 @@ def write_outputs(results: list[CaseResult], out: Path, header: str) -> None:
             writer.writerow(csv_row(r))
 
 
-def _offline_job(args) -> CaseResult:
-    suite, case, duration, overrides = args
-    return run_case_offline(suite, case, duration, overrides)
-
-
 def run_suite(
     suite: Suite,
     out: Path,
@@ -357,72 +361,66 @@ def run_suite(
     overrides=(),
     jobs: int = 1,
     command: str = 'cardiac suite',
+    cache_dir: Path | None = None,
+    scheduler: str | None = None,
 ) -> int:
-    """Run every case, print and write the table (module docstring); returns the exit code."""
+    """Run every case, print and write the table (module docstring); returns the exit code.
+
+    The suite is a preset of ``cardiac sweep`` (``sweep.run_cases``): ``jobs`` > 1 runs the
+    offline cases on a Dask LocalCluster of that many processes (127.0.0.1), ``cache_dir``
+    reuses results whose inputs and code are unchanged (None: no cache)."""
+    from .sweep import Cache, format_grouped, run_cases, write_sweep_outputs
+
     start = time.perf_counter()
     mode = 'the ROS graph' if graph else 'the offline core loop'
     print(
         f'cardiac suite: {len(suite.cases)} cases from {suite.path} through {mode} -> {out}', file=sys.stderr
     )
-    results: list[CaseResult] = []
     if graph:
-        for case in suite.cases:
-            result, run = run_case_graph(
-                suite, case, out / case.scenario / case.controller, duration, overrides
-            )
-            print(run.message, file=sys.stderr)
-            if result is None:
-                print(
-                    f'cardiac suite: {case.scenario} / {case.controller} failed (exit {run.exit_code})',
-                    file=sys.stderr,
-                )
-                return run.exit_code or EXIT_GRAPH_FAILED
-            results.append(result)
-    else:
-        work = [(suite, case, duration, tuple(overrides)) for case in suite.cases]
-        if jobs > 1:
-            from concurrent.futures import ProcessPoolExecutor
-
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                results = list(pool.map(_offline_job, work))
-        else:
-            for item in work:
-                results.append(_offline_job(item))
-                r = results[-1]
-                print(
-                    f'  {r.case.scenario} / {r.case.controller}: {r.scores.tracking.rms_after_mm:.3f} mm RMS after '
-                    f'{suite.base.transient_s:g} s ({r.duration_s:g} s in {r.wall_s:.1f} s)',
-                    file=sys.stderr,
-                )
+        suite = replace(suite, cases=tuple(replace(c, graph=True) for c in suite.cases))
+    records = run_cases(
+        suite,
+        out,
+        duration=duration,
+        overrides=tuple(overrides),
+        cache=Cache(cache_dir),
+        scheduler=scheduler,
+        workers=jobs,
+    )
     wall = time.perf_counter() - start
     header = (
-        f'`{command}`: {len(results)} cases through {mode}, {wall:.0f} s wall. Tracking error after '
+        f'`{command}`: {len(records)} cases through {mode}, {wall:.0f} s wall. Tracking error after '
         f't = {suite.base.transient_s:g} s against the truth (synthetic bags) or the measured POI '
         f'(recordings: no noise-free truth); tau_dyn = RMS of tau - N(theta); estimator error vs the '
         f"true instantaneous frequency; safety events = robot_sim's safety supervisor had to act "
         f'(the tip was brought to rest in its envelope); diverged = non-finite or RMS after > '
         f'{DIVERGED_RMS_MM:g} mm.'
     )
-    write_outputs(results, out, header)
+    write_sweep_outputs(records, out, header, figures=False)
     print(header)
-    print(format_suite_table(results))
+    print(format_grouped(records))
     print('\nMarkdown (ready to paste):\n')
-    print(format_suite_table(results, markdown=True))
+    print(format_grouped(records, markdown=True))
     print(f'\ntable, markdown and CSV: {out}', file=sys.stderr)
-    diverged = [r for r in results if r.diverged]
+    failed = [r for r in records if r['status'] != 'ok']
+    for r in failed:
+        print(f'cardiac suite: {r["scenario"]} / {r["controller"]}: {r["status"]}', file=sys.stderr)
+    diverged = [r for r in records if str(r['diverged']) == 'True']
     for r in diverged:
         print(
-            f'cardiac suite: {r.case.controller} diverged on {r.case.scenario} '
-            f'({r.scores.tracking.rms_after_mm:.3g} mm RMS after the transient)',
+            f'cardiac suite: {r["controller"]} diverged on {r["scenario"]} '
+            f'({float(r["rms_after_mm"]):.3g} mm RMS after the transient)',
             file=sys.stderr,
         )
-    supervised = [r for r in results if r.safety_events and not r.diverged]
+    supervised = [r for r in records if r['status'] == 'ok' and int(r['safety_events']) and r not in diverged]
     for r in supervised:
         print(
-            f'cardiac suite: the safety supervisor had to act for {r.case.controller} on '
-            f'{r.case.scenario} ({r.safety_events} event(s))',
+            f'cardiac suite: the safety supervisor had to act for {r["controller"]} on '
+            f'{r["scenario"]} ({r["safety_events"]} event(s))',
             file=sys.stderr,
         )
+    if failed:
+        return EXIT_GRAPH_FAILED
     return EXIT_DIVERGED if diverged or supervised else 0
 
 
