@@ -21,9 +21,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+import functools
 import importlib
+import math
 from pathlib import Path
 import tempfile
+import time
 from types import SimpleNamespace
 from typing import Any
 
@@ -200,12 +203,40 @@ def build_supervisor(values: Mapping[str, Any], phantom: PhantomParams, control_
     return SafetySupervisor(params, phantom, control_rate) if params.enabled else None
 
 
+def _file_stamp(path: str) -> tuple[tuple[str, int, int], ...]:
+    """(name, size, mtime) of a bag's files or of a scenario file: a changed input misses the memo."""
+    if not path:
+        return ()
+    root = Path(path)
+    files = (
+        sorted(p for p in root.iterdir() if p.is_file()) if root.is_dir() else [root] if root.exists() else []
+    )
+    return tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in files)
+
+
+@functools.lru_cache(maxsize=8)
+def _stream(bag_path: str, scenario_path: str, rest: tuple[float, ...], stamp: tuple) -> SourceStream:
+    stream = source_stream(bag_path, scenario_path, rest)
+    for array in (stream.stamps_ns, stream.positions, stream.truth_positions, stream.truth_frequencies):
+        if array is not None:
+            array.flags.writeable = False  # shared by every case of this process: read only
+    return stream
+
+
 def build_source(values: Mapping[str, Any]) -> SourceStream:
-    """What heart_source publishes."""
+    """What heart_source publishes (memoized per process by the bag's or scenario's file stamps:
+    a sweep's worker reads each heart once, not once per case)."""
     from heart_motion_pkg.heart_source import HeartSourceParams
 
     _, params = build_dataclass(HeartSourceParams, values)
-    return source_stream(params.bag_path, params.scenario_path, params.rest_position)
+    rest = tuple(float(v) for v in params.rest_position)
+    stamp = (_file_stamp(params.bag_path), _file_stamp(params.scenario_path))
+    return _stream(params.bag_path, params.scenario_path, rest, stamp)
+
+
+@functools.lru_cache(maxsize=32)
+def _bag_duration(bag: Path, stamp: tuple) -> float:
+    return heart_bag_duration(bag)
 
 
 @dataclass
@@ -218,6 +249,8 @@ class OfflineRun:
     result: LoopResult
     phantom: PhantomParams
     controller_params: Any
+    #: wall time of ``run_lockstep`` alone [s] (the rest: parameters, cores, the heart's stream).
+    loop_wall_s: float = math.nan
 
 
 def run_offline(experiment: Experiment) -> OfflineRun:
@@ -225,7 +258,7 @@ def run_offline(experiment: Experiment) -> OfflineRun:
     a bad bag or parameter (the graph would exit 2 for the same)."""
     if not experiment.lockstep:
         raise ExperimentError('the offline loop is the lockstep graph; wall-clock runs need the graph')
-    bag_duration = heart_bag_duration(experiment.bag)
+    bag_duration = _bag_duration(experiment.bag, _file_stamp(str(experiment.bag)))
     duration = experiment.duration if experiment.duration > 0.0 else bag_duration
     with tempfile.TemporaryDirectory(prefix='cardiac_offline_') as tmp:
         runner = GraphRunner(experiment, Path(tmp))  # for its parameter sources only; never run
@@ -243,10 +276,12 @@ def run_offline(experiment: Experiment) -> OfflineRun:
     config = LoopConfig(
         control_rate=node_params.control_rate, duration_s=duration, schedule=node_params.schedule
     )
+    start = time.perf_counter()
     result = run_lockstep(
         stream.stamps_ns, stream.positions, core, plant, estimator, config, phantom, supervisor=supervisor
     )
-    return OfflineRun(experiment, duration, stream, result, phantom, params)
+    loop_wall = time.perf_counter() - start
+    return OfflineRun(experiment, duration, stream, result, phantom, params, loop_wall)
 
 
 __all__ = [
