@@ -224,7 +224,10 @@ class PreviousCyclePredictor:
         t, y = t[lo:hi], y[lo:hi]
         if w > 1 and hi - lo >= w:
             kernel = np.full(w, 1.0 / w)
-            y = np.column_stack([np.convolve(y[:, i], kernel, mode='valid') for i in range(3)])
+            smoothed = np.empty((y.shape[0] - w + 1, 3))
+            for i in range(3):
+                smoothed[:, i] = np.convolve(y[:, i], kernel, mode='valid')
+            y = smoothed
             t = t[half : t.size - half]
         return cubic_hermite(t, y, t_query)
 
@@ -260,7 +263,8 @@ class PreviousCyclePredictor:
         m = min(self.params.offset_samples, self._end - self._start)
         t_last = self._t[self._end - m : self._end]
         past = self._interp(np.concatenate((t_query - n_periods * period, t_last - period)), smooth=True)
-        offset = np.mean(self._y[self._end - m : self._end] - past[t_query.size :], axis=0)
+        # = np.mean(..., axis=0): the sum over the m rows divided by m, the same numbers
+        offset = (self._y[self._end - m : self._end] - past[t_query.size :]).sum(axis=0) / m
         return past[: t_query.size] + offset, status
 
 
@@ -275,8 +279,8 @@ def cubic_hermite(t: np.ndarray, y: np.ndarray, t_query: np.ndarray) -> np.ndarr
     slope[1:-1] = (y[2:] - y[:-2]) / (t[2:] - t[:-2])[:, None]
     slope[0] = (y[1] - y[0]) / (t[1] - t[0])
     slope[-1] = (y[-1] - y[-2]) / (t[-1] - t[-2])
-    tq = np.clip(t_query, t[0], t[-1])
-    i = np.clip(np.searchsorted(t, tq, side='right') - 1, 0, n - 2)
+    tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
+    i = np.minimum(np.maximum(np.searchsorted(t, tq, side='right') - 1, 0), n - 2)
     h = (t[i + 1] - t[i])[:, None]
     s = ((tq - t[i]) / h[:, 0])[:, None]
     s2, s3 = s * s, s * s * s

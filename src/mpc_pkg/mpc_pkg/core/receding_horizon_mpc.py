@@ -140,6 +140,11 @@ class RecedingHorizonMpc:
         self._det_scale = robot.l1 * robot.l1 * robot.l2
         self.torque_limits = limits
         self.matrices = horizon_matrices(params)
+        # Per-step constants (hot path): the prediction offsets [0, steps] and the clip bounds.
+        self._query_offsets = np.concatenate(([0.0], self.matrices.steps))
+        self._steps_column = self.matrices.steps[:, None]
+        self._gain_previous_column = self.matrices.gain_previous[:, None]
+        self._neg_limits = -limits
         self.predictor = PreviousCyclePredictor(params.predictor)
         self._counters = dict.fromkeys(COUNTER_NAMES, 0)
         self._previous_acceleration = np.zeros(3)
@@ -181,7 +186,7 @@ class RecedingHorizonMpc:
             )
         self._last_theta = theta
 
-        times = t_k + np.concatenate(([0.0], self.matrices.steps))
+        times = t_k + self._query_offsets
         prediction, status = self.predictor.predict(times)
         self._counters[f'steps_{status}'] += 1
         if status != self.status and status != PREVIOUS_CYCLE:
@@ -194,7 +199,7 @@ class RecedingHorizonMpc:
         p0 = forward_kinematics(theta, self.robot)
         jac = jacobian(theta, self.robot)
         # Singular where |det J| = l1 l2 |r cos(t2 - t3)| vanishes; the scale is det J(0) = l1^2 l2.
-        det = np.linalg.det(jac)
+        det = _det3(jac)
         if not abs(det) > SINGULARITY_TOLERANCE * self._det_scale:
             self._counters['singular_model_steps'] += 1
             return self._safe(
@@ -219,9 +224,9 @@ class RecedingHorizonMpc:
         )
 
         m = self.matrices
-        free = p0 + np.outer(m.steps, v0)
-        moves = m.gain_reference @ (reference_path[1:] - free) + np.outer(
-            m.gain_previous, self._previous_acceleration
+        free = p0 + self._steps_column * v0  # = np.outer(m.steps, v0), the same numbers
+        moves = m.gain_reference @ (reference_path[1:] - free) + (
+            self._gain_previous_column * self._previous_acceleration
         )
         torques = moves @ b.T + c
         limits = self.torque_limits
@@ -242,7 +247,8 @@ class RecedingHorizonMpc:
             return self._safe(theta, 'non_finite_torque', f'non-finite torque computed at t={t_k:.6f} s')
         self._clear_condition('non_finite_state')
         self._previous_acceleration = acceleration
-        return ControlOutput(tau=np.clip(tau, -limits, limits), reference=reference)
+        # = np.clip(tau, -limits, limits), without its per-call dispatch cost
+        return ControlOutput(tau=np.minimum(np.maximum(tau, self._neg_limits), limits), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
     def _apply_estimate(self, estimate: FrequencyEstimate) -> None:
@@ -325,6 +331,13 @@ class RecedingHorizonMpc:
 
     def _clear_condition(self, key: str) -> None:
         self._conditions.discard(key)
+
+
+def _det3(a: np.ndarray) -> float:
+    """Determinant of a 3x3 matrix by cofactors (the singularity test's figure; np.linalg.det
+    costs more than the rest of the test on a 3x3)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+    return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
 __all__ = [

@@ -66,6 +66,7 @@ class ControllerInputSync:
         self._heart_positions: deque[np.ndarray] = deque()
         self._last_heart_ns: int | None = None
         self._end_of_data_ns: int | None = None
+        self._end_boundary: tuple[int, int] | None = None  # (end of data, its last boundary)
         self._estimates: dict[int, FrequencyEstimate] = {}  # boundary index -> estimate
         self._next_estimate_index = 1
         self._joint_states: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
@@ -160,9 +161,12 @@ class ControllerInputSync:
 
     def _due_estimate_indices(self, t_ns: int) -> range:
         last = self._schedule.due_index(t_ns)
-        if self._end_of_data_ns is not None:
-            # No estimate exists for a boundary after the last sample.
-            last = min(last, self._schedule.last_boundary_at_or_before(self._end_of_data_ns))
+        end = self._end_of_data_ns
+        if end is not None:
+            # No estimate exists for a boundary after the last sample (memoized: asked every step).
+            if self._end_boundary is None or self._end_boundary[0] != end:
+                self._end_boundary = (end, self._schedule.last_boundary_at_or_before(end))
+            last = min(last, self._end_boundary[1])
         return range(self._next_estimate_index, last + 1)
 
     def waiting_for(self) -> str:

@@ -34,7 +34,7 @@ import numpy as np
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
 from robot_sim_pkg.core.safety_supervisor import SafetySupervisor
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
-from tracking_common_pkg.core.timing import EstimateSchedule, step_stamp_ns
+from tracking_common_pkg.core.timing import EstimateSchedule, seconds_to_ns, step_stamp_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
 from .controller_protocol import TrackingController
@@ -199,6 +199,8 @@ def run_lockstep(
     estimates: list[FrequencyEstimate] = []
     fed = 0  # samples handed to the estimator so far
     next_boundary = 1
+    next_boundary_ns = schedule.boundary_ns(next_boundary)
+    latency_ns = seconds_to_ns(schedule.latency_s)
     safe_commands = 0
     for k in range(n_steps):
         t_k = step_stamp_ns(k, config.control_rate)
@@ -206,9 +208,10 @@ def run_lockstep(
         theta = np.array(theta, dtype=float)
         dtheta = np.array(dtheta, dtype=float)
         sync.add_joint_state(t_k, theta, dtheta)
-        due = min(schedule.due_index(t_k), last_boundary)
-        while next_boundary <= due:
-            boundary_ns = schedule.boundary_ns(next_boundary)
+        # Boundaries due at t_k: n <= last_boundary with boundary_ns(n) <= t_k - latency, i.e.
+        # n <= min(schedule.due_index(t_k), last_boundary), without the search every step.
+        while next_boundary <= last_boundary and next_boundary_ns <= t_k - latency_ns:
+            boundary_ns = next_boundary_ns
             upto = int(np.searchsorted(stamps, boundary_ns, side='right'))
             if upto > fed:
                 estimator.add_samples(stamps[fed:upto], positions[fed:upto])
@@ -217,6 +220,7 @@ def run_lockstep(
             sync.add_estimate(estimate)
             estimates.append(estimate)
             next_boundary += 1
+            next_boundary_ns = schedule.boundary_ns(next_boundary)
         inputs = sync.next_step()
         if inputs is None:  # cannot happen with all inputs present; guard the contract
             raise RuntimeError(f'run_lockstep: step {k} not ready: {sync.waiting_for()}')
