@@ -5,8 +5,9 @@
 
 Each case is ``heart_tracking_bringup.offline.run_offline`` (the graph's parameters, the real
 frequency estimator, robot_sim's plant and safety supervisor in the loop; equal to the lockstep
-graph to 1e-9 m), run twice in this process. Prints per controller, as real-time factors
-(simulated s / wall s, one core):
+graph to 1e-9 m), run 1 + ``--repeat`` times in this process. Prints per controller, as
+real-time factors per core (simulated s / CPU s of this process: steady on a shared machine,
+where wall time is not; the best of the runs):
 
 * loop: ``run_lockstep`` alone (the estimator, controller, supervisor and plant cores);
 * case, cold: the whole case with the heart bag read (the first case of a bag on a worker);
@@ -34,6 +35,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per case')
     parser.add_argument('--controllers', default=','.join(CONTROLLERS), help='comma-separated')
+    parser.add_argument('--repeat', type=int, default=2, help='warm runs per controller (the best counts)')
     args = parser.parse_args(argv)
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     from heart_tracking_bringup import offline
@@ -47,12 +49,12 @@ def main(argv=None) -> int:
     loop_walls: list[float] = []
     run_lockstep = offline.run_lockstep
 
-    def timed(*a, **k):  # the loop's own wall time (also on code without OfflineRun.loop_wall_s)
-        start = time.perf_counter()
+    def timed(*a, **k):  # the loop's own CPU time (also on code without OfflineRun.loop_wall_s)
+        start = time.process_time()
         try:
             return run_lockstep(*a, **k)
         finally:
-            loop_walls.append(time.perf_counter() - start)
+            loop_walls.append(time.process_time() - start)
 
     offline.run_lockstep = timed
     for controller in args.controllers.split(','):
@@ -61,12 +63,13 @@ def main(argv=None) -> int:
             if hasattr(offline, memo):
                 getattr(offline, memo).cache_clear()
         walls = []
-        for _ in range(2):
-            start = time.perf_counter()
+        for _ in range(1 + args.repeat):
+            start = time.process_time()
             offline.run_offline(exp)
-            walls.append((time.perf_counter() - start, loop_walls[-1]))
-        (cold, loop_cold), (warm, loop_warm) = walls
-        loop = min(loop_cold, loop_warm)
+            walls.append((time.process_time() - start, loop_walls[-1]))
+        cold = walls[0][0]
+        warm = min(w for w, _ in walls[1:])
+        loop = min(w for _, w in walls)
         print(
             f'offline loop  {controller:18s}  loop RTF {args.duration / loop:5.2f}x   case RTF cold '
             f'{args.duration / cold:5.2f}x, warm {args.duration / warm:5.2f}x   ({args.duration:g} s: '

@@ -281,14 +281,17 @@ def cubic_hermite(t: np.ndarray, y: np.ndarray, t_query: np.ndarray) -> np.ndarr
     slope[-1] = (y[-1] - y[-2]) / (t[-1] - t[-2])
     tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
     i = np.minimum(np.maximum(np.searchsorted(t, tq, side='right') - 1, 0), n - 2)
-    h = (t[i + 1] - t[i])[:, None]
-    s = ((tq - t[i]) / h[:, 0])[:, None]
+    j = i + 1
+    t_i = t[i]
+    h_flat = t[j] - t_i
+    h = h_flat[:, None]
+    s = ((tq - t_i) / h_flat)[:, None]
     s2, s3 = s * s, s * s * s
     return (
         (2 * s3 - 3 * s2 + 1) * y[i]
         + (s3 - 2 * s2 + s) * h * slope[i]
-        + (-2 * s3 + 3 * s2) * y[i + 1]
-        + (s3 - s2) * h * slope[i + 1]
+        + (-2 * s3 + 3 * s2) * y[j]
+        + (s3 - s2) * h * slope[j]
     )
 
 

@@ -214,7 +214,7 @@ class RecedingHorizonMpc:
         else:
             reference_path = prediction
             reference = prediction[0]
-        jac_inv = np.linalg.inv(jac)
+        jac_inv = _inv3(jac)  # not singular: tested above
         v0 = jac @ dtheta
         mass = inertia_matrix(theta, self.robot)
         b = mass @ jac_inv  # tau = B a + c
@@ -331,6 +331,17 @@ class RecedingHorizonMpc:
 
     def _clear_condition(self, key: str) -> None:
         self._conditions.discard(key)
+
+
+try:  # np.linalg.inv's own kernel (the same LAPACK solve, the same numbers) without its wrapper's
+    # checks and error-state switching, which cost 3-4 times the 3x3 inversion itself
+    from numpy.linalg import _umath_linalg
+
+    def _inv3(a: np.ndarray) -> np.ndarray:
+        """Inverse of a non-singular 3x3 matrix (the caller has tested it)."""
+        return _umath_linalg.inv(a, signature='d->d')
+except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
+    _inv3 = np.linalg.inv
 
 
 def _det3(a: np.ndarray) -> float:
