@@ -37,7 +37,8 @@ spot checks of the offline figures over DDS: always run, never cached (their run
 are ``<out>/<scenario>/<controller>/[<key[:8]>/]``).
 
 Output (``--out``): ``table.txt`` / ``table.md`` (grouped by scenario), ``results.csv`` (one row
-per case: the suite's columns plus ``swept``, ``status``, ``cache``, ``key``), and figures
+per case: the suite's columns plus ``swept`` (text), ``swept_values`` (JSON), ``status``,
+``cache`` (hit or new), ``key``), and figures
 ``error_by_scenario.png`` and ``error_vs_<parameter>.png`` per swept parameter.
 """
 
@@ -86,10 +87,10 @@ CODE_PACKAGES = (
     'tracking_controller_pkg',
 )
 SWEEP_KEYS = {'bags', 'controllers', 'grid', 'cases'}
-RECORD_FIELDS = [*CSV_FIELDS, 'frequency_truth', 'swept', 'status', 'cache', 'key']
+RECORD_FIELDS = [*CSV_FIELDS, 'frequency_truth', 'swept', 'swept_values', 'status', 'cache', 'key']
 TABLE_HEAD = [*HEAD, 'swept', 'status']
 #: Bump when the record's layout changes (old cache entries then miss).
-RECORD_VERSION = 1
+RECORD_VERSION = 2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,6 +284,7 @@ def _base_record(case: SuiteCase, run: str) -> dict[str, Any]:
         scored_against='-',
         parameters=json.dumps(case.parameters, sort_keys=True),
         swept=case.swept_text,
+        swept_values=json.dumps(dict(case.swept), sort_keys=True, default=str),
         frequency_truth=False,
         safety_events=0,
         diverged=False,
@@ -408,6 +410,7 @@ def run_cases(
             # The label, bag path and swept text are presentation: take them from this sweep.
             hit = dict(hit, cache='hit', scenario=suite.cases[i].scenario, bag=str(suite.cases[i].bag))
             hit['swept'] = suite.cases[i].swept_text
+            hit['swept_values'] = json.dumps(dict(suite.cases[i].swept), sort_keys=True, default=str)
             records[i] = hit
         else:
             todo.append(i)
@@ -604,9 +607,11 @@ def write_figures(records: list[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def _swept(record: Mapping[str, Any]) -> dict[str, Any]:
-    text = str(record.get('swept') or '')
-    pairs = [item.split('=', 1) for item in text.split(', ') if '=' in item]
-    return {name: value for name, value in pairs}
+    try:
+        values = json.loads(str(record.get('swept_values') or '{}'))
+    except ValueError:
+        return {}
+    return values if isinstance(values, dict) else {}
 
 
 def write_sweep_outputs(records: list[dict[str, Any]], out: Path, header: str, figures: bool = True) -> None:
