@@ -6,6 +6,8 @@ config/experiments/suite.yaml)::
 
     sweep:
       bags: [bags/short_heart, ...]          # every bag ...
+      scenarios: [config/scenarios/x.yaml]   # ... and every synthesized scenario x seed ...
+      seeds: [1, 2, 3]                       #     (default: the scenario's own seed)
       controllers: [output_regulator, ...]   # ... x every controller (default: the base's)
       grid:                                  # ... x the product of the axes that apply to it
         output_regulator.observer_decay_rate: [2.0, 3.0]
@@ -86,7 +88,7 @@ CODE_PACKAGES = (
     'tracking_common_pkg',
     'tracking_controller_pkg',
 )
-SWEEP_KEYS = {'bags', 'controllers', 'grid', 'cases'}
+SWEEP_KEYS = {'bags', 'scenarios', 'seeds', 'controllers', 'grid', 'cases'}
 RECORD_FIELDS = [*CSV_FIELDS, 'frequency_truth', 'swept', 'swept_values', 'status', 'cache', 'key']
 TABLE_HEAD = [*HEAD, 'swept', 'status']
 #: Bump when the record's layout changes (old cache entries then miss).
@@ -127,21 +129,83 @@ def expand_cases(spec: Mapping[str, Any], base: Experiment, path: Path) -> tuple
         raise ExperimentError(f'{path}: unknown sweep key(s) {unknown} (known: {sorted(SWEEP_KEYS)})')
     axes = _axes(path, spec.get('grid'))
     controllers = spec.get('controllers') or base.controllers
+    # Hearts: replayed bags, then synthesized scenarios, one heart per seed.
+    hearts: list[tuple[Any, dict[str, dict[str, Any]], str]] = [
+        (bag, {}, '') for bag in spec.get('bags') or []
+    ]
+    hearts += _scenario_hearts(path, spec, base)
     cases: list[SuiteCase] = []
-    for bag in spec.get('bags') or []:
+    for bag, heart_parameters, label in hearts:
         for controller in controllers:
             mine = [(n, p, v) for n, p, v in axes if n == controller or n not in CONTROLLERS]
             for combo in itertools.product(*(values for _, _, values in mine)):
-                parameters: dict[str, dict[str, Any]] = {}
+                parameters: dict[str, dict[str, Any]] = {n: dict(v) for n, v in heart_parameters.items()}
                 for (node, param, _), value in zip(mine, combo, strict=True):
                     parameters.setdefault(node, {})[param] = value
                 swept = tuple((f'{n}.{p}', value) for (n, p, _), value in zip(mine, combo, strict=True))
-                entry = {'bag': bag, 'controller': controller, 'parameters': parameters}
+                entry = {'bag': bag, 'controller': controller, 'parameters': parameters, 'label': label}
                 cases.append(_case(path, entry, swept))
     cases += [_case(path, entry) for entry in spec.get('cases') or []]
     if not cases:
         raise ExperimentError(f'{path}: the sweep has no case (give bags or cases)')
     return tuple(cases)
+
+
+def scenario_dir() -> Path:
+    """Where seeded scenario files are written: $CARDIAC_SCENARIO_DIR, else ~/.cache/cardiac/scenarios."""
+    env = os.environ.get('CARDIAC_SCENARIO_DIR')
+    return Path(env) if env else Path.home() / '.cache' / 'cardiac' / 'scenarios'
+
+
+def seeded_scenario(scenario: Path, seed: int | None) -> Path:
+    """``scenario`` (a config/scenarios file) with its ``scenario.seed`` replaced, written under
+    ``scenario_dir()`` with its content's hash in the name (so a case key covers the content)."""
+    import yaml
+
+    doc = yaml.safe_load(scenario.read_text())
+    if not isinstance(doc, dict) or not isinstance(doc.get('scenario'), dict):
+        raise ExperimentError(f"{scenario}: expected a top-level 'scenario:' mapping")
+    if seed is not None:
+        doc['scenario']['seed'] = int(seed)
+    text = yaml.safe_dump(doc, sort_keys=False)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    out = scenario_dir() / f'{scenario.stem}-seed{doc["scenario"].get("seed")}-{digest}.yaml'
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(f'.tmp{os.getpid()}')
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    return out
+
+
+def _scenario_hearts(path: Path, spec: Mapping[str, Any], base: Experiment):
+    """(bag, heart_source parameters, label) per scenario x seed: heart_source synthesizes the
+    seeded scenario (``scenario_path``) instead of replaying a bag (the base bag stays the
+    experiment's, unused)."""
+    from .experiment import resolve_path
+
+    scenarios = spec.get('scenarios') or []
+    seeds = spec.get('seeds')
+    if seeds is not None and (
+        not isinstance(seeds, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in seeds)
+    ):
+        raise ExperimentError(f'{path}: sweep.seeds must be a list of integers, got {seeds!r}')
+    if seeds and not scenarios:
+        raise ExperimentError(f'{path}: sweep.seeds needs sweep.scenarios (bags have their recorded heart)')
+    if scenarios and base.duration <= 0.0:
+        raise ExperimentError(f'{path}: scenario cases need experiment.duration > 0 [s]')
+    hearts = []
+    for text in scenarios:
+        scenario = resolve_path(text, 'scenario')
+        if not scenario.is_file():
+            raise ExperimentError(f'{path}: sweep.scenarios entry {text!r} is not a file ({scenario})')
+        for seed in seeds or [None]:
+            seeded = seeded_scenario(scenario, seed)
+            label = scenario.stem if seed is None else f'{scenario.stem}-seed{seed}'
+            hearts.append(
+                (str(base.bag), {'heart_source': {'bag_path': '', 'scenario_path': str(seeded)}}, label)
+            )
+    return hearts
 
 
 def with_grid(suite: Suite, texts: Iterable[str]) -> Suite:
@@ -317,6 +381,9 @@ def evaluate_case(
         record['wall_s'] = time.perf_counter() - start
         return record
     record.update({name: _jsonable(value) for name, value in csv_row(result).items()})
+    scenario_path = case.parameters.get('heart_source', {}).get('scenario_path')
+    if scenario_path:
+        record['bag'] = str(scenario_path)  # a synthesized heart: its (seeded) scenario file
     record.update(
         frequency_truth=result.has_frequency_truth,
         swept=case.swept_text,

@@ -225,6 +225,34 @@ def test_cli_sweep_in_process_writes_table_csv_and_figures(tmp_path):
     assert cardiac.main([*argv[:-2], '--scheduler', 'localhost:1', '--out', str(out)]) == 2
 
 
+def test_scenario_seeds_are_cases_with_their_own_hearts(tmp_path, monkeypatch):
+    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
+    doc = json.loads(sweep_file(tmp_path, {}).read_text())
+    doc['sweep'] = {
+        'scenarios': ['config/scenarios/short_heart.yaml'],
+        'seeds': [1, 2],
+        'controllers': ['computed_torque_pd'],
+    }
+    path = tmp_path / 'seeds.yaml'
+    path.write_text(json.dumps(doc))
+    suite = load_suite(str(path))
+    assert [c.scenario for c in suite.cases] == ['short_heart-seed1', 'short_heart-seed2']
+    files = [Path(c.parameters['heart_source']['scenario_path']) for c in suite.cases]
+    assert all(f.parent == tmp_path / 'scenarios' and f.is_file() for f in files)
+    assert all(c.parameters['heart_source']['bag_path'] == '' for c in suite.cases)
+    records = run_cases(suite, tmp_path / 'out', cache=Cache(tmp_path / 'cache'))
+    assert [r['status'] for r in records] == ['ok', 'ok']
+    assert [r['bag'] for r in records] == [str(f) for f in files]
+    assert all(r['scored_against'] == 'truth' for r in records)
+    # Another seed, another heart (noise and variability): other figures, both near the bag's 0.36 mm.
+    rms = [float(r['rms_after_mm']) for r in records]
+    assert rms[0] != rms[1] and all(0.1 < v < 1.0 for v in rms), rms
+    doc['sweep']['seeds'] = ['one']
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r'sweep\.seeds must be a list of integers'):
+        load_suite(str(path))
+
+
 def test_suite_case_defaults_keep_the_suite_unchanged():
     case = SuiteCase(WORKSPACE / 'bags' / 'short_heart', 'mpc_controller')
     assert case.swept == () and not case.graph and case.swept_text == ''
