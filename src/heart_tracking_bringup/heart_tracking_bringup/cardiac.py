@@ -312,7 +312,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, help='simulated seconds per case (default: each whole bag)')
     p.add_argument('--rate', type=float, help="control rate [Hz] (default: the suite file's, 1000)")
     p.add_argument('--graph', action='store_true', help='run the cases through the real ROS graph (slow)')
-    p.add_argument('--jobs', type=int, default=1, help='offline cases run in parallel processes (default 1)')
+    p.add_argument(
+        '--jobs',
+        type=int,
+        default=1,
+        help='offline cases run on a Dask LocalCluster of this many processes (default 1: in this process)',
+    )
     p.add_argument(
         '--set',
         action='append',

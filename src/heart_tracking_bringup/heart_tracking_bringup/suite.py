@@ -21,7 +21,13 @@ with ``core.metrics`` through ``scoring.score_arrays`` -- the scoring of ``cardi
 Output (``--out``, default runs/suite-<UTC timestamp>): ``table.txt`` (the terminal table),
 ``table.md`` (ready to paste), ``results.csv`` (one row per case, every figure), and, with
 ``--graph``, each case's run directory ``<scenario>/<controller>/``. Exit code 6 when any case
-diverged, 3 when a graph run failed, 2 for a bad suite file or option.
+diverged, 3 when a case failed (a graph run, or an exception: every other case still has its
+row), 2 for a bad suite file or option.
+
+The suite is a preset of ``cardiac sweep`` (``sweep.py``): the file is read by
+``sweep.expand_cases`` (``suite:`` or ``sweep:``, with ``grid:``, ``scenarios:`` and ``seeds:``
+too) and run by ``sweep.run_cases`` (``--jobs N``: a Dask LocalCluster of N processes on
+127.0.0.1; ``--cache DIR``: reuse results whose inputs and code are unchanged).
 """
 
 from __future__ import annotations
