@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+import math
 import os
 from pathlib import Path
+import re
 import sys
 import tempfile
 import time
@@ -34,26 +36,50 @@ BAG = WORKSPACE / 'bags' / 'benchmark_heart'
 CONTROLLERS = ('output_regulator', 'mpc_controller')
 
 
-def lockstep_rtf(duration: float, rates=(1000.0, 257.0)) -> list[tuple[str, float, float]]:
+def stepping_rtf(log: Path) -> float:
+    """robot_sim's own real-time factor (first step to last step, its 'done' log line)."""
+    match = re.search(r'real-time factor ([0-9.]+|inf)', log.read_text(errors='replace'))
+    return float(match.group(1)) if match else math.nan
+
+
+def lockstep_rtf(
+    duration: float, rates=(1000.0, 257.0), safety=(True,)
+) -> list[tuple[str, float, bool, float]]:
     from heart_tracking_bringup.experiment import load_preset
     from heart_tracking_bringup.runner import GraphRunner
 
     rows = []
     for rate in rates:
         for controller in CONTROLLERS:
-            exp = replace(
-                load_preset('benchmark'), bag=BAG, controller=controller, duration=duration, control_rate=rate
-            )
-            with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
-                result = GraphRunner(exp, Path(tmp) / 'run').run()
-            if result.exit_code != 0:
-                raise SystemExit(f'{controller} at {rate:g} Hz failed: {result.message}')
-            rows.append((controller, rate, result.real_time_factor))
-            print(
-                f'lockstep graph  {controller:17s} {rate:6.0f} Hz  RTF {result.real_time_factor:5.2f}x  '
-                f'({duration:g} s in {result.wall_time_s:.1f} s)',
-                flush=True,
-            )
+            for supervised in safety:
+                exp = replace(
+                    load_preset('benchmark'),
+                    bag=BAG,
+                    controller=controller,
+                    duration=duration,
+                    control_rate=rate,
+                )
+                if not supervised:
+                    exp = replace(
+                        exp,
+                        parameters={
+                            **exp.parameters,
+                            'robot_sim': {**exp.parameters.get('robot_sim', {}), 'safety.enabled': False},
+                        },
+                    )
+                with tempfile.TemporaryDirectory(prefix='bench_graph_') as tmp:
+                    result = GraphRunner(exp, Path(tmp) / 'run').run()
+                    stepping = stepping_rtf(Path(tmp) / 'run' / 'logs' / 'robot_sim.log')
+                if result.exit_code != 0:
+                    raise SystemExit(f'{controller} at {rate:g} Hz failed: {result.message}')
+                rows.append((controller, rate, supervised, result.real_time_factor))
+                print(
+                    f'lockstep graph  {controller:17s} {rate:6.0f} Hz  RTF {result.real_time_factor:5.2f}x  '
+                    f'({duration:g} s in {result.wall_time_s:.1f} s, start-up detection and the final drain '
+                    f'included; robot_sim first to last step {stepping:5.2f}x)  supervisor '
+                    f'{"on" if supervised else "off"}  load {os.getloadavg()[0]:.2f}',
+                    flush=True,
+                )
     return rows
 
 
@@ -62,30 +88,34 @@ def offline_rtf(duration: float) -> None:
     from heart_motion_pkg.heart_bag import read_heart_bag
     from robot_sim_pkg.core.phantom_model import PhantomParams
     from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
     from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 
     rec = read_heart_bag(BAG)
     stamps = rec.stamps_ns - rec.stamps_ns[0]
     phantom = PhantomParams()
     for controller in CONTROLLERS:
-        core = make_controller_core(controller, phantom)
-        plant = PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2))
-        start = time.perf_counter()
-        run_lockstep(
-            stamps,
-            rec.positions,
-            core,
-            plant,
-            FrequencyEstimator(),
-            LoopConfig(control_rate=1000.0, duration_s=duration),
-            phantom,
-        )
-        wall = time.perf_counter() - start
-        print(
-            f'offline loop    {controller:17s}   1000 Hz  RTF {duration / wall:5.2f}x  ({duration:g} s in '
-            f'{wall:.1f} s)',
-            flush=True,
-        )
+        for supervised in (True, False):
+            core = make_controller_core(controller, phantom)
+            plant = PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2))
+            supervisor = SafetySupervisor(SafetySupervisorParams(), phantom, 1000.0) if supervised else None
+            start = time.perf_counter()
+            run_lockstep(
+                stamps,
+                rec.positions,
+                core,
+                plant,
+                FrequencyEstimator(),
+                LoopConfig(control_rate=1000.0, duration_s=duration),
+                phantom,
+                supervisor=supervisor,
+            )
+            wall = time.perf_counter() - start
+            print(
+                f'offline loop    {controller:17s}   1000 Hz  RTF {duration / wall:5.2f}x  ({duration:g} s in '
+                f'{wall:.1f} s)  supervisor {"on" if supervised else "off"}',
+                flush=True,
+            )
 
 
 def make_controller_core(controller: str, phantom):
@@ -163,6 +193,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per case')
     parser.add_argument('--only', choices=('lockstep', 'offline', 'wallclock'))
+    parser.add_argument(
+        '--supervisor-off-too',
+        action='store_true',
+        help="lockstep: each case also with robot_sim.safety.enabled false (the supervisor's cost)",
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     print(
@@ -173,7 +208,7 @@ def main(argv=None) -> int:
     if args.only in (None, 'offline'):
         offline_rtf(args.duration)
     if args.only in (None, 'lockstep'):
-        lockstep_rtf(args.duration)
+        lockstep_rtf(args.duration, safety=(True, False) if args.supervisor_off_too else (True,))
     if args.only in (None, 'wallclock'):
         wallclock_latency(args.duration)
     return 0

@@ -164,6 +164,8 @@ class GraphRunner:
                 params['lockstep'],
             )
         params.update(gating_parameters(exp.controller).get(node, {}))
+        if node == 'heart_source' and exp.parameters.get('robot_sim', {}).get('safety.enabled') is False:
+            params['min_poi_subscribers'] = int(params['min_poi_subscribers']) - 1  # no supervisor input
         params.update(exp.parameters.get(node, {}))
         launch = self.launches.get(node) or self.extra_nodes.get(node)
         params.update(launch.parameters if launch is not None else {})

@@ -176,15 +176,17 @@ class SafetySupervisor:
         """The torque for [t_k, t_k+1] (see the module docstring); ``tau_command`` may be None."""
         self._events = []
         self._now_ns = int(t_ns)
-        q = tuple(float(v) for v in theta)
-        w = tuple(float(v) for v in dtheta)
+        q = tuple(map(float, theta))
+        w = tuple(map(float, dtheta))
         poi, fresh = self._latest_poi(t_ns)
         arm = arm_terms(q, self.phantom)
         tip = tip_position_terms(arm, self.phantom)
         distance = math.dist(tip, poi) if poi is not None else math.nan
         if self._d0 is None and poi is not None:  # acquisition starts with the heart data
             self._t0_ns, self._d0 = t_ns, distance
-        cause = self._check(t_ns, q, w, tip, poi, fresh, tau_command, command_age_s, controller_failed)
+        cause = self._check(
+            t_ns, q, w, arm, tip, distance, poi, fresh, tau_command, command_age_s, controller_failed
+        )
         self._advance(t_ns, cause, tip)
         if self.state == TRACKING and not self._blending:
             tau = tuple(float(v) for v in tau_command)
@@ -223,8 +225,13 @@ class SafetySupervisor:
             return max(p.acquisition_envelope, (self._d0 or 0.0) + ACQUISITION_SLACK)
         return p.envelope
 
-    def _check(self, t_ns, q, w, tip, poi, fresh, tau, age, failed) -> str:
-        """The first failed check's cause, or '' (the command may go to the plant)."""
+    def _check(self, t_ns, q, w, arm, tip, distance, poi, fresh, tau, age, failed) -> str:
+        """The first failed check's cause, or '' (the command may go to the plant).
+
+        ``arm``, ``tip`` and ``distance`` are the terms of q, p(q) and |p(q) - poi| ``filter``
+        computed; the tip acceleration J(q) acc + H(q)[w, w] is computed once for the stopping
+        point and the acceleration check (the hot path: ~1 us per term set saved per step).
+        """
         p = self.params
         if failed:
             return 'controller_failure'
@@ -243,26 +250,25 @@ class SafetySupervisor:
         arm1 = arm_terms(q1, self.phantom)
         tip1 = tip_position_terms(arm1, self.phantom)
         v1 = jacobian_product_terms(arm1, w1)
+        jacc = jacobian_product_terms(arm, acc)
+        hess = hessian_product_terms(arm, w, w)
+        a_tip = (jacc[0] + hess[0], jacc[1] + hess[1], jacc[2] + hess[2])
         if poi is not None:
             allowed = self._allowed_distance(t_ns)
-            if (
-                math.dist(tip, poi) > allowed
-                or math.dist(self._stop_point(q, w, u, acc, tip1, v1), poi) > allowed
-            ):
+            if distance > allowed or math.dist(self._stop_point(q, u, a_tip, tip1, v1), poi) > allowed:
                 return 'envelope'
-        if any(not lo <= x <= hi for x, lo, hi in zip(tip1, p.workspace_min, p.workspace_max)):
+        lo, hi = p.workspace_min, p.workspace_max
+        if not (lo[0] <= tip1[0] <= hi[0] and lo[1] <= tip1[1] <= hi[1] and lo[2] <= tip1[2] <= hi[2]):
             return 'workspace'
         if math.hypot(*v1) > p.max_tip_speed:
             return 'tip_speed'
-        jacc = jacobian_product_terms(arm_terms(q, self.phantom), acc)
-        hess = hessian_product_terms(arm_terms(q, self.phantom), w, w)
-        if math.hypot(*(a + b for a, b in zip(jacc, hess))) > p.max_tip_acceleration:
+        if math.hypot(*a_tip) > p.max_tip_acceleration:
             return 'tip_acceleration'
         if any(abs(v) > lim for v, lim in zip(w1, p.max_joint_velocity)):
             return 'joint_velocity'
         return ''
 
-    def _stop_point(self, q, w, u, acc, tip1, v1) -> list[float]:
+    def _stop_point(self, q, u, a_tip, tip1, v1) -> list[float]:
         """Where the tip would come to rest relative to the heart if the safe state began now.
 
         The rate limiter needs T = max_j |u_j - N_j| / max_torque_rate to take the torque from the
@@ -272,10 +278,7 @@ class SafetySupervisor:
         """
         p = self.params
         n = joint_torques(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), self.phantom)
-        ramp = max(abs(a - b) for a, b in zip(u, n)) / p.max_torque_rate
-        arm = arm_terms(q, self.phantom)
-        h = hessian_product_terms(arm, w, w)
-        a_tip = [a + b for a, b in zip(jacobian_product_terms(arm, acc), h)]
+        ramp = max(abs(u[0] - n[0]), abs(u[1] - n[1]), abs(u[2] - n[2])) / p.max_torque_rate
         vp = self._poi_velocity()
         rel = [a - b for a, b in zip(v1, vp)]
         after = [r + 0.5 * ramp * a for r, a in zip(rel, a_tip)]
