@@ -91,10 +91,23 @@ class ScriptedCommander:
                 on_tick()
             code = proc.poll()
             if code is not None:
-                for _ in range(20):  # drain what is still queued
-                    self.executor.spin_once(timeout_sec=0.01)
+                self.drain()
                 return code
         raise AssertionError(f'robot_sim did not exit within {timeout} s; log:\n{proc.log_tail()}')
+
+    def received(self) -> int:
+        return len(self.joint_states) + len(self.tips) + len(self.clocks)
+
+    def drain(self, quiet_s: float = 1.0, timeout: float = 60.0) -> None:
+        """Take what is still queued (robot_sim waited for our acknowledgement, so it is in our
+        reader's history, however far this process lagged under load) until nothing arrived for
+        ``quiet_s``."""
+        deadline = time.monotonic() + timeout
+        last, since = self.received(), time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - since < quiet_s:
+            self.executor.spin_once(timeout_sec=0.01)
+            if self.received() != last:
+                last, since = self.received(), time.monotonic()
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -343,6 +356,12 @@ def test_wall_clock_plant_time_stays_locked_to_the_wall_clock(ros_processes, tmp
     counters = json.loads(stats_path.read_text())['counters']
     assert counters['plant_steps'] == 3000
     assert 'wall_catch_up_steps' in counters and counters['wall_steps_skipped'] == 0
+    published = json.loads(stats_path.read_text())['published']
+    assert published['/joint_states'] == 3000
+    # The start-up gate waited for our subscription, robot_sim for our acknowledgement of the
+    # last one and the drain for our (possibly lagging) callbacks: we hold every step, t_k = k dt.
     stamps = np.array([s[0] for s in commander.joint_states], dtype=np.int64)
-    assert stamps.size > 2000, 'the commander matched late and missed too much'
-    assert np.all(np.diff(stamps) == 1_000_000), np.unique(np.diff(stamps))
+    assert stamps.size == 3000, f'{stamps.size} of 3000 /joint_states received'
+    assert np.array_equal(stamps - stamps[0], np.arange(3000, dtype=np.int64) * 1_000_000), np.unique(
+        np.diff(stamps)
+    )

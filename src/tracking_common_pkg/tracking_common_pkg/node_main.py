@@ -4,11 +4,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import os
+import signal
 import sys
+import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+#: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
+SHUTDOWN_ACK_TIMEOUT_S = 2.0
 
 
 def make_executor():
@@ -33,15 +41,53 @@ def make_executor():
         return SingleThreadedExecutor()
 
 
-def spin_until_shutdown(executor) -> None:
-    """Spin until the context shuts down.
+class StopRequest:
+    """SIGINT/SIGTERM handler: records the request; the spin loop ends, the node shuts down.
+
+    ``run_node`` handles the signals itself (rclpy's handler would shut the context down at once,
+    and a publisher of a shut-down context can no longer wait for its subscribers'
+    acknowledgement: a reliable sample still in flight to a lagging reader -- the niced recorder
+    -- was lost with the writer, seen as 'published 515 recorded 513').
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum, frame) -> None:
+        self.requested = True
+
+    def ok(self) -> bool:
+        return not self.requested and rclpy.ok()
+
+
+def spin_until_shutdown(executor, stop: StopRequest | None = None) -> None:
+    """Spin until the context shuts down (or ``stop`` is requested).
 
     The EventsExecutor's ``spin()`` never returns to the interpreter, so SIGINT/SIGTERM would not
     be acted on (seen here: the process ignored both); spinning in ``spin_once`` slices lets
-    rclpy's signal handler shut the context down.
+    the signal handler run.
     """
-    while rclpy.ok():
+    while rclpy.ok() and (stop is None or not stop.requested):
         executor.spin_once(timeout_sec=0.1)
+
+
+def wait_for_acknowledgements(node: Node, timeout_s: float = SHUTDOWN_ACK_TIMEOUT_S) -> list[str]:
+    """Wait (``timeout_s`` for all together) until every reliable publisher's samples are
+    acknowledged by its subscribers; returns the topics not acknowledged in time (a subscriber that
+    died or hangs)."""
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for pub in list(node.publishers):
+        if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            continue
+        left = max(deadline - time.monotonic(), 0.0)
+        try:
+            acked = pub.wait_for_all_acked(Duration(seconds=left))
+        except Exception:  # a publisher already destroyed, or its context gone
+            continue
+        if not acked:
+            late.append(pub.topic_name)
+    return late
 
 
 def node_name_of(make_node: Callable[[], Node]) -> str:
@@ -76,10 +122,14 @@ def run_node(
       bad input, not as a node failure).
     * A node that finishes by itself (robot_sim after its last step) has a ``finished`` rclpy
       ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
-    * SIGINT/SIGTERM shut the context down: the node's ``destroy_node`` (which writes its
-      ``stats_file``) still runs.
+    * SIGINT/SIGTERM stop the spinning (``StopRequest``); every reliable publisher then waits (at
+      most ``SHUTDOWN_ACK_TIMEOUT_S`` in all) for its subscribers' acknowledgement, and the node's
+      ``destroy_node`` (which writes its ``stats_file``) runs.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
     name = node_name_of(make_node)
     try:
         node = make_node()
@@ -96,14 +146,21 @@ def run_node(
     finished = getattr(node, 'finished', None)
     try:
         if finished is None:
-            spin_until_shutdown(executor)
+            spin_until_shutdown(executor, stop)
         else:
             # Bounded waits only (see spin_until_shutdown).
-            while rclpy.ok(context=node.context) and not finished.done():
+            while stop.ok() and not finished.done():
                 executor.spin_until_future_complete(finished, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if rclpy.ok():  # what we published reaches every live subscriber before the writers go
+            late = wait_for_acknowledgements(node)
+            if late:
+                node.get_logger().warning(
+                    f'at shutdown, not acknowledged within {SHUTDOWN_ACK_TIMEOUT_S:g} s on {", ".join(late)} '
+                    '(a subscriber that died or hangs?)'
+                )
         node.destroy_node()
         rclpy.try_shutdown()
     return int(getattr(node, 'exit_code', 0) or 0)
