@@ -2,9 +2,13 @@
 
 * both controllers reach their accuracy bars on bags/benchmark_heart (RMS of |p(theta) - y_truth|
   at the truth samples after 2 s: regulator <= 0.15 mm (issue 3), MPC <= 0.20 mm (src/mpc_pkg/
-  README.md measures 0.175 mm at 1 kHz); measured here 0.112 / 0.175 mm);
-* nothing is lost: per topic, the messages read back from the bag equal what the publishers
-  counted in their stats files (and what the recorder counted);
+  README.md measures 0.175 mm at 1 kHz); measured here 0.125 / 0.175 mm). The regulator (the
+  method under study) runs through the graph, 30 s; the MPC runs on the offline loop
+  (``offline.run_offline``: the graph's cores, parameters and supervisor), which equals the graph
+  to 1e-9 for every controller (test_system_lockstep.py, test_system_suite.py for the MPC): the
+  same figures in a fraction of the time (the MPC graph was the suite's longest run);
+* nothing is lost over 30 s of the graph: per topic, the messages read back from the bag equal
+  what the publishers counted in their stats files (and what the recorder counted);
 * effort near the README's figures: dynamic torque RMS (tau - N(theta), whole run) measured
   0.0317 N m (regulator) and 0.1037 N m (MPC), bars +-20 %; the regulator's peak |tau| after the
   2 s transient, measured 0.260 / 0.124 / 0.076 N m, stays within 1.25x of that, which is under
@@ -23,9 +27,11 @@ import numpy as np
 import pytest
 
 from heart_tracking_bringup.compare import ACCURACY_BARS_MM
+from heart_tracking_bringup.core.metrics import SCORED_AGAINST_TRUTH, MetricsParams
 from heart_tracking_bringup.experiment import load_preset
+from heart_tracking_bringup.offline import run_offline
 from heart_tracking_bringup.runner import GraphRunner
-from heart_tracking_bringup.scoring import score_run
+from heart_tracking_bringup.scoring import score_arrays, score_run
 from tracking_common_pkg.ros_env import lease_domain_id
 from tracking_common_pkg.stats import read_stats
 
@@ -72,30 +78,57 @@ def _check_complete(result, bag_counts: dict[str, int]):
 
 
 @pytest.fixture(scope='module')
-def benchmark_runs(tmp_path_factory):
+def regulator_run(tmp_path_factory):
     out = tmp_path_factory.mktemp('benchmark')
-    return {c: run_graph(out / c, c, BENCHMARK) for c in ('output_regulator', 'mpc_controller')}
+    return run_graph(out / 'output_regulator', 'output_regulator', BENCHMARK)
+
+
+def _check_bars_and_effort(controller: str, rms_after_mm: float, scored: int, dynamic_rms: float) -> None:
+    bar = ACCURACY_BARS_MM[controller]
+    assert rms_after_mm <= bar, f'{controller}: {rms_after_mm:.4f} mm > {bar} mm'
+    # Every truth sample the joint states cover is scored: steps k = 0 .. K-1 (the state at t_K = 30 s
+    # is not published), so the samples with stamp <= 29.999 s: all but the last.
+    assert scored == 7710
+    measured = DYNAMIC_TORQUE_RMS_NM[controller]
+    assert 0.8 * measured <= dynamic_rms <= 1.2 * measured, dynamic_rms
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('controller', ['output_regulator', 'mpc_controller'])
-def test_controller_reaches_its_bars_and_nothing_is_lost(benchmark_runs, controller):
-    result = benchmark_runs[controller]
+def test_regulator_reaches_its_bars_through_the_graph_and_nothing_is_lost(regulator_run):
+    result = regulator_run
     score = score_run(result.bag, 2.0)
     record = score.record
     _check_complete(result, record.counts)
     assert record.counts['/heart/poi'] == 7711
-    bar = ACCURACY_BARS_MM[controller]
-    assert score.tracking.rms_after_mm <= bar, (
-        f'{controller}: {score.tracking.rms_after_mm:.4f} mm > {bar} mm'
+    _check_bars_and_effort(
+        'output_regulator', score.tracking.rms_after_mm, score.tracking.times.size, score.effort.dynamic_rms
     )
-    # Every truth sample the joint states cover is scored: steps k = 0 .. K-1 (the state at t_K = 30 s
-    # is not published), so the samples with stamp <= 29.999 s: all but the last.
-    assert score.tracking.times.size == 7710
+    peak_after = np.max(np.abs(record.tau[record.command_t >= 2.0]), axis=0)
+    assert np.all(peak_after <= 1.25 * REGULATOR_PEAK_AFTER_NM), peak_after
+    assert np.all(1.25 * REGULATOR_PEAK_AFTER_NM < CONTINUOUS_LIMITS_NM)
 
-    measured = DYNAMIC_TORQUE_RMS_NM[controller]
-    assert 0.8 * measured <= score.effort.dynamic_rms <= 1.2 * measured, score.effort.dynamic_rms
-    if controller == 'output_regulator':
-        peak_after = np.max(np.abs(record.tau[record.command_t >= 2.0]), axis=0)
-        assert np.all(peak_after <= 1.25 * REGULATOR_PEAK_AFTER_NM), peak_after
-        assert np.all(1.25 * REGULATOR_PEAK_AFTER_NM < CONTINUOUS_LIMITS_NM)
+
+@pytest.mark.slow
+def test_mpc_reaches_its_bars_on_the_benchmark():
+    """The MPC on the offline loop of the graph (module docstring), the whole 30 s bag."""
+    run = run_offline(
+        replace(load_preset('benchmark'), bag=BENCHMARK, controller='mpc_controller', duration=0.0)
+    )
+    res, stream = run.result, run.stream
+    assert res.counters['safety_events'] == 0
+    t_heart = stream.stamps_ns * 1e-9
+    assert t_heart.size == 7711
+    no_estimates = (np.zeros(0), np.zeros((0, 2)))
+    scores = score_arrays(
+        (res.stamps_ns * 1e-9, res.theta, res.dtheta),
+        (res.theta, res.tau),
+        (t_heart, stream.positions),
+        (t_heart, stream.truth_positions),
+        no_estimates,
+        no_estimates,
+        MetricsParams(transient_s=2.0, robot=run.phantom),
+    )
+    assert scores.scored_against == SCORED_AGAINST_TRUTH
+    _check_bars_and_effort(
+        'mpc_controller', scores.tracking.rms_after_mm, scores.tracking.times.size, scores.effort.dynamic_rms
+    )

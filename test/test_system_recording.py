@@ -82,10 +82,10 @@ def test_a_topic_the_recorder_loses_fails_the_run_with_exit_4(tmp_path):
 
 
 def test_a_wall_clock_run_records_every_message(tmp_path):
-    """`cardiac run --preset wall_clock --bag bags/short_heart`: the whole 8 s bag, so heart_source
-    has published its last sample when the runner stops it (a publisher stopped mid-stream can
-    lose what is still in flight: rcl gives no drain after SIGINT)."""
-    exp = replace(load_preset('wall_clock'), bag=load_preset('short').bag)
+    """`cardiac run --preset wall_clock --bag bags/short_heart --duration 3`: heart_source is still
+    streaming when the runner stops it, and loses nothing in flight (``node_main.run_node`` waits
+    for the subscribers' acknowledgement after SIGINT before the writers go)."""
+    exp = replace(load_preset('wall_clock'), bag=load_preset('short').bag, duration=3.0)
     result = run(tmp_path / 'run', exp)
     # What this test proves is the recording: no loss (exit 4). On a loaded 2-core machine a
     # wall-clock command can arrive more than safety.command_timeout late, and the supervisor then
@@ -93,10 +93,10 @@ def test_a_wall_clock_run_records_every_message(tmp_path):
     assert result.exit_code in (EXIT_OK, EXIT_SAFETY), result.message
     published = publisher_counts(result.out_dir)
     assert bag_counts(result.bag) == published
-    assert published[topics.JOINT_STATES] == published[topics.ROBOT_TIP] == 8000
+    assert published[topics.JOINT_STATES] == published[topics.ROBOT_TIP] == 3000
     assert topics.CLOCK not in published, 'no /clock in wall-clock mode'
-    assert published[topics.HEART_POI] == published[topics.HEART_POI_TRUTH] == 2057
-    assert published[topics.HEART_END_OF_DATA] == 1
+    # 257 Hz from about the first step (the source streams once its subscribers match) to its stop
+    assert published[topics.HEART_POI] == published[topics.HEART_POI_TRUTH] > 2.5 * 257
 
 
 def test_cardiac_run_refuses_a_non_empty_output_directory(tmp_path):

@@ -134,7 +134,10 @@ def offline_estimates(stamps_ns, positions, end_ns, params=None) -> list:
     return [est.estimate(n * 1_000_000_000) for n in range(1, int(end_ns // 1_000_000_000) + 1)]
 
 
-@pytest.mark.parametrize('bag_name', ['short_heart', pytest.param('benchmark_heart', marks=pytest.mark.slow)])
+# One bag: the node's output equals the offline core's bit for bit, so a longer bag (the benchmark,
+# 25 s of the suite's time) proved nothing more about the node; the estimator's accuracy on the
+# benchmark bag is the core's, tested in test_frequency_estimator.py.
+@pytest.mark.parametrize('bag_name', ['short_heart'])
 def test_lockstep_replay_and_estimates_match_truth_and_offline_core(
     ros_processes, probe_factory, tmp_path, bag_name
 ):

@@ -246,7 +246,10 @@ class GraphRunner:
         finally:
             self.actions.resume_stopped()
             result.actions = list(self.actions.done)
-            codes = self.group.stop_all()
+            # Every publisher together (each waits for its subscribers' acknowledgement), then the
+            # recorder and anything left.
+            codes = self.group.stop_many([p for p in self.group.processes if p.name != 'bag_recorder'])
+            codes.update(self.group.stop_all())
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
             if in_main_thread:
@@ -378,20 +381,15 @@ class GraphRunner:
         result.wall_time_s = t_end - begin
         result.real_time_factor = duration / result.wall_time_s if result.wall_time_s > 0 else math.nan
         result.node_exit_codes['robot_sim'] = 0
-        # While the other publishers are still alive (so DDS can still resend to a lagging
-        # recorder), wait until the recorder has gone quiet; then stop them (they write their
-        # stats at shutdown), check the recorder holds everything they counted, stop it last.
-        self._wait_recorder_quiet()
-        for node in ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes):
-            code = self.group.stop(procs[node])
-            result.node_exit_codes[node] = code
+        # robot_sim waited for the recorder's acknowledgement of its last messages: wait until the
+        # recorder counts them; then stop the other publishers together (each waits for its
+        # subscribers' acknowledgement, ``node_main.run_node``, and writes its stats), check the
+        # recorder holds everything they counted, stop it last.
+        self._wait_recorder_has(self._published_counts(('robot_sim',)))
+        publishers = ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes)
+        result.node_exit_codes.update(self.group.stop_many([procs[node] for node in publishers]))
         published = self._published_counts()
-        deadline = time.monotonic() + self.drain_timeout
-        while time.monotonic() < deadline:
-            have = self._recorder_counts()
-            if all(have.get(t, 0) >= n for t, n in published.items()):
-                break
-            time.sleep(0.1)
+        self._wait_recorder_has(published)
         code = self.group.stop(procs['bag_recorder'], timeout=10.0)
         result.node_exit_codes['bag_recorder'] = code
         recorded = self._recorder_counts()
@@ -427,9 +425,17 @@ class GraphRunner:
                 return
             time.sleep(0.1)
 
-    def _published_counts(self) -> dict[str, int]:
+    def _wait_recorder_has(self, counts: dict[str, int]) -> None:
+        deadline = time.monotonic() + self.drain_timeout
+        while time.monotonic() < deadline:
+            have = self._recorder_counts()
+            if all(have.get(t, 0) >= n for t, n in counts.items()):
+                return
+            time.sleep(0.1)
+
+    def _published_counts(self, nodes: tuple[str, ...] = ()) -> dict[str, int]:
         total: dict[str, int] = {}
-        for node in ('heart_source', 'frequency_estimator', 'robot_sim', self.experiment.controller):
+        for node in nodes or ('heart_source', 'frequency_estimator', 'robot_sim', self.experiment.controller):
             path = self.out_dir / 'stats' / f'{node}.json'
             try:
                 stats = read_stats(path)

@@ -290,6 +290,24 @@ class ProcessGroup:
         code = proc.popen.wait()
         return code
 
+    def stop_many(self, procs: Sequence[ManagedProcess], timeout: float = 5.0) -> dict[str, int]:
+        """``stop`` several processes at once: SIGINT to all first (they shut down in parallel,
+        each waiting for its subscribers' acknowledgement), then ``stop`` each within what is left
+        of ``timeout``; returns their exit codes by name."""
+        for proc in procs:
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for proc in procs:  # no second SIGINT: one during the interpreter's exit would kill it (-2)
+            try:
+                proc.popen.wait(max(deadline - time.monotonic(), 0.0))
+            except subprocess.TimeoutExpired:
+                pass
+        return {p.name: self.stop(p, 0.1) for p in procs}  # reaps; escalates only what is still alive
+
     def stop_all(self, timeout: float = 5.0) -> dict[str, int]:
         return {p.name: self.stop(p, timeout) for p in reversed(self.processes)}
 
