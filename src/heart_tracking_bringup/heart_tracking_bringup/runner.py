@@ -160,7 +160,10 @@ class GraphRunner:
         if node in NODE_PACKAGES:
             params.update(graph.node_parameters(node, self.graph_settings(duration_s)))
         params['stats_file'] = str(self.out_dir / 'stats' / f'{node}.json')
-        if node == 'heart_source' and self.experiment.parameters.get('robot_sim', {}).get('safety.enabled') is False:
+        if (
+            node == 'heart_source'
+            and self.experiment.parameters.get('robot_sim', {}).get('safety.enabled') is False
+        ):
             params['min_poi_subscribers'] = int(params['min_poi_subscribers']) - 1  # no supervisor input
         params.update(self.experiment.parameters.get(node, {}))
         launch = self.launches.get(node) or self.extra_nodes.get(node)
