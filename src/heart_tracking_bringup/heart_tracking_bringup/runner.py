@@ -246,9 +246,11 @@ class GraphRunner:
         finally:
             self.actions.resume_stopped()
             result.actions = list(self.actions.done)
-            # Every publisher together (each waits for its subscribers' acknowledgement), then the
-            # recorder and anything left.
-            codes = self.group.stop_many([p for p in self.group.processes if p.name != 'bag_recorder'])
+            # heart_source, then the other publishers together (each waits for its subscribers'
+            # acknowledgement), then the recorder and anything left.
+            running = [p for p in self.group.processes if p.name != 'bag_recorder']
+            codes = self.group.stop_many([p for p in running if p.name == 'heart_source'])
+            codes.update(self.group.stop_many([p for p in running if p.name != 'heart_source']))
             codes.update(self.group.stop_all())
             for name, code in codes.items():
                 result.node_exit_codes.setdefault(name, code)
@@ -386,8 +388,11 @@ class GraphRunner:
         # subscribers' acknowledgement, ``node_main.run_node``, and writes its stats), check the
         # recorder holds everything they counted, stop it last.
         self._wait_recorder_has(self._published_counts(('robot_sim',)))
-        publishers = ('heart_source', 'frequency_estimator', exp.controller, *self.extra_nodes)
-        result.node_exit_codes.update(self.group.stop_many([procs[node] for node in publishers]))
+        # Upstream first: heart_source (it still streams in wall-clock mode), then the estimator
+        # and the controller together, then the relays, which forward what their upstream
+        # published until they stop (stopped with it, a relay lost heart_source's last samples).
+        for stage in (('heart_source',), ('frequency_estimator', exp.controller), tuple(self.extra_nodes)):
+            result.node_exit_codes.update(self.group.stop_many([procs[node] for node in stage]))
         published = self._published_counts()
         self._wait_recorder_has(published)
         code = self.group.stop(procs['bag_recorder'], timeout=10.0)

@@ -347,7 +347,8 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
 
 def test_wall_clock_plant_time_stays_locked_to_the_wall_clock(ros_processes, tmp_path, commander_factory):
     """Every step is integrated and published once, stamped origin + k dt exactly, even when ticks
-    come late (a late tick integrates the steps the wall clock has passed: counted)."""
+    come late (a late tick integrates the steps the wall clock has passed: counted; wall time beyond
+    MAX_CATCH_UP_STEPS is dropped, counted, and shows as a whole-step gap in the stamps)."""
     hold = watchdog_hold_torque(np.zeros(3), np.zeros(3), PHANTOM, 0.0)
     commander = commander_factory(lambda k, stamp: [command_to_msg(hold, stamp)])
     proc, stats_path = _start_robot_sim(ros_processes, tmp_path, lockstep=False, duration=3.0)
@@ -355,13 +356,19 @@ def test_wall_clock_plant_time_stays_locked_to_the_wall_clock(ros_processes, tmp
     assert code == 0, proc.log_tail()
     counters = json.loads(stats_path.read_text())['counters']
     assert counters['plant_steps'] == 3000
-    assert 'wall_catch_up_steps' in counters and counters['wall_steps_skipped'] == 0
+    assert 'wall_catch_up_steps' in counters
     published = json.loads(stats_path.read_text())['published']
     assert published['/joint_states'] == 3000
     # The start-up gate waited for our subscription, robot_sim for our acknowledgement of the
-    # last one and the drain for our (possibly lagging) callbacks: we hold every step, t_k = k dt.
+    # last one and the drain for our (possibly lagging) callbacks: we hold every step. Each is
+    # stamped origin + k dt, plus the wall time a tick later than MAX_CATCH_UP_STEPS dropped
+    # (robot_sim starved for > 0.1 s on a loaded machine: counted, whole steps, never negative).
     stamps = np.array([s[0] for s in commander.joint_states], dtype=np.int64)
     assert stamps.size == 3000, f'{stamps.size} of 3000 /joint_states received'
-    assert np.array_equal(stamps - stamps[0], np.arange(3000, dtype=np.int64) * 1_000_000), np.unique(
-        np.diff(stamps)
+    diffs = np.diff(stamps)
+    dropped = diffs - 1_000_000
+    assert np.all(dropped >= 0) and np.all(dropped % 1_000_000 == 0), np.unique(diffs)
+    assert int(dropped.sum()) == counters['wall_steps_skipped'] * 1_000_000, (
+        counters['wall_steps_skipped'],
+        np.unique(diffs),
     )

@@ -14,7 +14,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 #: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
 SHUTDOWN_ACK_TIMEOUT_S = 2.0
@@ -65,13 +64,12 @@ def spin_until_shutdown(executor, stop: StopRequest | None = None) -> None:
     """Spin until the context shuts down (or ``stop`` is requested).
 
     The EventsExecutor's ``spin()`` never returns to the interpreter, so SIGINT/SIGTERM would not
-    be acted on (seen here: the process ignored both); spinning in 0.1 s slices lets the signal
-    handler run. A slice serves every callback due in it (``spin_once`` served one, with the
-    Python loop's overhead per message: the niced recorder lagged ~2 s behind a 1 s run).
+    be acted on (seen here: the process ignored both); spinning in ``spin_once`` slices lets
+    the signal handler run. (``spin_until_future_complete`` slices, many callbacks per return to
+    Python, left the estimator deaf after truncated CDR: test_malformed_inputs.py.)
     """
-    never = Future()  # 0.1 s slices of many callbacks each (spin_once: one, then back to Python)
     while rclpy.ok() and (stop is None or not stop.requested):
-        executor.spin_until_future_complete(never, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
 
 
 def wait_for_acknowledgements(node: Node, timeout_s: float = SHUTDOWN_ACK_TIMEOUT_S) -> list[str]:
