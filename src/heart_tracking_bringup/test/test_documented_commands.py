@@ -70,11 +70,18 @@ def test_documented_command(command, tmp_path, monkeypatch, capsys):
     args = cardiac.build_parser().parse_args(argv)
     if args.command in ('run', 'compare'):
         _check_experiment(args)
-    elif args.command == 'suite':
+    elif args.command in ('suite', 'sweep'):
         from heart_tracking_bringup.suite import load_suite
+        from heart_tracking_bringup.sweep import with_grid
 
-        suite = load_suite(args.suite).select(cardiac._names(args.bags), cardiac._names(args.controllers))
+        suite = load_suite(getattr(args, args.command))
+        suite = suite.select(cardiac._names(args.bags), cardiac._names(args.controllers))
+        if args.command == 'sweep':
+            suite = with_grid(suite, args.grid or ())
         assert suite.cases
+        for case in suite.cases:  # every grid value names a parameter its node declares
+            exp = suite.experiment(case, duration=getattr(args, 'duration', None))
+            GraphRunner(exp, Path('unused')).check_parameters(exp.duration or heart_bag_duration(exp.bag))
     elif args.command == 'faults':
         from heart_tracking_bringup.fault_campaign import CampaignSettings, selected
 
