@@ -32,8 +32,12 @@ robot_sim:
       max_tip_acceleration: 300.0     # [m/s^2] under the commanded torque
       max_joint_velocity: [5.0, 5.0, 5.0]  # [rad/s]
       heart_timeout: 0.2              # [s] no valid /heart/poi sample for this long: heart_data_stopped
+      heart_max_speed: 0.15           # [m/s] envelope + this x age of the latest valid sample; outlier bound (bags' max 0.1225 + 20 %)
+      outlier_gate: 0.002             # [m] noise allowed on top of heart_max_speed between two valid samples
+      heart_clock_tolerance: 0.02     # [s] wall clock: a sample stamped this far after its arrival is not valid
       command_timeout: 0.05           # [s wall] wall clock: stale command
       resumption: latched             # latched (until /safety/reset) | automatic
+      max_resumptions: 3              # automatic: resumptions before the next safe state latches
       healthy_time: 0.5               # [s] passing commands before resuming / accepting a reset
       safe_natural_frequency: 100.0   # [rad/s] safe law: Cartesian spring to the latest POI
       safe_damping_ratio: 1.0

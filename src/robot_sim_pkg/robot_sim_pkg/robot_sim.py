@@ -220,7 +220,9 @@ class RobotSim(Node):
         self.safety: SafetyChannel | None = None
         if self.safety_params.enabled:
             supervisor = SafetySupervisor(self.safety_params, self.phantom, rate)
-            self.safety = SafetyChannel(self, supervisor, self.plant, self.stats)
+            self.safety = SafetyChannel(
+                self, supervisor, self.plant, self.stats, wall_clock=not params.lockstep
+            )
         safety = self.safety
         context = DriverContext(
             self.plant,

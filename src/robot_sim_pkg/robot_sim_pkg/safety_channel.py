@@ -8,7 +8,9 @@ from the graph and gives back to it, created by ``RobotSim`` when ``safety.enabl
   once ``heart_ready(t_k)`` -- a sample stamped after t_k arrived, or the end of data covers the
   last one -- the same rule as ``ControllerInputSync`` (the heart source publishes the watermark
   on every /clock), so the supervisor sees exactly the samples with stamp <= t_k, as the offline
-  loop does.  A malformed message is counted (``safety_malformed_poi``).
+  loop does.  A malformed message is counted (``safety_malformed_poi``). In wall-clock mode each
+  sample carries its arrival time on the node clock (the plant's time base), so a sample stamped
+  in the future of its arrival (the sensor's clock ahead) is not valid (``safety_envelope``).
 * ``supervise(t_ns, tau, age_s, failed)``: the supervisor's filter for the plant's current state;
   events are logged (warning into a safe state, info out of it) and published.
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, stamped with the step time): one
@@ -65,9 +67,16 @@ class SafetyChannel:
     """See the module docstring. ``on_heart_data`` is called after each heart input (the driver's)."""
 
     def __init__(
-        self, node: Node, supervisor: SafetySupervisor, plant: PhantomPlant, stats: NodeStats
+        self,
+        node: Node,
+        supervisor: SafetySupervisor,
+        plant: PhantomPlant,
+        stats: NodeStats,
+        *,
+        wall_clock: bool = False,
     ) -> None:
         self.node = node
+        self.wall_clock = wall_clock
         self.supervisor = supervisor
         self.plant = plant
         self.stats = stats
@@ -95,7 +104,8 @@ class SafetyChannel:
             return
         if self._last_heart_ns is None or stamp_ns > self._last_heart_ns:
             self._last_heart_ns = stamp_ns
-        self.supervisor.add_poi(stamp_ns, position)
+        arrival = self.node.get_clock().now().nanoseconds if self.wall_clock else None
+        self.supervisor.add_poi(stamp_ns, position, arrival)
         self.on_heart_data()
 
     def _on_end_of_data(self, msg: Header) -> None:

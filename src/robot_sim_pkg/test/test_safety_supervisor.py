@@ -105,8 +105,9 @@ def test_acquisition_allows_the_start_up_distance():
     sup = SafetySupervisor(SafetySupervisorParams(), PHANTOM, RATE)  # acquisition 1 s, 6 mm
     sup.add_poi(0, (0.0, 0.0055, 0.0))
     assert sup.filter(0, np.zeros(3), np.zeros(3), HOLD).state == TRACKING
-    sup.add_poi(900_000_000, (0.0, 0.0055, 0.0))
+    sup.add_poi(999_000_000, (0.0, 0.0055, 0.0))
     assert sup.filter(999_000_000, np.zeros(3), np.zeros(3), HOLD).state == TRACKING
+    # after acquisition: 3 mm + 0.15 m/s x the sample's 1 ms age = 3.15 mm < 5.5 mm
     assert sup.filter(1_000_000_000, np.zeros(3), np.zeros(3), HOLD).cause == 'envelope'
 
 

@@ -12,6 +12,8 @@ import numpy as np
 
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 
+from .safety_envelope import HEART_MAX_SPEED
+
 #: During acquisition the tip may also be this much farther than it started [m].
 ACQUISITION_SLACK = 0.001
 
@@ -73,6 +75,31 @@ class SafetySupervisorParams:
         low=1e-3,
         high=100.0,
     )
+    heart_max_speed: float = parameter(
+        HEART_MAX_SPEED,
+        'Largest heart (POI) speed: the envelope grows by this times the age of the latest valid '
+        'sample (up to heart_timeout), and a sample farther from the last valid one than this times '
+        'their stamp difference plus outlier_gate is an outlier (safety_envelope: 0.15 m/s = the '
+        "bundled bags' largest true speed 0.1225 m/s + 20 %)",
+        units='m/s',
+        low=0.0,
+        high=10.0,
+    )
+    outlier_gate: float = parameter(
+        0.002,
+        'Measurement noise allowed on top of heart_max_speed between two valid samples',
+        units='m',
+        low=0.0,
+        high=0.1,
+    )
+    heart_clock_tolerance: float = parameter(
+        0.02,
+        'Wall clock: a /heart/poi sample stamped more than this after its arrival (the sensor clock '
+        "ahead of the robot's) is not valid",
+        units='s',
+        low=0.0,
+        high=10.0,
+    )
     command_timeout: float = parameter(
         0.05, 'Wall clock: a command older than this is stale', units='s', low=1e-4, high=100.0
     )
@@ -80,6 +107,13 @@ class SafetySupervisorParams:
         'latched',
         'After healthy_time of passing commands: latched = hold until /safety/reset, automatic = resume',
         choices=('latched', 'automatic'),
+    )
+    max_resumptions: int = parameter(
+        3,
+        'resumption automatic: at most this many automatic resumptions; the next safe state latches '
+        '(a controller that keeps pushing out is not re-engaged forever; a reset starts the count again)',
+        low=0,
+        high=1_000_000,
     )
     healthy_time: float = parameter(
         0.5,

@@ -10,7 +10,9 @@ latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
 
 1. **Check** the command. Its one-step prediction (theta, dtheta at t_k+1 under the saturated
    torque, second-order Taylor step with eq. 8's acceleration) must keep: the tip within the
-   tracking envelope of the latest POI -- the current tip, and the point where the predicted tip
+   tracking envelope of the latest valid POI, grown by the heart's largest speed times that
+   sample's age (``safety_envelope``: valid = finite, not from the future, not an outlier the heart
+   cannot have produced) -- the current tip, and the point where the predicted tip
    would come to rest relative to the POI if the safe state began now (the torque ramp of the rate
    limiter, then braking at ``braking_deceleration``: ``_stop_point``), so a divergence is caught
    while it can still be stopped inside; the predicted tip inside the workspace box (base frame); the tip speed,
@@ -27,7 +29,9 @@ latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
    the previous step: never a torque step, into the safe state or out of it.
 4. **Resumption**: the controller's commands keep being checked; after ``healthy_time`` of passing
    commands the supervisor returns to ``tracking`` (``resumption: automatic``) or goes to
-   ``latched`` (``resumption: latched``: the safe law holds until ``reset()``). The return
+   ``latched`` (``resumption: latched``: the safe law holds until ``reset()``). At most
+   ``max_resumptions`` automatic resumptions: the safe state after them latches, so a controller
+   that keeps pushing out is not re-engaged forever (a reset starts the count again). The return
    is rate limited too, until the output meets the command.
 
 States: ``tracking``, ``safe_state`` (with its cause), ``latched``. Causes: ``CAUSES``. An *event*
@@ -52,6 +56,7 @@ from .kinematics import (
     tip_position_terms,
 )
 from .phantom_model import PhantomParams, joint_accelerations, joint_torques
+from .safety_envelope import SampleGate, allowed_distance
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
@@ -126,9 +131,13 @@ class SafetySupervisor:
             'safety_resets': 0,
             'safety_refused_resets': 0,
             'safety_non_finite_poi': 0,
+            'safety_outlier_poi': 0,
+            'safety_future_poi': 0,
             **{f'safety_cause_{c}': 0 for c in CAUSES},
         }
         self._poi = _Poi()
+        self._gate = SampleGate(params.heart_max_speed, params.outlier_gate, params.heart_clock_tolerance)
+        self._resumptions_left = params.max_resumptions
         self._peak = tuple(phantom.torque_peak)
         self._last_tau: tuple[float, ...] | None = None
         self._blending = False
@@ -140,13 +149,14 @@ class SafetySupervisor:
         self._events: list[SafetyEvent] = []
 
     # -- inputs ---------------------------------------------------------------------------
-    def add_poi(self, stamp_ns: int, position) -> None:
-        """Buffer one /heart/poi sample (in stamp order); used by the first step with t_k >= stamp."""
+    def add_poi(self, stamp_ns: int, position, arrival_ns: int | None = None) -> None:
+        """Buffer one /heart/poi sample (in stamp order); used by the first step with t_k >= stamp.
+        ``arrival_ns``: when it arrived on the step clock (wall clock; None in lockstep)."""
         poi = self._poi
         if poi.stamps and stamp_ns <= poi.stamps[-1]:
             return
         poi.stamps.append(int(stamp_ns))
-        poi.positions.append(tuple(float(v) for v in position))
+        poi.positions.append((*(float(v) for v in position), arrival_ns))
 
     def reset(self, t_ns: int) -> tuple[bool, str]:
         """Explicit reset of a latched supervisor: (accepted, why)."""
@@ -159,6 +169,7 @@ class SafetySupervisor:
                 f'still in safe_state ({self.cause}): the controller has not been healthy for healthy_time',
             )
         self.counters['safety_resets'] += 1
+        self._resumptions_left = self.params.max_resumptions
         self._resume(t_ns, 'reset')
         return True, 'reset: tracking again'
 
@@ -205,13 +216,14 @@ class SafetySupervisor:
         poi = self._poi
         while poi.stamps and poi.stamps[0] <= t_ns:
             stamp = poi.stamps.popleft()
-            x, y, z = poi.positions.popleft()
-            if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            x, y, z, arrival = poi.positions.popleft()
+            why = self._gate.check(stamp, x, y, z, arrival)
+            if not why:
                 poi.recent.append((stamp, x, y, z))
                 if poi.first_ns is None:
                     poi.first_ns = stamp
             else:
-                self.counters['safety_non_finite_poi'] += 1
+                self.counters[f'safety_{why}_poi'] += 1
         if not poi.recent:
             return None, False
         stamp, x, y, z = poi.recent[-1]
@@ -219,9 +231,11 @@ class SafetySupervisor:
 
     def _allowed_distance(self, t_ns: int) -> float:
         p = self.params
+        base = p.envelope
         if self._t0_ns is not None and (t_ns - self._t0_ns) * 1e-9 < p.acquisition_time:
-            return max(p.acquisition_envelope, (self._d0 or 0.0) + ACQUISITION_SLACK)
-        return p.envelope
+            base = max(p.acquisition_envelope, (self._d0 or 0.0) + ACQUISITION_SLACK)
+        age = (t_ns - self._poi.recent[-1][0]) * 1e-9 if self._poi.recent else 0.0
+        return allowed_distance(base, age, p.heart_max_speed, p.heart_timeout)
 
     def _check(self, t_ns, q, w, tip, poi, fresh, tau, age, failed) -> str:
         """The first failed check's cause, or '' (the command may go to the plant)."""
@@ -307,12 +321,16 @@ class SafetySupervisor:
         if self._healthy_since is None:
             self._healthy_since = t_ns
         if self.state == SAFE_STATE and (t_ns - self._healthy_since) * 1e-9 >= p.healthy_time - 1e-12:
-            if p.resumption == 'automatic':
+            if p.resumption == 'automatic' and self._resumptions_left > 0:
+                self._resumptions_left -= 1
                 self.counters['safety_resumptions'] += 1
                 self._resume(t_ns, 'automatic')
             else:
                 self.state = LATCHED
-                self._event(t_ns, LATCHED, self.cause, 'controller healthy again: waiting for a reset')
+                why = 'waiting for a reset'
+                if p.resumption == 'automatic':
+                    why += f' (the {p.max_resumptions} automatic resumptions are used up)'
+                self._event(t_ns, LATCHED, self.cause, f'controller healthy again: {why}')
 
     def _resume(self, t_ns: int, how: str) -> None:
         cause = self.cause
@@ -338,6 +356,7 @@ class SafetySupervisor:
         if poi is not None and fresh:
             vel = self._poi_velocity()
             target = poi
+            self._hold = tuple(tip)  # without fresh data: held where the tip was when it stopped
         else:
             target = self._hold if self._hold is not None else tuple(tip)
             vel = (0.0, 0.0, 0.0)
