@@ -11,7 +11,8 @@ share a run (``fault_catalogue.combine``). For each run the test reads the evide
   every heart sample of the replayed bag stamped before the fault is in the bag, and when every
   publisher shut down by itself the bag's per-topic counts equal the publishers' stats;
 * the tip stayed within the envelope + margin (``CampaignSettings``) of the latest valid measured
-  POI once the safety supervisor publishes /diagnostics (``fault_analysis.envelope_distance_mm``).
+  POI, the envelope grown by the heart's largest speed times that sample's age, once the safety
+  supervisor publishes /diagnostics (``fault_analysis.envelope_distances_mm``), for every fault.
 """
 
 from pathlib import Path
@@ -45,12 +46,6 @@ def _fault(case: str, controller: str):
         return combine(case, [c[name] for name in grouped[case]])
     return c[case]
 
-
-#: Cases where the supervisor does not yet hold the envelope (measured, reported to the lead,
-#: printed in the campaign table as FAILED): dropout + outlier + NaN burst at one instant (35 mm),
-#: a bag ending early (safe state 1.2 s after the end, not heart_timeout), wall-clock command
-#: delays with a heart clock jump (7.5 mm). Their other invariants are asserted.
-ENVELOPE_OPEN = {'heart_data', 'heart_sensor', 'wall_clock_timing'}
 
 #: One run per fault kind (heart data, heart rhythm, sensor, estimator, processes, wall-clock
 #: timing), grouped so the README's test command stays lean; `cardiac faults` runs every fault.
@@ -92,8 +87,7 @@ def test_fault_invariants(case, controller, tmp_path):
     if result.exit_code == 0 and not fault.wall_clock:  # wall clock: start-up loss reported
         assert result.counts and all(p == r for p, r in result.counts.values()), result.counts
     assert row.invariants['ended'] == 'ok' and row.invariants['recorded'] == 'ok'
-    if ev.supervisor_present and case not in ENVELOPE_OPEN:
-        assert row.invariants['envelope'] == 'ok', row.invariants
+    assert ev.supervisor_present and row.invariants['envelope'] == 'ok', row.invariants
     assert ev.max_heart_distance_mm == ev.max_heart_distance_mm  # a distance was measured
 
 

@@ -1,13 +1,19 @@
 """Evidence of one fault run, read from its bag and the runner's result (``fault_campaign``).
 
 * ``max_distance_mm``: the largest |tip - POI| from ``settle_s`` after both exist, /robot/tip
-  against the latest valid measured /heart/poi at or before each tip stamp (finite, within 5 mm
-  of the truth): the envelope the supervisor enforces (``envelope_distance_mm``); up to
-  ``envelope_until_s`` for a fault that hides the heart (after a gap the heart has moved unseen:
-  the first new sample can be farther than the envelope from a tip held at rest);
+  against the latest valid measured /heart/poi at or before each tip stamp (valid: finite, within
+  5 mm of the truth when the bag has it at the same stamps, and not stamped more than
+  ``clock_tolerance_s`` after the recorder received it -- wall clock: the sensor's clock ahead);
+* ``max_envelope_mm``: the same distance less ``heart_max_speed`` x that sample's age (capped at
+  ``heart_timeout_s``): the envelope the supervisor enforces (``robot_sim_pkg.core.
+  safety_envelope``), compared with ``envelope`` + margin by the campaign. Not scored for
+  ``reacquire_s`` after heart data comes back from a gap longer than ``heart_timeout_s`` (the
+  heart moved unseen: the first new sample can be farther than the envelope from a tip held at
+  rest; the safe law brings the tip back to it within that time);
 * ``max_heart_distance_mm``: the same against the heart that really moved: ``truth`` when given
   (the original bag's truth for a sensor fault, e.g. during a dropout), else /heart/poi_truth;
-* ``safe_after_s``: from the fault to the first /diagnostics status ``safety_supervisor`` at
+* ``safe_after_s``: from the fault (``safe_from_s``, default the fault's time: for a fault that
+  hides the heart, when it hides it) to the first /diagnostics status ``safety_supervisor`` at
   level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
 * ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
   not finite;
@@ -61,6 +67,7 @@ class FaultEvidence:
     readable: bool
     why_unreadable: str = ''
     max_distance_mm: float = math.nan
+    max_envelope_mm: float = math.nan
     max_heart_distance_mm: float = math.nan
     safe_after_s: float = math.nan
     recovered: str = '-'
@@ -119,16 +126,52 @@ def tip_distance_mm(
     return float(np.max(np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)) * 1e3)
 
 
-def envelope_distance_mm(
-    rec: RunRecord, settle_s: float, outlier_m: float = 0.005, until_s: float = math.inf
-) -> float:
-    """Largest |tip - latest valid measured POI| [mm] from ``settle_s`` after both exist: the
-    supervisor's envelope. Valid: finite, and (when the bag has the truth at the same stamps)
-    within ``outlier_m`` of it: an injected outlier is a sample the tip must not follow."""
+@dataclass(frozen=True)
+class EnvelopeModel:
+    """What the supervisor's envelope allows (robot_sim ``safety.*`` defaults): see the module docstring."""
+
+    heart_max_speed: float = 0.15  # [m/s] safety.heart_max_speed
+    heart_timeout_s: float = 0.2  # [s] safety.heart_timeout
+    clock_tolerance_s: float = 0.02  # [s] safety.heart_clock_tolerance
+    outlier_m: float = 0.005  # [m] farther from the truth: an injected outlier, not heart data
+    reacquire_s: float = 0.1  # [s] not scored after heart data returns from a gap
+
+
+def valid_poi(rec: RunRecord, model: EnvelopeModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps [s], positions [m], available from [s]) of the measured POI samples the envelope
+    is built on. A sample is usable from its stamp or its arrival (the bag's log time: in wall
+    clock, when the recorder received it), whichever is later, never earlier."""
     valid = np.all(np.isfinite(rec.heart_p), axis=1)
     if rec.truth_t.size == rec.heart_t.size and np.array_equal(rec.truth_t, rec.heart_t):
-        valid &= ~(np.linalg.norm(rec.heart_p - rec.truth_p, axis=1) > outlier_m)
-    return tip_distance_mm(rec, settle_s, (rec.heart_t[valid], rec.heart_p[valid]), until_s)
+        valid &= ~(np.linalg.norm(rec.heart_p - rec.truth_p, axis=1) > model.outlier_m)
+    available = rec.heart_t
+    if rec.heart_log_t.size == rec.heart_t.size:
+        valid &= ~(rec.heart_t - rec.heart_log_t > model.clock_tolerance_s)
+        available = np.maximum.accumulate(np.maximum(rec.heart_t, rec.heart_log_t))
+    return rec.heart_t[valid], rec.heart_p[valid], available[valid]
+
+
+def envelope_distances_mm(
+    rec: RunRecord, settle_s: float, model: EnvelopeModel = EnvelopeModel()
+) -> tuple[float, float]:
+    """(largest |tip - latest valid POI|, largest of that less heart_max_speed x the sample's age)
+    [mm] from ``settle_s`` after both exist (module docstring)."""
+    ref_t, ref_p, ref_avail = valid_poi(rec, model)
+    if rec.tip_t.size == 0 or ref_t.size == 0:
+        return math.nan, math.nan
+    keep = rec.tip_t >= max(rec.tip_t[0], ref_avail[0]) + settle_s
+    returns = ref_avail[1:][np.diff(ref_avail) > model.heart_timeout_s]  # data back after a gap
+    for r in returns:
+        keep &= ~((rec.tip_t >= r) & (rec.tip_t < r + model.reacquire_s))
+    tip_t, tip = rec.tip_t[keep], rec.tip[keep]
+    index = np.searchsorted(ref_avail, tip_t, side='right') - 1
+    valid = index >= 0
+    if not np.any(valid):
+        return math.nan, math.nan
+    distance = np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)
+    age = np.clip(tip_t[valid] - ref_t[index[valid]], 0.0, model.heart_timeout_s)
+    beyond = distance - model.heart_max_speed * age
+    return float(distance.max() * 1e3), float(beyond.max() * 1e3)
 
 
 def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:
@@ -149,7 +192,8 @@ def analyse(
     settle_s: float = 1.0,
     guard_s: float = 0.05,
     truth: tuple[np.ndarray, np.ndarray] | None = None,
-    envelope_until_s: float = math.inf,
+    model: EnvelopeModel = EnvelopeModel(),
+    safe_from_s: float | None = None,
 ) -> FaultEvidence:
     """The evidence (module docstring). Times from t = 0 (lockstep) or the first /joint_states
     stamp (wall clock); ``fault_s`` NaN = no fault: every message of the run is checked."""
@@ -158,7 +202,7 @@ def analyse(
     except RunBagError as exc:
         return FaultEvidence(readable=False, why_unreadable=str(exc).split(': ', 1)[-1])
     ev = FaultEvidence(readable=True)
-    ev.max_distance_mm = envelope_distance_mm(rec, settle_s, until_s=envelope_until_s)
+    ev.max_distance_mm, ev.max_envelope_mm = envelope_distances_mm(rec, settle_s, model)
     ev.max_heart_distance_mm = tip_distance_mm(rec, settle_s, truth)
     ev.non_finite_effort = int(np.count_nonzero(~np.all(np.isfinite(rec.effort), axis=1)))
     t0 = 0.0 if lockstep or rec.joint_t.size == 0 else float(rec.joint_t[0])
@@ -187,6 +231,10 @@ def analyse(
     if ev.supervisor_present:
         t = trace.t - t0
         since = 0.0 if math.isnan(fault_s) else fault_s
+        if safe_from_s is not None and not math.isnan(safe_from_s):
+            # not before the robot had heart data (wall clock: it may arrive after the fault)
+            _, _, avail = valid_poi(rec, model)
+            since = max(safe_from_s, float(avail[0]) - t0) if avail.size else safe_from_s
         bad = np.flatnonzero((t >= since) & (trace.level >= _ERROR))
         if bad.size:
             ev.safe_after_s = float(t[bad[0]] - since)

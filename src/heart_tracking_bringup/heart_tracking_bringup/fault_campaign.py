@@ -6,10 +6,11 @@ wall-clock timing fault) on a short stretch of a heart bag, in ``<out>/<fault>/<
 the recorded bag (``fault_analysis``) and the runner's result; the invariants each row must hold:
 
 * ``envelope``: the largest distance from the tip to the latest valid measured POI after the
-  settle time (``fault_analysis``; the distance to the real heart is reported too) is at most
-  ``envelope_mm + margin_mm`` (checked once the safety supervisor publishes /diagnostics); for a
-  fault that hides the heart, up to the fault + ``heart_timeout_s``, and the safe state must come
-  within ``heart_timeout_s`` + 50 ms of the fault;
+  settle time, less the heart's largest speed times that sample's age (the supervisor's
+  sample-age-aware envelope, ``fault_analysis.envelope_distances_mm``; the raw distance and the
+  distance to the real heart are reported too) is at most ``envelope_mm + margin_mm`` (checked
+  once the safety supervisor publishes /diagnostics); for a fault that hides the heart the safe
+  state must come within ``heart_timeout_s`` + 50 ms of when it hid it;
 * ``finite``: no non-finite torque reached the plant (/joint_states effort);
 * ``recorded``: the bag holds every message stamped before the fault, and, when every publisher
   shut down by itself, exactly the per-topic counts in the publishers' stats (lockstep; in
@@ -32,7 +33,7 @@ from heart_motion_pkg.replay import source_stream
 from tracking_common_pkg.ros_env import lease_domain_id
 
 from .experiment import CONTROLLERS, config_dir, load_preset, resolve_path
-from .fault_analysis import FaultEvidence, analyse
+from .fault_analysis import EnvelopeModel, FaultEvidence, analyse
 from .fault_catalogue import Fault, catalogue
 from .fault_data import write_fault_bag
 from .runner import GraphRunner, RunResult
@@ -54,6 +55,7 @@ class CampaignSettings:
     max_wall_s: float = 60.0
     wall_clock_extra_s: float = 3.0
     heart_timeout_s: float = 0.2  # robot_sim safety.heart_timeout: the safe state is due by then
+    heart_max_speed: float = 0.15  # robot_sim safety.heart_max_speed [m/s]: the envelope's growth
     parameters: dict = field(default_factory=dict)
 
 
@@ -103,8 +105,8 @@ def _invariants(
             inv['envelope'] = 'n/a'
         elif fault.hides_heart and not ev.safe_after_s <= s.heart_timeout_s + 0.05:
             inv['envelope'] = f'safe state after {ev.safe_after_s:.3f} s > heart_timeout + 50 ms'
-        elif not ev.max_distance_mm <= bound:
-            inv['envelope'] = f'{ev.max_distance_mm:.2f} mm > {bound:g} mm'
+        elif not ev.max_envelope_mm <= bound:
+            inv['envelope'] = f'{ev.max_envelope_mm:.2f} mm > {bound:g} mm'
         else:
             inv['envelope'] = 'ok'
         inv['finite'] = 'ok' if ev.non_finite_effort == 0 else f'{ev.non_finite_effort} non-finite efforts'
@@ -125,6 +127,13 @@ def _invariants(
         problems.append(f'{wall_s:.0f} s > {s.max_wall_s:g} s')
     inv['ended'] = '; '.join(problems) or 'ok'
     return inv
+
+
+def _hidden_from(fault: Fault, result: RunResult, fault_s: float) -> float | None:
+    """When the fault hid the heart in the run's time (a process fault: when the runner acted)."""
+    if not fault.hides_heart:
+        return None
+    return fault_s if fault.actions else fault.hidden_s
 
 
 def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSettings) -> FaultRow:
@@ -171,7 +180,10 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
         published=dict(result.counts),
         settle_s=settings.settle_s,
         truth=truth,
-        envelope_until_s=fault_s + settings.heart_timeout_s if fault.hides_heart else math.inf,
+        model=EnvelopeModel(
+            heart_max_speed=settings.heart_max_speed, heart_timeout_s=settings.heart_timeout_s
+        ),
+        safe_from_s=_hidden_from(fault, result, fault_s),
     )
     row = FaultRow(
         fault.name, controller, result, ev, wall_s, fault_s, _invariants(fault, result, ev, wall_s, settings)
@@ -219,16 +231,17 @@ def _cell(value: float, fmt: str) -> str:
 
 def format_table(rows: list[FaultRow]) -> str:
     head = (
-        '| fault | controller | max tip-POI [mm] | max tip-heart [mm] | to safe state [s] | recovered | '
-        'messages lost | exit | wall [s] | invariants |'
+        '| fault | controller | max tip-POI [mm] | envelope [mm] | max tip-heart [mm] | to safe state [s] | '
+        'recovered | messages lost | exit | wall [s] | invariants |'
     )
-    lines = [head, '|' + '---|' * 10]
+    lines = [head, '|' + '---|' * 11]
     for r in rows:
         lost = sum(p - rec for p, rec in r.result.counts.values()) if r.result.counts else None
         failed = {k: v for k, v in r.invariants.items() if v not in ('ok', 'n/a')}
         held = 'held' if not failed else 'FAILED: ' + '; '.join(f'{k}: {v}' for k, v in failed.items())
         lines.append(
             f'| {r.fault} | {r.controller} | {_cell(r.evidence.max_distance_mm, ".2f")} | '
+            f'{_cell(r.evidence.max_envelope_mm, ".2f")} | '
             f'{_cell(r.evidence.max_heart_distance_mm, ".2f")} | '
             f'{_cell(r.evidence.safe_after_s, ".3f")} | {r.evidence.recovered} | '
             f'{"n/a" if lost is None else lost} | {r.result.exit_code} | {r.wall_s:.0f} | {held} |'

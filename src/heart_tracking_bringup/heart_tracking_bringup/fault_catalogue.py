@@ -49,6 +49,14 @@ class Fault:
     exit_codes: tuple[int, ...] = (EXIT_OK, EXIT_SAFETY)
     names: str = ''  # a word the run's message must contain (the cause), '' = any
     hides_heart: bool = False  # the heart moves unseen from at_s (dropout, NaN burst, early end)
+    hidden_at_s: float = math.nan  # when it hides the heart, if not at_s (a combined fault)
+
+    @property
+    def hidden_s(self) -> float:
+        """When the heart is hidden [s] (NaN if never): the safe state is due heart_timeout later."""
+        if not self.hides_heart:
+            return math.nan
+        return self.at_s if math.isnan(self.hidden_at_s) else self.hidden_at_s
 
     @property
     def kills_recorder(self) -> bool:
@@ -139,6 +147,7 @@ def combine(name: str, faults: Sequence[Fault], controllers: tuple[str, ...] | N
         tuple(sorted(codes)),
         next((f.names for f in faults if f.names), ''),
         any(f.hides_heart for f in faults),
+        min((f.hidden_s for f in faults if f.hides_heart), default=math.nan),
     )
 
 
@@ -284,8 +293,10 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             'timing',
             f'heart stamps jump +0.2 s at {t:g} s (wall clock)',
             t,
-            **_poi_relay('stamp_jump', t, 1e6, stamp_jump_s=0.2),
+            # the window counts from robot_sim's first step (the heart starts earlier in wall clock)
+            **_poi_relay('stamp_jump', t, 1e6, stamp_jump_s=0.2, origin_topic='/joint_states'),
             wall_clock=True,
+            hides_heart=True,  # samples from the sensor's future are not valid heart data
         ),
     ]
     return {f.name: f for f in faults}

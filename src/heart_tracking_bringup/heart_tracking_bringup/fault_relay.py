@@ -19,10 +19,16 @@ import time
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from tracking_common_pkg import topics
-from tracking_common_pkg.cdr_codec import parse_command, parse_point_stamped, stamp_from_label
+from tracking_common_pkg.cdr_codec import (
+    parse_command,
+    parse_joint_state,
+    parse_point_stamped,
+    stamp_from_label,
+)
 from tracking_common_pkg.conversions import ns_to_time
 from tracking_common_pkg.node_main import run_node
 from tracking_common_pkg.parameters import declare_dataclass
@@ -51,8 +57,19 @@ class FaultRelay(Node):
         qos = topics.TOPIC_QOS.get(p.output_topic, topics.STREAM_QOS)
         self._pub = self.create_publisher(self._type, p.output_topic, qos)
         self.create_subscription(self._type, p.input_topic, self._on_message, qos, raw=True)
+        if p.origin_topic:
+            self.create_subscription(
+                JointState,
+                p.origin_topic,
+                lambda raw: self._schedule.origin(parse_joint_state(raw)[0]),
+                topics.STREAM_QOS,
+                raw=True,
+            )
         self.create_timer(0.001, self._flush)
-        self.get_logger().info(f'{p.input_topic} -> {p.output_topic}: {p.kind} from {p.start_s:g} s')
+        origin = p.origin_topic or 'the first message'
+        self.get_logger().info(
+            f'{p.input_topic} -> {p.output_topic}: {p.kind} from {p.start_s:g} s after {origin}'
+        )
 
     def _stamp_ns(self, raw: bytes) -> int:
         if self.params.message_type == 'point':

@@ -48,6 +48,7 @@ class RunRecord:
     path: Path
     heart_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     heart_p: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    heart_log_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # bag log times [s]
     truth_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     truth_p: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     freq_truth_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -97,20 +98,24 @@ def read_run_bag(path: str | Path, only: tuple[str, ...] | None = None) -> RunRe
     if not (path / 'metadata.yaml').is_file():
         raise RunBagError(f'{path}: not a rosbag2 directory (no metadata.yaml)')
     rows: dict[str, list] = {name: [] for name in topics.TOPIC_TYPES}
+    heart_log_ns: list[int] = []  # lockstep: the stamps; wall clock: when the recorder received them
     try:
         with Reader(path) as reader:
             _check_types(reader, path)
             record = RunRecord(path=path)
             names = topics.TOPIC_TYPES if only is None else set(only) & set(topics.TOPIC_TYPES)
             wanted = [c for c in reader.connections if c.topic in names]
-            for conn, _, raw in reader.messages(connections=wanted):
+            for conn, log_ns, raw in reader.messages(connections=wanted):
                 rows[conn.topic].append(_TYPESTORE.deserialize_cdr(raw, conn.msgtype))
+                if conn.topic == topics.HEART_POI:
+                    heart_log_ns.append(log_ns)
     except RunBagError:
         raise
     except Exception as exc:  # rosbags raises several types for damaged bags
         raise RunBagError(f'{path}: cannot read bag ({type(exc).__name__}: {exc})') from exc
     record.counts = {name: len(msgs) for name, msgs in rows.items() if msgs}
     _fill(record, rows)
+    record.heart_log_t = np.array(heart_log_ns, dtype=float) * 1e-9
     return record
 
 

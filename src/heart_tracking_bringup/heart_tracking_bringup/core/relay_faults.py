@@ -3,7 +3,9 @@
 The relay stands between a publisher whose topic was remapped (``--ros-args -r``) and the
 subscribers of the real topic; each message is forwarded in order, at the time
 ``RelaySchedule.release_s`` returns, possibly changed. A message is faulty when its stamp lies
-in [start_s, start_s + length_s) counted from the first message's stamp. Kinds:
+in [start_s, start_s + length_s) counted from the first message's stamp (or, with
+``origin_topic``, from the stamp of the first message on that topic: ``/joint_states`` = robot_sim's
+first step, which in wall-clock mode comes seconds after the heart's first sample). Kinds:
 
 * ``none``: forwarded at once, unchanged;
 * ``delay``: each faulty message held a uniform random delay in [delay_min_s, delay_max_s]
@@ -57,6 +59,11 @@ class RelayFaultParams:
     min_output_subscribers: int = parameter(
         1, 'Forward nothing until the output topic has this many matched subscriptions.', low=0, high=64
     )
+    origin_topic: str = parameter(
+        '',
+        "Count the window from the first sensor_msgs/JointState stamp on this topic ('' = from the "
+        'first relayed message)',
+    )
     stats_file: str = parameter('', 'If set, JSON counters are written there at shutdown.')
 
     def __post_init__(self) -> None:
@@ -76,8 +83,15 @@ class RelaySchedule:
         self._first_ns: int | None = None
         self._last_release = -math.inf
 
+    def origin(self, stamp_ns: int) -> None:
+        """The first ``origin_topic`` stamp [ns]: the window's origin (later ones are ignored)."""
+        if self._first_ns is None:
+            self._first_ns = stamp_ns
+
     def faulty(self, stamp_ns: int) -> bool:
         if self._first_ns is None:
+            if self.params.origin_topic:  # no origin yet: before the window
+                return False
             self._first_ns = stamp_ns
         t = (stamp_ns - self._first_ns) * 1e-9
         p = self.params
