@@ -3,9 +3,9 @@
 The relay stands between a publisher whose topic was remapped (``--ros-args -r``) and the
 subscribers of the real topic; each message is forwarded in order, at the time
 ``RelaySchedule.release_s`` returns, possibly changed. A message is faulty when its stamp lies
-in [start_s, start_s + length_s) counted from the first message's stamp (or, with
-``origin_topic``, from the stamp of the first message on that topic: ``/joint_states`` = robot_sim's
-first step, which in wall-clock mode comes seconds after the heart's first sample). Kinds:
+in [start_s, start_s + length_s) counted from the first message's stamp (with ``origin_topic``:
+from the later of that and the first stamp on that topic, ``/joint_states`` = robot_sim's first
+step: in wall-clock mode the heart and the robot start seconds apart, in either order). Kinds:
 
 * ``none``: forwarded at once, unchanged;
 * ``delay``: each faulty message held a uniform random delay in [delay_min_s, delay_max_s]
@@ -80,19 +80,26 @@ class RelaySchedule:
     def __init__(self, params: RelayFaultParams) -> None:
         self.params = params
         self._rng = np.random.default_rng(params.seed)
-        self._first_ns: int | None = None
+        self._first_ns: int | None = None  # the window's origin
+        self._first_message_ns: int | None = None
+        self._origin_ns: int | None = None
         self._last_release = -math.inf
 
     def origin(self, stamp_ns: int) -> None:
-        """The first ``origin_topic`` stamp [ns]: the window's origin (later ones are ignored)."""
-        if self._first_ns is None:
-            self._first_ns = stamp_ns
+        """The first ``origin_topic`` stamp [ns] (later ones are ignored)."""
+        if self._origin_ns is None:
+            self._origin_ns = stamp_ns
 
     def faulty(self, stamp_ns: int) -> bool:
+        if self._first_message_ns is None:
+            self._first_message_ns = stamp_ns
         if self._first_ns is None:
-            if self.params.origin_topic:  # no origin yet: before the window
-                return False
-            self._first_ns = stamp_ns
+            if self.params.origin_topic:
+                if self._origin_ns is None:  # the robot has not started: before the window
+                    return False
+                self._first_ns = max(self._origin_ns, self._first_message_ns)
+            else:
+                self._first_ns = stamp_ns
         t = (stamp_ns - self._first_ns) * 1e-9
         p = self.params
         return p.kind != 'none' and p.start_s <= t < p.start_s + p.length_s
