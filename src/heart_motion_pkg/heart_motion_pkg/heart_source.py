@@ -8,7 +8,9 @@ Stamps are the data's own times shifted so the first sample is at t = 0.
 Wall clock (``lockstep: false``): publish at the recorded pace, stamped t0 + (data time) with t0
 the wall time when publishing starts.
 
-Nothing is published until /heart/poi has ``min_poi_subscribers`` matched subscriptions; clock
+Nothing is published until /heart/poi has ``min_poi_subscribers`` matched subscriptions (and
+/heart/poi_truth ``min_truth_subscribers``, when the data carries the truth: with /heart/poi behind
+a relay, the recorder of the truth is not among the poi subscribers); clock
 ticks received before that are processed, in order, afterwards. Truth (/heart/poi_truth,
 /heart/frequencies_truth) is published with each sample when the data carries it.
 A bad bag, scenario or parameter is fatal: a message naming it and exit status 2 (``run_node``).
@@ -59,6 +61,12 @@ class HeartSourceParams:
     min_poi_subscribers: int = parameter(
         1, 'Publish nothing until /heart/poi has this many matched subscriptions.', low=0, high=1000
     )
+    min_truth_subscribers: int = parameter(
+        0,
+        'Also wait for this many /heart/poi_truth subscriptions (when the data has the truth).',
+        low=0,
+        high=1000,
+    )
     gate_poll_period: float = parameter(
         0.01, 'Period of the subscriber-count check while waiting', units='s', low=0.001, high=1.0
     )
@@ -76,6 +84,7 @@ class HeartSource(Node):
         params = declare_dataclass(self, HeartSourceParams)
         self._lockstep = params.lockstep
         self._min_subscribers = params.min_poi_subscribers
+        self._min_truth_subscribers = params.min_truth_subscribers
         self._stats_file = params.stats_file
         bag_path = params.bag_path
         stream = source_stream(bag_path, params.scenario_path, params.rest_position)
@@ -142,6 +151,9 @@ class HeartSource(Node):
     # -- gating -------------------------------------------------------------------------------
     def _check_gate(self) -> None:
         if self._poi_pub.get_subscription_count() < self._min_subscribers:
+            return
+        truth = self._truth_pub
+        if truth is not None and truth.get_subscription_count() < self._min_truth_subscribers:
             return
         self._gate_timer.cancel()
         self._gate_open = True

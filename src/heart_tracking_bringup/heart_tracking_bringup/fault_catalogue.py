@@ -89,7 +89,8 @@ def _poi_relay(kind: str, at_s: float, length_s: float, **extra) -> dict:
             )
         },
         'extra_nodes': {'poi_fault_relay': _relay(kind, 'point', at_s, length_s, subscribers, **extra)},
-        'parameters': {'heart_source': {'min_poi_subscribers': 1}},
+        # the relay, and the recorder of the truth (else wall clock loses the first truth samples)
+        'parameters': {'heart_source': {'min_poi_subscribers': 1, 'min_truth_subscribers': 1}},
     }
 
 
