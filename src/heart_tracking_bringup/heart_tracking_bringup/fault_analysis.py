@@ -12,8 +12,9 @@
   rest; the safe law brings the tip back to it within that time);
 * ``max_heart_distance_mm``: the same against the heart that really moved: ``truth`` when given
   (the original bag's truth for a sensor fault, e.g. during a dropout), else /heart/poi_truth;
-* ``safe_after_s``: from the fault (``safe_from_s``, default the fault's time: for a fault that
-  hides the heart, when it hides it) to the first /diagnostics status ``safety_supervisor`` at
+* ``safe_after_s``: from the fault (for a fault that hides the heart from ``safe_from_s``: from
+  the last valid sample before the gap, ``last_valid_before_gap``, whose heart_timeout the
+  supervisor must act on) to the first /diagnostics status ``safety_supervisor`` at
   level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
 * ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
   not finite;
@@ -75,6 +76,7 @@ class FaultEvidence:
     missing_before_fault: dict[str, int] = field(default_factory=dict)
     bag_vs_stats: dict[str, tuple[int, int]] = field(default_factory=dict)
     supervisor_present: bool = False
+    starved_s: float = 0.0  # robot_sim recorded no step for this long before the safe state [s]
 
 
 def _level(value) -> int:
@@ -174,6 +176,28 @@ def envelope_distances_mm(
     return float(distance.max() * 1e3), float(beyond.max() * 1e3)
 
 
+def last_valid_before_gap(rec: RunRecord, model: EnvelopeModel, hidden_s: float, t0: float) -> float:
+    """For a fault that hides the heart from ``hidden_s`` [s of the run]: the stamp [s of the run]
+    of the latest valid sample the robot had when its heart data stopped -- the first recorded
+    robot step (tip stamp) from ``hidden_s`` on at which the latest valid sample available then
+    (``valid_poi``: from its arrival) is older than heart_timeout, as the supervisor judges it."""
+    ts, _, avail = valid_poi(rec, model)
+    tips = rec.tip_t[rec.tip_t - t0 >= hidden_s]
+    index = np.searchsorted(avail, tips, side='right') - 1
+    ok = index >= 0
+    age = tips[ok] - ts[index[ok]]
+    late = np.flatnonzero(age > model.heart_timeout_s)
+    return float(ts[index[ok][late[0]]] - t0) if late.size else hidden_s
+
+
+def starved_s(rec: RunRecord, from_s: float, to_s: float, t0: float, rate: float) -> float:
+    """Longest time [s] robot_sim recorded no step between ``from_s`` and ``to_s`` (wall clock: its
+    process starved; its supervisor cannot act meanwhile), less one step."""
+    t = rec.tip_t - t0
+    t = t[(t >= from_s) & (t <= to_s)]
+    return max(float(np.max(np.diff(t))) - 1.0 / rate, 0.0) if t.size > 1 else 0.0
+
+
 def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:
     """Lockstep steps t_k = k / rate stamped before ``cutoff_s`` that are not in ``stamps_s``."""
     k = np.unique(np.round(np.asarray(stamps_s) * rate).astype(np.int64))
@@ -232,11 +256,10 @@ def analyse(
         t = trace.t - t0
         since = 0.0 if math.isnan(fault_s) else fault_s
         if safe_from_s is not None and not math.isnan(safe_from_s):
-            # not before the robot had heart data (wall clock: it may arrive after the fault)
-            _, _, avail = valid_poi(rec, model)
-            since = max(safe_from_s, float(avail[0]) - t0) if avail.size else safe_from_s
+            since = last_valid_before_gap(rec, model, safe_from_s, t0)
         bad = np.flatnonzero((t >= since) & (trace.level >= _ERROR))
         if bad.size:
             ev.safe_after_s = float(t[bad[0]] - since)
+            ev.starved_s = starved_s(rec, since, float(t[bad[0]]), t0, rate)
             ev.recovered = 'y' if trace.level[-1] < _ERROR else 'n'
     return ev

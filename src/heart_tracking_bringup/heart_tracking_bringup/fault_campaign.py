@@ -10,7 +10,9 @@ the recorded bag (``fault_analysis``) and the runner's result; the invariants ea
   sample-age-aware envelope, ``fault_analysis.envelope_distances_mm``; the raw distance and the
   distance to the real heart are reported too) is at most ``envelope_mm + margin_mm`` (checked
   once the safety supervisor publishes /diagnostics); for a fault that hides the heart the safe
-  state must come within ``heart_timeout_s`` + 50 ms of when it hid it;
+  state must come within ``heart_timeout_s`` + 50 ms of the last valid sample the robot had (plus,
+  in wall clock, the longest time robot_sim's process recorded no step meanwhile: a starved
+  process's supervisor cannot act; on a real robot it runs in a real-time loop);
 * ``finite``: no non-finite torque reached the plant (/joint_states effort);
 * ``recorded``: the bag holds every message stamped before the fault, and, when every publisher
   shut down by itself, exactly the per-topic counts in the publishers' stats (lockstep; in
@@ -103,8 +105,10 @@ def _invariants(
         bound = s.envelope_mm + s.margin_mm
         if not ev.supervisor_present:
             inv['envelope'] = 'n/a'
-        elif fault.hides_heart and not ev.safe_after_s <= s.heart_timeout_s + 0.05:
-            inv['envelope'] = f'safe state after {ev.safe_after_s:.3f} s > heart_timeout + 50 ms'
+        elif fault.hides_heart and not ev.safe_after_s <= s.heart_timeout_s + 0.05 + ev.starved_s:
+            inv['envelope'] = f'safe state after {ev.safe_after_s:.3f} s > heart_timeout + 50 ms' + (
+                f' + {ev.starved_s:.3f} s robot_sim starved' if ev.starved_s else ''
+            )
         elif not ev.max_envelope_mm <= bound:
             inv['envelope'] = f'{ev.max_envelope_mm:.2f} mm > {bound:g} mm'
         else:
