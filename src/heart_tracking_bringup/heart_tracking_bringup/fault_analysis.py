@@ -13,8 +13,8 @@
 * ``max_heart_distance_mm``: the same against the heart that really moved: ``truth`` when given
   (the original bag's truth for a sensor fault, e.g. during a dropout), else /heart/poi_truth;
 * ``safe_after_s``: from the fault (for a fault that hides the heart from ``safe_from_s``: from
-  the last valid sample before the gap, ``last_valid_before_gap``, whose heart_timeout the
-  supervisor must act on) to the first /diagnostics status ``safety_supervisor`` at
+  the last valid sample the robot had, ``last_valid_before_gap``; ``safe_due_s`` after it the
+  data was stale for the supervisor, normally heart_timeout) to the first /diagnostics status ``safety_supervisor`` at
   level ERROR (the supervisor's safe state); ``recovered``: that status is OK again at the end;
 * ``non_finite_effort``: /joint_states rows whose effort (the torque the plant applied) is
   not finite;
@@ -77,6 +77,7 @@ class FaultEvidence:
     bag_vs_stats: dict[str, tuple[int, int]] = field(default_factory=dict)
     supervisor_present: bool = False
     starved_s: float = 0.0  # robot_sim recorded no step for this long before the safe state [s]
+    safe_due_s: float = math.nan  # heart hidden: when the safe state was due, from the last sample [s]
 
 
 def _level(value) -> int:
@@ -176,18 +177,24 @@ def envelope_distances_mm(
     return float(distance.max() * 1e3), float(beyond.max() * 1e3)
 
 
-def last_valid_before_gap(rec: RunRecord, model: EnvelopeModel, hidden_s: float, t0: float) -> float:
-    """For a fault that hides the heart from ``hidden_s`` [s of the run]: the stamp [s of the run]
-    of the latest valid sample the robot had when its heart data stopped -- the first recorded
-    robot step (tip stamp) from ``hidden_s`` on at which the latest valid sample available then
-    (``valid_poi``: from its arrival) is older than heart_timeout, as the supervisor judges it."""
+def last_valid_before_gap(
+    rec: RunRecord, model: EnvelopeModel, hidden_s: float, t0: float
+) -> tuple[float, float]:
+    """For a fault that hides the heart from ``hidden_s`` [s of the run]: (the stamp of the latest
+    valid sample the robot had when its heart data stopped, when that was) [s of the run] -- the
+    first recorded robot step (tip stamp) from ``hidden_s`` on at which the latest valid sample
+    available then (``valid_poi``: from its arrival) is older than heart_timeout, as the
+    supervisor judges it (normally that sample's stamp + heart_timeout; later when samples
+    arrived late, e.g. a wall-clock backlog)."""
     ts, _, avail = valid_poi(rec, model)
     tips = rec.tip_t[rec.tip_t - t0 >= hidden_s]
     index = np.searchsorted(avail, tips, side='right') - 1
     ok = index >= 0
     age = tips[ok] - ts[index[ok]]
     late = np.flatnonzero(age > model.heart_timeout_s)
-    return float(ts[index[ok][late[0]]] - t0) if late.size else hidden_s
+    if not late.size:
+        return hidden_s, hidden_s + model.heart_timeout_s
+    return float(ts[index[ok][late[0]]] - t0), float(tips[ok][late[0]] - t0)
 
 
 def starved_s(rec: RunRecord, from_s: float, to_s: float, t0: float, rate: float) -> float:
@@ -256,7 +263,8 @@ def analyse(
         t = trace.t - t0
         since = 0.0 if math.isnan(fault_s) else fault_s
         if safe_from_s is not None and not math.isnan(safe_from_s):
-            since = last_valid_before_gap(rec, model, safe_from_s, t0)
+            since, due = last_valid_before_gap(rec, model, safe_from_s, t0)
+            ev.safe_due_s = due - since
         bad = np.flatnonzero((t >= since) & (trace.level >= _ERROR))
         if bad.size:
             ev.safe_after_s = float(t[bad[0]] - since)

@@ -105,10 +105,14 @@ def _invariants(
         bound = s.envelope_mm + s.margin_mm
         if not ev.supervisor_present:
             inv['envelope'] = 'n/a'
-        elif fault.hides_heart and not ev.safe_after_s <= s.heart_timeout_s + 0.05 + ev.starved_s:
-            inv['envelope'] = f'safe state after {ev.safe_after_s:.3f} s > heart_timeout + 50 ms' + (
-                f' + {ev.starved_s:.3f} s robot_sim starved' if ev.starved_s else ''
+        elif fault.hides_heart and not ev.safe_after_s <= ev.safe_due_s + 0.05 + ev.starved_s:
+            inv['envelope'] = (
+                f'safe state after {ev.safe_after_s:.3f} s > due {ev.safe_due_s:.3f} s + 50 ms'
+                + (f' + {ev.starved_s:.3f} s robot_sim starved' if ev.starved_s else '')
             )
+        elif fault.hides_heart and not fault.wall_clock and not ev.safe_due_s <= s.heart_timeout_s + 2e-3:
+            # lockstep: samples are never late, so the data goes stale heart_timeout after the last
+            inv['envelope'] = f'safe state due {ev.safe_due_s:.3f} s after the last sample > heart_timeout'
         elif not ev.max_envelope_mm <= bound:
             inv['envelope'] = f'{ev.max_envelope_mm:.2f} mm > {bound:g} mm'
         else:
