@@ -4,19 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import os
-import signal
 import sys
-import threading
-import time
 
 import rclpy
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-
-#: At shutdown, wait at most this long [s] for every subscriber to acknowledge what was published.
-DRAIN_TIMEOUT_S = 3.0
 
 
 def make_executor():
@@ -41,32 +33,15 @@ def make_executor():
         return SingleThreadedExecutor()
 
 
-def spin_until_shutdown(executor, stop: threading.Event | None = None) -> None:
-    """Spin until the context shuts down (or ``stop`` is set: SIGINT/SIGTERM in ``run_node``).
+def spin_until_shutdown(executor) -> None:
+    """Spin until the context shuts down.
 
     The EventsExecutor's ``spin()`` never returns to the interpreter, so SIGINT/SIGTERM would not
     be acted on (seen here: the process ignored both); spinning in ``spin_once`` slices lets
-    the signal be acted on.
+    rclpy's signal handler shut the context down.
     """
-    while rclpy.ok() and not (stop is not None and stop.is_set()):
+    while rclpy.ok():
         executor.spin_once(timeout_sec=0.1)
-
-
-def drain_publishers(node: Node, timeout_s: float = DRAIN_TIMEOUT_S) -> list[str]:
-    """Wait (at most ``timeout_s`` in all) until every reliable subscriber acknowledged everything
-    ``node`` published; returns the topics still unacknowledged. Without it a node stopped
-    mid-stream loses the messages still in flight (rcl has no drain: seen as a recorder 2 short
-    of heart_source's count under load)."""
-    deadline = time.monotonic() + timeout_s
-    late = []
-    for pub in list(node.publishers):
-        left = max(deadline - time.monotonic(), 0.0)
-        try:
-            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                late.append(pub.topic_name)
-        except Exception:  # an invalid publisher: nothing more can be delivered
-            late.append(pub.topic_name)
-    return late
 
 
 def node_name_of(make_node: Callable[[], Node]) -> str:
@@ -101,14 +76,10 @@ def run_node(
       bad input, not as a node failure).
     * A node that finishes by itself (robot_sim after its last step) has a ``finished`` rclpy
       ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
-    * SIGINT/SIGTERM stop spinning; then every publisher is drained (``drain_publishers``: what
-      was published before the signal reaches the subscribers that are still there), the node's
-      ``destroy_node`` (which writes its ``stats_file``) runs, and the context shuts down.
+    * SIGINT/SIGTERM shut the context down: the node's ``destroy_node`` (which writes its
+      ``stats_file``) still runs.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stop.set())
+    rclpy.init(args=args)
     name = node_name_of(make_node)
     try:
         node = make_node()
@@ -125,17 +96,14 @@ def run_node(
     finished = getattr(node, 'finished', None)
     try:
         if finished is None:
-            spin_until_shutdown(executor, stop)
+            spin_until_shutdown(executor)
         else:
             # Bounded waits only (see spin_until_shutdown).
-            while rclpy.ok(context=node.context) and not finished.done() and not stop.is_set():
+            while rclpy.ok(context=node.context) and not finished.done():
                 executor.spin_until_future_complete(finished, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        late = drain_publishers(node) if rclpy.ok() else []
-        if late:
-            node.get_logger().warning(f'shutdown: not acknowledged within {DRAIN_TIMEOUT_S:g} s on {late}')
         node.destroy_node()
         rclpy.try_shutdown()
     return int(getattr(node, 'exit_code', 0) or 0)
