@@ -191,18 +191,32 @@ def last_valid_before_gap(
     index = np.searchsorted(avail, tips, side='right') - 1
     ok = index >= 0
     age = tips[ok] - ts[index[ok]]
+    # heart data that stops must have flowed: a wall-clock start-up backlog (samples that first
+    # arrive already older than heart_timeout, released by a relay in one burst) is not it
+    flowing = np.flatnonzero(age <= model.heart_timeout_s)
     late = np.flatnonzero(age > model.heart_timeout_s)
+    late = late[late > flowing[0]] if flowing.size else late[:0]
     if not late.size:
-        return hidden_s, hidden_s + model.heart_timeout_s
+        return hidden_s, math.inf if not flowing.size else hidden_s + model.heart_timeout_s
     return float(ts[index[ok][late[0]]] - t0), float(tips[ok][late[0]] - t0)
 
 
 def starved_s(rec: RunRecord, from_s: float, to_s: float, t0: float, rate: float) -> float:
-    """Longest time [s] robot_sim recorded no step between ``from_s`` and ``to_s`` (wall clock: its
-    process starved; its supervisor cannot act meanwhile), less one step."""
+    """How far [s] robot_sim ran behind its own plant clock between ``from_s`` and ``to_s`` (wall
+    clock: its process starved; its supervisor, in the same process, decides that much late and
+    stamps arrivals that much late): the longest time it recorded no step (less one step), or the
+    largest delay of its /joint_states at the recorder beyond their median, whichever is larger."""
     t = rec.tip_t - t0
-    t = t[(t >= from_s) & (t <= to_s)]
-    return max(float(np.max(np.diff(t))) - 1.0 / rate, 0.0) if t.size > 1 else 0.0
+    window = (t >= from_s) & (t <= to_s)
+    gap = max(float(np.max(np.diff(t[window]))) - 1.0 / rate, 0.0) if np.count_nonzero(window) > 1 else 0.0
+    lag = 0.0
+    if rec.joint_log_t.size == rec.joint_t.size and rec.joint_t.size:
+        late = rec.joint_log_t - rec.joint_t
+        tj = rec.joint_t - t0
+        inside = (tj >= from_s) & (tj <= to_s)
+        if np.any(inside):
+            lag = max(float(np.max(late[inside]) - np.median(late)), 0.0)
+    return max(gap, lag)
 
 
 def _missing_steps(stamps_s: np.ndarray, cutoff_s: float, rate: float) -> int:

@@ -49,6 +49,7 @@ class RunRecord:
     heart_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     heart_p: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     heart_log_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # bag log times [s]
+    joint_log_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # /joint_states log times [s]
     truth_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     truth_p: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     freq_truth_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -99,6 +100,7 @@ def read_run_bag(path: str | Path, only: tuple[str, ...] | None = None) -> RunRe
         raise RunBagError(f'{path}: not a rosbag2 directory (no metadata.yaml)')
     rows: dict[str, list] = {name: [] for name in topics.TOPIC_TYPES}
     heart_log_ns: list[int] = []  # lockstep: the stamps; wall clock: when the recorder received them
+    joint_log_ns: list[int] = []
     try:
         with Reader(path) as reader:
             _check_types(reader, path)
@@ -109,6 +111,8 @@ def read_run_bag(path: str | Path, only: tuple[str, ...] | None = None) -> RunRe
                 rows[conn.topic].append(_TYPESTORE.deserialize_cdr(raw, conn.msgtype))
                 if conn.topic == topics.HEART_POI:
                     heart_log_ns.append(log_ns)
+                elif conn.topic == topics.JOINT_STATES:
+                    joint_log_ns.append(log_ns)
     except RunBagError:
         raise
     except Exception as exc:  # rosbags raises several types for damaged bags
@@ -116,6 +120,7 @@ def read_run_bag(path: str | Path, only: tuple[str, ...] | None = None) -> RunRe
     record.counts = {name: len(msgs) for name, msgs in rows.items() if msgs}
     _fill(record, rows)
     record.heart_log_t = np.array(heart_log_ns, dtype=float) * 1e-9
+    record.joint_log_t = np.array(joint_log_ns, dtype=float) * 1e-9
     return record
 
 
