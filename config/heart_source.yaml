@@ -8,6 +8,6 @@ heart_source:
     rest_position: [0.0, 0.0, 0.0]   # POI rest position in base_link [m]
     lockstep: true                    # driven by /clock; false = wall clock at the recorded pace
     min_poi_subscribers: 1            # wait for this many /heart/poi subscribers before publishing
-    min_truth_subscribers: 0          # and this many /heart/poi_truth subscribers (when the data has the truth)
+    min_truth_subscribers: 0          # and this many subscribers on each truth topic (when the data has the truth)
     gate_poll_period: 0.01            # [s]
     stats_file: ''

@@ -9,7 +9,7 @@ Wall clock (``lockstep: false``): publish at the recorded pace, stamped t0 + (da
 the wall time when publishing starts.
 
 Nothing is published until /heart/poi has ``min_poi_subscribers`` matched subscriptions (and
-/heart/poi_truth ``min_truth_subscribers``, when the data carries the truth: with /heart/poi behind
+each truth topic ``min_truth_subscribers``, when the data carries the truth: with /heart/poi behind
 a relay, the recorder of the truth is not among the poi subscribers); clock
 ticks received before that are processed, in order, afterwards. Truth (/heart/poi_truth,
 /heart/frequencies_truth) is published with each sample when the data carries it.
@@ -63,7 +63,7 @@ class HeartSourceParams:
     )
     min_truth_subscribers: int = parameter(
         0,
-        'Also wait for this many /heart/poi_truth subscriptions (when the data has the truth).',
+        'Also wait for this many subscriptions on each truth topic (when the data has the truth).',
         low=0,
         high=1000,
     )
@@ -152,9 +152,9 @@ class HeartSource(Node):
     def _check_gate(self) -> None:
         if self._poi_pub.get_subscription_count() < self._min_subscribers:
             return
-        truth = self._truth_pub
-        if truth is not None and truth.get_subscription_count() < self._min_truth_subscribers:
-            return
+        for truth in (self._truth_pub, self._freq_pub):  # /heart/poi_truth, /heart/frequencies_truth
+            if truth is not None and truth.get_subscription_count() < self._min_truth_subscribers:
+                return
         self._gate_timer.cancel()
         self._gate_open = True
         self.get_logger().info('subscribers matched; publishing')
