@@ -28,6 +28,9 @@ from robot_sim_pkg.core.kinematics import (
 )
 from robot_sim_pkg.core.phantom_model import (
     PhantomParams,
+    _dynamics_terms,
+    _torque_terms,
+    accelerations_kernel,
     coriolis_matrix,
     forward_dynamics,
     forward_dynamics_closed_form,
@@ -285,6 +288,32 @@ def test_scalar_inverse_dynamics_inverts_the_scalar_forward_dynamics():
         back = joint_torques(tuple(q), tuple(dq), ddq)
         np.testing.assert_allclose(back, tau, rtol=0, atol=1e-12)
         np.testing.assert_allclose(back, inverse_dynamics(q, dq, np.array(ddq)), rtol=0, atol=1e-12)
+
+
+def _generic_accelerations(t2, t3, w1, w2, w3, u1, u2, u3, params):
+    """eq. (8) by the generic formulas (``_dynamics_terms``) and the block solve, as written before
+    the scalar kernels were unrolled: the reference for their bits."""
+    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, w1, w2, w3, params)
+    _, _, _, _, i4, i5 = params.inertia
+    r1, r2, r3 = u1 - h1, u2 - h2 - n2, u3 - h3 - n3
+    det = i4 * i5 - m23 * m23
+    return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+
+
+@pytest.mark.parametrize('params', [PARAMS, PAPER_TABLE, PARAMS.with_changes(gravity=(-0.02, -0.07))])
+def test_scalar_kernels_give_the_generic_formulas_bits(params):
+    """joint_accelerations, accelerations_kernel and joint_torques (written out for speed) equal the
+    generic ``_dynamics_terms`` / ``_torque_terms`` bit for bit, on random states."""
+    rng = np.random.default_rng(12)
+    kernel = accelerations_kernel(params)
+    for _ in range(300):
+        t2, t3 = rng.uniform(-1.5, 1.5, 2).tolist()
+        w = tuple(rng.normal(scale=3.0, size=3).tolist())
+        u = tuple(rng.uniform(-2.0, 2.0, 3).tolist())
+        reference = _generic_accelerations(t2, t3, *w, *u, params)
+        assert joint_accelerations(t2, t3, *w, *u, params) == reference
+        assert kernel(t2, t3, *w, *u) == reference
+        assert joint_torques((0.3, t2, t3), w, u, params) == _torque_terms(t2, t3, w, u, params)
 
 
 #: Table 2's inertia parameters I0..I5 [1e-4 kg m^2], typed in from the paper.

@@ -24,10 +24,12 @@ All functions are pure: arrays in, arrays out, SI units (rad, rad/s, N m, kg m^2
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
+from functools import partial
 import math
-from typing import Any
+from math import cos, sin
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -129,6 +131,9 @@ class PhantomParams:
                 'PhantomParams.inertia makes M(theta) indefinite for some theta '
                 f'(need I4, I5 > 0, I4*I5 > I3^2, I0 - |I1| - |I2| - 2|I3| > 0), got {self.inertia}'
             )
+        # The scalar kernels' constants, computed once (not a field: not compared, hashed or
+        # declared; a replace() or unpickled copy carries its own).
+        object.__setattr__(self, '_constants', _model_constants(self))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> PhantomParams:
@@ -145,6 +150,39 @@ class PhantomParams:
     def with_changes(self, **changes: Any) -> PhantomParams:
         """A validated copy with some fields replaced (e.g. for model-mismatch experiments)."""
         return replace(self, **changes)
+
+
+class _Constants(NamedTuple):
+    """The products of PhantomParams fields the scalar kernels use, each computed as the generic
+    formulas of ``_dynamics_terms`` compute it (so the kernels give the same bits)."""
+
+    i0: float
+    i1: float
+    i2: float
+    i3: float
+    i4: float
+    i5: float
+    two_i3: float  # 2.0 * I3
+    m2_i1: float  # -2.0 * I1
+    m2_i2: float  # -2.0 * I2
+    neg_i3: float  # -I3
+    det45: float  # I4 * I5
+    g0: float
+    g1: float
+    kinematic: bool  # gravity_form == 'kinematic'
+
+
+def _model_constants(params: PhantomParams) -> _Constants:
+    i0, i1, i2, i3, i4, i5 = params.inertia
+    g0, g1 = params.gravity
+    return _Constants(
+        i0, i1, i2, i3, i4, i5, 2.0 * i3, -2.0 * i1, -2.0 * i2, -i3, i4 * i5, g0, g1,
+        params.gravity_form == 'kinematic',
+    )  # fmt: skip
+
+
+def _constants(params: PhantomParams) -> _Constants:
+    return params._constants  # type: ignore[attr-defined]  # set by __post_init__
 
 
 DEFAULT_PARAMS = PhantomParams()
@@ -265,7 +303,24 @@ def joint_torques(
     """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
     configuration without numpy's per-call overhead (the controllers' per-step budget)."""
     _, t2, t3 = theta
-    return _torque_terms(t2, t3, dtheta, ddtheta, params)
+    w1, w2, w3 = dtheta
+    a1, a2, a3 = ddtheta
+    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, _, g0, g1, kinematic = _constants(params)
+    # _torque_terms(t2, t3, dtheta, ddtheta, params) written out: the same operations in the same
+    # order (test_phantom_model.py checks the bits), without the generic code's indirections.
+    s2, c2 = sin(t2), cos(t2)
+    s3, c3 = sin(t3), cos(t3)
+    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
+    m23 = neg_i3 * sin(t2 - t3)
+    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
+    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
+    i3_cd = i3 * cos(t2 - t3)
+    w1_sq = w1 * w1
+    h1 = (a * w2 + b * w3) * w1
+    h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
+    h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
+    n3 = g1 * (s3 if kinematic else c3)
+    return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3
 
 
 def joint_torques_rows(
@@ -320,13 +375,42 @@ def joint_accelerations(
     Agrees with ``forward_dynamics`` to rounding (test_phantom_model.py: 1e-12 relative) at a tenth
     of the cost; the plant integrates with it.
     """
-    m11, m23, _, _, _, h1, h2, h3, n2, n3 = _dynamics_terms(t2, t3, w1, w2, w3, params)
-    _, _, _, _, i4, i5 = params.inertia
-    r1 = u1 - h1
-    r2 = u2 - h2 - n2
-    r3 = u3 - h3 - n3
-    det = i4 * i5 - m23 * m23
+    return _accelerations(_constants(params), t2, t3, w1, w2, w3, u1, u2, u3)
+
+
+def _accelerations(
+    constants: _Constants,
+    t2: float,
+    t3: float,
+    w1: float,
+    w2: float,
+    w3: float,
+    u1: float,
+    u2: float,
+    u3: float,
+) -> tuple[float, float, float]:
+    """``joint_accelerations``: ``_dynamics_terms`` and the block solve written out, the same
+    operations in the same order (test_phantom_model.py checks the bits)."""
+    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, det45, g0, g1, kinematic = constants
+    s2, c2 = sin(t2), cos(t2)
+    s3, c3 = sin(t3), cos(t3)
+    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
+    m23 = neg_i3 * sin(t2 - t3)
+    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
+    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
+    i3_cd = i3 * cos(t2 - t3)
+    w1_sq = w1 * w1
+    r1 = u1 - (a * w2 + b * w3) * w1
+    r2 = u2 - (i3_cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
+    r3 = u3 - (-i3_cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if kinematic else c3)
+    det = det45 - m23 * m23
     return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+
+
+def accelerations_kernel(params: PhantomParams) -> Callable[..., tuple[float, float, float]]:
+    """``joint_accelerations`` with ``params`` bound: f(t2, t3, w1, w2, w3, u1, u2, u3) -> ddtheta
+    [rad/s^2], for callers evaluating eq. (8) many times with one robot (the plant's RK4 stages)."""
+    return partial(_accelerations, _constants(params))
 
 
 def forward_dynamics_closed_form(
@@ -354,6 +438,7 @@ __all__ = [
     'DEFAULT_PARAMS',
     'GRAVITY_FORMS',
     'PhantomParams',
+    'accelerations_kernel',
     'coriolis_matrix',
     'forward_dynamics',
     'forward_dynamics_closed_form',

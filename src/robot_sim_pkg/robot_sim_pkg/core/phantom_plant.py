@@ -22,13 +22,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from math import isfinite
 
 import numpy as np
 
 from tracking_common_pkg.core.parameter_fields import parameter
 from tracking_common_pkg.core.timing import step_stamp_ns
 
-from .phantom_model import PhantomParams, gravity_hold_torque, joint_accelerations
+from .phantom_model import PhantomParams, accelerations_kernel, gravity_hold_torque
 
 
 @dataclass(frozen=True)
@@ -100,12 +101,15 @@ class PhantomPlant:
         self.params = params
         self.dt = 1.0 / params.control_rate
         self._substeps = params.substeps
+        self._h = self.dt / params.substeps  # RK4 step [s], as rk4_phantom computes it
+        self._saturate_at_peak = params.saturate_at_peak
+        self._accelerations = accelerations_kernel(phantom)
         self._peak = tuple(phantom.torque_peak)
         self._lower = tuple(phantom.joint_lower)
         self._upper = tuple(phantom.joint_upper)
         self._x = tuple(np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0))).tolist())
         self._k = 0
-        self.last_applied = np.zeros(3)
+        self._applied = (0.0, 0.0, 0.0)
         self.counters: dict[str, int] = {
             'steps': 0,
             'saturated_steps': 0,
@@ -124,6 +128,11 @@ class PhantomPlant:
     def state_tuple(self) -> tuple[float, float, float, float, float, float]:
         """(theta1, theta2, theta3, dtheta1, dtheta2, dtheta3) at t_k as Python floats (the same values)."""
         return self._x
+
+    @property
+    def last_applied(self) -> np.ndarray:
+        """Torque applied over the last step [N m] (zeros before the first step), a fresh array."""
+        return np.array(self._applied)
 
     @property
     def step_index(self) -> int:
@@ -159,26 +168,43 @@ class PhantomPlant:
                 the state does not change).
             FloatingPointError: the integration overflowed (the state does not change).
         """
-        values = np.asarray(tau, dtype=float).ravel().tolist()
-        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        return np.array(self.step_values(np.asarray(tau, dtype=float).ravel().tolist()))
+
+    def step_values(self, tau: list[float]) -> tuple[float, float, float]:
+        """``step`` for a torque given as Python floats [N m]; returns the applied torque as floats
+        (the offline loop's path: no arrays)."""
+        if len(tau) != 3 or not (isfinite(tau[0]) and isfinite(tau[1]) and isfinite(tau[2])):
             self.counters['rejected_torques'] += 1
-            raise ValueError(f'PhantomPlant.step: torque must be three finite numbers in N m, got {values}')
-        applied, clipped = self._saturate(values)
-        if clipped:
-            self.counters['saturated_steps'] += 1
-            self.counters['saturated_joint_steps'] += clipped
-        x = rk4_phantom(self._x, applied, self.dt, self._substeps, self.phantom)
-        if not all(math.isfinite(v) for v in x):
+            raise ValueError(f'PhantomPlant.step: torque must be three finite numbers in N m, got {tau}')
+        counters = self.counters
+        if self._saturate_at_peak:
+            t1, t2, t3 = tau
+            p1, p2, p3 = self._peak
+            u1 = min(max(t1, -p1), p1)  # _saturate, unrolled
+            u2 = min(max(t2, -p2), p2)
+            u3 = min(max(t3, -p3), p3)
+            clipped = (t1 != u1) + (t2 != u2) + (t3 != u3)
+            if clipped:
+                counters['saturated_steps'] += 1
+                counters['saturated_joint_steps'] += clipped
+        else:
+            u1, u2, u3 = tau
+        x = _rk4(self._x, u1, u2, u3, self._h, self._substeps, self._accelerations)
+        q1, q2, q3, w1, w2, w3 = x
+        if not (
+            isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(w1) and isfinite(w2) and isfinite(w3)
+        ):
             raise FloatingPointError(
-                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {applied}'
+                f'PhantomPlant.step: the state became non-finite at step {self._k} under torque {[u1, u2, u3]}'
             )
         self._x = x
+        self._applied = (u1, u2, u3)
         self._k += 1
-        self.counters['steps'] += 1
-        if any(not lo <= q <= hi for q, lo, hi in zip(x[:3], self._lower, self._upper)):
-            self.counters['joint_limit_steps'] += 1
-        self.last_applied = np.array(applied)
-        return self.last_applied.copy()
+        counters['steps'] += 1
+        lo, hi = self._lower, self._upper
+        if not (lo[0] <= q1 <= hi[0] and lo[1] <= q2 <= hi[1] and lo[2] <= q3 <= hi[2]):
+            counters['joint_limit_steps'] += 1
+        return u1, u2, u3
 
 
 def rk4_phantom(x, tau, dt: float, substeps: int, phantom: PhantomParams) -> tuple[float, ...]:
@@ -187,23 +213,29 @@ def rk4_phantom(x, tau, dt: float, substeps: int, phantom: PhantomParams) -> tup
     Bit-identical to ``rk4_substeps(forward_dynamics_closed_form, t, x, tau, dt, substeps, phantom)``
     (the model is time invariant, so t does not enter); returns a tuple of six floats.
     """
-    acc = joint_accelerations
     u1, u2, u3 = (float(v) for v in tau)
-    h = dt / substeps
+    return _rk4(
+        tuple(float(v) for v in x), u1, u2, u3, dt / substeps, substeps, accelerations_kernel(phantom)
+    )
+
+
+def _rk4(x, u1: float, u2: float, u3: float, h: float, substeps: int, acc) -> tuple[float, ...]:
+    """``rk4_phantom``'s steps of length h [s] (Python floats in and out; ``acc``: the robot's
+    ``accelerations_kernel``)."""
     half = 0.5 * h
     sixth = h / 6.0
-    q1, q2, q3, w1, w2, w3 = (float(v) for v in x)
+    q1, q2, q3, w1, w2, w3 = x
     for _ in range(substeps):
         # k1 = f(x); k2 = f(x + h/2 k1); k3 = f(x + h/2 k2); k4 = f(x + h k3)  (integrator.rk4_step)
-        a1, b1, c1 = acc(q2, q3, w1, w2, w3, u1, u2, u3, phantom)
+        a1, b1, c1 = acc(q2, q3, w1, w2, w3, u1, u2, u3)
         p2, p3, v1, v2, v3 = q2 + half * w2, q3 + half * w3, w1 + half * a1, w2 + half * b1, w3 + half * c1
-        a2, b2, c2 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        a2, b2, c2 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
         d1, d2, d3 = v1, v2, v3  # k2's velocity part
         p2, p3, v1, v2, v3 = q2 + half * d2, q3 + half * d3, w1 + half * a2, w2 + half * b2, w3 + half * c2
-        a3, b3, c3 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        a3, b3, c3 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
         e1, e2, e3 = v1, v2, v3  # k3's velocity part
         p2, p3, v1, v2, v3 = q2 + h * e2, q3 + h * e3, w1 + h * a3, w2 + h * b3, w3 + h * c3
-        a4, b4, c4 = acc(p2, p3, v1, v2, v3, u1, u2, u3, phantom)
+        a4, b4, c4 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
         q1 = q1 + sixth * (w1 + 2.0 * d1 + 2.0 * e1 + v1)
         q2 = q2 + sixth * (w2 + 2.0 * d2 + 2.0 * e2 + v2)
         q3 = q3 + sixth * (w3 + 2.0 * d3 + 2.0 * e3 + v3)
