@@ -162,3 +162,43 @@ def test_a_non_finite_sample_is_refused_but_completes_the_step_before_it():
     np.testing.assert_array_equal(inputs.heart.stamps_ns, [3])
     assert not sync.add_heart_sample(7, np.ones(3))  # not after the refused one
     assert sync.counters.as_dict()['non_finite_heart'] == 1
+
+
+def test_batch_of_heart_samples_equals_one_by_one():
+    """add_heart_samples (the offline loop's bulk feed) refuses and keeps exactly what
+    add_heart_sample does one at a time, and the steps get the same batches."""
+    schedule = EstimateSchedule()
+    rng = np.random.default_rng(5)
+    stamps = [round(j * 1e9 / HEART_RATE) for j in range(200)]
+    stamps[50] = stamps[49]  # not increasing: refused
+    positions = rng.normal(size=(200, 3))
+    positions[80, 1] = np.nan  # non-finite: refused, its stamp still counts
+    one, batch = ControllerInputSync(schedule), ControllerInputSync(schedule)
+    accepted = [one.add_heart_sample(s, p) for s, p in zip(stamps, positions)]
+    assert batch.add_heart_samples(stamps, positions.tolist()) == sum(accepted) == 198
+    assert one.counters.as_dict() == batch.counters.as_dict()
+    for sync in (one, batch):
+        sync.set_end_of_data(stamps[-1])
+        for estimate in (_estimate(n, schedule) for n in range(1, 8)):
+            sync.add_estimate(estimate)
+    for k in range(0, 780, 3):
+        got = []
+        for sync in (one, batch):
+            sync.add_joint_state(step_stamp_ns(k, RATE), np.zeros(3), np.zeros(3))
+            got.append(sync.next_step())
+        a, b = got
+        assert np.array_equal(a.heart.stamps_ns, b.heart.stamps_ns), k
+        assert np.array_equal(a.heart.positions, b.heart.positions), k
+        assert a.estimates == b.estimates, k
+
+
+@pytest.mark.parametrize('latency_s', [0.0, 0.0123])
+def test_memoized_due_index_equals_the_schedule(latency_s):
+    """The synchroniser's memo of due_index agrees with EstimateSchedule.due_index at every step
+    time, forwards and at arbitrary (out of order) times."""
+    schedule = EstimateSchedule(latency_s=latency_s)
+    sync = ControllerInputSync(schedule)
+    times = [step_stamp_ns(k, 997.0) for k in range(3000)]
+    times += np.random.default_rng(3).integers(-(10**7), 4 * 10**9, 500).tolist()
+    for t in times:
+        assert sync._due_index(t) == schedule.due_index(t), t

@@ -104,3 +104,44 @@ def test_a_supervisor_that_never_acts_changes_nothing_and_a_failure_goes_through
     )
     assert result.safety_states[4] == 'tracking' and result.safety_states[5] == 'safe_state'
     assert result.counters['safety_cause_controller_failure'] == 1
+
+
+class ArrayPlant:
+    """Only the ``Plant`` protocol (``state``, ``step``) of a PhantomPlant: the loop's generic path."""
+
+    def __init__(self, plant):
+        self._plant = plant
+
+    @property
+    def state(self):
+        return self._plant.state
+
+    def step(self, tau):
+        return self._plant.step(tau)
+
+
+def test_generic_plant_path_gives_the_phantom_plants_fast_path_bits():
+    """run_lockstep on a plant with only ``state``/``step`` equals its float path (``state_tuple``,
+    ``step_values``) bit for bit, with the supervisor in the loop and a failing step."""
+    from robot_sim_pkg.core.safety_supervisor import SafetySupervisor, SafetySupervisorParams
+
+    stamps, positions = scripted_heart(1.2)
+    runs = []
+    for wrap in (lambda p: p, ArrayPlant):
+        runs.append(
+            run_lockstep(
+                stamps,
+                positions,
+                Recorder(fail_at={300}),
+                wrap(harness_plant(1000.0)),
+                ConstantFrequencies(2.0, 12.0),
+                LoopConfig(1000.0),
+                ROBOT,
+                supervisor=SafetySupervisor(SafetySupervisorParams(), ROBOT, 1000.0),
+            )
+        )
+    fast, generic = runs
+    for name in ('stamps_ns', 'theta', 'dtheta', 'tau', 'applied', 'supervised'):
+        assert np.array_equal(getattr(fast, name), getattr(generic, name)), name
+    assert fast.safety_states == generic.safety_states and fast.counters == generic.counters
+    assert fast.counters['safety_cause_controller_failure'] == 1

@@ -138,6 +138,7 @@ class SafetySupervisor:
         self._now_ns = 0
         self._hold: tuple[float, ...] | None = None
         self._events: list[SafetyEvent] = []
+        self._distance = math.nan  # this step's tip-to-POI distance [m] (SupervisedCommand.distance)
 
     # -- inputs ---------------------------------------------------------------------------
     def add_poi(self, stamp_ns: int, position) -> None:
@@ -174,6 +175,25 @@ class SafetySupervisor:
         controller_failed: bool = False,
     ) -> SupervisedCommand:
         """The torque for [t_k, t_k+1] (see the module docstring); ``tau_command`` may be None."""
+        tau = self.filter_values(
+            t_ns, theta, dtheta, tau_command, command_age_s=command_age_s, controller_failed=controller_failed
+        )
+        return SupervisedCommand(
+            np.array(tau), self.state, self.cause, tuple(self._events), distance=self._distance
+        )
+
+    def filter_values(
+        self,
+        t_ns: int,
+        theta,
+        dtheta,
+        tau_command,
+        *,
+        command_age_s: float = 0.0,
+        controller_failed: bool = False,
+    ) -> tuple[float, ...]:
+        """``filter``'s torque as Python floats (the offline loop's path; ``state``, ``cause`` and
+        ``last_distance`` say the rest)."""
         self._events = []
         self._now_ns = int(t_ns)
         q = tuple(map(float, theta))
@@ -199,7 +219,8 @@ class SafetySupervisor:
         if distance == distance:
             self.last_distance = distance
             self.max_distance = max(self.max_distance, distance)
-        return SupervisedCommand(np.array(tau), self.state, self.cause, tuple(self._events), distance)
+        self._distance = distance
+        return tau
 
     # -- checks ---------------------------------------------------------------------------
     def _latest_poi(self, t_ns: int):

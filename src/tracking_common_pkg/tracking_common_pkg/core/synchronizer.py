@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .timing import EstimateSchedule
+from .timing import EstimateSchedule, seconds_to_ns
 from .types import FrequencyEstimate, HeartSamples, StepInputs
 
 
@@ -63,12 +63,13 @@ class ControllerInputSync:
         self._schedule = schedule
         self._strict = strict
         self._heart_stamps: deque[int] = deque()
-        self._heart_positions: deque[np.ndarray] = deque()
+        self._heart_positions: deque[tuple[float, float, float]] = deque()
         self._last_heart_ns: int | None = None
         self._end_of_data_ns: int | None = None
         self._end_boundary: tuple[int, int] | None = None  # (end of data, its last boundary)
         self._estimates: dict[int, FrequencyEstimate] = {}  # boundary index -> estimate
         self._next_estimate_index = 1
+        self._due = (0, 0, 0)  # (from, until, due index) of _due_index's memo (empty)
         self._joint_states: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
         self._last_joint_ns: int | None = None
         self.counters = SyncCounters()
@@ -89,8 +90,30 @@ class ControllerInputSync:
             return False
         self._last_heart_ns = int(stamp_ns)
         self._heart_stamps.append(int(stamp_ns))
-        self._heart_positions.append(p)
+        self._heart_positions.append((x, y, z))
         return True
+
+    def add_heart_samples(self, stamps_ns: list[int], positions: list[list[float]]) -> int:
+        """``add_heart_sample`` for each sample of a batch given as Python ints and float triples (a
+        bag's stream, fed ahead of the steps); returns how many were accepted."""
+        accepted = 0
+        last = self._last_heart_ns
+        keep_stamp, keep_position = self._heart_stamps.append, self._heart_positions.append
+        for stamp_ns, (x, y, z) in zip(stamps_ns, positions, strict=True):
+            stamp_ns = int(stamp_ns)
+            x, y, z = float(x), float(y), float(z)
+            if last is not None and stamp_ns <= last:
+                self.counters.non_monotonic_heart += 1
+                continue
+            last = stamp_ns
+            if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
+                self.counters.non_finite_heart += 1  # its stamp still counts (add_heart_sample)
+                continue
+            keep_stamp(stamp_ns)
+            keep_position((x, y, z))
+            accepted += 1
+        self._last_heart_ns = last
+        return accepted
 
     def set_end_of_data(self, last_stamp_ns: int) -> None:
         """The source has published every sample; the last one is stamped ``last_stamp_ns``."""
@@ -159,8 +182,21 @@ class ControllerInputSync:
             return True
         return self._end_of_data_ns is not None and self._last_heart_ns >= self._end_of_data_ns
 
+    def _due_index(self, t_ns: int) -> int:
+        """``schedule.due_index(t_ns)``, memoized over the interval of step times it holds for:
+        n for boundary_ns(n) + latency <= t_ns < boundary_ns(n + 1) + latency (asked every step)."""
+        lo, hi, n = self._due
+        if lo <= t_ns < hi:
+            return n
+        schedule = self._schedule
+        n = schedule.due_index(t_ns)
+        latency_ns = seconds_to_ns(schedule.latency_s)
+        lo = schedule.boundary_ns(n) + latency_ns if n > 0 else -(2**63)
+        self._due = (lo, schedule.boundary_ns(n + 1) + latency_ns, n)
+        return n
+
     def _due_estimate_indices(self, t_ns: int) -> range:
-        last = self._schedule.due_index(t_ns)
+        last = self._due_index(t_ns)
         end = self._end_of_data_ns
         if end is not None:
             # No estimate exists for a boundary after the last sample (memoized: asked every step).

@@ -34,7 +34,7 @@ import numpy as np
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque
 from robot_sim_pkg.core.safety_supervisor import SafetySupervisor
 from tracking_common_pkg.core.synchronizer import ControllerInputSync
-from tracking_common_pkg.core.timing import EstimateSchedule, seconds_to_ns, step_stamp_ns
+from tracking_common_pkg.core.timing import NS_PER_S, EstimateSchedule, seconds_to_ns, step_stamp_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
 from .controller_protocol import TrackingController
@@ -179,35 +179,52 @@ def run_lockstep(
     last_ns = int(stamps[-1])
     duration = config.duration_s if config.duration_s is not None else last_ns * 1e-9
     n_steps = step_count(duration, config.control_rate)
+    # Samples after the first one past the last step are never handed out (nor looked at: the
+    # first one already completes every step's set), so they are not fed.
+    last_step_ns = step_stamp_ns(max(n_steps - 1, 0), config.control_rate)
+    n_fed = min(int(np.searchsorted(stamps, last_step_ns, side='right')) + 1, stamps.size)
+    stamp_list = stamps[:n_fed].tolist()
+    position_list = positions[:n_fed].tolist()
     sync = ControllerInputSync(schedule, strict=True)
-    for stamp, position in zip(stamps, positions, strict=True):
-        sync.add_heart_sample(int(stamp), position)
+    sync.add_heart_samples(stamp_list, position_list)
     sync.set_end_of_data(last_ns)
     last_boundary = schedule.last_boundary_at_or_before(last_ns)
-    out_supervised = np.empty((n_steps, 3))
-    out_states: list[str] = []
     if supervisor is not None:
-        for stamp_ns, poi in zip(stamps.tolist(), positions.tolist(), strict=True):
+        for stamp_ns, poi in zip(stamp_list, position_list, strict=True):
             supervisor.add_poi(stamp_ns, poi)
 
-    out_theta = np.empty((n_steps, 3))
-    out_dtheta = np.empty((n_steps, 3))
+    # Per step, Python floats where the values only travel (the plant's state, the supervised and
+    # applied torques): arrays are built once at the end, with the same numbers.
+    states: list[tuple[float, ...]] = []
     out_tau = np.empty((n_steps, 3))
-    out_applied = np.empty((n_steps, 3))
     out_reference = np.full((n_steps, 3), np.nan)
-    out_stamps = np.empty(n_steps, dtype=np.int64)
+    out_applied: list[tuple[float, ...]] = []
+    out_supervised: list[tuple[float, ...]] = []
+    out_states: list[str] = []
     estimates: list[FrequencyEstimate] = []
     fed = 0  # samples handed to the estimator so far
     next_boundary = 1
     next_boundary_ns = schedule.boundary_ns(next_boundary)
     latency_ns = seconds_to_ns(schedule.latency_s)
     safe_commands = 0
+    rate = config.control_rate
+    isfinite = math.isfinite
+    state_tuple = getattr(type(plant), 'state_tuple', None)  # a PhantomPlant: its state as floats
+    step_values = getattr(plant, 'step_values', None)
+    filter_values = supervisor.filter_values if supervisor is not None else None
+    add_joint_state, next_step, controller_step = sync.add_joint_state, sync.next_step, controller.step
     for k in range(n_steps):
-        t_k = step_stamp_ns(k, config.control_rate)
-        theta, dtheta = plant.state
-        theta = np.array(theta, dtype=float)
-        dtheta = np.array(dtheta, dtype=float)
-        sync.add_joint_state(t_k, theta, dtheta)
+        t_k = int(round(k * NS_PER_S / rate))  # = step_stamp_ns(k, rate), inlined
+        if state_tuple is not None:
+            x = plant.state_tuple  # type: ignore[attr-defined]
+            theta, dtheta = np.array(x[:3]), np.array(x[3:])
+        else:
+            theta, dtheta = plant.state
+            theta = np.array(theta, dtype=float)
+            dtheta = np.array(dtheta, dtype=float)
+            x = tuple(theta.tolist() + dtheta.tolist())
+        states.append(x)
+        add_joint_state(t_k, theta, dtheta)
         # Boundaries due at t_k: n <= last_boundary with boundary_ns(n) <= t_k - latency, i.e.
         # n <= min(schedule.due_index(t_k), last_boundary), without the search every step.
         while next_boundary <= last_boundary and next_boundary_ns <= t_k - latency_ns:
@@ -221,46 +238,51 @@ def run_lockstep(
             estimates.append(estimate)
             next_boundary += 1
             next_boundary_ns = schedule.boundary_ns(next_boundary)
-        inputs = sync.next_step()
+        inputs = next_step()
         if inputs is None:  # cannot happen with all inputs present; guard the contract
             raise RuntimeError(f'run_lockstep: step {k} not ready: {sync.waiting_for()}')
         try:
-            output = controller.step(inputs)
+            output = controller_step(inputs)
             tau = np.asarray(output.tau, dtype=float).reshape(3)
             reference = np.asarray(output.reference, dtype=float).reshape(3)
         except Exception:  # same policy as TrackingControllerNode
             tau, reference = np.full(3, np.nan), np.full(3, np.nan)
-        failed = not all(map(math.isfinite, tau.tolist()))
+        tau_values = tau.tolist()
+        failed = not (isfinite(tau_values[0]) and isfinite(tau_values[1]) and isfinite(tau_values[2]))
         if failed:
             tau = gravity_hold_torque(theta, phantom)
+            tau_values = tau.tolist()
             safe_commands += 1
-        if supervisor is not None:
-            command = supervisor.filter(t_k, theta, dtheta, tau, controller_failed=failed)
-            out_supervised[k] = command.tau
-            out_states.append(command.state)
-            applied = plant.step(command.tau)
+        if filter_values is not None:
+            assert supervisor is not None
+            command = filter_values(t_k, x[:3], x[3:], tau_values, controller_failed=failed)
+            out_supervised.append(command)
+            out_states.append(supervisor.state)
+            command_values = list(command)
         else:
-            applied = plant.step(tau)
-        out_stamps[k] = t_k
-        out_theta[k] = theta
-        out_dtheta[k] = dtheta
+            command_values = tau_values
+        if step_values is not None:
+            applied = step_values(command_values)
+        else:
+            applied = tuple(np.asarray(plant.step(np.array(command_values)), dtype=float).reshape(3).tolist())
         out_tau[k] = tau
-        out_applied[k] = applied
+        out_applied.append(applied)
         out_reference[k] = reference
     counters = dict(getattr(controller, 'counters', {}))
     counters['safe_commands'] = safe_commands
     if supervisor is not None:
         counters.update(supervisor.counters)
+    state_rows = np.array(states).reshape(n_steps, 6)
     return LoopResult(
-        out_stamps,
-        out_theta,
-        out_dtheta,
+        np.array([step_stamp_ns(k, config.control_rate) for k in range(n_steps)], dtype=np.int64),
+        state_rows[:, :3].copy(),
+        state_rows[:, 3:].copy(),
         out_tau,
-        out_applied,
+        np.array(out_applied).reshape(n_steps, 3),
         out_reference,
         estimates,
         counters,
-        out_supervised if supervisor is not None else None,
+        np.array(out_supervised).reshape(n_steps, 3) if supervisor is not None else None,
         out_states if supervisor is not None else None,
     )
 
