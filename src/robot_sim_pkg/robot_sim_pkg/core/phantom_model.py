@@ -271,6 +271,13 @@ def gravity_vector(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) ->
     return np.array([0.0, *_dynamics_terms(t2, t3, 0.0, 0.0, 0.0, params)[8:]])
 
 
+def gravity_torques(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> FloatTriple:
+    """N(theta) of eq. (6) [N m] in Python floats (``gravity_vector`` without arrays)."""
+    _, t2, t3 = theta
+    c = _constants(params)
+    return 0.0, c.g0 * cos(t2), c.g1 * (sin(t3) if c.kinematic else cos(t3))
+
+
 def gravity_vector_rows(theta: np.ndarray, params: PhantomParams = DEFAULT_PARAMS) -> np.ndarray:
     """N(theta) for each row of ``theta`` (n, 3) [rad] -> (n, 3) [N m]."""
     theta = np.asarray(theta, dtype=float).reshape(-1, 3)
@@ -443,6 +450,7 @@ __all__ = [
     'forward_dynamics',
     'forward_dynamics_closed_form',
     'gravity_hold_torque',
+    'gravity_torques',
     'gravity_vector',
     'gravity_vector_rows',
     'inertia_matrix',

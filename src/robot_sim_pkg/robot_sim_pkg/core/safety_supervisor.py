@@ -41,6 +41,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 import math
+from math import isfinite
 
 import numpy as np
 
@@ -51,7 +52,7 @@ from .kinematics import (
     jacobian_solve_terms,
     tip_position_terms,
 )
-from .phantom_model import PhantomParams, joint_accelerations, joint_torques
+from .phantom_model import PhantomParams, accelerations_kernel, gravity_torques, joint_torques
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
@@ -130,6 +131,8 @@ class SafetySupervisor:
         }
         self._poi = _Poi()
         self._peak = tuple(phantom.torque_peak)
+        self._accelerations = accelerations_kernel(phantom)
+        self._half_dt2 = 0.5 * self.dt * self.dt  # the Taylor step's 0.5 dt^2, as it was written inline
         self._last_tau: tuple[float, ...] | None = None
         self._blending = False
         self._healthy_since: int | None = None
@@ -208,8 +211,9 @@ class SafetySupervisor:
             t_ns, q, w, arm, tip, distance, poi, fresh, tau_command, command_age_s, controller_failed
         )
         self._advance(t_ns, cause, tip)
+        tau: tuple[float, ...]
         if self.state == TRACKING and not self._blending:
-            tau = tuple(float(v) for v in tau_command)
+            tau = (float(tau_command[0]), float(tau_command[1]), float(tau_command[2]))  # checked: 3 finite
         else:
             target = self._safe_torque(q, w, arm, tip, poi, fresh) if self.state != TRACKING else tau_command
             tau = self._rate_limited(target)
@@ -256,18 +260,24 @@ class SafetySupervisor:
         p = self.params
         if failed:
             return 'controller_failure'
-        if tau is None or len(tau) != 3 or not all(math.isfinite(float(v)) for v in tau):
+        if tau is None or len(tau) != 3:
+            return 'non_finite_command'
+        c1, c2, c3 = float(tau[0]), float(tau[1]), float(tau[2])
+        if not (isfinite(c1) and isfinite(c2) and isfinite(c3)):
             return 'non_finite_command'
         if age > p.command_timeout:
             return 'stale_command'
         if poi is not None and not fresh:
             return 'heart_data_stopped'
-        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8).
-        u = [min(max(float(v), -pk), pk) for v, pk in zip(tau, self._peak)]
-        acc = joint_accelerations(q[1], q[2], w[0], w[1], w[2], u[0], u[1], u[2], self.phantom)
-        dt = self.dt
-        q1 = tuple(qi + dt * wi + 0.5 * dt * dt * ai for qi, wi, ai in zip(q, w, acc))
-        w1 = tuple(wi + dt * ai for wi, ai in zip(w, acc))
+        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8)
+        # (unrolled over the joints: the hot path).
+        p1, p2, p3 = self._peak
+        u = [min(max(c1, -p1), p1), min(max(c2, -p2), p2), min(max(c3, -p3), p3)]
+        acc = self._accelerations(q[1], q[2], w[0], w[1], w[2], u[0], u[1], u[2])
+        dt, dt2 = self.dt, self._half_dt2
+        (q_1, q_2, q_3), (w_1, w_2, w_3), (a_1, a_2, a_3) = q, w, acc
+        q1 = (q_1 + dt * w_1 + dt2 * a_1, q_2 + dt * w_2 + dt2 * a_2, q_3 + dt * w_3 + dt2 * a_3)
+        w1 = (w_1 + dt * a_1, w_2 + dt * a_2, w_3 + dt * a_3)
         arm1 = arm_terms(q1, self.phantom)
         tip1 = tip_position_terms(arm1, self.phantom)
         v1 = jacobian_product_terms(arm1, w1)
@@ -285,7 +295,8 @@ class SafetySupervisor:
             return 'tip_speed'
         if math.hypot(*a_tip) > p.max_tip_acceleration:
             return 'tip_acceleration'
-        if any(abs(v) > lim for v, lim in zip(w1, p.max_joint_velocity)):
+        v_1, v_2, v_3 = p.max_joint_velocity
+        if abs(w1[0]) > v_1 or abs(w1[1]) > v_2 or abs(w1[2]) > v_3:
             return 'joint_velocity'
         return ''
 
@@ -298,14 +309,19 @@ class SafetySupervisor:
         brakes the speed s relative to the heart at ``braking_deceleration`` (s^2 / 2 b further).
         """
         p = self.params
-        n = joint_torques(q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), self.phantom)
+        # N(q) = joint_torques(q, 0, 0) (the zeros it adds do not change |u - N|), unrolled
+        n = gravity_torques(q, self.phantom)
         ramp = max(abs(u[0] - n[0]), abs(u[1] - n[1]), abs(u[2] - n[2])) / p.max_torque_rate
         vp = self._poi_velocity()
-        rel = [a - b for a, b in zip(v1, vp)]
-        after = [r + 0.5 * ramp * a for r, a in zip(rel, a_tip)]
+        rel = (v1[0] - vp[0], v1[1] - vp[1], v1[2] - vp[2])
+        half_ramp = 0.5 * ramp
+        after = (rel[0] + half_ramp * a_tip[0], rel[1] + half_ramp * a_tip[1], rel[2] + half_ramp * a_tip[2])
         reach = math.hypot(*after) / (2.0 * p.braking_deceleration)
+        ramp2 = ramp * ramp
         return [
-            x + ramp * r + ramp * ramp * a / 3.0 + reach * s for x, r, a, s in zip(tip1, rel, a_tip, after)
+            tip1[0] + ramp * rel[0] + ramp2 * a_tip[0] / 3.0 + reach * after[0],
+            tip1[1] + ramp * rel[1] + ramp2 * a_tip[1] / 3.0 + reach * after[1],
+            tip1[2] + ramp * rel[2] + ramp2 * a_tip[2] / 3.0 + reach * after[2],
         ]
 
     # -- state machine --------------------------------------------------------------------
