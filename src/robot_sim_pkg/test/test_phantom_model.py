@@ -40,6 +40,7 @@ from robot_sim_pkg.core.phantom_model import (
     inverse_dynamics,
     joint_accelerations,
     joint_torques,
+    joint_torques_and_inertia,
     kinetic_energy,
     potential_energy,
 )
@@ -314,6 +315,9 @@ def test_scalar_kernels_give_the_generic_formulas_bits(params):
         assert joint_accelerations(t2, t3, *w, *u, params) == reference
         assert kernel(t2, t3, *w, *u) == reference
         assert joint_torques((0.3, t2, t3), w, u, params) == _torque_terms(t2, t3, w, u, params)
+        tau, m11, m23 = joint_torques_and_inertia((0.3, t2, t3), w, u, params)
+        assert tau == _torque_terms(t2, t3, w, u, params)
+        assert np.array_equal(inertia_matrix(np.array([0.3, t2, t3]), params)[[0, 1], [0, 2]], [m11, m23])
 
 
 #: Table 2's inertia parameters I0..I5 [1e-4 kg m^2], typed in from the paper.

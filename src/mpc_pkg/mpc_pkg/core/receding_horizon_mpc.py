@@ -48,8 +48,13 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import forward_kinematics, hessian_product, jacobian
-from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, inertia_matrix, joint_torques
+from robot_sim_pkg.core.kinematics import (
+    arm_terms,
+    hessian_product_terms,
+    jacobian_product_terms,
+    tip_position_terms,
+)
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, joint_torques_and_inertia
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
 from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
@@ -60,6 +65,8 @@ from .heart_predictor import (
     PreviousCyclePredictor,
 )
 from .mpc_params import MpcParams
+
+_UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 #: |det J| below this fraction of det J(0) = l1^2 l2 counts as a kinematic singularity.
 SINGULARITY_TOLERANCE = 1e-6
@@ -138,6 +145,7 @@ class RecedingHorizonMpc:
         self.robot = robot
         self.params = params
         self._det_scale = robot.l1 * robot.l1 * robot.l2
+        self._i4, self._i5 = robot.inertia[4], robot.inertia[5]  # M22, M33
         self.torque_limits = limits
         self.matrices = horizon_matrices(params)
         # Per-step constants (hot path): the prediction offsets [0, steps] and the clip bounds.
@@ -196,8 +204,12 @@ class RecedingHorizonMpc:
             )
         self.status = status
 
-        p0 = forward_kinematics(theta, self.robot)
-        jac = jacobian(theta, self.robot)
+        q, dq = theta.tolist(), dtheta.tolist()
+        # p(q), J(q) and H(q)[dq, dq] from one set of configuration terms (the same numbers as
+        # forward_kinematics, jacobian, hessian_product): J built row by row from its columns
+        arm = arm_terms(q, self.robot)
+        p0 = np.array(tip_position_terms(arm, self.robot))
+        jac = np.array(list(zip(*(jacobian_product_terms(arm, e) for e in _UNIT))))
         # Singular where |det J| = l1 l2 |r cos(t2 - t3)| vanishes; the scale is det J(0) = l1^2 l2.
         det = _det3(jac)
         if not abs(det) > SINGULARITY_TOLERANCE * self._det_scale:
@@ -216,11 +228,11 @@ class RecedingHorizonMpc:
             reference = prediction[0]
         jac_inv = _inv3(jac)  # not singular: tested above
         v0 = jac @ dtheta
-        mass = inertia_matrix(theta, self.robot)
+        bias, m11, m23 = joint_torques_and_inertia(q, dq, (0.0, 0.0, 0.0), self.robot)
+        mass = np.array([[m11, 0.0, 0.0], [0.0, self._i4, m23], [0.0, m23, self._i5]])  # inertia_matrix
         b = mass @ jac_inv  # tau = B a + c
-        q, dq = theta.tolist(), dtheta.tolist()
         c = np.subtract(  # C dtheta + N - B Jdot dtheta, Jdot dtheta = H[dtheta, dtheta]
-            joint_torques(q, dq, (0.0, 0.0, 0.0), self.robot), b @ hessian_product(q, dq, dq, self.robot)
+            bias, b @ np.array(hessian_product_terms(arm, dq, dq))
         )
 
         m = self.matrices

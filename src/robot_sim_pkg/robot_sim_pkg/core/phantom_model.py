@@ -26,7 +26,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
-from functools import partial
 import math
 from math import cos, sin
 from typing import Any, NamedTuple
@@ -309,6 +308,14 @@ def joint_torques(
 ) -> FloatTriple:
     """tau = M ddtheta + C dtheta + N (eqs. 6, 33, 41) in scalars [N m]: ``inverse_dynamics`` for one
     configuration without numpy's per-call overhead (the controllers' per-step budget)."""
+    return joint_torques_and_inertia(theta, dtheta, ddtheta, params)[0]
+
+
+def joint_torques_and_inertia(
+    theta: Vector3, dtheta: Vector3, ddtheta: Vector3, params: PhantomParams = DEFAULT_PARAMS
+) -> tuple[FloatTriple, float, float]:
+    """(``joint_torques``, M11, M23): the torques and the configuration-dependent entries of M(theta)
+    (``inertia_matrix``'s; M22 = I4, M33 = I5) from one evaluation of the trigonometric terms."""
     _, t2, t3 = theta
     w1, w2, w3 = dtheta
     a1, a2, a3 = ddtheta
@@ -327,7 +334,7 @@ def joint_torques(
     h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
     h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
     n3 = g1 * (s3 if kinematic else c3)
-    return m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3
+    return (m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3), m11, m23
 
 
 def joint_torques_rows(
@@ -416,8 +423,31 @@ def _accelerations(
 
 def accelerations_kernel(params: PhantomParams) -> Callable[..., tuple[float, float, float]]:
     """``joint_accelerations`` with ``params`` bound: f(t2, t3, w1, w2, w3, u1, u2, u3) -> ddtheta
-    [rad/s^2], for callers evaluating eq. (8) many times with one robot (the plant's RK4 stages)."""
-    return partial(_accelerations, _constants(params))
+    [rad/s^2], for callers evaluating eq. (8) many times with one robot (the plant's RK4 stages).
+
+    ``_accelerations`` with the constants in the closure (not unpacked per call); the same
+    operations in the same order (test_phantom_model.py checks the bits).
+    """
+    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, det45, g0, g1, kinematic = _constants(params)
+
+    def accelerations(
+        t2: float, t3: float, w1: float, w2: float, w3: float, u1: float, u2: float, u3: float
+    ) -> tuple[float, float, float]:
+        s2, c2 = sin(t2), cos(t2)
+        s3, c3 = sin(t3), cos(t3)
+        m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
+        m23 = neg_i3 * sin(t2 - t3)
+        a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
+        b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
+        i3_cd = i3 * cos(t2 - t3)
+        w1_sq = w1 * w1
+        r1 = u1 - (a * w2 + b * w3) * w1
+        r2 = u2 - (i3_cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
+        r3 = u3 - (-i3_cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if kinematic else c3)
+        det = det45 - m23 * m23
+        return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+
+    return accelerations
 
 
 def forward_dynamics_closed_form(
@@ -458,6 +488,7 @@ __all__ = [
     'inverse_dynamics',
     'joint_accelerations',
     'joint_torques',
+    'joint_torques_and_inertia',
     'joint_torques_rows',
     'kinetic_energy',
     'potential_energy',
