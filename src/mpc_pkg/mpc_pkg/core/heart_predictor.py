@@ -120,6 +120,8 @@ class PreviousCyclePredictor:
         self._end = 0
         self._last_ns: int | None = None
         self.period_s: float | None = None
+        self._width_memo: tuple[tuple[int, int], int] = ((-1, -1), 1)  # ((start, end), w)
+        self._kernel = np.zeros(0)  # the moving average's kernel, reversed (a view)
         self.counters = {
             'heart_samples_non_finite': 0,
             'heart_samples_non_monotonic': 0,
@@ -202,6 +204,12 @@ class PreviousCyclePredictor:
 
     def smoothing_width(self) -> int:
         """w: samples of the past-cycle moving average at the buffer's mean rate (odd, >= 1)."""
+        key = (self._start, self._end)  # the buffer's extent (asked every step, changes per sample)
+        if self._width_memo[0] != key:
+            self._width_memo = (key, self._smoothing_width())
+        return self._width_memo[1]
+
+    def _smoothing_width(self) -> int:
         n = self._end - self._start
         span = self.params.history_smoothing_s
         if span <= 0.0 or n < 2:
@@ -223,10 +231,12 @@ class PreviousCyclePredictor:
         lo, hi = max(i0 - half - 1, 0), min(i1 + half + 2, n)
         t, y = t[lo:hi], y[lo:hi]
         if w > 1 and hi - lo >= w:
-            kernel = np.full(w, 1.0 / w)
+            if self._kernel.size != w:  # np.full(w, 1.0 / w), reversed as np.convolve reverses it
+                self._kernel = np.full(w, 1.0 / w)[::-1]
+            kernel = self._kernel
             smoothed = np.empty((y.shape[0] - w + 1, 3))
-            for i in range(3):
-                smoothed[:, i] = np.convolve(y[:, i], kernel, mode='valid')
+            for i in range(3):  # = np.convolve(y[:, i], np.full(w, 1 / w), mode='valid'), its own kernel call
+                smoothed[:, i] = _moving_average(y[:, i], kernel)
             y = smoothed
             t = t[half : t.size - half]
         return cubic_hermite(t, y, t_query)
@@ -286,22 +296,26 @@ def cubic_hermite(t: np.ndarray, y: np.ndarray, t_query: np.ndarray) -> np.ndarr
     h_flat = t[j] - t_i
     h = h_flat[:, None]
     s = ((tq - t_i) / h_flat)[:, None]
-    s2, s3 = s * s, s * s * s
+    s2 = s * s
+    s3 = s2 * s  # = s * s * s (evaluated left to right)
+    three_s2 = 3 * s2
     return (
-        (2 * s3 - 3 * s2 + 1) * y[i]
+        (2 * s3 - three_s2 + 1) * y[i]
         + (s3 - 2 * s2 + s) * h * slope[i]
-        + (-2 * s3 + 3 * s2) * y[j]
+        + (-2 * s3 + three_s2) * y[j]
         + (s3 - s2) * h * slope[j]
     )
 
 
-__all__ = [
-    'HOLD_NO_PERIOD',
-    'HOLD_SHORT_BUFFER',
-    'NO_SAMPLES',
-    'PREDICTION_STATUSES',
-    'PREVIOUS_CYCLE',
-    'PredictorParams',
-    'PreviousCyclePredictor',
-    'cubic_hermite',
-]
+try:  # np.convolve's own kernel call (np.convolve(a, v) is correlate(a, v[::-1])), without its
+    # wrapper's conversions: three calls per control step
+    from numpy._core.multiarray import correlate as _correlate
+except ImportError:  # pragma: no cover - another numpy layout
+    _correlate = None  # type: ignore[assignment]
+
+
+def _moving_average(column: np.ndarray, reversed_kernel: np.ndarray) -> np.ndarray:
+    """np.convolve(column, reversed_kernel[::-1], mode='valid')."""
+    if _correlate is None:  # pragma: no cover
+        return np.convolve(column, reversed_kernel[::-1], mode='valid')
+    return _correlate(column, reversed_kernel, 'valid')
