@@ -185,7 +185,8 @@ class RecedingHorizonMpc:
 
         theta = np.asarray(inputs.theta, dtype=float).reshape(3)
         dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
-        if not all(map(math.isfinite, theta.tolist() + dtheta.tolist())):
+        q, dq = theta.tolist(), dtheta.tolist()
+        if not all(map(math.isfinite, q + dq)):
             self._counters['non_finite_state_steps'] += 1
             return self._safe(
                 self._last_theta,
@@ -204,14 +205,14 @@ class RecedingHorizonMpc:
             )
         self.status = status
 
-        q, dq = theta.tolist(), dtheta.tolist()
         # p(q), J(q) and H(q)[dq, dq] from one set of configuration terms (the same numbers as
         # forward_kinematics, jacobian, hessian_product): J built row by row from its columns
         arm = arm_terms(q, self.robot)
         p0 = np.array(tip_position_terms(arm, self.robot))
-        jac = np.array(list(zip(*(jacobian_product_terms(arm, e) for e in _UNIT))))
+        rows = list(zip(*(jacobian_product_terms(arm, e) for e in _UNIT)))
+        jac = np.array(rows)
         # Singular where |det J| = l1 l2 |r cos(t2 - t3)| vanishes; the scale is det J(0) = l1^2 l2.
-        det = _det3(jac)
+        det = _det3_rows(rows)
         if not abs(det) > SINGULARITY_TOLERANCE * self._det_scale:
             self._counters['singular_model_steps'] += 1
             return self._safe(
@@ -356,10 +357,10 @@ except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
     _inv3 = np.linalg.inv
 
 
-def _det3(a: np.ndarray) -> float:
-    """Determinant of a 3x3 matrix by cofactors (the singularity test's figure; np.linalg.det
-    costs more than the rest of the test on a 3x3)."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+def _det3_rows(rows) -> float:
+    """Determinant of a 3x3 matrix given by its rows of floats, by cofactors (the singularity
+    test's figure; np.linalg.det costs more than the rest of the test on a 3x3)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = rows
     return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
