@@ -48,8 +48,13 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import forward_kinematics, hessian_product, jacobian
-from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, inertia_matrix, joint_torques
+from robot_sim_pkg.core.kinematics import (
+    arm_terms,
+    hessian_product_terms,
+    jacobian_product_terms,
+    tip_position_terms,
+)
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, joint_torques_and_inertia
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
 from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
@@ -60,6 +65,8 @@ from .heart_predictor import (
     PreviousCyclePredictor,
 )
 from .mpc_params import MpcParams
+
+_UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 #: |det J| below this fraction of det J(0) = l1^2 l2 counts as a kinematic singularity.
 SINGULARITY_TOLERANCE = 1e-6
@@ -138,6 +145,7 @@ class RecedingHorizonMpc:
         self.robot = robot
         self.params = params
         self._det_scale = robot.l1 * robot.l1 * robot.l2
+        self._i4, self._i5 = robot.inertia[4], robot.inertia[5]  # M22, M33
         self.torque_limits = limits
         self.matrices = horizon_matrices(params)
         # Per-step constants (hot path): the prediction offsets [0, steps] and the clip bounds.
@@ -177,7 +185,8 @@ class RecedingHorizonMpc:
 
         theta = np.asarray(inputs.theta, dtype=float).reshape(3)
         dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
-        if not all(map(math.isfinite, theta.tolist() + dtheta.tolist())):
+        q, dq = theta.tolist(), dtheta.tolist()
+        if not all(map(math.isfinite, q + dq)):
             self._counters['non_finite_state_steps'] += 1
             return self._safe(
                 self._last_theta,
@@ -196,10 +205,14 @@ class RecedingHorizonMpc:
             )
         self.status = status
 
-        p0 = forward_kinematics(theta, self.robot)
-        jac = jacobian(theta, self.robot)
+        # p(q), J(q) and H(q)[dq, dq] from one set of configuration terms (the same numbers as
+        # forward_kinematics, jacobian, hessian_product): J built row by row from its columns
+        arm = arm_terms(q, self.robot)
+        p0 = np.array(tip_position_terms(arm, self.robot))
+        rows = list(zip(*(jacobian_product_terms(arm, e) for e in _UNIT)))
+        jac = np.array(rows)
         # Singular where |det J| = l1 l2 |r cos(t2 - t3)| vanishes; the scale is det J(0) = l1^2 l2.
-        det = _det3(jac)
+        det = _det3_rows(rows)
         if not abs(det) > SINGULARITY_TOLERANCE * self._det_scale:
             self._counters['singular_model_steps'] += 1
             return self._safe(
@@ -216,11 +229,11 @@ class RecedingHorizonMpc:
             reference = prediction[0]
         jac_inv = _inv3(jac)  # not singular: tested above
         v0 = jac @ dtheta
-        mass = inertia_matrix(theta, self.robot)
+        bias, m11, m23 = joint_torques_and_inertia(q, dq, (0.0, 0.0, 0.0), self.robot)
+        mass = np.array([[m11, 0.0, 0.0], [0.0, self._i4, m23], [0.0, m23, self._i5]])  # inertia_matrix
         b = mass @ jac_inv  # tau = B a + c
-        q, dq = theta.tolist(), dtheta.tolist()
         c = np.subtract(  # C dtheta + N - B Jdot dtheta, Jdot dtheta = H[dtheta, dtheta]
-            joint_torques(q, dq, (0.0, 0.0, 0.0), self.robot), b @ hessian_product(q, dq, dq, self.robot)
+            bias, b @ np.array(hessian_product_terms(arm, dq, dq))
         )
 
         m = self.matrices
@@ -344,10 +357,10 @@ except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
     _inv3 = np.linalg.inv
 
 
-def _det3(a: np.ndarray) -> float:
-    """Determinant of a 3x3 matrix by cofactors (the singularity test's figure; np.linalg.det
-    costs more than the rest of the test on a 3x3)."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+def _det3_rows(rows) -> float:
+    """Determinant of a 3x3 matrix given by its rows of floats, by cofactors (the singularity
+    test's figure; np.linalg.det costs more than the rest of the test on a 3x3)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = rows
     return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
