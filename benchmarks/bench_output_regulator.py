@@ -16,9 +16,19 @@ and the peak |tau| after the transient against the continuous limits, and the co
 compute time per step (CPU time: median / mean / p99, and the wall-clock median; target 100 us
 median).
 
+The realistic suite (issue 9, ``suite_runs.py``): ``--suite`` runs the default regulator and the
+tuned MPC (both with the frequency estimator core, 1 kHz control) on every suite bag and on the
+recorded phantom and prints per scenario: regulator RMS / peak after the 2 s transient, dynamic
+torque RMS, MPC RMS and effort, the ratio, and whether either diverged (non-finite, peak error
+beyond the POI's own extent, or a safe command / internal-model failure). ``--oracle`` feeds the
+true frequencies instead (the regulator's own accuracy, without the estimator's errors).
+``--ablation`` runs the design variants of docs/architecture.md on the suite.
+
 Usage (from the workspace root, env sourced):
     OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py [--duration 30] [--only default,exact]
     OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py --sweep   # model orders / speeds
+    OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py --suite [--oracle] [--set field=value ...]
+    OMP_NUM_THREADS=1 python benchmarks/bench_output_regulator.py --ablation [--oracle] [--scenarios a,b]
 """
 
 from __future__ import annotations
@@ -45,6 +55,9 @@ from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.timing import EstimateSchedule
 from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import suite_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 BAG = ROOT / 'bags' / 'benchmark_heart'
@@ -179,7 +192,17 @@ def main(argv=None) -> int:
         '--only', default='default,oracle,paper,exact,linearised', help='comma-separated cases to run'
     )
     parser.add_argument('--sweep', action='store_true', help='sweep model orders and observer speed (oracle)')
+    parser.add_argument('--suite', action='store_true', help='regulator vs MPC on the realistic suite')
+    parser.add_argument('--ablation', action='store_true', help='design variants on the realistic suite')
+    parser.add_argument('--oracle', action='store_true', help='suite: true frequencies, not the estimator')
+    parser.add_argument('--scenarios', default=','.join(suite_runs.SUITE), help='suite: comma-separated bags')
+    parser.add_argument('--variants', default='', help='ablation: comma-separated row numbers (default all)')
+    parser.add_argument(
+        '--set', action='append', default=[], metavar='FIELD=VALUE', help='suite: regulator field override'
+    )
     args = parser.parse_args(argv)
+    if args.suite or args.ablation:
+        return suite_main(args)
     rec = read_heart_bag(args.bag)
     if rec.truth_positions is None or rec.truth_frequencies is None:
         print(f'{args.bag}: the bag carries no truth; cannot score', file=sys.stderr)
@@ -254,6 +277,104 @@ def main(argv=None) -> int:
         }
         if bad:
             print(f'{"":<11} counters: {bad}')
+    return 0
+
+
+def _value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+#: --ablation: (label, overrides of the default preset). Observer speed (Kalman bandwidth), model
+#: order, the bandwidth growing with the harmonic's frequency, engagement on the configured
+#: frequencies (no data gating) and the pre-issue-9 modal design.
+ABLATION = (
+    ('kalman d=3', {'observer_decay_rate': 3.0, 'observer_initial_decay_rate': 3.0}),
+    ('kalman d=5 (default)', {}),
+    ('kalman d=8', {'observer_decay_rate': 8.0, 'observer_initial_decay_rate': 8.0}),
+    ('kalman d=20', {'observer_decay_rate': 20.0, 'observer_initial_decay_rate': 20.0}),
+    ('d=5, 24 harmonics (6/10/4)', {'n_respiratory': 6, 'n_cardiac': 10, 'n_coupled': 4}),
+    (
+        'd=3, bandwidth ~ Omega (p=1)',
+        {'observer_decay_rate': 3.0, 'observer_initial_decay_rate': 3.0, 'observer_frequency_exponent': 1.0},
+    ),
+    ('d=5, engaged on the hint', {'engagement': 'initial'}),
+    (
+        'modal 2.5->1 1/s (before)',
+        {
+            'observer_design': 'modal',
+            'engagement': 'initial',
+            'observer_decay_rate': 1.0,
+            'observer_initial_decay_rate': 2.5,
+            'observer_settling_time': 6.0,
+        },
+    ),
+)
+
+
+def suite_main(args) -> int:
+    scenarios = [name for name in args.scenarios.split(',') if name]
+    overrides = {}
+    for item in args.set:
+        field, _, value = item.partition('=')
+        overrides[field] = _value(value)
+    source = 'true frequencies (oracle)' if args.oracle else 'frequency estimator core'
+    print(
+        f'realistic suite, 1 kHz lockstep, {source}; RMS / peak after {suite_runs.TRANSIENT_S:g} s [mm], dynamic torque RMS [N m]'
+    )
+    if args.ablation:
+        print(f'{"variant":<32}' + ''.join(f'{name[:14]:>15}' for name in scenarios))
+        rows = [int(i) for i in args.variants.split(',') if i] or range(len(ABLATION))
+        for label, variant in (ABLATION[i] for i in rows):
+            params = preset_params('default', **{**variant, **overrides})
+            cells = []
+            for name in scenarios:
+                rec = suite_runs.load(name)
+                if args.oracle and rec.truth_frequencies is None:
+                    cells.append(f'{"-":>15}')
+                    continue
+                r = suite_runs.run_regulator(rec, params, oracle=args.oracle)
+                cells.append(f'{r.rms_mm:>9.3f}{"!" if r.diverged else " "}{r.dynamic_rms:>5.3f}')
+            print(f'{label:<32}' + ''.join(cells), flush=True)
+        print('cells: RMS [mm] (! = diverged) and dynamic torque RMS [N m]')
+        return 0
+    params = preset_params('default', **overrides)
+    print(
+        f'{"scenario":<24}{"Hz":>5} {"reg RMS":>8} {"peak":>6} {"torque":>7}  {"MPC RMS":>8} {"torque":>7}  '
+        f'{"ratio":>6}  {"diverged":>9}  scored against'
+    )
+    for name in scenarios:
+        rec = suite_runs.load(name)
+        oracle = args.oracle and rec.truth_frequencies is not None
+        reg = suite_runs.run_regulator(rec, params, oracle=oracle)
+        mpc = suite_runs.run_mpc(rec, oracle=oracle)
+        diverged = f'{"yes" if reg.diverged else "no"}/{"yes" if mpc.diverged else "no"}'
+        print(
+            f'{name:<24}{rec.sample_rate_hz:>5.0f} {reg.rms_mm:>8.3f} {reg.peak_mm:>6.2f} {reg.dynamic_rms:>7.4f}  '
+            f'{mpc.rms_mm:>8.3f} {mpc.dynamic_rms:>7.4f}  {reg.rms_mm / mpc.rms_mm:>6.2f}  {diverged:>9}  '
+            f'{suite_runs.scored_against(rec)}{"" if oracle or not args.oracle else " (estimator: no truth)"}',
+            flush=True,
+        )
+        notable = {
+            k: v
+            for k, v in reg.counters.items()
+            if v
+            and k
+            in (
+                'nyquist_exclusions',
+                'observer_design_fallbacks',
+                'observer_resets',
+                'internal_model_failures',
+                'safe_commands',
+            )
+        }
+        if notable:
+            print(f'{"":<24}regulator counters: {notable}')
+    print('ratio = regulator RMS / MPC RMS; diverged = regulator/MPC')
     return 0
 
 

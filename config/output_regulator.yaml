@@ -4,28 +4,40 @@
 output_regulator:
   ros__parameters:
     mode: 'default'                 # 'default' or 'paper': selects the block below
-    default:                        # chosen by benchmarks/bench_output_regulator.py --sweep
+    default:                        # issue 9: chosen by benchmarks/bench_output_regulator.py --ablation
       n_respiratory: 4              # N_r: harmonics i w_r
       n_cardiac: 6                  # N_c: harmonics j w_c
       n_coupled: 3                  # N_h: pairs m w_c -+ w_r (16 harmonics in all)
-      observer_decay_rate: 1.0      # observer poles = exosystem poles - this [1/s] (eq. 43), after the ramp
-      observer_initial_decay_rate: 2.5  # [1/s] at the first heart sample, ramping (quintic) to the above
-      observer_settling_time: 6.0   # length of that ramp [s] (0 = constant observer_decay_rate)
+      observer_design: 'kalman'     # steady-state discrete Kalman filter for the measured sensor interval
+      engagement: 'data'            # follow the POI until an estimate fits w_c, then the model
+      max_noise_gain: 10.0          # a design passes if radius < 1 and RMS state error per unit noise <= this
+      observer_decay_rate: 5.0      # Kalman bandwidth [1/s] (process / measurement noise ratio)
+      observer_initial_decay_rate: 5.0  # [1/s] (no ramp: the Kalman start replaces it)
+      observer_settling_time: 0.0   # ramp length [s]
     paper:                          # section IV: seven harmonics; the paper gives no observer gain
       n_respiratory: 2
       n_cardiac: 3
       n_coupled: 1
+      observer_design: 'modal'      # every pole shifted left by the decay rate (as before issue 9)
+      engagement: 'initial'         # runs on initial_w_r / initial_w_c from the first sample
+      max_noise_gain: 10000.0       # its 7-harmonic gain at 6 1/s: 330 at 257 Hz
       observer_decay_rate: 6.0      # fastest constant rate within the continuous torque limits (1 s LM fit)
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
     min_separation: 0.2             # oscillators closer than this are merged [rad/s]
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)
-    initial_w_r: 2.146              # [rad/s] until the first usable estimate (section IV.A)
+    initial_w_r: 2.146              # [rad/s] paper: until the first usable estimate; default: a hint only
     initial_w_c: 12.591             # [rad/s]
+    hold_decay_rate: 150.0          # before engagement: natural frequency of the POI follower [1/s] (<= 0.5 / interval)
+    engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
+    nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
+    observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]
+    observer_frequency_exponent: 0.0  # Kalman bandwidth of a harmonic: decay x (Omega / 1 Hz)^this
+    max_innovation: 0.01            # an observer this far from a sample [m] is restarted from it
     feedback_natural_frequency: 150.0  # K1 = -omega_n^2 M(0) [rad/s] (eq. 42)
     feedback_damping_ratio: 1.0     # K2 = -2 zeta omega_n M(0)
     command_lead_periods: 0.5       # feedforward evaluated at t_k + this / control_rate
     soft_start_duration: 1.0        # reference blend after the first heart sample [s]
-    max_correction_interval: 0.02   # a sample's observer error is held at most this long [s]
+    max_correction_interval: 0.02   # a sample's observer error is held at most this long [s] (Kalman: >= 1.5 intervals)
     w_r_range: [0.2, 6.0]           # plausible w_r [rad/s]
     w_c_range: [2.0, 40.0]          # plausible w_c [rad/s]

@@ -7,9 +7,11 @@ declared from ``RegulatorParams``' field metadata, the core's messages) is
 parameter set and builds ``regulator_pkg.core.output_regulator.OutputRegulator``.
 
 Parameters (config/output_regulator.yaml; src/regulator_pkg/README.md): ``mode`` ('default' or
-'paper') selects the block ``<mode>.*`` with the model orders and observer speed (default 4/6/3 =
-16 harmonics, observer decay ramping 2.5 -> 1 1/s over 6 s; paper 2/3/1 = 7 harmonics, 6 1/s);
-shared: internal model, feedback gains, soft start, initial frequencies, plausibility ranges.
+'paper') selects the block ``<mode>.*`` with the model orders, observer design and speed and the
+engagement (default 4/6/3 = 16 harmonics, discrete Kalman observer at 5 1/s, engaged on
+data-supported frequencies; paper 2/3/1 = 7 harmonics, modal 6 1/s, engaged on the initial
+frequencies); shared: internal model, feedback gains, soft start, follower, Nyquist margin,
+initial frequencies, plausibility ranges.
 """
 
 from __future__ import annotations
@@ -35,8 +37,10 @@ class OutputRegulatorNode(TrackingControllerNode):
         exo = params.exosystem
         return (
             f'output regulator ({mode} mode, {params.internal_model} internal model): N_r, N_c, N_h = '
-            f'{exo.n_respiratory}, {exo.n_cardiac}, {exo.n_coupled} ({exo.n_harmonics} harmonics), observer '
-            f'decay {params.observer_decay_rate:g} 1/s, feedback omega_n {params.feedback_natural_frequency:g} '
+            f'{exo.n_respiratory}, {exo.n_cardiac}, {exo.n_coupled} ({exo.n_harmonics} harmonics), '
+            f'{params.observer_design} observer at {params.observer_decay_rate:g} 1/s, engaged on '
+            f'{"data-supported frequencies" if params.engagement == "data" else "the initial frequencies"}, '
+            f'feedback omega_n {params.feedback_natural_frequency:g} '
             f'rad/s, zeta {params.feedback_damping_ratio:g}; initial w_r, w_c = {params.initial_w_r:g}, '
             f'{params.initial_w_c:g} rad/s'
         )

@@ -12,8 +12,9 @@ from regulator_pkg.core.exosystem import (
     observer_gain,
     sampled_observer_radius,
 )
+from regulator_pkg.core.observer_design import kalman_gain
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, PAPER_ORDERS, RegulatorParams
+from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, PAPER_ORDERS, RegulatorParams, preset_params
 from robot_sim_pkg.core.kinematics import forward_kinematics
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
@@ -116,11 +117,17 @@ def test_runs_are_deterministic():
 
 
 def test_sampled_observer_is_stable_at_the_sensor_rate():
-    """The default observer, its error held between 257 Hz samples, contracts every interval."""
+    """The default observer (the Kalman design since issue 9) and the paper mode's modal one, their
+    error held between 257 Hz samples, contract every interval."""
     params = RegulatorParams()
     omegas = harmonic_frequencies(W_R, W_C, params.exosystem)
     for decay in (params.observer_decay_rate, 5 * params.observer_decay_rate):
-        assert sampled_observer_radius(omegas, *observer_gain(omegas, decay), 1.0 / 257.0) < 1.0
+        gains = kalman_gain(omegas, 1.0 / 257.0, decay)
+        assert sampled_observer_radius(omegas, *gains, 1.0 / 257.0) < 1.0
+    paper = preset_params('paper')
+    omegas = harmonic_frequencies(W_R, W_C, paper.exosystem)
+    gains = observer_gain(omegas, paper.observer_decay_rate)
+    assert sampled_observer_radius(omegas, *gains, 1.0 / 257.0) < 1.0
 
 
 # -- stepping by hand: bad inputs ------------------------------------------------------------------

@@ -9,14 +9,13 @@ z' = phi(z) + G (p^-1(y_s) - R_1 z), driven by each heart sample y_s newly visib
   Sigma = I (x) C_1^-1 this is G = g_0 (x) I_3 (each joint's error feeds its own oscillators with
   the same gains). The linearised internal model keeps z itself (joint-space oscillators).
 * Sampled data. The error of a sample is held until the next one (at most
-  ``max_correction_interval``): the sampled-data form of the continuous observer.
-* Frequencies. Estimates newly due rebuild S and G; the oscillator states carry over, so the
-  reference stays continuous. Oscillators that coincide (closer than ``min_separation``) are
-  merged; unusable or implausible estimates keep the previous frequencies (counted, with a
-  message). Before the first estimate the configured initial frequencies are used.
-* Start-up. The decay rate of G's poles ramps from ``observer_initial_decay_rate`` to
-  ``observer_decay_rate`` along a quintic over ``observer_settling_time`` (G redesigned every
-  ``RAMP_UPDATE_S``).
+  ``max_correction_interval``; Kalman design: at least 1.5 sensor intervals), and the next sample
+  re-anchors the state at its stamp: with the Kalman gain g = F^-1 A L this is exactly the
+  discrete-time filter at the samples, and the internal model runs on in closed form between them.
+* Frequencies, sensor interval, gain design, Kalman start: ``observer_gains.ObserverGains``.
+* Start-up ramp (modal design): the decay rate of G's poles ramps from
+  ``observer_initial_decay_rate`` to ``observer_decay_rate`` along a quintic over
+  ``observer_settling_time`` (G redesigned every ``RAMP_UPDATE_S``).
 * Output. ``sums_at(t)`` propagates the state in closed form from the last sample to t (this
   compensates the sample's age); ``joint_reference_at(t)`` maps it to R_1 z, R_2 z, Phi(z).
 
@@ -38,22 +37,24 @@ from robot_sim_pkg.core.kinematics import (
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
-from tracking_common_pkg.core.types import FloatTriple, FrequencyEstimate, HeartSamples
+from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
-from .exosystem import active_oscillators, harmonic_frequencies, observer_gain, propagate
+from .exosystem import propagate
 from .internal_model import observer_correction
+from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
 from .regulator_params import RegulatorParams
 
-#: During the observer's start-up ramp its gain is redesigned at most this often [s].
+#: During the observer's start-up ramp its gain is redesigned at most this often [s] (modal; the
+#: Kalman design costs milliseconds, so it is redesigned every KALMAN_RAMP_UPDATE_S).
 RAMP_UPDATE_S = 0.05
-
+KALMAN_RAMP_UPDATE_S = 0.5
 Count = Callable[..., None]
 #: (position, velocity, acceleration) as float triples.
 Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
 
 
-class HarmonicObserver:
+class HarmonicObserver(ObserverGains):
     """The observer state, its gains and the internal model's output at any time after the first sample.
 
     Args:
@@ -89,9 +90,9 @@ class HarmonicObserver:
         )
         self._ramp_start_ns: int | None = None
         self._ramp_next_update_s = 0.0
-        self.w_r = params.initial_w_r
-        self.w_c = params.initial_w_c
-        self._set_frequencies(self.w_r, self.w_c)
+        self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
+        self._init_gains(n)
+        self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
 
     @property
     def started(self) -> bool:
@@ -113,9 +114,13 @@ class HarmonicObserver:
         return self._g_pos.copy(), self._g_vel.copy()
 
     # -- samples --------------------------------------------------------------------------
-    def feed(self, heart: HeartSamples) -> None:
-        """Correct the state with each usable sample (eq. 43); bad ones are counted and skipped."""
+    def feed(
+        self, heart: HeartSamples, on_sample: Callable[[int, np.ndarray, int], None] | None = None
+    ) -> None:
+        """Correct the state with each usable sample (eq. 43); bad ones are counted and skipped.
+        ``on_sample(stamp_ns, y, hold_ns)`` is called for each usable one (the hold follower)."""
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
+            self._note_interval(stamp_ns)
             if not all(math.isfinite(v) for v in y.tolist()):
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
                 continue
@@ -132,6 +137,8 @@ class HarmonicObserver:
                     'ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})'
                 )
                 continue
+            if on_sample is not None:
+                on_sample(stamp_ns, y, self._hold_ns)
             if self.anchor_ns is None:
                 self._initialise(stamp_ns, y, theta_meas)
                 self._count('heart_samples_used')
@@ -142,16 +149,43 @@ class HarmonicObserver:
                 self._ramp_decay(ns_to_seconds(stamp_ns - self._ramp_start_ns))
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
+                miss = float(np.linalg.norm(self._output_position() - y))
             except (KinematicsError, np.linalg.LinAlgError) as exc:
                 self._count(
                     'internal_model_failures',
                     f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})',
                 )
+                miss = math.inf
+            if miss > self.params.max_innovation:
+                self._reset(stamp_ns, y, theta_meas, miss)
                 continue
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
+            if self._transient is not None:
+                self._advance_transient()
             self._restack()
             self._count('heart_samples_used')
+
+    def _output_position(self) -> np.ndarray:
+        """The POI estimate at the anchor [m]: Q w_hat (exact model) or p(R_1 z) (linearised)."""
+        total = self._pos.sum(axis=0)
+        return total if self._exact else forward_kinematics(total, self.phantom)
+
+    def _reset(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray, miss: float) -> None:
+        """The model lost the heart (its estimate is ``max_innovation`` away from the sample, or
+        outside the workspace, where no correction can bring it back): start again from this sample
+        (oscillators at rest, every state from the prior again), counted; the owner disengages."""
+        self._count(
+            'observer_resets',
+            f'heart sample t={stamp_ns} ns: the observer is {miss * 1e3:.1f} mm from it (more than '
+            f'max_innovation = {self.params.max_innovation * 1e3:g} mm): restarted from the sample',
+        )
+        self.resets += 1
+        self._corr_pos[:] = 0.0
+        self._corr_vel[:] = 0.0
+        self._initialise(stamp_ns, y, theta_meas)
+        self._designed_active[:] = False
+        self._design_gains()
 
     def _initialise(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray) -> None:
         """First sample: the constant w_0 starts at it, every oscillator at rest."""
@@ -182,7 +216,7 @@ class HarmonicObserver:
         p = self.params
         if elapsed < self._ramp_next_update_s:
             return
-        self._ramp_next_update_s = elapsed + RAMP_UPDATE_S
+        self._ramp_next_update_s = elapsed + self._ramp_update_s
         progress = elapsed / p.observer_settling_time
         if progress >= 1.0:
             self._ramp_start_ns = None
@@ -224,69 +258,6 @@ class HarmonicObserver:
     def _restack(self) -> None:
         """Cache [w_1..w_N; w_{N+1..2N} + u_w; u_v] for the closed-form sums (``sums_at``)."""
         self._stacked = np.vstack((self._pos[1:], self._vel + self._corr_pos[1:], self._corr_vel))
-
-    # -- frequencies ----------------------------------------------------------------------
-    def apply_estimate(self, estimate: FrequencyEstimate, t_ns: int) -> None:
-        """New fundamentals from a usable, plausible estimate (else counted and ignored)."""
-        if not estimate.usable:
-            self._count(
-                'unusable_estimates',
-                f'estimate t_b={estimate.stamp_ns} ns unusable (status {estimate.status!r}, '
-                f'w_r={estimate.w_r!r}, w_c={estimate.w_c!r}); keeping w_r={self.w_r:.4f}, '
-                f'w_c={self.w_c:.4f} rad/s',
-            )
-            return
-        if not self.params.frequencies_plausible(estimate.w_r, estimate.w_c):
-            self._count(
-                'implausible_estimates',
-                f'estimate t_b={estimate.stamp_ns} ns implausible (w_r={estimate.w_r!r}, '
-                f'w_c={estimate.w_c!r} outside {self.params.w_r_range} / {self.params.w_c_range} or '
-                f'w_c <= w_r); keeping w_r={self.w_r:.4f}, w_c={self.w_c:.4f} rad/s',
-            )
-            return
-        self._reanchor(t_ns)
-        self._set_frequencies(float(estimate.w_r), float(estimate.w_c))
-        self._count('estimates_applied')
-
-    def _set_frequencies(self, w_r: float, w_c: float) -> None:
-        """Rebuild S and G for new fundamentals; states carry over, merged oscillators fold into
-        the one they coincide with (exact when the frequencies are equal)."""
-        exo = self.params.exosystem
-        omegas = harmonic_frequencies(w_r, w_c, exo)
-        active = active_oscillators(omegas, exo.min_separation)
-        if not np.all(active):
-            labels = exo.labels()
-            merged = [f'{labels[i]} = {omegas[i]:.4f}' for i in np.flatnonzero(~active)]
-            self._count(
-                'merged_oscillators',
-                f'w_r={w_r:.4f}, w_c={w_c:.4f} rad/s make oscillators coincide (closer than '
-                f'{exo.min_separation} rad/s to another or to 0): merged {", ".join(merged)}',
-            )
-            for i in np.flatnonzero(~active):
-                partner = _partner(omegas, active, i, exo.min_separation)
-                if partner is None:
-                    self._pos[0] += self._pos[1 + i]
-                else:
-                    self._pos[1 + partner] += self._pos[1 + i]
-                    self._vel[partner] += self._vel[i]
-                self._pos[1 + i] = 0.0
-                self._vel[i] = 0.0
-                self._corr_pos[1 + i] = 0.0
-                self._corr_vel[i] = 0.0
-        self.w_r, self.w_c = w_r, w_c
-        self._omegas_raw = omegas
-        self._active = active
-        self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
-        om_sq = self._omegas * self._omegas
-        self._omega_powers = (om_sq, -self._omegas, -om_sq)
-        self._design_gains()
-
-    def _design_gains(self) -> None:
-        """G_0 for the current frequencies and decay rate (modal formula, ``observer_gain``)."""
-        self._g_pos, self._g_vel = observer_gain(self._omegas_raw, self._decay, self._active)
-        self._g_pos_sums = np.cumsum(self._g_pos)
-        self._g_vel_sums = np.concatenate(([0.0], np.cumsum(self._g_vel)))
-        self._restack()
 
     # -- output ---------------------------------------------------------------------------
     def sums_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -338,13 +309,6 @@ class HarmonicObserver:
         if self._exact:
             return position_sum.copy()
         return forward_kinematics(position_sum, self.phantom)
-
-
-def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: float) -> int | None:
-    for j in np.flatnonzero(active):
-        if abs(omegas[i] - omegas[j]) < sep:
-            return int(j)
-    return None
 
 
 __all__ = ['RAMP_UPDATE_S', 'HarmonicObserver']

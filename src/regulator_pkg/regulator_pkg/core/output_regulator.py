@@ -27,7 +27,9 @@ from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams
 from tracking_common_pkg.core.types import ControlOutput, StepInputs
 
 from .control_law import ControlLaw, shift_back
-from .harmonic_observer import HarmonicObserver
+from .engagement import HoldFollower, blend_motion
+from .harmonic_observer import HarmonicObserver, Motion
+from .quintic_ramp import quintic_ramp
 from .regulator_params import RegulatorParams
 
 #: At most this many messages are kept until ``pop_messages``.
@@ -49,6 +51,15 @@ COUNTER_NAMES = (
     'safe_commands',
     'waiting_for_heart_steps',
     'saturated_steps',
+    'engagements',
+    'steps_not_engaged',
+    'cardiac_only_estimates',
+    'nyquist_exclusions',
+    'sample_interval_changes',
+    'observer_design_fallbacks',
+    'observer_design_failures',
+    'observer_resets',
+    'disengagements',
 )
 
 
@@ -67,6 +78,11 @@ class OutputRegulator:
         self.observer = HarmonicObserver(params, phantom, self._count)
         self.law = ControlLaw(params, phantom, self._count)
         self._last_theta = np.zeros(3)
+        #: engagement 'data': False until an estimate supports w_c or the model is confirmed by
+        #: the data (``engagement.ModelSupport``); until then the robot follows ``hold``
+        self.engaged = params.engagement == 'initial'
+        self.hold = None if self.engaged else HoldFollower(params.hold_decay_rate, phantom)
+        self._engaged_ns: int | None = None
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -104,28 +120,58 @@ class OutputRegulator:
             self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
         observer, law = self.observer, self.law
         if len(inputs.heart):
-            observer.feed(inputs.heart)
+            resets = observer.resets
+            observer.feed(inputs.heart, None if self.hold is None else self.hold.feed)
+            if observer.resets != resets and self.hold is not None and self.engaged:
+                self.engaged = False  # follow the POI again until the next usable estimate
+                self._engaged_ns = None
+                self._count('disengagements', f't={t_ns} ns: observer restarted, following the POI')
         for estimate in inputs.estimates:
-            observer.apply_estimate(estimate, t_ns)
+            if observer.apply_estimate(estimate, t_ns, restart=not self.engaged) and not self.engaged:
+                self._engage(
+                    t_ns, f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
+                )
         if not observer.started:
             self.counters['waiting_for_heart_steps'] += 1
             if joints_ok:
                 return self._safe(theta, dtheta, None, count=False)
             return self._safe(self._last_theta, None, None, count=False)
+        if not self.engaged:
+            self.counters['steps_not_engaged'] += 1
         if not joints_ok:
             return self._safe(self._last_theta, None, observer.reference_at(t_ns))
         if not law.started:
             law.start(t_ns, q)
+        t_ff = t_ns + law.lead_ns
+        sigma = self._blend_at(t_ff)
+        following = self.hold is not None and sigma[0] < 1.0
+        model_ff: Motion | None
+        cartesian_ff: Motion | None
         try:
-            joint_ff, cartesian_ff = observer.joint_reference_at(t_ns + law.lead_ns)
+            model_ff, cartesian_ff = observer.joint_reference_at(t_ff)
         except (KinematicsError, np.linalg.LinAlgError) as exc:
-            self._count(
-                'internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})'
-            )
-            return self._safe(theta, dtheta, None)
+            if not following:
+                self._count(
+                    'internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})'
+                )
+                return self._safe(theta, dtheta, None)
+            model_ff = cartesian_ff = None  # not engaged: the robot follows the hold follower
+        joint_ff = model_ff
+        if following:
+            assert self.hold is not None
+            try:
+                joint_ff, hold_cartesian = self.hold.joint_reference_at(t_ff)
+            except KinematicsError:
+                return self._safe(theta, dtheta, None)
+            if model_ff is None:
+                cartesian_ff = hold_cartesian
+            elif self.engaged:  # the engagement blend, hold follower -> model
+                joint_ff = blend_motion(joint_ff, model_ff, sigma)
+        assert joint_ff is not None
         joint_now = shift_back(*joint_ff, law.lead_s)
         if cartesian_ff is None:  # linearised: the POI estimate is p(R_1 z)
-            reference = forward_kinematics(joint_now[0], self.phantom)
+            assert model_ff is not None
+            reference = forward_kinematics(shift_back(*model_ff, law.lead_s)[0], self.phantom)
         else:
             reference = np.array(shift_back(*cartesian_ff, law.lead_s)[0])
         tau = law.torque(t_ns, q, dq, joint_now, joint_ff)
@@ -135,6 +181,22 @@ class OutputRegulator:
         return ControlOutput(tau=law.clip(tau), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
+    def _engage(self, t_ns: int, why: str) -> None:
+        self.engaged = True
+        self._engaged_ns = t_ns
+        self._count('engagements', f't={t_ns} ns: engaged ({why})')
+
+    def _blend_at(self, t_ns: int) -> tuple[float, float, float]:
+        """The engagement blend's quintic sigma (and derivatives [1/s, 1/s^2]) at t_ns: 0 before
+        engagement, 1 from engagement_blend_duration after it."""
+        if self._engaged_ns is None:
+            return (1.0, 0.0, 0.0) if self.engaged else (0.0, 0.0, 0.0)
+        duration = self.params.engagement_blend_duration
+        if duration <= 0.0:
+            return 1.0, 0.0, 0.0
+        s, ds, dds = quintic_ramp((t_ns - self._engaged_ns) * 1e-9 / duration)
+        return s, ds / duration, dds / (duration * duration)
+
     def _safe(
         self, theta: np.ndarray, dtheta: np.ndarray | None, reference: np.ndarray | None, count: bool = True
     ) -> ControlOutput:

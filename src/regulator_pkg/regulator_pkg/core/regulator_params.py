@@ -16,6 +16,12 @@ from tracking_common_pkg.core.parameter_fields import check_parameters, paramete
 from .exosystem import ExosystemParams
 from .internal_model import INTERNAL_MODELS
 
+#: Observer gain designs (``observer_design``): steady-state discrete Kalman or modal pole placement.
+OBSERVER_DESIGNS = ('kalman', 'modal')
+#: Engagement policies (``engagement``, ``frequency_selection``): on data-supported estimates only,
+#: or from the first sample on the configured initial frequencies (paper mode).
+ENGAGEMENTS = ('data', 'initial')
+
 #: The exosystem's model orders as ``RegulatorParams`` fields (N_r, N_c, N_h of eq. 17).
 ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled')
 #: Paper mode (section IV: "the heart motion model consists of seven harmonics").
@@ -33,10 +39,39 @@ class RegulatorParams:
         n_respiratory, n_cardiac, n_coupled, min_separation: harmonic content of eq. (17), as
             ``exosystem`` (``ExosystemParams``) returns it.
         internal_model: 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators).
+        observer_design: 'kalman' (steady-state discrete-time Kalman filter for the measured
+            sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
+            rate, ``exosystem.observer_gain``; paper mode).
+        engagement: 'data' (the robot follows a damped copy of the measured POI until an
+            estimate supports w_c, then the model; the model never runs on a w_r or w_c the
+            estimator has not fitted once the first estimate arrived) or 'initial' (the model
+            drives the robot from the first sample on initial_w_r / initial_w_c; paper mode).
+            See ``frequency_selection`` and ``engagement``.
         initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
-            (section IV.A: 2.146 and 12.591 rad/s).
-        observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s]
-            (after the start-up ramp).
+            (section IV.A: 2.146 and 12.591 rad/s); with engagement 'data' only a hint: the
+            observer runs on them (Kalman, Nyquist-checked) but the robot does not follow it.
+        observer_decay_rate: the observer's speed [1/s] (after the start-up ramp): modal, every
+            pole shifted left by this; kalman, the process-to-measurement noise ratio that gives
+            an isolated harmonic (or the constant) this estimation bandwidth.
+        observer_frequency_exponent: kalman: p in the bandwidth d (Omega_i / 1 Hz)^p of harmonic
+            i (``observer_design.process_noise``); 0 = the same for all.
+        hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
+            [1/s] of the critically damped follower of the measured POI the robot tracks
+            (``engagement.HoldFollower``; at most 0.5 / sensor interval).
+        nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
+            pi / T are left out (counted); T = the median interval of the recent samples.
+        observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
+            gain starts from this prior variance of their states (in units of the measurement
+            noise variance) and follows the Riccati recursion down to the steady state
+            (``observer_design.TransientKalman``): a fast, optimal start.
+        max_innovation: a sample this far [m] from the observer's estimate (or an observer state
+            outside the workspace, which no correction can bring back) restarts the observer from
+            the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
+            until the next usable estimate.
+        max_noise_gain: a design is used only if its sampled error map contracts (spectral
+            radius < 1) and white measurement noise reaches the position estimate amplified at
+            most this much (RMS ratio); else the decay rate is halved (counted), at last the
+            constant alone.
         observer_initial_decay_rate: the decay rate at the first heart sample [1/s]; it ramps
             (quintic) to ``observer_decay_rate`` over ``observer_settling_time``: a fast start,
             then a slow observer that passes less noise.
@@ -47,6 +82,9 @@ class RegulatorParams:
         command_lead_periods: the internal model is evaluated this many control periods after
             t_k (0.5 = middle of the zero-order-held torque interval).
         soft_start_duration: length [s] of the reference blend after the first heart sample.
+        engagement_blend_duration: engagement 'data': when the oscillators engage, the reference
+            is blended again (quintic) from the robot's configuration to the model over this [s],
+            so the observer's fast start-up transient never reaches the torque.
         max_correction_interval: the observer error of a sample is held at most this long [s]
             (during a sensor dropout the internal model runs free instead of being pushed on).
         w_r_range, w_c_range: plausible frequency ranges [rad/s]; estimates outside are rejected.
@@ -71,6 +109,12 @@ class RegulatorParams:
         'Joint-space internal model (eqs. 34-41 or linearised).',
         choices=INTERNAL_MODELS,
     )
+    observer_design: str = parameter(
+        'kalman', 'Observer gain: discrete Kalman filter or modal pole placement', choices=OBSERVER_DESIGNS
+    )
+    engagement: str = parameter(
+        'data', 'Engage on data-supported frequencies or on the initial ones', choices=ENGAGEMENTS
+    )
     initial_w_r: float = parameter(
         2.146, 'w_r used before the first usable estimate', units='rad/s', low=0.01, high=100.0
     )
@@ -78,21 +122,42 @@ class RegulatorParams:
         12.591, 'w_c used before the first usable estimate', units='rad/s', low=0.01, high=200.0
     )
     observer_decay_rate: float = parameter(
-        1.0,
-        'Observer poles = exosystem poles shifted left by this (eq. 43)',
+        5.0,
+        'Observer speed: modal pole shift, or Kalman bandwidth (eq. 43)',
         units='1/s',
         low=1e-3,
         high=600.0,
     )
+    observer_frequency_exponent: float = parameter(
+        0.0, 'Kalman: a harmonic at Omega gets bandwidth decay x (Omega / 1 Hz)^this', low=0.0, high=2.0
+    )
+    hold_decay_rate: float = parameter(
+        150.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
+    )
+    nyquist_margin: float = parameter(
+        0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
+    )
+    observer_prior_variance: float = parameter(
+        100.0,
+        'Kalman: prior variance of a joining harmonic, in measurement-noise variances',
+        low=1.0,
+        high=1e3,
+    )
+    max_innovation: float = parameter(
+        0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
+    )
+    max_noise_gain: float = parameter(
+        10.0, 'Largest accepted noise gain of an observer design', low=0.01, high=1e6
+    )
     observer_initial_decay_rate: float = parameter(
-        2.5,
+        5.0,
         'Decay rate at the first sample, ramping to observer_decay_rate',
         units='1/s',
         low=1e-3,
         high=600.0,
     )
     observer_settling_time: float = parameter(
-        6.0, 'Length of that ramp (0 = constant observer_decay_rate)', units='s', low=0.0, high=600.0
+        0.0, 'Length of that ramp (0 = constant observer_decay_rate)', units='s', low=0.0, high=600.0
     )
     feedback_natural_frequency: float = parameter(
         150.0, 'omega_n of K1 = -omega_n^2 M(0) (eq. 42)', units='rad/s', low=1e-3, high=2000.0
@@ -104,6 +169,9 @@ class RegulatorParams:
     )
     soft_start_duration: float = parameter(
         1.0, 'Reference blend after the first sample', units='s', low=0.0, high=60.0
+    )
+    engagement_blend_duration: float = parameter(
+        0.5, 'Engagement: reference blend from the robot pose to the model', units='s', low=0.0, high=60.0
     )
     max_correction_interval: float = parameter(
         0.02, "Longest time a sample's observer error is held", units='s', low=1e-4, high=10.0
@@ -120,6 +188,11 @@ class RegulatorParams:
             ExosystemParams(**{name: getattr(self, name) for name in (*ORDER_FIELDS, 'min_separation')})
         except ValueError as exc:
             raise ValueError(str(exc).replace('ExosystemParams.', 'RegulatorParams.')) from None
+        for name, choices in (('observer_design', OBSERVER_DESIGNS), ('engagement', ENGAGEMENTS)):
+            if getattr(self, name) not in choices:
+                raise ValueError(
+                    f'RegulatorParams.{name} must be one of {choices}, got {getattr(self, name)!r}'
+                )
         if self.internal_model not in INTERNAL_MODELS:
             raise ValueError(
                 f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}'
@@ -131,13 +204,23 @@ class RegulatorParams:
             'feedback_damping_ratio',
             'control_rate',
             'max_correction_interval',
+            'hold_decay_rate',
+            'nyquist_margin',
+            'max_noise_gain',
+            'observer_prior_variance',
+            'max_innovation',
         )
         for name in positive:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be positive, got {getattr(self, name)!r}')
             object.__setattr__(self, name, value)
-        for name in ('command_lead_periods', 'soft_start_duration', 'observer_settling_time'):
+        for name in (
+            'command_lead_periods',
+            'soft_start_duration',
+            'observer_settling_time',
+            'engagement_blend_duration',
+        ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be non-negative, got {getattr(self, name)!r}')
@@ -183,13 +266,17 @@ class RegulatorParams:
 
 
 #: Mode presets: the model orders and observer speed of each mode (docs: src/regulator_pkg/README.md).
-#: default -- chosen by benchmarks/bench_output_regulator.py --sweep on bags/benchmark_heart;
+#: default -- the Kalman observer at 5 1/s, engaged on data (issue 9), chosen by
+#: benchmarks/bench_output_regulator.py --ablation on the realistic suite (src/regulator_pkg/README.md);
 #: paper -- the paper's seven harmonics; the paper gives no observer gain: 6 1/s is the fastest
 #: constant rate whose torque stays within the continuous limits with the 1 s LM fit.
 MODES = ('default', 'paper')
 #: The fields each mode sets (the ``<mode>.*`` blocks of config/output_regulator.yaml).
 PRESET_FIELDS = (
     *ORDER_FIELDS,
+    'observer_design',
+    'engagement',
+    'max_noise_gain',
     'observer_decay_rate',
     'observer_initial_decay_rate',
     'observer_settling_time',
@@ -197,12 +284,18 @@ PRESET_FIELDS = (
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
         **{name: getattr(_EXOSYSTEM_DEFAULTS, name) for name in ORDER_FIELDS},
-        'observer_decay_rate': 1.0,
-        'observer_initial_decay_rate': 2.5,
-        'observer_settling_time': 6.0,
+        'observer_design': 'kalman',
+        'engagement': 'data',
+        'max_noise_gain': 10.0,
+        'observer_decay_rate': 5.0,
+        'observer_initial_decay_rate': 5.0,
+        'observer_settling_time': 0.0,
     },
     'paper': {
         **PAPER_ORDERS,
+        'observer_design': 'modal',
+        'engagement': 'initial',
+        'max_noise_gain': 1e4,  # its 7-harmonic modal gain at 6 1/s: 330 at 257 Hz (issue 9)
         'observer_decay_rate': 6.0,
         'observer_initial_decay_rate': 6.0,
         'observer_settling_time': 0.0,
@@ -218,8 +311,10 @@ def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
 
 
 __all__ = [
+    'ENGAGEMENTS',
     'MODES',
     'MODE_PRESETS',
+    'OBSERVER_DESIGNS',
     'ORDER_FIELDS',
     'PAPER_EXOSYSTEM',
     'PAPER_ORDERS',

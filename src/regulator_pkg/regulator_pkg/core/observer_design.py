@@ -1,0 +1,324 @@
+"""Observer gain design for the sampled exosystem (eqs. 16-18, 43): a steady-state discrete-time
+Kalman filter, the checks every design passes before use, and the Nyquist exclusion.
+
+The paper's observer (eq. 43) needs sigma(S - G_0 Q) in the open left half plane; the modal design
+(``exosystem.observer_gain``) shifts every pole left by the same decay rate, which with one output
+per axis forces gains that grow roughly like decay^(2N) (issue 9: 2.4e9 for 16 harmonics at
+10 1/s). Here instead, per axis and per sensor interval T:
+
+* Sampled exosystem: x_{k+1} = A x_k + n_k, y_k = Q x_k + v_k with A = exp(S T) (a rotation by
+  Omega_i T in each oscillator plane, the constant unchanged). Designed in the scaled coordinates
+  (w_i, v_i / Omega_i), where A is orthogonal, so the Riccati equation is well conditioned.
+* Process noise n_k: white, isotropic in those coordinates, continuous intensity q_0 = d^2 r T for
+  the constant and q_i = 2 d^2 r T per oscillator plane (d = ``decay_rate``): a constant observed
+  alone would get an estimation bandwidth of d [1/s], an isolated harmonic (whose measured
+  projection carries half its phasor) about the same. Measurement noise variance r = 1: only the
+  ratio matters for the gain.
+* Steady-state Kalman filter: P from the discrete algebraic Riccati equation
+  (``scipy.linalg.solve_discrete_are``), filter gain L = P Q^T (Q P Q^T + r)^-1, so the a-priori
+  error map A (I - L Q) is stable whenever (A, Q) is observable (distinct frequencies, all below
+  Nyquist) -- by construction, for every decay rate and model order -- and Q L < 1: at most the
+  whole innovation is passed on, never amplified.
+* Held correction: the regulator holds each sample's correction u = g e over the interval
+  (``harmonic_observer``); g = F^-1 A L with F = int_0^T exp(S s) ds makes the state at the next
+  sample exactly A (x + L e), the Kalman predictor.
+
+``check_design`` computes what every design (Kalman or modal) must satisfy before use: the spectral
+radius of the sampled error map E - F g Q below exp(-MIN_DECAY_RATE T) and a bounded noise gain:
+the RMS of the harmonics' position-state errors per unit RMS of white measurement noise (discrete
+Lyapunov equation). It is the state, not only the output, that matters: the exact internal model
+maps every partial sum of the harmonics through the inverse kinematics (eq. 35), and the modal
+design's huge gains make states of metres that cancel in the output (issue 9). ``nyquist_mask`` leaves out the oscillators within ``margin`` of the Nyquist frequency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from scipy.linalg import LinAlgError, solve_discrete_are, solve_discrete_lyapunov
+
+from .exosystem import observer_gain, oscillator_flow
+
+#: Every error mode of a usable design decays at least this fast [1/s] (an unobservable pair --
+#: coinciding oscillators -- sits on the unit circle and fails).
+MIN_DECAY_RATE = 0.01
+#: A failed design is retried with the decay rate halved this many times before the constant alone.
+DESIGN_ATTEMPTS = 4
+
+
+class DesignError(ValueError):
+    """A gain design failed or did not pass its checks (message says which)."""
+
+
+@dataclass(frozen=True)
+class DesignCheck:
+    """What ``check_design`` measured: spectral radius of the sampled error map and the noise gain."""
+
+    radius: float
+    noise_gain: float
+
+
+def nyquist_mask(omegas: np.ndarray, interval: float, margin: float) -> np.ndarray:
+    """Mask (bool (N,)) of the oscillators below ``margin`` x the Nyquist frequency pi / interval."""
+    return np.asarray(omegas, dtype=float) < margin * math.pi / interval
+
+
+def sampled_exosystem(omegas: np.ndarray, interval: float) -> tuple[np.ndarray, np.ndarray]:
+    """A = exp(S T) and Q of ONE axis in the scaled state [w_0, w_1..w_N, v_1/Omega_1..v_N/Omega_N]
+    (A orthogonal: a rotation by Omega_i T in each plane)."""
+    n = omegas.shape[0]
+    c, s = np.cos(omegas * interval), np.sin(omegas * interval)
+    a = np.zeros((2 * n + 1, 2 * n + 1))
+    a[0, 0] = 1.0
+    i = np.arange(n)
+    a[1 + i, 1 + i] = c
+    a[1 + i, 1 + n + i] = s
+    a[1 + n + i, 1 + i] = -s
+    a[1 + n + i, 1 + n + i] = c
+    q = np.zeros((1, 2 * n + 1))
+    q[0, : n + 1] = 1.0
+    return a, q
+
+
+#: Reference frequency of ``process_noise``'s scaling [rad/s] (1 Hz).
+REFERENCE_FREQUENCY = 2.0 * math.pi
+
+
+def process_noise(
+    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+) -> np.ndarray:
+    """Diagonal of the per-sample process noise in the scaled state (measurement noise 1): the
+    constant d^2 T^2, each oscillator plane 2 (d (Omega_i / REFERENCE_FREQUENCY)^p)^2 T^2, i.e.
+    bandwidth d for the constant and d (Omega / 1 Hz)^p for a harmonic (p = ``exponent``: with
+    p = 1 the bandwidth grows with the frequency, as the phase jitter of a varying heart rate does,
+    j x that of the fundamental for the j-th harmonic)."""
+    base = decay_rate * decay_rate * interval * interval
+    plane = 2.0 * base * (omegas / REFERENCE_FREQUENCY) ** (2.0 * exponent)
+    return np.concatenate(([base], plane, plane))
+
+
+def kalman_covariance(
+    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(P, L): the a-priori steady-state covariance (DARE) and filter gain in the scaled state of
+    ``sampled_exosystem``, measurement noise variance 1. Raises ``DesignError`` if the Riccati
+    equation has no stabilising solution (e.g. coinciding or aliased oscillators)."""
+    if not (math.isfinite(decay_rate) and decay_rate > 0.0):
+        raise DesignError(f'observer decay_rate must be positive [1/s], got {decay_rate!r}')
+    if not (math.isfinite(interval) and interval > 0.0):
+        raise DesignError(f'sensor interval must be positive [s], got {interval!r}')
+    a, q = sampled_exosystem(omegas, interval)
+    noise = process_noise(omegas, interval, decay_rate, exponent)
+    try:
+        p = solve_discrete_are(a.T, q.T, np.diag(noise), np.eye(1))
+    except (LinAlgError, ValueError) as exc:
+        raise DesignError(f'Kalman design failed: {exc}') from None
+    if not np.all(np.isfinite(p)):
+        raise DesignError('Kalman design failed: non-finite Riccati solution')
+    pq = (p @ q.T)[:, 0]
+    gain = pq / (float(q[0] @ pq) + 1.0)
+    return p, gain
+
+
+def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Held-correction gain (g_pos (N+1,), g_vel (N,)) [1/s, 1/s^2 per unit error] equivalent to
+    the filter gain ``ell`` (scaled state of ``sampled_exosystem``): g = F^-1 A L, so holding g e
+    over one interval moves the state to A (x + L e)."""
+    n = omegas.shape[0]
+    c, s = np.cos(omegas * interval), np.sin(omegas * interval)
+    # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
+    lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
+    aw = c * lw + s / omegas * lv
+    av = -omegas * s * lw + c * lv
+    _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
+    det = f11 * f22 - f12 * f21
+    g_pos = np.empty(n + 1)
+    g_pos[0] = ell[0] / interval
+    g_pos[1:] = (f22 * aw - f12 * av) / det
+    g_vel = (-f21 * aw + f11 * av) / det
+    return g_pos, g_vel
+
+
+def kalman_gain(
+    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Held-correction gain (g_pos (N+1,), g_vel (N,)) of the steady-state Kalman filter for
+    sensor interval ``interval`` [s] (module docstring)."""
+    _, ell = kalman_covariance(omegas, interval, decay_rate, exponent)
+    return held_gain(omegas, interval, ell)
+
+
+class TransientKalman:
+    """The time-varying Kalman gain from a prior covariance down to the steady state (the fast,
+    optimal start after engagement or when oscillators join: with a diffuse prior the first
+    seconds are a least-squares fit of everything seen since).
+
+    ``gain()`` is the held gain for the next sample; ``advance()`` applies the Riccati step
+    P <- A (P - L Q P) A^T + N and returns True once P is within ``tolerance`` (relative, max
+    norm) of the steady state ``p_inf``. From a prior P_0 >= P_inf the iterates decrease
+    monotonically to P_inf and Q L < 1 at every step."""
+
+    def __init__(
+        self,
+        omegas: np.ndarray,
+        interval: float,
+        decay_rate: float,
+        p0: np.ndarray,
+        exponent: float = 0.0,
+        tolerance: float = 0.01,
+    ) -> None:
+        """``p0``: (2N+1,) prior variances of the scaled state (units of the measurement noise
+        variance), or a (2N+1, 2N+1) covariance to continue from."""
+        self.omegas, self.interval = omegas, interval
+        self._a, q = sampled_exosystem(omegas, interval)
+        self._q = q[0]
+        self._noise = process_noise(omegas, interval, decay_rate, exponent)
+        self.p_inf, _ = kalman_covariance(omegas, interval, decay_rate, exponent)
+        if p0.ndim == 2:  # carried over from a running transient
+            self.p = p0.copy()
+        else:  # per-state prior variances, never below the steady state
+            self.p = self.p_inf + np.diag(np.maximum(p0 - np.diag(self.p_inf), 0.0))
+        self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
+        self._ell = self._filter_gain()
+
+    def _filter_gain(self) -> np.ndarray:
+        pq = self.p @ self._q
+        return pq / (float(self._q @ pq) + 1.0)
+
+    def gain(self) -> tuple[np.ndarray, np.ndarray]:
+        return held_gain(self.omegas, self.interval, self._ell)
+
+    def advance(self) -> bool:
+        ell = self._ell
+        post = self.p - np.outer(ell, self._q @ self.p)
+        a = self._a
+        self.p = a @ post @ a.T
+        self.p[np.diag_indices_from(self.p)] += self._noise
+        self.p = 0.5 * (self.p + self.p.T)
+        self._ell = self._filter_gain()
+        return float(np.max(np.abs(self.p - self.p_inf))) <= self._tol
+
+
+def check_design(
+    omegas: np.ndarray, g_pos: np.ndarray, g_vel: np.ndarray, interval: float, max_noise_gain: float
+) -> DesignCheck:
+    """Radius of the sampled error map and noise gain of a held-correction gain (ONE axis, active
+    oscillators only); ``DesignError`` if the radius is not below 1 or the noise gain exceeds
+    ``max_noise_gain`` (or either is not finite)."""
+    if not (np.all(np.isfinite(g_pos)) and np.all(np.isfinite(g_vel))):
+        raise DesignError('observer gain is not finite')
+    n = omegas.shape[0]
+    e11, e12, e21, e22, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
+    m = 2 * n + 1
+    step = np.zeros((m, m))  # E = exp(S T)
+    step[0, 0] = 1.0
+    i = np.arange(n)
+    step[1 + i, 1 + i], step[1 + i, 1 + n + i] = e11, e12
+    step[1 + n + i, 1 + i], step[1 + n + i, 1 + n + i] = e21, e22
+    fg = np.empty(m)  # F g: the held correction's effect over one interval per unit error
+    fg[0] = interval * g_pos[0]
+    fg[1 : n + 1] = f11 * g_pos[1:] + f12 * g_vel
+    fg[n + 1 :] = f21 * g_pos[1:] + f22 * g_vel
+    out = np.zeros(m)
+    out[: n + 1] = 1.0
+    error_map = step - np.outer(fg, out)
+    radius = float(np.max(np.abs(np.linalg.eigvals(error_map))))
+    if not (math.isfinite(radius) and radius <= math.exp(-MIN_DECAY_RATE * interval)):
+        raise DesignError(
+            f'sampled observer error map has spectral radius {radius:.9g}: not below '
+            f'exp(-{MIN_DECAY_RATE:g} T) (an error mode that does not decay)'
+        )
+    try:
+        sigma = solve_discrete_lyapunov(error_map, np.outer(fg, fg))
+    except (LinAlgError, ValueError) as exc:
+        raise DesignError(f'noise gain not computable: {exc}') from None
+    noise_gain = math.sqrt(max(float(np.trace(sigma[: n + 1, : n + 1])), 0.0))
+    if not (math.isfinite(noise_gain) and noise_gain <= max_noise_gain):
+        raise DesignError(f'observer noise gain {noise_gain:.4g} exceeds the bound {max_noise_gain:g}')
+    return DesignCheck(radius, noise_gain)
+
+
+@dataclass(frozen=True)
+class GainDesign:
+    """A checked observer gain: ``g_pos`` (N+1,), ``g_vel`` (N,) (zero for inactive oscillators),
+    the decay rate it was designed for, its check (None when the interval is still unknown), the
+    failures that led to it, and ``constant_only`` when every oscillator had to be left out."""
+
+    g_pos: np.ndarray
+    g_vel: np.ndarray
+    decay_rate: float
+    check: DesignCheck | None
+    failures: tuple[str, ...] = ()
+    constant_only: bool = False
+
+
+def _gain(
+    method: str, omegas: np.ndarray, active: np.ndarray, interval: float | None, decay: float, exponent: float
+):
+    if method == 'modal' or (interval is None and not active.any()):
+        return observer_gain(omegas, decay, active)  # (the constant alone: a first-order low-pass)
+    if interval is None:
+        raise DesignError('the Kalman design needs the sensor interval (fewer than two samples so far)')
+    idx = np.flatnonzero(active)
+    g_pos = np.zeros(omegas.shape[0] + 1)
+    g_vel = np.zeros(omegas.shape[0])
+    gp, gv = kalman_gain(omegas[idx], interval, decay, exponent)
+    g_pos[0] = gp[0]
+    g_pos[1 + idx] = gp[1:]
+    g_vel[idx] = gv
+    return g_pos, g_vel
+
+
+def design_gains(
+    method: str,
+    omegas: np.ndarray,
+    active: np.ndarray,
+    interval: float | None,
+    decay_rate: float,
+    max_noise_gain: float,
+    exponent: float = 0.0,
+) -> GainDesign:
+    """The observer gain for the active oscillators, checked (``check_design``) when the sensor
+    interval [s] is known; a failure is retried with the decay rate halved (``DESIGN_ATTEMPTS``
+    times), then the constant alone is designed (``constant_only``)."""
+    failures: list[str] = []
+    decay = decay_rate
+    if method == 'kalman' and interval is None:  # not a failure: the constant until it is known
+        active = np.zeros_like(active)
+    for use_active in (active, np.zeros_like(active)):
+        for _ in range(DESIGN_ATTEMPTS if use_active.any() else 1):
+            try:
+                g_pos, g_vel = _gain(method, omegas, use_active, interval, decay, exponent)
+                check = None
+                if interval is not None:
+                    idx = np.flatnonzero(use_active)
+                    check = check_design(
+                        omegas[idx], g_pos[np.r_[0, 1 + idx]], g_vel[idx], interval, max_noise_gain
+                    )
+                return GainDesign(g_pos, g_vel, decay, check, tuple(failures), not use_active.any())
+            except (DesignError, ValueError) as exc:
+                failures.append(f'{method} design at decay {decay:g} 1/s: {exc}')
+                decay *= 0.5
+        decay = decay_rate
+    raise DesignError('; '.join(failures))
+
+
+__all__ = [
+    'DESIGN_ATTEMPTS',
+    'MIN_DECAY_RATE',
+    'REFERENCE_FREQUENCY',
+    'DesignCheck',
+    'DesignError',
+    'GainDesign',
+    'TransientKalman',
+    'check_design',
+    'design_gains',
+    'held_gain',
+    'kalman_covariance',
+    'kalman_gain',
+    'nyquist_mask',
+    'process_noise',
+    'sampled_exosystem',
+]

@@ -1,0 +1,295 @@
+"""The gain side of the harmonic observer (eq. 43): which oscillators run, their gain design for
+the measured sensor interval, and the Kalman start (a mixin of ``HarmonicObserver``, which holds
+the state; split out to keep each module readable).
+
+* Frequencies: an estimate the policy accepts (``frequency_selection``) rebuilds S and G; the
+  oscillator states carry over, so the reference stays continuous. Oscillators left out --
+  coinciding ones (closer than ``min_separation``: merged, states added), those above
+  ``nyquist_margin`` of the sensor's Nyquist frequency, the respiratory and coupled ones without
+  breathing -- fold into the oscillator they coincide with, or their position into the constant.
+* Sensor interval: the median of the last ``INTERVAL_WINDOW`` intervals; a change of more than
+  ``INTERVAL_TOLERANCE`` redesigns everything (the Nyquist exclusion too).
+* Gains: ``observer_design.design_gains`` (Kalman or modal, checked, failures counted and fallen
+  back). With the Kalman design oscillators that join (the first design, breathing found) start
+  from the prior variance ``observer_prior_variance`` and the gain follows the Riccati recursion
+  down to the steady state (``observer_design.TransientKalman``), one step per sample.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import replace
+import math
+
+import numpy as np
+
+from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
+from tracking_common_pkg.core.types import FrequencyEstimate
+
+from .exosystem import active_oscillators, harmonic_frequencies
+from .frequency_selection import FrequencyChoice, Rejection, select_frequencies
+from .observer_design import DesignError, TransientKalman, design_gains, nyquist_mask
+from .regulator_params import RegulatorParams
+
+#: The sensor interval is the median of this many recent intervals; a change of more than
+#: INTERVAL_TOLERANCE (relative) from the designed one redesigns the gain.
+INTERVAL_WINDOW = 32
+INTERVAL_TOLERANCE = 0.1
+#: ``apply_estimate(restart=True)``: a relative change of w_c beyond this restarts the Kalman start.
+RESTART_JUMP = 0.05
+
+
+class ObserverGains:
+    """Frequencies, Nyquist exclusion, gain design and Kalman start of ``HarmonicObserver``."""
+
+    params: RegulatorParams
+    _count: Callable[..., None]
+    _reanchor: Callable[[int], None]
+    _restack: Callable[[], None]
+    _pos: np.ndarray
+    _vel: np.ndarray
+    _corr_pos: np.ndarray
+    _corr_vel: np.ndarray
+    _decay: float
+    _hold_ns: int
+
+    def _init_gains(self, n: int) -> None:
+        """Gain-side state for N = ``n`` oscillators; designs the first gain (configured hint)."""
+        #: True once an estimate's w_r (w_c) was used: never the configured hint
+        self.w_r_from_data = self.w_c_from_data = False
+        self._intervals: deque[int] = deque(maxlen=INTERVAL_WINDOW)
+        self._last_seen_ns: int | None = None
+        self._design_interval: float | None = None
+        self._mask_interval: float | None = None  # the interval the active set was built for
+        self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
+        self._choice = FrequencyChoice(self.params.initial_w_r, self.params.initial_w_c)
+        self._g_pos, self._g_vel = np.zeros(n + 1), np.zeros(n)
+        self._designed_active = np.zeros(n, dtype=bool)
+        self._transient: TransientKalman | None = None
+        self._set_frequencies(self._choice)
+
+    @property
+    def w_r(self) -> float:
+        """The respiratory fundamental in use [rad/s] (0.0 when the respiratory oscillators are out)."""
+        return self._choice.w_r
+
+    @property
+    def w_c(self) -> float:
+        return self._choice.w_c
+
+    @property
+    def sample_interval(self) -> float | None:
+        """Median of the recent sensor intervals [s] (None before two samples)."""
+        if not self._intervals:
+            return None
+        return ns_to_seconds(int(np.median(np.fromiter(self._intervals, dtype=np.int64))))
+
+    def _note_interval(self, stamp_ns: int) -> None:
+        """Track the sensor interval; redesign the gain when it moved away from the designed one."""
+        last = self._last_seen_ns
+        if last is not None and stamp_ns <= last:
+            return
+        self._last_seen_ns = stamp_ns
+        if last is None:
+            return
+        self._intervals.append(stamp_ns - last)
+        if len(self._intervals) % 8:
+            return
+        interval = self.sample_interval
+        designed = self._design_interval
+        if designed is None and interval is not None and self.params.observer_design == 'kalman':
+            self._set_frequencies(self._choice)  # the first design that knows the interval
+        elif (
+            designed is not None
+            and interval is not None
+            and abs(interval - designed) > INTERVAL_TOLERANCE * designed
+        ):
+            self._count(
+                'sample_interval_changes',
+                f'sensor interval now {interval * 1e3:.2f} ms (designed for {designed * 1e3:.2f} ms): '
+                'observer redesigned',
+            )
+            self._set_frequencies(self._choice)
+
+    # -- frequencies ----------------------------------------------------------------------
+    def apply_estimate(self, estimate: FrequencyEstimate, t_ns: int, restart: bool = False) -> bool:
+        """New fundamentals from an estimate the policy accepts (``frequency_selection``; else
+        counted and ignored: returns False). ``restart`` (the owner is not engaged yet): if w_c moves
+        by more than RESTART_JUMP (relative), the states were fitted to the wrong model, so every
+        state starts again from the prior variance (the Kalman start)."""
+        current = self._choice if self.w_r_from_data else replace(self._choice, respiratory=False)
+        choice = select_frequencies(estimate, self.params, current)
+        if isinstance(choice, Rejection):
+            self._count(choice.counter, choice.message)
+            return False
+        self._reanchor(t_ns)
+        if not choice.respiratory:
+            self._count('cardiac_only_estimates')
+        if restart and abs(choice.w_c - self._choice.w_c) > RESTART_JUMP * self._choice.w_c:
+            self._designed_active[:] = False
+        self.w_r_from_data = choice.respiratory
+        self.w_c_from_data = True
+        self._set_frequencies(choice)
+        self._count('estimates_applied')
+        return True
+
+    def _set_frequencies(self, choice: FrequencyChoice) -> None:
+        """Rebuild S and G for new fundamentals; states carry over. Oscillators left out -- merged
+        (coinciding), above ``nyquist_margin`` of the Nyquist frequency, respiratory and coupled
+        ones without breathing, all before engagement -- fold into the one they coincide with
+        (states added, exact for equal frequencies) or into the constant (position kept)."""
+        exo = self.params.exosystem
+        w_r = choice.w_r if choice.respiratory else 0.0
+        omegas = harmonic_frequencies(w_r, choice.w_c, exo)
+        allowed = np.ones(omegas.shape[0], dtype=bool)
+        if not choice.respiratory:
+            allowed[: exo.n_respiratory] = False
+            allowed[exo.n_respiratory + exo.n_cardiac :] = False
+        interval = self.sample_interval
+        self._mask_interval = interval
+        excluded = np.zeros(omegas.shape[0], dtype=bool)
+        if interval is not None:
+            excluded = allowed & ~nyquist_mask(omegas, interval, self.params.nyquist_margin)
+            allowed &= ~excluded
+        if interval is not None and np.any(excluded != self.excluded) and excluded.any():
+            labels = exo.labels()
+            self._count(
+                'nyquist_exclusions',
+                f'sensor interval {interval * 1e3:.2f} ms (Nyquist {math.pi / interval:.1f} rad/s): left out '
+                + ', '.join(f'{labels[i]} = {omegas[i]:.2f}' for i in np.flatnonzero(excluded)),
+            )
+        self.excluded = excluded
+        active = np.zeros(omegas.shape[0], dtype=bool)
+        idx = np.flatnonzero(allowed)
+        active[idx] = active_oscillators(omegas[idx], exo.min_separation)
+        merged = allowed & ~active
+        if merged.any():
+            labels = exo.labels()
+            self._count(
+                'merged_oscillators',
+                f'w_r={w_r:.4f}, w_c={choice.w_c:.4f} rad/s make oscillators coincide (closer than '
+                f'{exo.min_separation} rad/s to another or to 0): merged '
+                + ', '.join(f'{labels[i]} = {omegas[i]:.4f}' for i in np.flatnonzero(merged)),
+            )
+        self._choice = choice
+        self._omegas_raw = omegas
+        self._apply_active(active)
+
+    def _apply_active(self, active: np.ndarray) -> None:
+        """Fold the states of inactive oscillators (module docstring) and design G for ``active``."""
+        omegas, sep = self._omegas_raw, self.params.exosystem.min_separation
+        for i in np.flatnonzero(~active):
+            partner = _partner(omegas, active, i, sep)
+            if partner is None:
+                self._pos[0] += self._pos[1 + i]
+            else:
+                self._pos[1 + partner] += self._pos[1 + i]
+                self._vel[partner] += self._vel[i]
+            self._pos[1 + i] = 0.0
+            self._vel[i] = 0.0
+            self._corr_pos[1 + i] = 0.0
+            self._corr_vel[i] = 0.0
+        self._active = active
+        self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
+        om_sq = self._omegas * self._omegas
+        self._omega_powers = (om_sq, -self._omegas, -om_sq)
+        self._design_gains()
+
+    def _design_gains(self) -> None:
+        """G_0 for the active oscillators, the sensor interval and the decay rate (``observer_design.
+        design_gains``: Kalman or modal, checked; failures fall back, counted)."""
+        p = self.params
+        interval = self.sample_interval
+        if interval != self._mask_interval:  # the Nyquist exclusion must be for this interval
+            self._set_frequencies(self._choice)
+            return
+        decay = self._decay
+        try:
+            design = design_gains(
+                p.observer_design,
+                self._omegas_raw,
+                self._active,
+                interval,
+                decay,
+                p.max_noise_gain,
+                p.observer_frequency_exponent,
+            )
+        except DesignError as exc:  # not even the constant: keep the previous gain
+            self._count('observer_design_failures', f'observer design failed, previous gain kept: {exc}')
+            return
+        if design.failures:
+            self._count('observer_design_fallbacks', '; '.join(design.failures))
+        if design.constant_only and self._active.any():
+            self._active = np.zeros_like(self._active)
+            self._apply_active(self._active)  # folds the states, designs the constant alone
+            return
+        self._design_interval = interval
+        if p.observer_design == 'kalman' and interval is not None:
+            # The design holds each correction for one interval: the next sample re-anchors the
+            # state exactly there; until it is processed the correction goes on (no kink in the
+            # reference), but at most 1.5 intervals (or max_correction_interval) in a dropout.
+            self._hold_ns = seconds_to_ns(max(1.5 * interval, p.max_correction_interval))
+            self._start_transient(interval, design.decay_rate)
+        self._designed_active = self._active.copy()
+        self._steady = (design.g_pos, design.g_vel)
+        if self._transient is not None:
+            self._set_gains(*self._transient_gains())
+        else:
+            self._set_gains(design.g_pos, design.g_vel)
+
+    def _set_gains(self, g_pos: np.ndarray, g_vel: np.ndarray) -> None:
+        self._g_pos, self._g_vel = g_pos, g_vel
+        self._g_pos_sums = np.cumsum(g_pos)
+        self._g_vel_sums = np.concatenate(([0.0], np.cumsum(g_vel)))
+        self._restack()
+
+    # -- Kalman start ---------------------------------------------------------------------
+    def _start_transient(self, interval: float, decay: float) -> None:
+        """Oscillators that joined (not in the last design) start from the prior variance; a
+        running transient with the same oscillators continues from its covariance."""
+        idx = np.flatnonzero(self._active)
+        joined = self._active & ~self._designed_active
+        running = self._transient
+        if running is not None and np.array_equal(self._active, self._designed_active):
+            p0 = running.p
+        elif joined.any():
+            m = idx.size
+            p0 = np.zeros(2 * m + 1)
+            new = joined[idx]
+            p0[1 : m + 1][new] = p0[m + 1 :][new] = self.params.observer_prior_variance
+            if not self._designed_active.any():  # a fresh start: the constant too
+                p0[0] = self.params.observer_prior_variance
+        else:
+            self._transient = None
+            return
+        self._transient = TransientKalman(
+            self._omegas_raw[idx], interval, decay, p0, self.params.observer_frequency_exponent
+        )
+
+    def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        assert self._transient is not None
+        idx = np.flatnonzero(self._active)
+        gp, gv = self._transient.gain()
+        g_pos, g_vel = np.zeros(self._active.size + 1), np.zeros(self._active.size)
+        g_pos[0], g_pos[1 + idx], g_vel[idx] = gp[0], gp[1:], gv
+        return g_pos, g_vel
+
+    def _advance_transient(self) -> None:
+        """One Riccati step after a sample; at the steady state the checked design takes over."""
+        assert self._transient is not None
+        if self._transient.advance():
+            self._transient = None
+            self._set_gains(*self._steady)
+        else:
+            self._set_gains(*self._transient_gains())
+
+
+def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: float) -> int | None:
+    for j in np.flatnonzero(active):
+        if abs(omegas[i] - omegas[j]) < sep:
+            return int(j)
+    return None
+
+
+__all__ = ['INTERVAL_TOLERANCE', 'INTERVAL_WINDOW', 'RESTART_JUMP', 'ObserverGains']

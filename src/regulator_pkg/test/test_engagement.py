@@ -1,0 +1,159 @@
+"""Engagement on data-supported frequencies, no breathing, Nyquist exclusion and a changing sensor
+rate (issue 9): the default regulator core in the project's lockstep loop, no rclpy."""
+
+import math
+
+import numpy as np
+import pytest
+
+from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import RegulatorParams
+from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
+
+ROBOT = PhantomParams()
+RATE = 1000.0
+W_R, W_C = 1.5, 8.0  # the heart; the configured hint stays 2.146 / 12.591 rad/s
+
+
+PAPER_LIKE = ExosystemParams(2, 3, 1)
+
+
+def heart(duration_s, rate_hz, w_r=W_R, w_c=W_C, exo=PAPER_LIKE, seed=3):
+    """A heart of the modelled harmonics (w_r = 0: none of the respiratory or coupled ones), no
+    noise, sampled at ``rate_hz`` [m]."""
+    rng = np.random.default_rng(seed)
+    omegas = harmonic_frequencies(w_r, w_c, exo)
+    amplitudes = rng.uniform(0.2e-3, 1.2e-3, size=(omegas.size, 3)) / np.arange(1, omegas.size + 1)[:, None]
+    if w_r == 0.0:
+        keep = np.zeros(omegas.size, dtype=bool)
+        keep[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac] = True
+        amplitudes[~keep] = 0.0
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
+    stamps = np.round(np.arange(int(duration_s * rate_hz) + 1) * 1e9 / rate_hz).astype(np.int64)
+    t = stamps * 1e-9
+    y = np.array([0.5e-3, -0.5e-3, 0.2e-3]) + np.einsum(
+        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None])
+    )
+    return stamps, y
+
+
+def estimate(t_s, w_r=W_R, w_c=W_C, w_r_status='fitted', w_c_status='fitted'):
+    """A FrequencyEstimate; 'absent' is set after construction where this version of the type does
+    not list it yet (the regulator reads ``w_r_status`` itself, whatever ``usable`` says)."""
+    status = 'ok' if (w_r_status, w_c_status) == ('fitted', 'fitted') else 'initial'
+    if w_r_status == 'absent':
+        try:
+            return FrequencyEstimate(int(t_s * 1e9), 0.0, w_c, 0.0, 'ok', 'absent', w_c_status)
+        except ValueError:
+            est = FrequencyEstimate(int(t_s * 1e9), 0.0, w_c, 0.0, 'held', 'unavailable', w_c_status)
+            object.__setattr__(est, 'w_r_status', 'absent')
+            return est
+    return FrequencyEstimate(int(t_s * 1e9), w_r, w_c, 0.0, status, w_r_status, w_c_status)
+
+
+def closed_loop(stamps, y, estimates, duration_s, **overrides):
+    controller = OutputRegulator(RegulatorParams(**overrides), ROBOT)
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+    result = run_lockstep(
+        stamps, y, controller, plant, ScriptedEstimates(estimates), LoopConfig(RATE, duration_s), ROBOT
+    )
+    return controller, result
+
+
+def tip_error_mm(result, stamps, y, t0, t1):
+    """RMS |p(theta_k) - y(t_k)| over control steps in [t0, t1) s (y linearly interpolated) [mm]."""
+    t = result.stamps_ns * 1e-9
+    keep = (t >= t0) & (t < t1)
+    tip = forward_kinematics_rows(result.theta[keep])
+    ref = np.column_stack([np.interp(t[keep], stamps * 1e-9, y[:, i]) for i in range(3)])
+    return float(np.sqrt(np.mean(np.sum((tip - ref) ** 2, axis=1)))) * 1e3
+
+
+@pytest.fixture(scope='module')
+def engaged_at_2s():
+    """100 Hz heart; the estimate at 1 s reports w_c as the estimator's initial guess (not data),
+    the one at 2 s fits both: the regulator engages at 2.01 s."""
+    stamps, y = heart(4.0, 100.0)
+    estimates = [estimate(1.0, 2.146, 12.591, 'initial', 'initial')] + [estimate(n) for n in (2, 3, 4)]
+    controller, result = closed_loop(stamps, y, estimates, 4.0)
+    return controller, result, stamps, y
+
+
+def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(engaged_at_2s):
+    controller, result, stamps, y = engaged_at_2s
+    c = controller.counters
+    assert c['unusable_estimates'] == 1 and c['engagements'] == 1 and c['steps_not_engaged'] == 2010
+    assert any('engaged (estimate t_b=2000000000 ns' in m for m in controller.pop_messages())
+    follow = tip_error_mm(result, stamps, y, 1.0, 2.0)  # the hold follower, 100 Hz: measured 0.066 mm
+    assert follow < 0.13
+    engaged = tip_error_mm(result, stamps, y, 3.0, 4.0)  # the model: measured 0.017 mm
+    assert engaged < 0.035 and engaged < 0.5 * follow
+
+
+def test_engagement_is_smooth(engaged_at_2s):
+    """No torque step at engagement: the largest change per control step around 2.01 s stays
+    below 0.01 N m (measured 0.0012 N m) and the torque within the continuous limits."""
+    _, result, _, _ = engaged_at_2s
+    t = result.stamps_ns * 1e-9
+    window = (t > 1.9) & (t < 2.6)
+    steps = np.abs(np.diff(result.tau[window], axis=0))
+    assert np.max(steps) < 0.01
+    assert np.all(np.abs(result.tau[window]) < np.array(ROBOT.torque_continuous))
+
+
+def test_no_breathing_runs_the_cardiac_oscillators_alone():
+    """'absent' (w_r = 0): the respiratory and coupled oscillators are dropped, w_r reported 0,
+    and the cardiac-only heart is tracked to the floor."""
+    stamps, y = heart(4.0, 100.0, w_r=0.0)
+    controller, result = closed_loop(stamps, y, [estimate(n, w_r_status='absent') for n in (1, 2, 3, 4)], 4.0)
+    exo = controller.params.exosystem
+    active = controller.active
+    assert controller.w_r == 0.0 and controller.counters['cardiac_only_estimates'] == 3
+    assert not active[: exo.n_respiratory].any() and not active[exo.n_respiratory + exo.n_cardiac :].any()
+    assert active[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac].all()
+    assert controller.counters['implausible_estimates'] == controller.counters['unusable_estimates'] == 0
+    assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.02  # measured 0.004 mm
+
+
+def test_w_c_alone_engages_and_breathing_joins_when_w_r_is_fitted():
+    stamps, y = heart(3.0, 100.0)
+    estimates = [estimate(1.0, math.nan, W_C, 'unavailable'), estimate(2.0), estimate(3.0)]
+    controller, _ = closed_loop(stamps, y, estimates[:1], 1.5)
+    exo = controller.params.exosystem
+    assert controller.engaged and controller.w_r == 0.0 and not controller.active[: exo.n_respiratory].any()
+    controller, _ = closed_loop(stamps, y, estimates, 3.0)
+    assert controller.w_r == W_R and controller.active[: exo.n_respiratory].all()
+
+
+def test_a_25_hz_sensor_leaves_out_the_oscillators_near_nyquist_and_nothing_diverges():
+    """16 harmonics on the configured 2.146 / 12.591 rad/s at 25 Hz (issue 9: diverged within
+    0.4 s): 5 w_c and 6 w_c are left out (counted), the observer stays bounded, and once the data's
+    frequencies arrive the heart is tracked."""
+    exo = ExosystemParams(4, 6, 3)
+    stamps, y = heart(5.0, 25.0, exo=exo)
+    controller, result = closed_loop(
+        stamps, y, [estimate(n) for n in (1, 2, 3, 4, 5)], 5.0, n_respiratory=4, n_cardiac=6, n_coupled=3
+    )
+    c = controller.counters
+    assert c['nyquist_exclusions'] >= 1
+    assert any('left out 5 w_c = 62.95, 6 w_c = 75.55' in m for m in controller.pop_messages())
+    assert c['internal_model_failures'] == c['safe_commands'] == c['observer_design_fallbacks'] == 0
+    assert np.all(np.isfinite(result.tau))
+    assert tip_error_mm(result, stamps, y, 4.0, 5.0) < 0.3  # measured 0.05 mm (25 Hz, 8 rad/s heart)
+
+
+def test_a_changed_sensor_rate_redesigns_the_observer():
+    """The sensor slows from 100 to 50 Hz at 1.5 s: counted, and the Kalman gain is designed for
+    the new interval (held for 1.5 intervals = 30 ms)."""
+    stamps, y = heart(3.0, 100.0)
+    late = stamps >= 1_500_000_000
+    keep = ~late | (np.arange(stamps.size) % 2 == 0)
+    controller, _ = closed_loop(stamps[keep], y[keep], [estimate(1.0), estimate(2.0), estimate(3.0)], 3.0)
+    assert controller.counters['sample_interval_changes'] >= 1
+    assert controller.observer.sample_interval == pytest.approx(0.02)
+    assert controller.observer._hold_ns == 30_000_000

@@ -1,0 +1,154 @@
+"""Observer gain design for the sampled exosystem (core/observer_design.py, issue 9), no rclpy:
+the steady-state Kalman filter against scipy's Riccati solver and hand-checked cases, the held
+gain's exactness, the checks, the fallback and the Nyquist exclusion."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+
+from regulator_pkg.core.exosystem import (
+    ExosystemParams,
+    exosystem_matrices,
+    harmonic_frequencies,
+    observer_gain,
+    propagate,
+)
+from regulator_pkg.core.observer_design import (
+    DesignError,
+    TransientKalman,
+    check_design,
+    design_gains,
+    held_gain,
+    kalman_covariance,
+    kalman_gain,
+    nyquist_mask,
+)
+
+W_R, W_C = 1.1, 5.236  # issue 9's real heart (w_r chosen so that no two harmonics coincide)
+
+
+def unscaled_filter_gain(omegas, interval, decay):
+    """The same Kalman filter built independently: A = expm(S T) in the paper's coordinates
+    (w, dw/dt), process noise q diag(1, Omega^2) per plane, scipy's DARE, L = P Q^T / (Q P Q^T + 1)."""
+    s, q = exosystem_matrices(omegas)
+    a = expm(s * interval)
+    base = decay * decay * interval * interval
+    noise = np.concatenate(([base], np.full(omegas.size, 2 * base), 2 * base * omegas**2))
+    p = solve_discrete_are(a.T, q.T, np.diag(noise), np.eye(1))
+    return (p @ q.T)[:, 0] / (float(q[0] @ p @ q[0]) + 1.0), a, q[0]
+
+
+@pytest.mark.parametrize('interval', [1e-3, 1 / 60, 1 / 25])
+@pytest.mark.parametrize('decay', [0.5, 20.0])
+def test_kalman_gain_equals_scipys_dare_in_the_papers_coordinates(interval, decay):
+    """Our scaled design and scipy's DARE on expm(S T) give the same filter gain (rtol 1e-6)."""
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(3, 5, 2))
+    omegas = omegas[nyquist_mask(omegas, interval, 0.8)]
+    _, ell = kalman_covariance(omegas, interval, decay)
+    n = omegas.size
+    ours = np.concatenate((ell[: n + 1], ell[n + 1 :] * omegas))  # back to (w, dw/dt)
+    theirs, _, _ = unscaled_filter_gain(omegas, interval, decay)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-9 * np.max(np.abs(theirs)))
+
+
+def test_constant_alone_matches_the_scalar_riccati_solution():
+    """Hand-checked: a random walk (q = d^2 T^2) seen with unit noise has P^2 = q (P + 1), i.e.
+    P = (q + sqrt(q^2 + 4 q)) / 2, L = P / (P + 1), and the held gain is L / T."""
+    interval, decay = 0.01, 3.0
+    q = (decay * interval) ** 2
+    p = (q + math.sqrt(q * q + 4 * q)) / 2
+    p_ours, ell = kalman_covariance(np.zeros(0), interval, decay)
+    assert p_ours[0, 0] == pytest.approx(p, rel=1e-12)
+    g_pos, g_vel = kalman_gain(np.zeros(0), interval, decay)
+    assert g_pos[0] == pytest.approx(p / (p + 1) / interval, rel=1e-12) and g_vel.size == 0
+    assert ell[0] < 1.0  # never more than the whole innovation
+
+
+def test_one_oscillator_held_gain_moves_the_state_to_the_kalman_prediction():
+    """Hand-checked property of g = F^-1 A L: holding g e over one interval (the regulator's
+    ``propagate``) lands exactly on A (x + L e), for one oscillator plus the constant."""
+    omegas, interval, decay = np.array([7.3]), 0.04, 5.0
+    ell, a, q = unscaled_filter_gain(omegas, interval, decay)
+    g_pos, g_vel = kalman_gain(omegas, interval, decay)
+    x = np.array([0.3, -1.2, 4.0])  # w_0, w_1, dw_1/dt
+    e = 0.7
+    pos, vel = propagate(
+        x[:2, None], x[2:, None], omegas, interval, (g_pos * e)[:, None], (g_vel * e)[:, None]
+    )
+    np.testing.assert_allclose(np.r_[pos[:, 0], vel[:, 0]], a @ (x + ell * e), rtol=1e-12, atol=1e-12)
+    assert float(q @ ell) < 1.0
+
+
+@pytest.mark.parametrize('orders', [(4, 6, 3), (8, 14, 6), (10, 20, 5)])
+@pytest.mark.parametrize('interval', [1 / 250, 1 / 25])
+@pytest.mark.parametrize('decay', [0.5, 6.0, 20.0])
+def test_kalman_design_passes_its_checks_where_the_modal_one_explodes(orders, interval, decay):
+    """Issue 9: the modal gain grows like decay^(2N); the Kalman design stays stable with a noise
+    gain (RMS state error per unit noise) below 1.2 for 16-40 harmonics, decay 0.5-20 1/s, at 250
+    and 25 Hz (measured at most 1.04), while the modal one fails from 6 1/s on (1e4-1e7 or unstable)."""
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(*orders))
+    omegas = omegas[nyquist_mask(omegas, interval, 0.8)]
+    check = check_design(omegas, *kalman_gain(omegas, interval, decay), interval, max_noise_gain=1.2)
+    assert check.radius < 1.0 and check.noise_gain < 1.2
+    if decay >= 6.0:
+        with pytest.raises(DesignError):
+            check_design(omegas, *observer_gain(omegas, decay), interval, max_noise_gain=1e3)
+
+
+def test_a_failing_design_falls_back_and_says_why():
+    """The modal design at 10 1/s with 16 harmonics at 25 Hz is unstable (issue 9: radius 5-30):
+    design_gains halves the decay rate until the check passes, and lists the failures."""
+    omegas = harmonic_frequencies(2.146, 12.591, ExosystemParams(4, 6, 3))
+    active = nyquist_mask(omegas, 0.04, 0.8)
+    design = design_gains('modal', omegas, active, 0.04, 10.0, max_noise_gain=10.0)
+    assert design.failures and 'spectral radius' in design.failures[0]
+    assert design.decay_rate < 10.0 or design.constant_only
+    assert design.check is not None and design.check.radius < 1.0
+
+
+def test_coinciding_oscillators_leave_only_the_constant():
+    """Two oscillators at the same frequency are unobservable: no design can place them, so after
+    the retries the constant alone is designed (constant_only), never a broken gain."""
+    omegas = np.array([5.0, 5.0])
+    design = design_gains('kalman', omegas, np.ones(2, dtype=bool), 0.01, 3.0, max_noise_gain=10.0)
+    assert design.constant_only and design.failures
+    assert np.all(design.g_pos[1:] == 0.0) and np.all(design.g_vel == 0.0) and design.g_pos[0] > 0.0
+
+
+def test_nyquist_mask_leaves_out_what_the_25_hz_sensor_cannot_see():
+    """Issue 9: at 25 Hz (Nyquist 78.5 rad/s) 6 x 12.591 = 75.5 rad/s sat just below Nyquist; with
+    margin 0.8 (62.8 rad/s) 5 w_c and 6 w_c are left out, nothing at 257 Hz."""
+    exo = ExosystemParams(4, 6, 3)
+    omegas = harmonic_frequencies(2.146, 12.591, exo)
+    out = ~nyquist_mask(omegas, 1 / 25, 0.8)
+    assert [exo.labels()[i] for i in np.flatnonzero(out)] == ['5 w_c', '6 w_c']
+    assert nyquist_mask(omegas, 1 / 257, 0.8).all()
+
+
+def test_kalman_start_decreases_to_the_steady_state():
+    """From a large prior the Riccati recursion decreases monotonically (trace) to P_inf, with
+    Q L < 1 at every step, and reports convergence."""
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(2, 3, 1))
+    m = 2 * omegas.size + 1
+    start = TransientKalman(omegas, 0.01, 5.0, np.full(m, 100.0))
+    traces, converged = [np.trace(start.p)], False
+    for _ in range(5000):
+        gain_pos, _ = start.gain()
+        assert np.all(np.isfinite(gain_pos))
+        converged = start.advance()
+        traces.append(np.trace(start.p))
+        if converged:
+            break
+    assert converged
+    assert np.all(np.diff(traces) <= 1e-12 * traces[0])
+    np.testing.assert_allclose(start.p, start.p_inf, atol=0.011 * np.max(np.abs(start.p_inf)))
+
+
+def test_held_gain_of_the_steady_state_filter_is_kalman_gain():
+    omegas = np.array([3.0, 7.0])
+    _, ell = kalman_covariance(omegas, 0.02, 4.0)
+    np.testing.assert_array_equal(
+        np.concatenate(held_gain(omegas, 0.02, ell)), np.concatenate(kalman_gain(omegas, 0.02, 4.0))
+    )

@@ -1,0 +1,121 @@
+"""The default regulator on bags of the realistic suite (issue 9), no rclpy: no setting of its
+documented range diverges, and accuracy bars near the measured values at 60 and 500 Hz.
+
+Lean by design: a few seconds of each bag, the true frequencies as the estimates (the regulator's
+own behaviour, not the estimator's), the project's lockstep loop at 1 kHz, scored against the
+bag's noise-free truth as ``cardiac compare`` scores (``core.metrics.tracking_score``)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heart_motion_pkg.heart_bag import read_heart_bag
+from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import preset_params
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
+
+BAGS = Path(__file__).resolve().parents[3] / 'bags'
+ROBOT = PhantomParams()
+RATE = 1000.0
+
+
+def true_estimates(rec, duration_s):
+    """The truth at each boundary as fitted estimates; no breathing (w_r = 0) as 'absent'."""
+    out = []
+    for n in range(1, int(duration_s) + 1):
+        i = int(np.searchsorted(rec.stamps_ns, n * 1_000_000_000, side='right')) - 1
+        w_r, w_c = (float(v) for v in rec.truth_frequencies[i])
+        if w_r > 0.0:
+            out.append(FrequencyEstimate(n * 1_000_000_000, w_r, w_c, 0.0, 'ok', 'fitted', 'fitted'))
+            continue
+        try:
+            out.append(FrequencyEstimate(n * 1_000_000_000, 0.0, w_c, 0.0, 'ok', 'absent', 'fitted'))
+        except ValueError:  # this version of the type does not list 'absent' yet
+            est = FrequencyEstimate(n * 1_000_000_000, 0.0, w_c, 0.0, 'held', 'unavailable', 'fitted')
+            object.__setattr__(est, 'w_r_status', 'absent')
+            out.append(est)
+    return out
+
+
+def run(bag, duration_s, **overrides):
+    rec = read_heart_bag(BAGS / bag)
+    controller = OutputRegulator(preset_params('default', **overrides), ROBOT)
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+    result = run_lockstep(
+        rec.stamps_ns,
+        rec.positions,
+        controller,
+        plant,
+        ScriptedEstimates(true_estimates(rec, duration_s)),
+        LoopConfig(RATE, duration_s),
+        ROBOT,
+    )
+    t = result.stamps_ns * 1e-9
+    score = tracking_score(
+        t, result.theta, result.dtheta, rec.stamps_ns * 1e-9, rec.truth_positions, MetricsParams(2.0, ROBOT)
+    )
+    effort = effort_score(result.theta[t >= 2.0], result.tau[t >= 2.0], ROBOT)
+    span_mm = float(np.linalg.norm(np.ptp(rec.truth_positions, axis=0))) * 1e3
+    return controller, result, score, effort, span_mm
+
+
+SWEEP = [
+    pytest.param(
+        {'n_respiratory': 2, 'n_cardiac': 3, 'n_coupled': 1, 'observer_decay_rate': 0.5}, id='7h-d0.5'
+    ),
+    pytest.param(
+        {'n_respiratory': 10, 'n_cardiac': 20, 'n_coupled': 5, 'observer_decay_rate': 20.0}, id='40h-d20'
+    ),
+    pytest.param(
+        {
+            'n_respiratory': 10,
+            'n_cardiac': 20,
+            'n_coupled': 5,
+            'observer_decay_rate': 0.5,
+            'observer_prior_variance': 1e3,
+        },
+        id='40h-d0.5-prior1e3',
+    ),
+    pytest.param(
+        {'observer_decay_rate': 20.0, 'observer_prior_variance': 1.0, 'hold_decay_rate': 1e4},
+        id='16h-d20-prior1',
+    ),
+]
+
+
+@pytest.mark.parametrize('overrides', SWEEP)
+@pytest.mark.parametrize('bag', ['apnoea', 'tachycardia'])
+def test_no_setting_diverges(bag, overrides):
+    """Decay 0.5-20 1/s, 7-40 harmonics, prior variance 1-1e3, on a 30 Hz and a 500 Hz bag (3 s):
+    every torque finite, no safe command, no internal-model failure, at most one observer restart
+    (measured: one, 40 harmonics on the 30 Hz bag, prior 1e3, while the Kalman start runs), and the
+    tracking error's peak after 2 s below a quarter of the POI's extent (measured: peaks 0.2-3.5 mm,
+    extent 15.6-17.2 mm)."""
+    overrides = {**overrides, 'observer_initial_decay_rate': overrides.get('observer_decay_rate', 5.0)}
+    controller, result, score, _, span_mm = run(bag, 3.0, **overrides)
+    c = controller.counters
+    assert np.all(np.isfinite(result.tau)) and result.counters['safe_commands'] == 0
+    assert c['internal_model_failures'] == c['observer_design_failures'] == 0
+    assert c['observer_resets'] <= 1  # 40 harmonics at 30 Hz: one restart during the Kalman start
+    assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < 0.25 * span_mm
+
+
+def test_accuracy_at_60_hz_pig_ventilated():
+    """pig_ventilated (60 Hz, 115 bpm, HRV 1.5 %), 6 s, true frequencies: measured RMS 0.320 mm,
+    peak 1.02 mm, dynamic torque 0.048 N m after 2 s."""
+    _, _, score, effort, _ = run('pig_ventilated', 6.0)
+    assert score.rms_after_mm < 0.40 and score.peak_after_mm < 1.4
+    assert effort.dynamic_rms < 0.065
+
+
+def test_accuracy_at_500_hz_tachycardia():
+    """tachycardia (500 Hz, 160 bpm, HRV 1 %, an ectopic beat, outliers), 6 s, true frequencies:
+    measured RMS 0.532 mm, peak 1.81 mm, dynamic torque 0.047 N m after 2 s."""
+    _, _, score, effort, _ = run('tachycardia', 6.0)
+    assert score.rms_after_mm < 0.65 and score.peak_after_mm < 2.4
+    assert effort.dynamic_rms < 0.065
