@@ -114,8 +114,10 @@ def test_no_breathing_runs_the_cardiac_oscillators_alone():
     exo = controller.params.exosystem
     active = controller.active
     assert controller.w_r == 0.0 and controller.counters['cardiac_only_estimates'] == 3
-    assert not active[: exo.n_respiratory].any() and not active[exo.n_respiratory + exo.n_cardiac :].any()
+    n_h = exo.n_harmonics
+    assert not active[: exo.n_respiratory].any() and not active[exo.n_respiratory + exo.n_cardiac : n_h].any()
     assert active[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac].all()
+    assert active[n_h:].all() and active.size == n_h + 1  # the drift oscillator runs too
     assert controller.counters['implausible_estimates'] == controller.counters['unusable_estimates'] == 0
     assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.02  # measured 0.004 mm
 

@@ -70,7 +70,7 @@ def test_regulation_property_exact_model_structure():
     """Section III's claim: with a heart made of the modelled harmonics only, exact frequencies and no
     noise, p(theta) - y_ref -> 0. Over 6-8 s the error is at the numerical floor: 0.00044 mm
     measured, bar 0.0007 mm (x1.6)."""
-    params = RegulatorParams(**PAPER_ORDERS)
+    params = RegulatorParams(**PAPER_ORDERS, drift_decay_rate=0.0)  # the harmonic model alone
     stamps, y = modelled_heart(PAPER_EXOSYSTEM, 8.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     late = rms_error_mm(result, stamps, y, transient_s=6.0)
@@ -180,7 +180,11 @@ def test_before_the_first_estimate_the_initial_frequencies_are_used():
     d = Driver()
     d.run(500)
     assert (d.controller.w_r, d.controller.w_c) == (W_R, W_C)
-    np.testing.assert_array_equal(d.controller.omegas, harmonic_frequencies(W_R, W_C, d.params.exosystem))
+    n_h = d.params.exosystem.n_harmonics  # then the drift oscillator
+    np.testing.assert_array_equal(
+        d.controller.omegas[:n_h], harmonic_frequencies(W_R, W_C, d.params.exosystem)
+    )
+    assert d.controller.omegas.size == n_h + 1 and d.controller.omegas[-1] == d.params.drift_frequency
     d.step(estimates=[estimate(1_000_000_000, 2.2, 12.7)])
     assert (d.controller.w_r, d.controller.w_c) == (2.2, 12.7)
     assert d.controller.counters['estimates_applied'] == 1
@@ -293,7 +297,7 @@ def test_saturation_is_clipped_counted_and_does_not_wind_up():
     floor (0.0007 mm) once the observer has converged."""
     exo = PAPER_EXOSYSTEM
     stamps, y = modelled_heart(exo, 8.0, offset=(15e-3, -15e-3, 15e-3))
-    params = RegulatorParams(**PAPER_ORDERS, soft_start_duration=0.0)
+    params = RegulatorParams(**PAPER_ORDERS, soft_start_duration=0.0, drift_decay_rate=0.0)
     controller, result = closed_loop(params, stamps, y, 8.0)
     assert controller.counters['saturated_steps'] > 0
     assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))

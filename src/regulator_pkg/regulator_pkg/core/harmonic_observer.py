@@ -68,7 +68,7 @@ class HarmonicObserver(ObserverGains):
         self.phantom = phantom
         self._count = count
         self._exact = params.internal_model == 'exact'
-        n = params.exosystem.n_harmonics
+        n = params.n_oscillators
         # State at the anchor time (exact model: w_hat [m, m/s]; linearised: z [rad, rad/s]).
         self._pos = np.zeros((n + 1, 3))
         self._vel = np.zeros((n, 3))

@@ -87,20 +87,40 @@ REFERENCE_FREQUENCY = 2.0 * math.pi
 
 
 def process_noise(
-    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+    omegas: np.ndarray,
+    interval: float,
+    decay_rate: float,
+    exponent: float = 0.0,
+    drift_bandwidth: float | None = None,
 ) -> np.ndarray:
     """Diagonal of the per-sample process noise in the scaled state (measurement noise 1): the
     constant d^2 T^2, each oscillator plane 2 (d (Omega_i / REFERENCE_FREQUENCY)^p)^2 T^2, i.e.
     bandwidth d for the constant and d (Omega / 1 Hz)^p for a harmonic (p = ``exponent``: with
     p = 1 the bandwidth grows with the frequency, as the phase jitter of a varying heart rate does,
-    j x that of the fundamental for the j-th harmonic)."""
+    j x that of the fundamental for the j-th harmonic).
+
+    ``drift_bandwidth`` b [1/s] (not None): the LAST oscillator is the drift, a slow oscillator
+    (Omega_d << b) driven in its velocity only, v' = -Omega_d^2 w + n with n of intensity b^4 T:
+    nearly an integrated random walk, whose steady-state filter follows any slow motion (the
+    breathing the model does not hold yet, a trend) as a critically damped second-order loop of
+    natural frequency b -- lag ~ (omega / b)^2 instead of the constant's omega / b. In the scaled
+    coordinate v / Omega_d that is b^4 T^2 / Omega_d^2 per sample, nothing on w."""
     base = decay_rate * decay_rate * interval * interval
     plane = 2.0 * base * (omegas / REFERENCE_FREQUENCY) ** (2.0 * exponent)
-    return np.concatenate(([base], plane, plane))
+    plane_w, plane_v = plane.copy(), plane.copy()
+    if drift_bandwidth is not None and omegas.shape[0]:
+        b2t = drift_bandwidth * drift_bandwidth * interval
+        plane_w[-1] = 0.0
+        plane_v[-1] = b2t * b2t / (omegas[-1] * omegas[-1])
+    return np.concatenate(([base], plane_w, plane_v))
 
 
 def kalman_covariance(
-    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+    omegas: np.ndarray,
+    interval: float,
+    decay_rate: float,
+    exponent: float = 0.0,
+    drift_bandwidth: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(P, L): the a-priori steady-state covariance (DARE) and filter gain in the scaled state of
     ``sampled_exosystem``, measurement noise variance 1. Raises ``DesignError`` if the Riccati
@@ -110,16 +130,29 @@ def kalman_covariance(
     if not (math.isfinite(interval) and interval > 0.0):
         raise DesignError(f'sensor interval must be positive [s], got {interval!r}')
     a, q = sampled_exosystem(omegas, interval)
-    noise = process_noise(omegas, interval, decay_rate, exponent)
+    noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)
+    k = _first_estimated(drift_bandwidth)
+    a, q, noise = a[k:, k:], q[:, k:], noise[k:]
     try:
-        p = solve_discrete_are(a.T, q.T, np.diag(noise), np.eye(1))
+        p_red = solve_discrete_are(a.T, q.T, np.diag(noise), np.eye(1))
     except (LinAlgError, ValueError) as exc:
         raise DesignError(f'Kalman design failed: {exc}') from None
-    if not np.all(np.isfinite(p)):
+    if not np.all(np.isfinite(p_red)):
         raise DesignError('Kalman design failed: non-finite Riccati solution')
-    pq = (p @ q.T)[:, 0]
-    gain = pq / (float(q[0] @ pq) + 1.0)
+    pq = (p_red @ q.T)[:, 0]
+    gain = np.zeros(k + pq.shape[0])
+    gain[k:] = pq / (float(q[0] @ pq) + 1.0)
+    p = np.zeros((gain.shape[0], gain.shape[0]))
+    p[k:, k:] = p_red
     return p, gain
+
+
+def _first_estimated(drift_bandwidth: float | None) -> int:
+    """With the drift oscillator the constant is not estimated (index 1 is the first estimated
+    state): the drift follows every slow deviation from it, and a constant estimated next to a
+    slow oscillator would add an error mode that is all but unobservable (it decays at the drift
+    frequency's pace, radius ~ 1 - 1e-5 per sample)."""
+    return 0 if drift_bandwidth is None else 1
 
 
 def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,11 +175,15 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
 
 
 def kalman_gain(
-    omegas: np.ndarray, interval: float, decay_rate: float, exponent: float = 0.0
+    omegas: np.ndarray,
+    interval: float,
+    decay_rate: float,
+    exponent: float = 0.0,
+    drift_bandwidth: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Held-correction gain (g_pos (N+1,), g_vel (N,)) of the steady-state Kalman filter for
-    sensor interval ``interval`` [s] (module docstring)."""
-    _, ell = kalman_covariance(omegas, interval, decay_rate, exponent)
+    sensor interval ``interval`` [s] (module docstring; ``drift_bandwidth``: ``process_noise``)."""
+    _, ell = kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)
     return held_gain(omegas, interval, ell)
 
 
@@ -168,17 +205,20 @@ class TransientKalman:
         p0: np.ndarray,
         exponent: float = 0.0,
         tolerance: float = 0.01,
+        drift_bandwidth: float | None = None,
     ) -> None:
         """``p0``: (2N+1,) prior variances of the scaled state (units of the measurement noise
         variance), or a (2N+1, 2N+1) covariance to continue from."""
         self.omegas, self.interval = omegas, interval
-        self._a, q = sampled_exosystem(omegas, interval)
-        self._q = q[0]
-        self._noise = process_noise(omegas, interval, decay_rate, exponent)
-        self.p_inf, _ = kalman_covariance(omegas, interval, decay_rate, exponent)
-        if p0.ndim == 2:  # carried over from a running transient
+        k = self._k = _first_estimated(drift_bandwidth)
+        a, q = sampled_exosystem(omegas, interval)
+        self._a, self._q = a[k:, k:], q[0, k:]
+        self._noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)[k:]
+        self.p_inf = kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)[0][k:, k:]
+        if p0.ndim == 2:  # carried over from a running transient (same design)
             self.p = p0.copy()
         else:  # per-state prior variances, never below the steady state
+            p0 = p0[k:]
             self.p = self.p_inf + np.diag(np.maximum(p0 - np.diag(self.p_inf), 0.0))
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
@@ -187,8 +227,12 @@ class TransientKalman:
         pq = self.p @ self._q
         return pq / (float(self._q @ pq) + 1.0)
 
+    @property
+    def _full_gain(self) -> np.ndarray:
+        return np.concatenate((np.zeros(self._k), self._ell))
+
     def gain(self) -> tuple[np.ndarray, np.ndarray]:
-        return held_gain(self.omegas, self.interval, self._ell)
+        return held_gain(self.omegas, self.interval, self._full_gain)
 
     def advance(self) -> bool:
         ell = self._ell
@@ -202,11 +246,19 @@ class TransientKalman:
 
 
 def check_design(
-    omegas: np.ndarray, g_pos: np.ndarray, g_vel: np.ndarray, interval: float, max_noise_gain: float
+    omegas: np.ndarray,
+    g_pos: np.ndarray,
+    g_vel: np.ndarray,
+    interval: float,
+    max_noise_gain: float,
+    estimate_constant: bool = True,
 ) -> DesignCheck:
     """Radius of the sampled error map and noise gain of a held-correction gain (ONE axis, active
     oscillators only); ``DesignError`` if the radius is not below 1 or the noise gain exceeds
-    ``max_noise_gain`` (or either is not finite)."""
+    ``max_noise_gain`` (or either is not finite). ``estimate_constant`` False (the drift design):
+    the constant is not estimated (its gain must be 0) and is left out of the error map."""
+    if not estimate_constant and g_pos[0] != 0.0:
+        raise DesignError('a design that does not estimate the constant must give it no gain')
     if not (np.all(np.isfinite(g_pos)) and np.all(np.isfinite(g_vel))):
         raise DesignError('observer gain is not finite')
     n = omegas.shape[0]
@@ -224,6 +276,8 @@ def check_design(
     out = np.zeros(m)
     out[: n + 1] = 1.0
     error_map = step - np.outer(fg, out)
+    if not estimate_constant:
+        error_map, fg = error_map[1:, 1:], fg[1:]
     radius = float(np.max(np.abs(np.linalg.eigvals(error_map))))
     if not (math.isfinite(radius) and radius <= math.exp(-MIN_DECAY_RATE * interval)):
         raise DesignError(
@@ -234,7 +288,8 @@ def check_design(
         sigma = solve_discrete_lyapunov(error_map, np.outer(fg, fg))
     except (LinAlgError, ValueError) as exc:
         raise DesignError(f'noise gain not computable: {exc}') from None
-    noise_gain = math.sqrt(max(float(np.trace(sigma[: n + 1, : n + 1])), 0.0))
+    positions = n + 1 if estimate_constant else n
+    noise_gain = math.sqrt(max(float(np.trace(sigma[:positions, :positions])), 0.0))
     if not (math.isfinite(noise_gain) and noise_gain <= max_noise_gain):
         raise DesignError(f'observer noise gain {noise_gain:.4g} exceeds the bound {max_noise_gain:g}')
     return DesignCheck(radius, noise_gain)
@@ -255,7 +310,13 @@ class GainDesign:
 
 
 def _gain(
-    method: str, omegas: np.ndarray, active: np.ndarray, interval: float | None, decay: float, exponent: float
+    method: str,
+    omegas: np.ndarray,
+    active: np.ndarray,
+    interval: float | None,
+    decay: float,
+    exponent: float,
+    drift_bandwidth: float | None = None,
 ):
     if method == 'modal' or (interval is None and not active.any()):
         return observer_gain(omegas, decay, active)  # (the constant alone: a first-order low-pass)
@@ -264,7 +325,8 @@ def _gain(
     idx = np.flatnonzero(active)
     g_pos = np.zeros(omegas.shape[0] + 1)
     g_vel = np.zeros(omegas.shape[0])
-    gp, gv = kalman_gain(omegas[idx], interval, decay, exponent)
+    drift = drift_bandwidth if drift_bandwidth is not None and active[-1] else None
+    gp, gv = kalman_gain(omegas[idx], interval, decay, exponent, drift)
     g_pos[0] = gp[0]
     g_pos[1 + idx] = gp[1:]
     g_vel[idx] = gv
@@ -279,10 +341,12 @@ def design_gains(
     decay_rate: float,
     max_noise_gain: float,
     exponent: float = 0.0,
+    drift_bandwidth: float | None = None,
 ) -> GainDesign:
     """The observer gain for the active oscillators, checked (``check_design``) when the sensor
     interval [s] is known; a failure is retried with the decay rate halved (``DESIGN_ATTEMPTS``
-    times), then the constant alone is designed (``constant_only``)."""
+    times), then the constant alone is designed (``constant_only``). ``drift_bandwidth`` (Kalman
+    only): the last oscillator is the drift (``process_noise``), when active; halved with the rest."""
     failures: list[str] = []
     decay = decay_rate
     if method == 'kalman' and interval is None:  # not a failure: the constant until it is known
@@ -290,12 +354,18 @@ def design_gains(
     for use_active in (active, np.zeros_like(active)):
         for _ in range(DESIGN_ATTEMPTS if use_active.any() else 1):
             try:
-                g_pos, g_vel = _gain(method, omegas, use_active, interval, decay, exponent)
+                drift = None if drift_bandwidth is None else drift_bandwidth * decay / decay_rate
+                g_pos, g_vel = _gain(method, omegas, use_active, interval, decay, exponent, drift)
                 check = None
                 if interval is not None:
                     idx = np.flatnonzero(use_active)
                     check = check_design(
-                        omegas[idx], g_pos[np.r_[0, 1 + idx]], g_vel[idx], interval, max_noise_gain
+                        omegas[idx],
+                        g_pos[np.r_[0, 1 + idx]],
+                        g_vel[idx],
+                        interval,
+                        max_noise_gain,
+                        estimate_constant=drift is None or method != 'kalman' or not use_active[-1],
                     )
                 return GainDesign(g_pos, g_vel, decay, check, tuple(failures), not use_active.any())
             except (DesignError, ValueError) as exc:

@@ -63,6 +63,8 @@ class ObserverGains:
         self._design_interval: float | None = None
         self._mask_interval: float | None = None  # the interval the active set was built for
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
+        #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
+        self.harmonics_on = self.params.engagement != 'observer'
         self._choice = FrequencyChoice(self.params.initial_w_r, self.params.initial_w_c)
         self._g_pos, self._g_vel = np.zeros(n + 1), np.zeros(n)
         self._designed_active = np.zeros(n, dtype=bool)
@@ -130,6 +132,7 @@ class ObserverGains:
             self._designed_active[:] = False
         self.w_r_from_data = choice.respiratory
         self.w_c_from_data = True
+        self.harmonics_on = True
         self._set_frequencies(choice)
         self._count('estimates_applied')
         return True
@@ -142,10 +145,14 @@ class ObserverGains:
         exo = self.params.exosystem
         w_r = choice.w_r if choice.respiratory else 0.0
         omegas = harmonic_frequencies(w_r, choice.w_c, exo)
+        if self.params.has_drift:
+            omegas = np.append(omegas, self.params.drift_frequency)
         allowed = np.ones(omegas.shape[0], dtype=bool)
+        if not self.harmonics_on:
+            allowed[: exo.n_harmonics] = False
         if not choice.respiratory:
             allowed[: exo.n_respiratory] = False
-            allowed[exo.n_respiratory + exo.n_cardiac :] = False
+            allowed[exo.n_respiratory + exo.n_cardiac : exo.n_harmonics] = False
         interval = self.sample_interval
         self._mask_interval = interval
         excluded = np.zeros(omegas.shape[0], dtype=bool)
@@ -153,7 +160,7 @@ class ObserverGains:
             excluded = allowed & ~nyquist_mask(omegas, interval, self.params.nyquist_margin)
             allowed &= ~excluded
         if interval is not None and np.any(excluded != self.excluded) and excluded.any():
-            labels = exo.labels()
+            labels = self._labels()
             self._count(
                 'nyquist_exclusions',
                 f'sensor interval {interval * 1e3:.2f} ms (Nyquist {math.pi / interval:.1f} rad/s): left out '
@@ -162,10 +169,12 @@ class ObserverGains:
         self.excluded = excluded
         active = np.zeros(omegas.shape[0], dtype=bool)
         idx = np.flatnonzero(allowed)
-        active[idx] = active_oscillators(omegas[idx], exo.min_separation)
+        harmonic = idx[idx < exo.n_harmonics]  # the drift (last, if any) is never merged
+        active[harmonic] = active_oscillators(omegas[harmonic], exo.min_separation)
+        active[idx[idx >= exo.n_harmonics]] = True
         merged = allowed & ~active
         if merged.any():
-            labels = exo.labels()
+            labels = self._labels()
             self._count(
                 'merged_oscillators',
                 f'w_r={w_r:.4f}, w_c={choice.w_c:.4f} rad/s make oscillators coincide (closer than '
@@ -175,6 +184,19 @@ class ObserverGains:
         self._choice = choice
         self._omegas_raw = omegas
         self._apply_active(active)
+
+    def _labels(self) -> list[str]:
+        labels = list(self.params.exosystem.labels())
+        return [*labels, 'drift'] if self.params.has_drift else labels
+
+    def _drift_bandwidth(self) -> float | None:
+        """The drift oscillator's bandwidth [1/s] for the current frequencies (None: no drift)."""
+        p = self.params
+        if not p.has_drift:
+            return None
+        if not self.harmonics_on:  # engagement 'observer' before w_c: the drift is the POI follower
+            return p.hold_decay_rate
+        return p.drift_breathing_decay_rate if self._choice.respiratory else p.drift_decay_rate
 
     def _apply_active(self, active: np.ndarray) -> None:
         """Fold the states of inactive oscillators (module docstring) and design G for ``active``."""
@@ -214,6 +236,7 @@ class ObserverGains:
                 decay,
                 p.max_noise_gain,
                 p.observer_frequency_exponent,
+                self._drift_bandwidth(),
             )
         except DesignError as exc:  # not even the constant: keep the previous gain
             self._count('observer_design_failures', f'observer design failed, previous gain kept: {exc}')
@@ -263,8 +286,16 @@ class ObserverGains:
         else:
             self._transient = None
             return
+        drift = self._drift_bandwidth()
+        if drift is not None:
+            drift = drift * decay / self._decay if self._active[-1] else None
         self._transient = TransientKalman(
-            self._omegas_raw[idx], interval, decay, p0, self.params.observer_frequency_exponent
+            self._omegas_raw[idx],
+            interval,
+            decay,
+            p0,
+            self.params.observer_frequency_exponent,
+            drift_bandwidth=drift,
         )
 
     def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:

@@ -80,7 +80,7 @@ class OutputRegulator:
         self._last_theta = np.zeros(3)
         #: engagement 'data': False until an estimate supports w_c or the model is confirmed by
         #: the data (``engagement.ModelSupport``); until then the robot follows ``hold``
-        self.engaged = params.engagement == 'initial'
+        self.engaged = params.engagement in ('initial', 'observer')
         self.hold = None if self.engaged else HoldFollower(params.hold_decay_rate, phantom)
         self._engaged_ns: int | None = None
 
@@ -127,16 +127,20 @@ class OutputRegulator:
                 self._engaged_ns = None
                 self._count('disengagements', f't={t_ns} ns: observer restarted, following the POI')
         for estimate in inputs.estimates:
-            if observer.apply_estimate(estimate, t_ns, restart=not self.engaged) and not self.engaged:
-                self._engage(
-                    t_ns, f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
-                )
+            joined = observer.harmonics_on
+            restart = not self.engaged or not joined
+            if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
+                why = f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
+                if self.engaged:  # engagement 'observer': the harmonics join the drift
+                    self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
+                else:
+                    self._engage(t_ns, why)
         if not observer.started:
             self.counters['waiting_for_heart_steps'] += 1
             if joints_ok:
                 return self._safe(theta, dtheta, None, count=False)
             return self._safe(self._last_theta, None, None, count=False)
-        if not self.engaged:
+        if not self.engaged or not observer.harmonics_on:
             self.counters['steps_not_engaged'] += 1
         if not joints_ok:
             return self._safe(self._last_theta, None, observer.reference_at(t_ns))

@@ -20,7 +20,7 @@ from .internal_model import INTERNAL_MODELS
 OBSERVER_DESIGNS = ('kalman', 'modal')
 #: Engagement policies (``engagement``, ``frequency_selection``): on data-supported estimates only,
 #: or from the first sample on the configured initial frequencies (paper mode).
-ENGAGEMENTS = ('data', 'initial')
+ENGAGEMENTS = ('observer', 'data', 'initial')
 
 #: The exosystem's model orders as ``RegulatorParams`` fields (N_r, N_c, N_h of eq. 17).
 ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled')
@@ -42,7 +42,12 @@ class RegulatorParams:
         observer_design: 'kalman' (steady-state discrete-time Kalman filter for the measured
             sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
             rate, ``exosystem.observer_gain``; paper mode).
-        engagement: 'data' (the robot follows a damped copy of the measured POI until an
+        engagement: 'observer' (Kalman design with the drift oscillator: the observer drives the
+            robot from the first sample; until an estimate supports w_c it holds the constant and
+            the drift alone -- a Kalman POI follower designed for the sensor interval -- and the
+            harmonics join, from the prior variance, on data-supported frequencies: cardiac ones
+            first, the respiratory and coupled ones once w_r is claimed), 'data' (the robot
+            follows a damped copy of the measured POI until an
             estimate supports w_c, then the model; the model never runs on a w_r or w_c the
             estimator has not fitted once the first estimate arrived) or 'initial' (the model
             drives the robot from the first sample on initial_w_r / initial_w_c; paper mode).
@@ -55,6 +60,13 @@ class RegulatorParams:
             an isolated harmonic (or the constant) this estimation bandwidth.
         observer_frequency_exponent: kalman: p in the bandwidth d (Omega_i / 1 Hz)^p of harmonic
             i (``observer_design.process_noise``); 0 = the same for all.
+        drift_decay_rate, drift_breathing_decay_rate, drift_frequency: Kalman design only: one
+            more oscillator, at drift_frequency [rad/s], driven in its velocity only (nearly an
+            integrated random walk, ``observer_design.process_noise``), follows the slow motion the
+            harmonics do not hold -- the breathing before the estimator claims w_r (cardiac-only
+            estimates), no breathing at all, slow trends -- as a critically damped second-order
+            loop of natural frequency drift_decay_rate [1/s] (drift_breathing_decay_rate once the
+            respiratory harmonics run). drift_decay_rate 0: no drift oscillator.
         hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
             [1/s] of the critically damped follower of the measured POI the robot tracks
             (``engagement.HoldFollower``; at most 0.5 / sensor interval).
@@ -134,6 +146,27 @@ class RegulatorParams:
     hold_decay_rate: float = parameter(
         150.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
     )
+    drift_decay_rate: float = parameter(
+        20.0,
+        'Kalman: bandwidth of the drift oscillator while no breathing is modelled (0 = no drift)',
+        units='1/s',
+        low=0.0,
+        high=600.0,
+    )
+    drift_breathing_decay_rate: float = parameter(
+        20.0,
+        'Kalman: bandwidth of the drift oscillator once the respiratory harmonics run',
+        units='1/s',
+        low=1e-3,
+        high=600.0,
+    )
+    drift_frequency: float = parameter(
+        0.05,
+        'Kalman: frequency of the drift oscillator (well below its bandwidth)',
+        units='rad/s',
+        low=0.01,
+        high=10.0,
+    )
     nyquist_margin: float = parameter(
         0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
     )
@@ -193,6 +226,11 @@ class RegulatorParams:
                 raise ValueError(
                     f'RegulatorParams.{name} must be one of {choices}, got {getattr(self, name)!r}'
                 )
+        if self.engagement == 'observer' and not self.has_drift:
+            raise ValueError(
+                "RegulatorParams.engagement 'observer' needs the drift oscillator (observer_design "
+                f"'kalman' and drift_decay_rate > 0), got {self.observer_design!r} / {self.drift_decay_rate!r}"
+            )
         if self.internal_model not in INTERNAL_MODELS:
             raise ValueError(
                 f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}'
@@ -209,6 +247,8 @@ class RegulatorParams:
             'max_noise_gain',
             'observer_prior_variance',
             'max_innovation',
+            'drift_breathing_decay_rate',
+            'drift_frequency',
         )
         for name in positive:
             value = float(getattr(self, name))
@@ -220,6 +260,7 @@ class RegulatorParams:
             'soft_start_duration',
             'observer_settling_time',
             'engagement_blend_duration',
+            'drift_decay_rate',
         ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
@@ -258,6 +299,16 @@ class RegulatorParams:
             and self.w_c_range[0] <= w_c <= self.w_c_range[1]
             and w_c > w_r
         )
+
+    @property
+    def has_drift(self) -> bool:
+        """True when the observer carries the drift oscillator (Kalman design, drift_decay_rate > 0)."""
+        return self.observer_design == 'kalman' and self.drift_decay_rate > 0.0
+
+    @property
+    def n_oscillators(self) -> int:
+        """Oscillators of the observer: the harmonics of eq. (17), plus the drift if any."""
+        return self.exosystem.n_harmonics + int(self.has_drift)
 
     @property
     def command_lead(self) -> float:
