@@ -24,6 +24,7 @@ from regulator_pkg.core.observer_design import (
     kalman_covariance,
     kalman_gain,
     nyquist_mask,
+    sampled_exosystem,
 )
 
 W_R, W_C = 1.1, 5.236  # issue 9's real heart (w_r chosen so that no two harmonics coincide)
@@ -152,3 +153,54 @@ def test_held_gain_of_the_steady_state_filter_is_kalman_gain():
     np.testing.assert_array_equal(
         np.concatenate(held_gain(omegas, 0.02, ell)), np.concatenate(kalman_gain(omegas, 0.02, 4.0))
     )
+
+
+DRIFT_W = 0.05  # the drift oscillator's default frequency [rad/s]
+
+
+@pytest.mark.parametrize('orders', [(4, 6, 3), (10, 20, 5)])
+@pytest.mark.parametrize('interval', [1 / 250, 1 / 25])
+@pytest.mark.parametrize('decay', [5.0, 20.0])
+@pytest.mark.parametrize('drift', [20.0])
+def test_kalman_design_with_the_drift_passes_its_checks(orders, interval, decay, drift):
+    """The drift oscillator (velocity-driven, the constant not estimated) keeps the design stable
+    with a bounded noise gain for 16-40 harmonics, decay 5-20 1/s, drift bandwidth 20 1/s, 250 and
+    25 Hz (noise gain measured <= 1.9). (Known limit, src/regulator_pkg/README.md: with the drift
+    much faster than the harmonics -- decay 0.5 1/s, or drift 150 1/s -- the low harmonics learn
+    so slowly that the radius check fails and the design falls back, counted.)"""
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(*orders))
+    omegas = np.append(omegas[nyquist_mask(omegas, interval, 0.8)], DRIFT_W)
+    g_pos, g_vel = kalman_gain(omegas, interval, decay, drift_bandwidth=drift)
+    assert g_pos[0] == 0.0  # the constant is not estimated
+    check = check_design(omegas, g_pos, g_vel, interval, max_noise_gain=4.0, estimate_constant=False)
+    assert check.radius < 1.0 and check.noise_gain < 4.0
+
+
+@pytest.mark.parametrize('drift', [None, 20.0])
+def test_the_drift_follows_the_breathing_the_model_does_not_hold(drift):
+    """Cardiac harmonics modelled, a 3 mm breathing at 1.4 rad/s not (w_r not claimed yet): the
+    one-sample-ahead predictor (steady-state filter, 100 Hz, 0.1 mm noise) errs 0.73 mm RMS
+    without the drift and 0.076 mm with it (measured): the drift follows the breathing as a
+    second-order loop."""
+    rng = np.random.default_rng(9)
+    interval, w_c = 0.01, 7.3
+    t = np.arange(0.0, 12.0, interval)
+    cardiac = sum(1.5e-3 / j * np.sin(j * w_c * t + j) for j in range(1, 7))
+    y_true = 3e-3 * np.sin(1.4 * t) + 0.6e-3 * np.sin(2.8 * t + 1.0) + cardiac
+    y = y_true + 1e-4 * rng.standard_normal(t.size)
+    omegas = w_c * np.arange(1.0, 7.0)
+    if drift is not None:
+        omegas = np.append(omegas, DRIFT_W)
+    a, q = sampled_exosystem(omegas, interval)
+    _, ell = kalman_covariance(omegas, interval, 5.0, drift_bandwidth=drift)
+    x = np.zeros(ell.size)
+    errors = []
+    for k in range(t.size - 1):
+        x = a @ (x + ell * (y[k] - q[0] @ x))
+        if t[k] >= 4.0:
+            errors.append(q[0] @ x - y_true[k + 1])
+    rms_mm = float(np.sqrt(np.mean(np.square(errors)))) * 1e3
+    if drift is None:
+        assert rms_mm > 0.5, rms_mm
+    else:
+        assert rms_mm < 0.15, rms_mm
