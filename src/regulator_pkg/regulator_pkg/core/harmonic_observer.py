@@ -203,11 +203,35 @@ class HarmonicObserver(ObserverGains):
         """G (p^-1(y_s) - R_1 z) of eq. (43), G = g_0 (x) I_3, in the state's coordinates
         (exact model: mapped to w by d rho^-1 / dz at the current z)."""
         if self._exact:
+            if self.params.has_drift:
+                return self._drift_first_correction(theta_meas)
             return observer_correction(
                 self._pos, self._vel, theta_meas, self._g_pos_sums, self._g_vel_sums, self.phantom
             )
         e_theta = theta_meas - self._pos.sum(axis=0)
         return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
+
+    def _drift_first_correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The exact model's correction with the drift oscillator (stored last) taken as the first
+        oscillator: the partial sums of eq. (35) then start at the slowly moving POI (constant +
+        drift) and the harmonics ride on it, so every partial sum stays near the heart. (With the
+        drift last, the partial sums without it sit millimetres off and the differences of their
+        Jacobians, times a 40-harmonic gain sum, fed the drift spurious corrections.)"""
+        n = self._vel.shape[0]
+        order = np.r_[n - 1, 0 : n - 1]  # oscillator indices, drift first
+        pos = np.vstack((self._pos[:1], self._pos[1:][order]))
+        g_pos = np.r_[self._g_pos[0], self._g_pos[1:][order]]
+        g_vel = self._g_vel[order]
+        corr_pos, corr_vel = observer_correction(
+            pos,
+            self._vel[order],
+            theta_meas,
+            np.cumsum(g_pos),
+            np.concatenate(([0.0], np.cumsum(g_vel))),
+            self.phantom,
+        )
+        back = np.argsort(order)
+        return np.vstack((corr_pos[:1], corr_pos[1:][back])), corr_vel[back]
 
     def _ramp_decay(self, elapsed: float) -> None:
         """Start-up, ``elapsed`` [s] after the ramp began: decay rate from observer_initial_decay_rate

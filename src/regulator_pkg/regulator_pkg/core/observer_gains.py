@@ -36,6 +36,8 @@ from .regulator_params import RegulatorParams
 #: INTERVAL_TOLERANCE (relative) from the designed one redesigns the gain.
 INTERVAL_WINDOW = 32
 INTERVAL_TOLERANCE = 0.1
+#: The drift's bandwidth is at most this times the harmonics' decay rate (``_drift_bandwidth``).
+DRIFT_MAX_RATIO = 4.0
 #: ``apply_estimate(restart=True)``: a relative change of w_c beyond this restarts the Kalman start.
 RESTART_JUMP = 0.05
 
@@ -196,7 +198,10 @@ class ObserverGains:
             return None
         if not self.harmonics_on:  # engagement 'observer' before w_c: the drift is the POI follower
             return p.hold_decay_rate
-        return p.drift_breathing_decay_rate if self._choice.respiratory else p.drift_decay_rate
+        rate = p.drift_breathing_decay_rate if self._choice.respiratory else p.drift_decay_rate
+        # A drift much faster than the harmonics takes over what they should learn: the slowest
+        # error mode then barely decays (design check fails at decay 0.5 1/s with a 20 1/s drift).
+        return min(rate, DRIFT_MAX_RATIO * self._decay)
 
     def _apply_active(self, active: np.ndarray) -> None:
         """Fold the states of inactive oscillators (module docstring) and design G for ``active``."""
@@ -280,6 +285,9 @@ class ObserverGains:
             m = idx.size
             p0 = np.zeros(2 * m + 1)
             new = joined[idx]
+            if self.params.has_drift and self._active[-1]:
+                # the drift held what the joining harmonics will hold: it is uncertain again too
+                new[-1] = True
             p0[1 : m + 1][new] = p0[m + 1 :][new] = self.params.observer_prior_variance
             if not self._designed_active.any():  # a fresh start: the constant too
                 p0[0] = self.params.observer_prior_variance
@@ -323,4 +331,4 @@ def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: f
     return None
 
 
-__all__ = ['INTERVAL_TOLERANCE', 'INTERVAL_WINDOW', 'RESTART_JUMP', 'ObserverGains']
+__all__ = ['DRIFT_MAX_RATIO', 'INTERVAL_TOLERANCE', 'INTERVAL_WINDOW', 'RESTART_JUMP', 'ObserverGains']
