@@ -9,7 +9,7 @@ output_regulator:
       n_cardiac: 6                  # N_c: harmonics j w_c
       n_coupled: 3                  # N_h: pairs m w_c -+ w_r (16 harmonics in all)
       observer_design: 'kalman'     # steady-state discrete Kalman filter for the measured sensor interval
-      engagement: 'data'            # follow the POI until an estimate fits w_c, then the model ('observer': the Kalman drift observer from the first sample)
+      engagement: 'data'            # follow the POI until an estimate fits w_c; 'auto': below 80 Hz the Kalman drift observer instead
       max_noise_gain: 10.0          # a design passes if radius < 1 and RMS state error per unit noise <= this
       observer_decay_rate: 5.0      # Kalman bandwidth [1/s] (process / measurement noise ratio)
       observer_initial_decay_rate: 5.0  # [1/s] (no ramp: the Kalman start replaces it)
@@ -32,6 +32,7 @@ output_regulator:
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run
+    drift_acquisition_decay_rate: 60.0  # [1/s] 'observer'/'auto': the drift's bandwidth before w_c is known
     drift_frequency: 0.05           # [rad/s] drift oscillator (driven in its velocity: ~ integrated random walk)
     nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
     observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]

@@ -159,3 +159,22 @@ def test_a_changed_sensor_rate_redesigns_the_observer():
     assert controller.counters['sample_interval_changes'] >= 1
     assert controller.observer.sample_interval == pytest.approx(0.02)
     assert controller.observer._hold_ns == 30_000_000
+
+
+@pytest.mark.parametrize('rate_hz', [30.0, 250.0])
+def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
+    """Engagement 'auto': at 30 Hz the drift observer drives the robot once the sensor interval is
+    known (harmonics off, the configured hint folded away) and the cardiac harmonics join at the
+    first fitted w_c; at 250 Hz it behaves as 'data' (the POI follower until w_c). Both track the
+    modelled heart after the estimate (measured 0.038 mm at 30 Hz, 0.0062 mm at 250 Hz in [2.5, 4) s)."""
+    stamps, y = heart(4.0, rate_hz)
+    estimates = [estimate(1.0, math.nan, W_C, 'unavailable'), estimate(2.0), estimate(3.0), estimate(4.0)]
+    controller, result = closed_loop(stamps, y, estimates, 4.0, engagement='auto')
+    messages = controller.pop_messages()
+    slow = rate_hz < 80.0
+    assert any('the drift observer follows the POI' in m for m in messages) == slow
+    assert controller.counters['engagements'] == (2 if slow else 1)
+    assert controller.counters['safe_commands'] == controller.counters['observer_resets'] == 0
+    assert controller.observer.harmonics_on and controller.w_c == W_C
+    bar = 0.07 if slow else 0.012
+    assert tip_error_mm(result, stamps, y, 2.5, 4.0) < bar

@@ -2,7 +2,7 @@
 
 Two policies (``RegulatorParams.engagement``):
 
-``data``, ``observer`` (default mode)
+``data``, ``observer``, ``auto`` (default mode)
     Only frequencies the data supports are used: w_c must be finite and ``fitted`` or ``held`` (a
     value the estimator fitted, now or earlier), never ``initial`` (its configured guess) or
     ``unavailable``. w_r likewise; when it is not (yet) supported the respiratory and coupled
@@ -65,7 +65,7 @@ def select_frequencies(
     head = f'estimate t_b={estimate.stamp_ns} ns'
     absent = estimate.w_r_status == ABSENT
     w_r, w_c = float(estimate.w_r), float(estimate.w_c)
-    if params.engagement in ('data', 'observer'):
+    if params.engagement in ('data', 'observer', 'auto'):
         w_c_ok = _finite_positive(w_c) and estimate.w_c_status in SUPPORTED_STATUSES
         w_r_ok = not absent and _finite_positive(w_r) and estimate.w_r_status in SUPPORTED_STATUSES
     else:

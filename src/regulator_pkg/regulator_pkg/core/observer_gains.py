@@ -83,6 +83,11 @@ class ObserverGains:
         return self._choice.w_c
 
     @property
+    def designed_for_interval(self) -> bool:
+        """True once the gain was designed for a measured sensor interval."""
+        return self._design_interval is not None
+
+    @property
     def sample_interval(self) -> float | None:
         """Median of the recent sensor intervals [s] (None before two samples)."""
         if not self._intervals:
@@ -114,6 +119,14 @@ class ObserverGains:
                 f'sensor interval now {interval * 1e3:.2f} ms (designed for {designed * 1e3:.2f} ms): '
                 'observer redesigned',
             )
+            self._set_frequencies(self._choice)
+
+    def drift_only(self) -> None:
+        """Engagement 'auto' on a slow sensor, before w_c is known: leave the harmonics (running on
+        the configured hint) out -- their positions fold into the constant -- so the drift alone
+        follows the POI until an estimate supports w_c."""
+        if self.harmonics_on and not self.w_c_from_data:
+            self.harmonics_on = False
             self._set_frequencies(self._choice)
 
     # -- frequencies ----------------------------------------------------------------------
@@ -197,7 +210,7 @@ class ObserverGains:
         if not p.has_drift:
             return None
         if not self.harmonics_on:  # engagement 'observer' before w_c: the drift is the POI follower
-            return p.hold_decay_rate
+            return p.drift_acquisition_decay_rate
         rate = p.drift_breathing_decay_rate if self._choice.respiratory else p.drift_decay_rate
         # A drift much faster than the harmonics takes over what they should learn: the slowest
         # error mode then barely decays (design check fails at decay 0.5 1/s with a 20 1/s drift).

@@ -30,7 +30,7 @@ from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
 from .harmonic_observer import HarmonicObserver, Motion
 from .quintic_ramp import quintic_ramp
-from .regulator_params import RegulatorParams
+from .regulator_params import AUTO_OBSERVER_INTERVAL, RegulatorParams
 
 #: At most this many messages are kept until ``pop_messages``.
 MAX_MESSAGES = 100
@@ -135,6 +135,16 @@ class OutputRegulator:
                     self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
                 else:
                     self._engage(t_ns, why)
+        if (
+            not self.engaged
+            and self.params.engagement == 'auto'
+            and self.params.has_drift
+            and (interval := observer.sample_interval) is not None
+            and interval > AUTO_OBSERVER_INTERVAL
+            and observer.designed_for_interval
+        ):
+            observer.drift_only()
+            self._engage(t_ns, f'sensor interval {interval * 1e3:.1f} ms: the drift observer follows the POI')
         if not observer.started:
             self.counters['waiting_for_heart_steps'] += 1
             if joints_ok:

@@ -20,7 +20,9 @@ from .internal_model import INTERNAL_MODELS
 OBSERVER_DESIGNS = ('kalman', 'modal')
 #: Engagement policies (``engagement``, ``frequency_selection``): on data-supported estimates only,
 #: or from the first sample on the configured initial frequencies (paper mode).
-ENGAGEMENTS = ('observer', 'data', 'initial')
+ENGAGEMENTS = ('auto', 'observer', 'data', 'initial')
+#: Engagement 'auto': sensor intervals above this [s] (below 80 Hz) engage the drift observer.
+AUTO_OBSERVER_INTERVAL = 0.0125
 
 #: The exosystem's model orders as ``RegulatorParams`` fields (N_r, N_c, N_h of eq. 17).
 ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled')
@@ -42,7 +44,11 @@ class RegulatorParams:
         observer_design: 'kalman' (steady-state discrete-time Kalman filter for the measured
             sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
             rate, ``exosystem.observer_gain``; paper mode).
-        engagement: 'observer' (Kalman design with the drift oscillator: the observer drives the
+        engagement: 'auto' ('data' until the sensor interval is known, then, for a
+            sensor slower than 1 / AUTO_OBSERVER_INTERVAL = 80 Hz, where the follower's rate is
+            capped at 0.5 / T, the drift observer engaged with the blend, as 'observer'; without
+            the drift oscillator 'auto' is 'data'),
+            'observer' (Kalman design with the drift oscillator: the observer drives the
             robot from the first sample; until an estimate supports w_c it holds the constant and
             the drift alone -- a Kalman POI follower designed for the sensor interval -- and the
             harmonics join, from the prior variance, on data-supported frequencies: cardiac ones
@@ -160,6 +166,13 @@ class RegulatorParams:
         low=1e-3,
         high=600.0,
     )
+    drift_acquisition_decay_rate: float = parameter(
+        60.0,
+        "Engagement 'observer'/'auto': the drift's bandwidth before w_c is known (the POI follower)",
+        units='1/s',
+        low=1e-3,
+        high=1e4,
+    )
     drift_frequency: float = parameter(
         0.05,
         'Kalman: frequency of the drift oscillator (well below its bandwidth)',
@@ -228,7 +241,7 @@ class RegulatorParams:
                 )
         if self.engagement == 'observer' and not self.has_drift:
             raise ValueError(
-                "RegulatorParams.engagement 'observer' needs the drift oscillator (observer_design "
+                f'RegulatorParams.engagement {self.engagement!r} needs the drift oscillator (observer_design '
                 f"'kalman' and drift_decay_rate > 0), got {self.observer_design!r} / {self.drift_decay_rate!r}"
             )
         if self.internal_model not in INTERNAL_MODELS:
@@ -248,6 +261,7 @@ class RegulatorParams:
             'observer_prior_variance',
             'max_innovation',
             'drift_breathing_decay_rate',
+            'drift_acquisition_decay_rate',
             'drift_frequency',
         )
         for name in positive:
@@ -362,6 +376,7 @@ def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
 
 
 __all__ = [
+    'AUTO_OBSERVER_INTERVAL',
     'ENGAGEMENTS',
     'MODES',
     'MODE_PRESETS',
