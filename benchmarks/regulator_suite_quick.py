@@ -4,7 +4,7 @@ The cases of ``cardiac suite`` (config/experiments/suite.yaml) for one controlle
 offline loop (``offline.run_offline``: equal to the lockstep graph, robot_sim's safety supervisor
 included), scored as ``cardiac suite`` scores them: RMS / peak after the 2 s transient [mm]
 (against the truth, or the measured POI for the recorded phantom), the supervisor's events, and
-the controller's engagement counters.
+the controller's engagement counters, the peak |tau| per joint after the transient.
 
 Usage (workspace root, env sourced):
     OMP_NUM_THREADS=1 python benchmarks/regulator_suite_quick.py [--controller output_regulator]
@@ -71,9 +71,12 @@ def main() -> None:
         tr = scores.tracking
         c = res.counters
         extra = ' '.join(f'{k}={c.get(k, 0)}' for k in COUNTERS if k in c)
+        after = res.stamps_ns * 1e-9 >= exp.transient_s
+        peak_tau = np.max(np.abs(res.tau[after]), axis=0)
         print(
             f'{case.scenario:24s} rms {tr.rms_after_mm:7.3f} peak {tr.peak_after_mm:7.3f} mm '
             f'safety {int(c.get("safety_events", 0))} effort {scores.effort.dynamic_rms:.3f} '
+            f'peak tau {"/".join(f"{v:.2f}" for v in peak_tau)} N m '
             f'{extra} ({wall:.0f} s)',
             flush=True,
         )
