@@ -28,6 +28,7 @@ output_regulator:
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)
     initial_w_r: 2.146              # [rad/s] paper: until the first usable estimate; default: a hint only
     initial_w_c: 12.591             # [rad/s]
+    hint_confirmation_ratio: 0.0    # option ('data', >= 80 Hz): engage on the initial frequencies once, after 2 s, the observer predicts the samples this much better (RMS) than the follower; 0 = off (not selective)
     hold_decay_rate: 150.0          # before engagement: natural frequency of the POI follower [1/s] (<= 0.5 / interval)
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled

@@ -178,3 +178,21 @@ def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
     assert controller.observer.harmonics_on and controller.w_c == W_C
     bar = 0.07 if slow else 0.012
     assert tip_error_mm(result, stamps, y, 2.5, 4.0) < bar
+
+
+def test_hint_confirmation_engages_on_the_configured_frequencies_before_any_estimate():
+    """hint_confirmation_ratio 0.9 (an option, off by default): a 250 Hz heart at the configured
+    2.146 / 12.591 rad/s, no usable estimate: after 2 s of samples the observer predicts them
+    better than the follower and the regulator engages on the hint (measured at 2.0 s; tip error
+    in [3, 4) s 0.0025 mm); with the default (0) it never engages."""
+    stamps, y = heart(4.0, 250.0, w_r=2.146, w_c=12.591)
+    none = [estimate(n, math.nan, math.nan, 'unavailable', 'unavailable') for n in (1, 2, 3, 4)]
+    for ratio in (0.9, 0.0):
+        controller, result = closed_loop(stamps, y, none, 4.0, hint_confirmation_ratio=ratio)
+        c = controller.counters
+        if ratio:
+            assert c['engagements'] == 1 and 2000 <= c['steps_not_engaged'] <= 2100
+            assert any('the configured w_r=2.1460' in m for m in controller.pop_messages())
+            assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.005
+        else:
+            assert c['engagements'] == 0 and c['steps_not_engaged'] == 4000

@@ -21,8 +21,29 @@ from tracking_common_pkg.core.types import FloatTriple
 #: HoldFollower: its natural frequency is at most this over the sensor interval.
 HOLD_MAX_RATE_PER_INTERVAL = 0.5
 RIDGE = 0.01
+#: ``PredictionScore`` time constant [s] of the follower's and the observer's one-sample misses.
+SCORE_TIME_CONSTANT = 0.5
 
 Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
+
+
+class PredictionScore:
+    """Mean square of a predictor's miss at each sample (the prediction made before the sample,
+    against it) [m^2], exponentially weighted over ``time_constant`` [s]; ``seconds`` of data seen."""
+
+    def __init__(self, time_constant: float) -> None:
+        self.time_constant = time_constant
+        self.mean_square = 0.0
+        self.seconds = 0.0
+        self._last_ns: int | None = None
+
+    def add(self, stamp_ns: int, miss: float) -> None:
+        if self._last_ns is not None and stamp_ns > self._last_ns:
+            dt = ns_to_seconds(stamp_ns - self._last_ns)
+            weight = min(dt / self.time_constant, 1.0)
+            self.mean_square += weight * (miss * miss - self.mean_square)
+            self.seconds += dt
+        self._last_ns = stamp_ns
 
 
 class HoldFollower:
@@ -41,6 +62,8 @@ class HoldFollower:
         self._y = np.zeros(3)
         self._anchor_ns: int | None = None
         self._hold_ns = 0
+        #: how well the follower predicted each sample (``PredictionScore``)
+        self.score = PredictionScore(SCORE_TIME_CONSTANT)
 
     def feed(self, stamp_ns: int, y: np.ndarray, hold_ns: int) -> None:
         """One usable sample (finite, in the workspace) at ``stamp_ns``; its correction is held at
@@ -51,6 +74,7 @@ class HoldFollower:
         else:
             interval = ns_to_seconds(stamp_ns - self._anchor_ns)
             self._w, self._v, _ = self._motion(stamp_ns)
+            self.score.add(stamp_ns, float(np.linalg.norm(y - self._w)))
             rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
             slope = (y - self._y) / interval  # the measured velocity (feedforward: no lag on ramps)
             self._a = rate * rate * (y - self._w) + 2.0 * rate * (slope - self._v)
@@ -93,4 +117,10 @@ def blend_motion(hold: Motion, model: Motion, sigma: tuple[float, float, float])
     return position, velocity, acceleration  # type: ignore[return-value]
 
 
-__all__ = ['HOLD_MAX_RATE_PER_INTERVAL', 'HoldFollower', 'blend_motion']
+__all__ = [
+    'HOLD_MAX_RATE_PER_INTERVAL',
+    'SCORE_TIME_CONSTANT',
+    'HoldFollower',
+    'PredictionScore',
+    'blend_motion',
+]

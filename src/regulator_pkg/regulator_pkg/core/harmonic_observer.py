@@ -39,6 +39,7 @@ from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
+from .engagement import SCORE_TIME_CONSTANT, PredictionScore
 from .exosystem import propagate
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
@@ -93,6 +94,8 @@ class HarmonicObserver(ObserverGains):
         self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
         self._init_gains(n)
         self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
+        #: how well the observer predicted each sample (the owner's confirmation of the hint)
+        self.score = PredictionScore(SCORE_TIME_CONSTANT)
 
     @property
     def started(self) -> bool:
@@ -156,6 +159,7 @@ class HarmonicObserver(ObserverGains):
                     f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})',
                 )
                 miss = math.inf
+            self.score.add(stamp_ns, miss)
             if miss > self.params.max_innovation:
                 self._reset(stamp_ns, y, theta_meas, miss)
                 continue

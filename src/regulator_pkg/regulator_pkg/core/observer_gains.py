@@ -67,6 +67,8 @@ class ObserverGains:
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
         #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
         self.harmonics_on = self.params.engagement != 'observer'
+        #: the configured frequencies were confirmed by the data (``OutputRegulator``)
+        self.hint_confirmed = False
         self._choice = FrequencyChoice(self.params.initial_w_r, self.params.initial_w_c)
         self._g_pos, self._g_vel = np.zeros(n + 1), np.zeros(n)
         self._designed_active = np.zeros(n, dtype=bool)
@@ -135,7 +137,8 @@ class ObserverGains:
         counted and ignored: returns False). ``restart`` (the owner is not engaged yet): if w_c moves
         by more than RESTART_JUMP (relative), the states were fitted to the wrong model, so every
         state starts again from the prior variance (the Kalman start)."""
-        current = self._choice if self.w_r_from_data else replace(self._choice, respiratory=False)
+        confirmed = self.w_r_from_data or self.hint_confirmed
+        current = self._choice if confirmed else replace(self._choice, respiratory=False)
         choice = select_frequencies(estimate, self.params, current)
         if isinstance(choice, Rejection):
             self._count(choice.counter, choice.message)

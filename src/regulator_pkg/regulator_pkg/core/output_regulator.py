@@ -30,7 +30,7 @@ from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
 from .harmonic_observer import HarmonicObserver, Motion
 from .quintic_ramp import quintic_ramp
-from .regulator_params import AUTO_OBSERVER_INTERVAL, RegulatorParams
+from .regulator_params import AUTO_OBSERVER_INTERVAL, HINT_CONFIRMATION_S, RegulatorParams
 
 #: At most this many messages are kept until ``pop_messages``.
 MAX_MESSAGES = 100
@@ -126,6 +126,14 @@ class OutputRegulator:
                 self.engaged = False  # follow the POI again until the next usable estimate
                 self._engaged_ns = None
                 self._count('disengagements', f't={t_ns} ns: observer restarted, following the POI')
+        if self._hint_confirmed():
+            observer.hint_confirmed = True
+            self._engage(
+                t_ns,
+                f'the configured w_r={observer.w_r:.4f}, w_c={observer.w_c:.4f} rad/s predict the samples '
+                f'{math.sqrt(observer.score.mean_square) * 1e3:.3f} mm RMS, the POI follower '
+                f'{math.sqrt(self.hold.score.mean_square) * 1e3:.3f} mm',  # type: ignore[union-attr]
+            )
         for estimate in inputs.estimates:
             joined = observer.harmonics_on
             restart = not self.engaged or not joined
@@ -199,6 +207,22 @@ class OutputRegulator:
         self.engaged = True
         self._engaged_ns = t_ns
         self._count('engagements', f't={t_ns} ns: engaged ({why})')
+
+    def _hint_confirmed(self) -> bool:
+        """Engagement 'data', not engaged, still on the configured frequencies: True when the
+        observer has predicted the samples better than the follower (``hint_confirmation_ratio``)."""
+        p, observer, hold = self.params, self.observer, self.hold
+        if self.engaged or hold is None or p.hint_confirmation_ratio <= 0.0 or p.engagement != 'data':
+            return False
+        if observer.w_c_from_data or not observer.harmonics_on or observer.resets:
+            return False
+        if min(observer.score.seconds, hold.score.seconds) < HINT_CONFIRMATION_S:
+            return False
+        interval = observer.sample_interval
+        if interval is None or interval > AUTO_OBSERVER_INTERVAL:
+            return False
+        ratio = p.hint_confirmation_ratio
+        return observer.score.mean_square < ratio * ratio * hold.score.mean_square
 
     def _blend_at(self, t_ns: int) -> tuple[float, float, float]:
         """The engagement blend's quintic sigma (and derivatives [1/s, 1/s^2]) at t_ns: 0 before

@@ -21,6 +21,8 @@ OBSERVER_DESIGNS = ('kalman', 'modal')
 #: Engagement policies (``engagement``, ``frequency_selection``): on data-supported estimates only,
 #: or from the first sample on the configured initial frequencies (paper mode).
 ENGAGEMENTS = ('auto', 'observer', 'data', 'initial')
+#: Engagement 'data': the configured frequencies can be confirmed after this many seconds of samples.
+HINT_CONFIRMATION_S = 2.0
 #: Engagement 'auto': sensor intervals above this [s] (below 80 Hz) engage the drift observer.
 AUTO_OBSERVER_INTERVAL = 0.0125
 
@@ -73,6 +75,15 @@ class RegulatorParams:
             estimates), no breathing at all, slow trends -- as a critically damped second-order
             loop of natural frequency drift_decay_rate [1/s] (drift_breathing_decay_rate once the
             respiratory harmonics run). drift_decay_rate 0: no drift oscillator.
+        hint_confirmation_ratio: engagement 'data': before the first estimate the observer runs
+            on the configured frequencies; once, over at least HINT_CONFIRMATION_S of samples, its
+            one-sample prediction misses (RMS, weighted over 0.5 s) are below this fraction of the
+            POI follower's, the data confirm them and the regulator engages on them (w_r then
+            stays until the estimator claims its own); only with a sensor at 80 Hz or faster
+            (AUTO_OBSERVER_INTERVAL: below, a 25 Hz case confirmed early and needed the
+            supervisor). 0 (default) = only estimates engage: the test is not selective (a
+            wrong hint was "confirmed" on a noise-free heart, 0.036 against 0.061 mm, because
+            the drift alone out-predicts the follower), measured as an option only.
         hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
             [1/s] of the critically damped follower of the measured POI the robot tracks
             (``engagement.HoldFollower``; at most 0.5 / sensor interval).
@@ -165,6 +176,13 @@ class RegulatorParams:
         units='1/s',
         low=1e-3,
         high=600.0,
+    )
+    hint_confirmation_ratio: float = parameter(
+        0.0,
+        "Engagement 'data': engage on the configured frequencies once the observer predicts the "
+        'samples this much better (RMS) than the POI follower (0 = never)',
+        low=0.0,
+        high=1.0,
     )
     drift_acquisition_decay_rate: float = parameter(
         60.0,
@@ -275,6 +293,7 @@ class RegulatorParams:
             'observer_settling_time',
             'engagement_blend_duration',
             'drift_decay_rate',
+            'hint_confirmation_ratio',
         ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
@@ -378,6 +397,7 @@ def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
 __all__ = [
     'AUTO_OBSERVER_INTERVAL',
     'ENGAGEMENTS',
+    'HINT_CONFIRMATION_S',
     'MODES',
     'MODE_PRESETS',
     'OBSERVER_DESIGNS',
