@@ -33,6 +33,7 @@ BAGS = (
     'benchmark_heart',
 )
 COUNTERS = (
+    'hint_confirmations',
     'engagements',
     'steps_not_engaged',
     'observer_resets',

@@ -28,8 +28,13 @@ output_regulator:
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)
     initial_w_r: 2.146              # [rad/s] paper: until the first usable estimate; default: a hint only
     initial_w_c: 12.591             # [rad/s]
+    hint_w_c_tolerance: 0.01        # 'data': a first fitted w_c within 1 % of initial_w_c confirms the configured w_r (selective: a w_c the data do not fit is never confirmed)
+    hint_decay_rate: 1.5            # [1/s] once confirmed, the observer's decay rate ramps to this (less torque noise)
+    hint_settling_time: 3.0         # [s] that ramp
     hint_confirmation_ratio: 0.0    # option ('data', >= 80 Hz): engage on the initial frequencies once, after 2 s, the observer predicts the samples this much better (RMS) than the follower; 0 = off (not selective)
     hold_decay_rate: 150.0          # before engagement: natural frequency of the POI follower [1/s] (<= 0.5 / interval)
+    hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)
+    hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes)
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run

@@ -2,12 +2,13 @@
 
 * both controllers reach their accuracy bars on bags/benchmark_heart (RMS of |p(theta) - y_truth|
   at the truth samples after 2 s: regulator <= 0.15 mm (issue 3), MPC <= 0.20 mm (src/mpc_pkg/
-  README.md measures 0.175 mm at 1 kHz); measured here 0.112 / 0.175 mm);
+  README.md measures 0.175 mm at 1 kHz); measured here 0.122 / 0.175 mm);
 * nothing is lost: per topic, the messages read back from the bag equal what the publishers
   counted in their stats files (and what the recorder counted);
 * effort near the README's figures: dynamic torque RMS (tau - N(theta), whole run) measured
-  0.0317 N m (regulator) and 0.1037 N m (MPC), bars +-20 %; the regulator's peak |tau| after the
-  2 s transient, measured 0.260 / 0.124 / 0.076 N m, stays within 1.25x of that, which is under
+  0.0490 N m (regulator; main's regulator before issue 9: 0.0317) and 0.1037 N m (MPC), bars
+  +-20 %; the regulator's peak |tau| after the 2 s transient, measured 0.259 / 0.175 / 0.091 N m
+  (main before issue 9: 0.260 / 0.124 / 0.076), stays within 1.25x of that, which is under
   the continuous limits 0.38 / 0.32 / 0.32 N m (the peak limits, which the controllers clip to,
   could not fail).
 
@@ -34,8 +35,8 @@ pytestmark = pytest.mark.ros
 WORKSPACE = Path(__file__).resolve().parents[1]
 BENCHMARK = WORKSPACE / 'bags' / 'benchmark_heart'
 #: Measured on the benchmark (module docstring): dynamic torque RMS [N m], regulator peak after 2 s.
-DYNAMIC_TORQUE_RMS_NM = {'output_regulator': 0.0317, 'mpc_controller': 0.1037}
-REGULATOR_PEAK_AFTER_NM = np.array([0.260, 0.124, 0.076])
+DYNAMIC_TORQUE_RMS_NM = {'output_regulator': 0.0490, 'mpc_controller': 0.1037}
+REGULATOR_PEAK_AFTER_NM = np.array([0.259, 0.175, 0.091])
 CONTINUOUS_LIMITS_NM = np.array([0.38, 0.32, 0.32])
 
 

@@ -196,3 +196,69 @@ def test_hint_confirmation_engages_on_the_configured_frequencies_before_any_esti
             assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.005
         else:
             assert c['engagements'] == 0 and c['steps_not_engaged'] == 4000
+
+
+def test_hint_w_c_agreement_confirms_the_configured_w_r_only_when_the_fit_agrees():
+    """hint_w_c_tolerance 0.01: a 250 Hz heart at the configured 2.146 / 12.591 rad/s, cardiac-only
+    estimates (w_r not fitted yet) of w_c = 12.6: the fit agrees with the hint within 1 %, so the
+    regulator engages with the respiratory oscillators on initial_w_r and the observer's decay
+    rate ramps to hint_decay_rate; a heart at 1.5 / 8 rad/s (w_c fit 8.0) is never confirmed
+    (cardiac harmonics and the drift only), nor is the hint with the tolerance 0."""
+    cases = (
+        (2.146, 12.591, 12.6, 0.01, True),
+        (W_R, W_C, W_C, 0.01, False),
+        (2.146, 12.591, 12.6, 0.0, False),
+    )
+    errors = []
+    for w_r, w_c, fitted, tolerance, confirmed in cases:
+        stamps, y = heart(5.0, 250.0, w_r=w_r, w_c=w_c)
+        estimates = [estimate(n, math.nan, fitted, 'unavailable', 'fitted') for n in (1, 2, 3, 4, 5)]
+        controller, result = closed_loop(
+            stamps,
+            y,
+            estimates,
+            5.0,
+            hint_w_c_tolerance=tolerance,
+            hint_decay_rate=1.5,
+            hint_settling_time=2.0,
+        )
+        c = controller.counters
+        assert c['engagements'] == 1 and c['safe_commands'] == c['observer_resets'] == 0
+        assert c['hint_confirmations'] == int(confirmed)
+        assert controller.w_c == fitted
+        if confirmed:
+            assert controller.w_r == 2.146 and controller.observer.hint_confirmed
+            assert controller.observer._decay == pytest.approx(1.5)
+            assert any(
+                'initial_w_r=2.1460 rad/s used until w_r is fitted' in m for m in controller.pop_messages()
+            )
+        else:
+            assert controller.w_r == 0.0 and not controller.observer.hint_confirmed
+            assert controller.observer._decay == pytest.approx(RegulatorParams().observer_decay_rate)
+        errors.append(tip_error_mm(result, stamps, y, 4.0, 5.0))
+    # measured in [4, 5) s: 0.0035 mm confirmed; 0.070 mm on the same heart without (tolerance 0)
+    assert errors[0] < 0.007 and errors[0] < 0.1 * errors[2]
+
+
+def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise():
+    """The POI follower on a 257 Hz still POI with 0.05 mm noise: the raw measured velocity fed
+    forward gives a large commanded acceleration; the slope low-pass (150 1/s) cuts its RMS, and
+    the acceleration limit (16 m/s^2) bounds every sample's."""
+    from regulator_pkg.core.engagement import HoldFollower
+
+    rng = np.random.default_rng(5)
+    interval_ns = round(1e9 / 257.0)
+    y = np.array([0.0, 0.0, 0.2]) + 0.05e-3 * rng.standard_normal((600, 3))
+    rms = {}
+    for slope_rate, limit in ((0.0, 0.0), (150.0, 0.0), (150.0, 16.0)):
+        follower = HoldFollower(150.0, ROBOT, slope_rate=slope_rate, max_acceleration=limit)
+        accelerations = []
+        for k, sample in enumerate(y):
+            follower.feed(k * interval_ns, sample, 2 * interval_ns)
+            accelerations.append(follower._a.copy())
+        a = np.array(accelerations[10:])
+        rms[(slope_rate, limit)] = float(np.sqrt(np.mean(np.sum(a * a, axis=1))))
+        if limit:
+            assert np.max(np.abs(a)) <= limit
+    assert rms[(150.0, 0.0)] < 0.65 * rms[(0.0, 0.0)]  # measured 8.6 against 15.9 m/s^2
+    assert rms[(150.0, 16.0)] <= rms[(150.0, 0.0)]

@@ -4,7 +4,10 @@ blend that hands it over to the model.
 * ``HoldFollower``: a damped follower of the measured POI, a critically damped second-order
   low-pass of natural frequency d = ``hold_decay_rate`` (limited by the sensor interval): the
   robot stays with the heart and is never asked for more than a smoothed copy of what was
-  measured, with continuous velocity (no torque steps).
+  measured, with continuous velocity (no torque steps). The measured velocity it feeds forward
+  (the difference of two samples) is low-passed (``hold_slope_decay_rate``: its noise is the
+  sample noise over the interval) and its acceleration limited (``hold_max_acceleration``), so
+  sensor noise does not reach the torque (issue 9: 0.81 -> 0.26 N m peaks on the benchmark).
 * ``blend_motion``: at engagement the joint reference goes from the follower's to the model's
   along a quintic over ``engagement_blend_duration`` (both keep running), exact derivatives.
 """
@@ -53,9 +56,14 @@ class HoldFollower:
     that it is stable at any sensor interval T. Position and velocity are continuous, so the
     torque has no steps."""
 
-    def __init__(self, rate: float, phantom: PhantomParams) -> None:
+    def __init__(
+        self, rate: float, phantom: PhantomParams, slope_rate: float = 0.0, max_acceleration: float = 0.0
+    ) -> None:
         self.rate = rate
         self.phantom = phantom
+        self.slope_rate = slope_rate
+        self.max_acceleration = max_acceleration
+        self._slope: np.ndarray | None = None
         self._w = np.zeros(3)
         self._v = np.zeros(3)
         self._a = np.zeros(3)
@@ -77,7 +85,13 @@ class HoldFollower:
             self.score.add(stamp_ns, float(np.linalg.norm(y - self._w)))
             rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
             slope = (y - self._y) / interval  # the measured velocity (feedforward: no lag on ramps)
+            if self.slope_rate > 0.0 and self._slope is not None:
+                # its noise is the sample noise / interval: low-passed over 1 / slope_rate [s]
+                slope = self._slope + min(self.slope_rate * interval, 1.0) * (slope - self._slope)
+            self._slope = slope
             self._a = rate * rate * (y - self._w) + 2.0 * rate * (slope - self._v)
+            if self.max_acceleration > 0.0:
+                self._a = np.clip(self._a, -self.max_acceleration, self.max_acceleration)
         self._y = y
         self._anchor_ns = stamp_ns
         self._hold_ns = hold_ns

@@ -90,6 +90,9 @@ class HarmonicObserver(ObserverGains):
             else params.observer_decay_rate
         )
         self._ramp_start_ns: int | None = None
+        self._ramp_from = params.observer_initial_decay_rate
+        self._ramp_to = params.observer_decay_rate
+        self._ramp_length_s = params.observer_settling_time
         self._ramp_next_update_s = 0.0
         self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
         self._init_gains(n)
@@ -241,18 +244,22 @@ class HarmonicObserver(ObserverGains):
         """Start-up, ``elapsed`` [s] after the ramp began: decay rate from observer_initial_decay_rate
         to observer_decay_rate along a quintic ramp over observer_settling_time; G is redesigned
         every RAMP_UPDATE_S."""
-        p = self.params
         if elapsed < self._ramp_next_update_s:
             return
         self._ramp_next_update_s = elapsed + self._ramp_update_s
-        progress = elapsed / p.observer_settling_time
+        progress = elapsed / self._ramp_length_s
         if progress >= 1.0:
             self._ramp_start_ns = None
         sig = quintic_ramp(progress)[0]
-        self._decay = p.observer_initial_decay_rate + sig * (
-            p.observer_decay_rate - p.observer_initial_decay_rate
-        )
+        self._decay = self._ramp_from + sig * (self._ramp_to - self._ramp_from)
         self._design_gains()
+
+    def _start_ramp(self, t_ns: int, target: float, length_s: float) -> None:
+        """A ramp of the decay rate from the current one to ``target`` [1/s] over ``length_s``
+        [s] from t_ns (the confirmed hint: ``hint_decay_rate``)."""
+        self._ramp_from, self._ramp_to, self._ramp_length_s = self._decay, target, length_s
+        self._ramp_start_ns = t_ns
+        self._ramp_next_update_s = 0.0
 
     # -- propagation ----------------------------------------------------------------------
     def _hold_s(self, t_ns: int, anchor_ns: int) -> float:

@@ -55,6 +55,7 @@ class ObserverGains:
     _corr_vel: np.ndarray
     _decay: float
     _hold_ns: int
+    _start_ramp: Callable[[int, float, float], None]
 
     def _init_gains(self, n: int) -> None:
         """Gain-side state for N = ``n`` oscillators; designs the first gain (configured hint)."""
@@ -143,6 +144,19 @@ class ObserverGains:
         if isinstance(choice, Rejection):
             self._count(choice.counter, choice.message)
             return False
+        if not confirmed and self._hint_agrees(choice):
+            self.hint_confirmed = True
+            self._count(
+                'hint_confirmations',
+                f'estimate t_b={estimate.stamp_ns} ns fits w_c={choice.w_c:.4f} rad/s within '
+                f'{self.params.hint_w_c_tolerance:g} of initial_w_c={self.params.initial_w_c:.4f}: '
+                f'initial_w_r={self.params.initial_w_r:.4f} rad/s used until w_r is fitted',
+            )
+            if self.params.hint_decay_rate > 0.0:
+                self._start_ramp(t_ns, self.params.hint_decay_rate, self.params.hint_settling_time)
+            hint = FrequencyChoice(self.params.initial_w_r, self.params.initial_w_c)
+            choice = select_frequencies(estimate, self.params, hint)
+            assert not isinstance(choice, Rejection)  # the same checks on w_c passed above
         self._reanchor(t_ns)
         if not choice.respiratory:
             self._count('cardiac_only_estimates')
@@ -154,6 +168,16 @@ class ObserverGains:
         self._set_frequencies(choice)
         self._count('estimates_applied')
         return True
+
+    def _hint_agrees(self, choice: FrequencyChoice) -> bool:
+        """Engagement 'data', ``hint_w_c_tolerance`` > 0: True when a cardiac-only choice (breathing
+        not reported absent) fits w_c within that fraction of the configured initial_w_c."""
+        p = self.params
+        if p.engagement == 'initial' or p.hint_w_c_tolerance <= 0.0 or choice.respiratory or choice.absent:
+            return False
+        if not p.initial_w_r < choice.w_c:
+            return False
+        return abs(choice.w_c - p.initial_w_c) <= p.hint_w_c_tolerance * p.initial_w_c
 
     def _set_frequencies(self, choice: FrequencyChoice) -> None:
         """Rebuild S and G for new fundamentals; states carry over. Oscillators left out -- merged

@@ -60,6 +60,7 @@ COUNTER_NAMES = (
     'observer_design_failures',
     'observer_resets',
     'disengagements',
+    'hint_confirmations',
 )
 
 
@@ -81,7 +82,16 @@ class OutputRegulator:
         #: engagement 'data': False until an estimate supports w_c or the model is confirmed by
         #: the data (``engagement.ModelSupport``); until then the robot follows ``hold``
         self.engaged = params.engagement in ('initial', 'observer')
-        self.hold = None if self.engaged else HoldFollower(params.hold_decay_rate, phantom)
+        self.hold = (
+            None
+            if self.engaged
+            else HoldFollower(
+                params.hold_decay_rate,
+                phantom,
+                slope_rate=params.hold_slope_decay_rate,
+                max_acceleration=params.hold_max_acceleration,
+            )
+        )
         self._engaged_ns: int | None = None
 
     # -- public ---------------------------------------------------------------------------

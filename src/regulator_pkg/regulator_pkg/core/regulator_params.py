@@ -84,6 +84,16 @@ class RegulatorParams:
             supervisor). 0 (default) = only estimates engage: the test is not selective (a
             wrong hint was "confirmed" on a noise-free heart, 0.036 against 0.061 mm, because
             the drift alone out-predicts the follower), measured as an option only.
+        hint_w_c_tolerance: engagement 'data': when an estimate fits w_c (no w_r yet) within
+            this fraction of initial_w_c, the configured frequencies are confirmed by the data:
+            the regulator engages with the respiratory and coupled oscillators on initial_w_r
+            (until the estimator claims its own w_r) instead of the drift oscillator alone.
+            Selective by construction: a hint whose w_c the data do not fit is never used.
+            0 = off.
+        hint_decay_rate, hint_settling_time: once the hint is confirmed (``hint_w_c_tolerance``),
+            the observer's decay rate ramps (quintic) from the current one to hint_decay_rate
+            over hint_settling_time: the data fit the configured heart, so the observer can
+            average longer (less torque noise). 0 = unchanged.
         hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
             [1/s] of the critically damped follower of the measured POI the robot tracks
             (``engagement.HoldFollower``; at most 0.5 / sensor interval).
@@ -163,6 +173,20 @@ class RegulatorParams:
     hold_decay_rate: float = parameter(
         150.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
     )
+    hold_slope_decay_rate: float = parameter(
+        150.0,
+        'POI follower: bandwidth of the low-pass on the measured velocity it feeds forward (0 = raw)',
+        units='1/s',
+        low=0.0,
+        high=1e4,
+    )
+    hold_max_acceleration: float = parameter(
+        16.0,
+        'POI follower: largest commanded acceleration per axis (0 = no limit)',
+        units='m/s^2',
+        low=0.0,
+        high=1e4,
+    )
     drift_decay_rate: float = parameter(
         20.0,
         'Kalman: bandwidth of the drift oscillator while no breathing is modelled (0 = no drift)',
@@ -183,6 +207,23 @@ class RegulatorParams:
         'samples this much better (RMS) than the POI follower (0 = never)',
         low=0.0,
         high=1.0,
+    )
+    hint_w_c_tolerance: float = parameter(
+        0.01,
+        "Engagement 'data': a first fitted w_c within this fraction of initial_w_c confirms the "
+        'configured w_r until the estimator claims its own (0 = never)',
+        low=0.0,
+        high=0.5,
+    )
+    hint_decay_rate: float = parameter(
+        1.5,
+        'Once the hint is confirmed: the observer decay rate ramps to this (0 = unchanged)',
+        units='1/s',
+        low=0.0,
+        high=600.0,
+    )
+    hint_settling_time: float = parameter(
+        3.0, 'Length of that ramp (quintic)', units='s', low=0.01, high=600.0
     )
     drift_acquisition_decay_rate: float = parameter(
         60.0,
@@ -294,6 +335,9 @@ class RegulatorParams:
             'engagement_blend_duration',
             'drift_decay_rate',
             'hint_confirmation_ratio',
+            'hint_w_c_tolerance',
+            'hint_decay_rate',
+            'hold_max_acceleration',
         ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
