@@ -27,8 +27,10 @@ from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams
 from tracking_common_pkg.core.types import ControlOutput, StepInputs
 
 from .control_law import ControlLaw, shift_back
-from .harmonic_observer import HarmonicObserver
-from .regulator_params import RegulatorParams
+from .engagement import HoldFollower, blend_motion
+from .harmonic_observer import HarmonicObserver, Motion
+from .quintic_ramp import quintic_ramp
+from .regulator_params import AUTO_OBSERVER_INTERVAL, HINT_CONFIRMATION_S, RegulatorParams
 
 #: At most this many messages are kept until ``pop_messages``.
 MAX_MESSAGES = 100
@@ -49,6 +51,16 @@ COUNTER_NAMES = (
     'safe_commands',
     'waiting_for_heart_steps',
     'saturated_steps',
+    'engagements',
+    'steps_not_engaged',
+    'cardiac_only_estimates',
+    'nyquist_exclusions',
+    'sample_interval_changes',
+    'observer_design_fallbacks',
+    'observer_design_failures',
+    'observer_resets',
+    'disengagements',
+    'hint_confirmations',
 )
 
 
@@ -67,6 +79,20 @@ class OutputRegulator:
         self.observer = HarmonicObserver(params, phantom, self._count)
         self.law = ControlLaw(params, phantom, self._count)
         self._last_theta = np.zeros(3)
+        #: engagement 'data': False until an estimate supports w_c or the model is confirmed by
+        #: the data (``engagement.ModelSupport``); until then the robot follows ``hold``
+        self.engaged = params.engagement in ('initial', 'observer')
+        self.hold = (
+            None
+            if self.engaged
+            else HoldFollower(
+                params.hold_decay_rate,
+                phantom,
+                slope_rate=params.hold_slope_decay_rate,
+                max_acceleration=params.hold_max_acceleration,
+            )
+        )
+        self._engaged_ns: int | None = None
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -104,28 +130,80 @@ class OutputRegulator:
             self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
         observer, law = self.observer, self.law
         if len(inputs.heart):
-            observer.feed(inputs.heart)
+            resets = observer.resets
+            observer.feed(inputs.heart, None if self.hold is None else self.hold.feed)
+            if observer.resets != resets and self.hold is not None and self.engaged:
+                self.engaged = False  # follow the POI again until the next usable estimate
+                self._engaged_ns = None
+                self._count('disengagements', f't={t_ns} ns: observer restarted, following the POI')
+        if self._hint_confirmed():
+            observer.hint_confirmed = True
+            self._engage(
+                t_ns,
+                f'the configured w_r={observer.w_r:.4f}, w_c={observer.w_c:.4f} rad/s predict the samples '
+                f'{math.sqrt(observer.score.mean_square) * 1e3:.3f} mm RMS, the POI follower '
+                f'{math.sqrt(self.hold.score.mean_square) * 1e3:.3f} mm',  # type: ignore[union-attr]
+            )
         for estimate in inputs.estimates:
-            observer.apply_estimate(estimate, t_ns)
+            joined = observer.harmonics_on
+            restart = not self.engaged or not joined
+            if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
+                why = f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
+                if self.engaged:  # engagement 'observer': the harmonics join the drift
+                    self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
+                else:
+                    self._engage(t_ns, why)
+        if (
+            not self.engaged
+            and self.params.engagement == 'auto'
+            and self.params.has_drift
+            and (interval := observer.sample_interval) is not None
+            and interval > AUTO_OBSERVER_INTERVAL
+            and observer.designed_for_interval
+        ):
+            observer.drift_only()
+            self._engage(t_ns, f'sensor interval {interval * 1e3:.1f} ms: the drift observer follows the POI')
         if not observer.started:
             self.counters['waiting_for_heart_steps'] += 1
             if joints_ok:
                 return self._safe(theta, dtheta, None, count=False)
             return self._safe(self._last_theta, None, None, count=False)
+        if not self.engaged or not observer.harmonics_on:
+            self.counters['steps_not_engaged'] += 1
         if not joints_ok:
             return self._safe(self._last_theta, None, observer.reference_at(t_ns))
         if not law.started:
             law.start(t_ns, q)
+        t_ff = t_ns + law.lead_ns
+        sigma = self._blend_at(t_ff)
+        following = self.hold is not None and sigma[0] < 1.0
+        model_ff: Motion | None
+        cartesian_ff: Motion | None
         try:
-            joint_ff, cartesian_ff = observer.joint_reference_at(t_ns + law.lead_ns)
+            model_ff, cartesian_ff = observer.joint_reference_at(t_ff)
         except (KinematicsError, np.linalg.LinAlgError) as exc:
-            self._count(
-                'internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})'
-            )
-            return self._safe(theta, dtheta, None)
+            if not following:
+                self._count(
+                    'internal_model_failures', f't={t_ns} ns: internal model outside the workspace ({exc})'
+                )
+                return self._safe(theta, dtheta, None)
+            model_ff = cartesian_ff = None  # not engaged: the robot follows the hold follower
+        joint_ff = model_ff
+        if following:
+            assert self.hold is not None
+            try:
+                joint_ff, hold_cartesian = self.hold.joint_reference_at(t_ff)
+            except KinematicsError:
+                return self._safe(theta, dtheta, None)
+            if model_ff is None:
+                cartesian_ff = hold_cartesian
+            elif self.engaged:  # the engagement blend, hold follower -> model
+                joint_ff = blend_motion(joint_ff, model_ff, sigma)
+        assert joint_ff is not None
         joint_now = shift_back(*joint_ff, law.lead_s)
         if cartesian_ff is None:  # linearised: the POI estimate is p(R_1 z)
-            reference = forward_kinematics(joint_now[0], self.phantom)
+            assert model_ff is not None
+            reference = forward_kinematics(shift_back(*model_ff, law.lead_s)[0], self.phantom)
         else:
             reference = np.array(shift_back(*cartesian_ff, law.lead_s)[0])
         tau = law.torque(t_ns, q, dq, joint_now, joint_ff)
@@ -135,6 +213,38 @@ class OutputRegulator:
         return ControlOutput(tau=law.clip(tau), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
+    def _engage(self, t_ns: int, why: str) -> None:
+        self.engaged = True
+        self._engaged_ns = t_ns
+        self._count('engagements', f't={t_ns} ns: engaged ({why})')
+
+    def _hint_confirmed(self) -> bool:
+        """Engagement 'data', not engaged, still on the configured frequencies: True when the
+        observer has predicted the samples better than the follower (``hint_confirmation_ratio``)."""
+        p, observer, hold = self.params, self.observer, self.hold
+        if self.engaged or hold is None or p.hint_confirmation_ratio <= 0.0 or p.engagement != 'data':
+            return False
+        if observer.w_c_from_data or not observer.harmonics_on or observer.resets:
+            return False
+        if min(observer.score.seconds, hold.score.seconds) < HINT_CONFIRMATION_S:
+            return False
+        interval = observer.sample_interval
+        if interval is None or interval > AUTO_OBSERVER_INTERVAL:
+            return False
+        ratio = p.hint_confirmation_ratio
+        return observer.score.mean_square < ratio * ratio * hold.score.mean_square
+
+    def _blend_at(self, t_ns: int) -> tuple[float, float, float]:
+        """The engagement blend's quintic sigma (and derivatives [1/s, 1/s^2]) at t_ns: 0 before
+        engagement, 1 from engagement_blend_duration after it."""
+        if self._engaged_ns is None:
+            return (1.0, 0.0, 0.0) if self.engaged else (0.0, 0.0, 0.0)
+        duration = self.params.engagement_blend_duration
+        if duration <= 0.0:
+            return 1.0, 0.0, 0.0
+        s, ds, dds = quintic_ramp((t_ns - self._engaged_ns) * 1e-9 / duration)
+        return s, ds / duration, dds / (duration * duration)
+
     def _safe(
         self, theta: np.ndarray, dtheta: np.ndarray | None, reference: np.ndarray | None, count: bool = True
     ) -> ControlOutput:

@@ -16,6 +16,16 @@ from tracking_common_pkg.core.parameter_fields import check_parameters, paramete
 from .exosystem import ExosystemParams
 from .internal_model import INTERNAL_MODELS
 
+#: Observer gain designs (``observer_design``): steady-state discrete Kalman or modal pole placement.
+OBSERVER_DESIGNS = ('kalman', 'modal')
+#: Engagement policies (``engagement``, ``frequency_selection``): on data-supported estimates only,
+#: or from the first sample on the configured initial frequencies (paper mode).
+ENGAGEMENTS = ('auto', 'observer', 'data', 'initial')
+#: Engagement 'data': the configured frequencies can be confirmed after this many seconds of samples.
+HINT_CONFIRMATION_S = 2.0
+#: Engagement 'auto': sensor intervals above this [s] (below 80 Hz) engage the drift observer.
+AUTO_OBSERVER_INTERVAL = 0.0125
+
 #: The exosystem's model orders as ``RegulatorParams`` fields (N_r, N_c, N_h of eq. 17).
 ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled')
 #: Paper mode (section IV: "the heart motion model consists of seven harmonics").
@@ -33,10 +43,74 @@ class RegulatorParams:
         n_respiratory, n_cardiac, n_coupled, min_separation: harmonic content of eq. (17), as
             ``exosystem`` (``ExosystemParams``) returns it.
         internal_model: 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators).
+        observer_design: 'kalman' (steady-state discrete-time Kalman filter for the measured
+            sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
+            rate, ``exosystem.observer_gain``; paper mode).
+        engagement: 'auto' ('data' until the sensor interval is known, then, for a
+            sensor slower than 1 / AUTO_OBSERVER_INTERVAL = 80 Hz, where the follower's rate is
+            capped at 0.5 / T, the drift observer engaged with the blend, as 'observer'; without
+            the drift oscillator 'auto' is 'data'),
+            'observer' (Kalman design with the drift oscillator: the observer drives the
+            robot from the first sample; until an estimate supports w_c it holds the constant and
+            the drift alone -- a Kalman POI follower designed for the sensor interval -- and the
+            harmonics join, from the prior variance, on data-supported frequencies: cardiac ones
+            first, the respiratory and coupled ones once w_r is claimed), 'data' (the robot
+            follows a damped copy of the measured POI until an
+            estimate supports w_c, then the model; the model never runs on a w_r or w_c the
+            estimator has not fitted once the first estimate arrived) or 'initial' (the model
+            drives the robot from the first sample on initial_w_r / initial_w_c; paper mode).
+            See ``frequency_selection`` and ``engagement``.
         initial_w_r, initial_w_c: frequencies [rad/s] used until the first usable estimate
-            (section IV.A: 2.146 and 12.591 rad/s).
-        observer_decay_rate: every observer pole is the exosystem's shifted left by this [1/s]
-            (after the start-up ramp).
+            (section IV.A: 2.146 and 12.591 rad/s); with engagement 'data' only a hint: the
+            observer runs on them (Kalman, Nyquist-checked) but the robot does not follow it.
+        observer_decay_rate: the observer's speed [1/s] (after the start-up ramp): modal, every
+            pole shifted left by this; kalman, the process-to-measurement noise ratio that gives
+            an isolated harmonic (or the constant) this estimation bandwidth.
+        observer_frequency_exponent: kalman: p in the bandwidth d (Omega_i / 1 Hz)^p of harmonic
+            i (``observer_design.process_noise``); 0 = the same for all.
+        drift_decay_rate, drift_breathing_decay_rate, drift_frequency: Kalman design only: one
+            more oscillator, at drift_frequency [rad/s], driven in its velocity only (nearly an
+            integrated random walk, ``observer_design.process_noise``), follows the slow motion the
+            harmonics do not hold -- the breathing before the estimator claims w_r (cardiac-only
+            estimates), no breathing at all, slow trends -- as a critically damped second-order
+            loop of natural frequency drift_decay_rate [1/s] (drift_breathing_decay_rate once the
+            respiratory harmonics run). drift_decay_rate 0: no drift oscillator.
+        hint_confirmation_ratio: engagement 'data': before the first estimate the observer runs
+            on the configured frequencies; once, over at least HINT_CONFIRMATION_S of samples, its
+            one-sample prediction misses (RMS, weighted over 0.5 s) are below this fraction of the
+            POI follower's, the data confirm them and the regulator engages on them (w_r then
+            stays until the estimator claims its own); only with a sensor at 80 Hz or faster
+            (AUTO_OBSERVER_INTERVAL: below, a 25 Hz case confirmed early and needed the
+            supervisor). 0 (default) = only estimates engage: the test is not selective (a
+            wrong hint was "confirmed" on a noise-free heart, 0.036 against 0.061 mm, because
+            the drift alone out-predicts the follower), measured as an option only.
+        hint_w_c_tolerance: engagement 'data': when an estimate fits w_c (no w_r yet) within
+            this fraction of initial_w_c, the configured frequencies are confirmed by the data:
+            the regulator engages with the respiratory and coupled oscillators on initial_w_r
+            (until the estimator claims its own w_r) instead of the drift oscillator alone.
+            Selective by construction: a hint whose w_c the data do not fit is never used.
+            0 = off.
+        hint_decay_rate, hint_settling_time: once the hint is confirmed (``hint_w_c_tolerance``),
+            the observer's decay rate ramps (quintic) from the current one to hint_decay_rate
+            over hint_settling_time: the data fit the configured heart, so the observer can
+            average longer (less torque noise). 0 = unchanged.
+        hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
+            [1/s] of the critically damped follower of the measured POI the robot tracks
+            (``engagement.HoldFollower``; at most 0.5 / sensor interval).
+        nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
+            pi / T are left out (counted); T = the median interval of the recent samples.
+        observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
+            gain starts from this prior variance of their states (in units of the measurement
+            noise variance) and follows the Riccati recursion down to the steady state
+            (``observer_design.TransientKalman``): a fast, optimal start.
+        max_innovation: a sample this far [m] from the observer's estimate (or an observer state
+            outside the workspace, which no correction can bring back) restarts the observer from
+            the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
+            until the next usable estimate.
+        max_noise_gain: a design is used only if its sampled error map contracts (spectral
+            radius < 1) and white measurement noise reaches the position estimate amplified at
+            most this much (RMS ratio); else the decay rate is halved (counted), at last the
+            constant alone.
         observer_initial_decay_rate: the decay rate at the first heart sample [1/s]; it ramps
             (quintic) to ``observer_decay_rate`` over ``observer_settling_time``: a fast start,
             then a slow observer that passes less noise.
@@ -47,6 +121,9 @@ class RegulatorParams:
         command_lead_periods: the internal model is evaluated this many control periods after
             t_k (0.5 = middle of the zero-order-held torque interval).
         soft_start_duration: length [s] of the reference blend after the first heart sample.
+        engagement_blend_duration: engagement 'data': when the oscillators engage, the reference
+            is blended again (quintic) from the robot's configuration to the model over this [s],
+            so the observer's fast start-up transient never reaches the torque.
         max_correction_interval: the observer error of a sample is held at most this long [s]
             (during a sensor dropout the internal model runs free instead of being pushed on).
         w_r_range, w_c_range: plausible frequency ranges [rad/s]; estimates outside are rejected.
@@ -71,6 +148,12 @@ class RegulatorParams:
         'Joint-space internal model (eqs. 34-41 or linearised).',
         choices=INTERNAL_MODELS,
     )
+    observer_design: str = parameter(
+        'kalman', 'Observer gain: discrete Kalman filter or modal pole placement', choices=OBSERVER_DESIGNS
+    )
+    engagement: str = parameter(
+        'data', 'Engage on data-supported frequencies or on the initial ones', choices=ENGAGEMENTS
+    )
     initial_w_r: float = parameter(
         2.146, 'w_r used before the first usable estimate', units='rad/s', low=0.01, high=100.0
     )
@@ -78,21 +161,108 @@ class RegulatorParams:
         12.591, 'w_c used before the first usable estimate', units='rad/s', low=0.01, high=200.0
     )
     observer_decay_rate: float = parameter(
-        1.0,
-        'Observer poles = exosystem poles shifted left by this (eq. 43)',
+        5.0,
+        'Observer speed: modal pole shift, or Kalman bandwidth (eq. 43)',
         units='1/s',
         low=1e-3,
         high=600.0,
     )
+    observer_frequency_exponent: float = parameter(
+        0.0, 'Kalman: a harmonic at Omega gets bandwidth decay x (Omega / 1 Hz)^this', low=0.0, high=2.0
+    )
+    hold_decay_rate: float = parameter(
+        150.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
+    )
+    hold_slope_decay_rate: float = parameter(
+        150.0,
+        'POI follower: bandwidth of the low-pass on the measured velocity it feeds forward (0 = raw)',
+        units='1/s',
+        low=0.0,
+        high=1e4,
+    )
+    hold_max_acceleration: float = parameter(
+        16.0,
+        'POI follower: largest commanded acceleration per axis (0 = no limit)',
+        units='m/s^2',
+        low=0.0,
+        high=1e4,
+    )
+    drift_decay_rate: float = parameter(
+        20.0,
+        'Kalman: bandwidth of the drift oscillator while no breathing is modelled (0 = no drift)',
+        units='1/s',
+        low=0.0,
+        high=600.0,
+    )
+    drift_breathing_decay_rate: float = parameter(
+        20.0,
+        'Kalman: bandwidth of the drift oscillator once the respiratory harmonics run',
+        units='1/s',
+        low=1e-3,
+        high=600.0,
+    )
+    hint_confirmation_ratio: float = parameter(
+        0.0,
+        "Engagement 'data': engage on the configured frequencies once the observer predicts the "
+        'samples this much better (RMS) than the POI follower (0 = never)',
+        low=0.0,
+        high=1.0,
+    )
+    hint_w_c_tolerance: float = parameter(
+        0.01,
+        "Engagement 'data': a first fitted w_c within this fraction of initial_w_c confirms the "
+        'configured w_r until the estimator claims its own (0 = never)',
+        low=0.0,
+        high=0.5,
+    )
+    hint_decay_rate: float = parameter(
+        1.5,
+        'Once the hint is confirmed: the observer decay rate ramps to this (0 = unchanged)',
+        units='1/s',
+        low=0.0,
+        high=600.0,
+    )
+    hint_settling_time: float = parameter(
+        3.0, 'Length of that ramp (quintic)', units='s', low=0.01, high=600.0
+    )
+    drift_acquisition_decay_rate: float = parameter(
+        60.0,
+        "Engagement 'observer'/'auto': the drift's bandwidth before w_c is known (the POI follower)",
+        units='1/s',
+        low=1e-3,
+        high=1e4,
+    )
+    drift_frequency: float = parameter(
+        0.05,
+        'Kalman: frequency of the drift oscillator (well below its bandwidth)',
+        units='rad/s',
+        low=0.01,
+        high=10.0,
+    )
+    nyquist_margin: float = parameter(
+        0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
+    )
+    observer_prior_variance: float = parameter(
+        100.0,
+        'Kalman: prior variance of a joining harmonic, in measurement-noise variances',
+        low=1.0,
+        high=1e3,
+    )
+    max_innovation: float = parameter(
+        0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
+    )
+    max_noise_gain: float = parameter(
+        10.0, 'Largest accepted noise gain of an observer design', low=0.01, high=1e6
+    )
     observer_initial_decay_rate: float = parameter(
-        2.5,
+        5.0,
         'Decay rate at the first sample, ramping to observer_decay_rate',
         units='1/s',
         low=1e-3,
         high=600.0,
     )
     observer_settling_time: float = parameter(
-        6.0, 'Length of that ramp (0 = constant observer_decay_rate)', units='s', low=0.0, high=600.0
+        0.0, 'Length of that ramp (0 = constant observer_decay_rate)', units='s', low=0.0, high=600.0
     )
     feedback_natural_frequency: float = parameter(
         150.0, 'omega_n of K1 = -omega_n^2 M(0) (eq. 42)', units='rad/s', low=1e-3, high=2000.0
@@ -104,6 +274,9 @@ class RegulatorParams:
     )
     soft_start_duration: float = parameter(
         1.0, 'Reference blend after the first sample', units='s', low=0.0, high=60.0
+    )
+    engagement_blend_duration: float = parameter(
+        0.5, 'Engagement: reference blend from the robot pose to the model', units='s', low=0.0, high=60.0
     )
     max_correction_interval: float = parameter(
         0.02, "Longest time a sample's observer error is held", units='s', low=1e-4, high=10.0
@@ -120,6 +293,16 @@ class RegulatorParams:
             ExosystemParams(**{name: getattr(self, name) for name in (*ORDER_FIELDS, 'min_separation')})
         except ValueError as exc:
             raise ValueError(str(exc).replace('ExosystemParams.', 'RegulatorParams.')) from None
+        for name, choices in (('observer_design', OBSERVER_DESIGNS), ('engagement', ENGAGEMENTS)):
+            if getattr(self, name) not in choices:
+                raise ValueError(
+                    f'RegulatorParams.{name} must be one of {choices}, got {getattr(self, name)!r}'
+                )
+        if self.engagement == 'observer' and not self.has_drift:
+            raise ValueError(
+                f'RegulatorParams.engagement {self.engagement!r} needs the drift oscillator (observer_design '
+                f"'kalman' and drift_decay_rate > 0), got {self.observer_design!r} / {self.drift_decay_rate!r}"
+            )
         if self.internal_model not in INTERNAL_MODELS:
             raise ValueError(
                 f'RegulatorParams.internal_model must be one of {INTERNAL_MODELS}, got {self.internal_model!r}'
@@ -131,13 +314,31 @@ class RegulatorParams:
             'feedback_damping_ratio',
             'control_rate',
             'max_correction_interval',
+            'hold_decay_rate',
+            'nyquist_margin',
+            'max_noise_gain',
+            'observer_prior_variance',
+            'max_innovation',
+            'drift_breathing_decay_rate',
+            'drift_acquisition_decay_rate',
+            'drift_frequency',
         )
         for name in positive:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be positive, got {getattr(self, name)!r}')
             object.__setattr__(self, name, value)
-        for name in ('command_lead_periods', 'soft_start_duration', 'observer_settling_time'):
+        for name in (
+            'command_lead_periods',
+            'soft_start_duration',
+            'observer_settling_time',
+            'engagement_blend_duration',
+            'drift_decay_rate',
+            'hint_confirmation_ratio',
+            'hint_w_c_tolerance',
+            'hint_decay_rate',
+            'hold_max_acceleration',
+        ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'RegulatorParams.{name} must be non-negative, got {getattr(self, name)!r}')
@@ -177,19 +378,33 @@ class RegulatorParams:
         )
 
     @property
+    def has_drift(self) -> bool:
+        """True when the observer carries the drift oscillator (Kalman design, drift_decay_rate > 0)."""
+        return self.observer_design == 'kalman' and self.drift_decay_rate > 0.0
+
+    @property
+    def n_oscillators(self) -> int:
+        """Oscillators of the observer: the harmonics of eq. (17), plus the drift if any."""
+        return self.exosystem.n_harmonics + int(self.has_drift)
+
+    @property
     def command_lead(self) -> float:
         """Time [s] after t_k at which the internal model is evaluated for the torque."""
         return self.command_lead_periods / self.control_rate
 
 
 #: Mode presets: the model orders and observer speed of each mode (docs: src/regulator_pkg/README.md).
-#: default -- chosen by benchmarks/bench_output_regulator.py --sweep on bags/benchmark_heart;
+#: default -- the Kalman observer at 5 1/s, engaged on data (issue 9), chosen by
+#: benchmarks/bench_output_regulator.py --ablation on the realistic suite (src/regulator_pkg/README.md);
 #: paper -- the paper's seven harmonics; the paper gives no observer gain: 6 1/s is the fastest
 #: constant rate whose torque stays within the continuous limits with the 1 s LM fit.
 MODES = ('default', 'paper')
 #: The fields each mode sets (the ``<mode>.*`` blocks of config/output_regulator.yaml).
 PRESET_FIELDS = (
     *ORDER_FIELDS,
+    'observer_design',
+    'engagement',
+    'max_noise_gain',
     'observer_decay_rate',
     'observer_initial_decay_rate',
     'observer_settling_time',
@@ -197,12 +412,18 @@ PRESET_FIELDS = (
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
         **{name: getattr(_EXOSYSTEM_DEFAULTS, name) for name in ORDER_FIELDS},
-        'observer_decay_rate': 1.0,
-        'observer_initial_decay_rate': 2.5,
-        'observer_settling_time': 6.0,
+        'observer_design': 'kalman',
+        'engagement': 'data',
+        'max_noise_gain': 10.0,
+        'observer_decay_rate': 5.0,
+        'observer_initial_decay_rate': 5.0,
+        'observer_settling_time': 0.0,
     },
     'paper': {
         **PAPER_ORDERS,
+        'observer_design': 'modal',
+        'engagement': 'initial',
+        'max_noise_gain': 1e4,  # its 7-harmonic modal gain at 6 1/s: 330 at 257 Hz (issue 9)
         'observer_decay_rate': 6.0,
         'observer_initial_decay_rate': 6.0,
         'observer_settling_time': 0.0,
@@ -218,8 +439,12 @@ def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
 
 
 __all__ = [
+    'AUTO_OBSERVER_INTERVAL',
+    'ENGAGEMENTS',
+    'HINT_CONFIRMATION_S',
     'MODES',
     'MODE_PRESETS',
+    'OBSERVER_DESIGNS',
     'ORDER_FIELDS',
     'PAPER_EXOSYSTEM',
     'PAPER_ORDERS',

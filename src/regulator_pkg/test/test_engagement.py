@@ -1,0 +1,264 @@
+"""Engagement on data-supported frequencies, no breathing, Nyquist exclusion and a changing sensor
+rate (issue 9): the default regulator core in the project's lockstep loop, no rclpy."""
+
+import math
+
+import numpy as np
+import pytest
+
+from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
+from regulator_pkg.core.output_regulator import OutputRegulator
+from regulator_pkg.core.regulator_params import RegulatorParams
+from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+from robot_sim_pkg.core.phantom_model import PhantomParams
+from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
+
+ROBOT = PhantomParams()
+RATE = 1000.0
+W_R, W_C = 1.5, 8.0  # the heart; the configured hint stays 2.146 / 12.591 rad/s
+
+
+PAPER_LIKE = ExosystemParams(2, 3, 1)
+
+
+def heart(duration_s, rate_hz, w_r=W_R, w_c=W_C, exo=PAPER_LIKE, seed=3):
+    """A heart of the modelled harmonics (w_r = 0: none of the respiratory or coupled ones), no
+    noise, sampled at ``rate_hz`` [m]."""
+    rng = np.random.default_rng(seed)
+    omegas = harmonic_frequencies(w_r, w_c, exo)
+    amplitudes = rng.uniform(0.2e-3, 1.2e-3, size=(omegas.size, 3)) / np.arange(1, omegas.size + 1)[:, None]
+    if w_r == 0.0:
+        keep = np.zeros(omegas.size, dtype=bool)
+        keep[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac] = True
+        amplitudes[~keep] = 0.0
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=(omegas.size, 3))
+    stamps = np.round(np.arange(int(duration_s * rate_hz) + 1) * 1e9 / rate_hz).astype(np.int64)
+    t = stamps * 1e-9
+    y = np.array([0.5e-3, -0.5e-3, 0.2e-3]) + np.einsum(
+        'nk,tnk->tk', amplitudes, np.sin(omegas[None, :, None] * t[:, None, None] + phases[None])
+    )
+    return stamps, y
+
+
+def estimate(t_s, w_r=W_R, w_c=W_C, w_r_status='fitted', w_c_status='fitted'):
+    """A FrequencyEstimate; 'absent' is set after construction where this version of the type does
+    not list it yet (the regulator reads ``w_r_status`` itself, whatever ``usable`` says)."""
+    status = 'ok' if (w_r_status, w_c_status) == ('fitted', 'fitted') else 'initial'
+    if w_r_status == 'absent':
+        try:
+            return FrequencyEstimate(int(t_s * 1e9), 0.0, w_c, 0.0, 'ok', 'absent', w_c_status)
+        except ValueError:
+            est = FrequencyEstimate(int(t_s * 1e9), 0.0, w_c, 0.0, 'held', 'unavailable', w_c_status)
+            object.__setattr__(est, 'w_r_status', 'absent')
+            return est
+    return FrequencyEstimate(int(t_s * 1e9), w_r, w_c, 0.0, status, w_r_status, w_c_status)
+
+
+def closed_loop(stamps, y, estimates, duration_s, **overrides):
+    controller = OutputRegulator(RegulatorParams(**overrides), ROBOT)
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+    result = run_lockstep(
+        stamps, y, controller, plant, ScriptedEstimates(estimates), LoopConfig(RATE, duration_s), ROBOT
+    )
+    return controller, result
+
+
+def tip_error_mm(result, stamps, y, t0, t1):
+    """RMS |p(theta_k) - y(t_k)| over control steps in [t0, t1) s (y linearly interpolated) [mm]."""
+    t = result.stamps_ns * 1e-9
+    keep = (t >= t0) & (t < t1)
+    tip = forward_kinematics_rows(result.theta[keep])
+    ref = np.column_stack([np.interp(t[keep], stamps * 1e-9, y[:, i]) for i in range(3)])
+    return float(np.sqrt(np.mean(np.sum((tip - ref) ** 2, axis=1)))) * 1e3
+
+
+@pytest.fixture(scope='module')
+def engaged_at_2s():
+    """100 Hz heart; the estimate at 1 s reports w_c as the estimator's initial guess (not data),
+    the one at 2 s fits both: the regulator engages at 2.01 s."""
+    stamps, y = heart(4.0, 100.0)
+    estimates = [estimate(1.0, 2.146, 12.591, 'initial', 'initial')] + [estimate(n) for n in (2, 3, 4)]
+    controller, result = closed_loop(stamps, y, estimates, 4.0)
+    return controller, result, stamps, y
+
+
+def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(engaged_at_2s):
+    controller, result, stamps, y = engaged_at_2s
+    c = controller.counters
+    assert c['unusable_estimates'] == 1 and c['engagements'] == 1 and c['steps_not_engaged'] == 2010
+    assert any('engaged (estimate t_b=2000000000 ns' in m for m in controller.pop_messages())
+    follow = tip_error_mm(result, stamps, y, 1.0, 2.0)  # the hold follower, 100 Hz: measured 0.066 mm
+    assert follow < 0.13
+    engaged = tip_error_mm(result, stamps, y, 3.0, 4.0)  # the model: measured 0.017 mm
+    assert engaged < 0.035 and engaged < 0.5 * follow
+
+
+def test_engagement_is_smooth(engaged_at_2s):
+    """No torque step at engagement: the largest change per control step around 2.01 s stays
+    below 0.01 N m (measured 0.0012 N m) and the torque within the continuous limits."""
+    _, result, _, _ = engaged_at_2s
+    t = result.stamps_ns * 1e-9
+    window = (t > 1.9) & (t < 2.6)
+    steps = np.abs(np.diff(result.tau[window], axis=0))
+    assert np.max(steps) < 0.01
+    assert np.all(np.abs(result.tau[window]) < np.array(ROBOT.torque_continuous))
+
+
+def test_no_breathing_runs_the_cardiac_oscillators_alone():
+    """'absent' (w_r = 0): the respiratory and coupled oscillators are dropped, w_r reported 0,
+    and the cardiac-only heart is tracked to the floor."""
+    stamps, y = heart(4.0, 100.0, w_r=0.0)
+    controller, result = closed_loop(stamps, y, [estimate(n, w_r_status='absent') for n in (1, 2, 3, 4)], 4.0)
+    exo = controller.params.exosystem
+    active = controller.active
+    assert controller.w_r == 0.0 and controller.counters['cardiac_only_estimates'] == 3
+    n_h = exo.n_harmonics
+    assert not active[: exo.n_respiratory].any() and not active[exo.n_respiratory + exo.n_cardiac : n_h].any()
+    assert active[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac].all()
+    assert active[n_h:].all() and active.size == n_h + 1  # the drift oscillator runs too
+    assert controller.counters['implausible_estimates'] == controller.counters['unusable_estimates'] == 0
+    assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.02  # measured 0.004 mm
+
+
+def test_w_c_alone_engages_and_breathing_joins_when_w_r_is_fitted():
+    stamps, y = heart(3.0, 100.0)
+    estimates = [estimate(1.0, math.nan, W_C, 'unavailable'), estimate(2.0), estimate(3.0)]
+    controller, _ = closed_loop(stamps, y, estimates[:1], 1.5)
+    exo = controller.params.exosystem
+    assert controller.engaged and controller.w_r == 0.0 and not controller.active[: exo.n_respiratory].any()
+    controller, _ = closed_loop(stamps, y, estimates, 3.0)
+    assert controller.w_r == W_R and controller.active[: exo.n_respiratory].all()
+
+
+def test_a_25_hz_sensor_leaves_out_the_oscillators_near_nyquist_and_nothing_diverges():
+    """16 harmonics on the configured 2.146 / 12.591 rad/s at 25 Hz (issue 9: diverged within
+    0.4 s): 5 w_c and 6 w_c are left out (counted), the observer stays bounded, and once the data's
+    frequencies arrive the heart is tracked."""
+    exo = ExosystemParams(4, 6, 3)
+    stamps, y = heart(5.0, 25.0, exo=exo)
+    controller, result = closed_loop(
+        stamps, y, [estimate(n) for n in (1, 2, 3, 4, 5)], 5.0, n_respiratory=4, n_cardiac=6, n_coupled=3
+    )
+    c = controller.counters
+    assert c['nyquist_exclusions'] >= 1
+    assert any('left out 5 w_c = 62.95, 6 w_c = 75.55' in m for m in controller.pop_messages())
+    assert c['internal_model_failures'] == c['safe_commands'] == c['observer_design_fallbacks'] == 0
+    assert np.all(np.isfinite(result.tau))
+    assert tip_error_mm(result, stamps, y, 4.0, 5.0) < 0.3  # measured 0.05 mm (25 Hz, 8 rad/s heart)
+
+
+def test_a_changed_sensor_rate_redesigns_the_observer():
+    """The sensor slows from 100 to 50 Hz at 1.5 s: counted, and the Kalman gain is designed for
+    the new interval (held for 1.5 intervals = 30 ms)."""
+    stamps, y = heart(3.0, 100.0)
+    late = stamps >= 1_500_000_000
+    keep = ~late | (np.arange(stamps.size) % 2 == 0)
+    controller, _ = closed_loop(stamps[keep], y[keep], [estimate(1.0), estimate(2.0), estimate(3.0)], 3.0)
+    assert controller.counters['sample_interval_changes'] >= 1
+    assert controller.observer.sample_interval == pytest.approx(0.02)
+    assert controller.observer._hold_ns == 30_000_000
+
+
+@pytest.mark.parametrize('rate_hz', [30.0, 250.0])
+def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
+    """Engagement 'auto': at 30 Hz the drift observer drives the robot once the sensor interval is
+    known (harmonics off, the configured hint folded away) and the cardiac harmonics join at the
+    first fitted w_c; at 250 Hz it behaves as 'data' (the POI follower until w_c). Both track the
+    modelled heart after the estimate (measured 0.038 mm at 30 Hz, 0.0062 mm at 250 Hz in [2.5, 4) s)."""
+    stamps, y = heart(4.0, rate_hz)
+    estimates = [estimate(1.0, math.nan, W_C, 'unavailable'), estimate(2.0), estimate(3.0), estimate(4.0)]
+    controller, result = closed_loop(stamps, y, estimates, 4.0, engagement='auto')
+    messages = controller.pop_messages()
+    slow = rate_hz < 80.0
+    assert any('the drift observer follows the POI' in m for m in messages) == slow
+    assert controller.counters['engagements'] == (2 if slow else 1)
+    assert controller.counters['safe_commands'] == controller.counters['observer_resets'] == 0
+    assert controller.observer.harmonics_on and controller.w_c == W_C
+    bar = 0.07 if slow else 0.012
+    assert tip_error_mm(result, stamps, y, 2.5, 4.0) < bar
+
+
+def test_hint_confirmation_engages_on_the_configured_frequencies_before_any_estimate():
+    """hint_confirmation_ratio 0.9 (an option, off by default): a 250 Hz heart at the configured
+    2.146 / 12.591 rad/s, no usable estimate: after 2 s of samples the observer predicts them
+    better than the follower and the regulator engages on the hint (measured at 2.0 s; tip error
+    in [3, 4) s 0.0025 mm); with the default (0) it never engages."""
+    stamps, y = heart(4.0, 250.0, w_r=2.146, w_c=12.591)
+    none = [estimate(n, math.nan, math.nan, 'unavailable', 'unavailable') for n in (1, 2, 3, 4)]
+    for ratio in (0.9, 0.0):
+        controller, result = closed_loop(stamps, y, none, 4.0, hint_confirmation_ratio=ratio)
+        c = controller.counters
+        if ratio:
+            assert c['engagements'] == 1 and 2000 <= c['steps_not_engaged'] <= 2100
+            assert any('the configured w_r=2.1460' in m for m in controller.pop_messages())
+            assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.005
+        else:
+            assert c['engagements'] == 0 and c['steps_not_engaged'] == 4000
+
+
+def test_hint_w_c_agreement_confirms_the_configured_w_r_only_when_the_fit_agrees():
+    """hint_w_c_tolerance 0.01: a 250 Hz heart at the configured 2.146 / 12.591 rad/s, cardiac-only
+    estimates (w_r not fitted yet) of w_c = 12.6: the fit agrees with the hint within 1 %, so the
+    regulator engages with the respiratory oscillators on initial_w_r and the observer's decay
+    rate ramps to hint_decay_rate; a heart at 1.5 / 8 rad/s (w_c fit 8.0) is never confirmed
+    (cardiac harmonics and the drift only), nor is the hint with the tolerance 0."""
+    cases = (
+        (2.146, 12.591, 12.6, 0.01, True),
+        (W_R, W_C, W_C, 0.01, False),
+        (2.146, 12.591, 12.6, 0.0, False),
+    )
+    errors = []
+    for w_r, w_c, fitted, tolerance, confirmed in cases:
+        stamps, y = heart(5.0, 250.0, w_r=w_r, w_c=w_c)
+        estimates = [estimate(n, math.nan, fitted, 'unavailable', 'fitted') for n in (1, 2, 3, 4, 5)]
+        controller, result = closed_loop(
+            stamps,
+            y,
+            estimates,
+            5.0,
+            hint_w_c_tolerance=tolerance,
+            hint_decay_rate=1.5,
+            hint_settling_time=2.0,
+        )
+        c = controller.counters
+        assert c['engagements'] == 1 and c['safe_commands'] == c['observer_resets'] == 0
+        assert c['hint_confirmations'] == int(confirmed)
+        assert controller.w_c == fitted
+        if confirmed:
+            assert controller.w_r == 2.146 and controller.observer.hint_confirmed
+            assert controller.observer._decay == pytest.approx(1.5)
+            assert any(
+                'initial_w_r=2.1460 rad/s used until w_r is fitted' in m for m in controller.pop_messages()
+            )
+        else:
+            assert controller.w_r == 0.0 and not controller.observer.hint_confirmed
+            assert controller.observer._decay == pytest.approx(RegulatorParams().observer_decay_rate)
+        errors.append(tip_error_mm(result, stamps, y, 4.0, 5.0))
+    # measured in [4, 5) s: 0.0035 mm confirmed; 0.070 mm on the same heart without (tolerance 0)
+    assert errors[0] < 0.007 and errors[0] < 0.1 * errors[2]
+
+
+def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise():
+    """The POI follower on a 257 Hz still POI with 0.05 mm noise: the raw measured velocity fed
+    forward gives a large commanded acceleration; the slope low-pass (150 1/s) cuts its RMS, and
+    the acceleration limit (16 m/s^2) bounds every sample's."""
+    from regulator_pkg.core.engagement import HoldFollower
+
+    rng = np.random.default_rng(5)
+    interval_ns = round(1e9 / 257.0)
+    y = np.array([0.0, 0.0, 0.2]) + 0.05e-3 * rng.standard_normal((600, 3))
+    rms = {}
+    for slope_rate, limit in ((0.0, 0.0), (150.0, 0.0), (150.0, 16.0)):
+        follower = HoldFollower(150.0, ROBOT, slope_rate=slope_rate, max_acceleration=limit)
+        accelerations = []
+        for k, sample in enumerate(y):
+            follower.feed(k * interval_ns, sample, 2 * interval_ns)
+            accelerations.append(follower._a.copy())
+        a = np.array(accelerations[10:])
+        rms[(slope_rate, limit)] = float(np.sqrt(np.mean(np.sum(a * a, axis=1))))
+        if limit:
+            assert np.max(np.abs(a)) <= limit
+    assert rms[(150.0, 0.0)] < 0.65 * rms[(0.0, 0.0)]  # measured 8.6 against 15.9 m/s^2
+    assert rms[(150.0, 16.0)] <= rms[(150.0, 0.0)]
