@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-NS_PER_S = 1_000_000_000
+from tracking_common_pkg.core.timing import NS_PER_S
 
 
 def relative_s(stamps_ns: np.ndarray) -> np.ndarray:
