@@ -25,9 +25,9 @@ diverged, 3 when a case failed (a graph run, or an exception: every other case s
 row), 2 for a bad suite file or option.
 
 The suite is a preset of ``cardiac sweep`` (``sweep.py``): the file is read by
-``sweep.expand_cases`` (``suite:`` or ``sweep:``, with ``grid:``, ``scenarios:`` and ``seeds:``
-too) and run by ``sweep.run_cases`` (``--jobs N``: a Dask LocalCluster of N processes on
-127.0.0.1; ``--cache DIR``: reuse results whose inputs and code are unchanged).
+``sweep_grid.expand_cases`` (``suite:`` or ``sweep:``, with ``grid:``, ``scenarios:`` and
+``seeds:`` too) and run by ``sweep_dask.run_cases`` (``--jobs N``: a Dask LocalCluster of N
+processes on 127.0.0.1; ``--cache DIR``: reuse results whose inputs and code are unchanged).
 """
 
 from __future__ import annotations
@@ -128,9 +128,9 @@ _CASE_KEYS = {'bag', 'controller', 'parameters', 'label', 'graph'}
 
 
 def load_suite(name_or_path: str = 'suite') -> Suite:
-    """Read a suite or sweep file (module docstring, ``sweep.expand_cases``); raises
+    """Read a suite or sweep file (module docstring, ``sweep_grid.expand_cases``); raises
     ``ExperimentError`` naming the file and key."""
-    from .sweep import expand_cases
+    from .sweep_grid import expand_cases
 
     path = preset_path(name_or_path)
     base = load_preset(str(path))
@@ -372,10 +372,12 @@ def run_suite(
 ) -> int:
     """Run every case, print and write the table (module docstring); returns the exit code.
 
-    The suite is a preset of ``cardiac sweep`` (``sweep.run_cases``): ``jobs`` > 1 runs the
+    The suite is a preset of ``cardiac sweep`` (``sweep_dask.run_cases``): ``jobs`` > 1 runs the
     offline cases on a Dask LocalCluster of that many processes (127.0.0.1), ``cache_dir``
     reuses results whose inputs and code are unchanged (None: no cache)."""
-    from .sweep import Cache, format_grouped, run_cases, write_sweep_outputs
+    from .sweep_cache import Cache
+    from .sweep_dask import run_cases
+    from .sweep_output import format_grouped, write_sweep_outputs
 
     start = time.perf_counter()
     mode = 'the ROS graph' if graph else 'the offline core loop'
