@@ -35,228 +35,24 @@ failure; run and compare print the events and the largest tip-to-POI distance); 
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
-from datetime import UTC, datetime
-from pathlib import Path
 import sys
 
-from .experiment import CONTROLLERS, ExperimentError, load_preset
-from .runner import EXIT_BAD_INPUT, EXIT_SAFETY, GraphRunner, print_progress
-
-
-def _timestamp() -> str:
-    return datetime.now(UTC).strftime('%Y%m%d_%H%M%S')
-
-
-def _experiment_from_args(args):
-    exp = load_preset(args.preset)
-    changes = {}
-    if getattr(args, 'bag', None):
-        from .experiment import resolve_path
-
-        changes['bag'] = resolve_path(args.bag, 'bag')
-    if getattr(args, 'controller', None):
-        changes['controller'] = args.controller
-    if getattr(args, 'controllers', None):
-        changes['controllers'] = tuple(c.strip() for c in args.controllers.split(',') if c.strip())
-    if getattr(args, 'duration', None) is not None:
-        changes['duration'] = float(args.duration)
-    if getattr(args, 'rate', None) is not None:
-        changes['control_rate'] = float(args.rate)
-    if getattr(args, 'wall_clock', False):
-        changes['lockstep'] = False
-
-    exp = replace(exp, **changes) if changes else exp
-    return exp.with_overrides(getattr(args, 'set', None) or [])
-
-
-def cmd_run(args) -> int:
-    exp = _experiment_from_args(args)
-    out = Path(args.out) if args.out else Path('runs') / _timestamp() / exp.controller
-    print(
-        f'cardiac run: {exp.controller} on {exp.bag} ({"lockstep" if exp.lockstep else "wall clock"}, '
-        f'{exp.control_rate:g} Hz) -> {out}',
-        file=sys.stderr,
-    )
-    runner = GraphRunner(exp, out, progress=None if args.quiet else print_progress)
-    result = runner.run()
-    print(result.message, file=sys.stderr if result.exit_code else sys.stdout)
-    if result.exit_code in (0, EXIT_SAFETY):
-        from .scoring import format_table, score_run
-
-        print(format_table([score_run(result.bag, exp.transient_s, result.real_time_factor, exp.controller)]))
-        print(f'bag: {result.bag}')
-    return result.exit_code
-
-
-def cmd_compare(args) -> int:
-    from .compare import run_compare
-
-    exp = _experiment_from_args(args)
-    out = Path(args.out) if args.out else Path('runs') / _timestamp()
-    return run_compare(exp, out, report=not args.no_report, check=args.check)
-
-
-def _names(text: str | None) -> list[str] | None:
-    return [v.strip() for v in text.split(',') if v.strip()] if text else None
-
-
-def cmd_suite(args) -> int:
-    from .suite import load_suite, run_suite
-
-    suite = load_suite(args.suite)
-    suite = suite.select(_names(args.bags), _names(args.controllers))
-    if args.rate is not None:
-        from dataclasses import replace
-
-        suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
-    if args.jobs < 1:
-        raise ExperimentError(f'--jobs must be >= 1, got {args.jobs}')
-    out = Path(args.out) if args.out else Path('runs') / f'suite-{_timestamp()}'
-    command = (
-        'scripts/cardiac suite'
-        + ''.join(
-            f' {flag} {value}'
-            for flag, value in (
-                ('--suite', args.suite if args.suite != 'suite' else None),
-                ('--bags', args.bags),
-                ('--controllers', args.controllers),
-                ('--duration', args.duration),
-                ('--rate', args.rate),
-            )
-            if value is not None
-        )
-        + (' --graph' if args.graph else '')
-        + ''.join(f' --set {o}' for o in args.set or [])
-    )
-    return run_suite(
-        suite,
-        out,
-        graph=args.graph,
-        duration=args.duration,
-        overrides=tuple(args.set or ()),
-        jobs=args.jobs,
-        command=command,
-        cache_dir=Path(args.cache) if args.cache else None,
-        scheduler=args.scheduler,
-    )
-
-
-def cmd_sweep(args) -> int:
-    import os
-
-    from .suite import load_suite
-    from .sweep import default_cache_dir, run_sweep, with_grid
-
-    suite = load_suite(args.sweep)
-    suite = with_grid(suite.select(_names(args.bags), _names(args.controllers)), args.grid or ())
-    if args.rate is not None:
-        suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
-    if args.graph:
-        suite = replace(suite, cases=tuple(replace(c, graph=True) for c in suite.cases))
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ExperimentError(f'--workers must be >= 1, got {workers}')
-    if args.scheduler and not args.scheduler.startswith(('tcp://', 'tls://', 'inproc://', 'ws://', 'wss://')):
-        raise ExperimentError(f'--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}')
-    out = Path(args.out) if args.out else Path('runs') / f'sweep-{_timestamp()}'
-    cache = None if args.no_cache else Path(args.cache) if args.cache else default_cache_dir()
-    command = (
-        'scripts/cardiac sweep ' + ' '.join(sys.argv[2:]) if sys.argv[1:2] == ['sweep'] else 'cardiac sweep'
-    )
-    code, _ = run_sweep(
-        suite,
-        out,
-        duration=args.duration,
-        overrides=tuple(args.set or ()),
-        cache_dir=cache,
-        scheduler=args.scheduler,
-        workers=workers,
-        host=args.host,
-        command=command.strip(),
-        strict=args.strict,
-        figures=not args.no_figures,
-    )
-    return code
-
-
-def cmd_faults(args) -> int:
-    import time
-
-    from .fault_campaign import CampaignSettings, format_table, run_campaign, selected
-
-    settings = CampaignSettings()
-    if args.bag:
-        settings = replace(settings, bag=Path(args.bag))
-    if args.duration is not None:
-        settings = replace(settings, duration_s=float(args.duration))
-    try:
-        pairs = selected(args.fault, args.controller, settings)
-    except ValueError as exc:
-        raise ExperimentError(str(exc)) from None
-    out = Path(args.out) if args.out else Path('runs') / f'faults_{_timestamp()}'
-    t0 = time.monotonic()
-    rows = run_campaign(pairs, out, settings, say=lambda text: print(text, file=sys.stderr, flush=True))
-    table = format_table(rows)
-    (out / 'table.md').write_text(table + '\n')
-    print(table)
-    print(f'{len(rows)} runs in {time.monotonic() - t0:.0f} s; evidence in {out}', file=sys.stderr)
-    return 0 if all(r.passed for r in rows) else 5
-
-
-def cmd_report(args) -> int:
-    from .report import write_report
-
-    path = write_report(
-        [Path(p) for p in args.runs], Path(args.out) if args.out else None, transient_s=args.transient
-    )
-    print(f'report: {path}')
-    return 0
-
-
-def cmd_params(args) -> int:
-    from .parameter_names import declared_parameters
-
-    print('\n'.join(sorted(declared_parameters(args.node))))
-    return 0
-
-
-def cmd_bag(args) -> int:
-    from . import bag_tools
-    from .experiment import resolve_path
-
-    args.bag = str(resolve_path(args.bag, 'bag'))
-    if args.bag_command == 'info':
-        try:
-            print(bag_tools.bag_info(Path(args.bag)))
-        except bag_tools.BagError as exc:
-            print(f'cardiac bag info: error: {exc}', file=sys.stderr)
-            return EXIT_BAD_INPUT
-        return 0
-    return bag_tools.play(
-        Path(args.bag), rate=args.rate, topics=args.topics or None, loop=args.loop, clock=args.clock
-    )
-
-
-def cmd_topic(args) -> int:
-    from . import topic_tools
-
-    if args.topic_command == 'list':
-        return topic_tools.topic_list(wait=args.wait)
-    if args.topic_command == 'echo':
-        return topic_tools.topic_echo(
-            args.topic,
-            count=1 if args.once else args.count,
-            no_arr=args.no_arr,
-            truncate_length=args.truncate_length,
-        )
-    return topic_tools.topic_hz(args.topic, window=args.window, duration=args.duration)
-
-
-def cmd_import(args) -> int:
-    from heart_motion_pkg import heart_bag_tool
-
-    return heart_bag_tool.main(['import', *args.rest])
+from .cardiac_commands import (  # _experiment_from_args, _names: the handlers' helpers, as before
+    _experiment_from_args,  # noqa: F401
+    _names,  # noqa: F401
+    cmd_bag,
+    cmd_compare,
+    cmd_faults,
+    cmd_import,
+    cmd_params,
+    cmd_report,
+    cmd_run,
+    cmd_suite,
+    cmd_sweep,
+    cmd_topic,
+)
+from .experiment import CONTROLLERS, ExperimentError
+from .runner import EXIT_BAD_INPUT
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -267,36 +63,60 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    _add_graph_run_commands(sub)
+    _add_case_table_commands(sub)
+    _add_tool_commands(sub)
+    return parser
 
-    def experiment_args(p, single: bool) -> None:
-        p.add_argument(
-            '--preset',
-            default='benchmark',
-            help='experiment preset: a name in config/experiments/ or a .yaml path (default: benchmark)',
-        )
-        p.add_argument('--bag', help='heart bag to replay (overrides the preset), e.g. bags/short_heart')
-        if single:
-            p.add_argument('--controller', choices=CONTROLLERS, help="controller (default: the preset's)")
-        else:
-            p.add_argument('--controllers', help="comma-separated controllers (default: the preset's)")
-        p.add_argument('--duration', type=float, help='simulated seconds (default: the whole bag)')
-        p.add_argument('--rate', type=float, help='control rate [Hz] (default 1000; 257 works)')
-        p.add_argument('--wall-clock', action='store_true', help='wall-clock mode instead of lockstep')
-        p.add_argument(
-            '--set',
-            action='append',
-            metavar='NODE.PARAM=VALUE',
-            help='override a node parameter, e.g. output_regulator.default.observer_decay_rate=3.0 '
-            '(repeatable; `cardiac params NODE` lists the names; an undeclared name is exit 2)',
-        )
-        p.add_argument('--out', help='output directory (default: runs/<UTC timestamp>[/<controller>])')
 
+def _experiment_args(p, single: bool) -> None:
+    """The options of a run from a preset (``cardiac run``, ``cardiac compare``)."""
+    p.add_argument(
+        '--preset',
+        default='benchmark',
+        help='experiment preset: a name in config/experiments/ or a .yaml path (default: benchmark)',
+    )
+    p.add_argument('--bag', help='heart bag to replay (overrides the preset), e.g. bags/short_heart')
+    if single:
+        p.add_argument('--controller', choices=CONTROLLERS, help="controller (default: the preset's)")
+    else:
+        p.add_argument('--controllers', help="comma-separated controllers (default: the preset's)")
+    p.add_argument('--duration', type=float, help='simulated seconds (default: the whole bag)')
+    p.add_argument('--rate', type=float, help='control rate [Hz] (default 1000; 257 works)')
+    p.add_argument('--wall-clock', action='store_true', help='wall-clock mode instead of lockstep')
+    p.add_argument(
+        '--set',
+        action='append',
+        metavar='NODE.PARAM=VALUE',
+        help='override a node parameter, e.g. output_regulator.default.observer_decay_rate=3.0 '
+        '(repeatable; `cardiac params NODE` lists the names; an undeclared name is exit 2)',
+    )
+    p.add_argument('--out', help='output directory (default: runs/<UTC timestamp>[/<controller>])')
+
+
+def _case_selection_args(p) -> None:
+    """Which cases of a suite / sweep file run (``cardiac suite``, ``cardiac sweep``)."""
+    p.add_argument('--bags', help='comma-separated scenarios (bag names) to run (default: all)')
+    p.add_argument('--controllers', help='comma-separated controllers to run (default: all)')
+
+
+def _every_case_set_arg(p) -> None:
+    p.add_argument(
+        '--set',
+        action='append',
+        metavar='NODE.PARAM=VALUE',
+        help='override a node parameter in every case (repeatable)',
+    )
+
+
+def _add_graph_run_commands(sub) -> None:
+    """run, compare: the real graph, one run per controller of a preset."""
     p = sub.add_parser(
         'run',
         help='run the graph once with one controller and record it',
         description='Start the five nodes, record every topic to <out>/bag, score the run.',
     )
-    experiment_args(p, single=True)
+    _experiment_args(p, single=True)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
     p.set_defaults(func=cmd_run)
 
@@ -307,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
         'and prints RMS/peak tracking error [mm], torque effort, estimator error '
         'and real-time factor; writes <out>/report.md with figures.',
     )
-    experiment_args(p, single=False)
+    _experiment_args(p, single=False)
     p.add_argument('--no-report', action='store_true', help='only the table')
     p.add_argument(
         '--check',
@@ -316,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_compare)
 
+
+def _add_case_table_commands(sub) -> None:
+    """suite, sweep, faults: many cases, one table."""
     p = sub.add_parser(
         'suite',
         help='every controller on every suite bag and the recorded phantom: one table',
@@ -328,8 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         '--suite', default='suite', help='suite file: a name in config/experiments/ or a .yaml path'
     )
-    p.add_argument('--bags', help='comma-separated scenarios (bag names) to run (default: all)')
-    p.add_argument('--controllers', help='comma-separated controllers to run (default: all)')
+    _case_selection_args(p)
     p.add_argument('--duration', type=float, help='simulated seconds per case (default: each whole bag)')
     p.add_argument('--rate', type=float, help="control rate [Hz] (default: the suite file's, 1000)")
     p.add_argument('--graph', action='store_true', help='run the cases through the real ROS graph (slow)')
@@ -339,12 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help='offline cases run on a Dask LocalCluster of this many processes (default 1: in this process)',
     )
-    p.add_argument(
-        '--set',
-        action='append',
-        metavar='NODE.PARAM=VALUE',
-        help='override a node parameter in every case (repeatable)',
-    )
+    _every_case_set_arg(p)
     p.add_argument('--out', help='output directory (default: runs/suite-<UTC timestamp>)')
     p.add_argument('--cache', help='reuse / store case results in this directory (default: no cache)')
     p.add_argument('--scheduler', help='run the offline cases on the Dask cluster at tcp://HOST:PORT')
@@ -362,8 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         '--sweep', default='gain_sweep', help='sweep file: a name in config/experiments/ or a .yaml'
     )
-    p.add_argument('--bags', help='comma-separated scenarios (bag names) to run (default: all)')
-    p.add_argument('--controllers', help='comma-separated controllers to run (default: all)')
+    _case_selection_args(p)
     p.add_argument(
         '--grid',
         action='append',
@@ -386,12 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
         '--cache', help='result cache directory (default $CARDIAC_CACHE_DIR or ~/.cache/cardiac/cases)'
     )
     p.add_argument('--no-cache', action='store_true', help='compute every case, store nothing')
-    p.add_argument(
-        '--set',
-        action='append',
-        metavar='NODE.PARAM=VALUE',
-        help='override a node parameter in every case (repeatable)',
-    )
+    _every_case_set_arg(p)
     p.add_argument(
         '--strict',
         action='store_true',
@@ -418,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', help='output directory (default runs/faults_<UTC timestamp>)')
     p.set_defaults(func=cmd_faults)
 
+
+def _add_tool_commands(sub) -> None:
+    """report, params, bag, topic, import: look at and convert what runs and bags hold."""
     p = sub.add_parser(
         'report',
         help='markdown + PNG figures from recorded run bags',
@@ -492,7 +306,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument('rest', nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_import)
-    return parser
 
 
 def main(argv=None) -> int:
