@@ -22,14 +22,13 @@ stalled (also: no progress for ``stall_timeout`` s), 4 the recorder's counts dif
 run completed but robot_sim's safety supervisor had to act (docs/architecture.md "Safety
 supervisor"; the message names each event's cause and the largest tip-to-POI distance, recomputed
 from the bag by ``safety_outcome``), 130 interrupted. Hooks (substitute or add
-nodes, signal a node at a simulated time): ``runner_hooks``.
+nodes, signal a node at a simulated time): ``runner_hooks``. The exit codes, ``RunResult`` and
+the checks on the nodes' stats files (counts, the recorder's drain, run.json): ``run_result``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
-import json
 import math
 import os
 from pathlib import Path
@@ -59,49 +58,22 @@ from .experiment import (
     heart_bag_duration,
 )
 from .graph import GraphSettings
+from .run_result import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_LOST_MESSAGES,
+    EXIT_NODE_FAILED,
+    EXIT_OK,
+    EXIT_SAFETY,
+    NodeFailureError,
+    RunInterrupted,
+    RunResult,
+    RunStats,
+    judge_counts,
+    write_run_json,
+)
 from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
 from .safety_outcome import apply_safety_outcome
-
-EXIT_OK, EXIT_BAD_INPUT, EXIT_NODE_FAILED, EXIT_LOST_MESSAGES, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
-EXIT_SAFETY = 6
-
-
-@dataclass
-class RunResult:
-    """What happened. ``counts``: per topic (published, recorded)."""
-
-    exit_code: int
-    message: str
-    out_dir: Path
-    controller: str
-    sim_duration_s: float = math.nan
-    wall_time_s: float = math.nan
-    real_time_factor: float = math.nan
-    domain_id: int | None = None
-    counts: dict[str, tuple[int, int]] = field(default_factory=dict)
-    node_exit_codes: dict[str, int] = field(default_factory=dict)
-    pids: dict[str, int] = field(default_factory=dict)
-    safety_events: int = 0
-    safety_causes: dict[str, int] = field(default_factory=dict)
-    max_tip_poi_distance_mm: float = math.nan
-    actions: list[dict] = field(default_factory=list)
-
-    @property
-    def bag(self) -> Path:
-        return self.out_dir / 'bag'
-
-    def to_json(self) -> dict:
-        out = asdict(self)
-        out['out_dir'] = str(self.out_dir)
-        return out
-
-
-class NodeFailureError(RuntimeError):
-    """A node misbehaved in a way its exit code does not show (e.g. no stats written)."""
-
-
-class RunInterrupted(Exception):  # noqa: N818 - a signal, not an error
-    """SIGINT/SIGTERM to the runner."""
 
 
 class GraphRunner:
@@ -264,11 +236,7 @@ class GraphRunner:
                     signal.signal(sig, handler)
             if lease is not None:
                 lease.release()
-            (self.out_dir / 'run.json').write_text(
-                json.dumps(
-                    {'experiment': _experiment_json(exp), 'result': result.to_json()}, indent=1, default=str
-                )
-            )
+            write_run_json(self.out_dir / 'run.json', exp, result)
         return result
 
     def write_node_params(self, node: str, duration: float) -> Path:
@@ -323,12 +291,6 @@ class GraphRunner:
             + '\n'.join('    ' + line for line in tail.splitlines())
         )
 
-    def _recorder_counts(self) -> dict[str, int]:
-        try:
-            return read_stats(self.out_dir / 'stats' / 'bag_recorder.json').get('received', {})
-        except (OSError, ValueError):
-            return {}
-
     def _run_graph(self, result: RunResult, duration: float) -> None:
         from .graph_guard import GraphGuard
 
@@ -340,6 +302,7 @@ class GraphRunner:
 
     def _run_guarded(self, result: RunResult, duration: float, guard) -> None:
         exp = self.experiment
+        stats = RunStats(self.out_dir / 'stats', exp.controller, self.drain_timeout)
         procs = {}
         guard.check(())  # before anything of ours exists, every publisher is foreign
         for node in self.nodes():
@@ -355,13 +318,13 @@ class GraphRunner:
                 code = proc.poll()
                 if code is not None and (code != 0 or name != 'robot_sim'):
                     self._failed(result, proc, 'exited during the run' if code == 0 else 'failed')
-                    self._wait_recorder_quiet()  # what was published before it reaches the bag
+                    stats.wait_recorder_quiet()  # what was published before it reaches the bag
                     return
             if robot.poll() == 0:
                 break
             guard.check(result.pids.values())
             now = time.monotonic()
-            steps = self._recorder_counts().get('/joint_states', 0)
+            steps = stats.recorder_counts().get('/joint_states', 0)
             if steps and t_first_step is None:
                 t_first_step = now
             if t_first_step is None and now - t_start > self.startup_timeout:
@@ -374,7 +337,7 @@ class GraphRunner:
                 self._say(line)
             if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
                 result.exit_code, result.message = EXIT_NODE_FAILED, stalled
-                self._wait_recorder_quiet()
+                stats.wait_recorder_quiet()
                 return
             if now - last_report >= self.progress_period and t_first_step is not None:
                 sim = steps / exp.control_rate
@@ -393,78 +356,43 @@ class GraphRunner:
         # recorder counts them; then stop the other publishers together (each waits for its
         # subscribers' acknowledgement, ``node_main.run_node``, and writes its stats), check the
         # recorder holds everything they counted, stop it last.
-        self._wait_recorder_has(self._published_counts(('robot_sim',)))
+        stats.wait_recorder_has(stats.published_counts(('robot_sim',)))
         # Upstream first: heart_source (it still streams in wall-clock mode), then the estimator
         # and the controller together, then the relays, which forward what their upstream
         # published until they stop (stopped with it, a relay lost heart_source's last samples).
         for stage in (('heart_source',), ('frequency_estimator', exp.controller), tuple(self.extra_nodes)):
             result.node_exit_codes.update(self.group.stop_many([procs[node] for node in stage]))
-        published = self._published_counts()
-        self._wait_recorder_has(published)
+        published = stats.published_counts()
+        stats.wait_recorder_has(published)
         code = self.group.stop(procs['bag_recorder'], timeout=10.0)
         result.node_exit_codes['bag_recorder'] = code
-        recorded = self._recorder_counts()
+        recorded = stats.recorder_counts()
         result.counts = {t: (n, int(recorded.get(t, 0))) for t, n in sorted(published.items())}
-        lost = {t: c for t, c in result.counts.items() if c[0] != c[1]}
         bad_exit = {n: c for n, c in result.node_exit_codes.items() if c != 0}
         if bad_exit:
             name = next(iter(bad_exit))
             self._failed(result, procs[name], 'failed at shutdown')
-        elif lost:  # both modes: every publisher waits for the recorder (start-up gates)
-            result.exit_code = EXIT_LOST_MESSAGES
-            result.message = 'recorder counts differ from publishers: ' + ', '.join(
-                f'{t} published {p} recorded {r}' for t, (p, r) in lost.items()
-            )
         else:
-            total = sum(p for p, _ in result.counts.values())
-            result.message = (
-                f'{exp.controller}: {duration:.2f} s simulated in {result.wall_time_s:.1f} s '
-                f'({result.real_time_factor:.2f}x real time), {total} messages recorded'
-            )
+            judge_counts(result, duration)  # exit 4 when the recorder lost messages
         stats = self.out_dir / 'stats' / 'robot_sim.json'
         if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(stats)):
             result.exit_code = EXIT_SAFETY
-
-    def _wait_recorder_quiet(self, quiet_s: float = 1.0) -> None:
-        deadline = time.monotonic() + self.drain_timeout
-        last, since = None, time.monotonic()
-        while time.monotonic() < deadline:
-            counts = self._recorder_counts()
-            if counts != last:
-                last, since = counts, time.monotonic()
-            elif time.monotonic() - since >= quiet_s:
-                return
-            time.sleep(0.1)
-
-    def _wait_recorder_has(self, counts: dict[str, int]) -> None:
-        deadline = time.monotonic() + self.drain_timeout
-        while time.monotonic() < deadline:
-            have = self._recorder_counts()
-            if all(have.get(t, 0) >= n for t, n in counts.items()):
-                return
-            time.sleep(0.1)
-
-    def _published_counts(self, nodes: tuple[str, ...] = ()) -> dict[str, int]:
-        total: dict[str, int] = {}
-        for node in nodes or ('heart_source', 'frequency_estimator', 'robot_sim', self.experiment.controller):
-            path = self.out_dir / 'stats' / f'{node}.json'
-            try:
-                stats = read_stats(path)
-            except (OSError, ValueError):
-                raise NodeFailureError(f'{node} wrote no stats_file ({path}) when stopped') from None
-            for topic, n in stats.get('published', {}).items():
-                total[topic] = total.get(topic, 0) + int(n)
-        return total
-
-
-def _experiment_json(exp: Experiment) -> dict:
-    out = asdict(exp)
-    out['bag'] = str(exp.bag)
-    return out
 
 
 def print_progress(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-__all__ = ['CONTROLLER_PACKAGES', 'EXIT_SAFETY', 'GraphRunner', 'RunResult']
+__all__ = [
+    'CONTROLLER_PACKAGES',
+    'EXIT_BAD_INPUT',
+    'EXIT_INTERRUPTED',
+    'EXIT_LOST_MESSAGES',
+    'EXIT_NODE_FAILED',
+    'EXIT_OK',
+    'EXIT_SAFETY',
+    'GraphRunner',
+    'NodeFailureError',
+    'RunInterrupted',
+    'RunResult',
+]

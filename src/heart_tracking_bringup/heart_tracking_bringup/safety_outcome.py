@@ -6,7 +6,7 @@
 * the events and state changes from ``/diagnostics`` (status ``safety_supervisor``): the last
   message's ``events`` count, and every change of state with its time and cause.
 
-``EXIT_SAFETY`` (runner) is what a run that needed the supervisor exits with.
+``EXIT_SAFETY`` (``run_result``, named by ``runner`` too) is what a run that needed the supervisor exits with.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def read_safety_outcome(bag: str | Path) -> SafetyOutcome:
 
 
 def apply_safety_outcome(result, robot_sim_stats: dict) -> bool:
-    """Fill a ``runner.RunResult``'s safety fields from robot_sim's stats (``robot_sim_stats``) and
+    """Fill a ``run_result.RunResult``'s safety fields from robot_sim's stats (``robot_sim_stats``) and
     the bag's /diagnostics and tip/POI (``read_safety_outcome``); append the summary to its
     message. True when the supervisor acted (the runner then exits ``EXIT_SAFETY``)."""
     counters = robot_sim_stats.get('counters', {})
