@@ -374,8 +374,8 @@ class GraphRunner:
             self._failed(result, procs[name], 'failed at shutdown')
         else:
             judge_counts(result, duration)  # exit 4 when the recorder lost messages
-        stats = self.out_dir / 'stats' / 'robot_sim.json'
-        if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(stats)):
+        robot_stats = self.out_dir / 'stats' / 'robot_sim.json'
+        if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(robot_stats)):
             result.exit_code = EXIT_SAFETY
 
 
