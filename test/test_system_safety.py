@@ -1,18 +1,24 @@
-"""The safety supervisor over DDS: a diverging controller is caught in robot_sim's command path.
+"""The safety supervisor over DDS: a controller that leaves the heart is caught in robot_sim's command path.
 
-The output regulator's observer diverges on a heart sampled at 25 Hz (bags/video_rate_25hz; issue
-10: unsupervised, its tip ended 180-530 mm from the heart). One 1.5 s lockstep run of the real
-graph through ``cardiac compare``'s code (``run_compare``, report included), and from its bag
-and exit codes, read here:
+Since issue 9 the default output regulator holds on a heart sampled at 25 Hz (bags/video_rate_25hz:
+checked discrete Kalman design, engagement on data-supported frequencies). The controller that
+fails here is the regulator configured as the paper designs it (``MISBEHAVING``: modal pole
+placement, engaged from the first sample on the configured 2.146 / 12.591 rad/s, while this heart
+beats near 1.0 / 5.2 rad/s, observer decay 2 1/s): unsupervised its tip leaves the heart by 7.4 mm
+at 0.46 s (the default Kalman design with the same wrong hint stays within the envelope). One 1.5 s
+lockstep run of the real graph through ``cardiac compare``'s code (``run_compare``, report
+included), and from its bag and exit codes, read here:
 
 * the run exits 6 (``EXIT_SAFETY``) and so does compare; one event, cause ``envelope``;
 * /diagnostics is recorded (every message robot_sim published), ``tracking`` at t = 0, then
-  ``safe_state`` for the rest of the run (its commands keep failing the checks);
+  ``safe_state`` and ``latched`` for the rest of the run (its commands keep failing the checks);
 * the tip never left the envelope in force (acquisition: 6 mm, or the start distance + 1 mm, grown
-  by heart_max_speed x the latest sample's age: ``safety_envelope``) by more than 1 mm (measured
-  0.87 mm: a tip drifting away inside the grown envelope is caught when the next 25 Hz sample
-  shrinks it back; with the envelope around the sample as it was, 6.07 mm held to 0.1 mm but every
-  controller tripped on 25 Hz data), recomputed from /robot/tip and /heart/poi; after the event
+  by heart_max_speed x the latest sample's age: ``safety_envelope``) by more than 1.5 mm (measured
+  1.31 mm: the tip drifted 7.2 mm from the 0.44 s sample inside the envelope grown to 11.5 mm and
+  is caught at the next 25 Hz sample, 7.38 mm from it, at once; the grown envelope admits up to
+  heart_max_speed x the sample interval (6 mm at 25 Hz) by construction; the old diverging
+  regulator measured 0.87 mm; with the envelope around the sample as it was, 6.07 mm held to 0.1
+  mm but every controller tripped on 25 Hz data), recomputed from /robot/tip and /heart/poi; after the event
   it comes back to the heart (last 0.5 s within the 3 mm envelope);
 * no non-finite torque reached the plant and, from the event on, no applied-torque step exceeded
   max_torque_rate * dt (0.5 N m);
@@ -40,6 +46,8 @@ pytestmark = pytest.mark.ros
 WORKSPACE = Path(__file__).resolve().parents[1]
 BAG_25HZ = WORKSPACE / 'bags' / 'video_rate_25hz'
 DURATION_S = 1.5
+#: The regulator as the paper designs it, trusting a wrong frequency hint (see the module docstring).
+MISBEHAVING = {'observer_design': 'modal', 'engagement': 'initial', 'observer_decay_rate': 2.0}
 
 
 @pytest.fixture(scope='module')
@@ -51,7 +59,7 @@ def diverging(tmp_path_factory):
         controllers=('output_regulator',),
         controller='output_regulator',
         duration=DURATION_S,
-    )
+    ).with_overrides([f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()])
     code = run_compare(exp, out, report=True)
     run = json.loads((out / 'output_regulator' / 'run.json').read_text())['result']
     return code, run, out / 'output_regulator', read_run_bag(out / 'output_regulator' / 'bag')
@@ -62,7 +70,7 @@ def test_the_run_and_compare_exit_6_naming_the_cause(diverging):
     assert code == EXIT_SAFETY == 6
     assert run['exit_code'] == EXIT_SAFETY, run['message']
     assert run['safety_events'] == 1 and run['safety_causes'] == {'envelope': 1}
-    assert 'safety supervisor acted: 1 event(s) (envelope at 0.2' in run['message']
+    assert 'safety supervisor acted: 1 event(s) (envelope at 0.4' in run['message']
     stats = read_stats(run_dir / 'stats' / 'robot_sim.json')
     assert stats['counters']['safety_events'] == 1 and stats['counters']['safety_cause_envelope'] == 1
     report = (run_dir.parent / 'report.md').read_text()
@@ -98,8 +106,8 @@ def test_the_tip_stays_within_the_envelope_and_comes_back(diverging):
     latest = record.heart_t[np.searchsorted(record.heart_t, record.tip_t, side='right') - 1]
     allowed = base + 0.15 * np.minimum(record.tip_t - latest, 0.2)  # + heart_max_speed x age
     excess = d - allowed
-    assert excess.max() <= 1e-3, f'{excess.max() * 1e3:.3f} mm beyond the envelope in force'
-    assert d.max() > base  # the 25 Hz samples' age is used (measured 7.04 mm from a sample)
+    assert excess.max() <= 1.5e-3, f'{excess.max() * 1e3:.3f} mm beyond the envelope in force'
+    assert d.max() > base  # the 25 Hz samples' age is used (measured 7.38 mm from a sample)
     assert d[record.tip_t >= DURATION_S - 0.5].max() <= 0.003
     assert math.isclose(run['max_tip_poi_distance_mm'], d.max() * 1e3, rel_tol=1e-12)
 
@@ -131,7 +139,7 @@ def test_graph_equals_the_offline_loop_with_the_supervisor(diverging):
     offline = run_lockstep(
         heart.stamps_ns - heart.stamps_ns[0],
         heart.positions,
-        OutputRegulator(RegulatorParams(control_rate=1000.0), phantom),
+        OutputRegulator(RegulatorParams(control_rate=1000.0, **MISBEHAVING), phantom),
         PhantomPlant(phantom, PlantParams(control_rate=1000.0, substeps=2)),
         FrequencyEstimator(),
         LoopConfig(control_rate=1000.0, duration_s=DURATION_S),
