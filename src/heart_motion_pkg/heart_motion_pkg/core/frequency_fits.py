@@ -81,6 +81,7 @@ def _projected(
     free: tuple[bool, bool],
     jacobian: bool = True,
     sqrt_weights: np.ndarray | None = None,
+    slow: np.ndarray | None = None,
 ):
     """Residual (3L,) of the best linear fit at (w_r, w_c) and Kaufman's Jacobian (3L, n_free).
 
@@ -89,18 +90,22 @@ def _projected(
     dA/dw_k C is formed without dA: d sin(f t)/dw_k = mult_k t cos(f t), d cos(f t)/dw_k = -mult_k t sin(f t).
     Returns (None, None) if A^T A is not positive definite (coinciding harmonics). With
     ``sqrt_weights`` s (L,) every row of A (and so of dA/dw) is scaled by s: weighted least
-    squares when Y's rows are scaled by s too (the caller's job).
+    squares when Y's rows are scaled by s too (the caller's job). With ``slow`` Q (L, d), an
+    orthonormal basis of extra frequency-free columns (``slow_basis``, scaled by s too), the fit
+    holds them as well: A and dA/dw C are projected off Q (Y must already be: the caller's job),
+    which gives the residual and Jacobian of the fit with [A, Q] (Frisch-Waugh-Lovell).
     """
     A = fast_design_matrix(t, w_r, w_c, model)
     if sqrt_weights is not None:
         A = A * sqrt_weights[:, None]
-    gram = A.T @ A
+    Ap = A if slow is None else A - slow @ (slow.T @ A)
+    gram = Ap.T @ Ap
     try:
         factor = cho_factor(gram, check_finite=False)
     except np.linalg.LinAlgError:
         return None, None
-    C = cho_solve(factor, A.T @ Y, check_finite=False)
-    res = Y - A @ C
+    C = cho_solve(factor, Ap.T @ Y, check_finite=False)
+    res = Y - Ap @ C
     if not jacobian:
         return res.ravel(order='F'), None
     nf = model.n_frequencies
@@ -112,7 +117,9 @@ def _projected(
     for is_free, mult in zip(free, model.multipliers(), strict=True):
         if is_free:
             G = t[:, None] * (Co @ (mult[:, None] * Cs) - S @ (mult[:, None] * Cc))
-            G -= A @ cho_solve(factor, A.T @ G, check_finite=False)
+            if slow is not None:
+                G -= slow @ (slow.T @ G)
+            G -= Ap @ cho_solve(factor, Ap.T @ G, check_finite=False)
             cols.append(-G.ravel(order='F'))
     return res.ravel(order='F'), np.column_stack(cols)
 
@@ -125,6 +132,7 @@ def varpro_fit(
     free: tuple[bool, bool] = (True, True),
     max_iterations: int = 30,
     weights: np.ndarray | None = None,
+    slow_degree: int = 0,
 ) -> FitResult:
     """LM on the free frequencies of eq. (2) with the linear coefficients projected out.
 
@@ -134,16 +142,22 @@ def varpro_fit(
         w0: start (w_r, w_c) [rad/s]; a frequency with ``free`` False stays at its start value.
         weights: optional per-sample weights (L,) >= 0 (weighted least squares; the residual and
             standard errors are those of the weighted problem).
+        slow_degree: d > 0 adds polynomials of degree 1..d over the window to the linear part
+            (``slow_basis``): slow motion the model does not hold (breathing not yet found)
+            is fitted instead of biasing the frequencies and inflating their standard errors.
     """
     start = np.array(w0, dtype=float)
     idx = [i for i in range(2) if free[i]]
     sw = None if weights is None else np.sqrt(weights)
     Yw = Y if sw is None else Y * sw[:, None]
+    Q = slow_basis(t, slow_degree, sw) if slow_degree > 0 else None
+    if Q is not None:
+        Yw = Yw - Q @ (Q.T @ Yw)
 
     def evaluate(x):
         w = start.copy()
         w[idx] = x
-        return _projected(t, Yw, w[0], w[1], model, free, sqrt_weights=sw)
+        return _projected(t, Yw, w[0], w[1], model, free, sqrt_weights=sw, slow=Q)
 
     lm = levenberg_marquardt(
         evaluate,
@@ -160,7 +174,20 @@ def varpro_fit(
         return _failed()
     w = start.copy()
     w[idx] = lm.x
-    return _result(w, idx, lm, model, Y.shape[1])
+    return _result(w, idx, lm, model, Y.shape[1], slow_degree)
+
+
+def slow_basis(t: np.ndarray, degree: int, sqrt_weights: np.ndarray | None = None) -> np.ndarray:
+    """Orthonormal basis (L, degree) of the Legendre polynomials P_1 .. P_degree over the window
+    (t mapped onto [-1, 1]; rows scaled by ``sqrt_weights``). The constant is left out: eq. (2)'s
+    design matrix holds it. Over a window of W s, P_d oscillates at most about pi d / W rad/s:
+    slow motion, well below the cardiac band for the degrees and windows used."""
+    u = 2.0 * (t - t[0]) / max(float(t[-1] - t[0]), 1e-12) - 1.0
+    P = np.polynomial.legendre.legvander(u, degree)[:, 1:]
+    if sqrt_weights is not None:
+        P = P * sqrt_weights[:, None]
+    Q, _ = np.linalg.qr(P)
+    return Q
 
 
 def projected_cost(t: np.ndarray, Y: np.ndarray, w_r: float, w_c: float, model: HeartModelParams) -> float:
@@ -243,11 +270,14 @@ def paper_lm_fit(
     return _result(lm.x[:2], [0, 1], lm, model, n_axes)
 
 
-def _result(w: np.ndarray, idx: list[int], lm, model: HeartModelParams, n_axes: int) -> FitResult:
+def _result(
+    w: np.ndarray, idx: list[int], lm, model: HeartModelParams, n_axes: int, extra_linear: int = 0
+) -> FitResult:
     """FitResult of an LM fit over frequencies ``idx`` (plus the linear coefficients of every axis,
-    projected out or fitted): standard errors with n - (n_linear axes + free frequencies) dof."""
+    projected out or fitted, and ``extra_linear`` more per axis): standard errors with
+    n - ((n_linear + extra_linear) axes + free frequencies) dof."""
     n = lm.residual.shape[0]
-    dof = max(n - (model.n_linear * n_axes + len(idx)), 1)
+    dof = max(n - ((model.n_linear + extra_linear) * n_axes + len(idx)), 1)
     std = np.zeros(2)
     std[idx] = standard_errors(lm.jacobian, lm.cost, dof)[: len(idx)]
     return FitResult(
@@ -269,5 +299,6 @@ __all__ = [
     'linear_fit',
     'paper_lm_fit',
     'projected_cost',
+    'slow_basis',
     'varpro_fit',
 ]

@@ -57,6 +57,10 @@ TWO_PI = 2.0 * math.pi
 NYQUIST_MARGIN = 0.8
 #: A window shorter than this fraction of the wanted span counts as the span (sample spacing).
 SPAN_TOLERANCE = 0.98
+#: Degree of the polynomials (1..d, ``frequency_fits.slow_basis``) that hold the breathing in a
+#: w_c fit while breathing is neither found nor absent (before w_r is claimed, or after it was
+#: lost). Without them the breathing biases w_c and inflates its standard error past the gate.
+SLOW_DEGREE = 4
 
 
 @dataclass(frozen=True)
@@ -202,14 +206,19 @@ class VarproTracker:
     def _cardiac(
         self, data: _Window, w_c0: float, w_max: float, w_r: float | None = None
     ) -> tuple[_Window, FitResult]:
-        """w_c fit on ``heart_periods`` beats (uniform weights), w_r fixed (None: cardiac-only)."""
+        """w_c fit on ``heart_periods`` beats (uniform weights), w_r fixed (None: cardiac-only;
+        while breathing is neither found nor absent, with ``SLOW_DEGREE`` polynomials for it)."""
         win = data.last(self._window(self.params.heart_periods, w_c0))
+        slow = 0
         if w_r is None:
             model = self._full.cardiac_only.limited(0.0, w_c0, w_max)
+            slow = 0 if self.absent else SLOW_DEGREE
         else:
             model = self._full.limited(w_r, w_c0, w_max)
         start = (w_r if w_r is not None else 1.0, w_c0)
-        fit = varpro_fit(*win.centred(), start, model, (False, True), self.params.max_iterations)
+        fit = varpro_fit(
+            *win.centred(), start, model, (False, True), self.params.max_iterations, slow_degree=slow
+        )
         return win, fit
 
     # -- one cycle ----------------------------------------------------------------------------
