@@ -11,6 +11,14 @@ row per bag:
   0.3-3 rad/s within one beat), and ``regular``: the window reference over the cycles whose
   w_c window holds no beat 15 % off the window's median rate (no ectopic beat). w_c is scored from its first fitted cycle, w_r from its first
   claim; cycles without a usable value after that are counted (``gaps``), not scored;
+- ``LS floor``: what an ideal fit of a constant frequency would score against the window
+  reference on the same cycles and windows: the slope of the least-squares line through the exact
+  (unwarped) cardiac phase, the integral of the truth, over each w_c window. The window reference
+  is the phase advance over the window divided by its length; a fit of a constant frequency
+  weights the phase like a regression line instead, and the two part when the window holds a beat
+  whose length is off the others: an ectopic beat and its compensatory pause (0.15-0.6 rad/s), or
+  heart-rate variability (0.02-0.08 rad/s). Where the floor exceeds the target, the target is out
+  of reach of any once-per-cycle windowed fit on that scenario, whatever the estimator;
 - when w_r is first claimed, and for apnoea when ``absent`` is first reported after breathing
   stops (and whether any w_r is claimed later, while the truth is 0);
 - fit time per cycle (wall clock, median and p90, and process CPU time, median), OMP_NUM_THREADS=1;
@@ -97,6 +105,12 @@ def irregular_beat(stamps, w_c_truth, e, tolerance: float = 0.15) -> bool:
     return bool(rates.size and np.max(np.abs(rates / np.median(rates) - 1.0)) > tolerance)
 
 
+def ls_slope(stamps, phase, e) -> float:
+    """Slope [rad/s] of the least-squares line through ``phase`` over the w_c window of ``e``."""
+    m = (stamps >= e.stamp_ns - int(round(e.extra['window_s'] * S)) - 1) & (stamps <= e.stamp_ns)
+    return float(np.polyfit(stamps[m] * 1e-9, phase[m], 1)[0])
+
+
 def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values)))) if len(values) else math.nan
 
@@ -117,7 +131,8 @@ def score_bag(name: str, repeats: int) -> dict:
         return out
     first_c = next((i for i, e in enumerate(est) if e.w_c_status == 'fitted'), None)
     first_r = next((i for i, e in enumerate(est) if e.w_r_status == 'fitted'), None)
-    err = {'c_win': [], 'c_tb': [], 'c_reg': [], 'r_win': [], 'r_tb': []}
+    err = {'c_win': [], 'c_tb': [], 'c_reg': [], 'c_floor': [], 'r_win': [], 'r_tb': []}
+    phase = np.concatenate([[0.0], np.cumsum(0.5 * (truth[1:, 1] + truth[:-1, 1]) * np.diff(stamps) * 1e-9)])
     gaps = {'c': 0, 'r': 0}
     for i, e in enumerate(est):
         j = min(int(np.searchsorted(stamps, e.stamp_ns)), len(stamps) - 1)
@@ -126,6 +141,7 @@ def score_bag(name: str, repeats: int) -> dict:
             if math.isfinite(e.w_c):
                 err['c_win'].append(e.w_c - ref_c)
                 err['c_tb'].append(e.w_c - truth[j, 1])
+                err['c_floor'].append(ls_slope(stamps, phase, e) - ref_c)
                 if not irregular_beat(stamps, truth[:, 1], e):
                     err['c_reg'].append(e.w_c - ref_c)
             else:
@@ -174,10 +190,12 @@ def suite(repeats: int) -> int:
     print('varpro (default) from auto-initialisation; RMS after the first window [rad/s]:')
     print('  win = truth averaged over the fit window with its weights; regular = the same over cycles whose')
     print(
-        '  w_c window holds no beat 15 % off its median (no ectopic beat); t_b = instantaneous truth at t_b'
+        '  w_c window holds no beat 15 % off its median (no ectopic beat); t_b = instantaneous truth at t_b;'
     )
+    print('  LS floor = an ideal constant-frequency fit of the exact phase, same windows, against win')
     header = (
-        f'{"bag":<22} {"Hz":>5} | {"w_c win":>7} {"regular":>7} {"w_c t_b":>7} {"from":>5} | {"w_r win":>7} {"w_r t_b":>7} '
+        f'{"bag":<22} {"Hz":>5} | {"w_c win":>7} {"regular":>7} {"w_c t_b":>7} {"LS floor":>8} {"from":>5} | '
+        f'{"w_r win":>7} {"w_r t_b":>7} '
         f'{"claim":>5} {"gaps":>5} | {"ms med":>6} {"p90":>6} {"cpu":>5} | notes'
     )
     print(header)
@@ -193,7 +211,8 @@ def suite(repeats: int) -> int:
         if r['initial']:
             notes.append(f'{r["initial"]} initial')
         print(
-            f'{name:<22} {r["rate"]:5.0f} | {r["c_win"]:7.4f} {r["c_reg"]:7.4f} {r["c_tb"]:7.4f} {r["first_c"]:5.0f} | '
+            f'{name:<22} {r["rate"]:5.0f} | {r["c_win"]:7.4f} {r["c_reg"]:7.4f} {r["c_tb"]:7.4f} {r["c_floor"]:8.4f} '
+            f'{r["first_c"]:5.0f} | '
             f'{r["r_win"]:7.4f} {r["r_tb"]:7.4f} {r["first_r"]:5.0f} {r["gaps"]["c"]:>2}/{r["gaps"]["r"]:<2} | '
             f'{np.median(r["wall"]):6.2f} {np.percentile(r["wall"], 90):6.2f} {np.median(r["cpu"]):5.2f} | '
             + '; '.join(notes)
@@ -207,7 +226,7 @@ def suite(repeats: int) -> int:
     absent = [e for e in est if e.w_r_status == 'absent']
     claimed = sum(e.breathing for e in est)
     print(
-        f'{PHANTOM:<22} {r["rate"]:5.0f} | {rms(err):7.4f} {"-":>7} {"-":>7} {est[first].stamp:5.0f} | '
+        f'{PHANTOM:<22} {r["rate"]:5.0f} | {rms(err):7.4f} {"-":>7} {"-":>7} {"-":>8} {est[first].stamp:5.0f} | '
         f'{"absent":>7} {"-":>7} {"-":>5} {len(est) - first - len(err):>2}/-  | '
         f'{np.median(r["wall"]):6.2f} {np.percentile(r["wall"], 90):6.2f} {np.median(r["cpu"]):5.2f} | '
         f'w_c against the offline reference {w_ref:.4f} rad/s (harmonic sum + cardiac-only fit of all '
