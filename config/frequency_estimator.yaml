@@ -40,7 +40,7 @@ frequency_estimator:
     max_w_r_std: 0.1              # [rad/s]
     max_w_c_std: 0.05             # [rad/s]
     max_w_r_jump: 0.3             # [rad/s per cycle]
-    max_w_c_jump: 0.75            # [rad/s per cycle] (an ectopic beat moves a 3 s window's rate ~0.7)
+    max_w_c_jump: 0.5             # [rad/s per cycle]
     estimator_cycle: 1.0          # [s]
     lockstep: true
     report_fit_time: false

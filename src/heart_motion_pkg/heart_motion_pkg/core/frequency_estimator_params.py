@@ -68,10 +68,11 @@ class FrequencyEstimatorParams:
         w_r_band, w_c_band: plausible ranges [rad/s] for gating and the spectral search.
         max_w_r_std, max_w_c_std: largest accepted standard error of a fitted frequency [rad/s].
         max_w_r_jump, max_w_c_jump: largest accepted change from the last good value per cycle
-            elapsed since it [rad/s] (0.3 / 0.75). w_c: an ectopic beat (prematurity q) moves
-            the mean rate of a W s window by up to 2 pi (1 - q) / W in one cycle, 0.6-0.7 rad/s
-            for q = 0.65-0.7 and W = 3-3.3 s (the suite); at 0.5 rad/s the tachycardia fit after
-            its ectopic pair (a correct 0.59 rad/s drop) was held (w_c RMS 0.222 -> 0.155).
+            elapsed since it [rad/s] (0.3 / 0.5). w_c: an ectopic beat (prematurity q) moves the
+            mean rate of a W s window by up to 2 pi (1 - q) / W in one cycle (0.6-0.7 rad/s on the
+            suite), but the heart is back at its rate by then: at 0.75 rad/s tachycardia's w_c
+            RMS against the window mean fell 0.222 -> 0.155 rad/s while the regulator's RMS rose
+            0.364 -> 0.370 mm (the held value was nearer the heart's rate after the pair).
         cycle_s: estimator cycle [s], scales the jump gate (the node's ``estimator_cycle``).
         max_iterations: Levenberg-Marquardt iteration limit (varpro 30, paper 200).
         report_fit_time: put the fit's wall time into ``extra['fit_time_s']`` (breaks payload
@@ -197,7 +198,7 @@ class FrequencyEstimatorParams:
         high=100.0,
     )
     max_w_c_jump: float = parameter(
-        0.75,
+        0.5,
         'Largest accepted change of w_c from its last good value per elapsed cycle',
         units='rad/s',
         low=1e-6,
