@@ -12,6 +12,7 @@ import yaml
 
 from heart_motion_pkg.core.frequency_estimator import FrequencyEstimator
 from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams, preset_params
+from heart_motion_pkg.core.frequency_fits import FitModel, varpro_fit
 from heart_motion_pkg.core.heart_model import HeartModelParams, fourier_series
 from heart_motion_pkg.core.spectral_start import spectral_candidates
 from heart_motion_pkg.core.synthesizer import sample_stamps_ns, scenario_from_dict, synthesize
@@ -127,6 +128,25 @@ def test_both_modes_recover_an_exact_eq2_signal():
             e = est.estimate(n * S)
             assert e.status == 'ok', (mode, n, e)
             assert abs(e.w_r - w_r) < tol_r and abs(e.w_c - w_c) < tol_c, (mode, n, e.w_r, e.w_c)
+
+
+def test_slow_polynomials_hold_unmodelled_breathing_in_a_cardiac_only_fit():
+    """A cardiac-only fit of a heart plus breathing it does not model (3.3 s, 100 Hz, breathing
+    2.5x the heart's amplitude at 1.47 rad/s): without the slow polynomials w_c is 0.42 rad/s off
+    and its standard error (0.069) above the gate's 0.05 rad/s; with degree 4, measured 0.019 rad/s
+    off, standard error 0.0022, residual 75 um (noise 50 um) against 2.4 mm."""
+    rng = np.random.default_rng(3)
+    t = np.arange(-1.65, 1.65, 0.01)
+    w_c = 7.33
+    heart = np.sin(w_c * t)[:, None] * [1.0e-3, 1.8e-3, 1.3e-3] + np.sin(2 * w_c * t + 1.0)[:, None] * 6e-4
+    breath = np.sin(1.47 * t + 0.4)[:, None] * [1.8e-3, 4.5e-3, 2.8e-3]
+    Y = heart + breath + rng.normal(0.0, 5e-5, heart.shape)
+    model = FitModel(0, 6, 0)
+    plain = varpro_fit(t, Y, (1.0, 7.2), model, (False, True), 30)
+    slow = varpro_fit(t, Y, (1.0, 7.2), model, (False, True), 30, slow_degree=4)
+    assert abs(plain.w_c - w_c) > 0.02 or plain.w_c_std > 0.05, plain
+    assert abs(slow.w_c - w_c) < 0.03 and slow.w_c_std < 0.0035, slow
+    assert slow.residual < 0.05 * plain.residual
 
 
 @pytest.mark.parametrize(

@@ -30,11 +30,11 @@ PARAMS = FrequencyEstimatorParams()
 #: bag: (w_c bar, measured), (w_r bar, measured) [rad/s RMS, window reference]
 BARS = {
     'benchmark_heart': ((0.0065, 0.0041), (0.008, 0.0049)),
-    'human_rest': ((0.12, 0.0799), (0.075, 0.0490)),
-    'pig_ventilated': ((0.03, 0.0197), (0.003, 0.0014)),
+    'human_rest': ((0.075, 0.0495), (0.075, 0.0490)),
+    'pig_ventilated': ((0.03, 0.0198), (0.003, 0.0014)),
     'tachycardia': ((0.025, 0.0148), (0.1, 0.0653)),
-    'video_rate_25hz': ((0.05, 0.0437), (0.055, 0.0343)),
-    'apnoea': ((0.05, 0.0399), None),
+    'video_rate_25hz': ((0.05, 0.0414), (0.055, 0.0343)),
+    'apnoea': ((0.05, 0.0386), None),
 }
 
 
@@ -86,6 +86,23 @@ def test_suite_frequencies_after_the_first_window_against_the_window_truth(score
         first_r = next(i for i, e in enumerate(est) if e.w_r_status == 'fitted')
         assert len(err_r) >= 0.8 * (len(est) - first_r), name
         assert rms(err_r) <= bars_r[0], (name, rms(err_r))
+
+
+def test_w_c_is_not_held_while_breathing_is_still_unclaimed():
+    """Before w_r is claimed the w_c fit holds the breathing in slow polynomials: on human_rest
+    its first fit comes at 3 s (at 5 s when the unmodelled breathing inflated its standard error
+    past the gate) and no cycle before the claim is held (two were, 0.14-0.16 rad/s off)."""
+    rec, stamps, est = estimates_of('human_rest')
+    first_c = next(i for i, e in enumerate(est) if e.w_c_status == 'fitted')
+    first_r = next(i for i, e in enumerate(est) if e.w_r_status == 'fitted')
+    assert est[first_c].stamp <= 3.0
+    assert all(e.w_c_status == 'fitted' for e in est[first_c:first_r]), [e.w_c_status for e in est]
+    truth = rec.truth_frequencies[:, 1]
+    err = [
+        e.w_c - mean_truth(stamps, truth, e.stamp_ns, e.extra['window_s'], 0.0)[0]
+        for e in est[first_c:first_r]
+    ]
+    assert rms(err) <= 0.055, err  # measured 0.037 rad/s over 3-8 s
 
 
 def test_no_band_edge_and_no_initial_without_configured_frequencies(scored):
