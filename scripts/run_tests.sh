@@ -12,4 +12,4 @@ ruff format --check . > /dev/null || { ruff format --check . | tail -20; echo "[
 echo "[tests] mypy (cores, configured in pyproject.toml)"
 mypy || { echo "[tests] mypy found type errors in the cores" >&2; exit 1; }
 echo "[tests] pytest"
-exec python -m pytest -q -ra "$@"
+exec python -m pytest -q -ra --durations=12 "$@"  # the 12 slowest tests are listed: keep the command lean
