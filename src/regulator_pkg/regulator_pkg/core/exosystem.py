@@ -216,6 +216,37 @@ def propagate(
     return new_pos, new_vel
 
 
+def stacked_flow(omegas: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``oscillator_flow`` over ``dt`` [s] arranged for ``propagate_stacked``: (E_w, E_v, F_w, F_v),
+    each (2, N, 1), row 0 acting on the positions, row 1 on the velocities (the columns of E and F)."""
+    e11, e12, e21, e22, f11, f12, f21, f22 = oscillator_flow(omegas, dt)
+    ew, ev, fw, fv = (np.stack(pair)[:, :, None] for pair in ((e11, e21), (e12, e22), (f11, f21), (f12, f22)))
+    return ew, ev, fw, fv
+
+
+def propagate_stacked(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    flow: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    dt: float,
+    pos_input: np.ndarray | None = None,
+    vel_input: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``propagate`` with the flow over ``dt`` given (``stacked_flow(omegas, dt)``, reused while the
+    frequencies and dt stay): the positions and velocities of all oscillators in one pass per term,
+    the same arithmetic element by element, so the same numbers."""
+    ew, ev, fw, fv = flow
+    new = ew * positions[1:] + ev * velocities  # (2, N, 3): [new positions, new velocities]
+    new_pos = np.empty_like(positions)
+    if pos_input is None:
+        new_pos[0] = positions[0]
+    else:
+        new += fw * pos_input[1:] + fv * vel_input
+        new_pos[0] = positions[0] + dt * pos_input[0]
+    new_pos[1:] = new[0]
+    return new_pos, new[1]
+
+
 __all__ = [
     'ExosystemParams',
     'active_oscillators',
@@ -224,5 +255,7 @@ __all__ = [
     'observer_gain',
     'oscillator_flow',
     'propagate',
+    'propagate_stacked',
     'sampled_observer_radius',
+    'stacked_flow',
 ]

@@ -40,7 +40,7 @@ from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
-from .exosystem import propagate
+from .exosystem import propagate_stacked, stacked_flow
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
@@ -50,6 +50,8 @@ from .regulator_params import RegulatorParams
 #: Kalman design costs milliseconds, so it is redesigned every KALMAN_RAMP_UPDATE_S).
 RAMP_UPDATE_S = 0.05
 KALMAN_RAMP_UPDATE_S = 0.5
+#: At most this many memoized flows (``HarmonicObserver._flow``; cleared when the frequencies change).
+MAX_FLOWS = 16
 Count = Callable[..., None]
 #: (position, velocity, acceleration) as float triples.
 Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
@@ -84,6 +86,11 @@ class HarmonicObserver(ObserverGains):
             [[0, 1, 2], [3, 0, 1], [4, 3, 0]]
         )  # which basis row each block of ``sums_at`` takes
         self._coeff_index = (blocks[:, :, None] * n + np.arange(n)).reshape(3, 3 * n)
+        # ``_drift_first_correction``'s permutations: oscillators (velocity rows) drift first, the
+        # position rows (the constant first) likewise, and back.
+        order = np.r_[n - 1, 0 : n - 1]
+        back = np.argsort(order)
+        self._drift_first = (order, np.r_[0, 1 + order], back, np.r_[0, 1 + back])
         self._decay = (
             params.observer_initial_decay_rate
             if params.observer_settling_time > 0.0
@@ -149,7 +156,7 @@ class HarmonicObserver(ObserverGains):
                 self._initialise(stamp_ns, y, theta_meas)
                 self._count('heart_samples_used')
                 continue
-            self._reanchor(stamp_ns)
+            self._reanchor(stamp_ns, restack=False)  # every path below restacks
             self._last_sample_ns = stamp_ns
             if self._ramp_start_ns is not None:
                 self._ramp_decay(ns_to_seconds(stamp_ns - self._ramp_start_ns))
@@ -169,8 +176,9 @@ class HarmonicObserver(ObserverGains):
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
             if self._transient is not None:
-                self._advance_transient()
-            self._restack()
+                self._advance_transient()  # new gains: restacks
+            else:
+                self._restack()
             self._count('heart_samples_used')
 
     def _output_position(self) -> np.ndarray:
@@ -224,21 +232,16 @@ class HarmonicObserver(ObserverGains):
         drift) and the harmonics ride on it, so every partial sum stays near the heart. (With the
         drift last, the partial sums without it sit millimetres off and the differences of their
         Jacobians, times a 40-harmonic gain sum, fed the drift spurious corrections.)"""
-        n = self._vel.shape[0]
-        order = np.r_[n - 1, 0 : n - 1]  # oscillator indices, drift first
-        pos = np.vstack((self._pos[:1], self._pos[1:][order]))
-        g_pos = np.r_[self._g_pos[0], self._g_pos[1:][order]]
-        g_vel = self._g_vel[order]
+        order, pos_order, back, pos_back = self._drift_first
         corr_pos, corr_vel = observer_correction(
-            pos,
+            self._pos[pos_order],
             self._vel[order],
             theta_meas,
-            np.cumsum(g_pos),
-            np.concatenate(([0.0], np.cumsum(g_vel))),
+            np.cumsum(self._g_pos[pos_order]),
+            np.concatenate(([0.0], np.cumsum(self._g_vel[order]))),
             self.phantom,
         )
-        back = np.argsort(order)
-        return np.vstack((corr_pos[:1], corr_pos[1:][back])), corr_vel[back]
+        return corr_pos[pos_back], corr_vel[back]
 
     def _ramp_decay(self, elapsed: float) -> None:
         """Start-up, ``elapsed`` [s] after the ramp began: decay rate from observer_initial_decay_rate
@@ -279,16 +282,28 @@ class HarmonicObserver(ObserverGains):
         hold = self._hold_s(t_ns, anchor_ns)
         pos, vel = self._pos, self._vel
         if hold > 0.0:
-            pos, vel = propagate(pos, vel, self._omegas, hold, self._corr_pos, self._corr_vel)
+            pos, vel = propagate_stacked(pos, vel, self._flow(hold), hold, self._corr_pos, self._corr_vel)
         if dt > hold:
-            pos, vel = propagate(pos, vel, self._omegas, dt - hold)
+            pos, vel = propagate_stacked(pos, vel, self._flow(dt - hold), dt - hold)
         return pos, vel
 
-    def _reanchor(self, t_ns: int) -> None:
+    def _flow(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``exosystem.stacked_flow(omegas, dt)``, memoized per dt while the frequencies stay (the
+        re-anchoring propagates over the sensor interval: a few distinct dt per design)."""
+        flow = self._flows.get(dt)
+        if flow is None:
+            if len(self._flows) >= MAX_FLOWS:
+                self._flows.clear()
+            flow = self._flows[dt] = stacked_flow(self._omegas, dt)
+        return flow
+
+    def _reanchor(self, t_ns: int, restack: bool = True) -> None:
+        """Move the anchor to t_ns (state propagated); ``restack`` False: the caller restacks."""
         if self.anchor_ns is not None and t_ns > self.anchor_ns:
             self._pos, self._vel = self._propagated(t_ns)
             self.anchor_ns = t_ns
-            self._restack()
+            if restack:
+                self._restack()
 
     def _restack(self) -> None:
         """Cache [w_1..w_N; w_{N+1..2N} + u_w; u_v] for the closed-form sums (``sums_at``)."""

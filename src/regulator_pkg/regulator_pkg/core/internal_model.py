@@ -52,6 +52,14 @@ def _with_zero_row(rows: np.ndarray) -> np.ndarray:
     return np.vstack((np.zeros((1, 3)), rows))
 
 
+def _differences_from_zero(rows: np.ndarray) -> np.ndarray:
+    """``np.diff(rows, axis=0, prepend=0.0)`` (the same numbers) without the concatenation."""
+    out = np.empty_like(rows)
+    out[0] = rows[0]
+    np.subtract(rows[1:], rows[:-1], out=out[1:])
+    return out
+
+
 def partial_sums(positions: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cartesian partial sums Y_i = w_0 + .. + w_i and Yd_i = w_{N+1} + .. + w_{N+i} (Yd_0 = 0)."""
     return np.cumsum(positions, axis=0), _with_zero_row(np.cumsum(velocities, axis=0))
@@ -117,9 +125,10 @@ def observer_correction(
     e = tuple(float(x) for x in theta_measured - z_sum[-1])
     je = np.column_stack(jacobian_product_terms(arm, e))  # J(Z_i) e
     he = np.column_stack(hessian_product_terms(arm, e, v))  # H(Z_i)[e, V_i]
-    dy_sum = gain_pos_sums[:, None] * je
-    dyd_sum = gain_vel_sums[:, None] * je + gain_pos_sums[:, None] * he
-    return np.diff(dy_sum, axis=0, prepend=0.0), np.diff(dyd_sum, axis=0)
+    g_pos = gain_pos_sums[:, None]
+    dy_sum = g_pos * je
+    dyd_sum = gain_vel_sums[:, None] * je + g_pos * he
+    return _differences_from_zero(dy_sum), dyd_sum[1:] - dyd_sum[:-1]
 
 
 def phi(

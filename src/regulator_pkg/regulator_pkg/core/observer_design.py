@@ -33,6 +33,7 @@ design's huge gains make states of metres that cancel in the output (issue 9). `
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 import math
 
@@ -159,19 +160,31 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
     """Held-correction gain (g_pos (N+1,), g_vel (N,)) [1/s, 1/s^2 per unit error] equivalent to
     the filter gain ``ell`` (scaled state of ``sampled_exosystem``): g = F^-1 A L, so holding g e
     over one interval moves the state to A (x + L e)."""
+    return held_gain_map(omegas, interval)(ell)
+
+
+def held_gain_map(omegas: np.ndarray, interval: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``held_gain`` for fixed frequencies and interval as a function of ``ell`` alone: the
+    per-plane rotation A and F^-1 are evaluated once (``TransientKalman`` maps a new ``ell`` at
+    every sample; the same arithmetic, so the same numbers as ``held_gain``)."""
     n = omegas.shape[0]
     c, s = np.cos(omegas * interval), np.sin(omegas * interval)
-    # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
-    lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
-    aw = c * lw + s / omegas * lv
-    av = -omegas * s * lw + c * lv
+    s_over, minus_om_s = s / omegas, -omegas * s
     _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
     det = f11 * f22 - f12 * f21
-    g_pos = np.empty(n + 1)
-    g_pos[0] = ell[0] / interval
-    g_pos[1:] = (f22 * aw - f12 * av) / det
-    g_vel = (-f21 * aw + f11 * av) / det
-    return g_pos, g_vel
+
+    def gain(ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
+        lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
+        aw = c * lw + s_over * lv
+        av = minus_om_s * lw + c * lv
+        g_pos = np.empty(n + 1)
+        g_pos[0] = ell[0] / interval
+        g_pos[1:] = (f22 * aw - f12 * av) / det
+        g_vel = (-f21 * aw + f11 * av) / det
+        return g_pos, g_vel
+
+    return gain
 
 
 def kalman_gain(
@@ -222,6 +235,9 @@ class TransientKalman:
             self.p = self.p_inf + np.diag(np.maximum(p0 - np.diag(self.p_inf), 0.0))
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
+        self._held_gain = held_gain_map(omegas, interval)
+        self._diagonal = np.diag_indices_from(self.p)
+        self._leading_zeros = np.zeros(self._k)
 
     def _filter_gain(self) -> np.ndarray:
         pq = self.p @ self._q
@@ -229,17 +245,17 @@ class TransientKalman:
 
     @property
     def _full_gain(self) -> np.ndarray:
-        return np.concatenate((np.zeros(self._k), self._ell))
+        return np.concatenate((self._leading_zeros, self._ell))
 
     def gain(self) -> tuple[np.ndarray, np.ndarray]:
-        return held_gain(self.omegas, self.interval, self._full_gain)
+        return self._held_gain(self._full_gain)
 
     def advance(self) -> bool:
         ell = self._ell
         post = self.p - np.outer(ell, self._q @ self.p)
         a = self._a
         self.p = a @ post @ a.T
-        self.p[np.diag_indices_from(self.p)] += self._noise
+        self.p[self._diagonal] += self._noise
         self.p = 0.5 * (self.p + self.p.T)
         self._ell = self._filter_gain()
         return float(np.max(np.abs(self.p - self.p_inf))) <= self._tol
@@ -386,6 +402,7 @@ __all__ = [
     'check_design',
     'design_gains',
     'held_gain',
+    'held_gain_map',
     'kalman_covariance',
     'kalman_gain',
     'nyquist_mask',

@@ -62,6 +62,7 @@ class ObserverGains:
         #: True once an estimate's w_r (w_c) was used: never the configured hint
         self.w_r_from_data = self.w_c_from_data = False
         self._intervals: deque[int] = deque(maxlen=INTERVAL_WINDOW)
+        self._median_interval: float | None = None  # ``sample_interval``, until the next interval
         self._last_seen_ns: int | None = None
         self._design_interval: float | None = None
         self._mask_interval: float | None = None  # the interval the active set was built for
@@ -93,9 +94,9 @@ class ObserverGains:
     @property
     def sample_interval(self) -> float | None:
         """Median of the recent sensor intervals [s] (None before two samples)."""
-        if not self._intervals:
-            return None
-        return ns_to_seconds(int(np.median(np.fromiter(self._intervals, dtype=np.int64))))
+        if self._median_interval is None and self._intervals:
+            self._median_interval = ns_to_seconds(_median_ns(self._intervals))
+        return self._median_interval
 
     def _note_interval(self, stamp_ns: int) -> None:
         """Track the sensor interval; redesign the gain when it moved away from the designed one."""
@@ -106,6 +107,7 @@ class ObserverGains:
         if last is None:
             return
         self._intervals.append(stamp_ns - last)
+        self._median_interval = None
         if len(self._intervals) % 8:
             return
         interval = self.sample_interval
@@ -259,6 +261,7 @@ class ObserverGains:
             self._corr_vel[i] = 0.0
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
+        self._flows: dict[float, tuple[np.ndarray, ...]] = {}  # HarmonicObserver._flow's memo
         om_sq = self._omegas * self._omegas
         self._omega_powers = (om_sq, -self._omegas, -om_sq)
         self._design_gains()
@@ -362,6 +365,17 @@ class ObserverGains:
             self._set_gains(*self._steady)
         else:
             self._set_gains(*self._transient_gains())
+
+
+def _median_ns(intervals: deque[int]) -> int:
+    """int(np.median(intervals)) [ns], the same number without numpy's per-call overhead (asked
+    at every sample once the window is full): the middle one, or the mean of the two middle ones
+    in float64 as np.median takes it, truncated."""
+    ordered = sorted(intervals)
+    half = len(ordered) // 2
+    if len(ordered) % 2:
+        return int(float(ordered[half]))
+    return int((float(ordered[half - 1]) + float(ordered[half])) / 2.0)
 
 
 def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: float) -> int | None:
