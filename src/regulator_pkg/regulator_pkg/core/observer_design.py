@@ -163,7 +163,9 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
     return held_gain_map(omegas, interval)(ell)
 
 
-def held_gain_map(omegas: np.ndarray, interval: float) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def held_gain_map(
+    omegas: np.ndarray, interval: float
+) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """``held_gain`` for fixed frequencies and interval as a function of ``ell`` alone: the
     per-plane rotation A and F^-1 are evaluated once (``TransientKalman`` maps a new ``ell`` at
     every sample; the same arithmetic, so the same numbers as ``held_gain``)."""
