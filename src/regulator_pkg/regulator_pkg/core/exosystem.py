@@ -216,7 +216,11 @@ def propagate(
     return new_pos, new_vel
 
 
-def stacked_flow(omegas: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+#: ``stacked_flow``'s (E_w, E_v, F_w, F_v).
+StackedFlow = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def stacked_flow(omegas: np.ndarray, dt: float) -> StackedFlow:
     """``oscillator_flow`` over ``dt`` [s] arranged for ``propagate_stacked``: (E_w, E_v, F_w, F_v),
     each (2, N, 1), row 0 acting on the positions, row 1 on the velocities (the columns of E and F)."""
     e11, e12, e21, e22, f11, f12, f21, f22 = oscillator_flow(omegas, dt)
@@ -227,7 +231,7 @@ def stacked_flow(omegas: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray,
 def propagate_stacked(
     positions: np.ndarray,
     velocities: np.ndarray,
-    flow: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    flow: StackedFlow,
     dt: float,
     pos_input: np.ndarray | None = None,
     vel_input: np.ndarray | None = None,
@@ -249,6 +253,7 @@ def propagate_stacked(
 
 __all__ = [
     'ExosystemParams',
+    'StackedFlow',
     'active_oscillators',
     'exosystem_matrices',
     'harmonic_frequencies',

@@ -40,7 +40,7 @@ from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
-from .exosystem import propagate_stacked, stacked_flow
+from .exosystem import StackedFlow, propagate_stacked, stacked_flow
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
@@ -287,7 +287,7 @@ class HarmonicObserver(ObserverGains):
             pos, vel = propagate_stacked(pos, vel, self._flow(dt - hold), dt - hold)
         return pos, vel
 
-    def _flow(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _flow(self, dt: float) -> StackedFlow:
         """``exosystem.stacked_flow(omegas, dt)``, memoized per dt while the frequencies stay (the
         re-anchoring propagates over the sensor interval: a few distinct dt per design)."""
         flow = self._flows.get(dt)

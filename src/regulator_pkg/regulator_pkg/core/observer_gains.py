@@ -27,7 +27,7 @@ import numpy as np
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
-from .exosystem import active_oscillators, harmonic_frequencies
+from .exosystem import StackedFlow, active_oscillators, harmonic_frequencies
 from .frequency_selection import FrequencyChoice, Rejection, select_frequencies
 from .observer_design import DesignError, TransientKalman, design_gains, nyquist_mask
 from .regulator_params import RegulatorParams
@@ -261,7 +261,7 @@ class ObserverGains:
             self._corr_vel[i] = 0.0
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
-        self._flows: dict[float, tuple[np.ndarray, ...]] = {}  # HarmonicObserver._flow's memo
+        self._flows: dict[float, StackedFlow] = {}  # HarmonicObserver._flow's memo
         om_sq = self._omegas * self._omegas
         self._omega_powers = (om_sq, -self._omegas, -om_sq)
         self._design_gains()
