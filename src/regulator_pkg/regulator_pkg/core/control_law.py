@@ -96,9 +96,27 @@ class ControlLaw:
         ``reference`` = (R_1 z, R_2 z) at t_ns; ``feedforward_reference`` = (R_1 z, R_2 z, Phi(z))
         at t_ns + lead, for gamma; both blended by the soft start. Vectors are float triples (the
         per-step path: numpy's per-call overhead would dominate on three numbers)."""
-        th_c, dth_c, _ = self._soft_start(t_ns, *reference, feedforward_reference[2])
-        ff = joint_torques(*self._soft_start(t_ns + self.lead_ns, *feedforward_reference), self.phantom)
-        return np.add(ff, self._gains @ np.subtract((*theta, *dtheta), (*th_c, *dth_c)))
+        return np.array(self.torque_values(t_ns, theta, dtheta, reference, feedforward_reference))
+
+    def torque_values(
+        self,
+        t_ns: int,
+        theta: Vector3,
+        dtheta: Vector3,
+        reference: tuple[FloatTriple, FloatTriple],
+        feedforward_reference: tuple[FloatTriple, FloatTriple, FloatTriple],
+    ) -> list[float]:
+        """``torque`` as Python floats (the same numbers: the errors and the sum are the same
+        float operations, the gain product the same matrix-vector product)."""
+        (th1, th2, th3), (dth1, dth2, dth3), _ = self._soft_start(t_ns, *reference, feedforward_reference[2])
+        ff1, ff2, ff3 = joint_torques(
+            *self._soft_start(t_ns + self.lead_ns, *feedforward_reference), self.phantom
+        )
+        q1, q2, q3 = theta
+        w1, w2, w3 = dtheta
+        error = np.array((q1 - th1, q2 - th2, q3 - th3, w1 - dth1, w2 - dth2, w3 - dth3))
+        fb1, fb2, fb3 = (self._gains @ error).tolist()
+        return [ff1 + fb1, ff2 + fb2, ff3 + fb3]
 
     def _soft_start(
         self, t_ns: int, th: FloatTriple, dth: FloatTriple, ddth: FloatTriple
@@ -131,11 +149,15 @@ class ControlLaw:
 
     def clip(self, tau: np.ndarray) -> np.ndarray:
         """tau clipped at the peak limits (``saturated_steps`` counted when a joint was clipped) [N m]."""
-        values = tau.tolist()
-        clipped = [min(max(v, -lim), lim) for v, lim in zip(values, self._peak)]
+        return np.array(self.clip_values(tau.tolist()))
+
+    def clip_values(self, values: list[float]) -> list[float]:
+        """``clip`` on Python floats."""
+        (v1, v2, v3), (l1, l2, l3) = values, self._peak
+        clipped = [min(max(v1, -l1), l1), min(max(v2, -l2), l2), min(max(v3, -l3), l3)]
         if clipped != values:
             self._count('saturated_steps')
-        return np.array(clipped)
+        return clipped
 
     def hold(self, theta: np.ndarray, dtheta: np.ndarray | None) -> np.ndarray:
         """The safe command: gravity compensation plus damping K_2 dtheta at ``theta`` (zero if

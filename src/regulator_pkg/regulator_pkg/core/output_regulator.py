@@ -123,7 +123,15 @@ class OutputRegulator:
         theta = np.asarray(inputs.theta, dtype=float).reshape(3)
         dtheta = np.asarray(inputs.dtheta, dtype=float).reshape(3)
         q, dq = theta.tolist(), dtheta.tolist()
-        joints_ok = all(math.isfinite(v) for v in q + dq)
+        isfinite = math.isfinite
+        joints_ok = (
+            isfinite(q[0])
+            and isfinite(q[1])
+            and isfinite(q[2])
+            and isfinite(dq[0])
+            and isfinite(dq[1])
+            and isfinite(dq[2])
+        )
         if joints_ok:
             self._last_theta = theta.copy()
         else:
@@ -206,11 +214,23 @@ class OutputRegulator:
             reference = forward_kinematics(shift_back(*model_ff, law.lead_s)[0], self.phantom)
         else:
             reference = np.array(shift_back(*cartesian_ff, law.lead_s)[0])
-        tau = law.torque(t_ns, q, dq, joint_now, joint_ff)
-        if not all(math.isfinite(v) for v in tau.tolist() + reference.tolist()):
-            self._count('non_finite_torques', f't={t_ns} ns: control law gave non-finite torque {tau}')
+        tau = law.torque_values(t_ns, q, dq, joint_now, joint_ff)
+        tau1, tau2, tau3 = tau
+        r1, r2, r3 = reference.tolist()
+        isfinite = math.isfinite
+        if not (
+            isfinite(tau1)
+            and isfinite(tau2)
+            and isfinite(tau3)
+            and isfinite(r1)
+            and isfinite(r2)
+            and isfinite(r3)
+        ):
+            self._count(
+                'non_finite_torques', f't={t_ns} ns: control law gave non-finite torque {np.array(tau)}'
+            )
             return self._safe(theta, dtheta, None)
-        return ControlOutput(tau=law.clip(tau), reference=reference)
+        return ControlOutput(tau=np.array(law.clip_values(tau)), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
     def _engage(self, t_ns: int, why: str) -> None:
