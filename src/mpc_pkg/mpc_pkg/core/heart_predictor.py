@@ -50,6 +50,8 @@ HOLD_SHORT_BUFFER = 'hold_short_buffer'
 HOLD_NO_PERIOD = 'hold_no_period'
 NO_SAMPLES = 'no_samples'
 PREDICTION_STATUSES = (PREVIOUS_CYCLE, HOLD_SHORT_BUFFER, HOLD_NO_PERIOD, NO_SAMPLES)
+#: ``_interp`` keeps the smoothed samples and slopes this many samples past its queries' window.
+WINDOW_PAD = 16
 
 
 @dataclass(frozen=True)
@@ -122,6 +124,9 @@ class PreviousCyclePredictor:
         self.period_s: float | None = None
         self._width_memo: tuple[tuple[int, int], int] = ((-1, -1), 1)  # ((start, end), w)
         self._kernel = np.zeros(0)  # the moving average's kernel, reversed (a view)
+        self._generation = 0  # bumped when the buffer's samples move in memory (``_append``)
+        #: ``_interp``'s window: ((generation, w), first, end (buffer indices), t, smoothed y, slopes)
+        self._window_memo: tuple | None = None
         self.counters = {
             'heart_samples_non_finite': 0,
             'heart_samples_non_monotonic': 0,
@@ -163,6 +168,7 @@ class PreviousCyclePredictor:
                 self._t[:n] = self._t[self._start : self._end].copy()
                 self._y[:n] = self._y[self._start : self._end].copy()
             self._start, self._end = 0, n
+            self._generation += 1
         self._t[self._end] = t
         self._y[self._end] = y
         self._end += 1
@@ -220,16 +226,48 @@ class PreviousCyclePredictor:
     # -- prediction -------------------------------------------------------------------------
     def _interp(self, t_query: np.ndarray, smooth: bool = False) -> np.ndarray:
         """Cubic Hermite interpolant (module docstring) of the buffer at ``t_query``, optionally of
-        its centred moving average; only the samples around the queries are touched."""
+        its centred moving average; only the samples around the queries are touched.
+
+        The smoothed samples and their slopes are kept (``_window_memo``) for a window reaching
+        WINDOW_PAD samples past the queries' (the step's queries move on by one control period):
+        a moving average and an interior central difference depend on their neighbours only, so
+        they are the same numbers in the wider window, and the queries use interior slopes only
+        (or the same buffer-edge ones: the memo is not used where the window meets an edge)."""
         t = self._t[self._start : self._end]
-        y = self._y[self._start : self._end]
         n = t.size
         w = self.smoothing_width() if smooth else 1
         half = w // 2
         i0 = max(int(np.searchsorted(t, t_query.min(), side='right')) - 1, 0)
         i1 = min(int(np.searchsorted(t, t_query.max(), side='left')), n - 1)
-        lo, hi = max(i0 - half - 1, 0), min(i1 + half + 2, n)
-        t, y = t[lo:hi], y[lo:hi]
+        lo, hi = i0 - half - 1, i1 + half + 2
+        if smooth and lo >= 0 and hi <= n and hi - lo - (w - 1) >= 3:  # away from the buffer's ends
+            start = self._start
+            memo = self._window_memo
+            if (
+                memo is None
+                or memo[0] != (self._generation, w)
+                or not (memo[1] <= start + lo and start + hi <= memo[2])
+            ):
+                wide_hi = min(hi + WINDOW_PAD, n)
+                t_w, y_w = self._window(lo, wide_hi, w)
+                memo = (
+                    (self._generation, w),
+                    start + lo,
+                    start + wide_hi,
+                    t_w,
+                    y_w,
+                    hermite_slopes(t_w, y_w),
+                )
+                self._window_memo = memo
+            return hermite_values(memo[3], memo[4], memo[5], t_query)
+        t_w, y_w = self._window(max(lo, 0), min(hi, n), w)
+        return cubic_hermite(t_w, y_w, t_query)
+
+    def _window(self, lo: int, hi: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+        """Buffer samples lo:hi (relative to the oldest kept), their centred moving average over w
+        samples when w > 1 and the window holds w (the times trimmed to match)."""
+        t = self._t[self._start + lo : self._start + hi]
+        y = self._y[self._start + lo : self._start + hi]
         if w > 1 and hi - lo >= w:
             if self._kernel.size != w:  # np.full(w, 1.0 / w), reversed as np.convolve reverses it
                 self._kernel = np.full(w, 1.0 / w)[::-1]
@@ -237,9 +275,9 @@ class PreviousCyclePredictor:
             smoothed = np.empty((y.shape[0] - w + 1, 3))
             for i in range(3):  # = np.convolve(y[:, i], np.full(w, 1 / w), mode='valid'), its own kernel call
                 smoothed[:, i] = _moving_average(y[:, i], kernel)
-            y = smoothed
-            t = t[half : t.size - half]
-        return cubic_hermite(t, y, t_query)
+            half = w // 2
+            return t[half : t.size - half], smoothed
+        return t, y
 
     def offset(self) -> np.ndarray:
         """delta [m]: mean one-period difference of the latest m samples (zero without correction)."""
@@ -282,13 +320,23 @@ def cubic_hermite(t: np.ndarray, y: np.ndarray, t_query: np.ndarray) -> np.ndarr
     """Cubic Hermite interpolant of samples ``y`` (n, d) at strictly increasing ``t`` (n,) [s],
     slopes by central differences (one-sided at the ends), evaluated at ``t_query`` (m,) and held
     constant outside [t_0, t_n-1] as ``np.interp`` does. Fewer than 3 samples: linear."""
-    n = t.size
-    if n < 3:
+    if t.size < 3:
         return np.column_stack([np.interp(t_query, t, y[:, i]) for i in range(y.shape[1])])
+    return hermite_values(t, y, hermite_slopes(t, y), t_query)
+
+
+def hermite_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``cubic_hermite``'s slopes (n, d): central differences, one-sided at the ends (n >= 3)."""
     slope = np.empty_like(y)
     slope[1:-1] = (y[2:] - y[:-2]) / (t[2:] - t[:-2])[:, None]
     slope[0] = (y[1] - y[0]) / (t[1] - t[0])
     slope[-1] = (y[-1] - y[-2]) / (t[-1] - t[-2])
+    return slope
+
+
+def hermite_values(t: np.ndarray, y: np.ndarray, slope: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """``cubic_hermite`` at ``t_query`` from the samples and their ``hermite_slopes`` (n >= 3)."""
+    n = t.size
     tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
     i = np.minimum(np.maximum(np.searchsorted(t, tq, side='right') - 1, 0), n - 2)
     j = i + 1
