@@ -14,6 +14,8 @@ blend that hands it over to the model.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from robot_sim_pkg.core.kinematics import joint_motion
@@ -63,56 +65,80 @@ class HoldFollower:
         self.phantom = phantom
         self.slope_rate = slope_rate
         self.max_acceleration = max_acceleration
-        self._slope: np.ndarray | None = None
-        self._w = np.zeros(3)
-        self._v = np.zeros(3)
-        self._a = np.zeros(3)
-        self._y = np.zeros(3)
+        # The state as float triples (three numbers: numpy's per-call overhead would dominate).
+        self._slope: FloatTriple | None = None
+        self._w: FloatTriple = (0.0, 0.0, 0.0)
+        self._v: FloatTriple = (0.0, 0.0, 0.0)
+        self._acc: FloatTriple = (0.0, 0.0, 0.0)
+        self._y: FloatTriple = (0.0, 0.0, 0.0)
         self._anchor_ns: int | None = None
         self._hold_ns = 0
         #: how well the follower predicted each sample (``PredictionScore``)
         self.score = PredictionScore(SCORE_TIME_CONSTANT)
 
+    @property
+    def _a(self) -> np.ndarray:
+        """The held acceleration [m/s^2] as an array."""
+        return np.array(self._acc)
+
     def feed(self, stamp_ns: int, y: np.ndarray, hold_ns: int) -> None:
         """One usable sample (finite, in the workspace) at ``stamp_ns``; its correction is held at
         most ``hold_ns`` (the observer's hold)."""
-        y = np.asarray(y, dtype=float)
-        if self._anchor_ns is None:
-            self._w = y.copy()
-        else:
+        y1, y2, y3 = np.asarray(y, dtype=float).tolist()
+        if self._anchor_ns is not None:
+            # The same operations element by element as on arrays (w'' = d^2 (y - w) + 2 d (slope - w')).
             interval = ns_to_seconds(stamp_ns - self._anchor_ns)
             self._w, self._v, _ = self._motion(stamp_ns)
-            self.score.add(stamp_ns, float(np.linalg.norm(y - self._w)))
+            (w1, w2, w3), (v1, v2, v3) = self._w, self._v
+            miss = np.array((y1 - w1, y2 - w2, y3 - w3))
+            self.score.add(stamp_ns, math.sqrt(miss.dot(miss)))  # = np.linalg.norm
             rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
-            slope = (y - self._y) / interval  # the measured velocity (feedforward: no lag on ramps)
+            p1, p2, p3 = self._y
+            # the measured velocity (feedforward: no lag on ramps)
+            s1, s2, s3 = (y1 - p1) / interval, (y2 - p2) / interval, (y3 - p3) / interval
             if self.slope_rate > 0.0 and self._slope is not None:
                 # its noise is the sample noise / interval: low-passed over 1 / slope_rate [s]
-                slope = self._slope + min(self.slope_rate * interval, 1.0) * (slope - self._slope)
-            self._slope = slope
-            self._a = rate * rate * (y - self._w) + 2.0 * rate * (slope - self._v)
-            if self.max_acceleration > 0.0:
-                self._a = np.clip(self._a, -self.max_acceleration, self.max_acceleration)
-        self._y = y
+                f = min(self.slope_rate * interval, 1.0)
+                o1, o2, o3 = self._slope
+                s1, s2, s3 = o1 + f * (s1 - o1), o2 + f * (s2 - o2), o3 + f * (s3 - o3)
+            self._slope = (s1, s2, s3)
+            rate_sq, two_rate = rate * rate, 2.0 * rate
+            a1 = rate_sq * (y1 - w1) + two_rate * (s1 - v1)
+            a2 = rate_sq * (y2 - w2) + two_rate * (s2 - v2)
+            a3 = rate_sq * (y3 - w3) + two_rate * (s3 - v3)
+            limit = self.max_acceleration
+            if limit > 0.0:  # = np.clip
+                a1, a2, a3 = (
+                    min(max(a1, -limit), limit),
+                    min(max(a2, -limit), limit),
+                    min(max(a3, -limit), limit),
+                )
+            self._acc = (a1, a2, a3)
+        else:
+            self._w = (y1, y2, y3)
+        self._y = (y1, y2, y3)
         self._anchor_ns = stamp_ns
         self._hold_ns = hold_ns
 
-    def _motion(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _motion(self, t_ns: int) -> Motion:
         assert self._anchor_ns is not None, 'HoldFollower before its first sample'
         dt = ns_to_seconds(max(t_ns - self._anchor_ns, 0))
         held = min(dt, ns_to_seconds(self._hold_ns))
-        velocity = self._v + self._a * held
-        position = self._w + self._v * held + 0.5 * self._a * held * held + velocity * (dt - held)
-        return position, velocity, (self._a if dt < held or dt == 0.0 else np.zeros(3))
+        (w1, w2, w3), (v1, v2, v3), acc = self._w, self._v, self._acc
+        a1, a2, a3 = acc
+        u1, u2, u3 = v1 + a1 * held, v2 + a2 * held, v3 + a3 * held
+        coast = dt - held
+        position = (
+            w1 + v1 * held + 0.5 * a1 * held * held + u1 * coast,
+            w2 + v2 * held + 0.5 * a2 * held * held + u2 * coast,
+            w3 + v3 * held + 0.5 * a3 * held * held + u3 * coast,
+        )
+        return position, (u1, u2, u3), (acc if dt < held or dt == 0.0 else (0.0, 0.0, 0.0))
 
     def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion]:
         """((theta, dtheta, ddtheta), (y, dy/dt, d2y/dt2)) of the followed point at t_ns; raises
         ``KinematicsError`` outside the workspace."""
-        position, velocity, acceleration = self._motion(t_ns)
-        cartesian = (
-            tuple(position.tolist()),
-            tuple(velocity.tolist()),
-            tuple(acceleration.tolist()),
-        )
+        cartesian = self._motion(t_ns)
         return joint_motion(*cartesian, self.phantom), cartesian
 
 

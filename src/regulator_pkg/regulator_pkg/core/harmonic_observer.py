@@ -162,7 +162,8 @@ class HarmonicObserver(ObserverGains):
                 self._ramp_decay(ns_to_seconds(stamp_ns - self._ramp_start_ns))
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
-                miss = float(np.linalg.norm(self._output_position() - y))
+                miss_vector = self._output_position() - y
+                miss = math.sqrt(miss_vector.dot(miss_vector))  # = np.linalg.norm
             except (KinematicsError, np.linalg.LinAlgError) as exc:
                 self._count(
                     'internal_model_failures',
@@ -218,15 +219,31 @@ class HarmonicObserver(ObserverGains):
         """G (p^-1(y_s) - R_1 z) of eq. (43), G = g_0 (x) I_3, in the state's coordinates
         (exact model: mapped to w by d rho^-1 / dz at the current z)."""
         if self._exact:
+            assert self._gain_sums is not None  # set with every exact-model gain
+            gain_pos_sums, gain_vel_sums = self._gain_sums
             if self.params.has_drift:
-                return self._drift_first_correction(theta_meas)
+                return self._drift_first_correction(theta_meas, gain_pos_sums, gain_vel_sums)
             return observer_correction(
-                self._pos, self._vel, theta_meas, self._g_pos_sums, self._g_vel_sums, self.phantom
+                self._pos, self._vel, theta_meas, gain_pos_sums, gain_vel_sums, self.phantom
             )
         e_theta = theta_meas - self._pos.sum(axis=0)
         return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
 
-    def _drift_first_correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _correction_gain_sums(
+        self, g_pos: np.ndarray, g_vel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The exact model's partial sums of the gains (``observer_correction``'s arguments; with the
+        drift, in ``_drift_first_correction``'s order), once per new gain; None when linearised."""
+        if not self._exact:
+            return None
+        if self.params.has_drift:
+            order, pos_order, _, _ = self._drift_first
+            g_pos, g_vel = g_pos[pos_order], g_vel[order]
+        return np.cumsum(g_pos), np.concatenate(([0.0], np.cumsum(g_vel)))
+
+    def _drift_first_correction(
+        self, theta_meas: np.ndarray, gain_pos_sums: np.ndarray, gain_vel_sums: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The exact model's correction with the drift oscillator (stored last) taken as the first
         oscillator: the partial sums of eq. (35) then start at the slowly moving POI (constant +
         drift) and the harmonics ride on it, so every partial sum stays near the heart. (With the
@@ -234,12 +251,7 @@ class HarmonicObserver(ObserverGains):
         Jacobians, times a 40-harmonic gain sum, fed the drift spurious corrections.)"""
         order, pos_order, back, pos_back = self._drift_first
         corr_pos, corr_vel = observer_correction(
-            self._pos[pos_order],
-            self._vel[order],
-            theta_meas,
-            np.cumsum(self._g_pos[pos_order]),
-            np.concatenate(([0.0], np.cumsum(self._g_vel[order]))),
-            self.phantom,
+            self._pos[pos_order], self._vel[order], theta_meas, gain_pos_sums, gain_vel_sums, self.phantom
         )
         return corr_pos[pos_back], corr_vel[back]
 

@@ -49,6 +49,8 @@ class ObserverGains:
     _count: Callable[..., None]
     _reanchor: Callable[[int], None]
     _restack: Callable[[], None]
+    _correction_gain_sums: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray] | None]
+    _gain_sums: tuple[np.ndarray, np.ndarray] | None
     _pos: np.ndarray
     _vel: np.ndarray
     _corr_pos: np.ndarray
@@ -75,6 +77,8 @@ class ObserverGains:
         self._g_pos, self._g_vel = np.zeros(n + 1), np.zeros(n)
         self._designed_active = np.zeros(n, dtype=bool)
         self._transient: TransientKalman | None = None
+        #: (``_active``, its indices) for ``_transient_gains`` (asked at every sample)
+        self._active_index: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros(0, dtype=np.intp))
         self._set_frequencies(self._choice)
 
     @property
@@ -311,8 +315,7 @@ class ObserverGains:
 
     def _set_gains(self, g_pos: np.ndarray, g_vel: np.ndarray) -> None:
         self._g_pos, self._g_vel = g_pos, g_vel
-        self._g_pos_sums = np.cumsum(g_pos)
-        self._g_vel_sums = np.concatenate(([0.0], np.cumsum(g_vel)))
+        self._gain_sums = self._correction_gain_sums(g_pos, g_vel)
         self._restack()
 
     # -- Kalman start ---------------------------------------------------------------------
@@ -351,7 +354,10 @@ class ObserverGains:
 
     def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
         assert self._transient is not None
-        idx = np.flatnonzero(self._active)
+        active, idx = self._active_index
+        if active is not self._active:  # ``_active`` is replaced, never changed in place
+            idx = np.flatnonzero(self._active)
+            self._active_index = (self._active, idx)
         gp, gv = self._transient.gain()
         g_pos, g_vel = np.zeros(self._active.size + 1), np.zeros(self._active.size)
         g_pos[0], g_pos[1 + idx], g_vel[idx] = gp[0], gp[1:], gv

@@ -143,7 +143,7 @@ _ARRAY_MATH = SimpleNamespace(
     atan2=np.arctan2,
     sqrt=np.sqrt,
     asin=np.arcsin,
-    first=lambda bad: int(np.argmax(bad)) if np.any(bad) else None,
+    first=lambda bad: int(np.argmax(bad)) if bad.any() else None,  # (the method: no dispatch)
     pick=lambda value, i: value[i],
 )
 
@@ -305,7 +305,7 @@ def inverse_kinematics_rows(
     Raises:
         KinematicsError: a row is non-finite, outside the workspace or near a singularity.
     """
-    if not np.all(np.isfinite(position)):
+    if not np.isfinite(position).all():
         raise KinematicsError(f'inverse_kinematics: non-finite position(s) {position!r}')
     x, y, z = _columns(position)
     terms = _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _ARRAY_MATH)
