@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -125,7 +126,30 @@ def kalman_covariance(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(P, L): the a-priori steady-state covariance (DARE) and filter gain in the scaled state of
     ``sampled_exosystem``, measurement noise variance 1. Raises ``DesignError`` if the Riccati
-    equation has no stabilising solution (e.g. coinciding or aliased oscillators)."""
+    equation has no stabilising solution (e.g. coinciding or aliased oscillators).
+
+    Memoized on the arguments (a design solves it for the gain, its Kalman start again for P;
+    copies are returned)."""
+    p, gain = _kalman_covariance_memo(
+        np.asarray(omegas, dtype=float).tobytes(), interval, decay_rate, exponent, drift_bandwidth
+    )
+    return p.copy(), gain.copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _kalman_covariance_memo(
+    omegas_bytes: bytes, interval: float, decay_rate: float, exponent: float, drift_bandwidth: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    return _kalman_covariance(np.frombuffer(omegas_bytes), interval, decay_rate, exponent, drift_bandwidth)
+
+
+def _kalman_covariance(
+    omegas: np.ndarray,
+    interval: float,
+    decay_rate: float,
+    exponent: float,
+    drift_bandwidth: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
     if not (math.isfinite(decay_rate) and decay_rate > 0.0):
         raise DesignError(f'observer decay_rate must be positive [1/s], got {decay_rate!r}')
     if not (math.isfinite(interval) and interval > 0.0):
