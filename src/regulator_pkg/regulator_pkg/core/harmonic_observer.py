@@ -319,7 +319,12 @@ class HarmonicObserver(ObserverGains):
 
     def _restack(self) -> None:
         """Cache [w_1..w_N; w_{N+1..2N} + u_w; u_v] for the closed-form sums (``sums_at``)."""
-        self._stacked = np.vstack((self._pos[1:], self._vel + self._corr_pos[1:], self._corr_vel))
+        n = self._vel.shape[0]
+        stacked = np.empty((3 * n, 3))  # = np.vstack of the three, without its wrapper's cost
+        stacked[:n] = self._pos[1:]
+        np.add(self._vel, self._corr_pos[1:], out=stacked[n : 2 * n])
+        stacked[2 * n :] = self._corr_vel
+        self._stacked = stacked
 
     # -- output ---------------------------------------------------------------------------
     def sums_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -343,8 +348,9 @@ class HarmonicObserver(ObserverGains):
         # The first sample sets the anchor; the owner asks for output only once ``started``.
         assert anchor_ns is not None, 'observer output before the first heart sample'
         dt = ns_to_seconds(t_ns - anchor_ns)
-        c = np.cos(om * dt)
-        s = np.sin(om * dt)
+        angle = om * dt
+        c = np.cos(angle)
+        s = np.sin(angle)
         om_sq, minus_om, minus_om_sq = self._omega_powers
         basis = np.concatenate((c, s / om, (1.0 - c) / om_sq, minus_om * s, minus_om_sq * c))
         coeff = basis[self._coeff_index]  # rows [c, s/Om, (1-c)/Om^2], [-Om s, c, s/Om], [-Om^2 c, -Om s, c]

@@ -52,6 +52,16 @@ def _with_zero_row(rows: np.ndarray) -> np.ndarray:
     return np.vstack((np.zeros((1, 3)), rows))
 
 
+def _columns_stacked(columns: tuple) -> np.ndarray:
+    """``np.column_stack`` of three (n,) arrays, into a preallocated (n, 3)."""
+    c0, c1, c2 = columns
+    out = np.empty((c0.shape[0], 3))
+    out[:, 0] = c0
+    out[:, 1] = c1
+    out[:, 2] = c2
+    return out
+
+
 def _differences_from_zero(rows: np.ndarray) -> np.ndarray:
     """``np.diff(rows, axis=0, prepend=0.0)`` (the same numbers) without the concatenation."""
     out = np.empty_like(rows)
@@ -117,14 +127,16 @@ def observer_correction(
 
     Raises ``KinematicsError`` if a partial sum of w is outside the workspace.
     """
-    y_sum = np.cumsum(positions, axis=0)
-    yd_sum = _with_zero_row(np.cumsum(velocities, axis=0))
+    # (cumsum's method and preallocated stacks: the same numbers without the wrappers' cost)
+    y_sum = positions.cumsum(axis=0)
+    yd_sum = np.zeros((velocities.shape[0] + 1, 3))
+    velocities.cumsum(axis=0, out=yd_sum[1:])
     z_sum = inverse_kinematics_rows(y_sum, params)
     arm = arm_terms_rows(z_sum, params)  # evaluated once for the three products below
     v = jacobian_solve_terms(arm, (yd_sum[:, 0], yd_sum[:, 1], yd_sum[:, 2]))  # V_i = J(Z_i)^-1 Yd_i
-    e = tuple(float(x) for x in theta_measured - z_sum[-1])
-    je = np.column_stack(jacobian_product_terms(arm, e))  # J(Z_i) e
-    he = np.column_stack(hessian_product_terms(arm, e, v))  # H(Z_i)[e, V_i]
+    e = (theta_measured - z_sum[-1]).tolist()
+    je = _columns_stacked(jacobian_product_terms(arm, e))  # J(Z_i) e
+    he = _columns_stacked(hessian_product_terms(arm, e, v))  # H(Z_i)[e, V_i]
     g_pos = gain_pos_sums[:, None]
     dy_sum = g_pos * je
     dyd_sum = gain_vel_sums[:, None] * je + g_pos * he

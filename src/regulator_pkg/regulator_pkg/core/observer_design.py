@@ -278,13 +278,13 @@ class TransientKalman:
 
     def advance(self) -> bool:
         ell = self._ell
-        post = self.p - np.outer(ell, self._q @ self.p)
+        post = self.p - ell[:, None] * (self._q @ self.p)[None, :]  # = np.outer, without its wrapper
         a = self._a
-        self.p = a @ post @ a.T
-        self.p[self._diagonal] += self._noise
-        self.p = 0.5 * (self.p + self.p.T)
+        p = a @ post @ a.T
+        p[self._diagonal] += self._noise
+        self.p = 0.5 * (p + p.T)
         self._ell = self._filter_gain()
-        return float(np.max(np.abs(self.p - self.p_inf))) <= self._tol
+        return float(np.abs(self.p - self.p_inf).max()) <= self._tol
 
 
 def check_design(

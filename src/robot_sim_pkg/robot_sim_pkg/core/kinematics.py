@@ -308,8 +308,12 @@ def inverse_kinematics_rows(
     if not np.isfinite(position).all():
         raise KinematicsError(f'inverse_kinematics: non-finite position(s) {position!r}')
     x, y, z = _columns(position)
-    terms = _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _ARRAY_MATH)
-    return np.column_stack(terms)
+    t1, t2, t3 = _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _ARRAY_MATH)
+    out = np.empty((t1.shape[0], 3))  # = np.column_stack, without its wrapper's cost
+    out[:, 0] = t1
+    out[:, 1] = t2
+    out[:, 2] = t3
+    return out
 
 
 __all__ = [
