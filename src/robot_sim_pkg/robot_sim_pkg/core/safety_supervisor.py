@@ -151,6 +151,8 @@ class SafetySupervisor:
         self._hold: tuple[float, ...] | None = None
         self._events: list[SafetyEvent] = []
         self._distance = math.nan  # this step's tip-to-POI distance [m] (SupervisedCommand.distance)
+        #: (newest valid POI sample, ``_poi_velocity``) for that sample (asked every step)
+        self._poi_velocity_memo: tuple[tuple, tuple[float, float, float]] | None = None
 
     # -- inputs ---------------------------------------------------------------------------
     def add_poi(self, stamp_ns: int, position, arrival_ns: int | None = None) -> None:
@@ -384,12 +386,19 @@ class SafetySupervisor:
         recent = self._poi.recent
         if len(recent) < 2:
             return 0.0, 0.0, 0.0
-        t1, x1, y1, z1 = recent[-1]
+        newest = recent[-1]
+        memo = self._poi_velocity_memo  # samples are only appended: the same newest, the same answer
+        if memo is not None and memo[0] is newest:
+            return memo[1]
+        t1, x1, y1, z1 = newest
+        velocity = 0.0, 0.0, 0.0
         for t0, x0, y0, z0 in reversed(recent):
             if t1 - t0 >= 30_000_000:
                 h = (t1 - t0) * 1e-9
-                return (x1 - x0) / h, (y1 - y0) / h, (z1 - z0) / h
-        return 0.0, 0.0, 0.0
+                velocity = (x1 - x0) / h, (y1 - y0) / h, (z1 - z0) / h
+                break
+        self._poi_velocity_memo = (newest, velocity)
+        return velocity
 
     def _safe_torque(self, q, w, arm, tip, poi, fresh) -> tuple[float, ...]:
         p = self.params

@@ -18,6 +18,7 @@ whatever samples and estimates have arrived by then.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 
@@ -138,11 +139,23 @@ class ControllerInputSync:
         self._estimates[n] = estimate
         return True
 
-    def add_joint_state(self, stamp_ns: int, theta: np.ndarray, dtheta: np.ndarray) -> bool:
-        """Queue the measured joint state of one control step."""
-        q = np.asarray(theta, dtype=float).reshape(3)
-        dq = np.asarray(dtheta, dtype=float).reshape(3)
-        if not all(map(_isfinite, q.tolist() + dq.tolist())):
+    def add_joint_state(
+        self,
+        stamp_ns: int,
+        theta: np.ndarray,
+        dtheta: np.ndarray,
+        values: Sequence[float] | None = None,
+    ) -> bool:
+        """Queue the measured joint state of one control step. ``values``: the six numbers of
+        ``theta`` and ``dtheta`` as Python floats when the caller has them (then ``theta`` and
+        ``dtheta`` must be (3,) float arrays: the lockstep loop's path, no conversions)."""
+        if values is None:
+            q = np.asarray(theta, dtype=float).reshape(3)
+            dq = np.asarray(dtheta, dtype=float).reshape(3)
+            values = q.tolist() + dq.tolist()
+        else:
+            q, dq = theta, dtheta
+        if not all(map(_isfinite, values)):
             self.counters.non_finite_joint_states += 1
             return False
         if self._last_joint_ns is not None and stamp_ns <= self._last_joint_ns:
@@ -230,9 +243,9 @@ class ControllerInputSync:
         if self._strict:
             if not self._heart_complete(t_ns):
                 return None
-            if any(n not in self._estimates for n in due):
+            if due and any(n not in self._estimates for n in due):
                 return None
-            indices = list(due)
+            indices: Sequence[int] = due  # a range (usually empty: no estimate due this step)
         else:
             indices = sorted(n for n in self._estimates if n >= self._next_estimate_index)
         self._joint_states.popleft()
@@ -246,7 +259,7 @@ class ControllerInputSync:
             if stamps
             else _EMPTY_HEART
         )
-        estimates = tuple(self._estimates.pop(n) for n in indices)
+        estimates = tuple(self._estimates.pop(n) for n in indices) if indices else ()
         if indices:
             self._next_estimate_index = indices[-1] + 1
         return StepInputs(

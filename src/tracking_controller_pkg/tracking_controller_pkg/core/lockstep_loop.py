@@ -224,7 +224,7 @@ def run_lockstep(
             dtheta = np.array(dtheta, dtype=float)
             x = tuple(theta.tolist() + dtheta.tolist())
         states.append(x)
-        add_joint_state(t_k, theta, dtheta)
+        add_joint_state(t_k, theta, dtheta, x)  # x: the same numbers as floats
         # Boundaries due at t_k: n <= last_boundary with boundary_ns(n) <= t_k - latency, i.e.
         # n <= min(schedule.due_index(t_k), last_boundary), without the search every step.
         while next_boundary <= last_boundary and next_boundary_ns <= t_k - latency_ns:
