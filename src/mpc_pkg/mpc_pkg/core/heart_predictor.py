@@ -125,7 +125,7 @@ class PreviousCyclePredictor:
         self._width_memo: tuple[tuple[int, int], int] = ((-1, -1), 1)  # ((start, end), w)
         self._kernel = np.zeros(0)  # the moving average's kernel, reversed (a view)
         self._generation = 0  # bumped when the buffer's samples move in memory (``_append``)
-        #: ``_interp``'s window: ((generation, w), first, end (buffer indices), t, smoothed y, slopes)
+        #: ``_interp``'s window: ((generation, w), first, end (buffer indices), its HermiteIntervals)
         self._window_memo: tuple | None = None
         self.counters = {
             'heart_samples_non_finite': 0,
@@ -237,8 +237,8 @@ class PreviousCyclePredictor:
         n = t.size
         w = self.smoothing_width() if smooth else 1
         half = w // 2
-        i0 = max(int(np.searchsorted(t, t_query.min(), side='right')) - 1, 0)
-        i1 = min(int(np.searchsorted(t, t_query.max(), side='left')), n - 1)
+        i0 = max(int(t.searchsorted(t_query.min(), side='right')) - 1, 0)
+        i1 = min(int(t.searchsorted(t_query.max(), side='left')), n - 1)
         lo, hi = i0 - half - 1, i1 + half + 2
         if smooth and lo >= 0 and hi <= n and hi - lo - (w - 1) >= 3:  # away from the buffer's ends
             start = self._start
@@ -250,16 +250,9 @@ class PreviousCyclePredictor:
             ):
                 wide_hi = min(hi + WINDOW_PAD, n)
                 t_w, y_w = self._window(lo, wide_hi, w)
-                memo = (
-                    (self._generation, w),
-                    start + lo,
-                    start + wide_hi,
-                    t_w,
-                    y_w,
-                    hermite_slopes(t_w, y_w),
-                )
+                memo = ((self._generation, w), start + lo, start + wide_hi, HermiteIntervals(t_w, y_w))
                 self._window_memo = memo
-            return hermite_values(memo[3], memo[4], memo[5], t_query)
+            return memo[3](t_query)
         t_w, y_w = self._window(max(lo, 0), min(hi, n), w)
         return cubic_hermite(t_w, y_w, t_query)
 
@@ -338,7 +331,7 @@ def hermite_values(t: np.ndarray, y: np.ndarray, slope: np.ndarray, t_query: np.
     """``cubic_hermite`` at ``t_query`` from the samples and their ``hermite_slopes`` (n >= 3)."""
     n = t.size
     tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
-    i = np.minimum(np.maximum(np.searchsorted(t, tq, side='right') - 1, 0), n - 2)
+    i = np.minimum(np.maximum(t.searchsorted(tq, side='right') - 1, 0), n - 2)
     j = i + 1
     t_i = t[i]
     h_flat = t[j] - t_i
@@ -353,6 +346,40 @@ def hermite_values(t: np.ndarray, y: np.ndarray, slope: np.ndarray, t_query: np.
         + (-2 * s3 + three_s2) * y[j]
         + (s3 - s2) * h * slope[j]
     )
+
+
+class HermiteIntervals:
+    """``cubic_hermite`` of fixed samples (n >= 3) as a function of the queries, with each interval's
+    start, width and end values and slopes laid out side by side (one gather per query instead of
+    five; the same numbers: the same differences, the same products in the same order)."""
+
+    def __init__(self, t: np.ndarray, y: np.ndarray) -> None:
+        slope = hermite_slopes(t, y)
+        self.t = t
+        self.starts = t[:-1]
+        self.widths = t[1:] - t[:-1]  # = t[j] - t[i], j = i + 1
+        d = y.shape[1]
+        self._d = d
+        self.ends = np.hstack((y[:-1], slope[:-1], y[1:], slope[1:]))  # (n - 1, 4 d)
+
+    def __call__(self, t_query: np.ndarray) -> np.ndarray:
+        t, d = self.t, self._d
+        tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
+        i = np.minimum(np.maximum(t.searchsorted(tq, side='right') - 1, 0), t.size - 2)
+        t_i = self.starts[i]
+        h_flat = self.widths[i]
+        h = h_flat[:, None]
+        s = ((tq - t_i) / h_flat)[:, None]
+        s2 = s * s
+        s3 = s2 * s  # = s * s * s (evaluated left to right)
+        three_s2 = 3 * s2
+        ends = self.ends[i]
+        return (
+            (2 * s3 - three_s2 + 1) * ends[:, :d]
+            + (s3 - 2 * s2 + s) * h * ends[:, d : 2 * d]
+            + (-2 * s3 + three_s2) * ends[:, 2 * d : 3 * d]
+            + (s3 - s2) * h * ends[:, 3 * d :]
+        )
 
 
 try:  # np.convolve's own kernel call (np.convolve(a, v) is correlate(a, v[::-1])), without its
