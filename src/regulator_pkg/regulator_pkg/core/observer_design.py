@@ -198,6 +198,7 @@ def held_gain_map(
     s_over, minus_om_s = s / omegas, -omegas * s
     _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
     det = f11 * f22 - f12 * f21
+    minus_f21 = -f21
 
     def gain(ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
@@ -207,7 +208,7 @@ def held_gain_map(
         g_pos = np.empty(n + 1)
         g_pos[0] = ell[0] / interval
         g_pos[1:] = (f22 * aw - f12 * av) / det
-        g_vel = (-f21 * aw + f11 * av) / det
+        g_vel = (minus_f21 * aw + f11 * av) / det
         return g_pos, g_vel
 
     return gain
@@ -262,7 +263,6 @@ class TransientKalman:
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
         self._held_gain = held_gain_map(omegas, interval)
-        self._diagonal = np.diag_indices_from(self.p)
         self._leading_zeros = np.zeros(self._k)
 
     def _filter_gain(self) -> np.ndarray:
@@ -281,7 +281,7 @@ class TransientKalman:
         post = self.p - ell[:, None] * (self._q @ self.p)[None, :]  # = np.outer, without its wrapper
         a = self._a
         p = a @ post @ a.T
-        p[self._diagonal] += self._noise
+        p.reshape(-1)[:: p.shape[0] + 1] += self._noise  # its diagonal (a view: p is a fresh product)
         self.p = 0.5 * (p + p.T)
         self._ell = self._filter_gain()
         return float(np.abs(self.p - self.p_inf).max()) <= self._tol

@@ -359,6 +359,8 @@ class ObserverGains:
             idx = np.flatnonzero(self._active)
             self._active_index = (self._active, idx)
         gp, gv = self._transient.gain()
+        if idx.size == self._active.size:  # every oscillator active: the gains as they are
+            return gp, gv
         g_pos, g_vel = np.zeros(self._active.size + 1), np.zeros(self._active.size)
         g_pos[0], g_pos[1 + idx], g_vel[idx] = gp[0], gp[1:], gv
         return g_pos, g_vel
