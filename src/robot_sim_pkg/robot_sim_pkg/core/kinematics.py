@@ -65,7 +65,8 @@ class ArmTerms(NamedTuple, Generic[_Terms]):
 
 def _arm_terms(s1, c1, s2, c2, s3, c3, params: PhantomParams) -> ArmTerms:
     l1, l2 = params.l1, params.l2
-    return ArmTerms(s1, c1, l1 * c2 + l2 * s3, -l1 * s2, l2 * c3, l1 * c2, l2 * s3)
+    y2, y3 = l1 * c2, l2 * s3
+    return ArmTerms(s1, c1, y2 + y3, -l1 * s2, l2 * c3, y2, y3)  # r = l1 c2 + l2 s3
 
 
 def arm_terms(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms[float]:
