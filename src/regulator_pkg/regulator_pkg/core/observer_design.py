@@ -33,7 +33,6 @@ design's huge gains make states of metres that cancel in the output (issue 9). `
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 import functools
 import math
@@ -184,34 +183,36 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
     """Held-correction gain (g_pos (N+1,), g_vel (N,)) [1/s, 1/s^2 per unit error] equivalent to
     the filter gain ``ell`` (scaled state of ``sampled_exosystem``): g = F^-1 A L, so holding g e
     over one interval moves the state to A (x + L e)."""
-    return held_gain_map(omegas, interval)(ell)
+    return HeldGainMap(omegas, interval)(ell)
 
 
-def held_gain_map(
-    omegas: np.ndarray, interval: float
-) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+class HeldGainMap:
     """``held_gain`` for fixed frequencies and interval as a function of ``ell`` alone: the
     per-plane rotation A and F^-1 are evaluated once (``TransientKalman`` maps a new ``ell`` at
     every sample; the same arithmetic, so the same numbers as ``held_gain``)."""
-    n = omegas.shape[0]
-    c, s = np.cos(omegas * interval), np.sin(omegas * interval)
-    s_over, minus_om_s = s / omegas, -omegas * s
-    _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
-    det = f11 * f22 - f12 * f21
-    minus_f21 = -f21
 
-    def gain(ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def __init__(self, omegas: np.ndarray, interval: float) -> None:
+        self.omegas, self.interval = omegas, interval
+        self._n = omegas.shape[0]
+        c, s = np.cos(omegas * interval), np.sin(omegas * interval)
+        self._c, self._s_over, self._minus_om_s = c, s / omegas, -omegas * s
+        _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
+        self._f = (f11, f12, -f21, f22)
+        self._det = f11 * f22 - f12 * f21
+
+    def __call__(self, ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, omegas, c = self._n, self.omegas, self._c
+        f11, f12, minus_f21, f22 = self._f
+        det = self._det
         # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
         lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
-        aw = c * lw + s_over * lv
-        av = minus_om_s * lw + c * lv
+        aw = c * lw + self._s_over * lv
+        av = self._minus_om_s * lw + c * lv
         g_pos = np.empty(n + 1)
-        g_pos[0] = ell[0] / interval
+        g_pos[0] = ell[0] / self.interval
         g_pos[1:] = (f22 * aw - f12 * av) / det
         g_vel = (minus_f21 * aw + f11 * av) / det
         return g_pos, g_vel
-
-    return gain
 
 
 def kalman_gain(
@@ -262,7 +263,7 @@ class TransientKalman:
             self.p = self.p_inf + np.diag(np.maximum(p0 - np.diag(self.p_inf), 0.0))
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
-        self._held_gain = held_gain_map(omegas, interval)
+        self._held_gain = HeldGainMap(omegas, interval)
         self._leading_zeros = np.zeros(self._k)
 
     def _filter_gain(self) -> np.ndarray:
@@ -424,11 +425,11 @@ __all__ = [
     'DesignCheck',
     'DesignError',
     'GainDesign',
+    'HeldGainMap',
     'TransientKalman',
     'check_design',
     'design_gains',
     'held_gain',
-    'held_gain_map',
     'kalman_covariance',
     'kalman_gain',
     'nyquist_mask',
