@@ -34,6 +34,7 @@ design's huge gains make states of metres that cancel in the output (issue 9). `
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -124,7 +125,30 @@ def kalman_covariance(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(P, L): the a-priori steady-state covariance (DARE) and filter gain in the scaled state of
     ``sampled_exosystem``, measurement noise variance 1. Raises ``DesignError`` if the Riccati
-    equation has no stabilising solution (e.g. coinciding or aliased oscillators)."""
+    equation has no stabilising solution (e.g. coinciding or aliased oscillators).
+
+    Memoized on the arguments (a design solves it for the gain, its Kalman start again for P;
+    copies are returned)."""
+    p, gain = _kalman_covariance_memo(
+        np.asarray(omegas, dtype=float).tobytes(), interval, decay_rate, exponent, drift_bandwidth
+    )
+    return p.copy(), gain.copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _kalman_covariance_memo(
+    omegas_bytes: bytes, interval: float, decay_rate: float, exponent: float, drift_bandwidth: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    return _kalman_covariance(np.frombuffer(omegas_bytes), interval, decay_rate, exponent, drift_bandwidth)
+
+
+def _kalman_covariance(
+    omegas: np.ndarray,
+    interval: float,
+    decay_rate: float,
+    exponent: float,
+    drift_bandwidth: float | None,
+) -> tuple[np.ndarray, np.ndarray]:
     if not (math.isfinite(decay_rate) and decay_rate > 0.0):
         raise DesignError(f'observer decay_rate must be positive [1/s], got {decay_rate!r}')
     if not (math.isfinite(interval) and interval > 0.0):
@@ -159,19 +183,36 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
     """Held-correction gain (g_pos (N+1,), g_vel (N,)) [1/s, 1/s^2 per unit error] equivalent to
     the filter gain ``ell`` (scaled state of ``sampled_exosystem``): g = F^-1 A L, so holding g e
     over one interval moves the state to A (x + L e)."""
-    n = omegas.shape[0]
-    c, s = np.cos(omegas * interval), np.sin(omegas * interval)
-    # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
-    lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
-    aw = c * lw + s / omegas * lv
-    av = -omegas * s * lw + c * lv
-    _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
-    det = f11 * f22 - f12 * f21
-    g_pos = np.empty(n + 1)
-    g_pos[0] = ell[0] / interval
-    g_pos[1:] = (f22 * aw - f12 * av) / det
-    g_vel = (-f21 * aw + f11 * av) / det
-    return g_pos, g_vel
+    return HeldGainMap(omegas, interval)(ell)
+
+
+class HeldGainMap:
+    """``held_gain`` for fixed frequencies and interval as a function of ``ell`` alone: the
+    per-plane rotation A and F^-1 are evaluated once (``TransientKalman`` maps a new ``ell`` at
+    every sample; the same arithmetic, so the same numbers as ``held_gain``)."""
+
+    def __init__(self, omegas: np.ndarray, interval: float) -> None:
+        self.omegas, self.interval = omegas, interval
+        self._n = omegas.shape[0]
+        c, s = np.cos(omegas * interval), np.sin(omegas * interval)
+        self._c, self._s_over, self._minus_om_s = c, s / omegas, -omegas * s
+        _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
+        self._f = (f11, f12, -f21, f22)
+        self._det = f11 * f22 - f12 * f21
+
+    def __call__(self, ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, omegas, c = self._n, self.omegas, self._c
+        f11, f12, minus_f21, f22 = self._f
+        det = self._det
+        # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
+        lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
+        aw = c * lw + self._s_over * lv
+        av = self._minus_om_s * lw + c * lv
+        g_pos = np.empty(n + 1)
+        g_pos[0] = ell[0] / self.interval
+        g_pos[1:] = (f22 * aw - f12 * av) / det
+        g_vel = (minus_f21 * aw + f11 * av) / det
+        return g_pos, g_vel
 
 
 def kalman_gain(
@@ -222,6 +263,8 @@ class TransientKalman:
             self.p = self.p_inf + np.diag(np.maximum(p0 - np.diag(self.p_inf), 0.0))
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
+        self._held_gain = HeldGainMap(omegas, interval)
+        self._leading_zeros = np.zeros(self._k)
 
     def _filter_gain(self) -> np.ndarray:
         pq = self.p @ self._q
@@ -229,20 +272,20 @@ class TransientKalman:
 
     @property
     def _full_gain(self) -> np.ndarray:
-        return np.concatenate((np.zeros(self._k), self._ell))
+        return np.concatenate((self._leading_zeros, self._ell))
 
     def gain(self) -> tuple[np.ndarray, np.ndarray]:
-        return held_gain(self.omegas, self.interval, self._full_gain)
+        return self._held_gain(self._full_gain)
 
     def advance(self) -> bool:
         ell = self._ell
-        post = self.p - np.outer(ell, self._q @ self.p)
+        post = self.p - ell[:, None] * (self._q @ self.p)[None, :]  # = np.outer, without its wrapper
         a = self._a
-        self.p = a @ post @ a.T
-        self.p[np.diag_indices_from(self.p)] += self._noise
-        self.p = 0.5 * (self.p + self.p.T)
+        p = a @ post @ a.T
+        p.reshape(-1)[:: p.shape[0] + 1] += self._noise  # its diagonal (a view: p is a fresh product)
+        self.p = 0.5 * (p + p.T)
         self._ell = self._filter_gain()
-        return float(np.max(np.abs(self.p - self.p_inf))) <= self._tol
+        return float(np.abs(self.p - self.p_inf).max()) <= self._tol
 
 
 def check_design(
@@ -382,6 +425,7 @@ __all__ = [
     'DesignCheck',
     'DesignError',
     'GainDesign',
+    'HeldGainMap',
     'TransientKalman',
     'check_design',
     'design_gains',

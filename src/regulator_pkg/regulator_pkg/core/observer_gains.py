@@ -27,7 +27,7 @@ import numpy as np
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
-from .exosystem import active_oscillators, harmonic_frequencies
+from .exosystem import StackedFlow, active_oscillators, harmonic_frequencies
 from .frequency_selection import FrequencyChoice, Rejection, select_frequencies
 from .observer_design import DesignError, TransientKalman, design_gains, nyquist_mask
 from .regulator_params import RegulatorParams
@@ -49,6 +49,8 @@ class ObserverGains:
     _count: Callable[..., None]
     _reanchor: Callable[[int], None]
     _restack: Callable[[], None]
+    _correction_gain_sums: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray] | None]
+    _gain_sums: tuple[np.ndarray, np.ndarray] | None
     _pos: np.ndarray
     _vel: np.ndarray
     _corr_pos: np.ndarray
@@ -62,6 +64,7 @@ class ObserverGains:
         #: True once an estimate's w_r (w_c) was used: never the configured hint
         self.w_r_from_data = self.w_c_from_data = False
         self._intervals: deque[int] = deque(maxlen=INTERVAL_WINDOW)
+        self._median_interval: float | None = None  # ``sample_interval``, until the next interval
         self._last_seen_ns: int | None = None
         self._design_interval: float | None = None
         self._mask_interval: float | None = None  # the interval the active set was built for
@@ -74,6 +77,8 @@ class ObserverGains:
         self._g_pos, self._g_vel = np.zeros(n + 1), np.zeros(n)
         self._designed_active = np.zeros(n, dtype=bool)
         self._transient: TransientKalman | None = None
+        #: (``_active``, its indices) for ``_transient_gains`` (asked at every sample)
+        self._active_index: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros(0, dtype=np.intp))
         self._set_frequencies(self._choice)
 
     @property
@@ -93,9 +98,9 @@ class ObserverGains:
     @property
     def sample_interval(self) -> float | None:
         """Median of the recent sensor intervals [s] (None before two samples)."""
-        if not self._intervals:
-            return None
-        return ns_to_seconds(int(np.median(np.fromiter(self._intervals, dtype=np.int64))))
+        if self._median_interval is None and self._intervals:
+            self._median_interval = ns_to_seconds(_median_ns(self._intervals))
+        return self._median_interval
 
     def _note_interval(self, stamp_ns: int) -> None:
         """Track the sensor interval; redesign the gain when it moved away from the designed one."""
@@ -106,6 +111,7 @@ class ObserverGains:
         if last is None:
             return
         self._intervals.append(stamp_ns - last)
+        self._median_interval = None
         if len(self._intervals) % 8:
             return
         interval = self.sample_interval
@@ -259,6 +265,7 @@ class ObserverGains:
             self._corr_vel[i] = 0.0
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
+        self._flows: dict[float, StackedFlow] = {}  # HarmonicObserver._flow's memo
         om_sq = self._omegas * self._omegas
         self._omega_powers = (om_sq, -self._omegas, -om_sq)
         self._design_gains()
@@ -308,8 +315,7 @@ class ObserverGains:
 
     def _set_gains(self, g_pos: np.ndarray, g_vel: np.ndarray) -> None:
         self._g_pos, self._g_vel = g_pos, g_vel
-        self._g_pos_sums = np.cumsum(g_pos)
-        self._g_vel_sums = np.concatenate(([0.0], np.cumsum(g_vel)))
+        self._gain_sums = self._correction_gain_sums(g_pos, g_vel)
         self._restack()
 
     # -- Kalman start ---------------------------------------------------------------------
@@ -348,8 +354,13 @@ class ObserverGains:
 
     def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
         assert self._transient is not None
-        idx = np.flatnonzero(self._active)
+        active, idx = self._active_index
+        if active is not self._active:  # ``_active`` is replaced, never changed in place
+            idx = np.flatnonzero(self._active)
+            self._active_index = (self._active, idx)
         gp, gv = self._transient.gain()
+        if idx.size == self._active.size:  # every oscillator active: the gains as they are
+            return gp, gv
         g_pos, g_vel = np.zeros(self._active.size + 1), np.zeros(self._active.size)
         g_pos[0], g_pos[1 + idx], g_vel[idx] = gp[0], gp[1:], gv
         return g_pos, g_vel
@@ -362,6 +373,17 @@ class ObserverGains:
             self._set_gains(*self._steady)
         else:
             self._set_gains(*self._transient_gains())
+
+
+def _median_ns(intervals: deque[int]) -> int:
+    """int(np.median(intervals)) [ns], the same number without numpy's per-call overhead (asked
+    at every sample once the window is full): the middle one, or the mean of the two middle ones
+    in float64 as np.median takes it, truncated."""
+    ordered = sorted(intervals)
+    half = len(ordered) // 2
+    if len(ordered) % 2:
+        return int(float(ordered[half]))
+    return int((float(ordered[half - 1]) + float(ordered[half])) / 2.0)
 
 
 def _partner(omegas: np.ndarray, active: np.ndarray, i: int | np.integer, sep: float) -> int | None:

@@ -65,7 +65,8 @@ class ArmTerms(NamedTuple, Generic[_Terms]):
 
 def _arm_terms(s1, c1, s2, c2, s3, c3, params: PhantomParams) -> ArmTerms:
     l1, l2 = params.l1, params.l2
-    return ArmTerms(s1, c1, l1 * c2 + l2 * s3, -l1 * s2, l2 * c3, l1 * c2, l2 * s3)
+    y2, y3 = l1 * c2, l2 * s3
+    return ArmTerms(s1, c1, y2 + y3, -l1 * s2, l2 * c3, y2, y3)  # r = l1 c2 + l2 s3
 
 
 def arm_terms(theta: Vector3, params: PhantomParams = DEFAULT_PARAMS) -> ArmTerms[float]:
@@ -143,7 +144,7 @@ _ARRAY_MATH = SimpleNamespace(
     atan2=np.arctan2,
     sqrt=np.sqrt,
     asin=np.arcsin,
-    first=lambda bad: int(np.argmax(bad)) if np.any(bad) else None,
+    first=lambda bad: int(np.argmax(bad)) if bad.any() else None,  # (the method: no dispatch)
     pick=lambda value, i: value[i],
 )
 
@@ -305,11 +306,15 @@ def inverse_kinematics_rows(
     Raises:
         KinematicsError: a row is non-finite, outside the workspace or near a singularity.
     """
-    if not np.all(np.isfinite(position)):
+    if not np.isfinite(position).all():
         raise KinematicsError(f'inverse_kinematics: non-finite position(s) {position!r}')
     x, y, z = _columns(position)
-    terms = _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _ARRAY_MATH)
-    return np.column_stack(terms)
+    t1, t2, t3 = _inverse_kinematics_terms(x, y, z, position, params, singularity_margin, _ARRAY_MATH)
+    out = np.empty((t1.shape[0], 3))  # = np.column_stack, without its wrapper's cost
+    out[:, 0] = t1
+    out[:, 1] = t2
+    out[:, 2] = t3
+    return out
 
 
 __all__ = [
