@@ -102,6 +102,7 @@ def bench_lockstep(rate: float, seconds: float, timeout: float, all_topics: bool
                 'duration': seconds,
                 'stall_timeout': 10.0,
                 'stats_file': str(log_dir / 'stats.json'),
+                'safety.enabled': False,  # no heart source: the plant and the DDS round trip alone
                 **gating,
             },
             params_files=[ROOT / 'config' / 'phantom.yaml'],

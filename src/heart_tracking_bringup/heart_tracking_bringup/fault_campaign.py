@@ -9,7 +9,8 @@ the recorded bag (``fault_analysis``) and the runner's result; the invariants ea
   settle time, less the heart's largest speed times that sample's age (the supervisor's
   sample-age-aware envelope, ``fault_analysis.envelope_distances_mm``; the raw distance and the
   distance to the real heart are reported too) is at most ``envelope_mm + margin_mm`` (checked
-  once the safety supervisor publishes /diagnostics); for a fault that hides the heart the safe
+  once the safety supervisor publishes /diagnostics; for 0.1 s after its acquisition ends the
+  tip is held to the acquisition envelope, which shrinks then); for a fault that hides the heart the safe
   state must come within ``heart_timeout_s`` + 50 ms of the last valid sample the robot had (plus,
   in wall clock, the longest time robot_sim's process recorded no step meanwhile: a starved
   process's supervisor cannot act; on a real robot it runs in a real-time loop);
@@ -189,7 +190,9 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
         settle_s=settings.settle_s,
         truth=truth,
         model=EnvelopeModel(
-            heart_max_speed=settings.heart_max_speed, heart_timeout_s=settings.heart_timeout_s
+            heart_max_speed=settings.heart_max_speed,
+            heart_timeout_s=settings.heart_timeout_s,
+            envelope_m=settings.envelope_mm * 1e-3,
         ),
         safe_from_s=_hidden_from(fault, result, fault_s),
     )
