@@ -132,6 +132,10 @@ def _start_robot_sim(ros_processes, tmp_path, **params):
     stats = tmp_path / 'robot_sim_stats.json'
     params.setdefault('stats_file', str(stats))
     params.setdefault('safety.enabled', False)  # no heart source here: the plant alone
+    # The commander reads /clock and /robot/tip too: wait for its match on each, or the first
+    # step's message on a late-matched topic is lost on a loaded machine (seen: /clock from step 1).
+    params.setdefault('min_clock_subscribers', 1)
+    params.setdefault('min_tip_subscribers', 1)
     proc = ros_processes.start_node(
         'robot_sim_pkg',
         'robot_sim',
