@@ -45,6 +45,8 @@ from .exosystem import observer_gain, oscillator_flow
 #: Every error mode of a usable design decays at least this fast [1/s] (an unobservable pair --
 #: coinciding oscillators -- sits on the unit circle and fails).
 MIN_DECAY_RATE = 0.01
+#: largest relative residual of the noise gain's Lyapunov solution (``check_design``)
+LYAPUNOV_TOLERANCE = 1e-6
 #: A failed design is retried with the decay rate halved this many times before the constant alone.
 DESIGN_ATTEMPTS = 4
 
@@ -331,8 +333,26 @@ def check_design(
         sigma = solve_discrete_lyapunov(error_map, np.outer(fg, fg))
     except (LinAlgError, ValueError) as exc:
         raise DesignError(f'noise gain not computable: {exc}') from None
+    # An ill-conditioned map (a modal gain of 1e10: 35 harmonics at 6 1/s) can make the solver
+    # return a covariance that does not solve the equation, even an indefinite one (seen: trace < 0,
+    # read as noise gain 0): such a design is not checked, so it fails.
+    q = np.outer(fg, fg)
+    residual = float(np.linalg.norm(error_map @ sigma @ error_map.T - sigma + q))
+    size = float(np.linalg.norm(q) + np.linalg.norm(sigma))
     positions = n + 1 if estimate_constant else n
-    noise_gain = math.sqrt(max(float(np.trace(sigma[:positions, :positions])), 0.0))
+    diagonal = np.diag(sigma)
+    variance = float(np.sum(diagonal[:positions]))
+    negative = float(-diagonal.min()) if diagonal.size else 0.0
+    if not (
+        math.isfinite(residual)
+        and residual <= LYAPUNOV_TOLERANCE * size
+        and negative <= LYAPUNOV_TOLERANCE * size
+    ):
+        raise DesignError(
+            f'noise gain not computable: the Lyapunov solution is inaccurate (residual {residual:.3g} '
+            f'of {size:.3g}, smallest error variance {-negative:.3g})'
+        )
+    noise_gain = math.sqrt(max(variance, 0.0))
     if not (math.isfinite(noise_gain) and noise_gain <= max_noise_gain):
         raise DesignError(f'observer noise gain {noise_gain:.4g} exceeds the bound {max_noise_gain:g}')
     return DesignCheck(radius, noise_gain)
