@@ -39,6 +39,7 @@ from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
+from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
 from .exosystem import propagate
 from .internal_model import observer_correction
@@ -55,7 +56,7 @@ Count = Callable[..., None]
 Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
 
 
-class HarmonicObserver(ObserverGains):
+class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
     """The observer state, its gains and the internal model's output at any time after the first sample.
 
     Args:
@@ -95,6 +96,7 @@ class HarmonicObserver(ObserverGains):
         self._ramp_length_s = params.observer_settling_time
         self._ramp_next_update_s = 0.0
         self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
+        self._init_adaptive()
         self._init_gains(n)
         self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
         #: how well the observer predicted each sample (the owner's confirmation of the hint)
@@ -168,6 +170,8 @@ class HarmonicObserver(ObserverGains):
                 continue
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
+            if self._colour is not None:
+                self._adapt(stamp_ns, y)
             if self._transient is not None:
                 self._advance_transient()
             self._restack()

@@ -27,6 +27,7 @@ import numpy as np
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
+from .adaptive_bandwidth import DesignArgs
 from .exosystem import active_oscillators, harmonic_frequencies
 from .frequency_selection import FrequencyChoice, Rejection, select_frequencies
 from .observer_design import DesignError, TransientKalman, design_gains, nyquist_mask
@@ -56,6 +57,9 @@ class ObserverGains:
     _decay: float
     _hold_ns: int
     _start_ramp: Callable[[int, float, float], None]
+    _colour: object | None
+    _kalman_start: type[TransientKalman]
+    _note_design: Callable[[DesignArgs], None]
 
     def _init_gains(self, n: int) -> None:
         """Gain-side state for N = ``n`` oscillators; designs the first gain (configured hint)."""
@@ -299,6 +303,8 @@ class ObserverGains:
             # reference), but at most 1.5 intervals (or max_correction_interval) in a dropout.
             self._hold_ns = seconds_to_ns(max(1.5 * interval, p.max_correction_interval))
             self._start_transient(interval, design.decay_rate)
+            if self._colour is not None:
+                self._note_design(self._design_args_for(interval, design.decay_rate))
         self._designed_active = self._active.copy()
         self._steady = (design.g_pos, design.g_vel)
         if self._transient is not None:
@@ -337,7 +343,7 @@ class ObserverGains:
         drift = self._drift_bandwidth()
         if drift is not None:
             drift = drift * decay / self._decay if self._active[-1] else None
-        self._transient = TransientKalman(
+        self._transient = self._kalman_start(
             self._omegas_raw[idx],
             interval,
             decay,
@@ -345,6 +351,14 @@ class ObserverGains:
             self.params.observer_frequency_exponent,
             drift_bandwidth=drift,
         )
+
+    def _design_args_for(self, interval: float, decay: float) -> DesignArgs:
+        """What ``_start_transient`` designs for: active frequencies, interval, decay, exponent, drift."""
+        drift = self._drift_bandwidth()
+        if drift is not None:
+            drift = drift * decay / self._decay if self._active[-1] else None
+        omegas = self._omegas_raw[np.flatnonzero(self._active)]
+        return omegas, interval, decay, self.params.observer_frequency_exponent, drift
 
     def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
         assert self._transient is not None

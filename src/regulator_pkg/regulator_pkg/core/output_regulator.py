@@ -61,6 +61,7 @@ COUNTER_NAMES = (
     'observer_resets',
     'disengagements',
     'hint_confirmations',
+    'adaptive_bandwidth_episodes',
 )
 
 

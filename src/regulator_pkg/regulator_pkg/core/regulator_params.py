@@ -103,6 +103,12 @@ class RegulatorParams:
             gain starts from this prior variance of their states (in units of the measurement
             noise variance) and follows the Riccati recursion down to the steady state
             (``observer_design.TransientKalman``): a fast, optimal start.
+        adaptive_bandwidth_max, adaptive_bandwidth_ratio, adaptive_time_constant,
+            adaptive_relax_time: Kalman only (``adaptive_bandwidth``): while the observer's
+            one-sample misses are correlated from sample to sample (motion the model does not
+            follow), its process noise is raised by s^2, s = sqrt(correlated / white power /
+            adaptive_bandwidth_ratio) within [1, adaptive_bandwidth_max] (checked), powers averaged
+            over adaptive_time_constant [s], s relaxing over adaptive_relax_time [s]. 1 = off.
         max_innovation: a sample this far [m] from the observer's estimate (or an observer state
             outside the workspace, which no correction can bring back) restarts the observer from
             the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
@@ -248,6 +254,25 @@ class RegulatorParams:
         low=1.0,
         high=1e3,
     )
+    adaptive_bandwidth_max: float = parameter(
+        1.0,
+        'Kalman: the process noise rises up to this factor squared while the innovations are '
+        'correlated (adaptive bandwidth; 1 = off)',
+        low=1.0,
+        high=10.0,
+    )
+    adaptive_bandwidth_ratio: float = parameter(
+        1.0,
+        'Adaptive bandwidth: the factor is sqrt(correlated / white innovation power / this)',
+        low=1e-3,
+        high=1e3,
+    )
+    adaptive_time_constant: float = parameter(
+        0.05, 'Adaptive bandwidth: averaging time of the innovation powers', units='s', low=1e-3, high=10.0
+    )
+    adaptive_relax_time: float = parameter(
+        0.3, 'Adaptive bandwidth: time constant of the return toward the design', units='s', low=1e-3, high=60.0
+    )
     max_innovation: float = parameter(
         0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
     )
@@ -322,6 +347,10 @@ class RegulatorParams:
             'drift_breathing_decay_rate',
             'drift_acquisition_decay_rate',
             'drift_frequency',
+            'adaptive_bandwidth_max',
+            'adaptive_bandwidth_ratio',
+            'adaptive_time_constant',
+            'adaptive_relax_time',
         )
         for name in positive:
             value = float(getattr(self, name))
