@@ -126,8 +126,9 @@ class AdaptiveBandwidth:
         return TransientKalman if self._colour is None else AdaptiveKalman
 
     def _note_design(self, args: DesignArgs) -> None:
-        """A new steady Kalman design (what an episode from the steady state starts from)."""
-        self._design_args = args
+        """A new steady Kalman design (what an episode from the steady state starts from); none
+        for a sensor slower than adaptive_min_rate."""
+        self._design_args = args if args[1] * self.params.adaptive_min_rate <= 1.0 else None
         self._scale_limit = None
 
     def _adapt(self, stamp_ns: int, y: np.ndarray) -> None:

@@ -103,8 +103,9 @@ class RegulatorParams:
             gain starts from this prior variance of their states (in units of the measurement
             noise variance) and follows the Riccati recursion down to the steady state
             (``observer_design.TransientKalman``): a fast, optimal start.
-        adaptive_bandwidth_max, adaptive_bandwidth_ratio, adaptive_time_constant,
-            adaptive_relax_time: Kalman only (``adaptive_bandwidth``): while the observer's
+        adaptive_bandwidth_max, adaptive_bandwidth_ratio, adaptive_min_rate, adaptive_time_constant,
+            adaptive_relax_time: Kalman only (``adaptive_bandwidth``), sensors at adaptive_min_rate
+            [Hz] or faster (at 25-60 Hz it cost accuracy and a supervisor event): while the observer's
             one-sample misses are correlated from sample to sample (motion the model does not
             follow), its process noise is raised by s^2, s = sqrt(correlated / white power /
             adaptive_bandwidth_ratio) within [1, adaptive_bandwidth_max] (checked), powers averaged
@@ -267,6 +268,13 @@ class RegulatorParams:
         low=1e-3,
         high=1e3,
     )
+    adaptive_min_rate: float = parameter(
+        80.0,
+        'Adaptive bandwidth: only with a sensor at least this fast (slower ones keep the design)',
+        units='Hz',
+        low=1.0,
+        high=1e4,
+    )
     adaptive_time_constant: float = parameter(
         0.05, 'Adaptive bandwidth: averaging time of the innovation powers', units='s', low=1e-3, high=10.0
     )
@@ -349,6 +357,7 @@ class RegulatorParams:
             'drift_frequency',
             'adaptive_bandwidth_max',
             'adaptive_bandwidth_ratio',
+            'adaptive_min_rate',
             'adaptive_time_constant',
             'adaptive_relax_time',
         )
