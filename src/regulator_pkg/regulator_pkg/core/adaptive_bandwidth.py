@@ -141,11 +141,8 @@ class AdaptiveBandwidth:
         p = self.params
         limit = p.adaptive_bandwidth_max
         target = min(max(math.sqrt(colour.ratio / p.adaptive_bandwidth_ratio), 1.0), limit)
-        s = self.bandwidth_scale
-        if target >= s:
-            s = target
-        else:
-            s = target + (s - target) * math.exp(-dt / p.adaptive_relax_time)
+        # up to the target at once, down toward it over adaptive_relax_time
+        s = target + max(self.bandwidth_scale - target, 0.0) * math.exp(-dt / p.adaptive_relax_time)
         if s - 1.0 < SCALE_TOLERANCE:
             s = 1.0
         self.bandwidth_scale = s
@@ -180,7 +177,9 @@ class AdaptiveBandwidth:
                 try:
                     scaled_drift = None if drift is None else drift * math.sqrt(s)
                     g_pos, g_vel = kalman_gain(omegas, interval, decay * s, exponent, scaled_drift)
-                    check_design(omegas, g_pos, g_vel, interval, p.max_noise_gain, estimate_constant=drift is None)
+                    check_design(
+                        omegas, g_pos, g_vel, interval, p.max_noise_gain, estimate_constant=drift is None
+                    )
                     limit = s
                     break
                 except DesignError as exc:

@@ -27,7 +27,7 @@ import numpy as np
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
-from .adaptive_bandwidth import DesignArgs
+from .adaptive_bandwidth import DesignArgs, InnovationColour
 from .exosystem import active_oscillators, harmonic_frequencies
 from .frequency_selection import FrequencyChoice, Rejection, select_frequencies
 from .observer_design import DesignError, TransientKalman, design_gains, nyquist_mask
@@ -57,7 +57,7 @@ class ObserverGains:
     _decay: float
     _hold_ns: int
     _start_ramp: Callable[[int, float, float], None]
-    _colour: object | None
+    _colour: InnovationColour | None
     _kalman_start: type[TransientKalman]
     _note_design: Callable[[DesignArgs], None]
 

@@ -279,7 +279,11 @@ class RegulatorParams:
         0.05, 'Adaptive bandwidth: averaging time of the innovation powers', units='s', low=1e-3, high=10.0
     )
     adaptive_relax_time: float = parameter(
-        0.3, 'Adaptive bandwidth: time constant of the return toward the design', units='s', low=1e-3, high=60.0
+        0.3,
+        'Adaptive bandwidth: time constant of the return toward the design',
+        units='s',
+        low=1e-3,
+        high=60.0,
     )
     max_innovation: float = parameter(
         0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
