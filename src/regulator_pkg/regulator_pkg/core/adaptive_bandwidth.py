@@ -86,16 +86,37 @@ class InnovationColour:
 
 class AdaptiveKalman(TransientKalman):
     """``TransientKalman`` whose process noise is multiplied by ``scale``^2 (>= 1) at each step;
-    ``advance`` reports the steady state only once ``scale`` is 1 again."""
+    ``advance`` reports the steady state only once ``scale`` is 1 again.
+
+    A start from a prior (oscillators joining) first settles as the plain Kalman start does: its
+    end is when P is within a tolerance of the design's steady state relative to P's largest
+    entry, the drift's velocity variance, so until then the drift's noise is not scaled (scaled,
+    it held the start open and its prior of 100 noise variances played out: measured, a 0.93 N m
+    torque spike when the breathing joined on tachycardia); at that end P is set to the steady
+    state (the plain start hands over to the steady gain there) and the scaled recursion goes on."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._base_noise = self._noise.copy()
         self.scale = 1.0
+        p0 = args[3] if len(args) > 3 else kwargs['p0']
+        #: False while a prior is settling (a start from oscillators joining)
+        self.settled = p0.ndim == 2 or not np.any(p0)
+        self._settling_mask = np.ones_like(self._base_noise)
+        if kwargs.get('drift_bandwidth') is not None:
+            self._settling_mask[-1] = 0.0  # the drift's velocity (the last state)
 
     def advance(self) -> bool:
-        self._noise = self._base_noise * (self.scale * self.scale)
+        factor = self.scale * self.scale - 1.0
+        if self.settled:
+            self._noise = self._base_noise * (1.0 + factor)
+        else:
+            self._noise = self._base_noise * (1.0 + factor * self._settling_mask)
         steady = super().advance()
+        if steady and not self.settled:
+            self.settled = True
+            self.p = self.p_inf.copy()
+            self._ell = self._filter_gain()
         return steady and self.scale == 1.0
 
 
@@ -120,9 +141,8 @@ class AdaptiveBandwidth:
         self._design_args: DesignArgs | None = None
         self._scale_limit: float | None = None  # s_max checked for the current design
 
-    @property
-    def _kalman_start(self) -> type[TransientKalman]:
-        """The Kalman start's class: adaptive (its noise scaled by s) when the bandwidth adapts."""
+    def _kalman_start(self, p0: np.ndarray) -> type[TransientKalman]:
+        """The class of a Kalman start from ``p0``: adaptive when the bandwidth adapts."""
         return TransientKalman if self._colour is None else AdaptiveKalman
 
     def _note_design(self, args: DesignArgs) -> None:

@@ -58,7 +58,7 @@ class ObserverGains:
     _hold_ns: int
     _start_ramp: Callable[[int, float, float], None]
     _colour: InnovationColour | None
-    _kalman_start: type[TransientKalman]
+    _kalman_start: Callable[[np.ndarray], type[TransientKalman]]
     _note_design: Callable[[DesignArgs], None]
 
     def _init_gains(self, n: int) -> None:
@@ -343,7 +343,7 @@ class ObserverGains:
         drift = self._drift_bandwidth()
         if drift is not None:
             drift = drift * decay / self._decay if self._active[-1] else None
-        self._transient = self._kalman_start(
+        self._transient = self._kalman_start(p0)(
             self._omegas_raw[idx],
             interval,
             decay,
