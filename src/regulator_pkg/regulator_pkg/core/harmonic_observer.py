@@ -41,7 +41,6 @@ from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
 from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
-from .frequency_tracking import FrequencyTracking
 from .exosystem import propagate
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
@@ -57,7 +56,7 @@ Count = Callable[..., None]
 Motion = tuple[FloatTriple, FloatTriple, FloatTriple]
 
 
-class HarmonicObserver(ObserverGains, AdaptiveBandwidth, FrequencyTracking):
+class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
     """The observer state, its gains and the internal model's output at any time after the first sample.
 
     Args:
@@ -98,7 +97,6 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth, FrequencyTracking):
         self._ramp_next_update_s = 0.0
         self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
         self._init_adaptive()
-        self._init_tracking()
         self._init_gains(n)
         self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
         #: how well the observer predicted each sample (the owner's confirmation of the hint)
@@ -174,8 +172,6 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth, FrequencyTracking):
             self._hold_until_ns = stamp_ns + self._hold_ns
             if self._colour is not None:
                 self._adapt(stamp_ns, y)
-            if self._tracking:
-                self._track_frequency(stamp_ns, y, self.w_c, self.harmonics_on and self.w_c_from_data)
             if self._transient is not None:
                 self._advance_transient()
             self._restack()

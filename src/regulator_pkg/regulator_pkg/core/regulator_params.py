@@ -285,20 +285,6 @@ class RegulatorParams:
         low=1e-3,
         high=60.0,
     )
-    frequency_tracking_bandwidth: float = parameter(
-        0.0,
-        'Exact model: the heart rate tracked between estimates by a phase-locked loop of this '
-        'bandwidth on the innovations (0 = off)',
-        units='rad/s',
-        low=0.0,
-        high=100.0,
-    )
-    frequency_tracking_range: float = parameter(
-        0.05,
-        "Frequency tracking: the tracked rate stays within this fraction of the estimate's w_c",
-        low=0.0,
-        high=0.3,
-    )
     max_innovation: float = parameter(
         0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
     )
@@ -394,8 +380,6 @@ class RegulatorParams:
             'hint_w_c_tolerance',
             'hint_decay_rate',
             'hold_max_acceleration',
-            'frequency_tracking_bandwidth',
-            'frequency_tracking_range',
         ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
