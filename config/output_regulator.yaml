@@ -24,6 +24,9 @@ output_regulator:
       observer_decay_rate: 6.0      # fastest constant rate within the continuous torque limits (1 s LM fit)
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
+    adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
+    adaptive_bandwidth_ratio: 0.5   # s = sqrt(correlated / white innovation power / this)
+    adaptive_min_rate: 80.0         # [Hz] slower sensors keep the steady design (at 25-60 Hz it cost accuracy)
     min_separation: 0.2             # oscillators closer than this are merged [rad/s]
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)
     initial_w_r: 2.146              # [rad/s] paper: until the first usable estimate; default: a hint only

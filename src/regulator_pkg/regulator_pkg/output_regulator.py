@@ -20,7 +20,8 @@ from tracking_common_pkg.node_main import run_node
 from tracking_controller_pkg.tracking_controller_node import ControllerSpec, TrackingControllerNode
 
 from .core.output_regulator import OutputRegulator
-from .core.regulator_params import MODE_PRESETS, PRESET_FIELDS, RegulatorParams
+from .core.regulator_modes import MODE_PRESETS, PRESET_FIELDS
+from .core.regulator_params import RegulatorParams
 
 NODE_NAME = 'output_regulator'
 

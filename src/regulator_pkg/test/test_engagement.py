@@ -221,6 +221,7 @@ def test_hint_w_c_agreement_confirms_the_configured_w_r_only_when_the_fit_agrees
             hint_w_c_tolerance=tolerance,
             hint_decay_rate=1.5,
             hint_settling_time=2.0,
+            adaptive_bandwidth_max=1.0,  # the hint alone (adaptive on: 0.0044 / 0.014 mm, it follows the breathing)
         )
         c = controller.counters
         assert c['engagements'] == 1 and c['safe_commands'] == c['observer_resets'] == 0

@@ -14,7 +14,8 @@ from regulator_pkg.core.exosystem import (
 )
 from regulator_pkg.core.observer_design import kalman_gain
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, PAPER_ORDERS, RegulatorParams, preset_params
+from regulator_pkg.core.regulator_modes import preset_params
+from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM, PAPER_ORDERS, RegulatorParams
 from robot_sim_pkg.core.kinematics import forward_kinematics
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
@@ -89,7 +90,9 @@ def test_linearised_internal_model_agrees_for_small_motion_and_is_worse_for_larg
     for scale in (1.0, 0.5):
         stamps, y = modelled_heart(exo, 6.0, scale=scale)
         for model in ('exact', 'linearised'):
-            params = RegulatorParams(**PAPER_ORDERS, internal_model=model)
+            # the model alone: the adaptive bandwidth follows much of the curvature the linearised
+            # model misses (0.0155 -> 0.0039 mm), which is not what this test measures
+            params = RegulatorParams(**PAPER_ORDERS, internal_model=model, adaptive_bandwidth_max=1.0)
             _, result = closed_loop(params, stamps, y, 6.0)
             errors[model, scale] = rms_error_mm(result, stamps, y, transient_s=4.5)
     assert errors['exact', 1.0] < 0.007  # measured 0.0045 mm (linearised 0.0155 mm)

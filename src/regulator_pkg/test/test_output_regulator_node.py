@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import preset_params
+from regulator_pkg.core.regulator_modes import preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_common_pkg.testing import assert_config_error

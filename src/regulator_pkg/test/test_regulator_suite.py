@@ -13,7 +13,7 @@ import pytest
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
 from regulator_pkg.core.output_regulator import OutputRegulator
-from regulator_pkg.core.regulator_params import preset_params
+from regulator_pkg.core.regulator_modes import preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.types import FrequencyEstimate
@@ -115,7 +115,12 @@ def test_accuracy_at_60_hz_pig_ventilated():
 
 def test_accuracy_at_500_hz_tachycardia():
     """tachycardia (500 Hz, 160 bpm, HRV 1 %, an ectopic beat, outliers), 6 s, true frequencies:
-    measured RMS 0.532 mm, peak 1.81 mm, dynamic torque 0.047 N m after 2 s."""
+    measured RMS 0.189 mm, peak 0.66 mm, dynamic torque 0.083 N m after 2 s; the adaptive
+    bandwidth (default s_max 8) is what gets there: without it (s_max 1) 0.443 mm, peak 1.29 mm,
+    0.050 N m (the model fitted once per cycle lags the beat-to-beat variation)."""
     _, _, score, effort, _ = run('tachycardia', 6.0)
-    assert score.rms_after_mm < 0.65 and score.peak_after_mm < 2.4
-    assert effort.dynamic_rms < 0.065
+    assert score.rms_after_mm < 0.25 and score.peak_after_mm < 0.9
+    assert effort.dynamic_rms < 0.11
+    _, _, steady, steady_effort, _ = run('tachycardia', 6.0, adaptive_bandwidth_max=1.0)
+    assert steady.rms_after_mm < 0.6 and steady_effort.dynamic_rms < 0.065
+    assert score.rms_after_mm < 0.5 * steady.rms_after_mm

@@ -6,10 +6,8 @@ eq. (43); the control law of eq. (42) with K_1 = -omega_n^2 M(0), K_2 = -2 zeta 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 import math
-from typing import Any
 
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 
@@ -103,6 +101,14 @@ class RegulatorParams:
             gain starts from this prior variance of their states (in units of the measurement
             noise variance) and follows the Riccati recursion down to the steady state
             (``observer_design.TransientKalman``): a fast, optimal start.
+        adaptive_bandwidth_max, adaptive_bandwidth_ratio, adaptive_min_rate, adaptive_time_constant,
+            adaptive_relax_time: Kalman only (``adaptive_bandwidth``), sensors at adaptive_min_rate
+            [Hz] or faster (at 25-60 Hz it cost accuracy and a supervisor event): while the observer's
+            one-sample misses are correlated from sample to sample (motion the model does not
+            follow), its process noise is raised by s^2, s = sqrt(correlated / white power /
+            adaptive_bandwidth_ratio) within [1, adaptive_bandwidth_max] (checked), powers averaged
+            over adaptive_time_constant [s], s relaxing over adaptive_relax_time [s]. 1 = off;
+            default s_max 8 at ratio 0.5 (src/regulator_pkg/README.md, "Adaptive bandwidth").
         max_innovation: a sample this far [m] from the observer's estimate (or an observer state
             outside the workspace, which no correction can bring back) restarts the observer from
             the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
@@ -248,6 +254,36 @@ class RegulatorParams:
         low=1.0,
         high=1e3,
     )
+    adaptive_bandwidth_max: float = parameter(
+        8.0,
+        'Kalman: the process noise rises up to this factor squared while the innovations are '
+        'correlated (adaptive bandwidth; 1 = off)',
+        low=1.0,
+        high=10.0,
+    )
+    adaptive_bandwidth_ratio: float = parameter(
+        0.5,
+        'Adaptive bandwidth: the factor is sqrt(correlated / white innovation power / this)',
+        low=1e-3,
+        high=1e3,
+    )
+    adaptive_min_rate: float = parameter(
+        80.0,
+        'Adaptive bandwidth: only with a sensor at least this fast (slower ones keep the design)',
+        units='Hz',
+        low=1.0,
+        high=1e4,
+    )
+    adaptive_time_constant: float = parameter(
+        0.05, 'Adaptive bandwidth: averaging time of the innovation powers', units='s', low=1e-3, high=10.0
+    )
+    adaptive_relax_time: float = parameter(
+        0.3,
+        'Adaptive bandwidth: time constant of the return toward the design',
+        units='s',
+        low=1e-3,
+        high=60.0,
+    )
     max_innovation: float = parameter(
         0.01, 'An observer this far from a sample is restarted from it', units='m', low=1e-4, high=1.0
     )
@@ -322,6 +358,11 @@ class RegulatorParams:
             'drift_breathing_decay_rate',
             'drift_acquisition_decay_rate',
             'drift_frequency',
+            'adaptive_bandwidth_max',
+            'adaptive_bandwidth_ratio',
+            'adaptive_min_rate',
+            'adaptive_time_constant',
+            'adaptive_relax_time',
         )
         for name in positive:
             value = float(getattr(self, name))
@@ -393,62 +434,13 @@ class RegulatorParams:
         return self.command_lead_periods / self.control_rate
 
 
-#: Mode presets: the model orders and observer speed of each mode (docs: src/regulator_pkg/README.md).
-#: default -- the Kalman observer at 5 1/s, engaged on data (issue 9), chosen by
-#: benchmarks/bench_output_regulator.py --ablation on the realistic suite (src/regulator_pkg/README.md);
-#: paper -- the paper's seven harmonics; the paper gives no observer gain: 6 1/s is the fastest
-#: constant rate whose torque stays within the continuous limits with the 1 s LM fit.
-MODES = ('default', 'paper')
-#: The fields each mode sets (the ``<mode>.*`` blocks of config/output_regulator.yaml).
-PRESET_FIELDS = (
-    *ORDER_FIELDS,
-    'observer_design',
-    'engagement',
-    'max_noise_gain',
-    'observer_decay_rate',
-    'observer_initial_decay_rate',
-    'observer_settling_time',
-)
-MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
-    'default': {
-        **{name: getattr(_EXOSYSTEM_DEFAULTS, name) for name in ORDER_FIELDS},
-        'observer_design': 'kalman',
-        'engagement': 'data',
-        'max_noise_gain': 10.0,
-        'observer_decay_rate': 5.0,
-        'observer_initial_decay_rate': 5.0,
-        'observer_settling_time': 0.0,
-    },
-    'paper': {
-        **PAPER_ORDERS,
-        'observer_design': 'modal',
-        'engagement': 'initial',
-        'max_noise_gain': 1e4,  # its 7-harmonic modal gain at 6 1/s: 330 at 257 Hz (issue 9)
-        'observer_decay_rate': 6.0,
-        'observer_initial_decay_rate': 6.0,
-        'observer_settling_time': 0.0,
-    },
-}
-
-
-def preset_params(mode: str = 'default', **overrides) -> RegulatorParams:
-    """``RegulatorParams`` of a mode preset (``MODES``), with any field overridden."""
-    if mode not in MODE_PRESETS:
-        raise ValueError(f'regulator mode must be one of {MODES}, got {mode!r}')
-    return RegulatorParams(**{**MODE_PRESETS[mode], **overrides})
-
-
 __all__ = [
     'AUTO_OBSERVER_INTERVAL',
     'ENGAGEMENTS',
     'HINT_CONFIRMATION_S',
-    'MODES',
-    'MODE_PRESETS',
     'OBSERVER_DESIGNS',
     'ORDER_FIELDS',
     'PAPER_EXOSYSTEM',
     'PAPER_ORDERS',
-    'PRESET_FIELDS',
     'RegulatorParams',
-    'preset_params',
 ]
