@@ -1,6 +1,7 @@
 """Adaptive observer bandwidth (core/adaptive_bandwidth.py, issue 9), no rclpy: the innovation
 colour on white, outlier-ridden and smooth sequences; the scaled Riccati recursion against the
-steady design it stands for and between its bounds; the regulator with it on suite bags."""
+steady design it stands for and between its bounds (the regulator with it on a suite bag:
+test_regulator_suite.test_accuracy_at_500_hz_tachycardia)."""
 
 import numpy as np
 import pytest
