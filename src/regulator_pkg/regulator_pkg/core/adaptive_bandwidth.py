@@ -130,7 +130,6 @@ class AdaptiveBandwidth:
     params: RegulatorParams
     _count: Callable[..., None]
     _transient: TransientKalman | None
-    _output_position: Callable[[], np.ndarray]
 
     def _init_adaptive(self) -> None:
         p = self.params
@@ -151,13 +150,14 @@ class AdaptiveBandwidth:
         self._design_args = args if args[1] * self.params.adaptive_min_rate <= 1.0 else None
         self._scale_limit = None
 
-    def _adapt(self, stamp_ns: int, y: np.ndarray) -> None:
-        """After the correction of the sample y at stamp_ns (its innovation y - Q w_hat): update
-        the colour, the factor s and the Kalman start's noise scale (starting one if needed)."""
+    def _adapt(self, stamp_ns: int, innovation: np.ndarray) -> None:
+        """After the correction of the sample at stamp_ns (its ``innovation`` y - Q w_hat, as the
+        observer computed it): update the colour, the factor s and the Kalman start's noise scale
+        (starting one if needed)."""
         colour = self._colour
         assert colour is not None
         dt = ns_to_seconds(stamp_ns - colour.last_ns) if colour.started else 0.0
-        colour.add(stamp_ns, y - self._output_position())
+        colour.add(stamp_ns, innovation)
         p = self.params
         limit = p.adaptive_bandwidth_max
         target = min(max(math.sqrt(colour.ratio / p.adaptive_bandwidth_ratio), 1.0), limit)

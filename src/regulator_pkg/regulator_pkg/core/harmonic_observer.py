@@ -179,7 +179,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
             if self._colour is not None:
-                self._adapt(stamp_ns, y)
+                self._adapt(stamp_ns, -miss_vector)  # the innovation y - Q w_hat
             if self._transient is not None:
                 self._advance_transient()  # new gains: restacks
             else:

@@ -342,7 +342,7 @@ def check_design(
     positions = n + 1 if estimate_constant else n
     diagonal = np.diag(sigma)
     variance = float(np.sum(diagonal[:positions]))
-    negative = float(-diagonal.min()) if diagonal.size else 0.0
+    negative = float(-diagonal.min())  # a variance below 0: not a covariance
     if not (
         math.isfinite(residual)
         and residual <= LYAPUNOV_TOLERANCE * size

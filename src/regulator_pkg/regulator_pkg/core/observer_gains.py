@@ -346,17 +346,8 @@ class ObserverGains:
         else:
             self._transient = None
             return
-        drift = self._drift_bandwidth()
-        if drift is not None:
-            drift = drift * decay / self._decay if self._active[-1] else None
-        self._transient = self._kalman_start(p0)(
-            self._omegas_raw[idx],
-            interval,
-            decay,
-            p0,
-            self.params.observer_frequency_exponent,
-            drift_bandwidth=drift,
-        )
+        omegas, interval, decay, exponent, drift = self._design_args_for(interval, decay)
+        self._transient = self._kalman_start(p0)(omegas, interval, decay, p0, exponent, drift_bandwidth=drift)
 
     def _design_args_for(self, interval: float, decay: float) -> DesignArgs:
         """What ``_start_transient`` designs for: active frequencies, interval, decay, exponent, drift."""
