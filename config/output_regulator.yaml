@@ -26,7 +26,7 @@ output_regulator:
       observer_settling_time: 0.0
     adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
     adaptive_bandwidth_ratio: 0.5   # s = sqrt(correlated / white innovation power / this)
-    adaptive_min_rate: 80.0         # [Hz] slower sensors keep the steady design (at 25-60 Hz it cost accuracy)
+    adaptive_min_rate: 50.0         # [Hz] slower sensors keep the steady design (at 25-30 Hz it cost accuracy)
     min_separation: 0.2             # oscillators closer than this are merged [rad/s]
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)
     initial_w_r: 2.146              # [rad/s] paper: until the first usable estimate; default: a hint only
@@ -36,9 +36,12 @@ output_regulator:
     hint_settling_time: 3.0         # [s] that ramp
     hint_confirmation_ratio: 0.0    # option ('data', >= 80 Hz): engage on the initial frequencies once, after 2 s, the observer predicts the samples this much better (RMS) than the follower; 0 = off (not selective)
     hold_decay_rate: 150.0          # before engagement: natural frequency of the POI follower [1/s] (<= 0.5 / interval)
+    hold_extrapolation_gain: 0.5    # sensors slower than the next: each sample blends the follower to the line with this x its slope (0 = off)
+    hold_extrapolation_max_rate: 80.0  # [Hz]
     hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)
     hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes)
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
+    engagement_blend_min_samples: 30  # ... lasting at least this many sensor intervals (1.2 s at 25 Hz)
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run
     drift_acquisition_decay_rate: 60.0  # [1/s] 'observer'/'auto': the drift's bandwidth before w_c is known

@@ -263,3 +263,62 @@ def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise()
             assert np.max(np.abs(a)) <= limit
     assert rms[(150.0, 0.0)] < 0.65 * rms[(0.0, 0.0)]  # measured 8.6 against 15.9 m/s^2
     assert rms[(150.0, 16.0)] <= rms[(150.0, 0.0)]
+
+
+def _follow(follower, stamps_ns, y, query_ns):
+    """Feed the samples; the follower's (position, velocity, acceleration) at each query time (the
+    last sample at or before it fed first) [m, m/s, m/s^2]."""
+    out, k = [], 0
+    for t in query_ns:
+        while k < len(stamps_ns) and stamps_ns[k] <= t:
+            follower.feed(int(stamps_ns[k]), y[k], 2 * int(stamps_ns[1] - stamps_ns[0]))
+            k += 1
+        out.append(np.array(follower._motion(int(t))))
+    return np.array(out)
+
+
+def test_hold_follower_extrapolates_between_slow_samples():
+    """At 25 Hz (below hold_extrapolation_max_rate 80 Hz) the follower blends, at each sample, to
+    the line through it with half its measured slope: on a noise-free heart of 8 rad/s harmonics it
+    misses each next sample by much less than the low-pass (rate capped at 0.5 / T = 12.5 1/s),
+    its motion stays C^1 across the samples, and its acceleration within the limit."""
+    from regulator_pkg.core.engagement import HoldFollower
+
+    stamps, y = heart(6.0, 25.0, w_r=0.0)
+    query = np.arange(0, 6_000_000_000, 1_000_000, dtype=np.int64)  # 1 kHz control steps
+    before = np.searchsorted(query, stamps[50:]) - 1  # the step just before each sample, from 2 s
+    misses = {}
+    for gain in (0.0, 0.5):
+        follower = HoldFollower(
+            150.0,
+            ROBOT,
+            slope_rate=150.0,
+            max_acceleration=16.0,
+            extrapolation_gain=gain,
+            extrapolation_max_rate=80.0,
+        )
+        motion = _follow(follower, stamps, y, query)
+        miss = np.linalg.norm(motion[before, 0] - y[50 : 50 + before.size], axis=1)
+        misses[gain] = float(np.sqrt(np.mean(miss**2))) * 1e3
+        assert (follower.extrapolated_samples > 0) == (gain > 0.0)
+        if gain:
+            # C^1: a step's position and velocity change by at most what the acceleration limit allows
+            dp = np.abs(np.diff(motion[:, 0], axis=0)) / 1e-3
+            dv = np.abs(np.diff(motion[:, 1], axis=0)) / 1e-3
+            assert np.max(np.abs(motion[:, 2])) <= 16.0 + 1e-9
+            assert np.max(dv) <= 16.0 + 1e-6 and np.max(dp) < 0.1  # m/s, m/s^2: no jumps
+    # measured: 0.172 mm extrapolating, 0.379 mm with the low-pass
+    assert misses[0.5] < 0.25 and misses[0.5] < 0.6 * misses[0.0]
+
+
+def test_hold_follower_keeps_the_low_pass_at_fast_sensors():
+    """At 257 Hz (above hold_extrapolation_max_rate) the extrapolating blend never starts: the
+    follower is the low-pass of before, to the bit."""
+    from regulator_pkg.core.engagement import HoldFollower
+
+    stamps, y = heart(2.0, 257.0, w_r=0.0)
+    query = np.arange(0, 2_000_000_000, 1_000_000, dtype=np.int64)
+    new = HoldFollower(150.0, ROBOT, 150.0, 16.0, extrapolation_gain=0.5, extrapolation_max_rate=80.0)
+    old = HoldFollower(150.0, ROBOT, 150.0, 16.0)
+    assert np.array_equal(_follow(new, stamps, y, query), _follow(old, stamps, y, query))
+    assert new.extrapolated_samples == 0

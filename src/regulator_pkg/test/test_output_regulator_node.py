@@ -2,6 +2,7 @@
 and heart source; its commands must equal the core's, fed the same canonical inputs, to the bit.
 (The full graph with heart_source, frequency_estimator and robot_sim is the bringup's system test.)"""
 
+import dataclasses
 import json
 from pathlib import Path
 import time
@@ -141,7 +142,8 @@ def test_config_file_holds_exactly_the_node_parameters():
         'observer_initial_decay_rate',
         'observer_settling_time',
     }
-    ints = {'n_respiratory', 'n_cardiac', 'n_coupled'}
+    ints = {f.name for f in dataclasses.fields(RegulatorParams) if f.type in (int, 'int')}
+    assert {'n_respiratory', 'n_cardiac', 'n_coupled', 'engagement_blend_min_samples'} <= ints
     for key, value in flat.items():
         if key.split('.')[-1] in ints:
             assert isinstance(value, int), key

@@ -106,8 +106,8 @@ def test_no_setting_diverges(bag, overrides):
 
 
 def test_accuracy_at_60_hz_pig_ventilated():
-    """pig_ventilated (60 Hz, 115 bpm, HRV 1.5 %), 6 s, true frequencies: measured RMS 0.320 mm,
-    peak 1.02 mm, dynamic torque 0.048 N m after 2 s."""
+    """pig_ventilated (60 Hz, 115 bpm, HRV 1.5 %), 6 s, true frequencies: measured RMS 0.328 mm,
+    peak 0.93 mm, dynamic torque 0.057 N m after 2 s (the adaptive bandwidth acts from 50 Hz)."""
     _, _, score, effort, _ = run('pig_ventilated', 6.0)
     assert score.rms_after_mm < 0.40 and score.peak_after_mm < 1.4
     assert effort.dynamic_rms < 0.065

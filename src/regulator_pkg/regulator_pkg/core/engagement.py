@@ -8,6 +8,11 @@ blend that hands it over to the model.
   (the difference of two samples) is low-passed (``hold_slope_decay_rate``: its noise is the
   sample noise over the interval) and its acceleration limited (``hold_max_acceleration``), so
   sensor noise does not reach the torque (issue 9: 0.81 -> 0.26 N m peaks on the benchmark).
+  With a slow sensor (``hold_extrapolation_max_rate``, 80 Hz) the low-pass lags the heart by a
+  large part of a beat (its rate is capped at 0.5 / T: 12.5 1/s at 25 Hz); there each sample
+  instead starts a quintic blend, over about one interval, from the follower's motion to the line
+  through the sample with ``hold_extrapolation_gain`` x the measured slope (the prediction the
+  error is scored on, one interval later, is then that line's).
 * ``blend_motion``: at engagement the joint reference goes from the follower's to the model's
   along a quintic over ``engagement_blend_duration`` (both keep running), exact derivatives.
 """
@@ -23,9 +28,14 @@ from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds
 from tracking_common_pkg.core.types import FloatTriple
 
+from .quintic_ramp import quintic_ramp
+
 #: HoldFollower: its natural frequency is at most this over the sensor interval.
 HOLD_MAX_RATE_PER_INTERVAL = 0.5
 RIDGE = 0.01
+#: The quintic ramp's largest |sigma''| and |sigma'| (s in [0, 1]): 10 / sqrt(3) and 15 / 8.
+QUINTIC_MAX_CURVATURE = 10.0 / math.sqrt(3.0)
+QUINTIC_MAX_SLOPE = 1.875
 #: ``PredictionScore`` time constant [s] of the follower's and the observer's one-sample misses.
 SCORE_TIME_CONSTANT = 0.5
 
@@ -59,12 +69,25 @@ class HoldFollower:
     torque has no steps."""
 
     def __init__(
-        self, rate: float, phantom: PhantomParams, slope_rate: float = 0.0, max_acceleration: float = 0.0
+        self,
+        rate: float,
+        phantom: PhantomParams,
+        slope_rate: float = 0.0,
+        max_acceleration: float = 0.0,
+        extrapolation_gain: float = 0.0,
+        extrapolation_max_rate: float = 0.0,
     ) -> None:
         self.rate = rate
         self.phantom = phantom
         self.slope_rate = slope_rate
         self.max_acceleration = max_acceleration
+        self.extrapolation_gain = extrapolation_gain
+        #: sensors slower than this [Hz] get the extrapolating blend (0 or a zero gain: never)
+        self._extrapolation_interval = (
+            1.0 / extrapolation_max_rate
+            if extrapolation_max_rate > 0.0 and extrapolation_gain > 0.0
+            else math.inf
+        )
         # The state as float triples (three numbers: numpy's per-call overhead would dominate).
         self._slope: FloatTriple | None = None
         self._w: FloatTriple = (0.0, 0.0, 0.0)
@@ -73,6 +96,10 @@ class HoldFollower:
         self._y: FloatTriple = (0.0, 0.0, 0.0)
         self._anchor_ns: int | None = None
         self._hold_ns = 0
+        #: extrapolating blend: (D0, D1, tau) of w + v h + sigma(h / tau) (D0 + D1 h), or None
+        self._blend: tuple[FloatTriple, FloatTriple, float] | None = None
+        #: samples that started an extrapolating blend
+        self.extrapolated_samples = 0
         #: how well the follower predicted each sample (``PredictionScore``)
         self.score = PredictionScore(SCORE_TIME_CONSTANT)
 
@@ -102,6 +129,13 @@ class HoldFollower:
                 o1, o2, o3 = self._slope
                 s1, s2, s3 = o1 + f * (s1 - o1), o2 + f * (s2 - o2), o3 + f * (s3 - o3)
             self._slope = (s1, s2, s3)
+            if interval > self._extrapolation_interval:
+                self._start_blend(interval, (y1, y2, y3), (s1, s2, s3))
+                self._y = (y1, y2, y3)
+                self._anchor_ns = stamp_ns
+                self._hold_ns = hold_ns
+                return
+            self._blend = None
             rate_sq, two_rate = rate * rate, 2.0 * rate
             a1 = rate_sq * (y1 - w1) + two_rate * (s1 - v1)
             a2 = rate_sq * (y2 - w2) + two_rate * (s2 - v2)
@@ -120,9 +154,43 @@ class HoldFollower:
         self._anchor_ns = stamp_ns
         self._hold_ns = hold_ns
 
+    def _start_blend(self, interval: float, y: FloatTriple, slope: FloatTriple) -> None:
+        """From the follower's motion (w, v) at the sample to the line y + g slope h: the
+        difference D0 + D1 h blended in along a quintic over tau >= ``interval``, lengthened so that
+        the blend's acceleration 2 sigma' D1 + sigma'' D0 (bound) stays within the limit."""
+        g = self.extrapolation_gain
+        (w1, w2, w3), (v1, v2, v3) = self._w, self._v
+        d0 = (y[0] - w1, y[1] - w2, y[2] - w3)
+        d1 = (g * slope[0] - v1, g * slope[1] - v2, g * slope[2] - v3)
+        tau = interval
+        limit = self.max_acceleration
+        if limit > 0.0:
+            big0 = max(abs(d0[0]), abs(d0[1]), abs(d0[2])) * QUINTIC_MAX_CURVATURE
+            big1 = max(abs(d1[0]), abs(d1[1]), abs(d1[2])) * 2.0 * QUINTIC_MAX_SLOPE
+            # smallest tau with big0 / tau^2 + big1 / tau <= limit
+            tau = max(tau, (big1 + math.sqrt(big1 * big1 + 4.0 * limit * big0)) / (2.0 * limit))
+        self._blend = (d0, d1, tau)
+        self._acc = (0.0, 0.0, 0.0)
+        self.extrapolated_samples += 1
+
+    def _blend_motion(self, dt: float) -> Motion:
+        assert self._blend is not None
+        (d01, d02, d03), (d11, d12, d13), tau = self._blend
+        (w1, w2, w3), (v1, v2, v3) = self._w, self._v
+        s, ds, dds = quintic_ramp(dt / tau)
+        ds, dds = ds / tau, dds / (tau * tau)
+        e1, e2, e3 = d01 + d11 * dt, d02 + d12 * dt, d03 + d13 * dt
+        position = (w1 + v1 * dt + s * e1, w2 + v2 * dt + s * e2, w3 + v3 * dt + s * e3)
+        velocity = (v1 + s * d11 + ds * e1, v2 + s * d12 + ds * e2, v3 + s * d13 + ds * e3)
+        two_ds = 2.0 * ds
+        acceleration = (two_ds * d11 + dds * e1, two_ds * d12 + dds * e2, two_ds * d13 + dds * e3)
+        return position, velocity, acceleration
+
     def _motion(self, t_ns: int) -> Motion:
         assert self._anchor_ns is not None, 'HoldFollower before its first sample'
         dt = ns_to_seconds(max(t_ns - self._anchor_ns, 0))
+        if self._blend is not None:
+            return self._blend_motion(dt)
         held = min(dt, ns_to_seconds(self._hold_ns))
         (w1, w2, w3), (v1, v2, v3), acc = self._w, self._v, self._acc
         a1, a2, a3 = acc

@@ -91,9 +91,12 @@ class OutputRegulator:
                 phantom,
                 slope_rate=params.hold_slope_decay_rate,
                 max_acceleration=params.hold_max_acceleration,
+                extrapolation_gain=params.hold_extrapolation_gain,
+                extrapolation_max_rate=params.hold_extrapolation_max_rate,
             )
         )
         self._engaged_ns: int | None = None
+        self._blend_s = params.engagement_blend_duration
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -237,6 +240,10 @@ class OutputRegulator:
     def _engage(self, t_ns: int, why: str) -> None:
         self.engaged = True
         self._engaged_ns = t_ns
+        p, interval = self.params, self.observer.sample_interval
+        self._blend_s = p.engagement_blend_duration
+        if interval is not None and p.engagement_blend_duration > 0.0:
+            self._blend_s = max(self._blend_s, p.engagement_blend_min_samples * interval)
         self._count('engagements', f't={t_ns} ns: engaged ({why})')
 
     def _hint_confirmed(self) -> bool:
@@ -257,10 +264,11 @@ class OutputRegulator:
 
     def _blend_at(self, t_ns: int) -> tuple[float, float, float]:
         """The engagement blend's quintic sigma (and derivatives [1/s, 1/s^2]) at t_ns: 0 before
-        engagement, 1 from engagement_blend_duration after it."""
+        engagement, 1 from the blend's duration after it (engagement_blend_duration, at least
+        engagement_blend_min_samples sensor intervals)."""
         if self._engaged_ns is None:
             return (1.0, 0.0, 0.0) if self.engaged else (0.0, 0.0, 0.0)
-        duration = self.params.engagement_blend_duration
+        duration = self._blend_s
         if duration <= 0.0:
             return 1.0, 0.0, 0.0
         s, ds, dds = quintic_ramp((t_ns - self._engaged_ns) * 1e-9 / duration)

@@ -130,6 +130,13 @@ class RegulatorParams:
         engagement_blend_duration: engagement 'data': when the oscillators engage, the reference
             is blended again (quintic) from the robot's configuration to the model over this [s],
             so the observer's fast start-up transient never reaches the torque.
+        engagement_blend_min_samples: the blend lasts at least this many sensor intervals (a
+            30 Hz observer has seen 15 samples in 0.5 s: apnoea's start-up left the envelope).
+        hold_extrapolation_gain, hold_extrapolation_max_rate: with a sensor slower than
+            hold_extrapolation_max_rate [Hz], the POI follower's low-pass (rate capped at 0.5 / T:
+            12.5 1/s at 25 Hz, a large lag) is replaced by a quintic blend, over about one interval,
+            to the line through each sample with this gain x its measured slope
+            (``engagement.HoldFollower``); 0 = off.
         max_correction_interval: the observer error of a sample is held at most this long [s]
             (during a sensor dropout the internal model runs free instead of being pushed on).
         w_r_range, w_c_range: plausible frequency ranges [rad/s]; estimates outside are rejected.
@@ -190,6 +197,19 @@ class RegulatorParams:
         16.0,
         'POI follower: largest commanded acceleration per axis (0 = no limit)',
         units='m/s^2',
+        low=0.0,
+        high=1e4,
+    )
+    hold_extrapolation_gain: float = parameter(
+        0.5,
+        'POI follower, slow sensors: each sample blends to the line with this x the measured slope (0 = off)',
+        low=0.0,
+        high=2.0,
+    )
+    hold_extrapolation_max_rate: float = parameter(
+        80.0,
+        'POI follower: sensors slower than this get the extrapolating blend instead of the low-pass',
+        units='Hz',
         low=0.0,
         high=1e4,
     )
@@ -268,7 +288,7 @@ class RegulatorParams:
         high=1e3,
     )
     adaptive_min_rate: float = parameter(
-        80.0,
+        50.0,
         'Adaptive bandwidth: only with a sensor at least this fast (slower ones keep the design)',
         units='Hz',
         low=1.0,
@@ -313,6 +333,9 @@ class RegulatorParams:
     )
     engagement_blend_duration: float = parameter(
         0.5, 'Engagement: reference blend from the robot pose to the model', units='s', low=0.0, high=60.0
+    )
+    engagement_blend_min_samples: int = parameter(
+        30, 'Engagement: the blend lasts at least this many sensor intervals', low=0, high=100000
     )
     max_correction_interval: float = parameter(
         0.02, "Longest time a sample's observer error is held", units='s', low=1e-4, high=10.0
