@@ -45,9 +45,10 @@ class RegulatorParams:
             sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
             rate, ``exosystem.observer_gain``; paper mode).
         engagement: 'auto' ('data' until the sensor interval is known, then, for a
-            sensor slower than 1 / AUTO_OBSERVER_INTERVAL = 80 Hz, where the follower's rate is
-            capped at 0.5 / T, the drift observer engaged with the blend, as 'observer'; without
-            the drift oscillator 'auto' is 'data'),
+            sensor slower than 1 / AUTO_OBSERVER_INTERVAL = 80 Hz, the drift observer engaged with
+            the blend, as 'observer'; without the drift oscillator 'auto' is 'data'; since the
+            follower extrapolates at slow sensors, 'data' is better there: video 0.567 against
+            0.820 mm and a supervisor event),
             'observer' (Kalman design with the drift oscillator: the observer drives the
             robot from the first sample; until an estimate supports w_c it holds the constant and
             the drift alone -- a Kalman POI follower designed for the sensor interval -- and the
@@ -94,7 +95,8 @@ class RegulatorParams:
             average longer (less torque noise). 0 = unchanged.
         hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
             [1/s] of the critically damped follower of the measured POI the robot tracks
-            (``engagement.HoldFollower``; at most 0.5 / sensor interval).
+            (``engagement.HoldFollower``; at most 0.5 / sensor interval; below
+            hold_extrapolation_max_rate the extrapolating blend instead).
         nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
             pi / T are left out (counted); T = the median interval of the recent samples.
         observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
