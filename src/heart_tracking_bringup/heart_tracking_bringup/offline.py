@@ -253,6 +253,20 @@ class OfflineRun:
     loop_wall_s: float = math.nan
 
 
+def _check_duration(experiment: Experiment, duration: float, stream: SourceStream) -> None:
+    """A run longer than its heart data would score nothing past the last sample and end in
+    the supervisor's heart-data timeout, counted as a safety event no controller caused."""
+    last_s = float(stream.stamps_ns[-1]) * 1e-9 if len(stream.stamps_ns) else 0.0
+    if duration > last_s + 1e-6:
+        scenario = experiment.parameters.get('heart_source', {}).get('scenario_path')
+        source = f'scenario {Path(scenario).stem}' if scenario else f'bag {experiment.bag.name}'
+        raise ExperimentError(
+            f'{source} / {experiment.controller}: duration {duration:g} s is longer than the heart '
+            f'data (last sample at {last_s:g} s): past it the safety supervisor stops the robot for '
+            f'lack of heart data; give a duration <= that{"" if scenario else ", or 0 for the whole bag"}'
+        )
+
+
 def run_offline(experiment: Experiment) -> OfflineRun:
     """Run ``experiment`` (lockstep only) through ``run_lockstep``; raises ``ExperimentError`` for
     a bad bag or parameter (the graph would exit 2 for the same)."""
@@ -274,6 +288,7 @@ def run_offline(experiment: Experiment) -> OfflineRun:
         supervisor = build_supervisor(values['robot_sim'], plant.phantom, node_params.control_rate)
     except (ValueError, RuntimeError) as exc:
         raise ExperimentError(f'{experiment.bag.name} / {controller}: {exc}') from None
+    _check_duration(experiment, duration, stream)
     config = LoopConfig(
         control_rate=node_params.control_rate, duration_s=duration, schedule=node_params.schedule
     )

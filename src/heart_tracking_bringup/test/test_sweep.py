@@ -256,3 +256,29 @@ def test_scenario_seeds_are_cases_with_their_own_hearts(tmp_path, monkeypatch):
 def test_suite_case_defaults_keep_the_suite_unchanged():
     case = SuiteCase(WORKSPACE / 'bags' / 'short_heart', 'mpc_controller')
     assert case.swept == () and not case.graph and case.swept_text == ''
+
+
+def test_a_case_longer_than_its_heart_data_is_a_failed_row_saying_so(tmp_path, monkeypatch):
+    """A 12 s case on a 10 s scenario once counted the supervisor's heart-data timeout (at
+    10.2 s) as every controller's safety event; now it is a failed row naming the duration, the
+    data's end and the scenario, and the bag's own length runs."""
+    from heart_tracking_bringup.experiment import ExperimentError
+    from heart_tracking_bringup.offline import run_offline
+
+    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
+    doc = json.loads(sweep_file(tmp_path, {}).read_text())
+    doc['experiment']['duration'] = 9.0  # short_heart's scenario lasts 8 s
+    doc['sweep'] = {
+        'scenarios': ['config/scenarios/short_heart.yaml'],
+        'seeds': [1],
+        'controllers': ['computed_torque_pd'],
+    }
+    path = tmp_path / 'long.yaml'
+    path.write_text(json.dumps(doc))
+    records = run_cases(load_suite(str(path)), tmp_path / 'out', cache=None)
+    assert [r['status'].split(':')[0] for r in records] == ['failed']
+    assert 'duration 9 s is longer than the heart data (last sample at 8 s)' in records[0]['status']
+    assert 'scenario short_heart-seed1' in records[0]['status']
+    suite = load_suite('suite').select(['short_heart'], ['computed_torque_pd'])
+    with pytest.raises(ExperimentError, match=r'bag short_heart .* or 0 for the whole bag'):
+        run_offline(suite.experiment(suite.cases[0], 8.5))
