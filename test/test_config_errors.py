@@ -77,3 +77,15 @@ def test_cardiac_run_exits_2_on_a_refused_parameter(ros_env, tmp_path):
     assert proc.returncode == EXIT_BAD_INPUT, proc.stderr
     assert 'output_regulator refused its configuration (exit code 2)' in proc.stderr
     assert "parameter 'default.observer_decay_rate'" in proc.stderr
+
+
+def test_runner_refuses_a_duration_longer_than_the_bag(tmp_path):
+    """9 s on the 8 s short_heart: exit 2 before any process starts, the bag and both durations
+    named (past the bag the supervisor's heart-data timeout would end the run as a safety event)."""
+    exp = replace(load_preset('short'), duration=9.0)
+    result = GraphRunner(exp, tmp_path / 'run').run()
+    assert result.exit_code == EXIT_BAD_INPUT
+    assert result.message.startswith('duration 9 s is longer than the heart bag short_heart (8 s)'), (
+        result.message
+    )
+    assert not result.pids and not (tmp_path / 'run' / 'stats').exists()

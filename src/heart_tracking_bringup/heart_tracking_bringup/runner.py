@@ -177,6 +177,13 @@ class GraphRunner:
         try:
             bag_duration = heart_bag_duration(exp.bag)
             duration = exp.duration if exp.duration > 0.0 else bag_duration
+            scenario = exp.parameters.get('heart_source', {}).get('scenario_path')
+            if not scenario and duration > bag_duration + 1e-6:
+                raise ExperimentError(
+                    f'duration {duration:g} s is longer than the heart bag {exp.bag.name} '
+                    f'({bag_duration:g} s): past its last sample the safety supervisor stops the robot '
+                    'for lack of heart data; give a duration <= that, or 0 for the whole bag'
+                )
             if self.out_dir.exists() and any(self.out_dir.iterdir()):
                 raise ExperimentError(f'output directory {self.out_dir} exists and is not empty')
             self.check_parameters(duration)
