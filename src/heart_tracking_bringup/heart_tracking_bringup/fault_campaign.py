@@ -165,6 +165,7 @@ def run_fault(fault: Fault, controller: str, out_dir: Path, settings: CampaignSe
             extra_nodes=fault.extra_nodes,
             actions=fault.actions,
             stall_timeout=settings.runner_stall_timeout_s,
+            past_heart_data=fault.hides_heart,  # a bag that ends early is the fault itself
         )
         result = runner.run()
     finally:

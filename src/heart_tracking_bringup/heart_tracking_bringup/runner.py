@@ -94,9 +94,13 @@ class GraphRunner:
         extra_nodes: Mapping[str, NodeLaunch] | None = None,
         actions: Sequence[ProcessAction] = (),
         stall_timeout: float = 30.0,
+        past_heart_data: bool = False,
     ) -> None:  # launches, extra_nodes, actions, stall_timeout [s, 0 = off]: runner_hooks
+        # past_heart_data: run past the bag's last sample (the fault campaign's 'heart data ends
+        # early'); otherwise a duration longer than the bag is a configuration error (exit 2)
         self.experiment = experiment
         self.out_dir = Path(out_dir)
+        self.past_heart_data = past_heart_data
         self.domain_id = domain_id
         self.progress = progress
         self.progress_period = progress_period
@@ -178,7 +182,7 @@ class GraphRunner:
             bag_duration = heart_bag_duration(exp.bag)
             duration = exp.duration if exp.duration > 0.0 else bag_duration
             scenario = exp.parameters.get('heart_source', {}).get('scenario_path')
-            if not scenario and duration > bag_duration + 1e-6:
+            if not (scenario or self.past_heart_data) and duration > bag_duration + 1e-6:
                 raise ExperimentError(
                     f'duration {duration:g} s is longer than the heart bag {exp.bag.name} '
                     f'({bag_duration:g} s): past its last sample the safety supervisor stops the robot '
