@@ -25,7 +25,7 @@ output_regulator:
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
     adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
-    adaptive_bandwidth_ratio: 0.5   # s = sqrt(correlated / white innovation power / this)
+    adaptive_bandwidth_ratio: 0.2   # s = sqrt(correlated / white innovation power / this) (0.5 until 2026-12-22)
     adaptive_min_rate: 50.0         # [Hz] slower sensors keep the steady design (at 25-30 Hz it cost accuracy)
     min_separation: 0.2             # oscillators closer than this are merged [rad/s]
     internal_model: 'exact'         # 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators)

@@ -106,8 +106,8 @@ def test_no_setting_diverges(bag, overrides):
 
 
 def test_accuracy_at_60_hz_pig_ventilated():
-    """pig_ventilated (60 Hz, 115 bpm, HRV 1.5 %), 6 s, true frequencies: measured RMS 0.328 mm,
-    peak 0.93 mm, dynamic torque 0.057 N m after 2 s (the adaptive bandwidth acts from 50 Hz)."""
+    """pig_ventilated (60 Hz, 115 bpm, HRV 1.5 %), 6 s, true frequencies: measured RMS 0.331 mm,
+    peak 0.92 mm, dynamic torque 0.062 N m after 2 s (the adaptive bandwidth acts from 50 Hz)."""
     _, _, score, effort, _ = run('pig_ventilated', 6.0)
     assert score.rms_after_mm < 0.40 and score.peak_after_mm < 1.4
     assert effort.dynamic_rms < 0.065
@@ -115,8 +115,8 @@ def test_accuracy_at_60_hz_pig_ventilated():
 
 def test_accuracy_at_500_hz_tachycardia():
     """tachycardia (500 Hz, 160 bpm, HRV 1 %, an ectopic beat, outliers), 6 s, true frequencies:
-    measured RMS 0.189 mm, peak 0.66 mm, dynamic torque 0.083 N m after 2 s; the adaptive
-    bandwidth (default s_max 8) is what gets there: without it (s_max 1) 0.443 mm, peak 1.29 mm,
+    measured RMS 0.166 mm, peak 0.57 mm, dynamic torque 0.096 N m after 2 s (ratio 0.2; 0.189 mm,
+    0.083 N m at 0.5); the adaptive bandwidth (default s_max 8) is what gets there: without it (s_max 1) 0.443 mm, peak 1.29 mm,
     0.050 N m (the model fitted once per cycle lags the beat-to-beat variation)."""
     _, _, score, effort, _ = run('tachycardia', 6.0)
     assert score.rms_after_mm < 0.25 and score.peak_after_mm < 0.9

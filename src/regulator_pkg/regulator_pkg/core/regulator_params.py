@@ -110,7 +110,7 @@ class RegulatorParams:
             follow), its process noise is raised by s^2, s = sqrt(correlated / white power /
             adaptive_bandwidth_ratio) within [1, adaptive_bandwidth_max] (checked), powers averaged
             over adaptive_time_constant [s], s relaxing over adaptive_relax_time [s]. 1 = off;
-            default s_max 8 at ratio 0.5 (src/regulator_pkg/README.md, "Adaptive bandwidth").
+            default s_max 8 at ratio 0.2 (docs/architecture.md, "Adaptive observer bandwidth").
         max_innovation: a sample this far [m] from the observer's estimate (or an observer state
             outside the workspace, which no correction can bring back) restarts the observer from
             the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
@@ -284,7 +284,7 @@ class RegulatorParams:
         high=10.0,
     )
     adaptive_bandwidth_ratio: float = parameter(
-        0.5,
+        0.2,
         'Adaptive bandwidth: the factor is sqrt(correlated / white innovation power / this)',
         low=1e-3,
         high=1e3,
