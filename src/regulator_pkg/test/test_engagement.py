@@ -309,6 +309,20 @@ def test_hold_follower_extrapolates_between_slow_samples():
             assert np.max(dv) <= 16.0 + 1e-6 and np.max(dp) < 0.1  # m/s, m/s^2: no jumps
     # measured: 0.172 mm extrapolating, 0.379 mm with the low-pass
     assert misses[0.5] < 0.25 and misses[0.5] < 0.6 * misses[0.0]
+    # Where the limit binds (this heart asks for up to 1.10 m/s^2 unlimited), the blends lengthen.
+    peaks = {}
+    for limit in (0.0, 0.3):
+        follower = HoldFollower(
+            150.0,
+            ROBOT,
+            slope_rate=150.0,
+            max_acceleration=limit,
+            extrapolation_gain=0.5,
+            extrapolation_max_rate=80.0,
+        )
+        peaks[limit] = float(np.max(np.abs(_follow(follower, stamps, y, query)[:, 2])))
+    # measured 1.10, 0.285 (0.334 when the bound left out the D1 h term)
+    assert peaks[0.0] > 1.0 and peaks[0.3] <= 0.3 + 1e-12, peaks
 
 
 def test_hold_follower_keeps_the_low_pass_at_fast_sensors():

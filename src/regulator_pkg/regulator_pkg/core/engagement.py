@@ -33,9 +33,11 @@ from .quintic_ramp import quintic_ramp
 #: HoldFollower: its natural frequency is at most this over the sensor interval.
 HOLD_MAX_RATE_PER_INTERVAL = 0.5
 RIDGE = 0.01
-#: The quintic ramp's largest |sigma''| and |sigma'| (s in [0, 1]): 10 / sqrt(3) and 15 / 8.
+#: The blend's acceleration is (2 sigma'(u) + u sigma''(u)) D1 / tau + sigma''(u) D0 / tau^2 (u = h /
+#: tau in [0, 1]); the largest |sigma''| is 10 / sqrt(3), the largest |2 sigma' + u sigma''| 4.6218
+#: (numerically, on a 2e5-point grid; 2 max sigma' = 3.75 alone would miss the D1 h term).
 QUINTIC_MAX_CURVATURE = 10.0 / math.sqrt(3.0)
-QUINTIC_MAX_SLOPE = 1.875
+QUINTIC_MAX_SLOPE_TERM = 4.6218
 #: ``PredictionScore`` time constant [s] of the follower's and the observer's one-sample misses.
 SCORE_TIME_CONSTANT = 0.5
 
@@ -157,7 +159,7 @@ class HoldFollower:
     def _start_blend(self, interval: float, y: FloatTriple, slope: FloatTriple) -> None:
         """From the follower's motion (w, v) at the sample to the line y + g slope h: the
         difference D0 + D1 h blended in along a quintic over tau >= ``interval``, lengthened so that
-        the blend's acceleration 2 sigma' D1 + sigma'' D0 (bound) stays within the limit."""
+        the blend's acceleration 2 sigma' D1 + sigma'' (D0 + D1 h) (a bound) stays within the limit."""
         g = self.extrapolation_gain
         (w1, w2, w3), (v1, v2, v3) = self._w, self._v
         d0 = (y[0] - w1, y[1] - w2, y[2] - w3)
@@ -166,7 +168,7 @@ class HoldFollower:
         limit = self.max_acceleration
         if limit > 0.0:
             big0 = max(abs(d0[0]), abs(d0[1]), abs(d0[2])) * QUINTIC_MAX_CURVATURE
-            big1 = max(abs(d1[0]), abs(d1[1]), abs(d1[2])) * 2.0 * QUINTIC_MAX_SLOPE
+            big1 = max(abs(d1[0]), abs(d1[1]), abs(d1[2])) * QUINTIC_MAX_SLOPE_TERM
             # smallest tau with big0 / tau^2 + big1 / tau <= limit
             tau = max(tau, (big1 + math.sqrt(big1 * big1 + 4.0 * limit * big0)) / (2.0 * limit))
         self._blend = (d0, d1, tau)
