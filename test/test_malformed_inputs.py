@@ -64,6 +64,13 @@ class Probe:
     def matched(self, counts):
         return all(self.pub[t].get_subscription_count() >= n for t, n in counts.items())
 
+    def matched_node(self, topic, node_name):
+        """``node_name`` subscribes to ``topic`` and every subscription the graph shows on it is
+        matched to our publisher (a count alone can be met by another node's subscription)."""
+        infos = self.node.get_subscriptions_info_by_topic(topic)
+        names = {info.node_name for info in infos}
+        return node_name in names and self.pub[topic].get_subscription_count() >= len(infos)
+
     def spin(self, seconds):
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -166,8 +173,14 @@ def test_heart_nodes_and_robot_sim_survive_truncated_bytes_and_go_on(ros_process
         'robot_sim_pkg',
         'robot_sim',
         # Two command publishers wanted, one exists (the probe): robot_sim never steps, so its /clock
-        # does not mix with the probe's, but it receives and parses every command.
-        params={'duration': 0.5, 'min_command_publishers': 2, 'stats_file': str(rs_stats)},
+        # does not mix with the probe's, but it receives and parses every command; it waits as long
+        # as the test does (its 60 s start-up stall once ended it while the test still waited).
+        params={
+            'duration': 0.5,
+            'min_command_publishers': 2,
+            'startup_timeout': 0.0,
+            'stats_file': str(rs_stats),
+        },
     )
     procs = [hs, fe, rs]
     probe = Probe(
@@ -190,6 +203,15 @@ def test_heart_nodes_and_robot_sim_survive_truncated_bytes_and_go_on(ros_process
             topics.EFFORT_COMMANDS: 1,
         }
         probe.spin_until(lambda: probe.matched(wanted), 30.0, 'every node', procs)
+        # /heart/poi has three subscribers (the estimator, robot_sim's supervisor, the probe's own):
+        # a count of one was met before the estimator's matched, and its samples were lost once.
+        for topic in (topics.HEART_POI, topics.HEART_END_OF_DATA):
+            probe.spin_until(
+                lambda topic=topic: probe.matched_node(topic, 'frequency_estimator'),
+                30.0,
+                f'the estimator on {topic}',
+                procs,
+            )
         good = {
             topics.CLOCK: Clock(clock=ns_to_time(0)),
             topics.HEART_POI: point_msg(0, (0.0, 0.0, 0.0)),
