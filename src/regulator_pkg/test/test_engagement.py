@@ -277,26 +277,32 @@ def _follow(follower, stamps_ns, y, query_ns):
     return np.array(out)
 
 
+def _follower(gain=0.5, limit=16.0):
+    """The regulator's default POI follower (150 1/s, slope low-pass 150 1/s), extrapolating below
+    80 Hz with ``gain`` (0 = the low-pass only), acceleration limit ``limit`` [m/s^2]."""
+    from regulator_pkg.core.engagement import HoldFollower
+
+    return HoldFollower(
+        150.0,
+        ROBOT,
+        slope_rate=150.0,
+        max_acceleration=limit,
+        extrapolation_gain=gain,
+        extrapolation_max_rate=80.0,
+    )
+
+
 def test_hold_follower_extrapolates_between_slow_samples():
     """At 25 Hz (below hold_extrapolation_max_rate 80 Hz) the follower blends, at each sample, to
     the line through it with half its measured slope: on a noise-free heart of 8 rad/s harmonics it
     misses each next sample by much less than the low-pass (rate capped at 0.5 / T = 12.5 1/s),
     its motion stays C^1 across the samples, and its acceleration within the limit."""
-    from regulator_pkg.core.engagement import HoldFollower
-
     stamps, y = heart(6.0, 25.0, w_r=0.0)
     query = np.arange(0, 6_000_000_000, 1_000_000, dtype=np.int64)  # 1 kHz control steps
     before = np.searchsorted(query, stamps[50:]) - 1  # the step just before each sample, from 2 s
     misses = {}
     for gain in (0.0, 0.5):
-        follower = HoldFollower(
-            150.0,
-            ROBOT,
-            slope_rate=150.0,
-            max_acceleration=16.0,
-            extrapolation_gain=gain,
-            extrapolation_max_rate=80.0,
-        )
+        follower = _follower(gain)
         motion = _follow(follower, stamps, y, query)
         miss = np.linalg.norm(motion[before, 0] - y[50 : 50 + before.size], axis=1)
         misses[gain] = float(np.sqrt(np.mean(miss**2))) * 1e3
@@ -312,15 +318,7 @@ def test_hold_follower_extrapolates_between_slow_samples():
     # Where the limit binds (this heart asks for up to 1.10 m/s^2 unlimited), the blends lengthen.
     peaks = {}
     for limit in (0.0, 0.3):
-        follower = HoldFollower(
-            150.0,
-            ROBOT,
-            slope_rate=150.0,
-            max_acceleration=limit,
-            extrapolation_gain=0.5,
-            extrapolation_max_rate=80.0,
-        )
-        peaks[limit] = float(np.max(np.abs(_follow(follower, stamps, y, query)[:, 2])))
+        peaks[limit] = float(np.max(np.abs(_follow(_follower(limit=limit), stamps, y, query)[:, 2])))
     # measured 1.10, 0.285 (0.334 when the bound left out the D1 h term)
     assert peaks[0.0] > 1.0 and peaks[0.3] <= 0.3 + 1e-12, peaks
 

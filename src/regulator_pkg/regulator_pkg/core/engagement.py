@@ -115,13 +115,11 @@ class HoldFollower:
         most ``hold_ns`` (the observer's hold)."""
         y1, y2, y3 = np.asarray(y, dtype=float).tolist()
         if self._anchor_ns is not None:
-            # The same operations element by element as on arrays (w'' = d^2 (y - w) + 2 d (slope - w')).
             interval = ns_to_seconds(stamp_ns - self._anchor_ns)
             self._w, self._v, _ = self._motion(stamp_ns)
-            (w1, w2, w3), (v1, v2, v3) = self._w, self._v
+            w1, w2, w3 = self._w
             miss = np.array((y1 - w1, y2 - w2, y3 - w3))
             self.score.add(stamp_ns, math.sqrt(miss.dot(miss)))  # = np.linalg.norm
-            rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
             p1, p2, p3 = self._y
             # the measured velocity (feedforward: no lag on ramps)
             s1, s2, s3 = (y1 - p1) / interval, (y2 - p2) / interval, (y3 - p3) / interval
@@ -132,29 +130,34 @@ class HoldFollower:
                 s1, s2, s3 = o1 + f * (s1 - o1), o2 + f * (s2 - o2), o3 + f * (s3 - o3)
             self._slope = (s1, s2, s3)
             if interval > self._extrapolation_interval:
-                self._start_blend(interval, (y1, y2, y3), (s1, s2, s3))
-                self._y = (y1, y2, y3)
-                self._anchor_ns = stamp_ns
-                self._hold_ns = hold_ns
-                return
-            self._blend = None
-            rate_sq, two_rate = rate * rate, 2.0 * rate
-            a1 = rate_sq * (y1 - w1) + two_rate * (s1 - v1)
-            a2 = rate_sq * (y2 - w2) + two_rate * (s2 - v2)
-            a3 = rate_sq * (y3 - w3) + two_rate * (s3 - v3)
-            limit = self.max_acceleration
-            if limit > 0.0:  # = np.clip
-                a1, a2, a3 = (
-                    min(max(a1, -limit), limit),
-                    min(max(a2, -limit), limit),
-                    min(max(a3, -limit), limit),
-                )
-            self._acc = (a1, a2, a3)
+                self._start_blend(interval, (y1, y2, y3), self._slope)
+            else:
+                self._start_low_pass(interval, (y1, y2, y3), self._slope)
         else:
             self._w = (y1, y2, y3)
         self._y = (y1, y2, y3)
         self._anchor_ns = stamp_ns
         self._hold_ns = hold_ns
+
+    def _start_low_pass(self, interval: float, y: FloatTriple, slope: FloatTriple) -> None:
+        """The acceleration held from the sample: w'' = d^2 (y - w) + 2 d (slope - w'), element by
+        element as on arrays, d capped at HOLD_MAX_RATE_PER_INTERVAL / interval, clipped at the limit."""
+        rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
+        (y1, y2, y3), (s1, s2, s3) = y, slope
+        (w1, w2, w3), (v1, v2, v3) = self._w, self._v
+        rate_sq, two_rate = rate * rate, 2.0 * rate
+        a1 = rate_sq * (y1 - w1) + two_rate * (s1 - v1)
+        a2 = rate_sq * (y2 - w2) + two_rate * (s2 - v2)
+        a3 = rate_sq * (y3 - w3) + two_rate * (s3 - v3)
+        limit = self.max_acceleration
+        if limit > 0.0:  # = np.clip
+            a1, a2, a3 = (
+                min(max(a1, -limit), limit),
+                min(max(a2, -limit), limit),
+                min(max(a3, -limit), limit),
+            )
+        self._blend = None
+        self._acc = (a1, a2, a3)
 
     def _start_blend(self, interval: float, y: FloatTriple, slope: FloatTriple) -> None:
         """From the follower's motion (w, v) at the sample to the line y + g slope h: the
