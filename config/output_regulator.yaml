@@ -8,6 +8,7 @@ output_regulator:
       n_respiratory: 4              # N_r: harmonics i w_r
       n_cardiac: 6                  # N_c: harmonics j w_c
       n_coupled: 3                  # N_h: pairs m w_c -+ w_r (16 harmonics in all)
+      n_cardiac_without_breathing: 10  # no breathing (estimator: absent): cardiac harmonics 1..10 instead (issue 9)
       observer_design: 'kalman'     # steady-state discrete Kalman filter for the measured sensor interval
       engagement: 'data'            # follow the POI until an estimate fits w_c; 'auto': below 80 Hz the Kalman drift observer instead
       max_noise_gain: 10.0          # a design passes if radius < 1 and RMS state error per unit noise <= this
@@ -18,6 +19,7 @@ output_regulator:
       n_respiratory: 2
       n_cardiac: 3
       n_coupled: 1
+      n_cardiac_without_breathing: 0
       observer_design: 'modal'      # every pole shifted left by the decay rate (as before issue 9)
       engagement: 'initial'         # runs on initial_w_r / initial_w_c from the first sample
       max_noise_gain: 10000.0       # its 7-harmonic gain at 6 1/s: 330 at 257 Hz

@@ -89,3 +89,18 @@ def test_runner_refuses_a_duration_longer_than_the_bag(tmp_path):
         result.message
     )
     assert not result.pids and not (tmp_path / 'run' / 'stats').exists()
+
+
+def test_runner_refuses_a_duration_longer_than_the_heart_scenario(tmp_path):
+    """A scenario case (heart_source synthesizes config/scenarios/tachycardia.yaml, 10 s) run for
+    12 s as the graph: exit 2 before any process starts, naming the scenario and both durations."""
+    scenario = Path(__file__).resolve().parents[1] / 'config' / 'scenarios' / 'tachycardia.yaml'
+    exp = replace(load_preset('short'), duration=12.0).with_overrides(
+        [f'heart_source.scenario_path={scenario}']
+    )
+    result = GraphRunner(exp, tmp_path / 'run').run()
+    assert result.exit_code == EXIT_BAD_INPUT
+    assert result.message.startswith('duration 12 s is longer than the heart scenario tachycardia (10 s)'), (
+        result.message
+    )
+    assert not result.pids and not (tmp_path / 'run' / 'stats').exists()

@@ -247,6 +247,17 @@ def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, 
 POI_TYPE = 'geometry_msgs/msg/PointStamped'
 
 
+def scenario_data_duration(path: str | Path) -> float:
+    """Time of the last sample a scenario file synthesizes [s] (first at 0); raises ExperimentError."""
+    from heart_motion_pkg.scenario_file import load_scenario
+
+    try:
+        scenario = load_scenario(path)
+    except (OSError, ValueError) as exc:
+        raise ExperimentError(f'heart scenario {path}: {exc}') from None
+    return (scenario.n_samples - 1) / float(scenario.sample_rate_hz)
+
+
 def heart_bag_duration(bag: Path) -> float:
     """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
     from rosbags.rosbag2 import Reader

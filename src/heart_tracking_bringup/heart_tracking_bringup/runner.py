@@ -56,6 +56,7 @@ from .experiment import (
     Experiment,
     ExperimentError,
     heart_bag_duration,
+    scenario_data_duration,
 )
 from .graph import GraphSettings
 from .run_result import (
@@ -182,11 +183,19 @@ class GraphRunner:
             bag_duration = heart_bag_duration(exp.bag)
             duration = exp.duration if exp.duration > 0.0 else bag_duration
             scenario = exp.parameters.get('heart_source', {}).get('scenario_path')
-            if not (scenario or self.past_heart_data) and duration > bag_duration + 1e-6:
+            if scenario:
+                data_s, source, whole = (
+                    scenario_data_duration(scenario),
+                    f'heart scenario {Path(scenario).stem}',
+                    '',
+                )
+            else:
+                data_s, source, whole = bag_duration, f'heart bag {exp.bag.name}', ', or 0 for the whole bag'
+            if not self.past_heart_data and duration > data_s + 1e-6:
                 raise ExperimentError(
-                    f'duration {duration:g} s is longer than the heart bag {exp.bag.name} '
-                    f'({bag_duration:g} s): past its last sample the safety supervisor stops the robot '
-                    'for lack of heart data; give a duration <= that, or 0 for the whole bag'
+                    f'duration {duration:g} s is longer than the {source} ({data_s:g} s): past its last '
+                    f'sample the safety supervisor stops the robot for lack of heart data; give a '
+                    f'duration <= that{whole}'
                 )
             if self.out_dir.exists() and any(self.out_dir.iterdir()):
                 raise ExperimentError(f'output directory {self.out_dir} exists and is not empty')

@@ -51,7 +51,7 @@ def test_regulator_no_worse_than_mpc_at_25_hz():
     [pytest.param(0.5, 0.80, 0, id='extrapolating'), pytest.param(0.0, None, 1, id='low-pass')],
 )
 def test_regulator_holds_the_30_hz_apnoea_heart(gain, bar_mm, events):
-    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.723 mm and no supervisor event
+    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.729 mm and no supervisor event
     (MPC 0.647 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lagged the
     heart out of the envelope (an event, 1.030 mm: the safe state's)."""
     scores, counters = suite_score(

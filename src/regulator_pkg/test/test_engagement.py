@@ -108,15 +108,22 @@ def test_engagement_is_smooth(engaged_at_2s):
 
 def test_no_breathing_runs_the_cardiac_oscillators_alone():
     """'absent' (w_r = 0): the respiratory and coupled oscillators are dropped, w_r reported 0,
-    and the cardiac-only heart is tracked to the floor."""
+    the cardiac harmonics 7..10 (``n_cardiac_without_breathing``) join the first 6, and the
+    cardiac-only heart is tracked to the floor."""
     stamps, y = heart(4.0, 100.0, w_r=0.0)
     controller, result = closed_loop(stamps, y, [estimate(n, w_r_status='absent') for n in (1, 2, 3, 4)], 4.0)
     exo = controller.params.exosystem
     active = controller.active
     assert controller.w_r == 0.0 and controller.counters['cardiac_only_estimates'] == 3
-    n_h = exo.n_harmonics
-    assert not active[: exo.n_respiratory].any() and not active[exo.n_respiratory + exo.n_cardiac : n_h].any()
+    n_h, coupled_end = exo.n_harmonics, exo.n_respiratory + exo.n_cardiac + 2 * exo.n_coupled
+    assert exo.n_without_breathing == 4 and n_h == coupled_end + 4
+    assert (
+        not active[: exo.n_respiratory].any()
+        and not active[exo.n_respiratory + exo.n_cardiac : coupled_end].any()
+    )
     assert active[exo.n_respiratory : exo.n_respiratory + exo.n_cardiac].all()
+    assert active[coupled_end:n_h].all()  # 7..10 w_c
+    assert np.allclose(controller.omegas[coupled_end:n_h], W_C * np.arange(7, 11))
     assert active[n_h:].all() and active.size == n_h + 1  # the drift oscillator runs too
     assert controller.counters['implausible_estimates'] == controller.counters['unusable_estimates'] == 0
     assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.02  # measured 0.004 mm
@@ -128,8 +135,12 @@ def test_w_c_alone_engages_and_breathing_joins_when_w_r_is_fitted():
     controller, _ = closed_loop(stamps, y, estimates[:1], 1.5)
     exo = controller.params.exosystem
     assert controller.engaged and controller.w_r == 0.0 and not controller.active[: exo.n_respiratory].any()
+    # breathing not modelled yet, but not absent: the cardiac harmonics beyond n_cardiac stay out
+    extra = slice(exo.n_harmonics - exo.n_without_breathing, exo.n_harmonics)
+    assert exo.n_without_breathing == 4 and not controller.active[extra].any()
     controller, _ = closed_loop(stamps, y, estimates, 3.0)
     assert controller.w_r == W_R and controller.active[: exo.n_respiratory].all()
+    assert not controller.active[extra].any()
 
 
 def test_a_25_hz_sensor_leaves_out_the_oscillators_near_nyquist_and_nothing_diverges():

@@ -22,13 +22,27 @@ def test_harmonic_frequencies_follow_eq_2():
     assert exo.labels()[5] == '1 w_c - w_r'
 
 
+def test_cardiac_harmonics_without_breathing_come_last():
+    """N_c0 = 5 with N_c = 3: 4 w_c and 5 w_c follow the coupled pairs; N_c0 <= N_c adds none."""
+    exo = ExosystemParams(n_respiratory=2, n_cardiac=3, n_coupled=2, n_cardiac_without_breathing=5)
+    omegas = harmonic_frequencies(2.0, 12.0, exo)
+    np.testing.assert_array_equal(omegas, [2.0, 4.0, 12.0, 24.0, 36.0, 10.0, 14.0, 22.0, 26.0, 48.0, 60.0])
+    assert exo.n_without_breathing == 2 and exo.n_harmonics == 11
+    assert exo.labels()[-2:] == ['4 w_c', '5 w_c']
+    fewer = ExosystemParams(n_respiratory=2, n_cardiac=3, n_coupled=2, n_cardiac_without_breathing=2)
+    assert fewer.n_without_breathing == 0 and fewer.n_harmonics == 9
+
+
 def test_paper_mode_has_seven_harmonics():
     from regulator_pkg.core.regulator_params import PAPER_EXOSYSTEM
 
     assert PAPER_EXOSYSTEM.n_harmonics == 7
 
 
-@pytest.mark.parametrize('field,value', [('n_respiratory', -1), ('n_cardiac', 1.5), ('min_separation', 0.0)])
+@pytest.mark.parametrize(
+    'field,value',
+    [('n_respiratory', -1), ('n_cardiac', 1.5), ('min_separation', 0.0), ('n_cardiac_without_breathing', -2)],
+)
 def test_invalid_params_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         ExosystemParams(**{field: value})

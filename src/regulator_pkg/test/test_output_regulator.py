@@ -241,8 +241,10 @@ def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
 
 
 def test_coinciding_oscillators_are_merged_and_the_reference_stays_continuous():
-    """w_c = 4 w_r makes w_c - w_r = 3 w_r with N_r = 3: unobservable pair, merged, counted."""
-    params = RegulatorParams(n_respiratory=3, n_cardiac=2, n_coupled=1)
+    """w_c = 4 w_r makes w_c - w_r = 3 w_r with N_r = 3: unobservable pair, merged, counted.
+    (No cardiac harmonics for a heart without breathing: with them, idle but in the sums, the two
+    references differ by 2e-10 m, the rounding of longer sums, above this test's 1e-12 m.)"""
+    params = RegulatorParams(n_respiratory=3, n_cardiac=2, n_coupled=1, n_cardiac_without_breathing=0)
     d = Driver(params)
     d.run(800)
     twin = copy.deepcopy(d.controller)

@@ -98,7 +98,7 @@ def test_config_file_loads_and_the_node_stops_cleanly(ros_processes):
         params_files=[REPO / 'config' / 'phantom.yaml', REPO / 'config' / 'output_regulator.yaml'],
     )
     deadline = time.monotonic() + 30.0
-    wanted = 'output regulator (default mode, exact internal model): N_r, N_c, N_h = 4, 6, 3 (16 harmonics)'
+    wanted = 'output regulator (default mode, exact internal model): N_r, N_c, N_h = 4, 6, 3 (16 harmonics; 10 cardiac ones without breathing)'
     while wanted not in proc.log_tail() and time.monotonic() < deadline:
         assert proc.poll() is None, proc.log_tail()
         time.sleep(0.1)
@@ -135,6 +135,7 @@ def test_config_file_holds_exactly_the_node_parameters():
         'n_respiratory',
         'n_cardiac',
         'n_coupled',
+        'n_cardiac_without_breathing',
         'observer_design',
         'engagement',
         'max_noise_gain',
@@ -143,7 +144,13 @@ def test_config_file_holds_exactly_the_node_parameters():
         'observer_settling_time',
     }
     ints = {f.name for f in dataclasses.fields(RegulatorParams) if f.type in (int, 'int')}
-    assert {'n_respiratory', 'n_cardiac', 'n_coupled', 'engagement_blend_min_samples'} <= ints
+    assert {
+        'n_respiratory',
+        'n_cardiac',
+        'n_coupled',
+        'n_cardiac_without_breathing',
+        'engagement_blend_min_samples',
+    } <= ints
     for key, value in flat.items():
         if key.split('.')[-1] in ints:
             assert isinstance(value, int), key

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.interpolate import CubicSpline
+import scipy.io
 
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
@@ -124,3 +126,61 @@ def test_accuracy_at_500_hz_tachycardia():
     _, _, steady, steady_effort, _ = run('tachycardia', 6.0, adaptive_bandwidth_max=1.0)
     assert steady.rms_after_mm < 0.6 and steady_effort.dynamic_rms < 0.065
     assert score.rms_after_mm < 0.5 * steady.rms_after_mm
+
+
+#: The recorded phantom's w_c [rad/s]: the least-squares fit of 8 harmonics to point 0's 30 s at
+#: the assumed 25 Hz (the frequency estimator tracks it within 0.02 rad/s).
+PHANTOM_W_C = 9.358
+
+
+def phantom_at(rate_hz, duration_s):
+    """Point 0 of the recorded phantom (bags/sources/measuresPhantom.mat, assumed 25 Hz, centred,
+    mm -> m), cubic-resampled to ``rate_hz``: (stamps [ns], positions [m])."""
+    measures = scipy.io.loadmat(BAGS / 'sources' / 'measuresPhantom.mat')['measures']
+    points = measures[0:3].T * 1e-3
+    points = points - points.mean(axis=0)
+    stamps = np.round(np.arange(int(duration_s * rate_hz) + 1) * 1e9 / rate_hz).astype(np.int64)
+    return stamps, CubicSpline(np.arange(points.shape[0]) / 25.0, points)(stamps * 1e-9)
+
+
+def run_without_breathing(stamps, y, duration_s, **overrides):
+    """The default regulator on a heart the estimator reports without breathing ('absent' from
+    the first boundary, w_c = PHANTOM_W_C); RMS after 4 s against the samples [mm], the result."""
+    estimates = [
+        FrequencyEstimate(n * 1_000_000_000, 0.0, PHANTOM_W_C, 0.0, 'ok', 'absent', 'fitted')
+        for n in range(1, int(duration_s) + 1)
+    ]
+    controller = OutputRegulator(preset_params('default', **overrides), ROBOT)
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE, substeps=2))
+    result = run_lockstep(
+        stamps, y, controller, plant, ScriptedEstimates(estimates), LoopConfig(RATE, duration_s), ROBOT
+    )
+    t = result.stamps_ns * 1e-9
+    score = tracking_score(t, result.theta, result.dtheta, stamps * 1e-9, y, MetricsParams(4.0, ROBOT))
+    return controller, result, score
+
+
+def test_more_cardiac_harmonics_without_breathing_on_the_recorded_phantom_at_100_hz():
+    """The recorded phantom (a real heart, no breathing) at 100 Hz, 8 s: with the cardiac harmonics
+    up to 10 w_c (``n_cardiac_without_breathing``, default) measured 0.064 mm RMS after 4 s
+    against 0.155 mm with the 6 of a breathing heart (n_cardiac_without_breathing 0); harmonics
+    7-8 carry 0.02-0.13 mm of the recording, and what they leave lags the observer."""
+    stamps, y = phantom_at(100.0, 8.0)
+    controller, _, richer = run_without_breathing(stamps, y, 8.0)
+    exo = controller.params.exosystem
+    assert controller.active[exo.n_harmonics - exo.n_without_breathing : exo.n_harmonics].all()
+    _, _, six = run_without_breathing(stamps, y, 8.0, n_cardiac_without_breathing=0)
+    assert richer.rms_after_mm < 0.085 and six.rms_after_mm > 0.12
+    assert richer.rms_after_mm < 0.5 * six.rms_after_mm
+
+
+def test_at_25_hz_the_cardiac_harmonics_without_breathing_are_left_out_near_nyquist():
+    """At 25 Hz (Nyquist 78.5 rad/s, margin 0.8: 62.8) 7-10 w_c = 65.5-93.6 rad/s are all left
+    out (counted): the run is the 6-harmonic one to the last bit."""
+    stamps, y = phantom_at(25.0, 5.0)
+    controller, result, _ = run_without_breathing(stamps, y, 5.0)
+    exo = controller.params.exosystem
+    assert not controller.active[exo.n_harmonics - exo.n_without_breathing : exo.n_harmonics].any()
+    assert controller.counters['nyquist_exclusions'] >= 1
+    _, six, _ = run_without_breathing(stamps, y, 5.0, n_cardiac_without_breathing=0)
+    np.testing.assert_array_equal(result.tau, six.tau)

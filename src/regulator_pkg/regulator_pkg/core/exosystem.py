@@ -9,7 +9,9 @@ so that eq. (17) reads  dw_0/dt = 0,  dw_i/dt = w_{N+i},  dw_{N+i}/dt = -Omega_i
 y_ref = Q w = w_0 + w_1 + ... + w_N.
 
 The harmonic frequencies Omega_i come from the estimated fundamentals (eq. 2):
-i w_r (i = 1..N_r), j w_c (j = 1..N_c), m w_c - w_r and m w_c + w_r (m = 1..N_h).
+i w_r (i = 1..N_r), j w_c (j = 1..N_c), m w_c - w_r and m w_c + w_r (m = 1..N_h), then, last, the
+cardiac harmonics that run only without breathing, j w_c (j = N_c + 1..N_c0, N_c0 =
+``n_cardiac_without_breathing``; not in the paper).
 
 Also here: the closed-form flow of each oscillator over a time step (exact, no integrator), and the
 observer gain G_0 of the proof of the claim (sigma(S - G_0 Q) in the open left half plane),
@@ -34,6 +36,10 @@ class ExosystemParams:
         n_respiratory: N_r, respiratory harmonics i w_r, i = 1..N_r.
         n_cardiac: N_c, cardiac harmonics j w_c, j = 1..N_c.
         n_coupled: N_h, coupled pairs m w_c -+ w_r, m = 1..N_h (N_h <= N_c, as in section II).
+        n_cardiac_without_breathing: N_c0, the cardiac harmonics when the heart does not breathe:
+            j w_c, j = N_c + 1..N_c0, are oscillators of their own (last in the state), used only
+            while the respiratory and coupled ones are out because the estimator reports no
+            breathing (``frequency_selection``: ``absent``). At most N_c (0, the default): none.
         min_separation: oscillators closer than this [rad/s] (or closer than this to 0, the
             constant) are merged into one: the pair is unobservable (eq. 17 with equal Omega).
     """
@@ -42,9 +48,10 @@ class ExosystemParams:
     n_cardiac: int = 6
     n_coupled: int = 3
     min_separation: float = 0.2
+    n_cardiac_without_breathing: int = 0
 
     def __post_init__(self) -> None:
-        for name in ('n_respiratory', 'n_cardiac', 'n_coupled'):
+        for name in ('n_respiratory', 'n_cardiac', 'n_coupled', 'n_cardiac_without_breathing'):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 0:
                 raise ValueError(f'ExosystemParams.{name} must be a non-negative integer, got {value!r}')
@@ -54,7 +61,7 @@ class ExosystemParams:
                 f'ExosystemParams.n_coupled ({self.n_coupled}) must not exceed n_cardiac ({self.n_cardiac}), '
                 'as in section II of the paper'
             )
-        if self.n_harmonics == 0:
+        if self.n_respiratory + self.n_cardiac + self.n_coupled == 0:
             raise ValueError('ExosystemParams: n_respiratory + n_cardiac + 2 n_coupled must be at least 1')
         if not (math.isfinite(self.min_separation) and self.min_separation > 0.0):
             raise ValueError(
@@ -62,9 +69,14 @@ class ExosystemParams:
             )
 
     @property
+    def n_without_breathing(self) -> int:
+        """The cardiac harmonics used only without breathing: max(0, N_c0 - N_c)."""
+        return max(0, self.n_cardiac_without_breathing - self.n_cardiac)
+
+    @property
     def n_harmonics(self) -> int:
-        """N = N_r + N_c + 2 N_h: the number of oscillators per axis."""
-        return self.n_respiratory + self.n_cardiac + 2 * self.n_coupled
+        """N = N_r + N_c + 2 N_h (+ max(0, N_c0 - N_c)): the number of oscillators per axis."""
+        return self.n_respiratory + self.n_cardiac + 2 * self.n_coupled + self.n_without_breathing
 
     def labels(self) -> list[str]:
         """Human-readable names of the oscillators, in state order."""
@@ -72,6 +84,7 @@ class ExosystemParams:
         out += [f'{j} w_c' for j in range(1, self.n_cardiac + 1)]
         for m in range(1, self.n_coupled + 1):
             out += [f'{m} w_c - w_r', f'{m} w_c + w_r']
+        out += [f'{j} w_c' for j in range(self.n_cardiac + 1, self.n_cardiac + self.n_without_breathing + 1)]
         return out
 
 
@@ -84,6 +97,8 @@ def harmonic_frequencies(w_r: float, w_c: float, params: ExosystemParams) -> np.
     omegas += [j * w_c for j in range(1, params.n_cardiac + 1)]
     for m in range(1, params.n_coupled + 1):
         omegas += [abs(m * w_c - w_r), m * w_c + w_r]
+    top = params.n_cardiac + params.n_without_breathing
+    omegas += [j * w_c for j in range(params.n_cardiac + 1, top + 1)]
     return np.array(omegas, dtype=float)
 
 

@@ -202,9 +202,12 @@ class ObserverGains:
         allowed = np.ones(omegas.shape[0], dtype=bool)
         if not self.harmonics_on:
             allowed[: exo.n_harmonics] = False
+        coupled_end = exo.n_respiratory + exo.n_cardiac + 2 * exo.n_coupled
         if not choice.respiratory:
             allowed[: exo.n_respiratory] = False
-            allowed[exo.n_respiratory + exo.n_cardiac : exo.n_harmonics] = False
+            allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
+        if not choice.absent:  # the cardiac harmonics of a heart without breathing
+            allowed[coupled_end : exo.n_harmonics] = False
         interval = self.sample_interval
         self._mask_interval = interval
         excluded = np.zeros(omegas.shape[0], dtype=bool)

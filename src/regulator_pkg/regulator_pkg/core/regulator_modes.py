@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .exosystem import ExosystemParams
-from .regulator_params import ORDER_FIELDS, PAPER_ORDERS, RegulatorParams
+from .regulator_params import DEFAULT_CARDIAC_WITHOUT_BREATHING, ORDER_FIELDS, PAPER_ORDERS, RegulatorParams
 
 _EXOSYSTEM_DEFAULTS = ExosystemParams()
 
@@ -31,6 +31,7 @@ PRESET_FIELDS = (
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
         **{name: getattr(_EXOSYSTEM_DEFAULTS, name) for name in ORDER_FIELDS},
+        'n_cardiac_without_breathing': DEFAULT_CARDIAC_WITHOUT_BREATHING,
         'observer_design': 'kalman',
         'engagement': 'data',
         'max_noise_gain': 10.0,

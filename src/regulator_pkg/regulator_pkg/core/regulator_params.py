@@ -25,11 +25,15 @@ HINT_CONFIRMATION_S = 2.0
 AUTO_OBSERVER_INTERVAL = 0.0125
 
 #: The exosystem's model orders as ``RegulatorParams`` fields (N_r, N_c, N_h of eq. 17).
-ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled')
+ORDER_FIELDS = ('n_respiratory', 'n_cardiac', 'n_coupled', 'n_cardiac_without_breathing')
 #: Paper mode (section IV: "the heart motion model consists of seven harmonics").
-PAPER_ORDERS = {'n_respiratory': 2, 'n_cardiac': 3, 'n_coupled': 1}
+PAPER_ORDERS = {'n_respiratory': 2, 'n_cardiac': 3, 'n_coupled': 1, 'n_cardiac_without_breathing': 0}
 PAPER_EXOSYSTEM = ExosystemParams(**PAPER_ORDERS)
 _EXOSYSTEM_DEFAULTS = ExosystemParams()
+#: Default mode: without breathing the cardiac harmonics go up to 10 w_c (the Nyquist exclusion
+#: takes out what the sensor cannot hold). On the recorded phantom at 100 Hz 0.064 against 0.155 mm
+#: with 6 (src/regulator_pkg/README.md, "Hearts without breathing").
+DEFAULT_CARDIAC_WITHOUT_BREATHING = 10
 
 
 @dataclass(frozen=True)
@@ -38,8 +42,8 @@ class RegulatorParams:
     of the ``output_regulator`` node (description, units and range in its metadata).
 
     Attributes:
-        n_respiratory, n_cardiac, n_coupled, min_separation: harmonic content of eq. (17), as
-            ``exosystem`` (``ExosystemParams``) returns it.
+        n_respiratory, n_cardiac, n_coupled, n_cardiac_without_breathing, min_separation: harmonic
+            content of eq. (17), as ``exosystem`` (``ExosystemParams``) returns it.
         internal_model: 'exact' (eqs. 34-41) or 'linearised' (joint-space oscillators).
         observer_design: 'kalman' (steady-state discrete-time Kalman filter for the measured
             sensor interval, ``observer_design``) or 'modal' (every pole shifted left by the decay
@@ -150,6 +154,12 @@ class RegulatorParams:
     n_cardiac: int = parameter(_EXOSYSTEM_DEFAULTS.n_cardiac, 'N_c: cardiac harmonics j w_c.', low=0, high=50)
     n_coupled: int = parameter(
         _EXOSYSTEM_DEFAULTS.n_coupled, 'N_h: coupled pairs m w_c -+ w_r.', low=0, high=50
+    )
+    n_cardiac_without_breathing: int = parameter(
+        DEFAULT_CARDIAC_WITHOUT_BREATHING,
+        'Cardiac harmonics j w_c while the estimator reports no breathing (at most n_cardiac: no more)',
+        low=0,
+        high=50,
     )
     min_separation: float = parameter(
         _EXOSYSTEM_DEFAULTS.min_separation,
@@ -431,6 +441,7 @@ class RegulatorParams:
             n_respiratory=self.n_respiratory,
             n_cardiac=self.n_cardiac,
             n_coupled=self.n_coupled,
+            n_cardiac_without_breathing=self.n_cardiac_without_breathing,
             min_separation=self.min_separation,
         )
 
@@ -461,6 +472,7 @@ class RegulatorParams:
 
 __all__ = [
     'AUTO_OBSERVER_INTERVAL',
+    'DEFAULT_CARDIAC_WITHOUT_BREATHING',
     'ENGAGEMENTS',
     'HINT_CONFIRMATION_S',
     'OBSERVER_DESIGNS',
