@@ -184,3 +184,36 @@ def test_at_25_hz_the_cardiac_harmonics_without_breathing_are_left_out_near_nyqu
     assert controller.counters['nyquist_exclusions'] >= 1
     _, six, _ = run_without_breathing(stamps, y, 5.0, n_cardiac_without_breathing=0)
     np.testing.assert_array_equal(result.tau, six.tau)
+
+
+@pytest.mark.parametrize(
+    'decay,prior',
+    [
+        pytest.param(0.5, None, id='d0.5'),
+        pytest.param(20.0, None, id='d20'),
+        pytest.param(20.0, 1e3, id='d20-prior1e3'),
+    ],
+)
+def test_no_setting_diverges_without_breathing(decay, prior):
+    """Up to 30 cardiac harmonics without breathing (26 below 0.8 x Nyquist at 100 Hz, 243 rad/s),
+    decay 0.5-20 1/s, on the recorded phantom at 100 Hz (6 s): every torque finite, no safe command,
+    no design or internal-model failure, no restart, and the peak error after 4 s below a quarter
+    of the POI's extent (measured: peaks 0.81-0.93 mm, extent 7.3 mm)."""
+    stamps, y = phantom_at(100.0, 6.0)
+    overrides = {
+        'observer_decay_rate': decay,
+        'observer_initial_decay_rate': decay,
+        'n_cardiac_without_breathing': 30,
+    }
+    if prior is not None:
+        overrides['observer_prior_variance'] = prior
+    controller, result, score = run_without_breathing(stamps, y, 6.0, **overrides)
+    c = controller.counters
+    assert int(controller.active.sum()) == 26 + 1  # 26 cardiac harmonics and the drift
+    assert np.all(np.isfinite(result.tau)) and result.counters['safe_commands'] == 0
+    assert (
+        c['internal_model_failures'] == c['observer_design_failures'] == c['observer_design_fallbacks'] == 0
+    )
+    assert c['observer_resets'] == 0
+    span_mm = float(np.linalg.norm(np.ptp(y, axis=0))) * 1e3
+    assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < 0.25 * span_mm
