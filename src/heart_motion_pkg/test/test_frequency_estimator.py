@@ -286,3 +286,33 @@ def test_bad_samples_and_boundaries_are_rejected():
     est.estimate(2 * S)
     with pytest.raises(ValueError, match='precedes'):
         est.estimate(1 * S)
+
+
+def weak_slow_breathing(scale: float):
+    """human_rest with breathing at the band's lower edge (w_r = 0.6 rad/s, a 10.5 s breath) and
+    its respiratory amplitudes x ``scale``: a heart that breathes, weakly and slowly (24 s)."""
+    d = yaml.safe_load((SCENARIOS / 'human_rest.yaml').read_text())
+    resp = d['scenario']['respiratory']
+    resp['rate_rad_s'] = 0.6
+    resp['amplitudes_m'] = [[a * scale for a in row] for row in resp['amplitudes_m']]
+    d['scenario']['duration_s'] = 24.0
+    return synthesize(scenario_from_dict(d))
+
+
+@pytest.mark.parametrize('scale', [0.15, 0.3])
+def test_weak_slow_breathing_is_never_reported_absent(scale):
+    """'absent' is said only of a heart without breathing: over the default 8 s window the weak
+    slow breath keeps its slow share above 5 % (w_r stays 'unavailable': two such breaths take
+    21 s), while a 4 s window -- 0.4 of a breath -- reports it absent (measured: x 0.15 from
+    4 s to the end, x 0.3 at one boundary), which is why the window is 8 s
+    (docs/architecture.md, "A shorter absence window")."""
+    m = weak_slow_breathing(scale)
+
+    def statuses(params):
+        est = FrequencyEstimator(params)
+        est.add_samples(m.stamps_ns, m.positions)
+        return [est.estimate(n * S).w_r_status for n in range(1, 24)]
+
+    default = statuses(FrequencyEstimatorParams())
+    assert 'absent' not in default, default
+    assert 'absent' in statuses(FrequencyEstimatorParams(absence_window_s=4.0))
