@@ -37,7 +37,7 @@ output_regulator:
     hint_decay_rate: 1.5            # [1/s] once confirmed, the observer's decay rate ramps to this (less torque noise)
     hint_settling_time: 3.0         # [s] that ramp
     hint_confirmation_ratio: 0.0    # option ('data', >= 80 Hz): engage on the initial frequencies once, after 2 s, the observer predicts the samples this much better (RMS) than the follower; 0 = off (not selective)
-    hold_decay_rate: 150.0          # before engagement: natural frequency of the POI follower [1/s] (<= 0.5 / interval)
+    hold_decay_rate: 200.0          # before engagement: natural frequency of the POI follower [1/s] (sampled: error x exp(-d T) per interval)
     hold_extrapolation_gain: 0.5    # sensors slower than the next: each sample blends the follower to the line with this x its slope (0 = off)
     hold_extrapolation_max_rate: 80.0  # [Hz]
     hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)

@@ -89,10 +89,11 @@ def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(enga
     c = controller.counters
     assert c['unusable_estimates'] == 1 and c['engagements'] == 1 and c['steps_not_engaged'] == 2010
     assert any('engaged (estimate t_b=2000000000 ns' in m for m in controller.pop_messages())
-    follow = tip_error_mm(result, stamps, y, 1.0, 2.0)  # the hold follower, 100 Hz: measured 0.066 mm
-    assert follow < 0.13
-    engaged = tip_error_mm(result, stamps, y, 3.0, 4.0)  # the model: measured 0.017 mm
-    assert engaged < 0.035 and engaged < 0.5 * follow
+    # the hold follower at 100 Hz: measured 0.032 mm (0.066 with its rate capped at 0.5 / T)
+    follow = tip_error_mm(result, stamps, y, 1.0, 2.0)
+    assert follow < 0.065
+    engaged = tip_error_mm(result, stamps, y, 3.0, 4.0)  # the model: measured 0.018 mm
+    assert engaged < 0.035 and engaged < 0.75 * follow
 
 
 def test_engagement_is_smooth(engaged_at_2s):
@@ -274,6 +275,68 @@ def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise()
             assert np.max(np.abs(a)) <= limit
     assert rms[(150.0, 0.0)] < 0.65 * rms[(0.0, 0.0)]  # measured 8.6 against 15.9 m/s^2
     assert rms[(150.0, 16.0)] <= rms[(150.0, 0.0)]
+
+
+def _error_map(k_p, k_v, interval):
+    """Sample-to-sample map of the follower's error (w - y, (w' - slope) T) on a ramp y when the
+    acceleration k_p (y - w) + k_v (slope - w') is held over the interval T."""
+    a, b = k_p * interval * interval, k_v * interval
+    return np.array([[1.0 - a / 2.0, 1.0 - b / 2.0], [-a, 1.0 - b]])
+
+
+@pytest.mark.parametrize('rate_hz', [25.0, 100.0, 257.0, 1000.0])
+@pytest.mark.parametrize('decay', [50.0, 200.0, 1e4])
+def test_follower_gains_put_a_double_pole_at_the_continuous_decay(rate_hz, decay):
+    """follower_gains: both eigenvalues of the sampled error map at exp(-d T) (a double pole:
+    no ringing, stable at any d T; numerically within 1e-6), where holding the continuous gains
+    (d^2, 2 d) is unstable from d T = 1 on (the reason for the old 0.5 / T cap)."""
+    from regulator_pkg.core.engagement import follower_gains
+
+    interval = 1.0 / rate_hz
+    eig = np.linalg.eigvals(_error_map(*follower_gains(decay, interval), interval))
+    np.testing.assert_allclose(eig.real, math.exp(-decay * interval), atol=1e-6)
+    assert np.all(np.abs(eig.imag) <= 1e-6)
+    continuous = np.max(np.abs(np.linalg.eigvals(_error_map(decay * decay, 2.0 * decay, interval))))
+    assert (continuous > 1.0) == (decay * interval > 1.0 + 1e-9), continuous
+
+
+def test_follower_gains_equal_the_continuous_law_at_fast_sensors():
+    """For d T -> 0 the sampled gains are the continuous follower's d^2 and 2 d: k_p falls by
+    about d T, k_v by 3 d T / 4 (measured 0.99 % / 0.75 % at d T = 0.01, 200 1/s at 20 kHz; 9.4 % /
+    7.1 % at 0.1)."""
+    from regulator_pkg.core.engagement import follower_gains
+
+    for interval, tol_p, tol_v in ((5e-5, 0.011, 0.008), (5e-4, 0.10, 0.075)):
+        k_p, k_v = follower_gains(200.0, interval)
+        assert abs(k_p / 200.0**2 - 1.0) <= tol_p and abs(k_v / 400.0 - 1.0) <= tol_v, (k_p, k_v)
+
+
+@pytest.mark.parametrize('rate_hz', [100.0, 500.0])
+def test_hold_follower_error_on_a_ramp_follows_the_analysed_map(rate_hz):
+    """The HoldFollower on a ramp POI (0.05 m/s, raw slope feedforward, no acceleration limit):
+    its error (w - y, (w' - slope) T) just before each sample is the analysed map's power applied
+    to the first one (to 1e-12 m), so it decays as the double pole exp(-d T) per interval (d T = 2
+    at 100 Hz with the default 200 1/s: below 1e-4 of the first error after 12 samples)."""
+    from regulator_pkg.core.engagement import HoldFollower, follower_gains
+
+    interval_ns = round(1e9 / rate_hz)
+    interval = interval_ns * 1e-9
+    speed = 0.05
+    follower = HoldFollower(200.0, ROBOT, slope_rate=150.0)
+    base = np.array([0.0, 0.0, 0.2])
+    error_map = _error_map(*follower_gains(200.0, interval), interval)
+    expected = None
+    for k in range(16):
+        y = base + np.array([0.0, 0.0, speed * k * interval])
+        if k:
+            position, velocity, _ = follower._motion(k * interval_ns)
+            error = np.array([position[2] - y[2], (velocity[2] - speed) * interval])
+            expected = error if expected is None else error_map @ expected
+            np.testing.assert_allclose(error, expected, rtol=0.0, atol=1e-12)
+        follower.feed(k * interval_ns, y, 2 * interval_ns)
+    first = speed * interval
+    if rate_hz == 100.0:
+        assert abs(expected[0]) < 1e-4 * first and abs(expected[1]) < 1e-4 * first, expected
 
 
 def _follow(follower, stamps_ns, y, query_ns):

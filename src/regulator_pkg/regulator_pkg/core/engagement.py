@@ -2,15 +2,15 @@
 blend that hands it over to the model.
 
 * ``HoldFollower``: a damped follower of the measured POI, a critically damped second-order
-  low-pass of natural frequency d = ``hold_decay_rate`` (limited by the sensor interval): the
-  robot stays with the heart and is never asked for more than a smoothed copy of what was
-  measured, with continuous velocity (no torque steps). The measured velocity it feeds forward
+  low-pass of natural frequency d = ``hold_decay_rate``, sampled (``follower_gains``: its error
+  decays as a double pole exp(-d T) per sensor interval T, stable at any rate): the robot stays
+  with the heart and is never asked for more than a smoothed copy of what was measured, with
+  continuous velocity (no torque steps). The measured velocity it feeds forward
   (the difference of two samples) is low-passed (``hold_slope_decay_rate``: its noise is the
   sample noise over the interval) and its acceleration limited (``hold_max_acceleration``), so
   sensor noise does not reach the torque (issue 9: 0.81 -> 0.26 N m peaks on the benchmark).
-  With a slow sensor (``hold_extrapolation_max_rate``, 80 Hz) the low-pass lags the heart by a
-  large part of a beat (its rate is capped at 0.5 / T: 12.5 1/s at 25 Hz); there each sample
-  instead starts a quintic blend, over about one interval, from the follower's motion to the line
+  With a slow sensor (``hold_extrapolation_max_rate``, 80 Hz) each sample instead starts a
+  quintic blend, over about one interval, from the follower's motion to the line
   through the sample with ``hold_extrapolation_gain`` x the measured slope (the prediction the
   error is scored on, one interval later, is then that line's).
 * ``blend_motion``: at engagement the joint reference goes from the follower's to the model's
@@ -30,8 +30,6 @@ from tracking_common_pkg.core.types import FloatTriple
 
 from .quintic_ramp import quintic_ramp
 
-#: HoldFollower: its natural frequency is at most this over the sensor interval.
-HOLD_MAX_RATE_PER_INTERVAL = 0.5
 RIDGE = 0.01
 #: The blend's acceleration is (2 sigma'(u) + u sigma''(u)) D1 / tau + sigma''(u) D0 / tau^2 (u = h /
 #: tau in [0, 1]); the largest |sigma''| is 10 / sqrt(3), the largest |2 sigma' + u sigma''| 4.6218
@@ -63,12 +61,29 @@ class PredictionScore:
         self._last_ns = stamp_ns
 
 
+def follower_gains(rate: float, interval: float) -> tuple[float, float]:
+    """Gains (k_p [1/s^2], k_v [1/s]) of the follower's held acceleration a = k_p (y - w) +
+    k_v (slope - w') for natural frequency ``rate`` d [1/s] and sensor interval ``interval`` T [s].
+
+    With a held over T the error (w - y, (w' - slope) T) of a ramp y maps, sample to sample, by
+    [[1 - k_p T^2 / 2, 1 - k_v T / 2], [-k_p T^2, 1 - k_v T]]; k_p T^2 = (1 - p)^2 and
+    k_v T = (1 - p)(3 + p) / 2 put both its eigenvalues at p = exp(-d T), the decay of the
+    continuous critically damped follower over one interval: stable and without ringing at any
+    d T, and for d T -> 0 the continuous law w'' = d^2 (y - w) + 2 d (slope - w') (k_p = d^2,
+    k_v = 2 d to first order). Holding the continuous gains instead is marginally stable at
+    d T = 1 (eigenvalues 0.5 and -1) and unstable beyond, which capped d at 0.5 / T before issue
+    9's fifth session."""
+    pole = math.exp(-rate * interval)
+    one_minus = 1.0 - pole
+    return one_minus * one_minus / (interval * interval), one_minus * (3.0 + pole) / (2.0 * interval)
+
+
 class HoldFollower:
     """The POI followed through a critically damped second-order low-pass of natural frequency
-    ``rate`` [1/s] (Cartesian): w'' = d^2 (y_s - w) - 2 d w', the acceleration of each sample held
-    until the next (at most the observer's hold), d limited to HOLD_MAX_RATE_PER_INTERVAL / T so
-    that it is stable at any sensor interval T. Position and velocity are continuous, so the
-    torque has no steps."""
+    ``rate`` [1/s] (Cartesian), sampled: the acceleration a = k_p (y_s - w) + k_v (slope - w') of
+    each sample held until the next (at most the observer's hold), with ``follower_gains`` (its
+    error decays as exp(-rate T) per interval at any sensor interval T). Position and velocity are
+    continuous, so the torque has no steps."""
 
     def __init__(
         self,
@@ -140,15 +155,14 @@ class HoldFollower:
         self._hold_ns = hold_ns
 
     def _start_low_pass(self, interval: float, y: FloatTriple, slope: FloatTriple) -> None:
-        """The acceleration held from the sample: w'' = d^2 (y - w) + 2 d (slope - w'), element by
-        element as on arrays, d capped at HOLD_MAX_RATE_PER_INTERVAL / interval, clipped at the limit."""
-        rate = min(self.rate, HOLD_MAX_RATE_PER_INTERVAL / interval)
+        """The acceleration held from the sample: a = k_p (y - w) + k_v (slope - w')
+        (``follower_gains``), element by element as on arrays, clipped at the limit."""
+        k_p, k_v = follower_gains(self.rate, interval)
         (y1, y2, y3), (s1, s2, s3) = y, slope
         (w1, w2, w3), (v1, v2, v3) = self._w, self._v
-        rate_sq, two_rate = rate * rate, 2.0 * rate
-        a1 = rate_sq * (y1 - w1) + two_rate * (s1 - v1)
-        a2 = rate_sq * (y2 - w2) + two_rate * (s2 - v2)
-        a3 = rate_sq * (y3 - w3) + two_rate * (s3 - v3)
+        a1 = k_p * (y1 - w1) + k_v * (s1 - v1)
+        a2 = k_p * (y2 - w2) + k_v * (s2 - v2)
+        a3 = k_p * (y3 - w3) + k_v * (s3 - v3)
         limit = self.max_acceleration
         if limit > 0.0:  # = np.clip
             a1, a2, a3 = (
@@ -231,9 +245,9 @@ def blend_motion(hold: Motion, model: Motion, sigma: tuple[float, float, float])
 
 
 __all__ = [
-    'HOLD_MAX_RATE_PER_INTERVAL',
     'SCORE_TIME_CONSTANT',
     'HoldFollower',
     'PredictionScore',
     'blend_motion',
+    'follower_gains',
 ]

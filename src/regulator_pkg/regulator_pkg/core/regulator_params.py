@@ -99,8 +99,9 @@ class RegulatorParams:
             average longer (less torque noise). 0 = unchanged.
         hold_decay_rate: engagement 'data', before the first usable estimate: natural frequency
             [1/s] of the critically damped follower of the measured POI the robot tracks
-            (``engagement.HoldFollower``; at most 0.5 / sensor interval; below
-            hold_extrapolation_max_rate the extrapolating blend instead).
+            (``engagement.HoldFollower``, sampled so that its error decays as exp(-d T) per
+            sensor interval T, at any rate; below hold_extrapolation_max_rate the extrapolating
+            blend instead).
         nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
             pi / T are left out (counted); T = the median interval of the recent samples.
         observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
@@ -139,8 +140,8 @@ class RegulatorParams:
         engagement_blend_min_samples: the blend lasts at least this many sensor intervals (a
             30 Hz observer has seen 15 samples in 0.5 s: apnoea's start-up left the envelope).
         hold_extrapolation_gain, hold_extrapolation_max_rate: with a sensor slower than
-            hold_extrapolation_max_rate [Hz], the POI follower's low-pass (rate capped at 0.5 / T:
-            12.5 1/s at 25 Hz, a large lag) is replaced by a quintic blend, over about one interval,
+            hold_extrapolation_max_rate [Hz], the POI follower's low-pass is replaced by a
+            quintic blend, over about one interval,
             to the line through each sample with this gain x its measured slope
             (``engagement.HoldFollower``); 0 = off.
         max_correction_interval: the observer error of a sample is held at most this long [s]
@@ -196,7 +197,7 @@ class RegulatorParams:
         0.0, 'Kalman: a harmonic at Omega gets bandwidth decay x (Omega / 1 Hz)^this', low=0.0, high=2.0
     )
     hold_decay_rate: float = parameter(
-        150.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
+        200.0, 'Before engagement: natural frequency of the POI follower', units='1/s', low=1e-3, high=1e4
     )
     hold_slope_decay_rate: float = parameter(
         150.0,
