@@ -14,8 +14,8 @@ needs 2.5 s of data), so every controller has re-tuned itself three times. Over 
   ``mcap-ros2-support``) reads every message of one bag, as rosbags does;
 * compare: the table, ``summary.json`` and the report hold the figures computed here from the
   bags; ``--check`` exits 5 naming exactly the controllers whose RMS after the transient exceeds
-  its bar (on these 5.1 s runs, measured: regulator 0.170 mm > 0.15, MPC 0.248 mm > 0.20, PD
-  0.355 mm <= 0.45); ``cardiac report`` rebuilds the report from the bags alone;
+  its bar (on these 5.1 s runs, measured on 2026-12-23: regulator 0.196 mm > 0.15, MPC 0.168 mm
+  <= 0.20, PD 0.355 mm <= 0.45); ``cardiac report`` rebuilds the report from the bags alone;
 * effort of the computed-torque PD on this run (the benchmark bars are in test_system_graph.py).
 """
 

@@ -369,8 +369,8 @@ def _follower(gain=0.5, limit=16.0):
 def test_hold_follower_extrapolates_between_slow_samples():
     """At 25 Hz (below hold_extrapolation_max_rate 80 Hz) the follower blends, at each sample, to
     the line through it with half its measured slope: on a noise-free heart of 8 rad/s harmonics it
-    misses each next sample by much less than the low-pass (rate capped at 0.5 / T = 12.5 1/s),
-    its motion stays C^1 across the samples, and its acceleration within the limit."""
+    misses each next sample by less than the low-pass, its motion stays C^1 across the samples,
+    and its acceleration within the limit."""
     stamps, y = heart(6.0, 25.0, w_r=0.0)
     query = np.arange(0, 6_000_000_000, 1_000_000, dtype=np.int64)  # 1 kHz control steps
     before = np.searchsorted(query, stamps[50:]) - 1  # the step just before each sample, from 2 s
@@ -387,8 +387,9 @@ def test_hold_follower_extrapolates_between_slow_samples():
             dv = np.abs(np.diff(motion[:, 1], axis=0)) / 1e-3
             assert np.max(np.abs(motion[:, 2])) <= 16.0 + 1e-9
             assert np.max(dv) <= 16.0 + 1e-6 and np.max(dp) < 0.1  # m/s, m/s^2: no jumps
-    # measured: 0.172 mm extrapolating, 0.379 mm with the low-pass
-    assert misses[0.5] < 0.25 and misses[0.5] < 0.6 * misses[0.0]
+    # measured: 0.172 mm extrapolating, 0.292 mm with the sampled low-pass (0.379 when its rate
+    # was capped at 0.5 / T = 12.5 1/s)
+    assert misses[0.5] < 0.25 and misses[0.5] < 0.65 * misses[0.0]
     # Where the limit binds (this heart asks for up to 1.10 m/s^2 unlimited), the blends lengthen.
     peaks = {}
     for limit in (0.0, 0.3):
