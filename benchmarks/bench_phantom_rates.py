@@ -58,10 +58,9 @@ def main(argv=None) -> int:
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     import numpy as np
 
-    from heart_tracking_bringup.core.metrics import effort_score
+    from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
     from heart_tracking_bringup.experiment import load_preset
     from heart_tracking_bringup.offline import run_offline
-    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
     print(f'recorded phantom, {args.duration:g} s per case, suite preset (1 kHz, supervisor in the loop)')
     print('rate  point  controller        RMS>2s [mm]  tau_dyn [N m]  events  RMS per 4 s window [mm]')
@@ -78,21 +77,22 @@ def main(argv=None) -> int:
                     )
                     run = run_offline(exp)
                     res, stream = run.result, run.stream
-                    t_s = stream.stamps_ns * 1e-9
-                    t_k = res.stamps_ns * 1e-9
-                    theta = np.column_stack([np.interp(t_s, t_k, res.theta[:, j]) for j in range(3)])
-                    err = (
-                        np.linalg.norm(forward_kinematics_rows(theta, run.phantom) - stream.positions, axis=1)
-                        * 1e3
+                    score = tracking_score(  # as cardiac suite scores a recording: at its samples
+                        res.stamps_ns * 1e-9,
+                        res.theta,
+                        res.dtheta,
+                        stream.stamps_ns * 1e-9,
+                        stream.positions,
+                        MetricsParams(transient_s=exp.transient_s, robot=run.phantom),
                     )
-                    after = (t_s >= exp.transient_s) & (t_s <= args.duration)
+                    t_s, err = score.times, np.linalg.norm(score.error, axis=1) * 1e3
                     windows = [
                         np.sqrt(np.mean(err[(t_s >= lo) & (t_s < min(lo + 4.0, args.duration))] ** 2))
                         for lo in np.arange(0.0, args.duration - 1e-9, 4.0)
                     ]
                     effort = effort_score(res.theta, res.tau, run.phantom).dynamic_rms  # as cardiac suite
                     print(
-                        f'{rate:4g}  p{point}     {controller:16s}  {np.sqrt(np.mean(err[after] ** 2)):11.3f}  '
+                        f'{rate:4g}  p{point}     {controller:16s}  {score.rms_after_mm:11.3f}  '
                         f'{effort:13.4f}  {int(res.counters.get("safety_events", 0)):6d}  '
                         + ' '.join(f'{w:.3f}' for w in windows),
                         flush=True,

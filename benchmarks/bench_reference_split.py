@@ -51,17 +51,10 @@ def windows(t, err, start: float, width: float) -> list[float]:
     return out
 
 
-def resampled(rows, t, at):
-    """Columns of ``rows`` (given at times ``t`` [s]) linearly interpolated at times ``at``."""
-    import numpy as np
-
-    return np.column_stack([np.interp(at, t, rows[:, j]) for j in range(rows.shape[1])])
-
-
 def rms_after(t, err) -> float:
     import numpy as np
 
-    return float(np.sqrt(np.nanmean(err[t > TRANSIENT_S] ** 2)))
+    return float(np.sqrt(np.nanmean(err[t >= TRANSIENT_S] ** 2)))
 
 
 def previous_cycle_correction(run, reference, gain: float, correct_from_s: float):
@@ -104,9 +97,10 @@ def main() -> None:
 
     import numpy as np
 
+    from heart_tracking_bringup.core.data_faults import interpolate_rows
+    from heart_tracking_bringup.core.metrics import MetricsParams, tracking_score
     from heart_tracking_bringup.experiment import load_preset
     from heart_tracking_bringup.offline import run_offline
-    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
     gains = [float(g) for g in args.previous_cycle.split(',') if g]
     base = load_preset('suite')
@@ -116,16 +110,19 @@ def main() -> None:
             exp = replace(base, bag=WORKSPACE / 'bags' / bag, controller=controller, duration=0.0)
             run = run_offline(exp.with_overrides(args.set))
             res, stream = run.result, run.stream
-            t = res.stamps_ns * 1e-9
-            ts = stream.stamps_ns * 1e-9
             truth = stream.truth_positions if stream.truth_positions is not None else stream.positions
-            scored = ts <= t[-1]
-            ts, truth = ts[scored], truth[scored]
-            before = (np.searchsorted(res.stamps_ns, stream.stamps_ns[scored]) - 1).clip(0)
-            tip = forward_kinematics_rows(resampled(res.theta, t, ts), run.phantom)
-            reference = resampled(res.reference, t, ts)
+            scored = stream.stamps_ns <= res.stamps_ns[-1]
+            stamps_ns, truth = stream.stamps_ns[scored], truth[scored]
+            ts = stamps_ns * 1e-9
+            score = tracking_score(  # the suite's own score of the tip
+                res.stamps_ns * 1e-9, res.theta, res.dtheta, ts, truth, MetricsParams(robot=run.phantom)
+            )
+            assert score.times.size == ts.size, 'every sample stamp inside the run is scored'
+            tip = truth + score.error
+            before = (np.searchsorted(res.stamps_ns, stamps_ns) - 1).clip(0)
+            reference = interpolate_rows(res.stamps_ns, res.reference, stamps_ns)
             rows = {
-                'tip': np.linalg.norm(tip - truth, axis=1) * 1e3,
+                'tip': np.linalg.norm(score.error, axis=1) * 1e3,
                 'prediction': np.linalg.norm(res.reference[before] - truth, axis=1) * 1e3,
                 'reference': np.linalg.norm(reference - truth, axis=1) * 1e3,
                 'lag': np.linalg.norm(tip - reference, axis=1) * 1e3,

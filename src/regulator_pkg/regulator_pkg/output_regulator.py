@@ -36,16 +36,15 @@ class OutputRegulatorNode(TrackingControllerNode):
 
     def describe_controller(self, params: RegulatorParams, mode: str | None) -> str:
         exo = params.exosystem
+        without = (
+            f'; {exo.n_cardiac_without_breathing} cardiac ones without breathing'
+            if exo.n_without_breathing
+            else ''
+        )
         return (
             f'output regulator ({mode} mode, {params.internal_model} internal model): N_r, N_c, N_h = '
-            f'{exo.n_respiratory}, {exo.n_cardiac}, {exo.n_coupled} '
-            f'({exo.n_harmonics - exo.n_without_breathing} harmonics'
-            + (
-                f'; {max(exo.n_cardiac_without_breathing, exo.n_cardiac)} cardiac ones without breathing'
-                if exo.n_without_breathing
-                else ''
-            )
-            + '), '
+            f'{exo.n_respiratory}, {exo.n_cardiac}, {exo.n_coupled} ({exo.n_base_harmonics} harmonics'
+            f'{without}), '
             f'{params.observer_design} observer at {params.observer_decay_rate:g} 1/s, engaged on '
             f'{"data-supported frequencies" if params.engagement == "data" else "the initial frequencies"}, '
             f'feedback omega_n {params.feedback_natural_frequency:g} '

@@ -129,7 +129,7 @@ def test_accuracy_at_500_hz_tachycardia():
 
 
 #: The recorded phantom's w_c [rad/s]: the least-squares fit of 8 harmonics to point 0's 30 s at
-#: the assumed 25 Hz (the frequency estimator tracks it within 0.02 rad/s).
+#: the assumed 25 Hz (the frequency estimator tracks it at 0.017 rad/s RMS, test_frequency_suite).
 PHANTOM_W_C = 9.358
 
 

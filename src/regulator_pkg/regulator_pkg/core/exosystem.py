@@ -61,12 +61,17 @@ class ExosystemParams:
                 f'ExosystemParams.n_coupled ({self.n_coupled}) must not exceed n_cardiac ({self.n_cardiac}), '
                 'as in section II of the paper'
             )
-        if self.n_respiratory + self.n_cardiac + self.n_coupled == 0:
+        if self.n_base_harmonics == 0:
             raise ValueError('ExosystemParams: n_respiratory + n_cardiac + 2 n_coupled must be at least 1')
         if not (math.isfinite(self.min_separation) and self.min_separation > 0.0):
             raise ValueError(
                 f'ExosystemParams.min_separation must be a positive frequency in rad/s, got {self.min_separation!r}'
             )
+
+    @property
+    def n_base_harmonics(self) -> int:
+        """N_r + N_c + 2 N_h: the oscillators of eq. (2), first in the state."""
+        return self.n_respiratory + self.n_cardiac + 2 * self.n_coupled
 
     @property
     def n_without_breathing(self) -> int:
@@ -76,7 +81,7 @@ class ExosystemParams:
     @property
     def n_harmonics(self) -> int:
         """N = N_r + N_c + 2 N_h (+ max(0, N_c0 - N_c)): the number of oscillators per axis."""
-        return self.n_respiratory + self.n_cardiac + 2 * self.n_coupled + self.n_without_breathing
+        return self.n_base_harmonics + self.n_without_breathing
 
     def labels(self) -> list[str]:
         """Human-readable names of the oscillators, in state order."""

@@ -202,7 +202,7 @@ class ObserverGains:
         allowed = np.ones(omegas.shape[0], dtype=bool)
         if not self.harmonics_on:
             allowed[: exo.n_harmonics] = False
-        coupled_end = exo.n_respiratory + exo.n_cardiac + 2 * exo.n_coupled
+        coupled_end = exo.n_base_harmonics
         if not choice.respiratory:
             allowed[: exo.n_respiratory] = False
             allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
