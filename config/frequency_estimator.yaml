@@ -5,7 +5,7 @@ frequency_estimator:
     mode: 'varpro'                # 'varpro' or 'paper': selects the block below
     varpro:                       # sliding window, variable projection, gate per frequency
       window_s: 3.0               # shortest window [s] (one breathing period, up to max_window_s)
-      min_window_s: 2.5           # no fit before this much data [s]
+      min_window_s: 2.0           # no fit before this much data [s] (2.5 until 2026-12-23: first w_c at 3 s)
       n_r: 4                      # N_r
       n_c: 6                      # N_c
       n_h: 2                      # N_h
@@ -39,6 +39,7 @@ frequency_estimator:
     w_c_band: [5.0, 20.0]         # plausible w_c [rad/s]
     max_w_r_std: 0.1              # [rad/s]
     max_w_c_std: 0.05             # [rad/s]
+    short_window_max_w_c_std: 0.02  # varpro: a w_c claimed from less than window_s of data needs this std [rad/s]
     max_w_r_jump: 0.3             # [rad/s per cycle]
     max_w_c_jump: 0.5             # [rad/s per cycle]
     estimator_cycle: 1.0          # [s]

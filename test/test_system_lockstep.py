@@ -2,8 +2,9 @@
 
 One ``cardiac compare --preset short --duration 5.1 --check`` (the CLI, end to end: three
 controllers on bags/short_heart) and one more ``GraphRunner`` run per controller; 5.1 s applies
-the estimates of the boundaries t_b = 3, 4, 5 s (the first two are ``unavailable``: the estimator
-needs 2.5 s of data), so every controller has re-tuned itself three times. Over those runs:
+the estimates of the boundaries t_b = 3, 4, 5 s (the first two are ``initial``: the estimator is
+given 2.5 s as its minimum window, ``ESTIMATOR_HINT``), so every controller has re-tuned itself
+three times. Over those runs:
 
 * determinism: the two runs of each controller record identical payloads, topic by topic;
 * graph == offline: /joint_states and the commands equal ``run_lockstep`` (the same cores without
@@ -131,17 +132,21 @@ def second_runs(tmp_path_factory):
 
 #: The estimator starts from given frequencies (the benchmark's 2.146 / 12.591 rad/s) so that a
 #: 5.1 s run applies several estimates: from data alone w_r is claimed only after two breaths (6 s).
+#: Its first fit waits for 2.5 s of data (the default until 2026-12-23; now 2 s): the regulator is
+#: then still converging in these 5.1 s (0.196 mm > its 0.15 bar; with the 2 s default 0.145 meets
+#: it), so that ``--check`` is exercised on a miss and on a pass.
 ESTIMATOR_HINT = (
     'frequency_estimator.varpro.start=given',
     'frequency_estimator.varpro.w_r_init=2.146',
     'frequency_estimator.varpro.w_c_init=12.591',
+    'frequency_estimator.varpro.min_window_s=2.5',
 )
 
 
 def _estimator_params():
     from heart_motion_pkg.core.frequency_estimator_params import FrequencyEstimatorParams
 
-    return FrequencyEstimatorParams(start='given', w_r_init=2.146, w_c_init=12.591)
+    return FrequencyEstimatorParams(start='given', w_r_init=2.146, w_c_init=12.591, min_window_s=2.5)
 
 
 def _offline(controller: str):

@@ -74,12 +74,36 @@ def test_default_mode_meets_the_issue_targets_on_the_benchmark_bag(benchmark):
     # against the instantaneous truth at t_b, w_c scored from its first fit at 3 s).
     _, _, err_c3 = run(stamps, positions, truth, params, first_cycle=3)
     assert rms(err_r) <= 0.011 and rms(err_c3) <= 0.008, (rms(err_r), rms(err_c3))
-    # Before 2.5 s of data there is no fit and (no initial frequencies given) nothing to publish;
-    # w_c is fitted from 3 s, w_r is not claimed before the window spans two breaths.
-    assert [e.status for e in estimates[:2]] == ['unavailable', 'unavailable']
-    assert all(math.isnan(e.w_r) and math.isnan(e.w_c) for e in estimates[:2])
-    assert all(e.w_c_status == 'fitted' for e in estimates[2:])
-    assert all(e.w_r_status == 'unavailable' and math.isnan(e.w_r) for e in estimates[2 : FIRST_CLAIM_S - 1])
+    # Before 2 s of data there is no fit and (no initial frequencies given) nothing to publish;
+    # w_c is fitted from 2 s (a short window, well determined: std 0.009 rad/s), w_r is not
+    # claimed before the window spans two breaths.
+    assert estimates[0].status == 'unavailable' and math.isnan(estimates[0].w_c)
+    assert all(math.isnan(e.w_r) for e in estimates[:2])
+    assert all(e.w_c_status == 'fitted' for e in estimates[1:])
+    assert estimates[1].extra['w_c_std'] <= params.short_window_max_w_c_std
+    assert all(e.w_r_status == 'unavailable' and math.isnan(e.w_r) for e in estimates[1 : FIRST_CLAIM_S - 1])
+
+
+def test_a_short_window_claims_w_c_only_when_it_is_well_determined():
+    """The first w_c from 2 s of data: tachycardia (HRV 1 %, breathing 5 %) fits it with a standard
+    error of 0.032 rad/s and an error of 0.12 rad/s against the rate over those 2 s; the gate
+    (``short_window_max_w_c_std`` 0.02) leaves it to the 3 s window, which errs 0.02."""
+    rec = read_heart_bag(WORKSPACE / 'bags' / 'tachycardia')
+    stamps = rec.stamps_ns - rec.stamps_ns[0]
+    truth_2s = float(np.mean(rec.truth_frequencies[(stamps > 0) & (stamps <= 2_000_000_000), 1]))
+    truth_3s = float(np.mean(rec.truth_frequencies[(stamps > 0) & (stamps <= 3_000_000_000), 1]))
+    outcomes = {}
+    for limit in (FrequencyEstimatorParams().short_window_max_w_c_std, 0.05):
+        est = FrequencyEstimator(FrequencyEstimatorParams(short_window_max_w_c_std=limit))
+        est.add_samples(stamps, rec.positions)
+        outcomes[limit] = [est.estimate(k * 1_000_000_000) for k in (1, 2, 3)]
+    gated, open_gate = outcomes[0.02], outcomes[0.05]
+    assert [e.w_c_status for e in gated] == ['unavailable', 'unavailable', 'fitted']
+    assert 0.025 <= gated[1].extra['w_c_std'] <= 0.04  # measured 0.032: fitted, not claimed
+    assert abs(gated[2].w_c - truth_3s) <= 0.05, (gated[2].w_c, truth_3s)
+    # without the gate the 2 s fit is claimed, 0.12 rad/s off (the 0.05 rad/s target missed)
+    assert open_gate[1].w_c_status == 'fitted'
+    assert abs(open_gate[1].w_c - truth_2s) >= 0.08, (open_gate[1].w_c, truth_2s)
 
 
 def test_paper_mode_on_the_benchmark_bag(benchmark):

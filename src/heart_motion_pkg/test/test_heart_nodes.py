@@ -213,10 +213,11 @@ def test_lockstep_replay_and_estimates_match_truth_and_offline_core(
         for name in ('w_r', 'w_c', 'residual'):
             a, b = getattr(got, name), getattr(want, name)
             assert (math.isnan(a) and math.isnan(b)) or a == b, (got.stamp_ns, name, a, b)
-    # Before the 2.5 s minimum window there is nothing to fit and no initial guess (varpro); w_c
-    # is fitted from 3 s, w_r claimed once the window spans two breaths (t_b = 6 s here).
+    # Before the 2 s minimum window there is nothing to fit and no initial guess (varpro); w_c
+    # is fitted from 2 s, w_r claimed once the window spans two breaths (t_b = 6 s here).
     assert [e.status for e in estimates[:2]] == ['unavailable', 'unavailable']
-    assert all(e.w_c_status == 'fitted' for e in estimates[2:])
+    assert estimates[0].w_c_status == 'unavailable'
+    assert all(e.w_c_status == 'fitted' for e in estimates[1:])
     fitted = estimates[5:]
     assert all(e.status == 'ok' for e in fitted)
     truth = np.array(

@@ -31,7 +31,9 @@ class FrequencyEstimatorParams:
     Attributes:
         mode: 'varpro' (default) or 'paper'.
         window_s: fit window ending at the boundary [s] (paper 1.0); varpro: the shortest window (3.0).
-        min_window_s: shortest data span that is fitted [s]; shorter -> initial guess (varpro 2.5).
+        min_window_s: shortest data span that is fitted [s]; shorter -> initial guess (varpro 2.0:
+            the first w_c at 2 s, from three beats at 9.4 rad/s; 2.5 until 2026-12-23, first w_c
+            at 3 s).
         n_r, n_c, n_h: orders of the fitted eq. (2) model (varpro 4/6/2, paper 2/3/1 = 7 harmonics).
         start: 'spectral_search' (varpro): the first fit starts from the best pair of a coarse
             search of the data (w_r on a grid over its band, w_c among the strongest spectral peaks
@@ -67,6 +69,10 @@ class FrequencyEstimatorParams:
             fitting (a 500 Hz sensor is fitted at 41.7 Hz, 257 Hz at 42.8 Hz, 100 Hz at 50 Hz).
         w_r_band, w_c_band: plausible ranges [rad/s] for gating and the spectral search.
         max_w_r_std, max_w_c_std: largest accepted standard error of a fitted frequency [rad/s].
+        short_window_max_w_c_std: varpro: a w_c claimed (first, or again after it was lost) from
+            less than ``window_s`` of data needs a standard error at most this [rad/s] (0.02): a
+            2 s window of a varying heart errs 0.12 rad/s (tachycardia's std 0.032: left to the
+            3 s window; the benchmark's and the phantom's 0.007-0.010 pass).
         max_w_r_jump, max_w_c_jump: largest accepted change from the last good value per cycle
             elapsed since it [rad/s] (0.3 / 0.5). w_c: an ectopic beat (prematurity q) moves the
             mean rate of a W s window by up to 2 pi (1 - q) / W in one cycle (0.6-0.7 rad/s on the
@@ -93,7 +99,7 @@ class FrequencyEstimatorParams:
         high=60.0,
     )
     min_window_s: float = parameter(
-        2.5,
+        2.0,
         'Shortest data span that is fitted; shorter gives the initial guess',
         units='s',
         low=0.01,
@@ -189,6 +195,13 @@ class FrequencyEstimatorParams:
     )
     max_w_c_std: float = parameter(
         0.05, 'Largest accepted standard error of a fitted w_c', units='rad/s', low=1e-6, high=100.0
+    )
+    short_window_max_w_c_std: float = parameter(
+        0.02,
+        'varpro: largest standard error of a w_c claimed from less than window_s of data',
+        units='rad/s',
+        low=1e-6,
+        high=100.0,
     )
     max_w_r_jump: float = parameter(
         0.3,

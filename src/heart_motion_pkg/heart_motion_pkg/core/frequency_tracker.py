@@ -320,6 +320,9 @@ class VarproTracker:
     ):
         gate = self.gates[1]
         ok = gate.plausible(fit.w_c, fit.w_c_std, boundary_ns, jump_from=w_c0 if searched else None)
+        if ok and gate.good is None and win.span < self.params.window_s * SPAN_TOLERANCE:
+            # a claim from a short window (the first seconds): only a well-determined one
+            ok = fit.w_c_std <= self.params.short_window_max_w_c_std
         extra.update(
             window_s=win.span,
             n_samples=float(win.t.shape[0]),
