@@ -253,13 +253,25 @@ class OfflineRun:
     loop_wall_s: float = math.nan
 
 
+def _scenario(experiment: Experiment) -> str | None:
+    """The scenario file heart_source synthesizes instead of replaying the bag, if any."""
+    return experiment.parameters.get('heart_source', {}).get('scenario_path') or None
+
+
+def _source_name(experiment: Experiment) -> str:
+    """'scenario <stem>' or 'bag <name>': what the run's heart comes from (a sweep's scenario case
+    keeps its preset's bag, which it never replays)."""
+    scenario = _scenario(experiment)
+    return f'scenario {Path(scenario).stem}' if scenario else f'bag {experiment.bag.name}'
+
+
 def _check_duration(experiment: Experiment, duration: float, stream: SourceStream) -> None:
     """A run longer than its heart data would score nothing past the last sample and end in
     the supervisor's heart-data timeout, counted as a safety event no controller caused."""
     last_s = float(stream.stamps_ns[-1]) * 1e-9 if len(stream.stamps_ns) else 0.0
     if duration > last_s + 1e-6:
-        scenario = experiment.parameters.get('heart_source', {}).get('scenario_path')
-        source = f'scenario {Path(scenario).stem}' if scenario else f'bag {experiment.bag.name}'
+        scenario = _scenario(experiment)
+        source = _source_name(experiment)
         raise ExperimentError(
             f'{source} / {experiment.controller}: duration {duration:g} s is longer than the heart '
             f'data (last sample at {last_s:g} s): past it the safety supervisor stops the robot for '
@@ -287,7 +299,7 @@ def run_offline(experiment: Experiment) -> OfflineRun:
         node_params = build_dataclass(ControllerNodeParams, values[controller])[1]
         supervisor = build_supervisor(values['robot_sim'], plant.phantom, node_params.control_rate)
     except (ValueError, RuntimeError) as exc:
-        raise ExperimentError(f'{experiment.bag.name} / {controller}: {exc}') from None
+        raise ExperimentError(f'{_source_name(experiment)} / {controller}: {exc}') from None
     _check_duration(experiment, duration, stream)
     config = LoopConfig(
         control_rate=node_params.control_rate, duration_s=duration, schedule=node_params.schedule

@@ -253,6 +253,28 @@ def test_scenario_seeds_are_cases_with_their_own_hearts(tmp_path, monkeypatch):
         load_suite(str(path))
 
 
+def test_a_scenario_case_with_an_impossible_parameter_names_the_scenario_not_the_preset_bag(
+    tmp_path, monkeypatch
+):
+    """A scenario case keeps its preset's bag (never replayed): a bad parameter once failed with
+    'short_heart / output_regulator: ...' on a tachycardia case; the row names what the heart was."""
+    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
+    doc = json.loads(sweep_file(tmp_path, {}).read_text())
+    doc['experiment']['parameters'] = {'output_regulator': {'w_r_range': [0.2, 1.0]}}
+    doc['sweep'] = {
+        'scenarios': ['config/scenarios/tachycardia.yaml'],
+        'seeds': [1],
+        'controllers': ['output_regulator'],
+    }
+    path = tmp_path / 'bad.yaml'
+    path.write_text(json.dumps(doc))
+    records = run_cases(load_suite(str(path)), tmp_path / 'out', cache=None)
+    status = records[0]['status']
+    assert status.startswith('failed: ExperimentError: scenario tachycardia-seed1'), status
+    assert 'initial_w_r=2.146' in status and 'w_r_range (0.2, 1.0)' in status, status
+    assert 'short_heart' not in status, status
+
+
 def test_suite_case_defaults_keep_the_suite_unchanged():
     case = SuiteCase(WORKSPACE / 'bags' / 'short_heart', 'mpc_controller')
     assert case.swept == () and not case.graph and case.swept_text == ''
