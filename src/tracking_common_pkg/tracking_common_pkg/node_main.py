@@ -16,7 +16,11 @@ from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 #: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
-SHUTDOWN_ACK_TIMEOUT_S = 2.0
+#: Longer than one periodic heartbeat of a reliable Fast DDS writer (3 s by default,
+#: ``WriterTimes.heartbeat_period``): a sample a lagging reader lost in transport is repaired only
+#: after the next heartbeat, and with 2 s heart_source exited first (seen: the niced recorder of a
+#: lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi samples, exit 4).
+SHUTDOWN_ACK_TIMEOUT_S = 5.0
 
 
 def make_executor():
