@@ -53,7 +53,10 @@ class CampaignSettings:
     settle_s: float = 1.0
     envelope_mm: float = 3.0
     margin_mm: float = 1.0
-    stall_timeout_s: float = 3.0
+    # robot_sim's stall_timeout: longer than a reliable Fast DDS writer's 3 s periodic heartbeat,
+    # after which a lost sample is repaired (at 3.0 a first command lost on a loaded machine
+    # stalled a reference run at step 0 after 3.02 s)
+    stall_timeout_s: float = 5.0
     runner_stall_timeout_s: float = 8.0
     max_wall_s: float = 60.0
     wall_clock_extra_s: float = 3.0
