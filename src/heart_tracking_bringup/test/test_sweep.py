@@ -253,22 +253,29 @@ def test_scenario_seeds_are_cases_with_their_own_hearts(tmp_path, monkeypatch):
         load_suite(str(path))
 
 
+def scenario_case_rows(tmp_path: Path, monkeypatch, scenario: str, controller: str, experiment: dict) -> list:
+    """The rows of a one-case sweep: config/scenarios/<scenario>.yaml, seed 1, ``controller``, the
+    experiment section of ``sweep_file`` updated with ``experiment``; run in process, no cache."""
+    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
+    doc = json.loads(sweep_file(tmp_path, {}).read_text())
+    doc['experiment'].update(experiment)
+    doc['sweep'] = {
+        'scenarios': [f'config/scenarios/{scenario}.yaml'],
+        'seeds': [1],
+        'controllers': [controller],
+    }
+    path = tmp_path / f'{scenario}_case.yaml'
+    path.write_text(json.dumps(doc))
+    return run_cases(load_suite(str(path)), tmp_path / 'out', cache=None)
+
+
 def test_a_scenario_case_with_an_impossible_parameter_names_the_scenario_not_the_preset_bag(
     tmp_path, monkeypatch
 ):
     """A scenario case keeps its preset's bag (never replayed): a bad parameter once failed with
     'short_heart / output_regulator: ...' on a tachycardia case; the row names what the heart was."""
-    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
-    doc = json.loads(sweep_file(tmp_path, {}).read_text())
-    doc['experiment']['parameters'] = {'output_regulator': {'w_r_range': [0.2, 1.0]}}
-    doc['sweep'] = {
-        'scenarios': ['config/scenarios/tachycardia.yaml'],
-        'seeds': [1],
-        'controllers': ['output_regulator'],
-    }
-    path = tmp_path / 'bad.yaml'
-    path.write_text(json.dumps(doc))
-    records = run_cases(load_suite(str(path)), tmp_path / 'out', cache=None)
+    experiment = {'parameters': {'output_regulator': {'w_r_range': [0.2, 1.0]}}}
+    records = scenario_case_rows(tmp_path, monkeypatch, 'tachycardia', 'output_regulator', experiment)
     status = records[0]['status']
     assert status.startswith('failed: ExperimentError: scenario tachycardia-seed1'), status
     assert 'initial_w_r=2.146' in status and 'w_r_range (0.2, 1.0)' in status, status
@@ -287,17 +294,10 @@ def test_a_case_longer_than_its_heart_data_is_a_failed_row_saying_so(tmp_path, m
     from heart_tracking_bringup.experiment import ExperimentError
     from heart_tracking_bringup.offline import run_offline
 
-    monkeypatch.setenv('CARDIAC_SCENARIO_DIR', str(tmp_path / 'scenarios'))
-    doc = json.loads(sweep_file(tmp_path, {}).read_text())
-    doc['experiment']['duration'] = 9.0  # short_heart's scenario lasts 8 s
-    doc['sweep'] = {
-        'scenarios': ['config/scenarios/short_heart.yaml'],
-        'seeds': [1],
-        'controllers': ['computed_torque_pd'],
-    }
-    path = tmp_path / 'long.yaml'
-    path.write_text(json.dumps(doc))
-    records = run_cases(load_suite(str(path)), tmp_path / 'out', cache=None)
+    # short_heart's scenario lasts 8 s
+    records = scenario_case_rows(
+        tmp_path, monkeypatch, 'short_heart', 'computed_torque_pd', {'duration': 9.0}
+    )
     assert [r['status'].split(':')[0] for r in records] == ['failed']
     assert 'duration 9 s is longer than the heart data (last sample at 8 s)' in records[0]['status']
     assert 'scenario short_heart-seed1' in records[0]['status']
