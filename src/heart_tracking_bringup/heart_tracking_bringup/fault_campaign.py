@@ -53,9 +53,9 @@ class CampaignSettings:
     settle_s: float = 1.0
     envelope_mm: float = 3.0
     margin_mm: float = 1.0
-    # robot_sim's stall_timeout: longer than a reliable Fast DDS writer's 3 s periodic heartbeat,
-    # after which a lost sample is repaired (at 3.0 a first command lost on a loaded machine
-    # stalled a reference run at step 0 after 3.02 s)
+    # robot_sim's stall_timeout: longer than a reliable Fast DDS writer's default 3 s periodic
+    # heartbeat, after which a lost sample is repaired (at 3.0, before the graph's 0.1 s profiles,
+    # a first command lost on a loaded machine stalled a reference run at step 0 after 3.02 s)
     stall_timeout_s: float = 5.0
     runner_stall_timeout_s: float = 8.0
     max_wall_s: float = 60.0

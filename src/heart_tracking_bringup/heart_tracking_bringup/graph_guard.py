@@ -24,6 +24,8 @@ import os
 from pathlib import Path
 import time
 
+from tracking_common_pkg.ros_env import DDS_PROFILES_ENV, use_dds_profiles
+
 from .experiment import ExperimentError
 
 #: What rmw reports as the node of an endpoint whose participant's ROS graph info is not yet known.
@@ -120,9 +122,13 @@ class GraphGuard:
         self.context = rclpy.Context()
         # rcl reads the discovery range from this process's environment at init: keep the guard
         # on loopback like every node of the run, then restore the caller's environment.
-        saved = {k: os.environ.get(k) for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS')}
+        saved = {
+            k: os.environ.get(k)
+            for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS', *DDS_PROFILES_ENV)
+        }
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ.pop('ROS_STATIC_PEERS', None)
+        use_dds_profiles(os.environ)
         try:
             rclpy.init(
                 context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO

@@ -22,6 +22,8 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
+from tracking_common_pkg.ros_env import use_dds_profiles
+
 #: Ends a tool quietly: the context was shut down by a signal (rclpy's handlers) or we stopped.
 _QUIET = (KeyboardInterrupt, ExternalShutdownException, BrokenPipeError)
 
@@ -34,6 +36,7 @@ def _run_tool(name: str, body: Callable[[object], int]) -> int:
     """Run ``body(node)`` with a node of its own; Ctrl-C, SIGTERM and a closed stdout end it
     quietly (exit 0); the node and the context are always released without a traceback."""
     context = rclpy.Context()
+    use_dds_profiles(os.environ)  # as the graph's nodes do (tracking_common_pkg.node_main)
     rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 

@@ -2,17 +2,22 @@
 checked on the processes a ProcessGroup starts."""
 
 import os
+from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 
 import pytest
 
 from tracking_common_pkg.ros_env import (
+    DDS_PROFILES_ENV,
     LEASE_HOLDER_ENV,
     DomainTakenError,
     ProcessGroup,
     claim_domain,
+    dds_profiles_file,
     lease_domain_id,
     loopback_env,
     process_environment,
@@ -39,6 +44,132 @@ def test_loopback_env_forces_localhost_with_a_domain():
     # The user's domain is kept; their SUBNET and static peers are not (LOCALHOST always).
     assert kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and kept['ROS_DOMAIN_ID'] == '3'
     assert 'ROS_STATIC_PEERS' not in kept
+
+
+def test_loopback_env_points_fast_dds_at_the_graphs_profiles_unless_the_user_has_one():
+    env = loopback_env(42, base={'PATH': '/bin'})
+    path = dds_profiles_file()
+    assert all(env[name] == str(path) for name in DDS_PROFILES_ENV)
+    # The installed file is Fast DDS XML whose default writer heartbeats every 100 ms.
+    ns = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    writer = ET.parse(path).getroot().find('dds:profiles/dds:data_writer', ns)
+    assert writer is not None and writer.get('is_default_profile') == 'true'
+    period = writer.find('dds:times/dds:heartbeatPeriod', ns)
+    assert period is not None
+    seconds = (
+        int(period.findtext('dds:sec', namespaces=ns))
+        + int(period.findtext('dds:nanosec', namespaces=ns)) * 1e-9
+    )
+    assert seconds == pytest.approx(0.1)
+    for name in DDS_PROFILES_ENV:  # a profiles file of the user's (either variable) is kept as it is
+        kept = loopback_env(42, base={name: '/home/me/my_profiles.xml'})
+        assert kept[name] == '/home/me/my_profiles.xml'
+        assert all(name == other or other not in kept for other in DDS_PROFILES_ENV)
+
+
+# A reliable KEEP_ALL writer and reader as the graph's topics are (topics.STREAM_QOS); the writer
+# calls use_dds_profiles(os.environ) before rclpy.init as every node's main does (node_main).
+_WRITER = """
+import os, sys, time
+from pathlib import Path
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from tracking_common_pkg.ros_env import use_dds_profiles
+n, flags, profile = int(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == 'profile'
+if profile:
+    use_dds_profiles(os.environ)
+rclpy.init()
+node = rclpy.create_node('lossy_writer')
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+pub = node.create_publisher(String, 'burst', qos)
+while pub.get_subscription_count() == 0:
+    time.sleep(0.02)
+(flags / 'matched').touch()
+while not (flags / 'go').exists():
+    time.sleep(0.01)
+for i in range(n):
+    pub.publish(String(data=str(i)))
+(flags / 'published').touch()
+time.sleep(30.0)
+"""
+_READER = """
+import sys, time
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+n = int(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node('lagging_reader')
+got = set()
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(String, 'burst', lambda m: got.add(m.data), qos)
+while len(got) < n:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(f'all {n} at {time.time()!r}', flush=True)
+"""
+
+
+def _repair_delay_s(env: dict[str, str], flags: Path, profile: bool, n: int = 3000) -> float:
+    """Seconds from resuming a reader that was stopped (SIGSTOP) during a burst of ``n`` small
+    samples until it holds all of them: the samples its full shared-memory port dropped come back
+    only when the writer's heartbeat makes it ask for them."""
+    flags.mkdir()
+    reader = subprocess.Popen(
+        [sys.executable, '-c', _READER, str(n)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    writer = subprocess.Popen(
+        [sys.executable, '-c', _WRITER, str(n), str(flags), 'profile' if profile else 'default'],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        while not (flags / 'matched').exists():
+            assert time.monotonic() < deadline and writer.poll() is None and reader.poll() is None
+            time.sleep(0.05)
+        time.sleep(0.3)
+        reader.send_signal(signal.SIGSTOP)
+        (flags / 'go').touch()
+        while not (flags / 'published').exists():
+            assert time.monotonic() < deadline and writer.poll() is None
+            time.sleep(0.01)
+        time.sleep(0.3)
+        resumed = time.time()
+        reader.send_signal(signal.SIGCONT)
+        out, _ = reader.communicate(timeout=30.0)
+        assert reader.returncode == 0 and out.startswith(f'all {n} at '), out
+        return float(out.split()[-1]) - resumed
+    finally:
+        for proc in (reader, writer):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGCONT)
+                proc.kill()
+                proc.wait()
+
+
+@pytest.mark.ros
+def test_a_lagging_reader_gets_every_lost_sample_back_within_a_second_or_two(tmp_path):
+    """The graph's Fast DDS profiles at work: with them, a reader that stalled through a burst
+    has every sample 0.6-0.8 s after it resumes (measured; its callbacks take most of that); with
+    Fast DDS's default 3 s heartbeat it waited 5.7-6.1 s, which is what stalled lockstep runs and
+    shutdowns on a loaded machine."""
+    lease = lease_domain_id()
+    try:
+        env = loopback_env(lease.domain_id, tmp_path / 'ros_log')
+        for name in DDS_PROFILES_ENV:
+            env.pop(name)  # the writer sets them itself, as node_main does, or keeps the default
+        with_profiles = _repair_delay_s(env, tmp_path / 'profile', profile=True)
+        default = _repair_delay_s(env, tmp_path / 'default', profile=False)
+    finally:
+        lease.release()
+    assert with_profiles < 2.0, f'{with_profiles:.2f} s with the profiles, {default:.2f} s without'
+    assert default > 3.0, f'the default heartbeat repaired in {default:.2f} s: the burst lost nothing'
 
 
 def test_user_given_domain_is_leased_and_refused_when_taken():
@@ -110,6 +241,7 @@ def test_started_processes_run_on_localhost_with_the_events_executor(tmp_path):
                 assert started['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
                 assert 'ROS_STATIC_PEERS' not in started
                 assert started['ROS_DOMAIN_ID'] == str(lease.domain_id)
+                assert started['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(dds_profiles_file())
                 assert group.stop(proc) == 0
     finally:
         lease.release()

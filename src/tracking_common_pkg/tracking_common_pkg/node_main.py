@@ -15,11 +15,15 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from .ros_env import use_dds_profiles
+
 #: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
-#: Longer than one periodic heartbeat of a reliable Fast DDS writer (3 s by default,
-#: ``WriterTimes.heartbeat_period``): a sample a lagging reader lost in transport is repaired only
-#: after the next heartbeat, and with 2 s heart_source exited first (seen: the niced recorder of a
-#: lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi samples, exit 4).
+#: A sample a lagging reader lost in transport is repaired after the writer's next periodic
+#: heartbeat: 0.1 s with the graph's Fast DDS profiles (``ros_env.use_dds_profiles``), 3 s with
+#: Fast DDS's default (``WriterTimes.heartbeat_period``), which a user's own profiles file may
+#: keep; longer than that. With 2 s and the default, heart_source exited first (seen: the niced
+#: recorder of a lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi
+#: samples, exit 4).
 SHUTDOWN_ACK_TIMEOUT_S = 5.0
 
 
@@ -130,7 +134,10 @@ def run_node(
     * SIGINT/SIGTERM stop the spinning (``StopRequest``); every reliable publisher then waits (at
       most ``SHUTDOWN_ACK_TIMEOUT_S`` in all) for its subscribers' acknowledgement, and the node's
       ``destroy_node`` (which writes its ``stats_file``) runs.
+    * Fast DDS uses the graph's profiles (``ros_env.use_dds_profiles``: lost samples resent within
+      0.1 s) unless the environment names a profiles file of the user's.
     """
+    use_dds_profiles(os.environ)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     for sig in (signal.SIGINT, signal.SIGTERM):

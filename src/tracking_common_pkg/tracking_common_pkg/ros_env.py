@@ -20,6 +20,8 @@ DOMAIN_RANGE = range(1, 102)
 #: Every ROS_DOMAIN_ID a user may give (ROS 2 accepts 0..232 on Linux).
 USER_DOMAIN_RANGE = range(0, 233)
 _LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp')) / 'heart_tracking_domain_locks'
+#: Where Fast DDS looks for its XML profiles: Fast DDS 2.x (ROS 2 Jazzy) reads the first, 3.x the second.
+DDS_PROFILES_ENV = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 class DomainTakenError(RuntimeError):
@@ -128,6 +130,27 @@ def claim_domain(
     return lease, lease.domain_id
 
 
+def dds_profiles_file() -> Path:
+    """The graph's Fast DDS profiles: share/tracking_common_pkg/config/fastdds_profiles.xml (a
+    100 ms writer heartbeat, so a sample a lagging reader lost is resent within 0.1 s, not 3 s)."""
+    from ament_index_python.packages import get_package_share_directory
+
+    path = Path(get_package_share_directory('tracking_common_pkg')) / 'config' / 'fastdds_profiles.xml'
+    if not path.is_file():
+        raise FileNotFoundError(f'{path}: the Fast DDS profiles are not installed (run scripts/setup.sh)')
+    return path
+
+
+def use_dds_profiles(env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Point Fast DDS at ``dds_profiles_file()`` in ``env`` (``os.environ`` before ``rclpy.init``,
+    or a child's environment), unless a profiles file of the user's is set there already."""
+    if not any(env.get(name) for name in DDS_PROFILES_ENV):
+        path = str(dds_profiles_file())
+        for name in DDS_PROFILES_ENV:
+            env[name] = path
+    return env
+
+
 def loopback_env(
     domain_id: int | None, log_dir: str | os.PathLike | None = None, base: Mapping[str, str] | None = None
 ) -> dict[str, str]:
@@ -136,7 +159,8 @@ def loopback_env(
     ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is always ``LOCALHOST`` and ``ROS_STATIC_PEERS`` is removed,
     whatever ``base`` says (the developers' guide: every process we start stays on this machine;
     a user's ``SUBNET`` is not honoured). A ``ROS_DOMAIN_ID`` in ``base`` is kept only when
-    ``domain_id`` is None.
+    ``domain_id`` is None. Fast DDS uses the graph's profiles (``use_dds_profiles``) unless
+    ``base`` names a profiles file of its own.
     """
     env = dict(os.environ if base is None else base)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -145,6 +169,7 @@ def loopback_env(
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('OMP_NUM_THREADS', '1')
     env['PYTHONUNBUFFERED'] = '1'
+    use_dds_profiles(env)
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     if log_dir is not None:
         env['ROS_LOG_DIR'] = str(log_dir)
