@@ -18,7 +18,9 @@ included), and from its bag and exit codes, read here:
   is caught at the next 25 Hz sample, 7.38 mm from it, at once; the grown envelope admits up to
   heart_max_speed x the sample interval (6 mm at 25 Hz) by construction; the old diverging
   regulator measured 0.87 mm; with the envelope around the sample as it was, 6.07 mm held to 0.1
-  mm but every controller tripped on 25 Hz data), recomputed from /robot/tip and /heart/poi; after the event
+  mm but every controller tripped on 25 Hz data; the envelope's floor when a 25 Hz sample arrives,
+  heart_max_speed x 40 ms = 6 mm, is below this acquisition's 6.07 mm and changes nothing here),
+  recomputed from /robot/tip and /heart/poi; after the event
   it comes back to the heart (last 0.5 s within the 3 mm envelope);
 * no non-finite torque reached the plant and, from the event on, no applied-torque step exceeded
   max_torque_rate * dt (0.5 N m);

@@ -6,8 +6,10 @@
   ``clock_tolerance_s`` after it reached the graph, ``poi_arrival_s`` -- wall clock: the
   sensor's clock ahead);
 * ``max_envelope_mm``: the same distance less ``heart_max_speed`` x that sample's age (capped at
-  ``heart_timeout_s``): the envelope the supervisor enforces (``robot_sim_pkg.core.
-  safety_envelope``), compared with ``envelope`` + margin by the campaign. Not scored for
+  ``heart_timeout_s``) and less what the heart's unseen motion over the interval before that
+  sample adds to the envelope when it arrives (``heart_max_speed`` x the interval beyond
+  ``envelope``: 3 mm at 25 Hz, nothing from 50 Hz up): the envelope the supervisor enforces
+  (``robot_sim_pkg.core.safety_envelope``), compared with ``envelope`` + margin by the campaign. Not scored for
   ``reacquire_s`` after heart data comes back from a gap longer than ``heart_timeout_s`` (the
   heart moved unseen: the first new sample can be farther than the envelope from a tip held at
   rest; the safe law brings the tip back to it within that time). Likewise when the supervisor's
@@ -55,6 +57,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+from robot_sim_pkg.core.safety_envelope import SLOWEST_SAMPLE_INTERVAL_S
 from robot_sim_pkg.core.safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 from tracking_common_pkg import topics
 
@@ -218,7 +221,15 @@ def envelope_distances_mm(
         return math.nan, math.nan
     distance = np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)
     age = np.clip(tip_t[valid] - ref_t[index[valid]], 0.0, model.heart_timeout_s)
-    beyond = distance - model.heart_max_speed * age
+    # the envelope when a sample arrives: at least the heart's unseen motion over the interval
+    # before it (safety_envelope.allowed_distance; a gap beyond heart_timeout is a dropout: none)
+    interval = np.diff(ref_t, prepend=np.nan)
+    with np.errstate(invalid='ignore'):
+        unseen = np.where(
+            interval <= model.heart_timeout_s, np.minimum(interval, SLOWEST_SAMPLE_INTERVAL_S), 0.0
+        )
+    arrival_extra = np.maximum(model.heart_max_speed * unseen - model.envelope_m, 0.0)[index[valid]]
+    beyond = distance - model.heart_max_speed * age - arrival_extra
     # the acquisition envelope until the tip is inside the tracking one after the acquisition, at
     # most reacquire_s (module docstring), as the excess over the tracking envelope
     first = int(np.searchsorted(rec.tip_t, start, side='left'))
@@ -228,7 +239,8 @@ def envelope_distances_mm(
     t, end = tip_t[valid], start + model.acquisition_s
     inside = np.flatnonzero((t >= end) & (beyond <= model.envelope_m))
     until = min(t[inside[0]] if inside.size else math.inf, end + model.reacquire_s)
-    beyond[t < until] -= max(extra, 0.0)
+    acquiring = t < until  # the larger of the acquisition envelope and the arrival term applies
+    beyond[acquiring] += arrival_extra[acquiring] - np.maximum(max(extra, 0.0), arrival_extra[acquiring])
     return float(distance.max() * 1e3), float(beyond.max() * 1e3)
 
 

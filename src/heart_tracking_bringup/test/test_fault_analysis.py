@@ -19,10 +19,10 @@ HEART_T = np.arange(0.0, 2.0, 1.0 / 257.0)
 TIP_T = np.arange(0.0, 2.0, 1e-3)
 
 
-def _record(tip_x_m: np.ndarray) -> RunRecord:
+def _record(tip_x_m: np.ndarray, heart_t: np.ndarray = HEART_T) -> RunRecord:
     rec = RunRecord(path=Path('synthetic'))
-    rec.heart_t, rec.heart_log_t = HEART_T, HEART_T.copy()
-    rec.heart_p = np.zeros((HEART_T.size, 3))
+    rec.heart_t, rec.heart_log_t = heart_t, heart_t.copy()
+    rec.heart_p = np.zeros((heart_t.size, 3))
     rec.tip_t = TIP_T
     rec.tip = np.column_stack([tip_x_m, np.zeros_like(tip_x_m), np.zeros_like(tip_x_m)])
     return rec
@@ -92,3 +92,18 @@ def test_a_sample_stamped_after_it_was_sent_is_not_valid_whenever_it_was_logged(
         # an on-time sample logged late is available when it arrived, not when it was logged
         on_time = (HEART_T >= 0.9) & (HEART_T < 1.0)
         assert np.allclose(available[on_time[: ts.size]], HEART_T[on_time], atol=2e-3), lag_s
+
+
+def test_at_25hz_a_fresh_sample_allows_the_hearts_unseen_motion_over_the_interval_before_it():
+    """The supervisor's envelope when a 25 Hz sample arrives is 0.15 m/s x 40 ms = 6 mm, not 3 mm
+    (safety_envelope): a tip 5 mm from every sample is reported as 2 mm (less the 3 mm the arrival
+    adds), inside the campaign's 3 + 1 mm bound; 7.5 mm as 4.5 mm, beyond it; at 257 Hz (interval
+    3.9 ms: nothing added) 5 mm stays 5 mm (less the sample age's 0.15 m/s x under 1 ms)."""
+    heart_25 = np.arange(0.0, 2.0, 0.04)
+    x = np.full(TIP_T.size, 0.005)
+    _, beyond = envelope_distances_mm(_record(x, heart_25), settle_s=1.0)
+    assert beyond == pytest.approx(2.0, abs=1e-6) and beyond <= BOUND_MM
+    _, beyond = envelope_distances_mm(_record(np.full(TIP_T.size, 0.0075), heart_25), settle_s=1.0)
+    assert beyond == pytest.approx(4.5, abs=1e-6) and beyond > BOUND_MM
+    _, beyond = envelope_distances_mm(_record(x), settle_s=1.0)
+    assert beyond == pytest.approx(5.0, abs=1e-3)

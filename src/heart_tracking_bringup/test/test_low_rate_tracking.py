@@ -9,7 +9,6 @@ follows the measured POI; at these rates its follower blends to the line through
 bag, 1.030 mm and a supervisor event on the 30 Hz one before)."""
 
 import numpy as np
-import pytest
 
 from heart_tracking_bringup.core.metrics import MetricsParams
 from heart_tracking_bringup.offline import run_offline
@@ -46,17 +45,17 @@ def test_regulator_no_worse_than_mpc_at_25_hz():
     assert regulator.effort.dynamic_rms <= mpc.effort.dynamic_rms
 
 
-@pytest.mark.parametrize(
-    ('gain', 'bar_mm', 'events'),
-    [pytest.param(0.5, 0.80, 0, id='extrapolating'), pytest.param(0.0, None, 1, id='low-pass')],
-)
-def test_regulator_holds_the_30_hz_apnoea_heart(gain, bar_mm, events):
+def test_regulator_holds_the_30_hz_apnoea_heart():
     """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.729 mm and no supervisor event
-    (MPC 0.647 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lagged the
-    heart out of the envelope (an event, 1.030 mm: the safe state's)."""
-    scores, counters = suite_score(
-        'apnoea', 'output_regulator', f'output_regulator.hold_extrapolation_gain={gain}'
+    (MPC 0.647 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lags the
+    heart: 0.840 mm, peak 2.99 mm (until 2026-12-24 that was a supervisor event, whose 3 mm
+    envelope at a 30 Hz sample's arrival was below the heart's unseen 33 ms of motion)."""
+    extrapolating, counters = suite_score(
+        'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.5'
     )
-    assert counters['safety_events'] == events
-    if bar_mm is not None:
-        assert scores.tracking.rms_after_mm < bar_mm
+    low_pass, low_pass_counters = suite_score(
+        'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.0'
+    )
+    assert counters['safety_events'] == low_pass_counters['safety_events'] == 0
+    assert extrapolating.tracking.rms_after_mm < 0.80
+    assert low_pass.tracking.rms_after_mm >= 1.1 * extrapolating.tracking.rms_after_mm

@@ -92,12 +92,14 @@ def suite_run(tmp_path_factory):
 
 def test_suite_table_equals_independently_computed_metrics(suite_run):
     code, out, rows = suite_run
-    # 6: on the recorded phantom at 25 Hz robot_sim's supervisor acts (a 40 ms old POI; README).
-    assert code in (0, EXIT_DIVERGED)
+    # 0: no case diverged nor needed the supervisor -- the recorded phantom at 25 Hz neither (until
+    # 2026-12-24 every controller did: a fresh sample was 4-5 mm from any causal tracker there,
+    # beyond the 3 mm envelope; robot_sim_pkg.core.safety_envelope)
+    assert code == 0
     assert [(r['scenario'], r['controller']) for r in rows] == [(b, c) for b in BAGS for c in CONTROLLERS]
     for row in rows:
         expected = independent(row['scenario'], row['controller'])
-        assert row['run'] == 'offline' and row['diverged'] == 'False'
+        assert row['run'] == 'offline' and row['diverged'] == 'False' and row['safety_events'] == '0'
         assert row['scored_against'] == expected['scored_against']
         for key in ('rms_after_mm', 'peak_after_mm', 'rms_mm', 'dynamic_torque_rms_nm'):
             assert float(row[key]) == pytest.approx(expected[key], rel=1e-12, abs=0.0), (row['scenario'], key)

@@ -1,10 +1,13 @@
 """The sample-age-aware envelope (core.safety_envelope) and what it changes in the supervisor:
 
-* the envelope grows by heart_max_speed x the age of the latest valid sample, up to heart_timeout;
+* the envelope grows by heart_max_speed x the age of the latest valid sample, up to heart_timeout,
+  from at least heart_max_speed x the interval before that sample (6 mm at 25 Hz);
 * a sample is valid when finite, not from the future of its arrival, and consistent with the
   heart's speed bound (an outlier is counted, never followed);
 * a heart sampled at 25 Hz and followed exactly is not a safety event (it was, with the envelope
-  around a 40 ms old sample), while a push is still caught within a few steps;
+  around a 40 ms old sample), nor is a causal tracker that learns of the heart from its samples
+  (it was, with the envelope at 3 mm when a sample arrives), while a push is still caught within
+  a few steps;
 * a dropout: the tip stays within the grown envelope until heart_timeout, then the safe state
   holds it at rest;
 * automatic resumption re-engages a controller that keeps pushing out at most max_resumptions
@@ -83,13 +86,14 @@ def closed_loop(command, seconds, *, sample_rate=257.0, params=PARAMS, samples_u
     sup = SafetySupervisor(params, PHANTOM, RATE)
     n = round(seconds * RATE)
     period_ns = round(1e9 / sample_rate)
-    next_ns, last_valid_ns = 0, None
+    next_ns, last_valid_ns, interval_s = 0, None, 0.0
     states, torques = [], np.empty((n, 3))
     measured, allowed, tips = np.empty(n), np.empty(n), np.empty((n, 3))
     for k in range(n):
         t_ns = round(k * 1e9 / RATE)
         while next_ns <= t_ns and next_ns * 1e-9 < samples_until:
             sup.add_poi(next_ns, sample(next_ns * 1e-9))
+            interval_s = (next_ns - last_valid_ns) * 1e-9 if last_valid_ns is not None else 0.0
             last_valid_ns = next_ns
             next_ns += period_ns
         theta, dtheta = plant.state
@@ -98,7 +102,9 @@ def closed_loop(command, seconds, *, sample_rate=257.0, params=PARAMS, samples_u
         states.append(out.state)
         torques[k], measured[k], tips[k] = out.tau, out.distance, forward_kinematics(theta, PHANTOM)
         age = (t_ns - last_valid_ns) * 1e-9
-        allowed[k] = allowed_distance(params.envelope, age, params.heart_max_speed, params.heart_timeout)
+        allowed[k] = allowed_distance(
+            params.envelope, age, params.heart_max_speed, params.heart_timeout, interval_s
+        )
     return states, torques, measured, allowed, sup, tips
 
 
@@ -108,6 +114,21 @@ def test_the_envelope_grows_with_the_sample_age_up_to_heart_timeout():
     assert math.isclose(allowed_distance(0.003, 5.0, 0.15, 0.2), 0.033)  # capped at heart_timeout
     assert allowed_distance(0.003, -1.0, 0.15, 0.2) == 0.003
     assert PARAMS.heart_max_speed == HEART_MAX_SPEED == 0.15
+
+
+def test_a_sample_arrives_with_at_least_the_hearts_unseen_motion_since_the_one_before():
+    # 25 Hz: the heart may have moved 0.15 m/s x 40 ms = 6 mm since the sample before
+    assert math.isclose(allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.04), 0.006)
+    assert math.isclose(allowed_distance(0.003, 0.04, 0.15, 0.2, interval_s=0.04), 0.012)
+    # from 50 Hz up the tracking envelope is the larger: nothing changes
+    assert allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.02) == 0.003
+    assert allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.0039) == 0.003
+    # 20 Hz, the slowest sensor the controllers are built for: 7.5 mm; a longer gap counts as 20 Hz
+    assert math.isclose(allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.05), 0.0075)
+    assert math.isclose(allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.15), 0.0075)
+    # a gap beyond heart_timeout is a dropout (the heart data had stopped), not a sample interval
+    assert allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=0.3) == 0.003
+    assert allowed_distance(0.003, 0.0, 0.15, 0.2, interval_s=-1.0) == 0.003
 
 
 def test_the_gate_rejects_what_the_heart_cannot_have_produced():
@@ -154,10 +175,40 @@ def test_a_heart_sampled_at_25hz_and_followed_exactly_is_no_event(heart_max_spee
         assert sup.counters['safety_events'] >= 1 and sup.counters['safety_cause_envelope'] >= 1
 
 
+def sample_follower(rate_hz: float):
+    """The simplest causal tracker: computed torque (60 rad/s) to the latest sample it has received
+    (a zero-order hold: all a controller knows of the heart is its samples)."""
+    period = 1.0 / rate_hz
+
+    def command(k, theta, dtheta):
+        y = heart(math.floor(k * DT / period + 1e-9) * period)
+        jac = jacobian(theta, PHANTOM)
+        a = 3600.0 * (y - forward_kinematics(theta, PHANTOM)) - 120.0 * (jac @ dtheta)
+        ddtheta = np.linalg.solve(jac, a - hessian_product(theta, dtheta, dtheta, PHANTOM))
+        return inverse_dynamics(theta, dtheta, ddtheta, PHANTOM)
+
+    return command
+
+
+def test_a_causal_tracker_at_25hz_is_no_event_though_a_fresh_sample_is_beyond_3_mm():
+    """It learns of the heart only from the 25 Hz samples, so a fresh one finds it up to 5.05 mm
+    away (measured: the heart moved on unseen during the 40 ms before): inside the 6 mm the
+    envelope has when a sample arrives (0.95 mm to spare); with the envelope at 3 mm then
+    (heart_max_speed x interval not counted, as before) it was 2.05 mm beyond it."""
+    states, _, measured, allowed, sup, _ = closed_loop(sample_follower(25.0), 3.0, sample_rate=25.0)
+    assert set(states) == {TRACKING} and sup.counters['safety_events'] == 0
+    assert np.all(measured <= allowed)
+    fresh = measured[::40]  # the steps at which a 25 Hz sample arrives (every 40 ms from t = 0)
+    assert fresh[1:].max() > PARAMS.envelope
+    old_rule = allowed - np.maximum(0.0, HEART_MAX_SPEED * 0.04 - PARAMS.envelope)
+    assert np.any(measured[40:] > old_rule[40:])
+
+
 def test_a_push_is_still_caught_within_a_few_steps_at_25hz():
-    """At 25 Hz the envelope is up to 9 mm around the latest sample: a 1 N m push after 1 s is
-    caught within 15 steps (measured 4) and the tip stays inside the envelope in force
-    (measured 2.61 mm from the latest sample; the envelope reaches 8.85 mm)."""
+    """At 25 Hz the envelope is up to 12 mm around the latest sample (6 mm when it arrives, grown by
+    its age): a 1 N m push after 1 s is caught within 15 steps (measured 6; 4 with the envelope at
+    3 mm when a sample arrives) and the tip stays inside the envelope in force (measured 4.65 mm
+    from the latest sample; the envelope reaches 11.85 mm)."""
     states, torques, measured, allowed, sup, _ = closed_loop(pusher(1000), 2.0, sample_rate=25.0)
     first = states.index(SAFE_STATE)
     assert 1000 <= first <= 1015, first

@@ -5,11 +5,27 @@ them -- 4 ms at 257 Hz, 40 ms at 25 Hz, 0.2 s in a dropout -- the heart moves on
 that follows the real heart perfectly is up to ``heart_max_speed x age`` from the latest sample.
 The envelope therefore grows with the age of the latest valid sample:
 
-    allowed(t) = base + heart_max_speed * min(t - stamp_latest, heart_timeout)
+    allowed(t) = max(base, heart_max_speed * min(interval, SLOWEST_SAMPLE_INTERVAL_S))
+                 + heart_max_speed * min(t - stamp_latest, heart_timeout)
 
-with ``base`` the tracking envelope (3 mm; the acquisition envelope at start-up). Once no valid
-sample has come for ``heart_timeout`` the heart data has stopped: the supervisor's safe state
-(``heart_data_stopped``) holds the tip at rest; the envelope's centre stays the last valid sample.
+with ``base`` the tracking envelope (3 mm; the acquisition envelope at start-up) and ``interval``
+the time between the latest valid sample and the one before it (0 when that is longer than
+``heart_timeout``: a dropout, after which the heart data had stopped, not a sample interval; at
+most 50 ms, the interval of the slowest sensor the controllers are built for). The first term is the envelope
+when a sample arrives: a causal tracker has only just received it, and until then it knew the
+heart only up to the sample before, over which the heart may have moved ``heart_max_speed x
+interval`` unseen; an envelope tighter than that is a sensor limit, not a controller failure.
+It changes nothing from 50 Hz up (0.15 m/s x 20 ms = 3 mm); at 25 Hz it is 6 mm. Measured on the
+recorded phantom at 25 Hz (bags/phantom_heart_p0_25hz, a sharp systole at up to 0.10 m/s):
+every controller's tip is 4.1-5.2 mm from a fresh sample in systole; with the envelope at 3 mm
+there each one was stopped by the supervisor at 1.8-2.5 s and held for the rest of the run
+(1.227 mm RMS for all three, where they track at 0.594-1.427 mm). A controller that leaves the
+heart is still caught at once (test_system_safety.py: 7.38 mm from a fresh 25 Hz sample at
+0.46 s).
+
+Once no valid sample has come for ``heart_timeout`` the heart data has stopped: the supervisor's
+safe state (``heart_data_stopped``) holds the tip at rest; the envelope's centre stays the last
+valid sample.
 
 ``heart_max_speed`` bounds how fast a heart moves: 0.15 m/s, from the bundled bags (the largest
 true POI speed is 0.1225 m/s, bags/tachycardia at 160 bpm; benchmark_heart 0.094, pig_ventilated
@@ -30,13 +46,20 @@ import math
 
 #: The largest heart (POI) speed the envelope allows for [m/s] (module docstring: the source).
 HEART_MAX_SPEED = 0.15
+#: The slowest sensor the controllers are built for: 20 Hz (issue 9: "any sensor rate from 20 Hz") [s].
+SLOWEST_SAMPLE_INTERVAL_S = 0.05
 
 VALID, NON_FINITE, OUTLIER, FUTURE = '', 'non_finite', 'outlier', 'future'
 
 
-def allowed_distance(base: float, age_s: float, heart_max_speed: float, heart_timeout: float) -> float:
-    """The envelope's radius [m] around a valid sample ``age_s`` old (module docstring)."""
-    return base + heart_max_speed * min(max(age_s, 0.0), heart_timeout)
+def allowed_distance(
+    base: float, age_s: float, heart_max_speed: float, heart_timeout: float, interval_s: float = 0.0
+) -> float:
+    """The envelope's radius [m] around a valid sample ``age_s`` old that came ``interval_s`` after
+    the valid sample before it (0: none before it) (module docstring)."""
+    unseen = min(max(interval_s, 0.0), SLOWEST_SAMPLE_INTERVAL_S) if interval_s <= heart_timeout else 0.0
+    at_arrival = max(base, heart_max_speed * unseen)
+    return at_arrival + heart_max_speed * min(max(age_s, 0.0), heart_timeout)
 
 
 class SampleGate:
@@ -63,4 +86,13 @@ class SampleGate:
         return VALID
 
 
-__all__ = ['FUTURE', 'HEART_MAX_SPEED', 'NON_FINITE', 'OUTLIER', 'VALID', 'SampleGate', 'allowed_distance']
+__all__ = [
+    'FUTURE',
+    'HEART_MAX_SPEED',
+    'NON_FINITE',
+    'OUTLIER',
+    'SLOWEST_SAMPLE_INTERVAL_S',
+    'VALID',
+    'SampleGate',
+    'allowed_distance',
+]

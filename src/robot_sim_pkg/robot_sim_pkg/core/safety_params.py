@@ -35,7 +35,8 @@ class SafetySupervisorParams:
     )
     envelope: float = parameter(
         0.003,
-        'Tracking envelope: largest allowed distance of the tip from the latest measured POI',
+        'Tracking envelope: largest allowed distance of the tip from the latest measured POI (at '
+        'least heart_max_speed times the interval before that sample: 6 mm at 25 Hz, safety_envelope)',
         units='m',
         low=1e-4,
         high=0.1,
@@ -77,8 +78,9 @@ class SafetySupervisorParams:
     )
     heart_max_speed: float = parameter(
         HEART_MAX_SPEED,
-        'Largest heart (POI) speed: the envelope grows by this times the age of the latest valid '
-        'sample (up to heart_timeout), and a sample farther from the last valid one than this times '
+        'Largest heart (POI) speed: the envelope is at least this times the interval between the two '
+        'latest valid samples and grows by this times the age of the latest one (each up to '
+        'heart_timeout), and a sample farther from the last valid one than this times '
         'their stamp difference plus outlier_gate is an outlier (safety_envelope: 0.15 m/s = the '
         "bundled bags' largest true speed 0.1225 m/s + 20 %)",
         units='m/s',

@@ -263,8 +263,12 @@ class SafetySupervisor:
         base = p.envelope
         if self._t0_ns is not None and (t_ns - self._t0_ns) * 1e-9 < p.acquisition_time:
             base = max(p.acquisition_envelope, (self._d0 or 0.0) + ACQUISITION_SLACK)
-        age = (t_ns - self._poi.recent[-1][0]) * 1e-9 if self._poi.recent else 0.0
-        return allowed_distance(base, age, p.heart_max_speed, p.heart_timeout)
+        recent = self._poi.recent
+        if not recent:
+            return allowed_distance(base, 0.0, p.heart_max_speed, p.heart_timeout)
+        latest_ns = recent[-1][0]
+        interval = (latest_ns - recent[-2][0]) * 1e-9 if len(recent) >= 2 else 0.0
+        return allowed_distance(base, (t_ns - latest_ns) * 1e-9, p.heart_max_speed, p.heart_timeout, interval)
 
     def _check(self, t_ns, q, w, arm, tip, distance, poi, fresh, tau, age, failed) -> str:
         """The first failed check's cause, or '' (the command may go to the plant).
