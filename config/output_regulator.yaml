@@ -48,6 +48,7 @@ output_regulator:
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run
     drift_acquisition_decay_rate: 60.0  # [1/s] 'observer'/'auto': the drift's bandwidth before w_c is known
     drift_frequency: 0.05           # [rad/s] drift oscillator (driven in its velocity: ~ integrated random walk)
+    breathing_harmonics_min_rate: 50.0  # [Hz] slower sensors (drift on): the drift follows the breathing, respiratory and coupled harmonics left out
     nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
     observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]
     observer_frequency_exponent: 0.0  # Kalman bandwidth of a harmonic: decay x (Omega / 1 Hz)^this

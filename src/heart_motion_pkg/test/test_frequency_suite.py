@@ -36,8 +36,8 @@ BARS = {
         (0.003, 0.0014),
     ),  # w_c 0.0198 until its first fit came at 2 s (-0.125 off)
     'tachycardia': ((0.025, 0.0148), (0.1, 0.0653)),
-    'video_rate_25hz': ((0.05, 0.0414), (0.055, 0.0343)),
-    'apnoea': ((0.05, 0.0386), None),
+    'video_rate_25hz': ((0.05, 0.0400), (0.055, 0.0343)),  # 0.0414 until its first w_c came at 3 s
+    'apnoea': ((0.05, 0.0373), None),  # 0.0386 until its first w_c came at 3 s
 }
 
 
@@ -151,12 +151,25 @@ def phantom_reference(rec) -> float:
     return varpro_fit(tc, rec.positions, (1.0, w0), FitModel(0, 6, 0), (False, True), 50).w_c
 
 
+@pytest.mark.parametrize('name', ['video_rate_25hz', 'apnoea', 'phantom_heart_p0_25hz'])
+def test_a_slow_sensor_gets_its_first_w_c_at_3_s(name):
+    """25-30 Hz: the first fit is cardiac-only with the slow polynomial (1 + 2 x 6 + 4 = 17
+    coefficients per axis), fitted from 4 x 17 = 68 samples: at 3 s (76 samples at 25 Hz). The
+    full model's 29 coefficients asked for 116 samples before it, 4.6 s at 25 Hz: the first w_c
+    came at 5 s on the phantom, 4 s on apnoea, and both controllers waited for it."""
+    _, _, est = estimates_of(name)
+    first = next(e for e in est if math.isfinite(e.w_c))
+    assert first.stamp == 3.0 and first.w_c_status == 'fitted'
+    assert all(not math.isfinite(e.w_c) for e in est if e.stamp < 3.0)
+    assert 68 <= first.extra['n_samples'] < 116
+
+
 def test_phantom_w_c_near_its_offline_reference_and_w_r_absent():
     rec, _, est = estimates_of('phantom_heart_p0_25hz')
     w_ref = phantom_reference(rec)
     assert abs(w_ref - 9.3576) < 1e-3
     fitted = [e for e in est if math.isfinite(e.w_c)]
-    assert fitted[0].stamp <= 5.0
+    assert fitted[0].stamp == 3.0  # test_a_slow_sensor_gets_its_first_w_c_at_3_s
     err = np.array([e.w_c - w_ref for e in fitted])
     # measured: RMS 0.017, max 0.037 rad/s
     assert rms(err) <= 0.03 and np.max(np.abs(err)) <= 0.06, err

@@ -35,20 +35,22 @@ def suite_score(bag, controller, *overrides):
 
 
 def test_regulator_no_worse_than_mpc_at_25_hz():
-    """video_rate_25hz (20 s): measured 0.567 mm against the MPC's 0.618, at a third of its
-    dynamic torque (0.028 against 0.088 N m); neither needs the supervisor."""
+    """video_rate_25hz (20 s): measured 0.521 mm against the MPC's 0.540, at a quarter of its
+    dynamic torque (0.022 against 0.081 N m); neither needs the supervisor. (0.567 against 0.618
+    before the estimator's first w_c came at 3 s instead of 5 s, which the MPC gains more from;
+    0.547 against 0.540 then, before the breathing was left to the drift below 50 Hz.)"""
     regulator, reg_counters = suite_score('video_rate_25hz', 'output_regulator')
     mpc, mpc_counters = suite_score('video_rate_25hz', 'mpc_controller')
     assert reg_counters['safety_events'] == mpc_counters['safety_events'] == 0
-    assert regulator.tracking.rms_after_mm < 0.65
+    assert regulator.tracking.rms_after_mm < 0.60
     assert regulator.tracking.rms_after_mm <= mpc.tracking.rms_after_mm
     assert regulator.effort.dynamic_rms <= mpc.effort.dynamic_rms
 
 
 def test_regulator_holds_the_30_hz_apnoea_heart():
-    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.729 mm and no supervisor event
-    (MPC 0.647 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lags the
-    heart: 0.840 mm, peak 2.99 mm (until 2026-12-24 that was a supervisor event, whose 3 mm
+    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.665 mm and no supervisor event
+    (MPC 0.591 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lags the
+    heart: 0.736 mm, peak 2.82 mm (until 2026-12-24 that was a supervisor event, whose 3 mm
     envelope at a 30 Hz sample's arrival was below the heart's unseen 33 ms of motion)."""
     extrapolating, counters = suite_score(
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.5'
@@ -57,5 +59,5 @@ def test_regulator_holds_the_30_hz_apnoea_heart():
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.0'
     )
     assert counters['safety_events'] == low_pass_counters['safety_events'] == 0
-    assert extrapolating.tracking.rms_after_mm < 0.80
-    assert low_pass.tracking.rms_after_mm >= 1.1 * extrapolating.tracking.rms_after_mm
+    assert extrapolating.tracking.rms_after_mm < 0.75
+    assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.11

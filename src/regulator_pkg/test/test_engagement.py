@@ -178,10 +178,14 @@ def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
     """Engagement 'auto': at 30 Hz the drift observer drives the robot once the sensor interval is
     known (harmonics off, the configured hint folded away) and the cardiac harmonics join at the
     first fitted w_c; at 250 Hz it behaves as 'data' (the POI follower until w_c). Both track the
-    modelled heart after the estimate (measured 0.038 mm at 30 Hz, 0.0062 mm at 250 Hz in [2.5, 4) s)."""
+    modelled heart after the estimate (measured 0.038 mm at 30 Hz, 0.0062 mm at 250 Hz in [2.5, 4) s)
+    with its respiratory harmonics (breathing_harmonics_min_rate 0: by default a 30 Hz sensor leaves
+    the breathing to the drift, 0.081 mm on this heart of the model's own family; the next test)."""
     stamps, y = heart(4.0, rate_hz)
     estimates = [estimate(1.0, math.nan, W_C, 'unavailable'), estimate(2.0), estimate(3.0), estimate(4.0)]
-    controller, result = closed_loop(stamps, y, estimates, 4.0, engagement='auto')
+    controller, result = closed_loop(
+        stamps, y, estimates, 4.0, engagement='auto', breathing_harmonics_min_rate=0.0
+    )
     messages = controller.pop_messages()
     slow = rate_hz < 80.0
     assert any('the drift observer follows the POI' in m for m in messages) == slow
@@ -190,6 +194,29 @@ def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
     assert controller.observer.harmonics_on and controller.w_c == W_C
     bar = 0.07 if slow else 0.012
     assert tip_error_mm(result, stamps, y, 2.5, 4.0) < bar
+
+
+@pytest.mark.parametrize('rate_hz', [25.0, 100.0])
+def test_a_slow_sensor_leaves_the_breathing_to_the_drift_oscillator(rate_hz):
+    """breathing_harmonics_min_rate (50 Hz): at 25 Hz, once w_r is claimed, the respiratory and
+    coupled harmonics stay out (counted once, with a message) and the drift oscillator follows the
+    breathing; the cardiac ones and the drift run. At 100 Hz every harmonic runs. Both track (in
+    [3, 4) s: measured 0.116 mm at 25 Hz, 0.0133 mm at 100 Hz, on this heart of the model's family)."""
+    assert RegulatorParams().breathing_harmonics_min_rate == 50.0
+    stamps, y = heart(4.0, rate_hz)
+    controller, result = closed_loop(stamps, y, [estimate(n) for n in (1, 2, 3, 4)], 4.0)
+    exo = controller.params.exosystem
+    active = controller.active
+    respiratory = np.r_[0 : exo.n_respiratory, exo.n_respiratory + exo.n_cardiac : exo.n_base_harmonics]
+    cardiac = np.arange(exo.n_respiratory, exo.n_respiratory + exo.n_cardiac)
+    slow = rate_hz < 50.0
+    assert active[cardiac].all() and active[-1]  # the cardiac harmonics and the drift
+    assert (not active[respiratory].any()) if slow else active[respiratory].all()
+    assert controller.counters['respiratory_exclusions'] == (1 if slow else 0)
+    messages = [m for m in controller.pop_messages() if 'breathing_harmonics_min_rate' in m]
+    assert len(messages) == (1 if slow else 0)
+    assert controller.counters['safe_commands'] == controller.counters['observer_resets'] == 0
+    assert tip_error_mm(result, stamps, y, 3.0, 4.0) < (0.2 if slow else 0.025)
 
 
 def test_hint_confirmation_engages_on_the_configured_frequencies_before_any_estimate():

@@ -38,7 +38,7 @@ from tracking_common_pkg.core.timing import NS_PER_S
 from .frequency_estimator_params import FrequencyEstimatorParams
 from .frequency_fits import paper_lm_fit
 from .frequency_gate import HELD, INITIAL, UNAVAILABLE, FrequencyGate
-from .frequency_tracker import VarproTracker
+from .frequency_tracker import SLOW_DEGREE, VarproTracker
 
 
 # -- the estimator ----------------------------------------------------------------------------
@@ -57,6 +57,11 @@ class FrequencyEstimator:
         self._window_ns = int(round(p.window_s * NS_PER_S))
         self._max_window_ns = max(self._window_ns, int(round(p.max_window_s * NS_PER_S)))
         self._min_span_ns = int(round(p.min_window_s * NS_PER_S))
+        #: fewer samples than 4 per linear coefficient of the first model fitted are not fitted: the
+        #: paper's full eq. (2); varpro's first fit is cardiac-only with the slow polynomial for the
+        #: breathing (the full model, 29 coefficients, needs 116 samples: 4.6 s at 25 Hz)
+        first_model = p.model.n_linear if p.mode == 'paper' else 1 + 2 * p.model.n_c + SLOW_DEGREE
+        self._min_samples = 4 * first_model
         self._chunks_t: list[np.ndarray] = []
         self._chunks_p: list[np.ndarray] = []
         self._stamps = np.zeros(0, dtype=np.int64)
@@ -123,7 +128,7 @@ class FrequencyEstimator:
         n_in = last - first
         span_ns = int(stamps[-1] - stamps[0]) if n_in >= 2 else 0
         extra = {'window_s': span_ns * 1e-9, 'n_samples': float(n_in)}
-        if span_ns < self._min_span_ns * 0.98 or n_in < 4 * self._model.n_linear:
+        if span_ns < self._min_span_ns * 0.98 or n_in < self._min_samples:
             return self._publishable(boundary_ns, (False, False), math.nan, extra)
         clock = time.perf_counter() if self.params.report_fit_time else 0.0
         self.fits += 1

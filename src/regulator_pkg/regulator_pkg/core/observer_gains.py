@@ -73,6 +73,7 @@ class ObserverGains:
         self._design_interval: float | None = None
         self._mask_interval: float | None = None  # the interval the active set was built for
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
+        self._breathing_left_out = False  # respiratory and coupled harmonics left to the drift (slow sensor)
         #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
         self.harmonics_on = self.params.engagement != 'observer'
         #: the configured frequencies were confirmed by the data (``OutputRegulator``)
@@ -210,6 +211,20 @@ class ObserverGains:
             allowed[coupled_end : exo.n_harmonics] = False
         interval = self.sample_interval
         self._mask_interval = interval
+        slow = self._slow_sensor(interval)
+        if choice.respiratory and slow:  # the drift follows the breathing (breathing_harmonics_min_rate)
+            allowed[: exo.n_respiratory] = False
+            allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
+            if not self._breathing_left_out:
+                assert interval is not None  # _slow_sensor: a measured interval
+                self._count(
+                    'respiratory_exclusions',
+                    f'sensor at {1.0 / interval:.1f} Hz (below breathing_harmonics_min_rate '
+                    f'{self.params.breathing_harmonics_min_rate:g} Hz): w_r = {choice.w_r:.4f} rad/s '
+                    'claimed, its respiratory and coupled harmonics left out; the drift oscillator '
+                    'follows the breathing',
+                )
+        self._breathing_left_out = bool(choice.respiratory and slow)
         excluded = np.zeros(omegas.shape[0], dtype=bool)
         if interval is not None:
             excluded = allowed & ~nyquist_mask(omegas, interval, self.params.nyquist_margin)
@@ -239,6 +254,17 @@ class ObserverGains:
         self._choice = choice
         self._omegas_raw = omegas
         self._apply_active(active)
+
+    def _slow_sensor(self, interval: float | None) -> bool:
+        """True when the breathing is left to the drift: a measured sensor interval longer than
+        1 / breathing_harmonics_min_rate, with the drift oscillator (``has_drift``)."""
+        p = self.params
+        return (
+            p.has_drift
+            and interval is not None
+            and p.breathing_harmonics_min_rate > 0.0
+            and interval * p.breathing_harmonics_min_rate > 1.0
+        )
 
     def _labels(self) -> list[str]:
         labels = list(self.params.exosystem.labels())

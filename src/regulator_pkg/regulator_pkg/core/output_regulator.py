@@ -55,6 +55,7 @@ COUNTER_NAMES = (
     'steps_not_engaged',
     'cardiac_only_estimates',
     'nyquist_exclusions',
+    'respiratory_exclusions',
     'sample_interval_changes',
     'observer_design_fallbacks',
     'observer_design_failures',

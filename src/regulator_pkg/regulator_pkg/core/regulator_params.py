@@ -104,6 +104,11 @@ class RegulatorParams:
             blend instead).
         nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
             pi / T are left out (counted); T = the median interval of the recent samples.
+        breathing_harmonics_min_rate: with the drift oscillator (``has_drift``), a sensor slower
+            than this [Hz] leaves the respiratory and coupled harmonics out once w_r is claimed
+            (counted, ``respiratory_exclusions``): the drift follows the breathing from the
+            samples, as it does before the claim. At 25-30 Hz their join cost more than they
+            predict (src/regulator_pkg/README.md, "Slow sensors"); 0 = use them at any rate.
         observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
             gain starts from this prior variance of their states (in units of the measurement
             noise variance) and follows the Riccati recursion down to the steady state
@@ -278,6 +283,14 @@ class RegulatorParams:
         low=0.01,
         high=10.0,
     )
+    breathing_harmonics_min_rate: float = parameter(
+        50.0,
+        'Kalman with the drift oscillator: sensors slower than this follow the breathing with the '
+        'drift alone (respiratory and coupled harmonics left out, counted); 0 = at any rate',
+        units='Hz',
+        low=0.0,
+        high=1e4,
+    )
     nyquist_margin: float = parameter(
         0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
     )
@@ -411,6 +424,7 @@ class RegulatorParams:
             'observer_settling_time',
             'engagement_blend_duration',
             'drift_decay_rate',
+            'breathing_harmonics_min_rate',
             'hint_confirmation_ratio',
             'hint_w_c_tolerance',
             'hint_decay_rate',

@@ -19,7 +19,7 @@ It changes nothing from 50 Hz up (0.15 m/s x 20 ms = 3 mm); at 25 Hz it is 6 mm.
 recorded phantom at 25 Hz (bags/phantom_heart_p0_25hz, a sharp systole at up to 0.10 m/s):
 every controller's tip is 4.1-5.2 mm from a fresh sample in systole; with the envelope at 3 mm
 there each one was stopped by the supervisor at 1.8-2.5 s and held for the rest of the run
-(1.227 mm RMS for all three, where they track at 0.594-1.427 mm). A controller that leaves the
+(1.227 mm RMS for all three, where they track at 0.525-1.427 mm). A controller that leaves the
 heart is still caught at once (test_system_safety.py: 7.38 mm from a fresh 25 Hz sample at
 0.46 s).
 
