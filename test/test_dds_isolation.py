@@ -49,26 +49,29 @@ def _free_user_domain() -> int:
 
 def test_foreign_heart_source_on_the_domain_stops_the_run(ros_processes, tmp_path):
     """A heart_source started by hand on the run's domain: exit 2, the message names the node, its
-    topic and its pid; the run's own nodes are stopped, the foreign one is left alone."""
+    topic and its pid; the run's own nodes are stopped, the foreign one is left alone, and the run
+    did not go on to its end. The guard's participant discovers one that was there first 0.3-3.5 s
+    after it starts (measured; DDS discovery), usually before the graph's first step: a 2 s run
+    once recorded all its 2000 steps first on a loaded machine, so the run lasts 6 s here."""
     foreign = ros_processes.start_node('heart_motion_pkg', 'heart_source', params={'bag_path': str(SHORT)})
     deadline = time.monotonic() + 30.0
     while 'executor: EventsExecutor' not in foreign.log_tail():
         assert foreign.poll() is None and time.monotonic() < deadline, foreign.log_tail()
         time.sleep(0.1)
     out = tmp_path / 'run'
-    result = GraphRunner(replace(load_preset('short'), duration=2.0), out).run()
+    result = GraphRunner(replace(load_preset('short'), duration=6.0), out).run()
     assert result.exit_code == EXIT_BAD_INPUT, result.message
     assert result.message.startswith(f'foreign participant on ROS_DOMAIN_ID {result.domain_id}:')
     assert "node '/heart_source' publishes /heart/poi" in result.message
     assert f'pid {foreign.pid}' in result.message
     assert result.pids and not any(_alive(pid) for pid in result.pids.values())
     assert foreign.pid not in result.pids.values() and foreign.poll() is None
-    # Stopped at start-up: the 2 s run (2000 steps) did not go on with the foreign source.
+    # Stopped early: the 6 s run (6000 steps) did not go on with the foreign source.
     try:
         recorded = read_stats(out / 'stats' / 'bag_recorder.json')['received'].get('/joint_states', 0)
     except OSError:  # stopped before the recorder wrote its first stats
         recorded = 0
-    assert recorded < 2000
+    assert recorded < 6000
 
 
 def test_user_domain_is_leased_second_run_refused_and_nodes_run_on_localhost(tmp_path, monkeypatch):

@@ -367,6 +367,9 @@ class GraphRunner:
                 )
                 last_report = now
             time.sleep(0.1)
+        # A participant that was on the domain first is discovered 0.3-3.5 s after the guard's
+        # (measured here): one discovered in the run's last moments still fails it.
+        guard.check(result.pids.values())
         t_end = time.monotonic()
         begin = t_first_step if t_first_step is not None else t_start
         result.wall_time_s = t_end - begin
