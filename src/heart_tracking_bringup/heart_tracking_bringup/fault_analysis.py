@@ -57,7 +57,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from robot_sim_pkg.core.safety_envelope import SLOWEST_SAMPLE_INTERVAL_S
+from robot_sim_pkg.core.safety_envelope import allowed_distance
 from robot_sim_pkg.core.safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 from tracking_common_pkg import topics
 
@@ -221,14 +221,16 @@ def envelope_distances_mm(
         return math.nan, math.nan
     distance = np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)
     age = np.clip(tip_t[valid] - ref_t[index[valid]], 0.0, model.heart_timeout_s)
-    # the envelope when a sample arrives: at least the heart's unseen motion over the interval
-    # before it (safety_envelope.allowed_distance; a gap beyond heart_timeout is a dropout: none)
-    interval = np.diff(ref_t, prepend=np.nan)
-    with np.errstate(invalid='ignore'):
-        unseen = np.where(
-            interval <= model.heart_timeout_s, np.minimum(interval, SLOWEST_SAMPLE_INTERVAL_S), 0.0
-        )
-    arrival_extra = np.maximum(model.heart_max_speed * unseen - model.envelope_m, 0.0)[index[valid]]
+    # what the interval before each sample adds to the envelope when it arrives (the supervisor's
+    # own rule, safety_envelope.allowed_distance at age 0), per sample, then per tip stamp
+    intervals = np.diff(ref_t, prepend=ref_t[0]).tolist()
+    per_sample = np.array(
+        [
+            allowed_distance(model.envelope_m, 0.0, model.heart_max_speed, model.heart_timeout_s, dt)
+            for dt in intervals
+        ]
+    )
+    arrival_extra = (per_sample - model.envelope_m)[index[valid]]
     beyond = distance - model.heart_max_speed * age - arrival_extra
     # the acquisition envelope until the tip is inside the tracking one after the acquisition, at
     # most reacquire_s (module docstring), as the excess over the tracking envelope

@@ -204,27 +204,25 @@ class ObserverGains:
         if not self.harmonics_on:
             allowed[: exo.n_harmonics] = False
         coupled_end = exo.n_base_harmonics
-        if not choice.respiratory:
+        interval = self.sample_interval
+        self._mask_interval = interval
+        # a slow sensor leaves a claimed breathing to the drift (breathing_harmonics_min_rate)
+        to_drift = choice.respiratory and self._slow_sensor(interval)
+        if not choice.respiratory or to_drift:
             allowed[: exo.n_respiratory] = False
             allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
         if not choice.absent:  # the cardiac harmonics of a heart without breathing
             allowed[coupled_end : exo.n_harmonics] = False
-        interval = self.sample_interval
-        self._mask_interval = interval
-        slow = self._slow_sensor(interval)
-        if choice.respiratory and slow:  # the drift follows the breathing (breathing_harmonics_min_rate)
-            allowed[: exo.n_respiratory] = False
-            allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
-            if not self._breathing_left_out:
-                assert interval is not None  # _slow_sensor: a measured interval
-                self._count(
-                    'respiratory_exclusions',
-                    f'sensor at {1.0 / interval:.1f} Hz (below breathing_harmonics_min_rate '
-                    f'{self.params.breathing_harmonics_min_rate:g} Hz): w_r = {choice.w_r:.4f} rad/s '
-                    'claimed, its respiratory and coupled harmonics left out; the drift oscillator '
-                    'follows the breathing',
-                )
-        self._breathing_left_out = bool(choice.respiratory and slow)
+        if to_drift and not self._breathing_left_out:
+            assert interval is not None  # _slow_sensor: a measured interval
+            self._count(
+                'respiratory_exclusions',
+                f'sensor at {1.0 / interval:.1f} Hz (below breathing_harmonics_min_rate '
+                f'{self.params.breathing_harmonics_min_rate:g} Hz): w_r = {choice.w_r:.4f} rad/s '
+                'claimed, its respiratory and coupled harmonics left out; the drift oscillator '
+                'follows the breathing',
+            )
+        self._breathing_left_out = to_drift
         excluded = np.zeros(omegas.shape[0], dtype=bool)
         if interval is not None:
             excluded = allowed & ~nyquist_mask(omegas, interval, self.params.nyquist_margin)
