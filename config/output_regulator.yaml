@@ -15,6 +15,7 @@ output_regulator:
       observer_decay_rate: 5.0      # Kalman bandwidth [1/s] (process / measurement noise ratio)
       observer_initial_decay_rate: 5.0  # [1/s] (no ramp: the Kalman start replaces it)
       observer_settling_time: 0.0   # ramp length [s]
+      steady_rate_estimates: 8      # the heart rate is steady when the last 8 w_c estimates spread by <= steady_rate_spread: margin steady_nyquist_margin
     paper:                          # section IV: seven harmonics; the paper gives no observer gain
       n_respiratory: 2
       n_cardiac: 3
@@ -26,6 +27,7 @@ output_regulator:
       observer_decay_rate: 6.0      # fastest constant rate within the continuous torque limits (1 s LM fit)
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
+      steady_rate_estimates: 0      # off: the margin stays nyquist_margin
     adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
     adaptive_bandwidth_ratio: 0.2   # s = sqrt(correlated / white innovation power / this) (0.5 until 2026-12-22)
     adaptive_min_rate: 50.0         # [Hz] slower sensors keep the steady design (at 25-30 Hz it cost accuracy)
@@ -50,6 +52,8 @@ output_regulator:
     drift_frequency: 0.05           # [rad/s] drift oscillator (driven in its velocity: ~ integrated random walk)
     breathing_harmonics_min_rate: 50.0  # [Hz] slower sensors (drift on): the drift follows the breathing, respiratory and coupled harmonics left out
     nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
+    steady_nyquist_margin: 0.97     # ... while the heart rate is steady (a phantom, a paced heart): its sharp beat's 7th-8th harmonics at 25 Hz
+    steady_rate_spread: 0.003       # steady: the recent w_c estimates' standard deviation <= this x their mean
     observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]
     observer_frequency_exponent: 0.0  # Kalman bandwidth of a harmonic: decay x (Omega / 1 Hz)^this
     max_innovation: 0.01            # an observer this far from a sample [m] is restarted from it

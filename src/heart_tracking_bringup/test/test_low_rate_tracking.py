@@ -16,17 +16,23 @@ from heart_tracking_bringup.scoring import score_arrays
 from heart_tracking_bringup.suite import load_suite
 
 
-def suite_score(bag, controller, *overrides):
+def suite_score(bag, controller, *overrides, duration=None):
+    """``cardiac suite``'s scores of one case (a recording: against its measured POI)."""
     suite = load_suite('suite').select([bag], [controller])
-    experiment = suite.experiment(suite.cases[0], None, list(overrides))
+    experiment = suite.experiment(suite.cases[0], duration, list(overrides))
     run = run_offline(experiment)
     res, stream = run.result, run.stream
     empty = (np.zeros(0), np.zeros((0, 2)))
+    truth = (
+        (np.zeros(0), np.zeros((0, 3)))
+        if stream.truth_positions is None
+        else (stream.stamps_ns * 1e-9, stream.truth_positions)
+    )
     scores = score_arrays(
         (res.stamps_ns * 1e-9, res.theta, res.dtheta),
         (res.theta, res.tau),
         (stream.stamps_ns * 1e-9, stream.positions),
-        (stream.stamps_ns * 1e-9, stream.truth_positions),
+        truth,
         empty,
         empty,
         MetricsParams(transient_s=experiment.transient_s, robot=run.phantom),
@@ -42,6 +48,7 @@ def test_regulator_no_worse_than_mpc_at_25_hz():
     regulator, reg_counters = suite_score('video_rate_25hz', 'output_regulator')
     mpc, mpc_counters = suite_score('video_rate_25hz', 'mpc_controller')
     assert reg_counters['safety_events'] == mpc_counters['safety_events'] == 0
+    assert reg_counters['steady_rate_margins'] == 0  # a varying heart rate: the margin stays 0.8
     assert regulator.tracking.rms_after_mm < 0.60
     assert regulator.tracking.rms_after_mm <= mpc.tracking.rms_after_mm
     assert regulator.effort.dynamic_rms <= mpc.effort.dynamic_rms
@@ -59,5 +66,18 @@ def test_regulator_holds_the_30_hz_apnoea_heart():
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.0'
     )
     assert counters['safety_events'] == low_pass_counters['safety_events'] == 0
+    assert counters['steady_rate_margins'] == 0
     assert extrapolating.tracking.rms_after_mm < 0.75
     assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.11
+
+
+def test_the_recorded_phantoms_steady_rate_brings_in_its_sharp_beats_harmonics_at_25_hz():
+    """The recorded phantom at its 25 Hz (30 s, the real estimator): its w_c estimates spread by
+    0.15-0.22 % over 8, so once 8 are in (10 s) the regulator's margin widens to 0.97 x Nyquist
+    and its 7th and 8th harmonics join (counted once): measured 0.605 mm RMS after 2 s against the
+    measured POI, 0.723 with the margin left at 0.8 (``steady_rate_estimates`` 0; MPC 0.525), no
+    supervisor event. The synthetic 25-30 Hz hearts above never widen it."""
+    regulator, counters = suite_score('phantom_heart_p0_25hz', 'output_regulator')
+    assert regulator.scored_against == 'measured POI'
+    assert counters['steady_rate_margins'] == 1 and counters['safety_events'] == 0
+    assert regulator.tracking.rms_after_mm < 0.65

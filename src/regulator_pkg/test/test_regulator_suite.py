@@ -5,6 +5,7 @@ Lean by design: a few seconds of each bag, the true frequencies as the estimates
 own behaviour, not the estimator's), the project's lockstep loop at 1 kHz, scored against the
 bag's noise-free truth as ``cardiac compare`` scores (``core.metrics.tracking_score``)."""
 
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +15,12 @@ import scipy.io
 
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
+from regulator_pkg.core.harmonic_observer import HarmonicObserver
 from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_modes import preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from tracking_common_pkg.core.types import FrequencyEstimate
+from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
 
 BAGS = Path(__file__).resolve().parents[3] / 'bags'
@@ -143,11 +145,13 @@ def phantom_at(rate_hz, duration_s):
     return stamps, CubicSpline(np.arange(points.shape[0]) / 25.0, points)(stamps * 1e-9)
 
 
-def run_without_breathing(stamps, y, duration_s, **overrides):
+def run_without_breathing(stamps, y, duration_s, w_c=None, **overrides):
     """The default regulator on a heart the estimator reports without breathing ('absent' from
-    the first boundary, w_c = PHANTOM_W_C); RMS after 4 s against the samples [mm], the result."""
+    the first boundary, w_c = PHANTOM_W_C, or ``w_c[n - 1]`` at boundary n); RMS after 4 s against
+    the samples [mm], the result."""
+    w_c = [PHANTOM_W_C] * int(duration_s) if w_c is None else w_c
     estimates = [
-        FrequencyEstimate(n * 1_000_000_000, 0.0, PHANTOM_W_C, 0.0, 'ok', 'absent', 'fitted')
+        FrequencyEstimate(n * 1_000_000_000, 0.0, w_c[n - 1], 0.0, 'ok', 'absent', 'fitted')
         for n in range(1, int(duration_s) + 1)
     ]
     controller = OutputRegulator(preset_params('default', **overrides), ROBOT)
@@ -184,6 +188,68 @@ def test_at_25_hz_the_cardiac_harmonics_without_breathing_are_left_out_near_nyqu
     assert controller.counters['nyquist_exclusions'] >= 1
     _, six, _ = run_without_breathing(stamps, y, 5.0, n_cardiac_without_breathing=0)
     np.testing.assert_array_equal(result.tau, six.tau)
+
+
+def test_a_steady_heart_rate_brings_in_the_harmonics_up_to_0_97_of_nyquist_at_25_hz():
+    """At 25 Hz 7 and 8 w_c (65.5 and 74.9 rad/s) are above 0.8 x Nyquist (62.8) but below
+    ``steady_nyquist_margin`` 0.97 x (76.2): once the last 8 w_c estimates spread by at most
+    0.3 % (here all equal: from the 8th boundary) they join, counted once; 9 and 10 w_c stay out.
+    On the recorded phantom (14 s) measured 0.410 mm RMS after 9 s with them, 0.550 without
+    (``steady_rate_estimates`` 0: the 6 harmonics to the last bit, as above)."""
+    stamps, y = phantom_at(25.0, 14.0)
+
+    def after_9_s(result):
+        t = result.stamps_ns * 1e-9
+        return tracking_score(t, result.theta, result.dtheta, stamps * 1e-9, y, MetricsParams(9.0, ROBOT))
+
+    controller, result, _ = run_without_breathing(stamps, y, 14.0)
+    exo = controller.params.exosystem
+    first = exo.n_harmonics - exo.n_without_breathing  # 7 w_c
+    assert controller.active[first : first + 2].all()
+    assert not controller.active[first + 2 : exo.n_harmonics].any()
+    assert controller.counters['steady_rate_margins'] == 1
+    off, off_result, _ = run_without_breathing(stamps, y, 14.0, steady_rate_estimates=0)
+    assert not off.active[first : exo.n_harmonics].any() and off.counters['steady_rate_margins'] == 0
+    steady, margin = after_9_s(result).rms_after_mm, after_9_s(off_result).rms_after_mm
+    assert steady < 0.45 and margin > 0.50 and steady < 0.8 * margin
+
+
+def observer_after(w_c):
+    """A default ``HarmonicObserver`` fed 2 s of the recorded phantom at 25 Hz (its sample interval),
+    then the estimates 'absent' with ``w_c[n - 1]`` at t_b = n s: (observer, counts)."""
+    counts = Counter()
+    observer = HarmonicObserver(
+        preset_params('default'), ROBOT, lambda name, message=None: counts.update([name])
+    )
+    stamps, y = phantom_at(25.0, 2.0)
+    observer.feed(HeartSamples(stamps, y))
+    for n, w in enumerate(w_c, start=1):
+        t_ns = n * 1_000_000_000
+        observer.apply_estimate(FrequencyEstimate(t_ns, 0.0, w, 0.0, 'ok', 'absent', 'fitted'), t_ns)
+    return observer, counts
+
+
+def test_a_varying_heart_rate_keeps_or_restores_the_margin():
+    """7 and 8 w_c join at 25 Hz at the 8th equal estimate, not the 7th; w_c alternating by +-0.4 %
+    (spread 0.4 % > 0.3 %) never brings them in. Steady for 10 estimates, then +-0.55 % (over the
+    last 8: spread 0.39 %) they stay (hysteresis: out only beyond 1.5 x 0.3 %); +-0.8 % instead
+    (0.57 %): out again, counted (two changes in all)."""
+    exo = preset_params('default').exosystem
+    extra = slice(exo.n_harmonics - exo.n_without_breathing, exo.n_harmonics)  # 7-10 w_c
+
+    def alternating(amplitude, n):
+        return [PHANTOM_W_C * (1.0 + amplitude * (-1) ** k) for k in range(n)]
+
+    for w_c, active, changes in [
+        ([PHANTOM_W_C] * 7, [False] * 4, 0),
+        ([PHANTOM_W_C] * 8, [True, True, False, False], 1),
+        (alternating(0.004, 14), [False] * 4, 0),
+        ([PHANTOM_W_C] * 10 + alternating(0.0055, 4), [True, True, False, False], 1),
+        ([PHANTOM_W_C] * 10 + alternating(0.008, 4), [False] * 4, 2),
+    ]:
+        observer, counts = observer_after(w_c)
+        assert observer.active[extra].tolist() == active
+        assert counts['steady_rate_margins'] == changes
 
 
 @pytest.mark.parametrize(

@@ -5,8 +5,10 @@ the state; split out to keep each module readable).
 * Frequencies: an estimate the policy accepts (``frequency_selection``) rebuilds S and G; the
   oscillator states carry over, so the reference stays continuous. Oscillators left out --
   coinciding ones (closer than ``min_separation``: merged, states added), those above
-  ``nyquist_margin`` of the sensor's Nyquist frequency, the respiratory and coupled ones without
-  breathing -- fold into the oscillator they coincide with, or their position into the constant.
+  ``nyquist_margin`` of the sensor's Nyquist frequency (``steady_nyquist_margin`` while the heart
+  rate is steady: the last ``steady_rate_estimates`` applied w_c within ``steady_rate_spread``),
+  the respiratory and coupled ones without breathing -- fold into the oscillator they coincide
+  with, or their position into the constant.
 * Sensor interval: the median of the last ``INTERVAL_WINDOW`` intervals; a change of more than
   ``INTERVAL_TOLERANCE`` redesigns everything (the Nyquist exclusion too).
 * Gains: ``observer_design.design_gains`` (Kalman or modal, checked, failures counted and fallen
@@ -39,6 +41,9 @@ INTERVAL_WINDOW = 32
 INTERVAL_TOLERANCE = 0.1
 #: The drift's bandwidth is at most this times the harmonics' decay rate (``_drift_bandwidth``).
 DRIFT_MAX_RATIO = 4.0
+#: Once steady, the heart rate stays steady until the spread exceeds this x steady_rate_spread
+#: (hysteresis: the recorded phantom's spread over 8 estimates reaches 0.26 %, its bar 0.3 %).
+STEADY_RELEASE_RATIO = 1.5
 #: ``apply_estimate(restart=True)``: a relative change of w_c beyond this restarts the Kalman start.
 RESTART_JUMP = 0.05
 
@@ -74,6 +79,9 @@ class ObserverGains:
         self._mask_interval: float | None = None  # the interval the active set was built for
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
         self._breathing_left_out = False  # respiratory and coupled harmonics left to the drift (slow sensor)
+        #: the w_c of the last ``steady_rate_estimates`` applied estimates (``_rate_steady``)
+        self._w_c_history: deque[float] = deque(maxlen=max(self.params.steady_rate_estimates, 1))
+        self._steady_margin = False  # steady_nyquist_margin in use
         #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
         self.harmonics_on = self.params.engagement != 'observer'
         #: the configured frequencies were confirmed by the data (``OutputRegulator``)
@@ -155,6 +163,7 @@ class ObserverGains:
         if isinstance(choice, Rejection):
             self._count(choice.counter, choice.message)
             return False
+        self._w_c_history.append(choice.w_c)
         if not confirmed and self._hint_agrees(choice):
             self.hint_confirmed = True
             self._count(
@@ -219,13 +228,14 @@ class ObserverGains:
                 'respiratory_exclusions',
                 f'sensor at {1.0 / interval:.1f} Hz (below breathing_harmonics_min_rate '
                 f'{self.params.breathing_harmonics_min_rate:g} Hz): w_r = {choice.w_r:.4f} rad/s '
-                'claimed, its respiratory and coupled harmonics left out; the drift oscillator '
+                + ('claimed' if self.w_r_from_data else 'configured (initial_w_r)')
+                + ', its respiratory and coupled harmonics left out; the drift oscillator '
                 'follows the breathing',
             )
         self._breathing_left_out = to_drift
         excluded = np.zeros(omegas.shape[0], dtype=bool)
         if interval is not None:
-            excluded = allowed & ~nyquist_mask(omegas, interval, self.params.nyquist_margin)
+            excluded = allowed & ~nyquist_mask(omegas, interval, self._nyquist_margin())
             allowed &= ~excluded
         if interval is not None and np.any(excluded != self.excluded) and excluded.any():
             labels = self._labels()
@@ -252,6 +262,29 @@ class ObserverGains:
         self._choice = choice
         self._omegas_raw = omegas
         self._apply_active(active)
+
+    def _nyquist_margin(self) -> float:
+        """``steady_nyquist_margin`` while the heart rate is steady, else ``nyquist_margin``; a
+        change is counted (``steady_rate_margins``) with the spread that decided it."""
+        p = self.params
+        history = np.asarray(self._w_c_history)
+        n = p.steady_rate_estimates
+        spread = float(np.std(history) / np.mean(history)) if n > 0 and history.shape[0] == n else math.inf
+        limit = p.steady_rate_spread * (STEADY_RELEASE_RATIO if self._steady_margin else 1.0)
+        steady = spread <= limit
+        if steady != self._steady_margin:
+            self._steady_margin = steady
+            self._count(
+                'steady_rate_margins',
+                f'the last {n} w_c estimates spread by {spread * 100:.2f} % '
+                + (
+                    f'(<= {p.steady_rate_spread * 100:g} %): steady heart rate, oscillators up to '
+                    f'{p.steady_nyquist_margin:g} of the Nyquist frequency'
+                    if steady
+                    else f'(> {limit * 100:g} %): back to nyquist_margin {p.nyquist_margin:g}'
+                ),
+            )
+        return p.steady_nyquist_margin if steady else p.nyquist_margin
 
     def _slow_sensor(self, interval: float | None) -> bool:
         """True when the breathing is left to the drift: a measured sensor interval longer than

@@ -56,6 +56,7 @@ COUNTER_NAMES = (
     'cardiac_only_estimates',
     'nyquist_exclusions',
     'respiratory_exclusions',
+    'steady_rate_margins',
     'sample_interval_changes',
     'observer_design_fallbacks',
     'observer_design_failures',

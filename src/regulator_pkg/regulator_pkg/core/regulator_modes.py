@@ -27,6 +27,7 @@ PRESET_FIELDS = (
     'observer_decay_rate',
     'observer_initial_decay_rate',
     'observer_settling_time',
+    'steady_rate_estimates',
 )
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
@@ -38,6 +39,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_decay_rate': 5.0,
         'observer_initial_decay_rate': 5.0,
         'observer_settling_time': 0.0,
+        'steady_rate_estimates': 8,
     },
     'paper': {
         **PAPER_ORDERS,
@@ -47,6 +49,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_decay_rate': 6.0,
         'observer_initial_decay_rate': 6.0,
         'observer_settling_time': 0.0,
+        'steady_rate_estimates': 0,  # the margin stays nyquist_margin
     },
 }
 

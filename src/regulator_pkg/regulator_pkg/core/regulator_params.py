@@ -104,6 +104,16 @@ class RegulatorParams:
             blend instead).
         nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
             pi / T are left out (counted); T = the median interval of the recent samples.
+        steady_nyquist_margin, steady_rate_estimates, steady_rate_spread: while the heart rate
+            is steady -- the last steady_rate_estimates applied w_c estimates within
+            steady_rate_spread (standard deviation / mean) -- the margin is steady_nyquist_margin
+            instead (until the spread exceeds 1.5 x steady_rate_spread): a harmonic near Nyquist
+            is worth modelling only if its frequency holds (8 w_c moves 8 x as far as w_c). Over
+            8 estimates the recorded phantom's spread by 0.07-0.26 % (four points, 25-30 Hz), the
+            synthetic apnoea, video and pig hearts (beat-to-beat variation 1.5-3 %, five seeds
+            each) by at least 0.31 % (src/regulator_pkg/README.md, "The recorded phantom at 25
+            Hz"). Only sensors below about 30 Hz are affected: faster, the modelled harmonics are
+            below nyquist_margin anyway. 0 estimates (paper mode) = off.
         breathing_harmonics_min_rate: with the drift oscillator (``has_drift``), a sensor slower
             than this [Hz] leaves the respiratory and coupled harmonics out once w_r is claimed
             (counted, ``respiratory_exclusions``): the drift follows the breathing from the
@@ -294,6 +304,25 @@ class RegulatorParams:
     nyquist_margin: float = parameter(
         0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
     )
+    steady_nyquist_margin: float = parameter(
+        0.97,
+        'nyquist_margin while the heart rate is steady (steady_rate_estimates); at least nyquist_margin',
+        low=0.05,
+        high=0.99,
+    )
+    steady_rate_estimates: int = parameter(
+        8,
+        'The heart rate is steady when the last this many applied w_c estimates spread (standard '
+        'deviation) by at most steady_rate_spread of their mean; 0 = never (nyquist_margin always)',
+        low=0,
+        high=100,
+    )
+    steady_rate_spread: float = parameter(
+        0.003,
+        'Relative spread of the recent w_c estimates below which the heart rate is steady',
+        low=0.0,
+        high=0.1,
+    )
     observer_prior_variance: float = parameter(
         100.0,
         'Kalman: prior variance of a joining harmonic, in measurement-noise variances',
@@ -448,6 +477,11 @@ class RegulatorParams:
                 f'finite, within w_r_range {self.w_r_range} / w_c_range {self.w_c_range}, with w_c > w_r'
             )
         check_parameters(self)
+        if self.steady_nyquist_margin < self.nyquist_margin:
+            raise ValueError(
+                f'RegulatorParams.steady_nyquist_margin={self.steady_nyquist_margin!r} must be at least '
+                f'nyquist_margin={self.nyquist_margin!r} (a steady heart rate never narrows the margin)'
+            )
 
     @property
     def exosystem(self) -> ExosystemParams:
