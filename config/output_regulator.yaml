@@ -45,7 +45,8 @@ output_regulator:
     hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)
     hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes)
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
-    engagement_blend_min_samples: 30  # ... lasting at least this many sensor intervals (1.2 s at 25 Hz)
+    engagement_blend_min_samples: 15  # ... lasting at least this many sensor intervals (0.6 s at 25 Hz)
+    engagement_replay_samples: 32   # 'data': at engagement the Kalman start is replayed over the last 32-64 samples (0 = off)
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run
     drift_acquisition_decay_rate: 60.0  # [1/s] 'observer'/'auto': the drift's bandwidth before w_c is known

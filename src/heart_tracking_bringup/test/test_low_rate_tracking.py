@@ -41,23 +41,24 @@ def suite_score(bag, controller, *overrides, duration=None):
 
 
 def test_regulator_no_worse_than_mpc_at_25_hz():
-    """video_rate_25hz (20 s): measured 0.521 mm against the MPC's 0.540, at a quarter of its
-    dynamic torque (0.022 against 0.081 N m); neither needs the supervisor. (0.567 against 0.618
+    """video_rate_25hz (20 s): measured 0.503 mm against the MPC's 0.540, at a quarter of its
+    dynamic torque (0.021 against 0.081 N m); neither needs the supervisor. (0.567 against 0.618
     before the estimator's first w_c came at 3 s instead of 5 s, which the MPC gains more from;
-    0.547 against 0.540 then, before the breathing was left to the drift below 50 Hz.)"""
+    0.547 against 0.540 then, before the breathing was left to the drift below 50 Hz; 0.521 before
+    the replayed Kalman start at engagement.)"""
     regulator, reg_counters = suite_score('video_rate_25hz', 'output_regulator')
     mpc, mpc_counters = suite_score('video_rate_25hz', 'mpc_controller')
     assert reg_counters['safety_events'] == mpc_counters['safety_events'] == 0
     assert reg_counters['steady_rate_margins'] == 0  # a varying heart rate: the margin stays 0.8
-    assert regulator.tracking.rms_after_mm < 0.60
+    assert regulator.tracking.rms_after_mm < 0.56
     assert regulator.tracking.rms_after_mm <= mpc.tracking.rms_after_mm
     assert regulator.effort.dynamic_rms <= mpc.effort.dynamic_rms
 
 
 def test_regulator_holds_the_30_hz_apnoea_heart():
-    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.665 mm and no supervisor event
+    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.661 mm and no supervisor event
     (MPC 0.591 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lags the
-    heart: 0.736 mm, peak 2.82 mm (until 2026-12-24 that was a supervisor event, whose 3 mm
+    heart: 0.726 mm, peak 2.78 mm (0.665 and 0.736 before the replayed Kalman start; until 2026-12-24 that was a supervisor event, whose 3 mm
     envelope at a 30 Hz sample's arrival was below the heart's unseen 33 ms of motion)."""
     extrapolating, counters = suite_score(
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.5'
@@ -68,16 +69,16 @@ def test_regulator_holds_the_30_hz_apnoea_heart():
     assert counters['safety_events'] == low_pass_counters['safety_events'] == 0
     assert counters['steady_rate_margins'] == 0
     assert extrapolating.tracking.rms_after_mm < 0.75
-    assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.11
+    assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.10
 
 
 def test_the_recorded_phantoms_steady_rate_brings_in_its_sharp_beats_harmonics_at_25_hz():
     """The recorded phantom at its 25 Hz (30 s, the real estimator): its w_c estimates spread by
     0.15-0.22 % over 8, so once 8 are in (10 s) the regulator's margin widens to 0.97 x Nyquist
-    and its 7th and 8th harmonics join (counted once): measured 0.605 mm RMS after 2 s against the
-    measured POI, 0.723 with the margin left at 0.8 (``steady_rate_estimates`` 0; MPC 0.525), no
+    and its 7th and 8th harmonics join (counted once): measured 0.582 mm RMS after 2 s against the
+    measured POI, 0.704 with the margin left at 0.8 (``steady_rate_estimates`` 0; MPC 0.525), no
     supervisor event. The synthetic 25-30 Hz hearts above never widen it."""
     regulator, counters = suite_score('phantom_heart_p0_25hz', 'output_regulator')
     assert regulator.scored_against == 'measured POI'
     assert counters['steady_rate_margins'] == 1 and counters['safety_events'] == 0
-    assert regulator.tracking.rms_after_mm < 0.65
+    assert regulator.tracking.rms_after_mm < 0.64

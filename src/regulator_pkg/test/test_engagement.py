@@ -107,6 +107,38 @@ def test_engagement_is_smooth(engaged_at_2s):
     assert np.all(np.abs(result.tau[window]) < np.array(ROBOT.torque_continuous))
 
 
+def model_error_mm(result, stamps, y, t0, t1):
+    """RMS |reference_k - y(t_k)| over control steps in [t0, t1) s: the regulator's POI estimate
+    from its internal model, not blended with the follower [mm]."""
+    t = result.stamps_ns * 1e-9
+    keep = (t >= t0) & (t < t1)
+    ref = np.column_stack([np.interp(t[keep], stamps * 1e-9, y[:, i]) for i in range(3)])
+    return float(np.sqrt(np.mean(np.sum((result.reference[keep] - ref) ** 2, axis=1)))) * 1e3
+
+
+def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
+    """25 Hz heart without breathing, w_c fitted from 2 s: with the Kalman start replayed over the
+    last 32-64 samples (default) the model's POI estimate is 0.019 mm RMS over the first 0.5 s of
+    engagement against 0.469 without it (``engagement_replay_samples`` 0: the harmonics start from
+    their prior at engagement), and the tip 0.081 against 0.195 mm over [2, 3) s with the 15-
+    interval blend. Both count every sample once (125) and engage once."""
+    stamps, y = heart(5.0, 25.0, w_r=0.0)
+    estimates = [estimate(1.0, 2.146, 12.591, 'initial', 'initial')] + [
+        estimate(n, w_r_status='absent') for n in (2, 3, 4, 5)
+    ]
+    replayed, with_replay = closed_loop(stamps, y, estimates, 5.0)
+    plain, without = closed_loop(stamps, y, estimates, 5.0, engagement_replay_samples=0)
+    assert any('Kalman start replayed' in m for m in replayed.pop_messages())
+    for controller in (replayed, plain):
+        c = controller.counters
+        assert c['heart_samples_used'] == 125 and c['engagements'] == 1 and c['estimates_applied'] == 3
+        assert c['engagement_replays_discarded'] == 0
+    assert model_error_mm(with_replay, stamps, y, 2.01, 2.5) < 0.04
+    assert model_error_mm(without, stamps, y, 2.01, 2.5) > 0.3
+    tip, tip_without = (tip_error_mm(r, stamps, y, 2.0, 3.0) for r in (with_replay, without))
+    assert tip < 0.11 and tip < 0.6 * tip_without
+
+
 def test_no_breathing_runs_the_cardiac_oscillators_alone():
     """'absent' (w_r = 0): the respiratory and coupled oscillators are dropped, w_r reported 0,
     the cardiac harmonics 7..10 (``n_cardiac_without_breathing``) join the first 6, and the

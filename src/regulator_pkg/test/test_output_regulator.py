@@ -243,8 +243,11 @@ def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
 def test_coinciding_oscillators_are_merged_and_the_reference_stays_continuous():
     """w_c = 4 w_r makes w_c - w_r = 3 w_r with N_r = 3: unobservable pair, merged, counted.
     (No cardiac harmonics for a heart without breathing: with them, idle but in the sums, the two
-    references differ by 2e-10 m, the rounding of longer sums, above this test's 1e-12 m.)"""
-    params = RegulatorParams(n_respiratory=3, n_cardiac=2, n_coupled=1, n_cardiac_without_breathing=0)
+    references differ by 2e-10 m, the rounding of longer sums, above this test's 1e-12 m. No
+    replayed Kalman start: this estimate engages, and a replay recomputes the state on purpose.)"""
+    params = RegulatorParams(
+        n_respiratory=3, n_cardiac=2, n_coupled=1, n_cardiac_without_breathing=0, engagement_replay_samples=0
+    )
     d = Driver(params)
     d.run(800)
     twin = copy.deepcopy(d.controller)
@@ -261,8 +264,14 @@ def test_coinciding_oscillators_are_merged_and_the_reference_stays_continuous():
 
 
 def test_frequency_update_keeps_the_reference_continuous():
+    """An estimate that retunes the engaged regulator (engaged at 0.5 s on the heart's own
+    frequencies; the engaging estimate replays the Kalman start, which recomputes the state on
+    purpose) keeps the state and the reference."""
     d = Driver()
-    d.run(1010)
+    d.run(500)
+    d.step(estimates=[estimate(500_000_000)])
+    assert d.controller.engaged
+    d.run(510)
     twin = copy.deepcopy(d.controller)
     t_ns = int(round(d.k * 1e9 / RATE))
     q, dq = d.plant.state

@@ -28,6 +28,7 @@ from tracking_common_pkg.core.types import ControlOutput, StepInputs
 
 from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
+from .engagement_replay import ObserverReplay
 from .harmonic_observer import HarmonicObserver, Motion
 from .quintic_ramp import quintic_ramp
 from .regulator_params import AUTO_OBSERVER_INTERVAL, HINT_CONFIRMATION_S, RegulatorParams
@@ -56,6 +57,7 @@ COUNTER_NAMES = (
     'cardiac_only_estimates',
     'nyquist_exclusions',
     'respiratory_exclusions',
+    'engagement_replays_discarded',
     'steady_rate_margins',
     'sample_interval_changes',
     'observer_design_fallbacks',
@@ -99,6 +101,12 @@ class OutputRegulator:
         )
         self._engaged_ns: int | None = None
         self._blend_s = params.engagement_blend_duration
+        #: engagement 'data': the observer's copies for the replayed Kalman start at engagement
+        self.replay = (
+            ObserverReplay(params.engagement_replay_samples, (self, params, phantom))
+            if self.hold is not None and params.engagement_replay_samples > 0
+            else None
+        )
 
     # -- public ---------------------------------------------------------------------------
     @property
@@ -143,7 +151,10 @@ class OutputRegulator:
         else:
             self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
         observer, law = self.observer, self.law
+        replay = self.replay
         if len(inputs.heart):
+            if replay is not None and not self.engaged:
+                replay.before_feed(observer, t_ns, inputs.heart)
             resets = observer.resets
             observer.feed(inputs.heart, None if self.hold is None else self.hold.feed)
             if observer.resets != resets and self.hold is not None and self.engaged:
@@ -161,6 +172,17 @@ class OutputRegulator:
         for estimate in inputs.estimates:
             joined = observer.harmonics_on
             restart = not self.engaged or not joined
+            if replay is not None and not self.engaged:
+                replayed = replay.replayed(estimate, self._count)
+                if replayed is not None:
+                    self.observer = observer = replayed
+                    self._engage(
+                        t_ns,
+                        f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s; '
+                        f'Kalman start replayed over the last {replay.window_samples}-'
+                        f'{2 * replay.window_samples} samples',
+                    )
+                    continue
             if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
                 why = f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
                 if self.engaged:  # engagement 'observer': the harmonics join the drift
@@ -240,6 +262,8 @@ class OutputRegulator:
 
     # -- pieces ---------------------------------------------------------------------------
     def _engage(self, t_ns: int, why: str) -> None:
+        if self.replay is not None:
+            self.replay.clear()
         self.engaged = True
         self._engaged_ns = t_ns
         p, interval = self.params, self.observer.sample_interval

@@ -152,8 +152,15 @@ class RegulatorParams:
         engagement_blend_duration: engagement 'data': when the oscillators engage, the reference
             is blended again (quintic) from the robot's configuration to the model over this [s],
             so the observer's fast start-up transient never reaches the torque.
-        engagement_blend_min_samples: the blend lasts at least this many sensor intervals (a
-            30 Hz observer has seen 15 samples in 0.5 s: apnoea's start-up left the envelope).
+        engagement_blend_min_samples: the blend lasts at least this many sensor intervals (0.6 s
+            at 25 Hz; 30 until the replayed Kalman start below: a 30 Hz observer that had seen
+            only the 15 samples since the estimate, after 0.5 s, took apnoea out of the envelope).
+        engagement_replay_samples: engagement 'data': the Kalman start is replayed over the
+            last this to twice this many samples (``engagement_replay``): a copy of the observer
+            every this many samples before engagement; at engagement the estimate is applied to
+            the oldest copy and the samples since are fed again, so the harmonics have converged
+            when the robot starts to use them (25 Hz model heart: POI estimate 0.019 mm RMS over
+            the first 0.5 s against 0.469 without). 0 = off (the Kalman start from engagement).
         hold_extrapolation_gain, hold_extrapolation_max_rate: with a sensor slower than
             hold_extrapolation_max_rate [Hz], the POI follower's low-pass is replaced by a
             quintic blend, over about one interval,
@@ -390,7 +397,14 @@ class RegulatorParams:
         0.5, 'Engagement: reference blend from the robot pose to the model', units='s', low=0.0, high=60.0
     )
     engagement_blend_min_samples: int = parameter(
-        30, 'Engagement: the blend lasts at least this many sensor intervals', low=0, high=100000
+        15, 'Engagement: the blend lasts at least this many sensor intervals', low=0, high=100000
+    )
+    engagement_replay_samples: int = parameter(
+        32,
+        "Engagement 'data': the Kalman start is replayed over the last this to twice this many "
+        'samples (a copy of the observer every this many before engagement); 0 = off',
+        low=0,
+        high=1000,
     )
     max_correction_interval: float = parameter(
         0.02, "Longest time a sample's observer error is held", units='s', low=1e-4, high=10.0

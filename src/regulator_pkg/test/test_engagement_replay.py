@@ -1,0 +1,113 @@
+"""The replayed Kalman start at engagement (``core.engagement_replay``), no rclpy: the copies and
+the samples it keeps, what it forwards of a replay's counts, and a replay that is discarded, on a
+recording observer (the regulator with and without the replay: test_engagement.py)."""
+
+import numpy as np
+
+from regulator_pkg.core.engagement_replay import ObserverReplay
+from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
+
+W_C = 8.0
+
+
+class FakeObserver:
+    """Records what it was fed; ``feed`` counts each sample, and a reset where a sample is NaN."""
+
+    designed_for_interval = True  # copies are taken
+
+    def __init__(self, count):
+        self._count = count
+        self.fed: list[int] = []
+        self.applied: list[int] = []
+
+    def apply_estimate(self, estimate, t_ns, restart=False):
+        if not np.isfinite(estimate.w_c):
+            self._count('unusable_estimates', 'no w_c')
+            return False
+        self.applied.append(t_ns)
+        self._count('estimates_applied')
+        return True
+
+    def feed(self, heart, on_sample=None):
+        for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
+            self.fed.append(stamp_ns)
+            self._count('heart_samples_used')
+            if not np.all(np.isfinite(y)):
+                self._count('observer_resets', f'sample {stamp_ns} ns')
+
+
+def samples(first, n, bad=None):
+    stamps = np.arange(first, first + n, dtype=np.int64) * 40_000_000
+    y = np.zeros((n, 3))
+    if bad is not None:
+        y[bad - first] = np.nan
+    return HeartSamples(stamps, y)
+
+
+def fitted(t_s, w_c=W_C):
+    return FrequencyEstimate(int(t_s * 1e9), 0.0, w_c, 0.0, 'ok', 'absent', 'fitted')
+
+
+def feed_live(replay, live, steps):
+    """Feed ``live`` one sample per step (k = 0..steps-1), as the regulator does before engaging."""
+    for k in range(steps):
+        heart_k = samples(k, 1)
+        replay.before_feed(live, k * 40_000_000, heart_k)
+        live.feed(heart_k)
+
+
+def test_a_replay_spans_one_to_two_windows_and_forwards_only_new_counts():
+    """Window 4: copies before samples 0, 4, 8 (two kept); at sample 10 the replay starts from
+    the copy before sample 4 (6 samples: between 4 and 8) with the estimate applied at that copy's
+    step; of its counts only the estimate's are forwarded (the live observer counted what the
+    samples did)."""
+    live_counts, forwarded = [], []
+    live = FakeObserver(lambda name, message=None: live_counts.append(name))
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 10)
+    replayed = replay.replayed(fitted(0.4), lambda name, message=None: forwarded.append(name))
+    assert replayed is not None and replayed is not live
+    assert replayed.applied == [4 * 40_000_000]
+    assert replayed.fed == [k * 40_000_000 for k in range(10)]  # the copy had 0-3, the replay 4-9
+    assert forwarded == ['estimates_applied']  # not 6 x 'heart_samples_used'
+    assert live_counts == ['heart_samples_used'] * 10
+    # the replayed observer counts to the owner from now on
+    replayed.feed(samples(10, 1))
+    assert forwarded == ['estimates_applied', 'heart_samples_used']
+    assert replay.replayed(fitted(0.5), lambda *a: None) is None  # the copies are gone
+
+
+def test_an_estimate_the_copy_rejects_keeps_the_copies_and_forwards_nothing():
+    forwarded = []
+    live = FakeObserver(lambda name, message=None: None)
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 6)
+    assert replay.replayed(fitted(0.2, w_c=float('nan')), forwarded.append) is None
+    assert forwarded == []
+    assert replay.replayed(fitted(0.3), lambda name, message=None: forwarded.append(name)) is not None
+
+
+def test_a_replay_that_loses_the_heart_is_discarded_and_counted():
+    """A sample the replayed observer restarts on: nothing of the replay is forwarded but the
+    discard itself, and the caller applies the estimate to the live observer."""
+    forwarded = []
+    live = FakeObserver(lambda name, message=None: None)
+    replay = ObserverReplay(4, ())
+    for k in range(6):
+        heart_k = samples(k, 1, bad=5 if k == 5 else None)
+        replay.before_feed(live, k * 40_000_000, heart_k)
+    result = replay.replayed(fitted(0.3), lambda name, message=None: forwarded.append((name, message)))
+    assert result is None
+    assert [name for name, _ in forwarded] == ['engagement_replays_discarded']
+    assert 'lost the heart' in forwarded[0][1] and 'sample 200000000 ns' in forwarded[0][1]
+
+
+def test_window_0_or_an_unmeasured_sensor_interval_keeps_nothing():
+    live = FakeObserver(lambda name, message=None: None)
+    replay = ObserverReplay(0, ())
+    feed_live(replay, live, 5)
+    assert replay.replayed(fitted(0.2), lambda *a: None) is None
+    live.designed_for_interval = False  # before the observer measured its sensor interval
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 5)
+    assert replay.replayed(fitted(0.2), lambda *a: None) is None
