@@ -9,10 +9,12 @@ estimate is applied there, and the samples since are fed again: at engagement th
 converged over those samples, as if the estimate had come then. The frequencies are the same
 either way (the estimate's); only the past samples are used twice.
 
-Cost: a copy of the observer every ``engagement_replay_samples`` samples before engagement, and
-one replay of at most twice that many samples at engagement (about 0.5 ms per sample: 32 samples,
-16 ms, once). A replay whose observer restarts or leaves the workspace is discarded (counted),
-and the estimate is applied to the live observer as without replay.
+Cost: a copy of the observer (0.4-0.5 ms) every ``engagement_replay_samples`` samples before
+engagement, and one replay of at most twice that many samples at engagement (about 0.5 ms per
+sample: at most 64 samples, 32 ms, once; below robot_sim's 50 ms ``command_timeout`` in a
+wall-clock run). A replay whose observer restarts or leaves the workspace is discarded (counted),
+and the estimate is applied to the live observer as without replay. Measured on the suite and
+held-out seeds: docs/architecture.md, "The Kalman start replayed at engagement".
 """
 
 from __future__ import annotations
