@@ -79,7 +79,7 @@ class ObserverGains:
         self._mask_interval: float | None = None  # the interval the active set was built for
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
         self._breathing_left_out = False  # respiratory and coupled harmonics left to the drift (slow sensor)
-        #: the w_c of the last ``steady_rate_estimates`` applied estimates (``_rate_steady``)
+        #: the w_c of the last ``steady_rate_estimates`` applied estimates (``_nyquist_margin``)
         self._w_c_history: deque[float] = deque(maxlen=max(self.params.steady_rate_estimates, 1))
         self._steady_margin = False  # steady_nyquist_margin in use
         #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
