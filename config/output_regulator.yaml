@@ -15,7 +15,7 @@ output_regulator:
       observer_decay_rate: 5.0      # Kalman bandwidth [1/s] (process / measurement noise ratio)
       observer_initial_decay_rate: 5.0  # [1/s] (no ramp: the Kalman start replaces it)
       observer_settling_time: 0.0   # ramp length [s]
-      steady_rate_estimates: 8      # the heart rate is steady when the last 8 w_c estimates spread by <= steady_rate_spread: margin steady_nyquist_margin
+      margin_selection_ratio: 0.9   # engaged: the wide (or default) model takes over once it predicts the samples below 0.9 x the other's RMS miss (margin_selection_dwell)
     paper:                          # section IV: seven harmonics; the paper gives no observer gain
       n_respiratory: 2
       n_cardiac: 3
@@ -27,7 +27,7 @@ output_regulator:
       observer_decay_rate: 6.0      # fastest constant rate within the continuous torque limits (1 s LM fit)
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
-      steady_rate_estimates: 0      # off: the margin stays nyquist_margin
+      margin_selection_ratio: 0.0   # off: the margin stays nyquist_margin
     adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
     adaptive_bandwidth_ratio: 0.2   # s = sqrt(correlated / white innovation power / this) (0.5 until 2026-12-22)
     adaptive_min_rate: 50.0         # [Hz] slower sensors keep the steady design (at 25-30 Hz it cost accuracy)
@@ -44,8 +44,8 @@ output_regulator:
     hold_extrapolation_max_rate: 80.0  # [Hz]
     hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)
     hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes)
-    engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]
-    engagement_blend_min_samples: 15  # ... lasting at least this many sensor intervals (0.6 s at 25 Hz)
+    engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]; only the next intervals once the Kalman start was replayed over this long
+    engagement_blend_min_samples: 5   # ... lasting at least this many sensor intervals (0.2 s at 25 Hz)
     engagement_replay_samples: 32   # 'data': at engagement the Kalman start is replayed over the last 32-64 samples (0 = off)
     drift_decay_rate: 20.0          # Kalman: drift oscillator's bandwidth [1/s] (0 = none) while no breathing is modelled
     drift_breathing_decay_rate: 20.0  # [1/s] once the respiratory harmonics run
@@ -53,8 +53,8 @@ output_regulator:
     drift_frequency: 0.05           # [rad/s] drift oscillator (driven in its velocity: ~ integrated random walk)
     breathing_harmonics_min_rate: 50.0  # [Hz] slower sensors (drift on): the drift follows the breathing, respiratory and coupled harmonics left out
     nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
-    steady_nyquist_margin: 0.97     # ... while the heart rate is steady (a phantom, a paced heart): its sharp beat's 7th-8th harmonics at 25 Hz
-    steady_rate_spread: 0.003       # steady: the recent w_c estimates' standard deviation <= this x their mean
+    wide_nyquist_margin: 0.97       # ... in the wide model, chosen when it predicts the samples better (a phantom, a paced heart: its sharp beat's 7th-8th harmonics at 25 Hz)
+    margin_selection_dwell: 0.5     # [s] the other model must predict better this long before it takes over
     observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]
     observer_frequency_exponent: 0.0  # Kalman bandwidth of a harmonic: decay x (Omega / 1 Hz)^this
     max_innovation: 0.01            # an observer this far from a sample [m] is restarted from it

@@ -41,25 +41,27 @@ def suite_score(bag, controller, *overrides, duration=None):
 
 
 def test_regulator_no_worse_than_mpc_at_25_hz():
-    """video_rate_25hz (20 s): measured 0.503 mm against the MPC's 0.540, at a quarter of its
-    dynamic torque (0.021 against 0.081 N m); neither needs the supervisor. (0.567 against 0.618
-    before the estimator's first w_c came at 3 s instead of 5 s, which the MPC gains more from;
-    0.547 against 0.540 then, before the breathing was left to the drift below 50 Hz; 0.521 before
-    the replayed Kalman start at engagement.)"""
+    """video_rate_25hz (20 s): measured 0.498 mm against the MPC's 0.540, at a quarter of its
+    dynamic torque (0.021 against 0.081 N m); neither needs the supervisor, and the wide model
+    never predicts this heart's samples better (its rate varies from beat to beat). (0.567 against
+    0.618 before the estimator's first w_c came at 3 s instead of 5 s, which the MPC gains more
+    from; 0.547 against 0.540 then, before the breathing was left to the drift below 50 Hz; 0.521
+    before the replayed Kalman start at engagement; 0.503 before the short blend after it.)"""
     regulator, reg_counters = suite_score('video_rate_25hz', 'output_regulator')
     mpc, mpc_counters = suite_score('video_rate_25hz', 'mpc_controller')
     assert reg_counters['safety_events'] == mpc_counters['safety_events'] == 0
-    assert reg_counters['steady_rate_margins'] == 0  # a varying heart rate: the margin stays 0.8
-    assert regulator.tracking.rms_after_mm < 0.56
+    assert reg_counters['nyquist_margin_switches'] == 0  # a varying heart rate: the default model
+    assert regulator.tracking.rms_after_mm < 0.55
     assert regulator.tracking.rms_after_mm <= mpc.tracking.rms_after_mm
     assert regulator.effort.dynamic_rms <= mpc.effort.dynamic_rms
 
 
 def test_regulator_holds_the_30_hz_apnoea_heart():
-    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.661 mm and no supervisor event
+    """apnoea (30 Hz, breathing stops at 6.67 s, 20 s): measured 0.655 mm and no supervisor event
     (MPC 0.591 mm); with the follower's low-pass instead (hold_extrapolation_gain 0) it lags the
-    heart: 0.726 mm, peak 2.78 mm (0.665 and 0.736 before the replayed Kalman start; until 2026-12-24 that was a supervisor event, whose 3 mm
-    envelope at a 30 Hz sample's arrival was below the heart's unseen 33 ms of motion)."""
+    heart: 0.709 mm (0.665 and 0.736 before the replayed Kalman start; until 2026-12-24 that
+    was a supervisor event, whose 3 mm envelope at a 30 Hz sample's arrival was below the heart's
+    unseen 33 ms of motion). The wide model never takes over here."""
     extrapolating, counters = suite_score(
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.5'
     )
@@ -67,18 +69,24 @@ def test_regulator_holds_the_30_hz_apnoea_heart():
         'apnoea', 'output_regulator', 'output_regulator.hold_extrapolation_gain=0.0'
     )
     assert counters['safety_events'] == low_pass_counters['safety_events'] == 0
-    assert counters['steady_rate_margins'] == 0
+    assert counters['nyquist_margin_switches'] == 0
     assert extrapolating.tracking.rms_after_mm < 0.75
-    assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.10
+    assert low_pass.tracking.rms_after_mm >= 1.05 * extrapolating.tracking.rms_after_mm  # measured 1.08
 
 
-def test_the_recorded_phantoms_steady_rate_brings_in_its_sharp_beats_harmonics_at_25_hz():
-    """The recorded phantom at its 25 Hz (30 s, the real estimator): its w_c estimates spread by
-    0.15-0.22 % over 8, so once 8 are in (10 s) the regulator's margin widens to 0.97 x Nyquist
-    and its 7th and 8th harmonics join (counted once): measured 0.582 mm RMS after 2 s against the
-    measured POI, 0.704 with the margin left at 0.8 (``steady_rate_estimates`` 0; MPC 0.525), no
-    supervisor event. The synthetic 25-30 Hz hearts above never widen it."""
+def test_the_recorded_phantom_engages_on_the_wide_model_at_25_hz():
+    """The recorded phantom at its 25 Hz (30 s, the real estimator): at engagement (3 s) the wide
+    model -- its sharp beat's 7th and 8th harmonics, up to 0.97 x Nyquist -- predicted the
+    replayed samples better than the default one, so the regulator engages on it (counted once):
+    measured 0.524 mm RMS after 2 s against the measured POI (MPC 0.525), 0.695 mm without the
+    selection (``margin_selection_ratio`` 0), no supervisor event. (0.582 before, when a steady
+    heart rate widened the margin from 10 s on.)"""
     regulator, counters = suite_score('phantom_heart_p0_25hz', 'output_regulator')
+    off, off_counters = suite_score(
+        'phantom_heart_p0_25hz', 'output_regulator', 'output_regulator.default.margin_selection_ratio=0.0'
+    )
     assert regulator.scored_against == 'measured POI'
-    assert counters['steady_rate_margins'] == 1 and counters['safety_events'] == 0
-    assert regulator.tracking.rms_after_mm < 0.64
+    assert counters['nyquist_margin_switches'] == 1 and counters['safety_events'] == 0
+    assert off_counters['nyquist_margin_switches'] == 0
+    assert regulator.tracking.rms_after_mm < 0.56
+    assert regulator.tracking.rms_after_mm < 0.85 * off.tracking.rms_after_mm

@@ -120,8 +120,9 @@ def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
     """25 Hz heart without breathing, w_c fitted from 2 s: with the Kalman start replayed over the
     last 32-64 samples (default) the model's POI estimate is 0.019 mm RMS over the first 0.5 s of
     engagement against 0.469 without it (``engagement_replay_samples`` 0: the harmonics start from
-    their prior at engagement), and the tip 0.081 against 0.195 mm over [2, 3) s with the 15-
-    interval blend. Both count every sample once (125) and engage once."""
+    their prior at engagement), and the tip 0.045 against 0.223 mm over [2, 3) s (with the replay
+    the blend is 5 intervals, 0.2 s, without it 0.5 s; 0.081 against 0.195 with 15 intervals
+    before 2026-12-24). Both count every sample once (125) and engage once."""
     stamps, y = heart(5.0, 25.0, w_r=0.0)
     estimates = [estimate(1.0, 2.146, 12.591, 'initial', 'initial')] + [
         estimate(n, w_r_status='absent') for n in (2, 3, 4, 5)
@@ -136,7 +137,32 @@ def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
     assert model_error_mm(with_replay, stamps, y, 2.01, 2.5) < 0.04
     assert model_error_mm(without, stamps, y, 2.01, 2.5) > 0.3
     tip, tip_without = (tip_error_mm(r, stamps, y, 2.0, 3.0) for r in (with_replay, without))
-    assert tip < 0.11 and tip < 0.6 * tip_without
+    assert tip < 0.07 and tip < 0.4 * tip_without
+
+
+@pytest.mark.parametrize(
+    'rate_hz,replayed,blend',
+    [(25.0, 42, '0.200 s'), (30.0, 52, '0.167 s'), (100.0, 33, '0.500 s')],
+    ids=['25Hz', '30Hz', '100Hz'],
+)
+def test_the_blend_is_5_intervals_once_the_replay_spanned_its_duration(rate_hz, replayed, blend):
+    """The blend from the follower lasts engagement_blend_duration (0.5 s), or only
+    engagement_blend_min_samples (5) sensor intervals when the replayed Kalman start spanned at
+    least 0.5 s of samples: at 25 and 30 Hz (42 and 52 samples, 1.7 s) 0.2 and 0.167 s, at 100 Hz
+    (33 samples, 0.33 s) 0.5 s. Over the 0.3 s after the short blend the tip is at the model's
+    accuracy: measured 0.021 / 0.014 mm at 25 / 30 Hz, 0.095 / 0.053 with a 15-interval blend."""
+    stamps, y = heart(4.0, rate_hz, w_r=0.0)
+    estimates = [estimate(1.0, 2.146, 12.591, 'initial', 'initial')] + [
+        estimate(n, w_r_status='absent') for n in (2, 3, 4)
+    ]
+    controller, result = closed_loop(stamps, y, estimates, 4.0)
+    engaged = [m for m in controller.pop_messages() if 'engaged (' in m]
+    assert len(engaged) == 1
+    assert f'replayed over the last {replayed} samples); blend from the follower {blend}' in engaged[0]
+    if rate_hz < 50.0:
+        _, long_blend = closed_loop(stamps, y, estimates, 4.0, engagement_blend_min_samples=15)
+        tip, tip_long = (tip_error_mm(r, stamps, y, 2.21, 2.51) for r in (result, long_blend))
+        assert tip < 0.04 and tip < 0.5 * tip_long
 
 
 def test_no_breathing_runs_the_cardiac_oscillators_alone():

@@ -74,6 +74,13 @@ def test_a_replay_spans_one_to_two_windows_and_forwards_only_new_counts():
     # the replayed observer counts to the owner from now on
     replayed.feed(samples(10, 1))
     assert forwarded == ['estimates_applied', 'heart_samples_used']
+    # until the owner engages (``clear``) the copies stay: a second replay (the margin selection's
+    # other model) starts from the same copy and feeds the same 6 samples
+    assert replay.samples == 6
+    again = replay.replayed(fitted(0.4), lambda *a: None)
+    assert again is not None and again is not replayed and again.fed == replayed.fed[:10]
+    replay.clear()
+    assert replay.samples == 0
     assert replay.replayed(fitted(0.5), lambda *a: None) is None  # the copies are gone
 
 

@@ -293,9 +293,9 @@ def test_frequency_update_keeps_the_reference_continuous():
         ('feedback_damping_ratio', math.nan),
         ('soft_start_duration', -1.0),
         ('w_c_range', (5.0, 1.0)),
-        ('steady_nyquist_margin', 0.5),  # below nyquist_margin 0.8
-        ('steady_rate_spread', -0.001),
-        ('steady_rate_estimates', -1),
+        ('wide_nyquist_margin', 0.5),  # below nyquist_margin 0.8
+        ('margin_selection_ratio', 1.5),
+        ('margin_selection_dwell', -0.1),
     ],
 )
 def test_invalid_parameters_name_the_field(field, value):

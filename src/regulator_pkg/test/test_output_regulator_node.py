@@ -142,7 +142,7 @@ def test_config_file_holds_exactly_the_node_parameters():
         'observer_decay_rate',
         'observer_initial_decay_rate',
         'observer_settling_time',
-        'steady_rate_estimates',
+        'margin_selection_ratio',
     }
     ints = {f.name for f in dataclasses.fields(RegulatorParams) if f.type in (int, 'int')}
     assert {
@@ -151,7 +151,6 @@ def test_config_file_holds_exactly_the_node_parameters():
         'n_coupled',
         'n_cardiac_without_breathing',
         'engagement_blend_min_samples',
-        'steady_rate_estimates',
     } <= ints
     for key, value in flat.items():
         if key.split('.')[-1] in ints:

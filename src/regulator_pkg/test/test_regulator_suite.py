@@ -5,7 +5,6 @@ Lean by design: a few seconds of each bag, the true frequencies as the estimates
 own behaviour, not the estimator's), the project's lockstep loop at 1 kHz, scored against the
 bag's noise-free truth as ``cardiac compare`` scores (``core.metrics.tracking_score``)."""
 
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -15,12 +14,11 @@ import scipy.io
 
 from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
-from regulator_pkg.core.harmonic_observer import HarmonicObserver
 from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_modes import preset_params
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
+from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
 
 BAGS = Path(__file__).resolve().parents[3] / 'bags'
@@ -178,78 +176,53 @@ def test_more_cardiac_harmonics_without_breathing_on_the_recorded_phantom_at_100
     assert richer.rms_after_mm < 0.5 * six.rms_after_mm
 
 
-def test_at_25_hz_the_cardiac_harmonics_without_breathing_are_left_out_near_nyquist():
-    """At 25 Hz (Nyquist 78.5 rad/s, margin 0.8: 62.8) 7-10 w_c = 65.5-93.6 rad/s are all left
-    out (counted): the run is the 6-harmonic one to the last bit."""
+def test_at_25_hz_the_default_model_leaves_the_cardiac_harmonics_out_near_nyquist():
+    """At 25 Hz (Nyquist 78.5 rad/s, margin 0.8: 62.8) the default model leaves 7-10 w_c =
+    65.5-93.6 rad/s out (counted): without the margin selection (``margin_selection_ratio`` 0) the
+    run is the 6-harmonic one to the last bit."""
     stamps, y = phantom_at(25.0, 5.0)
-    controller, result, _ = run_without_breathing(stamps, y, 5.0)
+    controller, result, _ = run_without_breathing(stamps, y, 5.0, margin_selection_ratio=0.0)
     exo = controller.params.exosystem
     assert not controller.active[exo.n_harmonics - exo.n_without_breathing : exo.n_harmonics].any()
     assert controller.counters['nyquist_exclusions'] >= 1
-    _, six, _ = run_without_breathing(stamps, y, 5.0, n_cardiac_without_breathing=0)
+    _, six, _ = run_without_breathing(
+        stamps, y, 5.0, n_cardiac_without_breathing=0, margin_selection_ratio=0.0
+    )
     np.testing.assert_array_equal(result.tau, six.tau)
 
 
-def test_a_steady_heart_rate_brings_in_the_harmonics_up_to_0_97_of_nyquist_at_25_hz():
+def test_the_wide_model_takes_over_on_the_recorded_phantom_at_25_hz():
     """At 25 Hz 7 and 8 w_c (65.5 and 74.9 rad/s) are above 0.8 x Nyquist (62.8) but below
-    ``steady_nyquist_margin`` 0.97 x (76.2): once the last 8 w_c estimates spread by at most
-    0.3 % (here all equal: from the 8th boundary) they join, counted once; 9 and 10 w_c stay out.
-    On the recorded phantom (14 s) measured 0.410 mm RMS after 9 s with them, 0.550 without
-    (``steady_rate_estimates`` 0: the 6 harmonics to the last bit, as above)."""
+    ``wide_nyquist_margin`` 0.97 x (76.2): the wide model that runs them predicted the replayed
+    samples better at engagement (1 s), so it is engaged on (counted once); 9 and 10 w_c stay out,
+    and no sample is counted twice. On the recorded phantom (14 s) measured 0.421 mm RMS after 4 s
+    with it, 0.587 without the selection (``margin_selection_ratio`` 0)."""
     stamps, y = phantom_at(25.0, 14.0)
-
-    def after_9_s(result):
-        t = result.stamps_ns * 1e-9
-        return tracking_score(t, result.theta, result.dtheta, stamps * 1e-9, y, MetricsParams(9.0, ROBOT))
-
-    controller, result, _ = run_without_breathing(stamps, y, 14.0)
+    controller, result, wide = run_without_breathing(stamps, y, 14.0)
     exo = controller.params.exosystem
     first = exo.n_harmonics - exo.n_without_breathing  # 7 w_c
     assert controller.active[first : first + 2].all()
     assert not controller.active[first + 2 : exo.n_harmonics].any()
-    assert controller.counters['steady_rate_margins'] == 1
-    off, off_result, _ = run_without_breathing(stamps, y, 14.0, steady_rate_estimates=0)
-    assert not off.active[first : exo.n_harmonics].any() and off.counters['steady_rate_margins'] == 0
-    steady, margin = after_9_s(result).rms_after_mm, after_9_s(off_result).rms_after_mm
-    assert steady < 0.45 and margin > 0.50 and steady < 0.8 * margin
+    assert controller.counters['nyquist_margin_switches'] == 1
+    assert controller.margins.candidate is not None and not controller.margins.candidate.wide_margin
+    fed = int(np.count_nonzero(stamps <= result.stamps_ns[-1]))
+    assert controller.counters['heart_samples_used'] == fed
+    off, _, narrow = run_without_breathing(stamps, y, 14.0, margin_selection_ratio=0.0)
+    assert not off.active[first : exo.n_harmonics].any() and off.counters['nyquist_margin_switches'] == 0
+    assert wide.rms_after_mm < 0.46 and narrow.rms_after_mm > 0.55
+    assert wide.rms_after_mm < 0.8 * narrow.rms_after_mm
 
 
-def observer_after(w_c):
-    """A default ``HarmonicObserver`` fed 2 s of the recorded phantom at 25 Hz (its sample interval),
-    then the estimates 'absent' with ``w_c[n - 1]`` at t_b = n s: (observer, counts)."""
-    counts = Counter()
-    observer = HarmonicObserver(
-        preset_params('default'), ROBOT, lambda name, message=None: counts.update([name])
-    )
-    stamps, y = phantom_at(25.0, 2.0)
-    observer.feed(HeartSamples(stamps, y))
-    for n, w in enumerate(w_c, start=1):
-        t_ns = n * 1_000_000_000
-        observer.apply_estimate(FrequencyEstimate(t_ns, 0.0, w, 0.0, 'ok', 'absent', 'fitted'), t_ns)
-    return observer, counts
-
-
-def test_a_varying_heart_rate_keeps_or_restores_the_margin():
-    """7 and 8 w_c join at 25 Hz at the 8th equal estimate, not the 7th; w_c alternating by +-0.4 %
-    (spread 0.4 % > 0.3 %) never brings them in. Steady for 10 estimates, then +-0.55 % (over the
-    last 8: spread 0.39 %) they stay (hysteresis: out only beyond 1.5 x 0.3 %); +-0.8 % instead
-    (0.57 %): out again, counted (two changes in all)."""
-    exo = preset_params('default').exosystem
-    extra = slice(exo.n_harmonics - exo.n_without_breathing, exo.n_harmonics)  # 7-10 w_c
-
-    def alternating(amplitude, n):
-        return [PHANTOM_W_C * (1.0 + amplitude * (-1) ** k) for k in range(n)]
-
-    for w_c, active, changes in [
-        ([PHANTOM_W_C] * 7, [False] * 4, 0),
-        ([PHANTOM_W_C] * 8, [True, True, False, False], 1),
-        (alternating(0.004, 14), [False] * 4, 0),
-        ([PHANTOM_W_C] * 10 + alternating(0.0055, 4), [True, True, False, False], 1),
-        ([PHANTOM_W_C] * 10 + alternating(0.008, 4), [False] * 4, 2),
-    ]:
-        observer, counts = observer_after(w_c)
-        assert observer.active[extra].tolist() == active
-        assert counts['steady_rate_margins'] == changes
+def test_a_heart_whose_rate_varies_keeps_the_default_model_at_25_hz():
+    """video_rate_25hz (beat-to-beat variation 2 %, a sharp beat, 10 s, the true frequencies): the
+    wide model runs beside the observer from engagement on but never predicts the samples better
+    (at 10 s 0.415 mm RMS one-sample miss against the observer's 0.374), so it never takes over."""
+    controller, _, score, _, _ = run('video_rate_25hz', 10.0)
+    candidate = controller.margins.candidate
+    assert controller.counters['nyquist_margin_switches'] == 0
+    assert candidate is not None and candidate.wide_margin
+    assert candidate.score.mean_square > controller.observer.score.mean_square  # 0.415 vs 0.374 mm
+    assert score.rms_after_mm < 0.42  # measured 0.376
 
 
 @pytest.mark.parametrize(

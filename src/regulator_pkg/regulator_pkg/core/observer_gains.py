@@ -5,10 +5,10 @@ the state; split out to keep each module readable).
 * Frequencies: an estimate the policy accepts (``frequency_selection``) rebuilds S and G; the
   oscillator states carry over, so the reference stays continuous. Oscillators left out --
   coinciding ones (closer than ``min_separation``: merged, states added), those above
-  ``nyquist_margin`` of the sensor's Nyquist frequency (``steady_nyquist_margin`` while the heart
-  rate is steady: the last ``steady_rate_estimates`` applied w_c within ``steady_rate_spread``),
-  the respiratory and coupled ones without breathing -- fold into the oscillator they coincide
-  with, or their position into the constant.
+  ``nyquist_margin`` of the sensor's Nyquist frequency (``wide_nyquist_margin`` in the wide model
+  that ``margin_selection`` chooses when it predicts the samples better), the respiratory and
+  coupled ones without breathing -- fold into the oscillator they coincide with, or their
+  position into the constant.
 * Sensor interval: the median of the last ``INTERVAL_WINDOW`` intervals; a change of more than
   ``INTERVAL_TOLERANCE`` redesigns everything (the Nyquist exclusion too).
 * Gains: ``observer_design.design_gains`` (Kalman or modal, checked, failures counted and fallen
@@ -41,9 +41,6 @@ INTERVAL_WINDOW = 32
 INTERVAL_TOLERANCE = 0.1
 #: The drift's bandwidth is at most this times the harmonics' decay rate (``_drift_bandwidth``).
 DRIFT_MAX_RATIO = 4.0
-#: Once steady, the heart rate stays steady until the spread exceeds this x steady_rate_spread
-#: (hysteresis: the recorded phantom's spread over 8 estimates reaches 0.26 %, its bar 0.3 %).
-STEADY_RELEASE_RATIO = 1.5
 #: ``apply_estimate(restart=True)``: a relative change of w_c beyond this restarts the Kalman start.
 RESTART_JUMP = 0.05
 
@@ -79,9 +76,8 @@ class ObserverGains:
         self._mask_interval: float | None = None  # the interval the active set was built for
         self.excluded = np.zeros(n, dtype=bool)  # left out: too close to the Nyquist frequency
         self._breathing_left_out = False  # respiratory and coupled harmonics left to the drift (slow sensor)
-        #: the w_c of the last ``steady_rate_estimates`` applied estimates (``_nyquist_margin``)
-        self._w_c_history: deque[float] = deque(maxlen=max(self.params.steady_rate_estimates, 1))
-        self._steady_margin = False  # steady_nyquist_margin in use
+        #: the wide model (``set_wide_margin``), chosen by the samples (``margin_selection``)
+        self.wide_margin = False
         #: engagement 'observer': False until an estimate supports w_c (the drift alone runs)
         self.harmonics_on = self.params.engagement != 'observer'
         #: the configured frequencies were confirmed by the data (``OutputRegulator``)
@@ -163,7 +159,6 @@ class ObserverGains:
         if isinstance(choice, Rejection):
             self._count(choice.counter, choice.message)
             return False
-        self._w_c_history.append(choice.w_c)
         if not confirmed and self._hint_agrees(choice):
             self.hint_confirmed = True
             self._count(
@@ -220,7 +215,9 @@ class ObserverGains:
         if not choice.respiratory or to_drift:
             allowed[: exo.n_respiratory] = False
             allowed[exo.n_respiratory + exo.n_cardiac : coupled_end] = False
-        if not choice.absent:  # the cardiac harmonics of a heart without breathing
+        # the cardiac harmonics of a heart without breathing (the wide model: of any heart whose
+        # breathing no harmonic models)
+        if not (choice.absent or (self.wide_margin and (not choice.respiratory or to_drift))):
             allowed[coupled_end : exo.n_harmonics] = False
         if to_drift and not self._breathing_left_out:
             assert interval is not None  # _slow_sensor: a measured interval
@@ -263,28 +260,30 @@ class ObserverGains:
         self._omegas_raw = omegas
         self._apply_active(active)
 
+    def set_wide_margin(self, wide: bool, t_ns: int) -> None:
+        """From t_ns on, the wide model (True: the oscillators up to ``wide_nyquist_margin`` of the
+        Nyquist frequency; while no respiratory harmonics run, the cardiac harmonics up to
+        ``n_cardiac_without_breathing`` too) or the default one (``nyquist_margin``): the choice of
+        ``margin_selection``."""
+        if wide != self.wide_margin:
+            self.wide_margin = wide
+            self._reanchor(t_ns)
+            self._set_frequencies(self._choice)
+
+    def margins_differ(self) -> bool:
+        """True when an oscillator lies between ``nyquist_margin`` and ``wide_nyquist_margin`` of
+        the Nyquist frequency (the wide model may then run other oscillators)."""
+        interval = self.sample_interval
+        if interval is None or not self.harmonics_on:
+            return False
+        nyquist, p = math.pi / interval, self.params
+        omegas = self._omegas_raw
+        return bool(
+            np.any((omegas >= p.nyquist_margin * nyquist) & (omegas < p.wide_nyquist_margin * nyquist))
+        )
+
     def _nyquist_margin(self) -> float:
-        """``steady_nyquist_margin`` while the heart rate is steady, else ``nyquist_margin``; a
-        change is counted (``steady_rate_margins``) with the spread that decided it."""
-        p = self.params
-        history = np.asarray(self._w_c_history)
-        n = p.steady_rate_estimates
-        spread = float(np.std(history) / np.mean(history)) if n > 0 and history.shape[0] == n else math.inf
-        limit = p.steady_rate_spread * (STEADY_RELEASE_RATIO if self._steady_margin else 1.0)
-        steady = spread <= limit
-        if steady != self._steady_margin:
-            self._steady_margin = steady
-            self._count(
-                'steady_rate_margins',
-                f'the last {n} w_c estimates spread by {spread * 100:.2f} % '
-                + (
-                    f'(<= {p.steady_rate_spread * 100:g} %): steady heart rate, oscillators up to '
-                    f'{p.steady_nyquist_margin:g} of the Nyquist frequency'
-                    if steady
-                    else f'(> {limit * 100:g} %): back to nyquist_margin {p.nyquist_margin:g}'
-                ),
-            )
-        return p.steady_nyquist_margin if steady else p.nyquist_margin
+        return self.params.wide_nyquist_margin if self.wide_margin else self.params.nyquist_margin
 
     def _slow_sensor(self, interval: float | None) -> bool:
         """True when the breathing is left to the drift: a measured sensor interval longer than

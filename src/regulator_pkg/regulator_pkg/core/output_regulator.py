@@ -4,7 +4,9 @@
 Per control step t_k (``OutputRegulator.step``):
 
 1. Each heart sample y_s newly visible (stamp t_s <= t_k) drives the observer.
-2. Frequency estimates newly due rebuild the observer's S and G (states carried over).
+2. Frequency estimates newly due rebuild the observer's S and G (states carried over). On a
+   slow sensor the other model's observer runs beside it and takes over when it predicts the
+   samples better (``margin_selection``).
 3. The internal model is propagated in closed form from the last sample to t_k + command_lead
    and mapped to the joint reference R_1 z, R_2 z, Phi(z) (eqs. 38-40); R_1 z and R_2 z at t_k
    follow by Taylor, and the POI estimate (``ControlOutput.reference``) likewise.
@@ -30,6 +32,7 @@ from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
 from .engagement_replay import ObserverReplay
 from .harmonic_observer import HarmonicObserver, Motion
+from .margin_selection import MarginSelection
 from .quintic_ramp import quintic_ramp
 from .regulator_params import AUTO_OBSERVER_INTERVAL, HINT_CONFIRMATION_S, RegulatorParams
 
@@ -58,7 +61,7 @@ COUNTER_NAMES = (
     'nyquist_exclusions',
     'respiratory_exclusions',
     'engagement_replays_discarded',
-    'steady_rate_margins',
+    'nyquist_margin_switches',
     'sample_interval_changes',
     'observer_design_fallbacks',
     'observer_design_failures',
@@ -105,6 +108,14 @@ class OutputRegulator:
         self.replay = (
             ObserverReplay(params.engagement_replay_samples, (self, params, phantom))
             if self.hold is not None and params.engagement_replay_samples > 0
+            else None
+        )
+        #: the other Nyquist margin's observer, engaged (``margin_selection``)
+        self.margins = (
+            MarginSelection(
+                params.margin_selection_ratio, params.margin_selection_dwell, (self, params, phantom)
+            )
+            if params.margin_selection_ratio > 0.0 and params.observer_design == 'kalman'
             else None
         )
 
@@ -157,9 +168,13 @@ class OutputRegulator:
                 replay.before_feed(observer, t_ns, inputs.heart)
             resets = observer.resets
             observer.feed(inputs.heart, None if self.hold is None else self.hold.feed)
+            if self.margins is not None:
+                self.margins.feed(inputs.heart)
             if observer.resets != resets and self.hold is not None and self.engaged:
                 self.engaged = False  # follow the POI again until the next usable estimate
                 self._engaged_ns = None
+                if self.margins is not None:
+                    self.margins.drop()
                 self._count('disengagements', f't={t_ns} ns: observer restarted, following the POI')
         if self._hint_confirmed():
             observer.hint_confirmed = True
@@ -175,12 +190,15 @@ class OutputRegulator:
             if replay is not None and not self.engaged:
                 replayed = replay.replayed(estimate, self._count)
                 if replayed is not None:
+                    replayed_samples = replay.samples
+                    if self.margins is not None:
+                        self.margins.start_replayed(replay, estimate, replayed, t_ns)
                     self.observer = observer = replayed
                     self._engage(
                         t_ns,
                         f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s; '
-                        f'Kalman start replayed over the last {replay.window_samples}-'
-                        f'{2 * replay.window_samples} samples',
+                        f'Kalman start replayed over the last {replayed_samples} samples',
+                        replayed_samples,
                     )
                     continue
             if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
@@ -189,6 +207,14 @@ class OutputRegulator:
                     self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
                 else:
                     self._engage(t_ns, why)
+            if self.margins is not None:
+                self.margins.apply_estimate(estimate, t_ns)
+        margins = self.margins
+        if margins is not None and self.engaged and observer.w_c_from_data:
+            if inputs.estimates:
+                margins.renew(observer, t_ns)
+            if len(inputs.heart) or margins.pending:
+                self.observer = observer = margins.chosen(observer, t_ns, self._count)
         if (
             not self.engaged
             and self.params.engagement == 'auto'
@@ -261,7 +287,11 @@ class OutputRegulator:
         return ControlOutput(tau=np.array(law.clip_values(tau)), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
-    def _engage(self, t_ns: int, why: str) -> None:
+    def _engage(self, t_ns: int, why: str, replayed_samples: int = 0) -> None:
+        """Engaged from t_ns; the blend from the follower lasts ``engagement_blend_duration`` (at
+        least ``engagement_blend_min_samples`` sensor intervals), or only those intervals when the
+        Kalman start was replayed over at least ``engagement_blend_duration`` of samples: the
+        start-up transient the blend hides is then over."""
         if self.replay is not None:
             self.replay.clear()
         self.engaged = True
@@ -269,8 +299,12 @@ class OutputRegulator:
         p, interval = self.params, self.observer.sample_interval
         self._blend_s = p.engagement_blend_duration
         if interval is not None and p.engagement_blend_duration > 0.0:
-            self._blend_s = max(self._blend_s, p.engagement_blend_min_samples * interval)
-        self._count('engagements', f't={t_ns} ns: engaged ({why})')
+            intervals = p.engagement_blend_min_samples * interval
+            replayed = replayed_samples * interval >= p.engagement_blend_duration
+            self._blend_s = intervals if replayed else max(self._blend_s, intervals)
+        self._count(
+            'engagements', f't={t_ns} ns: engaged ({why}); blend from the follower {self._blend_s:.3f} s'
+        )
 
     def _hint_confirmed(self) -> bool:
         """Engagement 'data', not engaged, still on the configured frequencies: True when the

@@ -27,7 +27,7 @@ PRESET_FIELDS = (
     'observer_decay_rate',
     'observer_initial_decay_rate',
     'observer_settling_time',
-    'steady_rate_estimates',
+    'margin_selection_ratio',
 )
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
@@ -39,7 +39,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_decay_rate': 5.0,
         'observer_initial_decay_rate': 5.0,
         'observer_settling_time': 0.0,
-        'steady_rate_estimates': 8,
+        'margin_selection_ratio': 0.9,
     },
     'paper': {
         **PAPER_ORDERS,
@@ -49,7 +49,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_decay_rate': 6.0,
         'observer_initial_decay_rate': 6.0,
         'observer_settling_time': 0.0,
-        'steady_rate_estimates': 0,  # the margin stays nyquist_margin
+        'margin_selection_ratio': 0.0,  # the margin stays nyquist_margin
     },
 }
 

@@ -104,16 +104,17 @@ class RegulatorParams:
             blend instead).
         nyquist_margin: oscillators at or above this fraction of the sensor's Nyquist frequency
             pi / T are left out (counted); T = the median interval of the recent samples.
-        steady_nyquist_margin, steady_rate_estimates, steady_rate_spread: while the heart rate
-            is steady -- the last steady_rate_estimates applied w_c estimates within
-            steady_rate_spread (standard deviation / mean) -- the margin is steady_nyquist_margin
-            instead (until the spread exceeds 1.5 x steady_rate_spread): a harmonic near Nyquist
-            is worth modelling only if its frequency holds (8 w_c moves 8 x as far as w_c). Over
-            8 estimates the recorded phantom's spread by 0.07-0.26 % (four points, 25-30 Hz), the
-            synthetic apnoea, video and pig hearts (beat-to-beat variation 1.5-3 %, five seeds
-            each) by at least 0.31 % (src/regulator_pkg/README.md, "The recorded phantom at 25
-            Hz"). Only sensors below about 30 Hz are affected: faster, the modelled harmonics are
-            below nyquist_margin anyway. 0 estimates (paper mode) = off.
+        wide_nyquist_margin, margin_selection_ratio, margin_selection_dwell: the wide model
+            (oscillators up to wide_nyquist_margin of Nyquist; while no respiratory harmonic runs,
+            the cardiac harmonics of a heart without breathing too) is chosen by the samples: while
+            it would run other oscillators (only below about 30 Hz: faster, the modelled
+            harmonics are below nyquist_margin anyway) a copy of the engaged observer runs with
+            the other model, and takes over once its RMS one-sample miss stays below
+            margin_selection_ratio x the observer's for margin_selection_dwell [s], or at once at
+            an engagement whose replayed samples it predicted that much better
+            (``margin_selection``). A harmonic near Nyquist is worth modelling only if the beat
+            repeats (the recorded phantom: 7th-8th harmonics of its sharp beat); on a heart whose
+            rate wanders it dephases between samples. 0 (paper mode) = off.
         breathing_harmonics_min_rate: with the drift oscillator (``has_drift``), a sensor slower
             than this [Hz] leaves the respiratory and coupled harmonics out once w_r is claimed
             (counted, ``respiratory_exclusions``): the drift follows the breathing from the
@@ -152,9 +153,11 @@ class RegulatorParams:
         engagement_blend_duration: engagement 'data': when the oscillators engage, the reference
             is blended again (quintic) from the robot's configuration to the model over this [s],
             so the observer's fast start-up transient never reaches the torque.
-        engagement_blend_min_samples: the blend lasts at least this many sensor intervals (0.6 s
-            at 25 Hz; 30 until the replayed Kalman start below: a 30 Hz observer that had seen
-            only the 15 samples since the estimate, after 0.5 s, took apnoea out of the envelope).
+        engagement_blend_min_samples: the blend lasts at least this many sensor intervals (0.2 s
+            at 25 Hz). 30 intervals and 0.5 s until the replayed Kalman start (a 30 Hz observer
+            that had seen only the 15 samples since the estimate, after 0.5 s, took apnoea out of
+            the envelope), 15 and 0.5 s until the margin selection: with the model converged at
+            engagement a shorter blend is better at 25-30 Hz (src/regulator_pkg/README.md).
         engagement_replay_samples: engagement 'data': the Kalman start is replayed over the
             last this to twice this many samples (``engagement_replay``): a copy of the observer
             every this many samples before engagement; at engagement the estimate is applied to
@@ -311,24 +314,26 @@ class RegulatorParams:
     nyquist_margin: float = parameter(
         0.8, 'Oscillators above this fraction of the Nyquist frequency are left out', low=0.05, high=0.99
     )
-    steady_nyquist_margin: float = parameter(
+    wide_nyquist_margin: float = parameter(
         0.97,
-        'nyquist_margin while the heart rate is steady (steady_rate_estimates); at least nyquist_margin',
+        'nyquist_margin of the wide model (margin_selection_ratio); at least nyquist_margin',
         low=0.05,
         high=0.99,
     )
-    steady_rate_estimates: int = parameter(
-        8,
-        'The heart rate is steady when the last this many applied w_c estimates spread (standard '
-        'deviation) by at most steady_rate_spread of their mean; 0 = never (nyquist_margin always)',
-        low=0,
-        high=100,
-    )
-    steady_rate_spread: float = parameter(
-        0.003,
-        'Relative spread of the recent w_c estimates below which the heart rate is steady',
+    margin_selection_ratio: float = parameter(
+        0.9,
+        'Engaged, while the two Nyquist margins run different oscillators: a copy of the observer '
+        'with the other margin takes over once its RMS one-sample miss stays below this x the '
+        "observer's (margin_selection_dwell); 0 = off",
         low=0.0,
-        high=0.1,
+        high=1.0,
+    )
+    margin_selection_dwell: float = parameter(
+        0.5,
+        'How long the other margin must predict the samples better before it takes over',
+        units='s',
+        low=0.0,
+        high=60.0,
     )
     observer_prior_variance: float = parameter(
         100.0,
@@ -397,7 +402,7 @@ class RegulatorParams:
         0.5, 'Engagement: reference blend from the robot pose to the model', units='s', low=0.0, high=60.0
     )
     engagement_blend_min_samples: int = parameter(
-        15, 'Engagement: the blend lasts at least this many sensor intervals', low=0, high=100000
+        5, 'Engagement: the blend lasts at least this many sensor intervals', low=0, high=100000
     )
     engagement_replay_samples: int = parameter(
         32,
@@ -491,10 +496,10 @@ class RegulatorParams:
                 f'finite, within w_r_range {self.w_r_range} / w_c_range {self.w_c_range}, with w_c > w_r'
             )
         check_parameters(self)
-        if self.steady_nyquist_margin < self.nyquist_margin:
+        if self.wide_nyquist_margin < self.nyquist_margin:
             raise ValueError(
-                f'RegulatorParams.steady_nyquist_margin={self.steady_nyquist_margin!r} must be at least '
-                f'nyquist_margin={self.nyquist_margin!r} (a steady heart rate never narrows the margin)'
+                f'RegulatorParams.wide_nyquist_margin={self.wide_nyquist_margin!r} must be at least '
+                f'nyquist_margin={self.nyquist_margin!r} (the wide model never narrows the margin)'
             )
 
     @property
