@@ -256,3 +256,29 @@ def test_no_setting_diverges_without_breathing(decay, prior):
     assert c['observer_resets'] == 0
     span_mm = float(np.linalg.norm(np.ptp(y, axis=0))) * 1e3
     assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < 0.25 * span_mm
+
+
+def test_a_restart_disengages_drops_the_other_model_and_engages_again():
+    """The recorded phantom at 25 Hz (engaged at 1 s, the wide model from 1.56 s) with one sample
+    15 mm off at 6 s (beyond max_innovation 10 mm): the observer restarts from it, and again from
+    the next sample (15 mm back), each time disengaging (the other model's observer dropped; the
+    estimate at 6 s engaged it in between, without a replay); the estimate at 7 s engages it again
+    with the replayed Kalman start and the other model beside it. Every torque finite, and over
+    8.5-10 s the tip is back at its accuracy (measured 0.418 mm RMS, 0.417 without the bad sample)."""
+    stamps, y = phantom_at(25.0, 10.0)
+    bad = y.copy()
+    bad[int(np.searchsorted(stamps, 6_000_000_000))] += np.array([0.015, 0.0, 0.0])
+    controller, result, _ = run_without_breathing(stamps, bad, 10.0)
+    c = controller.counters
+    assert c['observer_resets'] == 2 and c['disengagements'] == 2 and c['engagements'] == 3
+    assert c['nyquist_margin_switches'] >= 1 and controller.margins.candidate is not None
+    assert np.all(np.isfinite(result.tau)) and c['internal_model_failures'] == 0
+    _, clean, _ = run_without_breathing(stamps, y, 10.0)
+
+    def late(res):
+        t = res.stamps_ns * 1e-9
+        return tracking_score(
+            t, res.theta, res.dtheta, stamps * 1e-9, y, MetricsParams(8.5, ROBOT)
+        ).rms_after_mm
+
+    assert late(result) < 0.5 and late(result) < 1.1 * late(clean)
