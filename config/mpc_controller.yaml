@@ -10,6 +10,7 @@ mpc_controller:
     buffer_s: 4.0                   # heart history kept [s]
     min_period_s: 0.25              # heart periods accepted from /heart/frequencies w_c [s]
     max_period_s: 2.0
+    max_sample_jump: 0.01           # [m] a sample this far from the latest one is skipped as an outlier (a second in a row is kept; 0 = off)
     torque_limits: [1.72, 1.44, 1.44]   # constraint |tau_i| <= limit [N m] (the peak limits)
     solver_max_iterations: 100
     # Paper mode: the GPC form of the source paper's reference [6] (error + input-increment

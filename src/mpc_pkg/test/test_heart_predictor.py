@@ -128,12 +128,37 @@ def test_bad_samples_and_periods_are_refused_and_counted():
     assert predictor.counters == {
         'heart_samples_non_finite': 2,
         'heart_samples_non_monotonic': 1,
+        'heart_samples_outliers': 0,
         'periods_rejected': 0,
     }
     assert not predictor.set_period(float('nan'))
     assert not predictor.set_period(5.0)  # above max_period_s = 2 s
     assert predictor.period_s is None
     assert predictor.counters['periods_rejected'] == 2
+
+
+def test_one_far_sample_is_an_outlier_and_a_second_in_a_row_a_move():
+    """max_sample_jump 10 mm: one sample 15 mm from the latest is skipped (counted), so the
+    prediction stays the periodic one to interpolation accuracy; a jump that lasts is buffered from
+    its second sample on (the offset correction then anchors the prediction there); 0 turns it off."""
+    predictor, t_end = filled(cardiac)
+    dt_ns = int(round(1e9 / FS))
+    last_ns = int(round(t_end * 1e9))
+    glitch = cardiac(np.array([t_end + 1.0 / FS]))[0] + np.array([0.015, 0.0, 0.0])
+    assert predictor.add_samples(np.array([last_ns + dt_ns]), glitch[None]) == 1
+    assert predictor.counters['heart_samples_outliers'] == 1
+    t_next = np.array([t_end + 2.0 / FS])
+    assert predictor.add_samples(np.array([last_ns + 2 * dt_ns]), cardiac(t_next)) == 0
+    t_query = t_next + np.linspace(0.0, 0.05, 5)
+    np.testing.assert_allclose(predictor.predict(t_query)[0], cardiac(t_query), atol=INTERP_TOL, rtol=0.0)
+    moved = cardiac(t_end + np.array([3.0, 4.0]) / FS) + np.array([0.015, 0.0, 0.0])
+    moved_ns = last_ns + np.array([3, 4]) * dt_ns
+    assert predictor.add_samples(moved_ns, moved) == 1  # the first skipped, the second kept
+    assert predictor.counters['heart_samples_outliers'] == 2
+    np.testing.assert_allclose(predictor.latest[1], moved[1])
+    off, _ = filled(cardiac, max_sample_jump=0.0)
+    assert off.add_samples(np.array([last_ns + dt_ns]), glitch[None]) == 0
+    assert off.counters['heart_samples_outliers'] == 0
 
 
 def test_buffer_is_trimmed_over_long_runs():
@@ -158,6 +183,7 @@ def test_buffer_is_trimmed_over_long_runs():
         ('history_smoothing_s', 2.0),
         ('min_period_s', 3.0),
         ('buffer_s', 1.5),
+        ('max_sample_jump', -0.001),
     ],
 )
 def test_invalid_parameters_name_the_field(field, value):

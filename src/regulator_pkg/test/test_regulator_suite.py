@@ -16,6 +16,7 @@ from heart_motion_pkg.heart_bag import read_heart_bag
 from heart_tracking_bringup.core.metrics import MetricsParams, effort_score, tracking_score
 from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_modes import preset_params
+from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
 from tracking_common_pkg.core.types import FrequencyEstimate
@@ -258,27 +259,51 @@ def test_no_setting_diverges_without_breathing(decay, prior):
     assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < 0.25 * span_mm
 
 
-def test_a_restart_disengages_drops_the_other_model_and_engages_again():
-    """The recorded phantom at 25 Hz (engaged at 1 s, the wide model from 1.56 s) with one sample
-    15 mm off at 6 s (beyond max_innovation 10 mm): the observer restarts from it, and again from
-    the next sample (15 mm back), each time disengaging (the other model's observer dropped; the
-    estimate at 6 s engaged it in between, without a replay); the estimate at 7 s engages it again
-    with the replayed Kalman start and the other model beside it. Every torque finite, and over
-    8.5-10 s the tip is back at its accuracy (measured 0.418 mm RMS, 0.417 without the bad sample)."""
-    stamps, y = phantom_at(25.0, 10.0)
+def tip_error_near(result, stamps, y, t0, t1):
+    """(max, RMS) of |p(theta) - y| over control steps in [t0, t1) s (y interpolated) [mm]."""
+    t = result.stamps_ns * 1e-9
+    keep = (t >= t0) & (t < t1)
+    tip = forward_kinematics_rows(result.theta[keep])
+    ref = np.column_stack([np.interp(t[keep], stamps * 1e-9, y[:, i]) for i in range(3)])
+    e = np.linalg.norm(tip - ref, axis=1) * 1e3
+    return float(e.max()), float(np.sqrt(np.mean(e**2)))
+
+
+def test_one_sample_15_mm_off_is_skipped_as_an_outlier():
+    """The recorded phantom at 25 Hz with one sample 15 mm off at 6 s (beyond max_innovation 10
+    mm): skipped (counted), neither the observer nor the POI follower uses it, nothing restarts or
+    disengages, and the tip stays with the heart: over 5.9-7.5 s at most 1.03 mm off (measured;
+    1.01 without the bad sample; before outliers were skipped the observer restarted twice, from
+    the bad sample and from the next, and the tip went 23.5 mm off)."""
+    stamps, y = phantom_at(25.0, 8.0)
     bad = y.copy()
     bad[int(np.searchsorted(stamps, 6_000_000_000))] += np.array([0.015, 0.0, 0.0])
-    controller, result, _ = run_without_breathing(stamps, bad, 10.0)
+    controller, result, _ = run_without_breathing(stamps, bad, 8.0)
     c = controller.counters
-    assert c['observer_resets'] == 2 and c['disengagements'] == 2 and c['engagements'] == 3
-    assert c['nyquist_margin_switches'] >= 1 and controller.margins.candidate is not None
+    assert c['outlier_samples'] == 1 and c['observer_resets'] == 0 and c['disengagements'] == 0
+    assert c['engagements'] == 1 and c['heart_samples_used'] == int(np.count_nonzero(stamps < 8e9)) - 1
+    _, clean, _ = run_without_breathing(stamps, y, 8.0)
+    peak, _ = tip_error_near(result, stamps, y, 5.9, 7.5)
+    clean_peak, _ = tip_error_near(clean, stamps, y, 5.9, 7.5)
+    assert peak < 1.5 and peak < 1.1 * clean_peak
+
+
+def test_a_lasting_jump_restarts_disengages_and_engages_again():
+    """The same heart displaced by 15 mm from 6 s on (the POI really moved): the first displaced
+    sample is skipped as an outlier, the second restarts the observer from it (counted), the
+    regulator follows the POI again (the other model's observer dropped) and the estimate at 7 s
+    engages it again, with the replayed Kalman start; every torque finite, and over 8.5-10 s the
+    tip is back at its accuracy on the displaced heart (measured 0.386 mm RMS, 0.384 on the
+    undisplaced one)."""
+    stamps, y = phantom_at(25.0, 10.0)
+    moved = y.copy()
+    moved[stamps >= 6_000_000_000] += np.array([0.015, 0.0, 0.0])
+    controller, result, _ = run_without_breathing(stamps, moved, 10.0)
+    c = controller.counters
+    assert c['outlier_samples'] == 1 and c['observer_resets'] == 1 and c['disengagements'] == 1
+    assert c['engagements'] == 2 and controller.margins.candidate is not None
     assert np.all(np.isfinite(result.tau)) and c['internal_model_failures'] == 0
     _, clean, _ = run_without_breathing(stamps, y, 10.0)
-
-    def late(res):
-        t = res.stamps_ns * 1e-9
-        return tracking_score(
-            t, res.theta, res.dtheta, stamps * 1e-9, y, MetricsParams(8.5, ROBOT)
-        ).rms_after_mm
-
-    assert late(result) < 0.5 and late(result) < 1.1 * late(clean)
+    _, late = tip_error_near(result, stamps, moved, 8.5, 10.0)
+    _, clean_late = tip_error_near(clean, stamps, y, 8.5, 10.0)
+    assert late < 0.5 and late < 1.1 * clean_late

@@ -70,6 +70,10 @@ class PredictorParams:
             noise by sqrt(w) and a harmonic at f by |sin(w pi f / fs) / (w sin(pi f / fs))|.
         min_period_s, max_period_s: heart periods accepted from the estimator [s]; an estimate
             outside is rejected (counted) and the previous period kept.
+        max_sample_jump: a sample farther than this [m] from the latest buffered one is skipped
+            as a tracking glitch (counted ``heart_samples_outliers``); a second one in a row is
+            buffered (the POI really moved). 0 = off. As the regulator's ``max_innovation``
+            (10 mm): the heart moves at most ~4 mm between two 25 Hz samples.
     """
 
     buffer_s: float = 4.0
@@ -78,6 +82,7 @@ class PredictorParams:
     history_smoothing_s: float = 0.0
     min_period_s: float = 0.25
     max_period_s: float = 2.0
+    max_sample_jump: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ('buffer_s', 'min_period_s', 'max_period_s'):
@@ -95,6 +100,9 @@ class PredictorParams:
         span = self.history_smoothing_s
         if not (isinstance(span, (int, float)) and math.isfinite(span) and 0.0 <= span <= 1.0):
             raise ValueError(f'PredictorParams.history_smoothing_s must be in [0, 1] s, got {span!r}')
+        jump = self.max_sample_jump
+        if not (isinstance(jump, (int, float)) and math.isfinite(jump) and jump >= 0.0):
+            raise ValueError(f'PredictorParams.max_sample_jump must be >= 0 m, got {jump!r}')
         if self.min_period_s >= self.max_period_s:
             raise ValueError(
                 f'PredictorParams.min_period_s ({self.min_period_s}) must be below max_period_s '
@@ -110,8 +118,9 @@ class PredictorParams:
 class PreviousCyclePredictor:
     """Buffers POI samples and predicts the POI from the previous heart cycle (module docstring).
 
-    Counters (``counters``): ``heart_samples_non_finite``, ``heart_samples_non_monotonic`` (refused
-    samples), ``periods_rejected`` (period outside the accepted range or non-finite).
+    Counters (``counters``): ``heart_samples_non_finite``, ``heart_samples_non_monotonic``,
+    ``heart_samples_outliers`` (refused samples), ``periods_rejected`` (period outside the accepted
+    range or non-finite).
     """
 
     def __init__(self, params: PredictorParams = PredictorParams()) -> None:
@@ -130,15 +139,19 @@ class PreviousCyclePredictor:
         self.counters = {
             'heart_samples_non_finite': 0,
             'heart_samples_non_monotonic': 0,
+            'heart_samples_outliers': 0,
             'periods_rejected': 0,
         }
+        self._outlier_before = False  # the last sample was skipped as an outlier
 
     # -- inputs -----------------------------------------------------------------------------
     def add_samples(self, stamps_ns: np.ndarray, positions: np.ndarray) -> int:
-        """Buffer samples (stamp order); returns how many were refused (non-finite or not increasing)."""
+        """Buffer samples (stamp order); returns how many were refused (non-finite, not increasing,
+        or an outlier: ``max_sample_jump``)."""
         stamps_ns = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
         positions = np.asarray(positions, dtype=float).reshape(-1, 3)
         refused = 0
+        jump = self.params.max_sample_jump
         for stamp, position in zip(stamps_ns, positions, strict=True):
             if not np.all(np.isfinite(position)):
                 self.counters['heart_samples_non_finite'] += 1
@@ -148,6 +161,14 @@ class PreviousCyclePredictor:
                 self.counters['heart_samples_non_monotonic'] += 1
                 refused += 1
                 continue
+            if jump > 0.0 and self._end > self._start:
+                far = float(np.linalg.norm(position - self._y[self._end - 1])) > jump
+                if far and not self._outlier_before:
+                    self._outlier_before = True
+                    self.counters['heart_samples_outliers'] += 1
+                    refused += 1
+                    continue
+            self._outlier_before = False
             self._append(int(stamp) * 1e-9, position)
             self._last_ns = int(stamp)
         if self._end > self._start:

@@ -23,6 +23,7 @@ PREDICTOR_FIELDS = (
     'history_smoothing_s',
     'min_period_s',
     'max_period_s',
+    'max_sample_jump',
 )
 _PREDICTOR_DEFAULTS = PredictorParams()
 
@@ -45,8 +46,8 @@ class MpcParams:
             (the node's default).
         solver_max_iterations: active-set iteration cap of the constrained solve.
         buffer_s, offset_correction, offset_samples, history_smoothing_s, min_period_s,
-            max_period_s: the previous-cycle predictor's parameters, as ``predictor``
-            (``PredictorParams``) returns them.
+            max_period_s, max_sample_jump: the previous-cycle predictor's parameters, as
+            ``predictor`` (``PredictorParams``) returns them.
     """
 
     control_rate: float = 1000.0
@@ -99,6 +100,13 @@ class MpcParams:
     )
     max_period_s: float = parameter(
         _PREDICTOR_DEFAULTS.max_period_s, 'Longest heart period accepted', units='s', low=0.05, high=10.0
+    )
+    max_sample_jump: float = parameter(
+        _PREDICTOR_DEFAULTS.max_sample_jump,
+        'A sample this far from the latest one is skipped as an outlier, a second in a row kept (0 = off)',
+        units='m',
+        low=0.0,
+        high=1.0,
     )
 
     def __post_init__(self) -> None:

@@ -106,6 +106,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self._init_adaptive()
         self._init_gains(n)
         self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
+        self._outlier_before = False  # the last sample was skipped as an outlier
         #: how well the observer predicted each sample (the owner's confirmation of the hint)
         self.score = PredictionScore(SCORE_TIME_CONSTANT)
 
@@ -152,9 +153,9 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
                     'ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})'
                 )
                 continue
-            if on_sample is not None:
-                on_sample(stamp_ns, y, self._hold_ns)
             if self.anchor_ns is None:
+                if on_sample is not None:
+                    on_sample(stamp_ns, y, self._hold_ns)
                 self._initialise(stamp_ns, y, theta_meas)
                 self._count('heart_samples_used')
                 continue
@@ -172,6 +173,21 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
                     f'heart sample t={stamp_ns} ns: observer state outside the workspace ({exc})',
                 )
                 miss = math.inf
+            if miss > self.params.max_innovation and math.isfinite(miss) and not self._outlier_before:
+                # One sample this far is a tracking glitch until the next one is as far (then the
+                # model lost the heart): skipped, the follower never sees it, the state flows on.
+                self._outlier_before = True
+                self._restack()
+                self._count(
+                    'outlier_samples',
+                    f'heart sample t={stamp_ns} ns is {miss * 1e3:.1f} mm from the observer (more than '
+                    f'max_innovation = {self.params.max_innovation * 1e3:g} mm): skipped as an outlier '
+                    '(the observer restarts if the next sample is as far)',
+                )
+                continue
+            self._outlier_before = False
+            if on_sample is not None:
+                on_sample(stamp_ns, y, self._hold_ns)
             self.score.add(stamp_ns, miss)
             if miss > self.params.max_innovation:
                 self._reset(stamp_ns, y, theta_meas, miss)
@@ -192,8 +208,8 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         return total if self._exact else forward_kinematics(total, self.phantom)
 
     def _reset(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray, miss: float) -> None:
-        """The model lost the heart (its estimate is ``max_innovation`` away from the sample, or
-        outside the workspace, where no correction can bring it back): start again from this sample
+        """The model lost the heart (its estimate is ``max_innovation`` away from this sample and
+        the one before, or outside the workspace, where no correction can bring it back): start again from this sample
         (oscillators at rest, every state from the prior again), counted; the owner disengages."""
         self._count(
             'observer_resets',

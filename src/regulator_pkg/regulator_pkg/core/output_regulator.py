@@ -66,6 +66,7 @@ COUNTER_NAMES = (
     'observer_design_fallbacks',
     'observer_design_failures',
     'observer_resets',
+    'outlier_samples',
     'disengagements',
     'hint_confirmations',
     'adaptive_bandwidth_episodes',

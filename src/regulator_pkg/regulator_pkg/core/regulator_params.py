@@ -132,10 +132,11 @@ class RegulatorParams:
             adaptive_bandwidth_ratio) within [1, adaptive_bandwidth_max] (checked), powers averaged
             over adaptive_time_constant [s], s relaxing over adaptive_relax_time [s]. 1 = off;
             default s_max 8 at ratio 0.2 (docs/architecture.md, "Adaptive observer bandwidth").
-        max_innovation: a sample this far [m] from the observer's estimate (or an observer state
-            outside the workspace, which no correction can bring back) restarts the observer from
-            the sample (counted ``observer_resets``); engagement 'data' then follows the POI again
-            until the next usable estimate.
+        max_innovation: a sample this far [m] from the observer's estimate is skipped as an
+            outlier (counted ``outlier_samples``; the POI follower never sees it either); a second
+            one in a row (or an observer state outside the workspace, which no correction can
+            bring back) restarts the observer from the sample (counted ``observer_resets``);
+            engagement 'data' then follows the POI again until the next usable estimate.
         max_noise_gain: a design is used only if its sampled error map contracts (spectral
             radius < 1) and white measurement noise reaches the position estimate amplified at
             most this much (RMS ratio); else the decay rate is halved (counted), at last the
