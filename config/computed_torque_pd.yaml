@@ -8,3 +8,4 @@ computed_torque_pd:
     tracker_bandwidth: 150.0           # omega_f: both poles of the alpha-beta POI tracker [rad/s]
     velocity_feedforward: true         # feed J^-1 v_hat forward
     max_extrapolation: 0.02            # longest extrapolation past the latest sample [s]
+    max_sample_jump: 0.01              # [m] a sample this far from the tracked POI is skipped as an outlier (a second in a row is kept; 0 = off)

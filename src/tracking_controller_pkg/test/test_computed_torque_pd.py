@@ -85,9 +85,36 @@ def test_unreachable_sample_is_ignored_and_reported_non_finite_state_gets_the_sa
     assert core.counters['non_finite_joint_states'] == 1 and core.counters['safe_commands'] == 1
 
 
+def test_one_far_sample_is_an_outlier_and_a_second_in_a_row_a_move():
+    """max_sample_jump 10 mm: a sample 15 mm from the tracked POI is skipped (counted, reported);
+    the next one near the POI is used; a move that lasts is followed from its second sample; 0 = off."""
+
+    def fed(positions, **params):
+        core = ComputedTorquePd(ComputedTorquePdParams(**params), ROBOT)
+        for k, y in enumerate(positions):
+            core._track(k * 40_000_000, np.asarray(y, dtype=float))
+        return core
+
+    still = [[1e-3, 0.0, 0.0]] * 5
+    glitch = fed([*still, [16e-3, 0.0, 0.0], *still])
+    assert glitch.counters['outlier_heart_samples'] == 1 and glitch.counters['heart_samples_used'] == 10
+    assert any('skipped as an outlier' in m for m in glitch.pop_messages())
+    np.testing.assert_allclose(glitch._y, [1e-3, 0.0, 0.0], atol=1e-12)
+    moved = fed([*still, *[[16e-3, 0.0, 0.0]] * 40])
+    assert moved.counters['outlier_heart_samples'] == 1 and moved.counters['heart_samples_used'] == 44
+    np.testing.assert_allclose(moved._y, [16e-3, 0.0, 0.0], atol=1e-6)
+    off = fed([*still, [16e-3, 0.0, 0.0]], max_sample_jump=0.0)
+    assert off.counters['outlier_heart_samples'] == 0 and off.counters['heart_samples_used'] == 6
+
+
 @pytest.mark.parametrize(
     'field,value',
-    [('feedback_natural_frequency', 0.0), ('tracker_bandwidth', math.nan), ('max_extrapolation', -1.0)],
+    [
+        ('feedback_natural_frequency', 0.0),
+        ('tracker_bandwidth', math.nan),
+        ('max_extrapolation', -1.0),
+        ('max_sample_jump', -0.001),
+    ],
 )
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=f'ComputedTorquePdParams.{field}'):

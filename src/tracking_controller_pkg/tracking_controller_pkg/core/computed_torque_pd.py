@@ -64,6 +64,14 @@ class ComputedTorquePdParams:
     max_extrapolation: float = parameter(
         0.02, 'Longest extrapolation of the tracked POI past its latest sample', units='s', low=0.0, high=1.0
     )
+    max_sample_jump: float = parameter(
+        0.01,
+        "A sample this far from the tracker's prediction is skipped as an outlier, a second in a "
+        'row kept (0 = off)',
+        units='m',
+        low=0.0,
+        high=1.0,
+    )
     control_rate: float = 1000.0
 
     def __post_init__(self) -> None:
@@ -84,7 +92,9 @@ class ComputedTorquePd:
     """The controller core (``TrackingController`` protocol): ``step(inputs) -> ControlOutput``.
 
     Counters: ``steps``, ``heart_samples_used``, ``non_finite_heart_samples``,
-    ``unreachable_heart_samples`` (outside the workspace: ignored), ``ik_failures`` (the
+    ``unreachable_heart_samples`` (outside the workspace: ignored), ``outlier_heart_samples``
+    (more than ``max_sample_jump`` from the tracked POI: skipped once, the second in a row kept),
+    ``ik_failures`` (the
     extrapolated reference was not reachable: the last joint reference is held),
     ``waiting_for_heart_steps`` (gravity hold before the first sample), ``non_finite_joint_states``
     and ``safe_commands``, ``saturated_steps``.
@@ -100,6 +110,7 @@ class ComputedTorquePd:
         self._t_ns: int | None = None  # stamp of the latest sample used
         self._theta_ref: np.ndarray | None = None
         self._last_theta = np.zeros(3)
+        self._outlier_before = False  # the last sample was skipped as an outlier
         self._messages: list[str] = []
         self.counters = dict.fromkeys(
             (
@@ -107,6 +118,7 @@ class ComputedTorquePd:
                 'heart_samples_used',
                 'non_finite_heart_samples',
                 'unreachable_heart_samples',
+                'outlier_heart_samples',
                 'ik_failures',
                 'waiting_for_heart_steps',
                 'non_finite_joint_states',
@@ -136,15 +148,26 @@ class ComputedTorquePd:
             self.counters['unreachable_heart_samples'] += 1
             self._message(f'heart sample at t={stamp_ns} ns ignored: {exc}')
             return
-        self.counters['heart_samples_used'] += 1
         if self._t_ns is None:
+            self.counters['heart_samples_used'] += 1
             self._y, self._v, self._t_ns = y.copy(), np.zeros(3), stamp_ns
             return
         dt = (stamp_ns - self._t_ns) * 1e-9
-        p = math.exp(-self.params.tracker_bandwidth * dt)
-        alpha, beta = 1.0 - p * p, (1.0 - p) ** 2
         predicted = self._y + self._v * dt
         residual = y - predicted
+        jump = self.params.max_sample_jump
+        if jump > 0.0 and not self._outlier_before and float(np.linalg.norm(residual)) > jump:
+            self._outlier_before = True
+            self.counters['outlier_heart_samples'] += 1
+            self._message(
+                f'heart sample at t={stamp_ns} ns is {np.linalg.norm(residual) * 1e3:.1f} mm from the '
+                'tracked POI: skipped as an outlier (a second one in a row is kept)'
+            )
+            return
+        self._outlier_before = False
+        self.counters['heart_samples_used'] += 1
+        p = math.exp(-self.params.tracker_bandwidth * dt)
+        alpha, beta = 1.0 - p * p, (1.0 - p) ** 2
         self._y = predicted + alpha * residual
         self._v = self._v + (beta / dt) * residual
         self._t_ns = stamp_ns
