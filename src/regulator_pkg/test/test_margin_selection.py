@@ -82,3 +82,55 @@ def test_without_a_candidate_the_observer_stays():
     selection = MarginSelection(0.9, 0.5, ())
     observer = ScriptedObserver(1.0, False)
     assert selection.chosen(observer, 0, lambda *a: None) is observer
+
+
+class RecordingCandidate(ScriptedObserver):
+    """A candidate that records at which step it was fed and given an estimate."""
+
+    def __init__(self):
+        super().__init__(1e-6, True)
+        self.calls = []
+        self.resets = 0
+        self.active = None
+
+    def feed(self, heart, on_sample=None):
+        self.calls.append(('feed', self.t_ns))
+
+    def apply_estimate(self, estimate, t_ns, restart=False):
+        self.calls.append(('estimate', t_ns))
+        return True
+
+
+def test_the_candidates_work_never_shares_a_step_with_the_observers():
+    """Samples fed to the observer at step 0 reach the candidate at the next step the owner asks
+    (``busy``), not in step 0; after an estimate applied to the observer at 1 s the candidate
+    waits 20 ms (``WORK_GAP_NS``), then gets that step's samples and, a step later, the estimate
+    (the observer's order): one piece of work per step."""
+    from regulator_pkg.core.margin_selection import WORK_GAP_NS
+
+    selection = MarginSelection(0.9, 0.5, ())
+    observer, candidate = ScriptedObserver(1e-6, False), RecordingCandidate()
+    observer.margins_differ = lambda: True
+    observer.active = None
+    selection.watch(candidate, 0)
+
+    def step(t_ns, heart=False, estimate=None):
+        candidate.t_ns = t_ns
+        if heart:
+            selection.feed([0], t_ns)  # a one-sample batch
+        if estimate is not None:
+            selection.apply_estimate(estimate, t_ns)
+        if heart or selection.busy:
+            selection.chosen(observer, t_ns, lambda *a: None)
+
+    step(0, heart=True)
+    assert candidate.calls == []
+    step(1_000_000)
+    assert candidate.calls == [('feed', 1_000_000)]
+    step(2_000_000)
+    assert not selection.busy
+    step(1_000_000_000, heart=True, estimate='w_c')
+    for k in range(1, 30):
+        step(1_000_000_000 + k * 1_000_000)
+    gap = 1_000_000_000 + WORK_GAP_NS
+    assert candidate.calls[1:] == [('feed', gap), ('estimate', gap + 1_000_000)]

@@ -74,19 +74,15 @@ class ObserverReplay:
         newest.samples.append(heart)
         newest.n += len(heart)
 
-    def detach(self) -> ObserverReplay:
-        """A replay holding this one's copies and samples (for a later replay: ``keep`` what the
-        observer is fed meanwhile); this one is cleared."""
-        other = ObserverReplay(self.window_samples, self._shared)
-        other._segments, self._segments = self._segments, deque(maxlen=2)
-        return other
-
-    def keep(self, heart: HeartSamples) -> None:
-        """Samples fed to the observer since the copies, for a replay (no new copy)."""
-        if self._segments and len(heart):
-            newest = self._segments[-1]
-            newest.samples.append(heart)
-            newest.n += len(heart)
+    def take(self) -> tuple[HarmonicObserver, int, list[HeartSamples]] | None:
+        """(the oldest copy itself, the step it was taken at [ns], every sample since) for a replay
+        run elsewhere (``margin_selection``), or None without a copy; this one is cleared."""
+        if not self._segments:
+            return None
+        oldest = self._segments[0]
+        samples = [heart for segment in self._segments for heart in segment.samples]
+        self.clear()
+        return oldest.observer, oldest.stamp_ns, samples
 
     @property
     def samples(self) -> int:
@@ -96,13 +92,9 @@ class ObserverReplay:
     def clear(self) -> None:
         self._segments.clear()
 
-    def replayed(
-        self, estimate: FrequencyEstimate, count: Count, wide_margin: bool | None = None
-    ) -> HarmonicObserver | None:
-        """The oldest copy with ``estimate`` applied at its step and the samples since fed again
-        (``wide_margin`` not None: with that model, as ``HarmonicObserver.set_wide_margin``; the
-        margin selection's other model); the copies stay for another replay until ``clear`` (the
-        owner's engagement) or ``detach``;
+    def replayed(self, estimate: FrequencyEstimate, count: Count) -> HarmonicObserver | None:
+        """The oldest copy with ``estimate`` applied at its step and the samples since fed again;
+        the copies stay for another replay until ``clear`` (the owner's engagement) or ``take``;
         the counts of applying the estimate are forwarded to ``count``, not those of the replayed
         samples (the live observer counted what they did: samples used, interval changes,
         exclusions when the interval was first measured);
@@ -115,8 +107,6 @@ class ObserverReplay:
         trial = copy.deepcopy(oldest.observer, self._memo())
         counted: list[tuple[str, str | None]] = []
         trial._count = lambda name, message=None: counted.append((name, message))
-        if wide_margin is not None:
-            trial.wide_margin = wide_margin  # the estimate below rebuilds the oscillators with it
         if not trial.apply_estimate(estimate, oldest.stamp_ns, restart=True):
             return None  # the live observer rejects it too (and counts why); the copies stay
         applying = list(counted)  # the estimate's own counts (applied, exclusions, design)

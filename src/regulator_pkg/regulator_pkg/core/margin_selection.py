@@ -13,14 +13,16 @@ bundled bags, default against wide: phantom 0.53-0.68 against 0.41-0.48 mm, vide
 against 0.63-0.72, apnoea 0.69-0.95 against 0.81-1.18).
 
 So, while the two would run different oscillators, a copy of the engaged observer with the other
-model (the *candidate*) runs beside it, fed the same samples and estimates, and the two
+model (the *candidate*) runs beside it, fed the same samples and estimates (a step or
+``WORK_GAP_NS`` later, so that no step does both observers' work), and the two
 ``PredictionScore`` (the exponentially weighted mean square of each sample's miss, time constant
 ``engagement.SCORE_TIME_CONSTANT``) are compared at every sample:
 
 * at an engagement with the replayed Kalman start (``engagement_replay``), the other model is
-  replayed from the same copy over the same samples (at the next control step: two replays in
-  one would double the engagement step's 10-20 ms) and taken at once if its miss over them is
-  below ``margin_selection_ratio`` x the observer's;
+  replayed from the same copy over the same samples, a little per control step
+  (``REPLAY_STEPS_PER_SAMPLE``, ``WORK_GAP_NS``: a second replay in the engagement step would
+  double its 13-18 ms), and taken at once, when it has caught up (about 40 ms later at 25 Hz), if
+  its miss over them is below ``margin_selection_ratio`` x the observer's;
 * later, the candidate takes over once its RMS miss has stayed below ``margin_selection_ratio`` x
   the observer's for ``margin_selection_dwell`` [s] (from ``SCORE_TIME_CONSTANT`` after a copy
   started, so that its score is its own). Its oscillators have converged meanwhile, so the switch
@@ -32,7 +34,8 @@ estimates did); a candidate that restarts (lost the heart) is dropped and copied
 next estimate.
 
 Cost, only while the models differ: one more observer fed at the sensor rate (at 25 Hz about 1 %
-of real time), one more design per estimate (3 -> 6-7 ms), and the second replay (10-20 ms, once).
+of real time), one more design per estimate (3-4 ms, 20 ms after the observer's), and the second
+replay (a design, then about 0.4 ms per control step for 30-60 steps, once).
 """
 
 from __future__ import annotations
@@ -50,10 +53,53 @@ from .engagement_replay import ObserverReplay
 from .harmonic_observer import HarmonicObserver
 
 Count = Callable[..., None]
+#: The engagement's second replay feeds one sample every this many control steps (``_Replay``).
+REPLAY_STEPS_PER_SAMPLE = 1
+#: The candidate's heavy work (a copy, a design: 3-5 ms) waits this long after the owner's (an
+#: estimate applied, an engagement) and after its own [ns], and its other work (the samples, the
+#: replay) runs one piece per step and never in a step where the observer was fed: the slowest
+#: step stays the owner's own (engagement 13-18 ms, an estimate 3-4 ms at 25-30 Hz, as without
+#: the selection), not the sum of both.
+WORK_GAP_NS = 20_000_000
 
 
 def _silent(name: str, message: str | None = None) -> None:
     """The candidate's counts: dropped (the observer counts what the samples and estimates did)."""
+
+
+class _Replay:
+    """The other model's replayed Kalman start, run a little at a time: first the estimate applied
+    to the copy (a design), then one sample every ``REPLAY_STEPS_PER_SAMPLE`` control steps, the
+    samples fed to the observer meanwhile appended, until it has caught up."""
+
+    def __init__(
+        self,
+        taken: tuple[HarmonicObserver, int, list[HeartSamples]],
+        estimate: FrequencyEstimate,
+        wide: bool,
+    ) -> None:
+        self.trial, self.stamp_ns, self.samples = taken
+        self.estimate, self.wide = estimate, wide
+        self.fed = -1  # -1: the estimate not applied yet
+        self.steps = 0  # control steps since
+        self.trial._count = _silent
+
+    def advance(self) -> tuple[bool, HarmonicObserver | None]:
+        """One step's work: (done, the caught-up observer or None when it failed)."""
+        trial = self.trial
+        if self.fed < 0:
+            trial.wide_margin = self.wide  # the estimate rebuilds the oscillators with it
+            if not trial.apply_estimate(self.estimate, self.stamp_ns, restart=True):
+                return True, None
+            self.fed = 0
+            return False, None
+        self.steps += 1
+        if self.fed < len(self.samples) and self.steps % REPLAY_STEPS_PER_SAMPLE == 0:
+            trial.feed(self.samples[self.fed], None)
+            self.fed += 1
+            if trial.resets:  # the replayed observer lost the heart
+                return True, None
+        return self.fed == len(self.samples), trial if self.fed == len(self.samples) else None
 
 
 class MarginSelection:
@@ -71,47 +117,75 @@ class MarginSelection:
         self.dwell_s = float(dwell_s)
         self._shared = shared
         self.candidate: HarmonicObserver | None = None
-        #: (the engagement's copies and samples, its estimate, its step [ns]) until replayed
-        self._pending: tuple[ObserverReplay, FrequencyEstimate, int] | None = None
+        #: the engagement's second replay until it has caught up
+        self._pending: _Replay | None = None
         self._scored_from_ns = 0  # the candidate's score is its own from here
         self._better_since_ns: int | None = None
+        self._quiet_from_ns = 0  # no heavy work before (WORK_GAP_NS)
+        self._estimate_due: FrequencyEstimate | None = None  # for the candidate, deferred
+        self._queued: list[HeartSamples] = []  # samples for the candidate, deferred
+        self._renew_due = False  # ``renew`` deferred
 
     def drop(self) -> None:
-        """No candidate and no pending replay (the owner disengaged)."""
+        """No candidate and no pending work (the owner disengaged)."""
         self.candidate = None
         self._pending = None
+        self._estimate_due = None
+        self._renew_due = False
+        self._queued = []
 
-    def feed(self, heart: HeartSamples) -> None:
-        """The samples the observer was just fed; a candidate that restarts is dropped."""
+    @property
+    def busy(self) -> bool:
+        """True while deferred work waits (the owner calls ``chosen`` at every step then)."""
+        return bool(
+            self._pending is not None or self._estimate_due is not None or self._renew_due or self._queued
+        )
+
+    def _busy_until(self, t_ns: int) -> None:
+        self._quiet_from_ns = max(self._quiet_from_ns, t_ns + WORK_GAP_NS)
+
+    def feed(self, heart: HeartSamples, t_ns: int) -> None:
+        """The samples the observer was just fed at step t_ns: kept for the candidate, which is
+        fed them at a later step (``chosen``: never in the step the observer did its own work)."""
+        if not len(heart):
+            return
         if self._pending is not None:
-            self._pending[0].keep(heart)
-        candidate = self.candidate
+            self._pending.samples.append(heart)
+        if self.candidate is not None:
+            self._queued.append(heart)
+        self._quiet_from_ns = max(self._quiet_from_ns, t_ns + 1)
+
+    def _feed_queued(self) -> None:
+        """The candidate fed what the observer was fed; one that restarts is dropped."""
+        candidate, queued = self.candidate, self._queued
+        self._queued = []
         if candidate is None:
             return
         resets = candidate.resets
-        candidate.feed(heart, None)
+        for heart in queued:
+            candidate.feed(heart, None)
         if candidate.resets != resets:
             self.candidate = None
 
     def apply_estimate(self, estimate: FrequencyEstimate, t_ns: int) -> None:
-        """An estimate the observer was just given (it rebuilds the candidate's oscillators too; a
-        replay not yet run is dropped: ``renew`` starts a candidate)."""
+        """An estimate the observer was just given: the candidate gets it ``WORK_GAP_NS`` later,
+        then ``renew`` runs (``chosen``); an engagement's replay not yet run is dropped."""
         self._pending = None
-        if self.candidate is not None:
-            self.candidate.apply_estimate(estimate, t_ns)
+        self._estimate_due = estimate if self.candidate is not None else None
+        self._renew_due = True
+        self._busy_until(t_ns)
 
     def renew(self, observer: HarmonicObserver, t_ns: int) -> None:
         """After the observer's oscillators may have changed (an estimate, engagement): start a
         candidate with the other margin if there is none and the margins run different oscillators;
-        drop it if they no longer do (nothing while the engagement's replay is pending)."""
-        if self._pending is not None:
-            return
+        drop it if they no longer do."""
         if self.candidate is not None:
             if np.array_equal(self.candidate.active, observer.active):
                 self.candidate = None
             return
         if not observer.margins_differ():
             return
+        self._busy_until(t_ns)
         candidate = copy.deepcopy(observer, {id(o): o for o in self._shared})
         candidate._count = _silent
         candidate.set_wide_margin(not observer.wide_margin, t_ns)
@@ -124,21 +198,16 @@ class MarginSelection:
         self._scored_from_ns = scored_from_ns
         self._better_since_ns = None
 
-    @property
-    def pending(self) -> bool:
-        """True from an engagement with the replayed Kalman start until the other model's replay
-        (``start_replayed``, ``chosen``)."""
-        return self._pending is not None
-
     def start_replayed(
         self, replay: ObserverReplay, estimate: FrequencyEstimate, observer: HarmonicObserver, t_ns: int
     ) -> None:
         """At an engagement with the replayed Kalman start (``observer``, its result): the other
         model is replayed likewise from the same copy over the same samples and those fed since,
-        at the next step (``chosen``: a second replay in the same step would double the engagement
-        step's 10-20 ms)."""
-        self.candidate = None
-        self._pending = (replay.detach(), estimate, t_ns) if observer.margins_differ() else None
+        a little per step from the next one on (``chosen``; module docstring)."""
+        self.drop()
+        self._busy_until(t_ns)
+        if observer.margins_differ() and (taken := replay.take()) is not None:
+            self._pending = _Replay(taken, estimate, not observer.wide_margin)
 
     def _better(self, candidate: HarmonicObserver, observer: HarmonicObserver) -> bool:
         return candidate.score.mean_square < self.ratio * self.ratio * observer.score.mean_square
@@ -165,8 +234,23 @@ class MarginSelection:
         better for ``dwell_s`` (counted ``nyquist_margin_switches``), else ``observer``. After an
         engagement with the replayed Kalman start the other model is replayed first, and taken at
         once if it predicted the replayed samples better."""
-        if self._pending is not None:
-            return self._resolve(observer, t_ns, count) if t_ns > self._pending[2] else observer
+        if t_ns < self._quiet_from_ns:
+            return observer
+        if self._queued:  # then the comparison below, which is cheap
+            self._feed_queued()
+            self._quiet_from_ns = t_ns + 1  # one piece of work per step
+        elif self._pending is not None:
+            return self._resolve(observer, t_ns, count)
+        elif self._estimate_due is not None:
+            if self.candidate is not None:
+                self.candidate.apply_estimate(self._estimate_due, t_ns)
+            self._estimate_due = None
+            self._busy_until(t_ns)
+            return observer
+        elif self._renew_due:
+            self._renew_due = False
+            self.renew(observer, t_ns)
+            return observer
         candidate = self.candidate
         if candidate is None or t_ns < self._scored_from_ns:
             return observer
@@ -184,9 +268,13 @@ class MarginSelection:
 
     def _resolve(self, observer: HarmonicObserver, t_ns: int, count: Count) -> HarmonicObserver:
         assert self._pending is not None
-        replay, estimate, _ = self._pending
+        designing = self._pending.fed < 0
+        done, other = self._pending.advance()
+        if designing:
+            self._busy_until(t_ns)
+        if not done:
+            return observer
         self._pending = None
-        other = replay.replayed(estimate, _silent, wide_margin=not observer.wide_margin)
         if other is None or np.array_equal(other.active, observer.active):
             return observer
         if not self._better(other, observer):

@@ -170,7 +170,7 @@ class OutputRegulator:
             resets = observer.resets
             observer.feed(inputs.heart, None if self.hold is None else self.hold.feed)
             if self.margins is not None:
-                self.margins.feed(inputs.heart)
+                self.margins.feed(inputs.heart, t_ns)
             if observer.resets != resets and self.hold is not None and self.engaged:
                 self.engaged = False  # follow the POI again until the next usable estimate
                 self._engaged_ns = None
@@ -211,11 +211,13 @@ class OutputRegulator:
             if self.margins is not None:
                 self.margins.apply_estimate(estimate, t_ns)
         margins = self.margins
-        if margins is not None and self.engaged and observer.w_c_from_data:
-            if inputs.estimates:
-                margins.renew(observer, t_ns)
-            if len(inputs.heart) or margins.pending:
-                self.observer = observer = margins.chosen(observer, t_ns, self._count)
+        if (
+            margins is not None
+            and self.engaged
+            and observer.w_c_from_data
+            and (len(inputs.heart) or margins.busy)
+        ):
+            self.observer = observer = margins.chosen(observer, t_ns, self._count)
         if (
             not self.engaged
             and self.params.engagement == 'auto'
