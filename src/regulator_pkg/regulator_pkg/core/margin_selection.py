@@ -83,6 +83,7 @@ class _Replay:
         self.fed = -1  # -1: the estimate not applied yet
         self.steps = 0  # control steps since
         self.trial._count = _silent
+        self._resets = self.trial.resets  # a copy after a restart has counted it already
 
     def advance(self) -> tuple[bool, HarmonicObserver | None]:
         """One step's work: (done, the caught-up observer or None when it failed)."""
@@ -97,7 +98,7 @@ class _Replay:
         if self.fed < len(self.samples) and self.steps % REPLAY_STEPS_PER_SAMPLE == 0:
             trial.feed(self.samples[self.fed], None)
             self.fed += 1
-            if trial.resets:  # the replayed observer lost the heart
+            if trial.resets != self._resets:  # the replayed observer lost the heart
                 return True, None
         return self.fed == len(self.samples), trial if self.fed == len(self.samples) else None
 
@@ -203,7 +204,7 @@ class MarginSelection:
     ) -> None:
         """At an engagement with the replayed Kalman start (``observer``, its result): the other
         model is replayed likewise from the same copy over the same samples and those fed since,
-        a little per step from the next one on (``chosen``; module docstring)."""
+        a little per step from ``WORK_GAP_NS`` later on (``chosen``; module docstring)."""
         self.drop()
         self._busy_until(t_ns)
         if observer.margins_differ() and (taken := replay.take()) is not None:
