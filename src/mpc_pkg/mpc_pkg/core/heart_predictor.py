@@ -161,9 +161,9 @@ class PreviousCyclePredictor:
                 self.counters['heart_samples_non_monotonic'] += 1
                 refused += 1
                 continue
-            if jump > 0.0 and self._end > self._start:
-                far = float(np.linalg.norm(position - self._y[self._end - 1])) > jump
-                if far and not self._outlier_before:
+            if jump > 0.0 and not self._outlier_before and self._end > self._start:
+                step = position - self._y[self._end - 1]
+                if math.sqrt(step.dot(step)) > jump:
                     self._outlier_before = True
                     self.counters['heart_samples_outliers'] += 1
                     refused += 1

@@ -19,9 +19,9 @@ model (the *candidate*) runs beside it, fed the same samples and estimates (a st
 ``engagement.SCORE_TIME_CONSTANT``) are compared at every sample:
 
 * at an engagement with the replayed Kalman start (``engagement_replay``), the other model is
-  replayed from the same copy over the same samples, a little per control step
-  (``REPLAY_STEPS_PER_SAMPLE``, ``WORK_GAP_NS``: a second replay in the engagement step would
-  double its 13-18 ms), and taken at once, when it has caught up (about 40 ms later at 25 Hz), if
+  replayed from the same copy over the same samples, one batch of samples per control step from
+  ``WORK_GAP_NS`` after the engagement (a second replay in the engagement step would
+  double its 13-21 ms), and taken at once, when it has caught up (about 40 ms later at 25 Hz), if
   its miss over them is below ``margin_selection_ratio`` x the observer's;
 * later, the candidate takes over once its RMS miss has stayed below ``margin_selection_ratio`` x
   the observer's for ``margin_selection_dwell`` [s] (from ``SCORE_TIME_CONSTANT`` after a copy
@@ -33,9 +33,10 @@ two swap roles. The candidate's own counts are dropped (the observer counts what
 estimates did); a candidate that restarts (lost the heart) is dropped and copied again at the
 next estimate.
 
-Cost, only while the models differ: one more observer fed at the sensor rate (at 25 Hz about 1 %
-of real time), one more design per estimate (3-4 ms, 20 ms after the observer's), and the second
-replay (a design, then about 0.4 ms per control step for 30-60 steps, once).
+Cost, only while the models differ: one more observer fed at the sensor rate (at 25 Hz 1 % of
+real time: the offline loop's CPU over 20 s of the phantom and video 2.54-2.59 -> 2.74-2.84 s),
+one more design per estimate (3-4 ms, 20 ms after the observer's), and the second replay (a
+design, then about 0.4 ms per control step for 30-60 steps, once).
 """
 
 from __future__ import annotations
@@ -53,12 +54,10 @@ from .engagement_replay import ObserverReplay
 from .harmonic_observer import HarmonicObserver
 
 Count = Callable[..., None]
-#: The engagement's second replay feeds one sample every this many control steps (``_Replay``).
-REPLAY_STEPS_PER_SAMPLE = 1
 #: The candidate's heavy work (a copy, a design: 3-5 ms) waits this long after the owner's (an
 #: estimate applied, an engagement) and after its own [ns], and its other work (the samples, the
 #: replay) runs one piece per step and never in a step where the observer was fed: the slowest
-#: step stays the owner's own (engagement 13-18 ms, an estimate 3-4 ms at 25-30 Hz, as without
+#: step stays the owner's own (engagement 13-21 ms, an estimate 3-4 ms at 25-30 Hz, as without
 #: the selection), not the sum of both.
 WORK_GAP_NS = 20_000_000
 
@@ -69,8 +68,8 @@ def _silent(name: str, message: str | None = None) -> None:
 
 class _Replay:
     """The other model's replayed Kalman start, run a little at a time: first the estimate applied
-    to the copy (a design), then one sample every ``REPLAY_STEPS_PER_SAMPLE`` control steps, the
-    samples fed to the observer meanwhile appended, until it has caught up."""
+    to the copy (a design), then one batch of samples per control step, the samples fed to the
+    observer meanwhile appended, until it has caught up."""
 
     def __init__(
         self,
@@ -81,7 +80,6 @@ class _Replay:
         self.trial, self.stamp_ns, self.samples = taken
         self.estimate, self.wide = estimate, wide
         self.fed = -1  # -1: the estimate not applied yet
-        self.steps = 0  # control steps since
         self.trial._count = _silent
         self._resets = self.trial.resets  # a copy after a restart has counted it already
 
@@ -94,8 +92,7 @@ class _Replay:
                 return True, None
             self.fed = 0
             return False, None
-        self.steps += 1
-        if self.fed < len(self.samples) and self.steps % REPLAY_STEPS_PER_SAMPLE == 0:
+        if self.fed < len(self.samples):
             trial.feed(self.samples[self.fed], None)
             self.fed += 1
             if trial.resets != self._resets:  # the replayed observer lost the heart

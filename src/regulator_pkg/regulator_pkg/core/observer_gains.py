@@ -276,11 +276,9 @@ class ObserverGains:
         interval = self.sample_interval
         if interval is None or not self.harmonics_on:
             return False
-        nyquist, p = math.pi / interval, self.params
-        omegas = self._omegas_raw
-        return bool(
-            np.any((omegas >= p.nyquist_margin * nyquist) & (omegas < p.wide_nyquist_margin * nyquist))
-        )
+        p, omegas = self.params, self._omegas_raw
+        wide = nyquist_mask(omegas, interval, p.wide_nyquist_margin)
+        return bool(np.any(wide & ~nyquist_mask(omegas, interval, p.nyquist_margin)))
 
     def _nyquist_margin(self) -> float:
         return self.params.wide_nyquist_margin if self.wide_margin else self.params.nyquist_margin

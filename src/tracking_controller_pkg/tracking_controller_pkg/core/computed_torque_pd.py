@@ -156,12 +156,13 @@ class ComputedTorquePd:
         predicted = self._y + self._v * dt
         residual = y - predicted
         jump = self.params.max_sample_jump
-        if jump > 0.0 and not self._outlier_before and float(np.linalg.norm(residual)) > jump:
+        miss = math.sqrt(residual.dot(residual)) if jump > 0.0 and not self._outlier_before else 0.0
+        if miss > jump:
             self._outlier_before = True
             self.counters['outlier_heart_samples'] += 1
             self._message(
-                f'heart sample at t={stamp_ns} ns is {np.linalg.norm(residual) * 1e3:.1f} mm from the '
-                'tracked POI: skipped as an outlier (a second one in a row is kept)'
+                f'heart sample at t={stamp_ns} ns is {miss * 1e3:.1f} mm from the tracked POI: '
+                'skipped as an outlier (a second one in a row is kept)'
             )
             return
         self._outlier_before = False
