@@ -80,7 +80,10 @@ def test_invalid_mode_exits_with_a_clear_error(ros_processes):
 
 
 @pytest.mark.ros
-def test_wall_clock_mode_answers_every_joint_state(ros_processes):
+def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_newest(ros_processes):
+    """Paced at the control rate, most states are answered, in order; a burst of 300 states (a
+    controller that fell behind) is not answered state by state: its /joint_states reader keeps
+    the newest only (topics.LATEST_QOS), so the newest is answered and most of the rest skipped."""
     from geometry_msgs.msg import PointStamped
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -127,12 +130,30 @@ def test_wall_clock_mode_answers_every_joint_state(ros_processes):
         end = time.monotonic() + 3.0
         while len(commands) < n_steps and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
+        paced = len(commands)
+        burst = [int(round(k * 1e9 / RATE)) for k in range(n_steps, n_steps + 300)]
+        for t_ns in burst:
+            msg = JointState()
+            msg.header.stamp = ns_to_time(t_ns)
+            msg.name = list(topics.JOINT_NAMES)
+            msg.position, msg.velocity = [0.0] * 3, [0.0] * 3
+            joint_pub.publish(msg)
+        end = time.monotonic() + 3.0
+        while (not commands or commands[-1][1] != burst[-1]) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
     assert proc.poll() is None, proc.log_tail()
     # Stale joint states may be dropped in wall-clock mode; most steps must be answered, in order.
-    assert len(commands) >= n_steps // 2, proc.log_tail()
+    assert paced >= n_steps // 2, proc.log_tail()
+    answered_burst = [stamp for _, stamp in commands[paced:]]
+    assert answered_burst and answered_burst[-1] == burst[-1], 'the newest state is answered'
+    assert len(answered_burst) < 100, f'{len(answered_burst)} of 300 burst states answered one by one'
+    assert set(answered_burst) <= set(burst)
     taus = np.array([tau for tau, _ in commands])
     assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= np.array(PhantomParams().torque_peak))
     stamps_out = [stamp for _, stamp in commands]

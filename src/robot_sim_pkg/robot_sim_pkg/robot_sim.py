@@ -150,7 +150,7 @@ class RobotSimParams:
     )
     command_timeout: float = parameter(
         0.05,
-        'Wall clock: a command older than this [s] trips the watchdog hold.',
+        'Wall clock: a command older than this [s] (since it arrived, or since the joint state it answers) trips the watchdog hold.',
         units='s',
         low=1e-4,
         high=1e3,

@@ -15,7 +15,12 @@ step's state stamped with the plant's own time on the wall clock.  So stamps and
 even when ticks come late, as for a real robot, which keeps moving while its computer stalls.
 
 A command older than ``command_timeout`` (or none yet) is replaced by the watchdog hold (gravity
-compensation plus joint damping, ``watchdog_hold_torque``): logged when it engages and when
+compensation plus joint damping, ``watchdog_hold_torque``). A command's age is the older of the time
+since it arrived and, when it is stamped (``step@<stamp>``, the joint state it answers), the time
+since that state: a controller that stalled 340 ms in the middle of a step and then answered the
+state it had started on must not steer the robot, which has moved on, with it (on this 2-core
+machine that command kicked the tip 5 mm). The check is on the plant's own clock (the stamp is one
+robot_sim published), so no clock has to agree with another. The hold is logged when it engages and when
 commands resume, counted (``watchdog_trips``, ``watchdog_steps``).  With the safety supervisor
 (``DriverContext.supervise``) the supervisor judges the latest command and its age instead (a
 stale one is its ``stale_command`` safe state); before the first command it passes the hold.
@@ -72,6 +77,7 @@ class WallClockDriver(PlantDriver):
         self.startup_timeout = startup_timeout
         self._latest_command: np.ndarray | None = None
         self._latest_command_time = 0.0
+        self._latest_stamp_ns: int | None = None
         self._latest_failed = False
         self._holding = False
         self._origin: float | None = None
@@ -80,7 +86,16 @@ class WallClockDriver(PlantDriver):
     def on_command(self, tau: np.ndarray, stamp_ns: int | None, failed: bool = False) -> None:
         self._latest_command = tau
         self._latest_command_time = self.clock()
+        self._latest_stamp_ns = stamp_ns
         self._latest_failed = failed
+
+    def _command_age(self, now: float) -> float:
+        """The latest command's age [s]: since it arrived, or since the state it answers (its
+        stamp, on this plant's clock) if that is longer (see the module docstring)."""
+        age = now - self._latest_command_time
+        if self._latest_stamp_ns is not None:
+            age = max(age, (self._origin_ns + self.plant.time_ns - self._latest_stamp_ns) * 1e-9)
+        return age
 
     def on_tick(self) -> None:
         """Integrate and publish the steps the wall clock has passed (see the module docstring)."""
@@ -122,8 +137,7 @@ class WallClockDriver(PlantDriver):
         t_ns = self._origin_ns + self.plant.time_ns
         if self._latest_command is None:
             return self.supervise(t_ns, hold, 0.0, False)
-        age = now - self._latest_command_time
-        return self.supervise(t_ns, self._latest_command, age, self._latest_failed)
+        return self.supervise(t_ns, self._latest_command, self._command_age(now), self._latest_failed)
 
     def _check_startup(self, now: float) -> bool:
         """Open the start-up gate when nothing is missing (True), or stall out after the timeout."""
@@ -144,7 +158,7 @@ class WallClockDriver(PlantDriver):
         """The latest command, or the watchdog's hold when it is missing or stale."""
         tau = self._latest_command
         counters = self.stats.counters
-        if tau is not None and now - self._latest_command_time <= self.command_timeout:
+        if tau is not None and self._command_age(now) <= self.command_timeout:
             if self._holding:
                 self._holding = False
                 self.logger.info(
@@ -161,7 +175,7 @@ class WallClockDriver(PlantDriver):
             else:
                 counters['watchdog_trips'] += 1
                 self.logger.warning(
-                    f'watchdog: last command on {topics.EFFORT_COMMANDS} is {now - self._latest_command_time:.3f} s '
+                    f'watchdog: last command on {topics.EFFORT_COMMANDS} is {self._command_age(now):.3f} s '
                     f'old (command_timeout {self.command_timeout:g} s): holding with gravity compensation '
                     f'(watchdog_trips = {counters["watchdog_trips"]})'
                 )

@@ -319,6 +319,33 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation_and_reports_trips()
     assert driver.plant.step_index == 1 + 1 + 60
 
 
+def test_wall_clock_command_answering_an_old_state_is_stale_even_when_it_has_just_arrived():
+    """A command's age is also the age of the joint state it answers (its stamp, on the plant's
+    clock): a controller that stalled 60 ms in a step and then answered the state it started on
+    is not in control; the same command stamped with a recent state is."""
+    driver, node, clock, logger, stats = _wall_clock(command_timeout=0.05)
+    command = np.array([0.0, 0.07, 0.03])
+    driver.on_command(command, None)
+    for _ in range(70):
+        clock.now += 0.001
+        driver.on_command(command, None)
+        driver.on_tick()
+    assert driver.plant.step_index == 70 and stats.counters['watchdog_trips'] == 0
+    old_state = node.published[9][0]  # the state after step 9, 60 ms ago
+    driver.on_command(command, old_state)  # arrives now
+    clock.now += 0.001
+    theta, dtheta = driver.plant.state
+    driver.on_tick()
+    assert stats.counters['watchdog_trips'] == 1
+    assert np.array_equal(driver.plant.last_applied, watchdog_hold_torque(theta, dtheta, PHANTOM, 0.05))
+    assert re.search(r'is 0\.06\d s old \(command_timeout 0\.05 s\)', logger.text('warning'))
+    driver.on_command(command, node.published[-1][0])  # the newest state: 1 ms old
+    clock.now += 0.001
+    driver.on_tick()
+    assert np.array_equal(driver.plant.last_applied, command)
+    assert stats.counters['watchdog_trips'] == 1
+
+
 def test_wall_clock_finishes_after_total_steps():
     driver, node, clock, _, _ = _wall_clock(total_steps=3)
     driver.on_command(np.zeros(3), None)

@@ -26,6 +26,16 @@ STREAM_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: Wall clock, the control loop's inputs (a controller's /joint_states, robot_sim's commands): only
+#: the newest message counts. A reader that fell behind (a slow step, a start-up backlog) skips to
+#: the newest instead of answering states that are tens of ms old: a feedback law on a state 80 ms
+#: old kicked the tip 7 mm at start-up (the usual ROS practice for control loops: KEEP_LAST 1).
+LATEST_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: Once-per-cycle estimates: latched so a late controller or recorder still gets them.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -142,9 +142,9 @@ class TrackingControllerNode(Node):
         # Raw (serialized) hot-path subscriptions: no Python message objects per step.
         self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS, raw=True)
         self.create_subscription(Header, topics.HEART_END_OF_DATA, self._on_end_of_data, topics.MARKER_QOS)
-        self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS, raw=True
-        )
+        # Lockstep answers every state; the wall clock only the newest (topics.LATEST_QOS).
+        joint_qos = topics.STREAM_QOS if self.lockstep else topics.LATEST_QOS
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, joint_qos, raw=True)
         self.create_subscription(
             DiagnosticArray, topics.HEART_FREQUENCIES, self._on_frequencies, topics.LATCHED_QOS
         )
