@@ -2,10 +2,12 @@
 rate (issue 9): the default regulator core in the project's lockstep loop, no rclpy."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 
+from regulator_pkg.core.engagement_replay import REPLAY_BATCHES_PER_STEP
 from regulator_pkg.core.exosystem import ExosystemParams, harmonic_frequencies
 from regulator_pkg.core.output_regulator import OutputRegulator
 from regulator_pkg.core.regulator_params import RegulatorParams
@@ -87,8 +89,15 @@ def engaged_at_2s():
 def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(engaged_at_2s):
     controller, result, stamps, y = engaged_at_2s
     c = controller.counters
-    assert c['unusable_estimates'] == 1 and c['engagements'] == 1 and c['steps_not_engaged'] == 2010
-    assert any('engaged (estimate t_b=2000000000 ns' in m for m in controller.pop_messages())
+    engaged = [m for m in controller.pop_messages() if 'engaged (estimate t_b=2000000000 ns' in m]
+    assert len(engaged) == 1
+    # applied at 2.01 s to the copy; the replayed samples fed 4 per step from the next step on
+    replayed = int(re.search(r'replayed over the last (\d+) samples', engaged[0]).group(1))
+    assert 32 <= replayed <= 64
+    replay_steps = -(-replayed // REPLAY_BATCHES_PER_STEP)
+    assert f't={2_010_000_000 + replay_steps * 1_000_000} ns: engaged' in engaged[0]
+    assert c['unusable_estimates'] == 1 and c['engagements'] == 1
+    assert c['steps_not_engaged'] == 2010 + replay_steps
     # the hold follower at 100 Hz: measured 0.032 mm (0.066 with its rate capped at 0.5 / T)
     follow = tip_error_mm(result, stamps, y, 1.0, 2.0)
     assert follow < 0.065
@@ -129,13 +138,15 @@ def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
     ]
     replayed, with_replay = closed_loop(stamps, y, estimates, 5.0)
     plain, without = closed_loop(stamps, y, estimates, 5.0, engagement_replay_samples=0)
-    assert any('Kalman start replayed' in m for m in replayed.pop_messages())
+    engaged = [m for m in replayed.pop_messages() if 'Kalman start replayed' in m]
+    t_engaged = int(re.search(r't=(\d+) ns: engaged', engaged[0]).group(1)) * 1e-9
+    assert len(engaged) == 1 and 2.01 < t_engaged < 2.03  # 32-64 samples replayed, 4 per step
     for controller in (replayed, plain):
         c = controller.counters
         assert c['heart_samples_used'] == 125 and c['engagements'] == 1 and c['estimates_applied'] == 3
         assert c['engagement_replays_discarded'] == 0
-    assert model_error_mm(with_replay, stamps, y, 2.01, 2.5) < 0.04
-    assert model_error_mm(without, stamps, y, 2.01, 2.5) > 0.3
+    assert model_error_mm(with_replay, stamps, y, t_engaged, t_engaged + 0.5) < 0.04
+    assert model_error_mm(without, stamps, y, 2.01, 2.51) > 0.3
     tip, tip_without = (tip_error_mm(r, stamps, y, 2.0, 3.0) for r in (with_replay, without))
     assert tip < 0.07 and tip < 0.4 * tip_without
 

@@ -1,10 +1,11 @@
 """The replayed Kalman start at engagement (``core.engagement_replay``), no rclpy: the copies and
-the samples it keeps, what it forwards of a replay's counts, and a replay that is discarded, on a
-recording observer (the regulator with and without the replay: test_engagement.py)."""
+the samples it keeps, the replay run a few samples per step, what it forwards of a replay's
+counts, and a replay that is discarded, on a recording observer (the regulator with and without
+the replay: test_engagement.py)."""
 
 import numpy as np
 
-from regulator_pkg.core.engagement_replay import ObserverReplay
+from regulator_pkg.core.engagement_replay import REPLAY_BATCHES_PER_STEP, ObserverReplay
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
 
 W_C = 8.0
@@ -56,6 +57,16 @@ def feed_live(replay, live, steps):
         live.feed(heart_k)
 
 
+def replayed(replay, estimate, count):
+    """Start the replay and advance it to the end: (observer or None, steps it took)."""
+    if not replay.start(estimate):
+        return None, 0
+    steps = 0
+    while (finished := replay.advance(count)) is None:
+        steps += 1
+    return finished[0], steps + 1
+
+
 def test_a_replay_spans_one_to_two_windows_and_forwards_only_new_counts():
     """Window 4: copies before samples 0, 4, 8 (two kept); at sample 10 the replay starts from
     the copy before sample 4 (6 samples: between 4 and 8) with the estimate applied at that copy's
@@ -65,23 +76,56 @@ def test_a_replay_spans_one_to_two_windows_and_forwards_only_new_counts():
     live = FakeObserver(lambda name, message=None: live_counts.append(name))
     replay = ObserverReplay(4, ())
     feed_live(replay, live, 10)
-    replayed = replay.replayed(fitted(0.4), lambda name, message=None: forwarded.append(name))
-    assert replayed is not None and replayed is not live
-    assert replayed.applied == [4 * 40_000_000]
-    assert replayed.fed == [k * 40_000_000 for k in range(10)]  # the copy had 0-3, the replay 4-9
+    result, steps = replayed(replay, fitted(0.4), lambda name, message=None: forwarded.append(name))
+    assert result is not None and result is not live
+    assert steps == 2, f'6 samples at {REPLAY_BATCHES_PER_STEP} per step'
+    replayed_ = result
+    assert replayed_.applied == [4 * 40_000_000]
+    assert replayed_.fed == [k * 40_000_000 for k in range(10)]  # the copy had 0-3, the replay 4-9
     assert forwarded == ['estimates_applied']  # not 6 x 'heart_samples_used'
     assert live_counts == ['heart_samples_used'] * 10
     # the replayed observer counts to the owner from now on
-    replayed.feed(samples(10, 1))
+    replayed_.feed(samples(10, 1))
     assert forwarded == ['estimates_applied', 'heart_samples_used']
     # until the owner engages (``clear``) the copies stay: a second replay (the margin selection's
     # other model) starts from the same copy and feeds the same 6 samples
     assert replay.samples == 6
-    again = replay.replayed(fitted(0.4), lambda *a: None)
-    assert again is not None and again is not replayed and again.fed == replayed.fed[:10]
+    again, _ = replayed(replay, fitted(0.4), lambda *a: None)
+    assert again is not None and again is not replayed_ and again.fed == replayed_.fed[:10]
     replay.clear()
     assert replay.samples == 0
-    assert replay.replayed(fitted(0.5), lambda *a: None) is None  # the copies are gone
+    assert replayed(replay, fitted(0.5), lambda *a: None) == (None, 0)  # the copies are gone
+
+
+def test_samples_fed_while_the_replay_runs_are_replayed_too_and_nothing_is_forwarded_before_the_end():
+    """Window 4, 8 samples kept: the replay feeds 4 per step; a sample the live observer gets
+    meanwhile is appended, so the replay ends caught up with it; the estimate's counts reach the
+    owner only when the replay has caught up."""
+    forwarded = []
+    live = FakeObserver(lambda name, message=None: None)
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 9)  # copies before 4 and 8; a replay from 4 feeds 4..8 (5 samples)
+    assert replay.start(fitted(0.4)) and replay.running
+    assert replay.advance(lambda name, message=None: forwarded.append(name)) is None  # 4 of 5
+    replay.before_feed(live, 9 * 40_000_000, samples(9, 1))
+    assert forwarded == []
+    result = replay.advance(lambda name, message=None: forwarded.append(name))
+    assert result is not None and result[1] == 6 and not replay.running
+    assert result[0].fed == [k * 40_000_000 for k in range(10)]
+    assert forwarded == ['estimates_applied']
+
+
+def test_a_newer_estimate_restarts_a_running_replay_and_a_rejected_one_does_not():
+    live = FakeObserver(lambda name, message=None: None)
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 10)
+    assert replay.start(fitted(0.4))
+    replay.advance(lambda *a: None)
+    assert replay.start(fitted(0.5)) and replay.estimate.stamp_ns == 500_000_000
+    assert not replay.start(fitted(0.55, w_c=float('nan')))  # rejected: the running one goes on
+    assert replay.estimate.stamp_ns == 500_000_000
+    observer, _ = replayed(replay, fitted(0.6), lambda *a: None)
+    assert observer.applied == [4 * 40_000_000] and len(observer.fed) == 10
 
 
 def test_an_estimate_the_copy_rejects_keeps_the_copies_and_forwards_nothing():
@@ -89,9 +133,9 @@ def test_an_estimate_the_copy_rejects_keeps_the_copies_and_forwards_nothing():
     live = FakeObserver(lambda name, message=None: None)
     replay = ObserverReplay(4, ())
     feed_live(replay, live, 6)
-    assert replay.replayed(fitted(0.2, w_c=float('nan')), forwarded.append) is None
+    assert not replay.start(fitted(0.2, w_c=float('nan'))) and not replay.running
     assert forwarded == []
-    assert replay.replayed(fitted(0.3), lambda name, message=None: forwarded.append(name)) is not None
+    assert replayed(replay, fitted(0.3), lambda name, message=None: forwarded.append(name))[0] is not None
 
 
 def test_a_replay_that_loses_the_heart_is_discarded_and_counted():
@@ -103,8 +147,8 @@ def test_a_replay_that_loses_the_heart_is_discarded_and_counted():
     for k in range(6):
         heart_k = samples(k, 1, bad=5 if k == 5 else None)
         replay.before_feed(live, k * 40_000_000, heart_k)
-    result = replay.replayed(fitted(0.3), lambda name, message=None: forwarded.append((name, message)))
-    assert result is None
+    result, _ = replayed(replay, fitted(0.3), lambda name, message=None: forwarded.append((name, message)))
+    assert result is None and not replay.running and replay.samples == 0
     assert [name for name, _ in forwarded] == ['engagement_replays_discarded']
     assert 'lost the heart' in forwarded[0][1] and 'sample 200000000 ns' in forwarded[0][1]
 
@@ -113,8 +157,8 @@ def test_window_0_or_an_unmeasured_sensor_interval_keeps_nothing():
     live = FakeObserver(lambda name, message=None: None)
     replay = ObserverReplay(0, ())
     feed_live(replay, live, 5)
-    assert replay.replayed(fitted(0.2), lambda *a: None) is None
+    assert not replay.start(fitted(0.2))
     live.designed_for_interval = False  # before the observer measured its sensor interval
     replay = ObserverReplay(4, ())
     feed_live(replay, live, 5)
-    assert replay.replayed(fitted(0.2), lambda *a: None) is None
+    assert not replay.start(fitted(0.2))

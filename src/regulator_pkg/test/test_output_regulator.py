@@ -169,6 +169,16 @@ class Driver:
             out = self.step()
         return out
 
+    def engage(self, estimate_):
+        """Step with ``estimate_`` (not engaged yet: the Kalman start is replayed from the next
+        step on, a few samples per step) until the regulator has engaged; the steps after it."""
+        self.step(estimates=[estimate_])
+        for steps in range(1, 40):
+            if self.controller.engaged:
+                return steps - 1
+            self.step()
+        raise AssertionError('not engaged within 40 steps of the estimate')
+
 
 def test_before_any_heart_sample_the_robot_is_held():
     d = Driver()
@@ -188,7 +198,7 @@ def test_before_the_first_estimate_the_initial_frequencies_are_used():
         d.controller.omegas[:n_h], harmonic_frequencies(W_R, W_C, d.params.exosystem)
     )
     assert d.controller.omegas.size == n_h + 1 and d.controller.omegas[-1] == d.params.drift_frequency
-    d.step(estimates=[estimate(1_000_000_000, 2.2, 12.7)])
+    assert d.engage(estimate(1_000_000_000, 2.2, 12.7)) <= 16  # 32-64 samples replayed, 4 per step
     assert (d.controller.w_r, d.controller.w_c) == (2.2, 12.7)
     assert d.controller.counters['estimates_applied'] == 1
 
@@ -269,9 +279,7 @@ def test_frequency_update_keeps_the_reference_continuous():
     purpose) keeps the state and the reference."""
     d = Driver()
     d.run(500)
-    d.step(estimates=[estimate(500_000_000)])
-    assert d.controller.engaged
-    d.run(510)
+    d.run(510 - d.engage(estimate(500_000_000)))
     twin = copy.deepcopy(d.controller)
     t_ns = int(round(d.k * 1e9 / RATE))
     q, dq = d.plant.state

@@ -20,8 +20,8 @@ model (the *candidate*) runs beside it, fed the same samples and estimates (a st
 
 * at an engagement with the replayed Kalman start (``engagement_replay``), the other model is
   replayed from the same copy over the same samples, one batch of samples per control step from
-  ``WORK_GAP_NS`` after the engagement (a second replay in the engagement step would
-  double its 13-21 ms), and taken at once, when it has caught up (about 40 ms later at 25 Hz), if
+  ``WORK_GAP_NS`` after the engagement (``engagement_replay.ReplayRun``, as the observer's own
+  replay before it), and taken at once, when it has caught up (about 40 ms later at 25 Hz), if
   its miss over them is below ``margin_selection_ratio`` x the observer's;
 * later, the candidate takes over once its RMS miss has stayed below ``margin_selection_ratio`` x
   the observer's for ``margin_selection_dwell`` [s] (from ``SCORE_TIME_CONSTANT`` after a copy
@@ -50,15 +50,15 @@ import numpy as np
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples
 
 from .engagement import SCORE_TIME_CONSTANT
-from .engagement_replay import ObserverReplay
+from .engagement_replay import ObserverReplay, ReplayRun
 from .harmonic_observer import HarmonicObserver
 
 Count = Callable[..., None]
 #: The candidate's heavy work (a copy, a design: 3-5 ms) waits this long after the owner's (an
 #: estimate applied, an engagement) and after its own [ns], and its other work (the samples, the
 #: replay) runs one piece per step and never in a step where the observer was fed: the slowest
-#: step stays the owner's own (engagement 13-21 ms, an estimate 3-4 ms at 25-30 Hz, as without
-#: the selection), not the sum of both.
+#: step stays the owner's own (an estimate or the engagement's design, 3-4 ms at 25-30 Hz, as
+#: without the selection), not the sum of both.
 WORK_GAP_NS = 20_000_000
 
 
@@ -66,10 +66,10 @@ def _silent(name: str, message: str | None = None) -> None:
     """The candidate's counts: dropped (the observer counts what the samples and estimates did)."""
 
 
-class _Replay:
-    """The other model's replayed Kalman start, run a little at a time: first the estimate applied
-    to the copy (a design), then one batch of samples per control step, the samples fed to the
-    observer meanwhile appended, until it has caught up."""
+class _Replay(ReplayRun):
+    """The other model's replayed Kalman start, run a little at a time (``ReplayRun``, one sample
+    batch per step): first the estimate applied to the copy with the other margin (a design),
+    then the samples, until it has caught up."""
 
     def __init__(
         self,
@@ -77,27 +77,22 @@ class _Replay:
         estimate: FrequencyEstimate,
         wide: bool,
     ) -> None:
-        self.trial, self.stamp_ns, self.samples = taken
-        self.estimate, self.wide = estimate, wide
-        self.fed = -1  # -1: the estimate not applied yet
-        self.trial._count = _silent
-        self._resets = self.trial.resets  # a copy after a restart has counted it already
+        trial, stamp_ns, samples = taken
+        super().__init__(trial, stamp_ns, samples, estimate, batches=1)
+        self.wide = wide
 
-    def advance(self) -> tuple[bool, HarmonicObserver | None]:
+    def step(self) -> tuple[bool, HarmonicObserver | None]:
         """One step's work: (done, the caught-up observer or None when it failed)."""
-        trial = self.trial
         if self.fed < 0:
-            trial.wide_margin = self.wide  # the estimate rebuilds the oscillators with it
-            if not trial.apply_estimate(self.estimate, self.stamp_ns, restart=True):
-                return True, None
-            self.fed = 0
-            return False, None
-        if self.fed < len(self.samples):
-            trial.feed(self.samples[self.fed], None)
-            self.fed += 1
-            if trial.resets != self._resets:  # the replayed observer lost the heart
-                return True, None
-        return self.fed == len(self.samples), trial if self.fed == len(self.samples) else None
+            self.trial.wide_margin = self.wide  # the estimate rebuilds the oscillators with it
+            return (False, None) if self.design() else (True, None)
+        done, failure = self.advance()
+        if failure is not None:
+            return True, None
+        if done:
+            self.trial._count = _silent
+            return True, self.trial
+        return False, None
 
 
 class MarginSelection:
@@ -148,7 +143,7 @@ class MarginSelection:
         if not len(heart):
             return
         if self._pending is not None:
-            self._pending.samples.append(heart)
+            self._pending.append(heart)
         if self.candidate is not None:
             self._queued.append(heart)
         self._quiet_from_ns = max(self._quiet_from_ns, t_ns + 1)
@@ -267,7 +262,7 @@ class MarginSelection:
     def _resolve(self, observer: HarmonicObserver, t_ns: int, count: Count) -> HarmonicObserver:
         assert self._pending is not None
         designing = self._pending.fed < 0
-        done, other = self._pending.advance()
+        done, other = self._pending.step()
         if designing:
             self._busy_until(t_ns)
         if not done:

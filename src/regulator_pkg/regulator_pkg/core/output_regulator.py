@@ -26,7 +26,7 @@ import numpy as np
 
 from robot_sim_pkg.core.kinematics import KinematicsError, forward_kinematics
 from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams
-from tracking_common_pkg.core.types import ControlOutput, StepInputs
+from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
 from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
@@ -185,31 +185,29 @@ class OutputRegulator:
                 f'{math.sqrt(observer.score.mean_square) * 1e3:.3f} mm RMS, the POI follower '
                 f'{math.sqrt(self.hold.score.mean_square) * 1e3:.3f} mm',  # type: ignore[union-attr]
             )
+        replay_started = False
         for estimate in inputs.estimates:
-            joined = observer.harmonics_on
-            restart = not self.engaged or not joined
-            if replay is not None and not self.engaged:
-                replayed = replay.replayed(estimate, self._count)
-                if replayed is not None:
-                    replayed_samples = replay.samples
+            if replay is not None and not self.engaged and replay.start(estimate):
+                replay_started = True  # fed from the next step on (engagement_replay)
+                continue
+            self._apply_estimate(estimate, t_ns)
+        if replay is not None and (replaying := replay.estimate) is not None and not replay_started:
+            finished = replay.advance(self._count)
+            if finished is not None:
+                replayed, replayed_samples = finished
+                if replayed is None:  # the replay lost the heart: the live observer, as without it
+                    self._apply_estimate(replaying, t_ns)
+                else:
                     if self.margins is not None:
-                        self.margins.start_replayed(replay, estimate, replayed, t_ns)
-                    self.observer = observer = replayed
+                        self.margins.start_replayed(replay, replaying, replayed, t_ns)
+                    self.observer = replayed
                     self._engage(
                         t_ns,
-                        f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s; '
+                        f'estimate t_b={replaying.stamp_ns} ns supports w_c={replaying.w_c:.4f} rad/s; '
                         f'Kalman start replayed over the last {replayed_samples} samples',
                         replayed_samples,
                     )
-                    continue
-            if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
-                why = f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
-                if self.engaged:  # engagement 'observer': the harmonics join the drift
-                    self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
-                else:
-                    self._engage(t_ns, why)
-            if self.margins is not None:
-                self.margins.apply_estimate(estimate, t_ns)
+                observer = self.observer
         margins = self.margins
         if (
             margins is not None
@@ -290,6 +288,21 @@ class OutputRegulator:
         return ControlOutput(tau=np.array(law.clip_values(tau)), reference=reference)
 
     # -- pieces ---------------------------------------------------------------------------
+    def _apply_estimate(self, estimate: FrequencyEstimate, t_ns: int) -> None:
+        """An estimate for the observer itself (not replayed): applied at t_ns; it engages the
+        regulator, or joins the harmonics to the drift (engagement 'observer')."""
+        observer = self.observer
+        joined = observer.harmonics_on
+        restart = not self.engaged or not joined
+        if observer.apply_estimate(estimate, t_ns, restart=restart) and not (self.engaged and joined):
+            why = f'estimate t_b={estimate.stamp_ns} ns supports w_c={estimate.w_c:.4f} rad/s'
+            if self.engaged:  # engagement 'observer': the harmonics join the drift
+                self._count('engagements', f't={t_ns} ns: harmonics joined ({why})')
+            else:
+                self._engage(t_ns, why)
+        if self.margins is not None:
+            self.margins.apply_estimate(estimate, t_ns)
+
     def _engage(self, t_ns: int, why: str, replayed_samples: int = 0) -> None:
         """Engaged from t_ns; the blend from the follower lasts ``engagement_blend_duration`` (at
         least ``engagement_blend_min_samples`` sensor intervals), or only those intervals when the
