@@ -16,10 +16,12 @@ class FakeObserver:
 
     designed_for_interval = True  # copies are taken
 
-    def __init__(self, count):
+    def __init__(self, count, design_at=()):
         self._count = count
         self.fed: list[int] = []
         self.applied: list[int] = []
+        self.designs = 0
+        self.design_at = set(design_at)  # sample indices whose feed needs a design
 
     def apply_estimate(self, estimate, t_ns, restart=False):
         if not np.isfinite(estimate.w_c):
@@ -32,6 +34,8 @@ class FakeObserver:
     def feed(self, heart, on_sample=None):
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
             self.fed.append(stamp_ns)
+            if stamp_ns // 40_000_000 in self.design_at:
+                self.designs += 1
             self._count('heart_samples_used')
             if not np.all(np.isfinite(y)):
                 self._count('observer_resets', f'sample {stamp_ns} ns')
@@ -113,6 +117,21 @@ def test_samples_fed_while_the_replay_runs_are_replayed_too_and_nothing_is_forwa
     assert result is not None and result[1] == 6 and not replay.running
     assert result[0].fed == [k * 40_000_000 for k in range(10)]
     assert forwarded == ['estimates_applied']
+
+
+def test_a_step_of_the_replay_feeds_no_more_samples_after_one_that_needed_a_design():
+    """Samples 4..9 replayed, a design at sample 5 (the decay ramp's, say): the first step feeds
+    4 and 5 and stops; the next feeds 6..9; a design per step at most, beside 4 batches."""
+    live = FakeObserver(lambda name, message=None: None, design_at={5})
+    replay = ObserverReplay(4, ())
+    feed_live(replay, live, 10)
+    assert replay.start(fitted(0.4))
+    trial = replay._run.trial
+    fed_before = len(trial.fed)  # the copy was fed samples 0-3 before it was taken
+    assert replay.advance(lambda *a: None) is None
+    assert trial.fed[fed_before:] == [4 * 40_000_000, 5 * 40_000_000]
+    result = replay.advance(lambda *a: None)
+    assert result is not None and result[0].fed[-4:] == [k * 40_000_000 for k in range(6, 10)]
 
 
 def test_a_newer_estimate_restarts_a_running_replay_and_a_rejected_one_does_not():

@@ -3,10 +3,12 @@
 import copy
 from dataclasses import replace
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from heart_motion_pkg.heart_bag import read_heart_bag
 from regulator_pkg.core.exosystem import (
     harmonic_frequencies,
     observer_gain,
@@ -327,3 +329,20 @@ def test_saturation_is_clipped_counted_and_does_not_wind_up():
     assert controller.counters['saturated_steps'] > 0
     assert np.all(np.abs(result.tau) <= np.array(ROBOT.torque_peak))
     assert rms_error_mm(result, stamps, y, transient_s=6.0) < 0.0007  # measured 0.00042 mm
+
+
+def test_no_sample_brings_two_designs():
+    """A design (a gain, or the adaptive bandwidth's check of its limit) takes 3-7 ms; two in one
+    sample made a 15-17 ms step at the first sample designed for the measured interval (a
+    wall-clock robot holds the last torque meanwhile). On the first 1.5 s of the 100 Hz human_rest
+    bag (the default mode): that sample's gain at 80 ms, the check at the next sample, 90 ms."""
+    d = Driver(preset_params('default'), duration_s=1.0)
+    rec = read_heart_bag(Path(__file__).resolve().parents[3] / 'bags' / 'human_rest')
+    d.stamps, d.y = rec.stamps_ns, rec.positions
+    per_step = []
+    for _ in range(1500):
+        before = d.controller.observer.designs
+        d.step()
+        per_step.append(d.controller.observer.designs - before)
+    assert [k for k, n in enumerate(per_step) if n] == [80, 90], per_step
+    assert max(per_step) == 1

@@ -130,6 +130,7 @@ class AdaptiveBandwidth:
     params: RegulatorParams
     _count: Callable[..., None]
     _transient: TransientKalman | None
+    designs: int
 
     def _init_adaptive(self) -> None:
         p = self.params
@@ -139,6 +140,8 @@ class AdaptiveBandwidth:
         self.bandwidth_scale = 1.0
         self._design_args: DesignArgs | None = None
         self._scale_limit: float | None = None  # s_max checked for the current design
+        #: a design ran while this sample was taken in (the feed clears it at each sample)
+        self._designed_with_sample = False
 
     def _kalman_start(self, p0: np.ndarray) -> type[TransientKalman]:
         """The class of a Kalman start from ``p0``: adaptive when the bandwidth adapts."""
@@ -149,6 +152,7 @@ class AdaptiveBandwidth:
         for a sensor slower than adaptive_min_rate."""
         self._design_args = args if args[1] * self.params.adaptive_min_rate <= 1.0 else None
         self._scale_limit = None
+        self._designed_with_sample = True
 
     def _adapt(self, stamp_ns: int, innovation: np.ndarray) -> None:
         """After the correction of the sample at stamp_ns (its ``innovation`` y - Q w_hat, as the
@@ -166,6 +170,11 @@ class AdaptiveBandwidth:
         if s - 1.0 < SCALE_TOLERANCE:
             s = 1.0
         self.bandwidth_scale = s
+        if self._designed_with_sample and self._scale_limit is None:
+            # One design per sample: s_max's check (a design, 5-7 ms) waits for the next sample
+            # when this one brought a design (the first design for the measured interval: the
+            # two had made a 15-17 ms step, which a wall-clock robot spends on the held torque).
+            return
         transient = self._transient
         if transient is None:
             if s == 1.0 or self._design_args is None:
@@ -191,6 +200,7 @@ class AdaptiveBandwidth:
         p = self.params
         limit = 1.0
         if args is not None and args[0].shape[0]:
+            self.designs += 1
             omegas, interval, decay, exponent, drift = args
             s = p.adaptive_bandwidth_max
             for _ in range(DESIGN_ATTEMPTS):

@@ -38,7 +38,8 @@ from .harmonic_observer import HarmonicObserver
 #: Counters that discard a replay: its observer lost the heart where the live one may not have.
 FAILURE_COUNTERS = frozenset({'observer_resets', 'internal_model_failures'})
 #: Sample batches (a step's samples: one at sensor rates below the control rate) a replay feeds
-#: per control step: about 0.4 ms each, so no step of the replay is much slower than an estimate's.
+#: per control step: about 0.4 ms each, so no step of the replay is much slower than an estimate's
+#: (and none after one that needed a design: ``HarmonicObserver.designs``).
 REPLAY_BATCHES_PER_STEP = 4
 
 Count = Callable[..., None]
@@ -79,12 +80,16 @@ class ReplayRun:
         return accepted
 
     def advance(self) -> tuple[bool, str | None]:
-        """One step's batches: (caught up, or failed; why it failed: the replayed observer lost
-        the heart, or None)."""
+        """One step's batches, fewer if one needed a design (3-7 ms: the decay ramp's, or the
+        adaptive bandwidth's check): (caught up, or failed; why it failed: the replayed observer
+        lost the heart, or None)."""
+        trial = self.trial
+        designs = trial.designs
         end = min(len(self.samples), self.fed + self.batches)
-        for heart in self.samples[self.fed : end]:
-            self.trial.feed(heart, None)
-        self.fed = end
+        while self.fed < end and trial.designs == designs:
+            trial.feed(self.samples[self.fed], None)
+            self.fed += 1
+        end = self.fed
         failures = [message or name for name, message in self.counted if name in FAILURE_COUNTERS]
         self.counted.clear()
         if failures:

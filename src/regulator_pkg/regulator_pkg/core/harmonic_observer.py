@@ -103,6 +103,9 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self._ramp_length_s = params.observer_settling_time
         self._ramp_next_update_s = 0.0
         self._ramp_update_s = KALMAN_RAMP_UPDATE_S if params.observer_design == 'kalman' else RAMP_UPDATE_S
+        #: designs so far (gains and the adaptive bandwidth's checks, 3-7 ms each): a replay
+        #: feeds no more samples in a control step after one that needed a design
+        self.designs = 0
         self._init_adaptive()
         self._init_gains(n)
         self.resets = 0  # observer restarts (``_reset``); the owner disengages on a new one
@@ -136,6 +139,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         """Correct the state with each usable sample (eq. 43); bad ones are counted and skipped.
         ``on_sample(stamp_ns, y, hold_ns)`` is called for each usable one (the hold follower)."""
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
+            self._designed_with_sample = False
             self._note_interval(stamp_ns)
             if not all(math.isfinite(v) for v in y.tolist()):
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')

@@ -64,6 +64,7 @@ class ObserverGains:
     _colour: InnovationColour | None
     _kalman_start: Callable[[np.ndarray], type[TransientKalman]]
     _note_design: Callable[[DesignArgs], None]
+    designs: int
 
     def _init_gains(self, n: int) -> None:
         """Gain-side state for N = ``n`` oscillators; designs the first gain (configured hint)."""
@@ -340,6 +341,7 @@ class ObserverGains:
             self._set_frequencies(self._choice)
             return
         decay = self._decay
+        self.designs += 1
         try:
             design = design_gains(
                 p.observer_design,
