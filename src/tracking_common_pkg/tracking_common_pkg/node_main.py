@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import gc
 import os
 import signal
 import sys
@@ -117,6 +118,17 @@ def node_name_of(make_node: Callable[[], Node]) -> str:
     return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else 'node'
 
 
+def freeze_setup_objects() -> int:
+    """Move every object built so far (the modules of rclpy, numpy and scipy, the node, its bag)
+    to the collector's permanent generation; returns how many. They live as long as the process,
+    and a full collection scanned them all: 17-23 ms here over the ~49 000 objects the imports
+    alone make, a stall a wall-clock robot spends on the last torque (a controller's steps take
+    0.1-4 ms). After the freeze a full collection scans only what the run allocates."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
 def run_node(
     make_node: Callable[[], Node],
     args=None,
@@ -136,6 +148,8 @@ def run_node(
       ``destroy_node`` (which writes its ``stats_file``) runs.
     * Fast DDS uses the graph's profiles (``ros_env.use_dds_profiles``: lost samples resent within
       0.1 s) unless the environment names a profiles file of the user's.
+    * Before spinning, what the set-up built is frozen out of the garbage collector's scans
+      (``freeze_setup_objects``).
     """
     use_dds_profiles(os.environ)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -154,6 +168,7 @@ def run_node(
         return 0
     executor = make_executor()
     executor.add_node(node)
+    freeze_setup_objects()
     node.get_logger().info(f'executor: {type(executor).__name__}')
     finished = getattr(node, 'finished', None)
     try:
