@@ -15,7 +15,7 @@ step's state stamped with the plant's own time on the wall clock.  So stamps and
 even when ticks come late, as for a real robot, which keeps moving while its computer stalls.
 
 A command older than ``command_timeout`` (or none yet) is replaced by the watchdog hold (gravity
-compensation plus joint damping, ``watchdog_hold_torque``). A command's age is the older of the time
+compensation plus joint damping, ``watchdog_hold_torque``). A command's age is the longer of the time
 since it arrived and, when it is stamped (``step@<stamp>``, the joint state it answers), the time
 since that state: a controller that stalled 340 ms in the middle of a step and then answered the
 state it had started on must not steer the robot, which has moved on, with it (on this 2-core

@@ -26,10 +26,10 @@ STREAM_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-#: Wall clock, the control loop's inputs (a controller's /joint_states, robot_sim's commands): only
-#: the newest message counts. A reader that fell behind (a slow step, a start-up backlog) skips to
-#: the newest instead of answering states that are tens of ms old: a feedback law on a state 80 ms
-#: old kicked the tip 7 mm at start-up (the usual ROS practice for control loops: KEEP_LAST 1).
+#: Wall clock, a controller's /joint_states: only the newest state counts. A controller that fell
+#: behind (a slow step, a start-up backlog) skips to the newest instead of answering states tens of
+#: ms old (after a start-up backlog it answered states 70-88 ms old for 0.5 s, and the tip went
+#: 6 mm off the heart); the usual ROS practice for a control loop's input: KEEP_LAST 1.
 LATEST_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
