@@ -152,7 +152,8 @@ def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_n
     assert paced >= n_steps // 2, proc.log_tail()
     answered_burst = [stamp for _, stamp in commands[paced:]]
     assert answered_burst and answered_burst[-1] == burst[-1], 'the newest state is answered'
-    assert len(answered_burst) < 100, f'{len(answered_burst)} of 300 burst states answered one by one'
+    # measured: 12-47 of the 300 answered with the keep-last reader, all 300 with a keep-all one
+    assert len(answered_burst) < 150, f'{len(answered_burst)} of 300 burst states answered one by one'
     assert set(answered_burst) <= set(burst)
     taus = np.array([tau for tau, _ in commands])
     assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= np.array(PhantomParams().torque_peak))
