@@ -47,6 +47,15 @@ def publisher_counts(run_dir: Path) -> dict[str, int]:
     return {topic: n for topic, n in total.items() if n}
 
 
+def last_log_times(bag: Path) -> dict[str, int]:
+    """The log (receive) time of the last message per topic in the bag [ns]."""
+    last: dict[str, int] = {}
+    with Reader(bag) as reader:
+        for conn, timestamp, _ in reader.messages():
+            last[conn.topic] = max(timestamp, last.get(conn.topic, 0))
+    return last
+
+
 def bag_counts(bag: Path) -> dict[str, int]:
     """Messages per topic read back from the bag (every message, not the metadata's summary)."""
     counts: Counter = Counter()
@@ -95,8 +104,12 @@ def test_a_wall_clock_run_records_every_message(tmp_path):
     assert bag_counts(result.bag) == published
     assert published[topics.JOINT_STATES] == published[topics.ROBOT_TIP] == 3000
     assert topics.CLOCK not in published, 'no /clock in wall-clock mode'
-    # 257 Hz from about the first step (the source streams once its subscribers match) to its stop
-    assert published[topics.HEART_POI] == published[topics.HEART_POI_TRUTH] > 2.5 * 257
+    # heart_source streams from when its own subscribers match -- before or after robot_sim's first
+    # step, by up to seconds: the start-up order varies in wall clock (a loaded CI machine once
+    # matched them 2.3 s after it) -- until the runner stops it after robot_sim's last step
+    assert published[topics.HEART_POI] == published[topics.HEART_POI_TRUTH] > 0
+    last = last_log_times(result.bag)
+    assert last[topics.HEART_POI] >= last[topics.JOINT_STATES] - 50_000_000, 'streaming at the stop'
 
 
 def test_cardiac_run_refuses_a_non_empty_output_directory(tmp_path):
