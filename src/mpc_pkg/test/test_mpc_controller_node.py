@@ -81,7 +81,9 @@ def test_invalid_mode_exits_with_a_clear_error(ros_processes):
 
 @pytest.mark.ros
 def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_newest(ros_processes):
-    """Paced at the control rate, most states are answered, in order; a burst of 300 states (a
+    """Paced at the control rate, once the node answers, most states are answered, in order (60
+    counted after the first answer: the node's gate opens when it sees our subscription, which DDS
+    may bring seconds after we see its publisher); a burst of 300 states (a
     controller that fell behind) is not answered state by state: its /joint_states reader keeps
     the newest only (topics.LATEST_QOS), so the newest is answered and most of the rest skipped."""
     from geometry_msgs.msg import PointStamped
@@ -114,11 +116,12 @@ def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_n
         while not (joint_pub.get_subscription_count() and node.count_publishers(topics.EFFORT_COMMANDS)):
             assert proc.poll() is None and time.monotonic() < deadline, proc.log_tail()
             executor.spin_once(timeout_sec=0.05)
-        stamps, positions = heart_samples()
+        _, positions = heart_samples()
         n_steps = 60
-        for k in range(n_steps):
+
+        def paced_state(k: int) -> None:
             t_ns = int(round(k * 1e9 / RATE))
-            poi_pub.publish(point_msg(int(stamps[k]), positions[k]))
+            poi_pub.publish(point_msg(t_ns, positions[k % len(positions)]))  # a sample per state
             msg = JointState()
             msg.header.stamp = ns_to_time(t_ns)
             msg.name = list(topics.JOINT_NAMES)
@@ -127,11 +130,24 @@ def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_n
             end = time.monotonic() + 1.0 / RATE
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.001)
+
+        # Until the node answers: its gate opens once it sees our command subscription, which DDS
+        # discovery may bring a while after we see its publisher (a loaded machine: seconds).
+        k = 0
+        while not commands:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.log_tail()
+            paced_state(k)
+            k += 1
+        first = k
+        for k in range(first, first + n_steps):
+            paced_state(k)
         end = time.monotonic() + 3.0
-        while len(commands) < n_steps and time.monotonic() < end:
+        paced_stamps = {int(round(k * 1e9 / RATE)) for k in range(first, first + n_steps)}
+        while sum(stamp in paced_stamps for _, stamp in commands) < n_steps and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
-        paced = len(commands)
-        burst = [int(round(k * 1e9 / RATE)) for k in range(n_steps, n_steps + 300)]
+        answered_before_burst = len(commands)
+        paced = sum(stamp in paced_stamps for _, stamp in commands)
+        burst = [int(round(k * 1e9 / RATE)) for k in range(first + n_steps, first + n_steps + 300)]
         for t_ns in burst:
             msg = JointState()
             msg.header.stamp = ns_to_time(t_ns)
@@ -150,7 +166,7 @@ def test_wall_clock_mode_answers_paced_joint_states_and_skips_a_backlog_to_the_n
     assert proc.poll() is None, proc.log_tail()
     # Stale joint states may be dropped in wall-clock mode; most steps must be answered, in order.
     assert paced >= n_steps // 2, proc.log_tail()
-    answered_burst = [stamp for _, stamp in commands[paced:]]
+    answered_burst = [stamp for _, stamp in commands[answered_before_burst:]]
     assert answered_burst and answered_burst[-1] == burst[-1], 'the newest state is answered'
     # measured: 12-47 of the 300 answered with the keep-last reader, all 300 with a keep-all one
     assert len(answered_burst) < 150, f'{len(answered_burst)} of 300 burst states answered one by one'
