@@ -140,8 +140,8 @@ class AdaptiveBandwidth:
         self.bandwidth_scale = 1.0
         self._design_args: DesignArgs | None = None
         self._scale_limit: float | None = None  # s_max checked for the current design
-        #: a design ran while this sample was taken in (the feed clears it at each sample)
-        self._designed_with_sample = False
+        #: ``designs`` when the feed began the current sample (a design since: this sample's)
+        self._designs_at_sample = 0
 
     def _kalman_start(self, p0: np.ndarray) -> type[TransientKalman]:
         """The class of a Kalman start from ``p0``: adaptive when the bandwidth adapts."""
@@ -152,7 +152,6 @@ class AdaptiveBandwidth:
         for a sensor slower than adaptive_min_rate."""
         self._design_args = args if args[1] * self.params.adaptive_min_rate <= 1.0 else None
         self._scale_limit = None
-        self._designed_with_sample = True
 
     def _adapt(self, stamp_ns: int, innovation: np.ndarray) -> None:
         """After the correction of the sample at stamp_ns (its ``innovation`` y - Q w_hat, as the
@@ -170,7 +169,7 @@ class AdaptiveBandwidth:
         if s - 1.0 < SCALE_TOLERANCE:
             s = 1.0
         self.bandwidth_scale = s
-        if self._designed_with_sample and self._scale_limit is None:
+        if self.designs != self._designs_at_sample and self._scale_limit is None:
             # One design per sample: s_max's check (a design, 5-7 ms) waits for the next sample
             # when this one brought a design (the first design for the measured interval: the
             # two had made a 15-17 ms step, which a wall-clock robot spends on the held torque).

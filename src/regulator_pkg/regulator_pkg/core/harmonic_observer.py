@@ -139,7 +139,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         """Correct the state with each usable sample (eq. 43); bad ones are counted and skipped.
         ``on_sample(stamp_ns, y, hold_ns)`` is called for each usable one (the hold follower)."""
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
-            self._designed_with_sample = False
+            self._designs_at_sample = self.designs
             self._note_interval(stamp_ns)
             if not all(math.isfinite(v) for v in y.tolist()):
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
