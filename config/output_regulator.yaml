@@ -16,6 +16,7 @@ output_regulator:
       observer_initial_decay_rate: 5.0  # [1/s] (no ramp: the Kalman start replaces it)
       observer_settling_time: 0.0   # ramp length [s]
       margin_selection_ratio: 0.9   # engaged: the wide (or default) model takes over once it predicts the samples below 0.9 x the other's RMS miss (margin_selection_dwell)
+      previous_cycle_weight: 0.5    # sensors below previous_cycle_max_rate: the reference is the mean of the internal model and the previous heart cycle
     paper:                          # section IV: seven harmonics; the paper gives no observer gain
       n_respiratory: 2
       n_cardiac: 3
@@ -28,6 +29,7 @@ output_regulator:
       observer_initial_decay_rate: 6.0
       observer_settling_time: 0.0
       margin_selection_ratio: 0.0   # off: the margin stays nyquist_margin
+      previous_cycle_weight: 0.0    # off: the internal model's reference alone
     adaptive_bandwidth_max: 8.0     # Kalman, sensors >= adaptive_min_rate: process noise x s^2, s <= this, while the innovations are correlated (1 = off)
     adaptive_bandwidth_ratio: 0.2   # s = sqrt(correlated / white innovation power / this) (0.5 until 2026-12-22)
     adaptive_min_rate: 50.0         # [Hz] slower sensors keep the steady design (at 25-30 Hz it cost accuracy)
@@ -55,6 +57,8 @@ output_regulator:
     nyquist_margin: 0.8             # oscillators above this fraction of the sensor's Nyquist frequency are left out
     wide_nyquist_margin: 0.97       # ... in the wide model, chosen when it predicts the samples better (a phantom, a paced heart: its sharp beat's 7th-8th harmonics at 25 Hz)
     margin_selection_dwell: 0.5     # [s] the other model must predict better this long before it takes over
+    previous_cycle_max_rate: 80.0   # [Hz] the previous cycle enters the reference only below this sensor rate
+    previous_cycle_smoothing_s: 0.035  # [s] centred moving average of the previous cycle (as the MPC's tuned mode)
     observer_prior_variance: 100.0  # Kalman start: prior variance of a joining harmonic [noise variances]
     observer_frequency_exponent: 0.0  # Kalman bandwidth of a harmonic: decay x (Omega / 1 Hz)^this
     max_innovation: 0.01            # an observer this far from a sample [m] is restarted from it

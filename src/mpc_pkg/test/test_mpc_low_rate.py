@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from heart_motion_pkg.heart_bag import read_heart_bag
-from mpc_pkg.core.heart_predictor import PredictorParams, PreviousCyclePredictor
 from mpc_pkg.core.mpc_params import preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
 from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.heart_predictor import PredictorParams, PreviousCyclePredictor
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 

@@ -11,7 +11,6 @@ from scipy.optimize import lsq_linear
 
 from mpc_pkg.core import receding_horizon_mpc as mpc_module
 from mpc_pkg.core.box_qp import INFEASIBLE, BoxQpResult
-from mpc_pkg.core.heart_predictor import PredictorParams
 from mpc_pkg.core.mpc_params import PRESETS, MpcParams, preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc, horizon_matrices
 from robot_sim_pkg.core.kinematics import forward_kinematics, jacobian, jacobian_derivative
@@ -23,6 +22,7 @@ from robot_sim_pkg.core.phantom_model import (
     inertia_matrix,
 )
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from tracking_common_pkg.core.heart_predictor import PredictorParams
 from tracking_common_pkg.core.types import FrequencyEstimate, HeartSamples, StepInputs
 from tracking_controller_pkg.core.lockstep_loop import LoopConfig, run_lockstep
 

@@ -143,6 +143,7 @@ def test_config_file_holds_exactly_the_node_parameters():
         'observer_initial_decay_rate',
         'observer_settling_time',
         'margin_selection_ratio',
+        'previous_cycle_weight',
     }
     ints = {f.name for f in dataclasses.fields(RegulatorParams) if f.type in (int, 'int')}
     assert {

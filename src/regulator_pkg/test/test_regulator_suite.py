@@ -197,7 +197,9 @@ def test_the_wide_model_takes_over_on_the_recorded_phantom_at_25_hz():
     ``wide_nyquist_margin`` 0.97 x (76.2): the wide model that runs them predicted the replayed
     samples better at engagement (1 s), so it is engaged on (counted once); 9 and 10 w_c stay out,
     and no sample is counted twice. On the recorded phantom (14 s) measured 0.421 mm RMS after 4 s
-    with it, 0.587 without the selection (``margin_selection_ratio`` 0)."""
+    with it, 0.456 without the selection (``margin_selection_ratio`` 0), where the previous cycle's
+    share of the reference (``previous_cycle_blend``) makes up for most of it: with the internal
+    model alone (``previous_cycle_weight`` 0) 0.421 against 0.587."""
     stamps, y = phantom_at(25.0, 14.0)
     controller, result, wide = run_without_breathing(stamps, y, 14.0)
     exo = controller.params.exosystem
@@ -210,8 +212,12 @@ def test_the_wide_model_takes_over_on_the_recorded_phantom_at_25_hz():
     assert controller.counters['heart_samples_used'] == fed
     off, _, narrow = run_without_breathing(stamps, y, 14.0, margin_selection_ratio=0.0)
     assert not off.active[first : exo.n_harmonics].any() and off.counters['nyquist_margin_switches'] == 0
-    assert wide.rms_after_mm < 0.46 and narrow.rms_after_mm > 0.55
-    assert wide.rms_after_mm < 0.8 * narrow.rms_after_mm
+    assert wide.rms_after_mm < 0.46 and narrow.rms_after_mm > 0.44
+    assert wide.rms_after_mm < 0.95 * narrow.rms_after_mm  # measured 0.92
+    _, _, model_alone = run_without_breathing(
+        stamps, y, 14.0, margin_selection_ratio=0.0, previous_cycle_weight=0.0
+    )
+    assert model_alone.rms_after_mm > 0.55 and wide.rms_after_mm < 0.8 * model_alone.rms_after_mm
 
 
 def test_a_heart_whose_rate_varies_keeps_the_default_model_at_25_hz():

@@ -10,9 +10,8 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
+from tracking_common_pkg.core.heart_predictor import PredictorParams
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
-
-from .heart_predictor import PredictorParams
 
 MODES = ('tuned', 'paper')
 #: The ``PredictorParams`` fields, flattened into ``MpcParams`` (``MpcParams.predictor`` rebuilds it).

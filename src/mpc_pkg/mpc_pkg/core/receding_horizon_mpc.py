@@ -55,15 +55,15 @@ from robot_sim_pkg.core.kinematics import (
     tip_position_terms,
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, joint_torques_and_inertia
-from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
-
-from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
-from .heart_predictor import (
+from tracking_common_pkg.core.heart_predictor import (
     NO_SAMPLES,
     PREDICTION_STATUSES,
     PREVIOUS_CYCLE,
     PreviousCyclePredictor,
 )
+from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
+
+from .box_qp import INFEASIBLE, MAX_ITERATIONS, solve_box_qp
 from .mpc_params import MpcParams
 
 _UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))

@@ -9,7 +9,9 @@ Per control step t_k (``OutputRegulator.step``):
    samples better (``margin_selection``).
 3. The internal model is propagated in closed form from the last sample to t_k + command_lead
    and mapped to the joint reference R_1 z, R_2 z, Phi(z) (eqs. 38-40); R_1 z and R_2 z at t_k
-   follow by Taylor, and the POI estimate (``ControlOutput.reference``) likewise.
+   follow by Taylor, and the POI estimate (``ControlOutput.reference``) likewise. Below
+   ``previous_cycle_max_rate`` the reference is averaged with the heart's previous cycle
+   (``previous_cycle_blend``; not in paper mode).
 4. The control law gives tau (feedforward gamma, feedback K_1, K_2, soft start), clipped at the
    peak limits.
 
@@ -33,6 +35,7 @@ from .engagement import HoldFollower, blend_motion
 from .engagement_replay import ObserverReplay
 from .harmonic_observer import HarmonicObserver, Motion
 from .margin_selection import MarginSelection
+from .previous_cycle_blend import PreviousCycleBlend
 from .quintic_ramp import quintic_ramp
 from .regulator_params import AUTO_OBSERVER_INTERVAL, HINT_CONFIRMATION_S, RegulatorParams
 
@@ -70,6 +73,7 @@ COUNTER_NAMES = (
     'disengagements',
     'hint_confirmations',
     'adaptive_bandwidth_episodes',
+    'previous_cycle_steps',
 )
 
 
@@ -112,6 +116,17 @@ class OutputRegulator:
             else None
         )
         #: the other Nyquist margin's observer, engaged (``margin_selection``)
+        #: slow sensors: the previous heart cycle's share of the reference (``previous_cycle_blend``)
+        self.previous_cycle = (
+            PreviousCycleBlend(
+                params.previous_cycle_weight,
+                params.previous_cycle_max_rate,
+                params.previous_cycle_smoothing_s,
+                phantom,
+            )
+            if params.previous_cycle_weight > 0.0
+            else None
+        )
         self.margins = (
             MarginSelection(
                 params.margin_selection_ratio, params.margin_selection_dwell, (self, params, phantom)
@@ -164,6 +179,12 @@ class OutputRegulator:
             self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
         observer, law = self.observer, self.law
         replay = self.replay
+        previous_cycle = self.previous_cycle
+        if previous_cycle is not None:
+            if len(inputs.heart):
+                previous_cycle.feed(inputs.heart)
+            for estimate in inputs.estimates:
+                previous_cycle.apply_estimate(estimate)
         if len(inputs.heart):
             if replay is not None and not self.engaged:
                 replay.before_feed(observer, t_ns, inputs.heart)
@@ -263,6 +284,11 @@ class OutputRegulator:
             elif self.engaged:  # the engagement blend, hold follower -> model
                 joint_ff = blend_motion(joint_ff, model_ff, sigma)
         assert joint_ff is not None
+        if previous_cycle is not None and self.engaged and cartesian_ff is not None:
+            blended = previous_cycle.blend(t_ff, joint_ff, cartesian_ff, sigma, observer.sample_interval)
+            if blended is not None:
+                joint_ff, cartesian_ff = blended
+                self.counters['previous_cycle_steps'] += 1
         joint_now = shift_back(*joint_ff, law.lead_s)
         if cartesian_ff is None:  # linearised: the POI estimate is p(R_1 z)
             assert model_ff is not None

@@ -28,6 +28,7 @@ PRESET_FIELDS = (
     'observer_initial_decay_rate',
     'observer_settling_time',
     'margin_selection_ratio',
+    'previous_cycle_weight',
 )
 MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
     'default': {
@@ -40,6 +41,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_initial_decay_rate': 5.0,
         'observer_settling_time': 0.0,
         'margin_selection_ratio': 0.9,
+        'previous_cycle_weight': 0.5,
     },
     'paper': {
         **PAPER_ORDERS,
@@ -50,6 +52,7 @@ MODE_PRESETS: Mapping[str, Mapping[str, Any]] = {
         'observer_initial_decay_rate': 6.0,
         'observer_settling_time': 0.0,
         'margin_selection_ratio': 0.0,  # the margin stays nyquist_margin
+        'previous_cycle_weight': 0.0,  # the internal model's reference alone
     },
 }
 

@@ -120,6 +120,13 @@ class RegulatorParams:
             (counted, ``respiratory_exclusions``): the drift follows the breathing from the
             samples, as it does before the claim. At 25-30 Hz their join cost more than they
             predict (src/regulator_pkg/README.md, "Slow sensors"); 0 = use them at any rate.
+        previous_cycle_weight, previous_cycle_max_rate, previous_cycle_smoothing_s: once engaged,
+            a sensor slower than previous_cycle_max_rate [Hz] has the reference (joint motion and
+            POI estimate) the weighted mean of the internal model's and the heart's previous cycle
+            (``previous_cycle_blend``: the MPC's predictor, its past cycle smoothed over
+            previous_cycle_smoothing_s [s]), weight previous_cycle_weight on the latter: at 25-60 Hz
+            the two predictions err differently and their mean predicts the next samples better
+            than either (docs/architecture.md, "Two predictions at slow sensors"). 0 (paper mode) = off.
         observer_prior_variance: kalman: when oscillators join (engagement, breathing found), the
             gain starts from this prior variance of their states (in units of the measurement
             noise variance) and follows the Riccati recursion down to the steady state
@@ -335,6 +342,27 @@ class RegulatorParams:
         units='s',
         low=0.0,
         high=60.0,
+    )
+    previous_cycle_weight: float = parameter(
+        0.5,
+        'Sensors slower than previous_cycle_max_rate: the share of the previous heart cycle (the '
+        "MPC's predictor) in the reference, the internal model's is 1 - this; 0 = off (paper mode)",
+        low=0.0,
+        high=1.0,
+    )
+    previous_cycle_max_rate: float = parameter(
+        80.0,
+        'The previous cycle enters the reference only for sensors slower than this',
+        units='Hz',
+        low=0.0,
+        high=1e4,
+    )
+    previous_cycle_smoothing_s: float = parameter(
+        0.035,
+        "Centred moving average of the previous cycle (as the MPC's tuned predictor)",
+        units='s',
+        low=0.0,
+        high=1.0,
     )
     observer_prior_variance: float = parameter(
         100.0,

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_pkg.core.heart_predictor import (
+from tracking_common_pkg.core.heart_predictor import (
     HOLD_NO_PERIOD,
     HOLD_SHORT_BUFFER,
     NO_SAMPLES,
