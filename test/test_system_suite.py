@@ -1,11 +1,14 @@
-"""System test over DDS: ``cardiac suite --graph`` runs the MPC through the real ROS graph on the
-25 Hz video-rate bag and on the recorded phantom (5 s each, one module-scoped run).
+"""System test over DDS: ``cardiac suite --graph`` runs the MPC and the output regulator through the
+real ROS graph on the 25 Hz video-rate bag and on the recorded phantom (5 s each, one module-scoped
+run).
 
 * the MPC tracks the 25 Hz heart (RMS after 2 s against the truth, read from the recorded bag).
   The estimator starts from the scenario's configured rates (``start: given``, 8.378 / 1.257
   rad/s, published as 'initial' from t = 1 s): from the data alone its first w_c comes at 5 s
   on this bag, and before a period the MPC only holds the latest sample (1.04 mm);
-* the graph equals the suite's offline loop (``offline.run_offline``, same parameters) to 1e-9 m;
+* the graph equals the suite's offline loop (``offline.run_offline``, same parameters) to 1e-9 m,
+  for the regulator too, whose reference at 25 Hz is the mean of its internal model's and the
+  previous cycle's (``previous_cycle_blend``);
 * the suite table, ``cardiac report`` and the scores say what they scored against: the truth for
   the synthetic bag, the measured POI for the recording (it has no /heart/poi_truth).
 """
@@ -39,17 +42,32 @@ ESTIMATOR_HINT = (
 def graph_suite(tmp_path_factory):
     out = tmp_path_factory.mktemp('suite_graph') / 'out'
     code = cardiac.main(
-        ['suite', '--graph', '--bags', ','.join(BAGS), '--controllers', 'mpc_controller']
+        ['suite', '--graph', '--bags', ','.join(BAGS), '--controllers', 'mpc_controller,output_regulator']
         + ['--duration', str(DURATION_S), '--out', str(out)]
         + [arg for text in ESTIMATOR_HINT for arg in ('--set', text)]
     )
     with (out / 'results.csv').open() as stream:
-        rows = {r['scenario']: r for r in csv.DictReader(stream)}
-    return code, out, rows
+        every = list(csv.DictReader(stream))
+    rows = {r['scenario']: r for r in every if r['controller'] == 'mpc_controller'}
+    regulator_rows = {r['scenario']: r for r in every if r['controller'] == 'output_regulator'}
+    return code, out, rows, regulator_rows
+
+
+def graph_equals_offline(out, case):
+    """The graph's bag against the offline loop of the same case: same steps, tip within 1e-9 m;
+    the offline run."""
+    bag = out / case.scenario / case.controller / 'bag'
+    record = read_run_bag(bag)
+    assert record.joint_t.size == round(DURATION_S * 1000.0)
+    offline = run_offline(load_suite('suite').experiment(case, DURATION_S, ESTIMATOR_HINT)).result
+    np.testing.assert_array_equal(np.round(record.joint_t * 1e9).astype(np.int64), offline.stamps_ns)
+    gap = np.max(np.abs(forward_kinematics_rows(record.theta) - forward_kinematics_rows(offline.theta)))
+    assert gap <= 1e-9, f'{case.scenario} / {case.controller}: graph and offline loop differ by {gap:.3g} m'
+    return offline
 
 
 def test_mpc_tracks_25_hz_through_the_graph_and_equals_the_offline_loop(graph_suite):
-    code, out, rows = graph_suite
+    code, out, rows, _ = graph_suite
     # 0, or 6 when robot_sim's safety supervisor acted: on the recorded phantom at 25 Hz the latest
     # measured POI can be 40 ms old while the phantom moves ~3 mm in that time, so the 3 mm
     # envelope can trip although the MPC tracks (an open item of the supervisor: a sample-age aware
@@ -61,23 +79,34 @@ def test_mpc_tracks_25_hz_through_the_graph_and_equals_the_offline_loop(graph_su
     for case in suite.cases:
         row = rows[case.scenario]
         assert row['run'] == 'graph'
-        bag = out / case.scenario / 'mpc_controller' / 'bag'
-        record = read_run_bag(bag)
-        assert record.joint_t.size == round(DURATION_S * 1000.0)
-        offline = run_offline(suite.experiment(case, DURATION_S, ESTIMATOR_HINT)).result
-        np.testing.assert_array_equal(np.round(record.joint_t * 1e9).astype(np.int64), offline.stamps_ns)
-        gap = np.max(np.abs(forward_kinematics_rows(record.theta) - forward_kinematics_rows(offline.theta)))
-        assert gap <= 1e-9, f'{case.scenario}: graph and offline loop differ by {gap:.3g} m'
+        graph_equals_offline(out, case)
         # The table's figure is the bag's own score.
         assert float(row['rms_after_mm']) == pytest.approx(
-            score_run(bag, 2.0).tracking.rms_after_mm, rel=1e-12
+            score_run(out / case.scenario / 'mpc_controller' / 'bag', 2.0).tracking.rms_after_mm, rel=1e-12
         )
     # Measured 0.397 mm over [2 s, 5 s) (offline, equal to the graph).
     assert float(rows['video_rate_25hz']['rms_after_mm']) <= 0.55
 
 
+def test_the_regulator_blends_the_previous_cycle_through_the_graph_as_offline(graph_suite):
+    """The default regulator at 25 Hz over DDS: engaged on the first w_c fitted from the data (3 s;
+    the hint's 'initial' estimates from 1 s do not engage it), its reference the mean of the
+    internal model's and the previous cycle's from then on (1981 of 5000 steps, counted in the
+    offline loop the graph equals), no supervisor event."""
+    _, out, _, regulator_rows = graph_suite
+    assert regulator_rows['video_rate_25hz']['safety_events'] == '0'
+    assert all(row['diverged'] == 'False' for row in regulator_rows.values()), regulator_rows
+    for case in load_suite('suite').select(list(BAGS), ['output_regulator']).cases:
+        assert regulator_rows[case.scenario]['run'] == 'graph'
+        offline = graph_equals_offline(out, case)
+        assert offline.counters['previous_cycle_steps'] >= 1900, offline.counters  # measured 1981
+    # Measured 0.568 mm over [2 s, 5 s): the POI follower until 3 s (the MPC uses the hint's period
+    # from 1 s: 0.397), the blended reference after.
+    assert float(regulator_rows['video_rate_25hz']['rms_after_mm']) <= 0.62
+
+
 def test_table_and_report_say_what_they_scored_against(graph_suite):
-    _, out, rows = graph_suite
+    _, out, rows, _ = graph_suite
     assert rows['video_rate_25hz']['scored_against'] == 'truth'
     assert rows['phantom_heart_p0_25hz']['scored_against'] == 'measured POI'
     truth_report = write_report([out / 'video_rate_25hz' / 'mpc_controller']).read_text()
