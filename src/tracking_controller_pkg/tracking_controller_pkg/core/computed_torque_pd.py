@@ -32,13 +32,17 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import KinematicsError, inverse_kinematics, jacobian, jacobian_derivative
-from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, inverse_dynamics
+from robot_sim_pkg.core.kinematics import KinematicsError, inverse_kinematics, joint_motion
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, joint_torques
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 from tracking_common_pkg.core.types import ControlOutput, StepInputs
 
 #: Messages kept for ``pop_messages`` at most (the rest are counted only).
 _MAX_MESSAGES = 100
+
+
+#: A zero velocity or acceleration triple [m/s, m/s^2 or rad/s, rad/s^2].
+_ZERO = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -104,11 +108,11 @@ class ComputedTorquePd:
         self.params = params
         self.phantom = phantom
         self._kp, self._kd = params.gains
-        self._peak = np.asarray(phantom.torque_peak, dtype=float)
+        self._peak = tuple(float(v) for v in phantom.torque_peak)
         self._y = np.zeros(3)  # y_hat [m]
         self._v = np.zeros(3)  # v_hat [m/s]
         self._t_ns: int | None = None  # stamp of the latest sample used
-        self._theta_ref: np.ndarray | None = None
+        self._theta_ref: tuple[float, float, float] | None = None
         self._last_theta = np.zeros(3)
         self._outlier_before = False  # the last sample was skipped as an outlier
         self._messages: list[str] = []
@@ -179,7 +183,8 @@ class ComputedTorquePd:
             self._track(stamp_ns, y)
         theta = np.asarray(inputs.theta, dtype=float)
         dtheta = np.asarray(inputs.dtheta, dtype=float)
-        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(dtheta))):
+        q, dq = theta.tolist(), dtheta.tolist()
+        if not all(map(math.isfinite, q + dq)):
             self.counters['non_finite_joint_states'] += 1
             self.counters['safe_commands'] += 1
             self._message(f'non-finite joint state at t={inputs.stamp_ns} ns: gravity hold')
@@ -190,27 +195,29 @@ class ComputedTorquePd:
             return ControlOutput(gravity_hold_torque(theta, self.phantom), np.full(3, math.nan))
         h = min(max((inputs.stamp_ns - self._t_ns) * 1e-9, 0.0), self.params.max_extrapolation)
         reference = self._y + self._v * h
-        velocity = self._v if self.params.velocity_feedforward else np.zeros(3)
+        velocity = self._v.tolist() if self.params.velocity_feedforward else _ZERO
+        # theta_ref = p^-1(y), dtheta_ref = J^-1 v, ddtheta_ref = -J^-1 Jdot dtheta_ref (the
+        # reference's own acceleration taken as zero), by the scalar kernels of eqs. 38-40
         try:
-            self._theta_ref = inverse_kinematics(reference, self.phantom)
+            theta_ref, dtheta_ref, ddtheta_ref = joint_motion(
+                reference.tolist(), velocity, _ZERO, self.phantom
+            )
+            self._theta_ref = theta_ref
         except KinematicsError as exc:
             self.counters['ik_failures'] += 1
             self._message(f'reference at t={inputs.stamp_ns} ns: {exc}; holding the last joint reference')
             if self._theta_ref is None:
                 return ControlOutput(gravity_hold_torque(theta, self.phantom), reference)
-            velocity = np.zeros(3)
-        theta_ref = self._theta_ref
-        jac = jacobian(theta_ref, self.phantom)
-        dtheta_ref = np.linalg.solve(jac, velocity)
-        ddtheta_ref = -np.linalg.solve(
-            jac, jacobian_derivative(theta_ref, dtheta_ref, self.phantom) @ dtheta_ref
-        )
-        acceleration = ddtheta_ref + self._kp * (theta_ref - theta) + self._kd * (dtheta_ref - dtheta)
-        tau = inverse_dynamics(theta, dtheta, acceleration, self.phantom)
-        clipped = np.clip(tau, -self._peak, self._peak)
-        if not np.array_equal(clipped, tau):
+            theta_ref, dtheta_ref, ddtheta_ref = self._theta_ref, _ZERO, _ZERO  # held, at rest
+        kp, kd = self._kp, self._kd
+        acceleration = [
+            ddtheta_ref[i] + kp * (theta_ref[i] - q[i]) + kd * (dtheta_ref[i] - dq[i]) for i in range(3)
+        ]
+        tau = joint_torques(q, dq, acceleration, self.phantom)  # M a + C dtheta + N (eq. 6)
+        clipped = [min(max(value, -peak), peak) for value, peak in zip(tau, self._peak, strict=True)]
+        if clipped != list(tau):
             self.counters['saturated_steps'] += 1
-        return ControlOutput(clipped, reference)
+        return ControlOutput(np.array(clipped), reference)
 
 
 __all__ = ['ComputedTorquePd', 'ComputedTorquePdParams']
