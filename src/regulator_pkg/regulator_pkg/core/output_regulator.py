@@ -115,7 +115,6 @@ class OutputRegulator:
             if self.hold is not None and params.engagement_replay_samples > 0
             else None
         )
-        #: the other Nyquist margin's observer, engaged (``margin_selection``)
         #: slow sensors: the previous heart cycle's share of the reference (``previous_cycle_blend``)
         self.previous_cycle = (
             PreviousCycleBlend(
@@ -127,6 +126,7 @@ class OutputRegulator:
             if params.previous_cycle_weight > 0.0
             else None
         )
+        #: the other Nyquist margin's observer, engaged (``margin_selection``)
         self.margins = (
             MarginSelection(
                 params.margin_selection_ratio, params.margin_selection_dwell, (self, params, phantom)

@@ -26,7 +26,8 @@ stays smooth at engagement) and only while the sensor is slower than ``previous_
 from 100 Hz up the model predicts several samples ahead far better than the previous cycle does
 (human_rest at 100 Hz: 0.19 mm against 0.25 one interval ahead), and the blend is off. The
 previous cycle is used only when it is whole (``PREVIOUS_CYCLE``: a period from the estimator
-and a buffer one period long); otherwise the model's reference stands alone.
+and a buffer one period long); otherwise the model's reference stands alone, as it does with the
+'linearised' internal model (joint-space oscillators, no Cartesian motion to blend).
 """
 
 from __future__ import annotations
