@@ -1,5 +1,6 @@
 # `cardiac sweep` (the default sweep): every bundled heart bag x every controller x a small gain
-# grid, 10 s of each bag, through the offline core loop on a Dask LocalCluster (127.0.0.1).
+# grid, 8 s of each bag (the shortest, short_heart, holds 8 s), through the offline core loop on
+# a Dask LocalCluster (127.0.0.1).
 # `experiment:` is the base of every case (the keys of any preset); `sweep:` lists the cases
 # (src/heart_tracking_bringup/heart_tracking_bringup/sweep.py):
 #   bags x controllers x the product of the grid axes that apply to the controller
@@ -10,7 +11,7 @@ experiment:
   bag: 'bags/benchmark_heart'
   controller: 'output_regulator'
   controllers: ['output_regulator', 'mpc_controller', 'computed_torque_pd']
-  duration: 10.0                # simulated seconds per case (`--duration S`; 0 = each whole bag)
+  duration: 8.0                 # simulated seconds per case (`--duration S`; 0 = each whole bag); at most the shortest bag's 8 s
   control_rate: 1000.0
   lockstep: true
   estimator_cycle: 1.0

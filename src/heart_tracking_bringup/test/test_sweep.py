@@ -304,3 +304,27 @@ def test_a_case_longer_than_its_heart_data_is_a_failed_row_saying_so(tmp_path, m
     suite = load_suite('suite').select(['short_heart'], ['computed_torque_pd'])
     with pytest.raises(ExperimentError, match=r'bag short_heart .* or 0 for the whole bag'):
         run_offline(suite.experiment(suite.cases[0], 8.5))
+
+
+@pytest.mark.parametrize('name', ['gain_sweep', 'seed_sweep', 'suite'])
+def test_every_bundled_sweep_asks_only_for_heart_data_it_has(name):
+    """The README's sweeps run without a failed row: no case is longer than its heart (the bag, or
+    the scenario heart_source synthesizes). ``gain_sweep`` asked 10 s of the 8 s short_heart bag
+    for every controller (6 failed rows of 48) from the day such cases became errors until this
+    test."""
+    import yaml
+
+    from heart_tracking_bringup.experiment import heart_bag_duration
+
+    suite = load_suite(name)
+    assert suite.cases
+    for case in suite.cases:
+        experiment = suite.experiment(case)
+        scenario = experiment.parameters.get('heart_source', {}).get('scenario_path')
+        if scenario:
+            heart_s = float(yaml.safe_load(Path(scenario).read_text())['scenario']['duration_s'])
+        else:
+            heart_s = heart_bag_duration(experiment.bag)
+        assert experiment.duration <= heart_s + 1e-6, (
+            f'{name}: {case.scenario} / {case.controller}: {experiment.duration} s of a {heart_s} s heart'
+        )
