@@ -105,6 +105,20 @@ def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(enga
     assert engaged < 0.035 and engaged < 0.75 * follow
 
 
+def test_the_poi_estimate_is_the_point_the_robot_follows(engaged_at_2s):
+    """The published POI estimate (``ControlOutput.reference``, /tracking/error = p(theta) - it)
+    is what the robot tracks: the follower's point before engagement, the blend's during it.
+    After the 1 s soft start the tip is within 0.005 mm RMS of it over [1, 2) s and 0.003 over
+    [2, 2.6) s (0.035 and 0.021 when it was the observer's estimate, which the robot does not
+    follow before engagement), as with the model alone after the blend (0.001 over [3, 4) s)."""
+    _, result, _, _ = engaged_at_2s
+    t = result.stamps_ns * 1e-9
+    lag = np.linalg.norm(forward_kinematics_rows(result.theta) - result.reference, axis=1) * 1e3
+    for t0, t1, bar in ((1.0, 2.0, 0.01), (2.0, 2.6, 0.01), (3.0, 4.0, 0.003)):
+        keep = (t >= t0) & (t < t1)
+        assert np.sqrt(np.mean(lag[keep] ** 2)) < bar, (t0, t1)
+
+
 def test_engagement_is_smooth(engaged_at_2s):
     """No torque step at engagement: the largest change per control step around 2.01 s stays
     below 0.01 N m (measured 0.0012 N m) and the torque within the continuous limits."""
@@ -117,19 +131,29 @@ def test_engagement_is_smooth(engaged_at_2s):
 
 
 def model_error_mm(result, stamps, y, t0, t1):
-    """RMS |reference_k - y(t_k)| over control steps in [t0, t1) s: the regulator's POI estimate
-    from its internal model, not blended with the follower [mm]."""
+    """RMS |reference_k - y(t_k)| over control steps in [t0, t1) s [mm]: the regulator's POI
+    estimate, its internal model's alone in a run without the engagement blend and the previous
+    cycle (``MODEL_ALONE``; with them the estimate is the point the robot follows)."""
     t = result.stamps_ns * 1e-9
     keep = (t >= t0) & (t < t1)
     ref = np.column_stack([np.interp(t[keep], stamps * 1e-9, y[:, i]) for i in range(3)])
     return float(np.sqrt(np.mean(np.sum((result.reference[keep] - ref) ** 2, axis=1)))) * 1e3
 
 
+#: The POI estimate is the internal model's alone: no engagement blend, no previous cycle.
+MODEL_ALONE = {
+    'engagement_blend_duration': 0.0,
+    'engagement_blend_min_samples': 0,
+    'previous_cycle_weight': 0.0,
+}
+
+
 def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
     """25 Hz heart without breathing, w_c fitted from 2 s: with the Kalman start replayed over the
-    last 32-64 samples (default) the model's POI estimate is 0.019 mm RMS over the first 0.5 s of
-    engagement against 0.469 without it (``engagement_replay_samples`` 0: the harmonics start from
-    their prior at engagement), and the tip 0.045 against 0.223 mm over [2, 3) s (with the replay
+    last 32-64 samples (default) the model's POI estimate (runs without the engagement blend and
+    the previous cycle, ``MODEL_ALONE``) is 0.019 mm RMS over the first 0.5 s of engagement
+    against 0.465 without it (``engagement_replay_samples`` 0: the harmonics start from their prior
+    at engagement), and the tip 0.045 against 0.223 mm over [2, 3) s (with the replay
     the blend is 5 intervals, 0.2 s, without it 0.5 s; 0.081 against 0.195 with 15 intervals
     before 2026-12-24). Both count every sample once (125) and engage once."""
     stamps, y = heart(5.0, 25.0, w_r=0.0)
@@ -145,8 +169,10 @@ def test_the_replayed_kalman_start_has_the_model_converged_at_engagement():
         c = controller.counters
         assert c['heart_samples_used'] == 125 and c['engagements'] == 1 and c['estimates_applied'] == 3
         assert c['engagement_replays_discarded'] == 0
-    assert model_error_mm(with_replay, stamps, y, t_engaged, t_engaged + 0.5) < 0.04
-    assert model_error_mm(without, stamps, y, 2.01, 2.51) > 0.3
+    _, model_with_replay = closed_loop(stamps, y, estimates, 5.0, **MODEL_ALONE)
+    _, model_without = closed_loop(stamps, y, estimates, 5.0, engagement_replay_samples=0, **MODEL_ALONE)
+    assert model_error_mm(model_with_replay, stamps, y, t_engaged, t_engaged + 0.5) < 0.04
+    assert model_error_mm(model_without, stamps, y, 2.01, 2.51) > 0.3
     tip, tip_without = (tip_error_mm(r, stamps, y, 2.0, 3.0) for r in (with_replay, without))
     assert tip < 0.07 and tip < 0.4 * tip_without
 

@@ -9,7 +9,8 @@ Per control step t_k (``OutputRegulator.step``):
    samples better (``margin_selection``).
 3. The internal model is propagated in closed form from the last sample to t_k + command_lead
    and mapped to the joint reference R_1 z, R_2 z, Phi(z) (eqs. 38-40); R_1 z and R_2 z at t_k
-   follow by Taylor, and the POI estimate (``ControlOutput.reference``) likewise. Below
+   follow by Taylor, and the POI estimate (``ControlOutput.reference``) likewise: the point the
+   robot follows (before engagement the POI follower's, during the engagement blend the blend's). Below
    ``previous_cycle_max_rate`` the reference is averaged with the heart's previous cycle
    (``previous_cycle_blend``; not in paper mode).
 4. The control law gives tau (feedforward gamma, feedback K_1, K_2, soft start), clipped at the
@@ -279,10 +280,12 @@ class OutputRegulator:
                 joint_ff, hold_cartesian = self.hold.joint_reference_at(t_ff)
             except KinematicsError:
                 return self._safe(theta, dtheta, None)
-            if model_ff is None:
-                cartesian_ff = hold_cartesian
-            elif self.engaged:  # the engagement blend, hold follower -> model
+            if model_ff is None or not self.engaged:
+                cartesian_ff = hold_cartesian  # the POI estimate is the point the robot follows
+            else:  # the engagement blend, hold follower -> model, the POI estimate alike
                 joint_ff = blend_motion(joint_ff, model_ff, sigma)
+                if cartesian_ff is not None:
+                    cartesian_ff = blend_motion(hold_cartesian, cartesian_ff, sigma)
         assert joint_ff is not None
         if previous_cycle is not None and self.engaged and cartesian_ff is not None:
             blended = previous_cycle.blend(t_ff, joint_ff, cartesian_ff, sigma, observer.sample_interval)
@@ -291,8 +294,7 @@ class OutputRegulator:
                 self.counters['previous_cycle_steps'] += 1
         joint_now = shift_back(*joint_ff, law.lead_s)
         if cartesian_ff is None:  # linearised: the POI estimate is p(R_1 z)
-            assert model_ff is not None
-            reference = forward_kinematics(shift_back(*model_ff, law.lead_s)[0], self.phantom)
+            reference = forward_kinematics(joint_now[0], self.phantom)
         else:
             reference = np.array(shift_back(*cartesian_ff, law.lead_s)[0])
         tau = law.torque_values(t_ns, q, dq, joint_now, joint_ff)
