@@ -10,7 +10,6 @@
   each boundary / the phantom's 9.42 rad/s, bags/README.md) so the bar measures the MPC alone.
 """
 
-from dataclasses import dataclass, field
 import math
 from pathlib import Path
 
@@ -74,29 +73,12 @@ def test_smoothing_spans_a_time_not_a_sample_count():
         assert predictor.smoothing_width() == width, fs
 
 
-@dataclass(frozen=True)
-class AbsentBreathing:
-    """An estimate as the estimator reports no breathing (w_r_status 'absent', w_r = 0.0)."""
-
-    stamp_ns: int
-    w_r: float = 0.0
-    w_c: float = W_C
-    residual: float = 0.0
-    status: str = 'ok'
-    w_r_status: str = 'absent'
-    w_c_status: str = 'fitted'
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def stamp(self) -> float:
-        return self.stamp_ns * 1e-9
-
-
 @pytest.mark.parametrize('kind', ['absent', 'nan_w_r'])
 def test_estimate_without_breathing_sets_the_period(kind):
     core = RecedingHorizonMpc(ROBOT, preset_params('tuned', 1000.0))
     if kind == 'absent':
-        estimate = AbsentBreathing(1_000_000_000)
+        # as the estimator reports no breathing (w_r_status 'absent', w_r = 0.0)
+        estimate = FrequencyEstimate(1_000_000_000, 0.0, W_C, 0.0, 'ok', 'absent', 'fitted')
     else:  # w_r not identified (window too short), w_c fitted: overall 'initial'
         estimate = FrequencyEstimate(1_000_000_000, math.nan, W_C, 1e-5, 'initial', 'unavailable', 'fitted')
     inputs = StepInputs(1_010_000_000, np.zeros(3), np.zeros(3), HeartSamples.empty(), (estimate,))

@@ -59,6 +59,11 @@ def test_absent_breathing_round_trips_and_is_usable_without_breathing():
     assert FrequencyEstimate(0, 1.4, 7.3, 0.0, 'ok', 'fitted', 'fitted').breathing
     unclaimed = FrequencyEstimate(0, math.nan, 7.3, 0.0, 'unavailable', 'unavailable', 'fitted')
     assert not unclaimed.usable and not unclaimed.breathing
+    assert back.heart_period_s == pytest.approx(2.0 * math.pi / 9.36, rel=1e-15)  # breathing absent or not
+    assert unclaimed.heart_period_s == pytest.approx(2.0 * math.pi / 7.3, rel=1e-15)
+    no_w_c = FrequencyEstimate(0, 1.4, math.nan, 0.0, 'held', 'fitted', 'unavailable')
+    assert no_w_c.heart_period_s is None
+    assert FrequencyEstimate(0, 1.4, 7.3, 0.0, 'held', 'fitted', 'unavailable').heart_period_s is None
     with pytest.raises(ValueError, match=r'absent w_r is published as 0\.0'):
         FrequencyEstimate(0, 1.4, 7.3, 0.0, 'ok', 'absent', 'fitted')
     with pytest.raises(ValueError, match="w_c_status 'absent'"):

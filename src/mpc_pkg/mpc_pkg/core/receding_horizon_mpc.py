@@ -268,10 +268,10 @@ class RecedingHorizonMpc:
         # Only w_c matters (the period); w_r may be NaN, held or 'absent' (w_r = 0, no breathing:
         # apnoea, a phantom), and the overall status follows w_r too, so it is not consulted.
         w_c = estimate.w_c
-        ok = estimate.w_c_status != 'unavailable' and math.isfinite(w_c) and w_c > 0.0
+        period = estimate.heart_period_s
         if estimate.w_r_status == 'absent':
             self._counters['estimates_without_breathing'] += 1
-        if ok and self.predictor.set_period(2.0 * math.pi / w_c):
+        if period is not None and self.predictor.set_period(period):
             self._counters['estimates_applied'] += 1
             self._clear_condition('estimate')
             return

@@ -69,9 +69,9 @@ class PreviousCycleBlend:
         self.predictor.add_samples(heart.stamps_ns, heart.positions)
 
     def apply_estimate(self, estimate: FrequencyEstimate) -> None:
-        w_c = estimate.w_c
-        if estimate.w_c_status != 'unavailable' and math.isfinite(w_c) and w_c > 0.0:
-            self.predictor.set_period(2.0 * math.pi / w_c)  # refused (counted) outside its range
+        period = estimate.heart_period_s
+        if period is not None:
+            self.predictor.set_period(period)  # refused (counted) outside its range
 
     def active(self, interval: float | None) -> bool:
         """The blend applies: a sensor slower than ``max_rate`` and a whole previous cycle."""

@@ -71,6 +71,12 @@ class FrequencyEstimate:
         return _positive(self.w_c) and (_positive(self.w_r) or self.w_r_status == 'absent')
 
     @property
+    def heart_period_s(self) -> float | None:
+        """2 pi / w_c [s] where w_c is a finite positive value not reported ``unavailable`` (the
+        previous-cycle predictor's period); None otherwise."""
+        return 2.0 * math.pi / self.w_c if self.w_c_status != 'unavailable' and _positive(self.w_c) else None
+
+    @property
     def breathing(self) -> bool:
         """w_r usable and not absent: the motion has a respiratory component at w_r."""
         return _positive(self.w_r) and self.w_r_status != 'absent'
