@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+import faulthandler
 import gc
 import os
 import signal
@@ -26,6 +27,14 @@ from .ros_env import use_dds_profiles
 #: recorder of a lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi
 #: samples, exit 4).
 SHUTDOWN_ACK_TIMEOUT_S = 5.0
+
+#: Longest time the teardown after it may take (the executor's shutdown, ``destroy_node``,
+#: ``rclpy.try_shutdown``; normally well under 0.1 s) before every thread's traceback is written
+#: to stderr and the process exits with code 1 [s]. The node's stats and its acknowledged
+#: messages are out by then; a middleware teardown that hangs (seen once, on a 2-core machine
+#: running two graphs: the process ignored SIGINT and SIGTERM until the runner's SIGKILL, 7 s,
+#: with nothing in its log) then fails its run at once and says where it hung.
+TEARDOWN_TIMEOUT_S = 2.0
 
 
 def make_executor():
@@ -145,7 +154,8 @@ def run_node(
       ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
     * SIGINT/SIGTERM stop the spinning (``StopRequest``); every reliable publisher then waits (at
       most ``SHUTDOWN_ACK_TIMEOUT_S`` in all) for its subscribers' acknowledgement, and the node's
-      ``destroy_node`` (which writes its ``stats_file``) runs.
+      ``destroy_node`` (which writes its ``stats_file``) runs, after the executor's shutdown and
+      within ``TEARDOWN_TIMEOUT_S`` (``teardown``).
     * Fast DDS uses the graph's profiles (``ros_env.use_dds_profiles``: lost samples resent within
       0.1 s) unless the environment names a profiles file of the user's.
     * Before spinning, what the set-up built is frozen out of the garbage collector's scans
@@ -188,6 +198,22 @@ def run_node(
                     f'at shutdown, not acknowledged within {SHUTDOWN_ACK_TIMEOUT_S:g} s on {", ".join(late)} '
                     '(a subscriber that died or hangs?)'
                 )
+        teardown(executor, node)
+    return int(getattr(node, 'exit_code', 0) or 0)
+
+
+def teardown(executor, node: Node, timeout_s: float = TEARDOWN_TIMEOUT_S) -> None:
+    """The executor shut down first (it unregisters its middleware callbacks from the node's
+    entities while they still exist), then the node (``destroy_node``: its stats file, then its
+    entities), then the context; bounded by ``timeout_s`` (``TEARDOWN_TIMEOUT_S``): past it every
+    thread's traceback goes to stderr and the process exits with code 1."""
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
+    try:
+        try:
+            executor.shutdown(timeout_s)
+        except Exception as exc:  # a context already gone: the node must still be destroyed
+            print(f'[{node.get_name()}] executor shutdown: {exc!r}', file=sys.stderr, flush=True)
         node.destroy_node()
         rclpy.try_shutdown()
-    return int(getattr(node, 'exit_code', 0) or 0)
+    finally:
+        faulthandler.cancel_dump_traceback_later()
