@@ -30,10 +30,11 @@ SHUTDOWN_ACK_TIMEOUT_S = 5.0
 
 #: Longest time the teardown after it may take (the executor's shutdown, ``destroy_node``,
 #: ``rclpy.try_shutdown``; normally well under 0.1 s) before every thread's traceback is written
-#: to stderr and the process exits with code 1 [s]. The node's stats and its acknowledged
-#: messages are out by then; a middleware teardown that hangs (seen once, on a 2-core machine
-#: running two graphs: the process ignored SIGINT and SIGTERM until the runner's SIGKILL, 7 s,
-#: with nothing in its log) then fails its run at once and says where it hung.
+#: to stderr and the process exits with code 1 [s]. The node's messages are acknowledged by then
+#: (and its stats written, unless the executor's shutdown is what hangs); a middleware teardown
+#: that hangs (seen once, on a 2-core machine running two graphs: the process ignored SIGINT and
+#: SIGTERM until the runner's SIGKILL, 7 s, with nothing in its log) then fails its run at once
+#: and says where it hung.
 TEARDOWN_TIMEOUT_S = 2.0
 
 
