@@ -88,8 +88,22 @@ def test_user_domain_is_leased_second_run_refused_and_nodes_run_on_localhost(tmp
     seen: dict = {}
 
     def inspect_while_stepping():
-        stats = out / 'stats' / 'bag_recorder.json'
+        # The second run starts as soon as the first has started a node (it holds the lease from
+        # before its first node): started only once the first was stepping, a second interpreter
+        # on the loaded machine (two test workers) reached its lease after the 1 s run had ended.
         deadline = time.monotonic() + 120.0
+        while not getattr(getattr(runner, 'group', None), 'processes', None):
+            assert time.monotonic() < deadline, 'the run started no node'
+            time.sleep(0.01)
+        env = {k: v for k, v in os.environ.items() if k != LEASE_HOLDER_ENV}
+        second = subprocess.Popen(
+            [*CARDIAC, 'run', '--preset', 'short', '--out', str(tmp_path / 'second')],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        stats = out / 'stats' / 'bag_recorder.json'
         while time.monotonic() < deadline:
             try:
                 if read_stats(stats)['received'].get('/joint_states', 0) >= 100:
@@ -103,14 +117,8 @@ def test_user_domain_is_leased_second_run_refused_and_nodes_run_on_localhost(tmp
             seen['leased'] = False
         except DomainTakenError:
             seen['leased'] = True
-        env = {k: v for k, v in os.environ.items() if k != LEASE_HOLDER_ENV}
-        seen['second'] = subprocess.run(
-            [*CARDIAC, 'run', '--preset', 'short', '--out', str(tmp_path / 'second')],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=env,
-        )
+        _, stderr = second.communicate(timeout=120)
+        seen['second'] = subprocess.CompletedProcess(second.args, second.returncode, '', stderr)
 
     thread = threading.Thread(target=inspect_while_stepping, daemon=True)
     thread.start()
