@@ -33,7 +33,7 @@ BARS = {
     'human_rest': ((0.075, 0.0495), (0.075, 0.0490)),
     'pig_ventilated': (
         (0.045, 0.0349),
-        (0.003, 0.0014),
+        (0.0025, 0.0014),
     ),  # w_c 0.0198 until its first fit came at 2 s (-0.125 off)
     'tachycardia': ((0.025, 0.0148), (0.1, 0.0653)),
     'video_rate_25hz': ((0.05, 0.0400), (0.055, 0.0343)),  # 0.0414 until its first w_c came at 3 s

@@ -39,6 +39,11 @@ def test_iteration_limit_and_failure_are_reported():
 
 
 def test_standard_errors_scale_with_the_residual_and_are_inf_when_singular():
+    # A straight-line fit a + b x at x = 0..9: (J^T J)^-1 has the diagonal 1/n + mean(x)^2 / Sxx and
+    # 1 / Sxx (Sxx = sum (x - mean x)^2 = 82.5), times the residual variance cost / dof.
     J = np.column_stack([np.ones(10), np.arange(10.0)])
+    np.testing.assert_allclose(
+        standard_errors(J, 4.0, 8), np.sqrt(4.0 / 8 * np.array([0.1 + 4.5**2 / 82.5, 1 / 82.5])), rtol=1e-12
+    )
     np.testing.assert_allclose(standard_errors(J, 4.0, 4), 2.0 * standard_errors(J, 1.0, 4))
     assert np.all(np.isinf(standard_errors(np.zeros((10, 2)), 1.0, 8)))

@@ -4,6 +4,7 @@ the bundled scenarios' properties and the validation of impossible scenarios."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from pathlib import Path
 
@@ -173,4 +174,7 @@ def test_dataclass_is_frozen_and_validated_once():
     assert isinstance(sc, HeartScenario)
     with pytest.raises(AttributeError):
         sc.duration_s = 3.0  # type: ignore[misc]
-    copy.deepcopy(sc)
+    assert copy.deepcopy(sc) == sc
+    # validated when built (__post_init__), whatever builds it: the offending field is named
+    with pytest.raises(ValueError, match='duration_s must be > 0 s'):
+        dataclasses.replace(sc, duration_s=-1.0)

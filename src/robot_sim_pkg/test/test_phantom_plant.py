@@ -129,15 +129,19 @@ def test_uncompensated_arm_falls():
     plant.step(np.zeros(3))
     _, dtheta = plant.state
     expected = -PHANTOM.gravity[0] / PHANTOM.inertia[4] * plant.dt
-    assert dtheta[1] == pytest.approx(expected, rel=1e-6)
+    assert dtheta[1] == pytest.approx(expected, rel=1e-12)  # measured 5.1e-13 (RK4 over 1 ms from rest)
 
 
 def test_joint_limit_steps_are_counted_not_enforced():
     plant = PhantomPlant(PHANTOM, PlantParams(), theta0=(0.99, 0.0, 0.0), dtheta0=(1.0, 0.0, 0.0))
+    lower, upper = np.asarray(PHANTOM.joint_lower), np.asarray(PHANTOM.joint_upper)
+    outside = 0  # steps that ended outside the joint limits, from the states themselves
     for _ in range(50):
         plant.step(gravity_vector(plant.state[0], PHANTOM))
-    assert plant.state[0][0] > 1.0
-    assert plant.counters['joint_limit_steps'] > 0
+        theta = plant.state[0]
+        outside += bool(np.any(theta < lower) or np.any(theta > upper))
+    assert plant.state[0][0] > 1.0  # not enforced: the arm moved on past the limit
+    assert 0 < outside < 50 and plant.counters['joint_limit_steps'] == outside
 
 
 def test_watchdog_hold_torque():
@@ -157,7 +161,7 @@ def test_watchdog_hold_brings_the_arm_to_rest():
     for _ in range(3000):
         theta, dtheta = plant.state
         plant.step(watchdog_hold_torque(theta, dtheta, PHANTOM, 0.05))
-    assert np.max(np.abs(plant.state[1])) < 1e-6
+    assert np.max(np.abs(plant.state[1])) < 1e-12  # measured 3.4e-17 rad/s after 3 s
 
 
 @pytest.mark.parametrize(

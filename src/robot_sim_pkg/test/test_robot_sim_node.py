@@ -360,7 +360,6 @@ def test_wall_clock_plant_time_stays_locked_to_the_wall_clock(ros_processes, tmp
     assert code == 0, proc.log_tail()
     counters = json.loads(stats_path.read_text())['counters']
     assert counters['plant_steps'] == 3000
-    assert 'wall_catch_up_steps' in counters
     published = json.loads(stats_path.read_text())['published']
     assert published['/joint_states'] == 3000
     # The start-up gate waited for our subscription, robot_sim for our acknowledgement of the

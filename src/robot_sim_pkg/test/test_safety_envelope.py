@@ -157,7 +157,7 @@ def test_an_outlier_is_counted_and_not_followed():
     states, _, measured, _, sup, _ = closed_loop(good, 1.5, sample=sample)
     assert set(states) == {TRACKING} and sup.counters['safety_events'] == 0
     assert sup.counters['safety_outlier_poi'] == 1
-    assert measured.max() <= 1e-3  # against valid samples only (measured 0.4 mm: noise-free heart)
+    assert measured.max() <= 1e-3  # against valid samples only (measured 0.51 mm: noise-free heart)
 
 
 @pytest.mark.parametrize('heart_max_speed', [HEART_MAX_SPEED, 0.0])
@@ -206,12 +206,12 @@ def test_a_causal_tracker_at_25hz_is_no_event_though_a_fresh_sample_is_beyond_3_
 
 def test_a_push_is_still_caught_within_a_few_steps_at_25hz():
     """At 25 Hz the envelope is up to 12 mm around the latest sample (6 mm when it arrives, grown by
-    its age): a 1 N m push after 1 s is caught within 15 steps (measured 6; 4 with the envelope at
+    its age): a 1 N m push after 1 s is caught within 12 steps (measured 6; 4 with the envelope at
     3 mm when a sample arrives) and the tip stays inside the envelope in force (measured 4.65 mm
     from the latest sample; the envelope reaches 11.85 mm)."""
     states, torques, measured, allowed, sup, _ = closed_loop(pusher(1000), 2.0, sample_rate=25.0)
     first = states.index(SAFE_STATE)
-    assert 1000 <= first <= 1015, first
+    assert 1000 <= first <= 1012, first
     assert sup.counters['safety_events'] == 1 and sup.counters['safety_cause_envelope'] == 1
     assert np.all(measured <= allowed + 1e-9), (measured - allowed).max()
     assert np.abs(np.diff(torques[first - 1 :], axis=0)).max() <= STEP_BOUND + 1e-12
@@ -229,10 +229,10 @@ def test_a_dropout_keeps_the_tip_in_the_grown_envelope_then_holds_it_at_rest():
     assert np.all(measured <= allowed + 1e-9)
     assert measured[:first].max() > PARAMS.envelope  # the heart moved 4 mm from the last sample
     assert np.abs(np.diff(torques[first - 1 :], axis=0)).max() <= STEP_BOUND + 1e-12
-    # at rest: the last 0.5 s moves less than 0.05 mm, within 0.5 mm of where the hold began
+    # at rest where the hold began: the last 0.5 s moved 5.9e-15 m, ended 8e-18 m from it (measured)
     rest = tips[1500:]
-    assert np.ptp(rest, axis=0).max() <= 5e-5
-    assert np.linalg.norm(rest[-1] - tips[first]) <= 5e-4
+    assert np.ptp(rest, axis=0).max() <= 1e-9
+    assert np.linalg.norm(rest[-1] - tips[first]) <= 1e-9
 
 
 def test_automatic_resumption_does_not_re_engage_a_pusher_for_ever():

@@ -63,7 +63,12 @@ HOLD = gravity_hold_torque(np.zeros(3), PHANTOM)
         ('stale_command', {}, HOLD, (0, 0, 0), {'command_age_s': 0.06}),
         # 1 m/s tip speed relative to the heart: stopping at 100 m/s^2 needs 5 mm > 3 mm
         ('envelope', {}, HOLD, (5.0, 0, 0), {}),
+        # each face of the workspace box: the tip moved past it by one joint's velocity
+        ('workspace', {'envelope': 0.1, 'workspace_max': (1e-5, 0.03, 0.03)}, HOLD, (0.2, 0, 0), {}),
+        ('workspace', {'envelope': 0.1, 'workspace_max': (0.03, 1e-5, 0.03)}, HOLD, (0, 0.2, 0), {}),
         ('workspace', {'envelope': 0.1, 'workspace_max': (0.03, 0.03, 1e-5)}, HOLD, (0, 0, 0.2), {}),
+        ('workspace', {'envelope': 0.1, 'workspace_min': (-1e-5, -0.03, -0.03)}, HOLD, (-0.2, 0, 0), {}),
+        ('workspace', {'envelope': 0.1, 'workspace_min': (-0.03, -0.03, -1e-5)}, HOLD, (0, 0, -0.2), {}),
         ('tip_speed', {'envelope': 0.1}, HOLD, (5.5, 0, 0), {}),
         # 1 N m on joint 2 from rest: 89 m/s^2 at the tip
         (
@@ -74,6 +79,8 @@ HOLD = gravity_hold_torque(np.zeros(3), PHANTOM)
             {},
         ),
         ('joint_velocity', {'envelope': 0.1, 'max_joint_velocity': (0.1, 5.0, 5.0)}, HOLD, (0.2, 0, 0), {}),
+        ('joint_velocity', {'envelope': 0.1, 'max_joint_velocity': (5.0, 0.1, 5.0)}, HOLD, (0, 0.2, 0), {}),
+        ('joint_velocity', {'envelope': 0.1, 'max_joint_velocity': (5.0, 5.0, 0.1)}, HOLD, (0, 0, 0.2), {}),
     ],
 )
 def test_each_limit_triggers_its_cause_and_is_counted(cause, changes, tau, dtheta, kw):
@@ -203,14 +210,40 @@ def _bang(k0: int, push=(0.0, 1.0, 0.0)):
 def test_a_diverging_command_is_caught_inside_the_envelope_and_brought_to_rest(push):
     """The push is caught 0-3 steps after it starts, by the envelope's stopping-point check; the
     largest distance afterwards, measured: 1.94 / 2.32 / 0.59 mm (bar: the envelope itself); the
-    tip is back within 0.27 mm of the heart in the last 0.5 s (bar 1 mm)."""
+    tip is back within 0.27 mm of the heart in the last 0.5 s (bar 0.5 mm)."""
     _distance, torques, states, sup, measured = closed_loop(_bang(500, push), 1.5)
     assert states[499] == TRACKING and TRACKING not in states[504:]  # then latched under the safe law
     assert sup.counters['safety_events'] == 1 and sup.counters['safety_cause_envelope'] == 1
     assert measured[500:].max() <= PARAMS.envelope, f'{measured[500:].max() * 1e3:.3f} mm'
-    assert measured[-500:].max() <= 1.0e-3  # back on the heart
+    assert measured[-500:].max() <= 0.5e-3  # back on the heart
     first = states.index(SAFE_STATE)
     assert np.abs(np.diff(torques[first - 1 :], axis=0)).max() <= STEP_BOUND + 1e-12
+
+
+def test_the_safe_law_caps_the_tip_acceleration_at_safe_max_acceleration():
+    """A controller failed from the first step with the POI 15 mm away (envelope 20 mm): the safe
+    law's Cartesian spring asks for 100 rad/s squared x 15 mm = 2250 m/s^2, capped at
+    ``safe_max_acceleration`` (100 m/s^2). The tip's acceleration, from the plant's states (finite
+    differences of J(theta) dtheta over a step), measured 99.99996 m/s^2 at most (124 m/s^2 with the
+    cap removed); the cap is reached, and the tip comes to rest on the POI (4e-17 m off after 0.6 s)."""
+    params = replace(PARAMS, envelope=0.02)
+    sup = SafetySupervisor(params, PHANTOM, RATE)
+    plant = PhantomPlant(PHANTOM, PlantParams())
+    poi = np.array([0.0, 0.015, 0.0])
+    velocities = []
+    for k in range(600):
+        sup.add_poi(k * 1_000_000, poi)
+        theta, dtheta = plant.state
+        out = sup.filter(
+            k * 1_000_000, theta, dtheta, gravity_hold_torque(theta, PHANTOM), controller_failed=True
+        )
+        assert out.state == SAFE_STATE and out.cause == 'controller_failure'
+        plant.step(out.tau)
+        velocities.append(jacobian(plant.state[0], PHANTOM) @ plant.state[1])
+    acceleration = np.linalg.norm(np.diff(np.array(velocities), axis=0) / DT, axis=1)
+    cap = params.safe_max_acceleration
+    assert cap * 0.99 <= acceleration.max() <= cap * (1.0 + 1e-3), f'{acceleration.max():.6f} m/s^2'
+    assert np.linalg.norm(forward_kinematics(plant.state[0], PHANTOM) - poi) <= 1e-9
 
 
 def test_automatic_resumption_after_healthy_time_then_exact_commands():

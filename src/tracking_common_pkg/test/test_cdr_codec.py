@@ -170,7 +170,7 @@ def test_fast_path_refuses_what_it_does_not_know():
 
 
 def test_parse_command_rejects_garbage():
-    with pytest.raises(Exception):  # noqa: B017 - rclpy raises its own error types
+    with pytest.raises(ValueError, match='Float64MultiArray: truncated at byte 4 of 6'):
         parse_command(b'\x00\x01\x00\x00\xff\xff')
 
 
@@ -208,7 +208,7 @@ def test_parse_joint_state_equals_rclpy_for_any_shape():
 
 def test_parse_joint_state_refuses_garbage():
     assert _fast_joint_state(b'\x00\x01\x00\x00\xff\xff') is None
-    with pytest.raises(Exception):  # noqa: B017 - rclpy raises its own error types
+    with pytest.raises(ValueError, match='JointState: truncated at byte 4 of 6'):
         parse_joint_state(b'\x00\x01\x00\x00\xff\xff')
 
 

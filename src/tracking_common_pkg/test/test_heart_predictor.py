@@ -1,10 +1,10 @@
 """Previous-cycle predictor against analytic periodic signals (no rclpy).
 
-Tolerances: linear interpolation of the buffered samples errs at most h^2 / 8 max|y''| (h the
-sample spacing); the predictor's cubic Hermite interpolant (test_mpc_low_rate.py compares the two
-at 25 Hz) stays within that bound at 257 Hz. The prediction uses two interpolated values (the past
-cycle and the offset's y(t_s - T)), so wherever it is exact in continuous time the bar is
-2 h^2 / 8 max|y''| (5.4e-6 m for the signal below at h = 1/257 s).
+Tolerances: the predictor's cubic Hermite interpolant takes its slopes by central differences
+(error h^2 / 6 max|y'''|), so it errs O(h^3) (h the sample spacing); a prediction uses two
+interpolated values (the past cycle and the offset's y(t_s - T)). For the signal below at
+h = 1/257 s the tests measured 4.9e-9 to 3.7e-8 m (2026-12-24), so the bar is 8e-8 m: linear
+interpolation (h^2 / 8 max|y''| per value, 5.4e-6 m for two) measured 2.2e-6 m and fails it.
 """
 
 import math
@@ -25,8 +25,7 @@ FS = 257.0
 W_C = 12.591
 PERIOD = 2.0 * math.pi / W_C
 AMPLITUDE = np.array([5e-3, 3e-3, 2e-3])
-MAX_ACCELERATION = float(np.max(AMPLITUDE)) * W_C**2 * (1.0 + 0.2 * 4.0)  # max |y''| [m/s^2]
-INTERP_TOL = 2.0 * (1.0 / FS) ** 2 / 8.0 * MAX_ACCELERATION
+INTERP_TOL = 8e-8  # [m] measured 4.9e-9..3.7e-8 (module docstring); linear interpolation: 2.2e-6
 
 
 def cardiac(t):

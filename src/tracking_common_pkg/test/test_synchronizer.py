@@ -79,6 +79,8 @@ def test_batches_do_not_depend_on_arrival_order():
         assert len(other) == len(reference)
         for a, b in zip(reference, other, strict=True):
             assert a.stamp_ns == b.stamp_ns
+            np.testing.assert_array_equal(a.theta, b.theta)
+            np.testing.assert_array_equal(a.dtheta, b.dtheta)
             np.testing.assert_array_equal(a.heart.stamps_ns, b.heart.stamps_ns)
             np.testing.assert_array_equal(a.heart.positions, b.heart.positions)
             assert [e.stamp_ns for e in a.estimates] == [e.stamp_ns for e in b.estimates]
@@ -91,6 +93,15 @@ def test_each_sample_and_estimate_is_released_once_at_the_right_step():
     steps = _run(events, schedule, range(len(events)))
     released = np.concatenate([s.heart.stamps_ns for s in steps])
     np.testing.assert_array_equal(released, [round(j * 1e9 / HEART_RATE) for j in range(400)])
+    # each step hands out its own joint state and the samples as they were put in
+    joints = {payload[0]: payload[1:] for kind, payload in events if kind == 'joint'}
+    assert [s.stamp_ns for s in steps] == list(joints)
+    for s in steps:
+        theta, dtheta = joints[s.stamp_ns]
+        np.testing.assert_array_equal(s.theta, theta)
+        np.testing.assert_array_equal(s.dtheta, dtheta)
+    samples = np.array([payload[1] for kind, payload in events if kind == 'heart'])
+    np.testing.assert_array_equal(np.concatenate([s.heart.positions for s in steps]), samples)
     for s in steps:
         assert np.all(s.heart.stamps_ns <= s.stamp_ns)
         for e in s.estimates:
