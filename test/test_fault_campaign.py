@@ -5,7 +5,8 @@ leased domain) on 2.5 s of bags/short_heart, faults striking at 1.0 s; several f
 share a run (``fault_catalogue.combine``). For each run the test reads the evidence itself:
 
 * the run ended by itself within the wall bound, with an exit code the fault allows and a
-  message naming the cause (the killed node, or the stall);
+  message naming the cause (the killed node, the stall, or heart_data_stopped); a fault that
+  hides the heart exits 6 only, and the bag shows the safe state entered;
 * no non-finite torque reached the plant: every /joint_states effort in the bag is finite;
 * the recorder lost nothing published before the fault: every lockstep step (t_k = k / rate) and
   every heart sample of the replayed bag stamped before the fault is in the bag, and when every
@@ -17,6 +18,7 @@ share a run (``fault_catalogue.combine``). For each run the test reads the evide
   supervisor publishes /diagnostics (``fault_analysis.envelope_distances_mm``), for every fault.
 """
 
+import math
 from pathlib import Path
 import signal
 
@@ -32,8 +34,10 @@ WORKSPACE = Path(__file__).resolve().parents[1]
 SETTINGS = CampaignSettings(
     bag=WORKSPACE / 'bags' / 'short_heart', duration_s=2.5, fault_s=1.0, max_wall_s=45.0
 )
-#: Largest tip-to-truth distance of a fault-free regulator run after 1 s (measured 0.54 mm).
-REFERENCE_MM = 0.54
+#: Largest tip-to-POI distance of a fault-free regulator run after 1 s (measured 0.75 mm; to the
+#: heart that really moved, 0.62 mm).
+REFERENCE_MM = 0.75
+REFERENCE_HEART_MM = 0.62
 
 
 def _fault(case: str, controller: str):
@@ -98,6 +102,8 @@ def test_fault_invariants(case, controller, tmp_path):
         assert result.counts and all(p == r for p, r in result.counts.values()), result.counts
     assert row.invariants['ended'] == 'ok' and row.invariants['recorded'] == 'ok'
     assert ev.supervisor_present and row.invariants['envelope'] == 'ok', row.invariants
+    if fault.hides_heart:  # exit 6 (fault.exit_codes) and the bag agree: the safe state was entered
+        assert result.exit_code == 6 and math.isfinite(ev.safe_after_s), (result.message, ev.safe_after_s)
     assert ev.max_heart_distance_mm == ev.max_heart_distance_mm  # a distance was measured
 
 
@@ -108,3 +114,4 @@ def test_reference_run_is_clean_and_near_its_measured_distance(tmp_path):
     assert row.result.exit_code == 0, row.result.message
     assert row.passed, row.invariants
     assert row.evidence.max_distance_mm <= 2.0 * REFERENCE_MM
+    assert row.evidence.max_heart_distance_mm <= 2.0 * REFERENCE_HEART_MM

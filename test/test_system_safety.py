@@ -26,6 +26,11 @@ included), and from its bag and exit codes, read here:
   max_torque_rate * dt (0.5 N m);
 * the graph equals the offline loop with the same supervisor to 1e-9 m (robot_sim waited for the
   heart samples <= t_k at every step, as the controller does).
+
+And the same regulator with the supervisor disabled (``robot_sim.safety.enabled: false``, 2.5 s):
+nothing stops it, yet the run is not green: the runner judges the bag's tip against the envelope
+(``safety_outcome.divergence``), and the run and compare exit 6 saying how far past the envelope the
+tip went, when, and that the supervisor was disabled.
 """
 
 from dataclasses import replace
@@ -153,3 +158,39 @@ def test_graph_equals_the_offline_loop_with_the_supervisor(diverging):
     tips = forward_kinematics_rows(record.theta) - forward_kinematics_rows(offline.theta)
     assert np.max(np.abs(tips)) <= 1e-9
     np.testing.assert_allclose(record.effort[1:], offline.applied[:-1], rtol=0, atol=1e-9)
+
+
+@pytest.fixture(scope='module')
+def unsupervised(tmp_path_factory):
+    out = tmp_path_factory.mktemp('unsupervised')
+    exp = replace(
+        load_preset('benchmark'),
+        bag=BAG_25HZ,
+        controllers=('output_regulator',),
+        controller='output_regulator',
+        duration=2.5,
+    ).with_overrides(
+        [f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()]
+        + ['robot_sim.safety.enabled=false']
+    )
+    code = run_compare(exp, out, report=False)
+    run = json.loads((out / 'output_regulator' / 'run.json').read_text())['result']
+    return code, run, read_run_bag(out / 'output_regulator' / 'bag')
+
+
+def test_a_run_whose_tip_leaves_the_envelope_unsupervised_exits_6_saying_so(unsupervised):
+    from heart_tracking_bringup.fault_analysis import envelope_terms
+
+    code, run, record = unsupervised
+    assert code == EXIT_SAFETY and run['exit_code'] == EXIT_SAFETY, run['message']
+    assert run['safety_events'] == 0 and record.counts.get('/diagnostics', 0) == 0  # no supervisor
+    # the evidence, from the bag: the tip 15.6 mm past the 3 mm envelope at 1.04 s (offline loop)
+    t, _, beyond = envelope_terms(record, 0.0)
+    excess_mm = (beyond.max() - 0.003) * 1e3
+    assert excess_mm > 10.0, excess_mm
+    assert run['divergence'].startswith(f'the tip went {excess_mm:.2f} mm past the safety envelope at ')
+    assert f'at {t[np.argmax(beyond)] - record.tip_t[0]:.3f} s' in run['divergence']
+    assert run['divergence'].endswith(
+        'and the safety supervisor is disabled (robot_sim safety.enabled: false)'
+    )
+    assert f'DIVERGED: {run["divergence"]}' in run['message']

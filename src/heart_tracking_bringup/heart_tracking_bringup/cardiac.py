@@ -29,7 +29,10 @@ Exit codes: 0 ok, 2 bad usage or bad input (bag, preset, parameter), 3 a node cr
 stalled, 4 the recorder lost messages, 5 a controller missed its accuracy bar (compare --check),
 6 the safety supervisor had to act (the robot's safe state: envelope 3 mm around the measured
 POI, workspace, speed, acceleration, stale or non-finite commands, heart data stopped, controller
-failure; run and compare print the events and the largest tip-to-POI distance); also `cardiac suite` when a controller diverged or needed the supervisor; 5 also `cardiac faults` when a row broke an invariant, 130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
+failure; run and compare print the events and the largest tip-to-POI distance), or the run
+diverged: its recorded tip went more than 1 mm past that envelope (grown by the latest sample's
+age) whatever the supervisor said, e.g. with robot_sim.safety.enabled=false (DIVERGED in the
+message: how far, when); also `cardiac suite` when a controller diverged or needed the supervisor; 5 also `cardiac faults` when a row broke an invariant, 130 Ctrl-C; `cardiac import` returns heart_bag_tool's codes (1 bad input file, 2 bad usage).
 """
 
 from __future__ import annotations

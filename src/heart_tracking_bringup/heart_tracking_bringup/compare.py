@@ -5,7 +5,8 @@ Layout: ``<out>/<controller>/`` per run (bag, logs, stats, run.json, see ``runne
 
 Exit: the first failed run's code (2, 3, 4) and nothing more; otherwise, after the table and
 the report, 6 (``EXIT_SAFETY``) if robot_sim's safety supervisor had to act in any run (each
-is named with its causes), else 5 with ``--check`` if a controller missed its bar, else 0.
+is named with its causes) or a run diverged (its tip left the safety envelope, ``safety_outcome``),
+else 5 with ``--check`` if a controller missed its bar, else 0.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ EXIT_MISSED_BAR = 5
 
 def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = False) -> int:
     scores = []
+    diverged = []  # (controller, the runner's word on it)
     print(f'cardiac compare: {", ".join(exp.controllers)} on {exp.bag} -> {out}', file=sys.stderr)
     for controller in exp.controllers:
         run_exp = replace(exp, controller=controller)
@@ -39,6 +41,8 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
                 f'cardiac compare: {controller} failed; logs in {out / controller / "logs"}', file=sys.stderr
             )
             return result.exit_code
+        if result.diverged:
+            diverged.append((controller, result.divergence))
         scores.append(score_run(result.bag, exp.transient_s, result.real_time_factor, controller))
     table = format_table(scores)
     print(
@@ -57,7 +61,9 @@ def run_compare(exp: Experiment, out: Path, report: bool = True, check: bool = F
     acted = [s for s in scores if s.safety is not None and s.safety.acted]
     for s in acted:
         print(f'cardiac compare: {s.label}: {s.safety.summary()}', file=sys.stderr)
-    if acted:
+    for controller, why in diverged:
+        print(f'cardiac compare: {controller} DIVERGED: {why}', file=sys.stderr)
+    if acted or diverged:
         return EXIT_SAFETY
     if check:
         missed = [

@@ -167,6 +167,18 @@ class EnvelopeModel:
     acquisition_envelope_m: float = _SAFETY.acquisition_envelope  # [m] safety.acquisition_envelope
     acquisition_slack_m: float = ACQUISITION_SLACK  # [m] the initial distance's slack
 
+    @classmethod
+    def of(cls, params: SafetySupervisorParams) -> EnvelopeModel:
+        """The envelope a run's own robot_sim ``safety.*`` parameters (``params``) allow."""
+        return cls(
+            heart_max_speed=params.heart_max_speed,
+            heart_timeout_s=params.heart_timeout,
+            clock_tolerance_s=params.heart_clock_tolerance,
+            envelope_m=params.envelope,
+            acquisition_s=params.acquisition_time,
+            acquisition_envelope_m=params.acquisition_envelope,
+        )
+
 
 def recorder_lag_s(rec: RunRecord, log_t: np.ndarray) -> np.ndarray:
     """The recorder's own lag [s] at the log times ``log_t``: how much later than usual it logged
@@ -206,9 +218,21 @@ def envelope_distances_mm(
 ) -> tuple[float, float]:
     """(largest |tip - latest valid POI|, largest of that less heart_max_speed x the sample's age)
     [mm] from ``settle_s`` after both exist (module docstring)."""
+    terms = envelope_terms(rec, settle_s, model)
+    if terms is None:
+        return math.nan, math.nan
+    _, distance, beyond = terms
+    return float(distance.max() * 1e3), float(beyond.max() * 1e3)
+
+
+def envelope_terms(
+    rec: RunRecord, settle_s: float, model: EnvelopeModel = EnvelopeModel()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``envelope_distances_mm``'s terms per scored tip sample: (tip stamps [s], |tip - latest valid
+    POI| [m], that less what the envelope grows by [m]); None without a tip and a valid POI."""
     ref_t, ref_p, ref_avail = valid_poi(rec, model)
     if rec.tip_t.size == 0 or ref_t.size == 0:
-        return math.nan, math.nan
+        return None
     start = max(rec.tip_t[0], ref_avail[0])  # the supervisor's first step with a valid POI
     keep = rec.tip_t >= start + settle_s
     returns = ref_avail[1:][np.diff(ref_avail) > model.heart_timeout_s]  # data back after a gap
@@ -218,7 +242,7 @@ def envelope_distances_mm(
     index = np.searchsorted(ref_avail, tip_t, side='right') - 1
     valid = index >= 0
     if not np.any(valid):
-        return math.nan, math.nan
+        return None
     distance = np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)
     age = np.clip(tip_t[valid] - ref_t[index[valid]], 0.0, model.heart_timeout_s)
     # what the interval before each sample adds to the envelope when it arrives (the supervisor's
@@ -243,7 +267,7 @@ def envelope_distances_mm(
     until = min(t[inside[0]] if inside.size else math.inf, end + model.reacquire_s)
     acquiring = t < until  # the larger of the acquisition envelope and the arrival term applies
     beyond[acquiring] += arrival_extra[acquiring] - np.maximum(max(extra, 0.0), arrival_extra[acquiring])
-    return float(distance.max() * 1e3), float(beyond.max() * 1e3)
+    return t, distance, beyond
 
 
 def last_valid_before_gap(

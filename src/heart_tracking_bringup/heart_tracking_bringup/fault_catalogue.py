@@ -125,9 +125,14 @@ def _initial(factor: float) -> dict:
     }
 
 
+#: A fault that hides the heart must end in the safe state: exit 6, cause heart_data_stopped.
+_HIDDEN: dict = {'exit_codes': (EXIT_SAFETY,), 'names': 'heart_data_stopped'}
+
+
 def combine(name: str, faults: Sequence[Fault], controllers: tuple[str, ...] | None = None) -> Fault:
     """Several faults in one run (their data faults in order, nodes, parameters and actions
-    merged); strikes at the earliest; allows only the exit codes every part allows."""
+    merged); strikes at the earliest; allows only the exit codes every part allows, and names the
+    cause the first part names that does not hide the heart."""
     params: dict = {}
     for f in faults:
         for node, values in f.parameters.items():
@@ -146,7 +151,8 @@ def combine(name: str, faults: Sequence[Fault], controllers: tuple[str, ...] | N
         any(f.wall_clock for f in faults),
         controllers or faults[0].controllers,
         tuple(sorted(codes)),
-        next((f.names for f in faults if f.names), ''),
+        # a hidden heart's cause is not required: with other faults another check may come first
+        next((f.names for f in faults if f.names and not f.hides_heart), ''),
         any(f.hides_heart for f in faults),
         min((f.hidden_s for f in faults if f.hides_heart), default=math.nan),
     )
@@ -166,6 +172,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             t,
             (DataFault('dropout', t, 0.5),),
             hides_heart=True,
+            **_HIDDEN,
         ),
         Fault('outlier', 'heart data', f'one sample 10 mm off at {t:g} s', t, (DataFault('outlier', t),)),
         Fault(
@@ -175,6 +182,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             t,
             **_poi_relay('nan_values', t, 0.2),
             hides_heart=True,
+            **_HIDDEN,
         ),
         Fault(
             'rate_step',
@@ -202,6 +210,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             t,
             (DataFault('ends_early', t),),
             hides_heart=True,
+            **_HIDDEN,
         ),
         Fault(
             'no_estimates',
@@ -298,6 +307,7 @@ def catalogue(at_s: float, scenario: str, controller: str = 'output_regulator') 
             **_poi_relay('stamp_jump', t, 1e6, stamp_jump_s=0.2, origin_topic='/joint_states'),
             wall_clock=True,
             hides_heart=True,  # samples from the sensor's future are not valid heart data
+            exit_codes=(EXIT_SAFETY,),  # the safe state, whatever check comes first (envelope too)
         ),
     ]
     return {f.name: f for f in faults}

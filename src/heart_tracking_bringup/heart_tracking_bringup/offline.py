@@ -35,6 +35,7 @@ import yaml
 from heart_motion_pkg.replay import SourceStream, source_stream
 from robot_sim_pkg.core.phantom_model import PhantomParams
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
+from robot_sim_pkg.core.safety_params import SafetySupervisorParams
 from tracking_common_pkg.core.parameter_fields import parameter_fields
 from tracking_common_pkg.parameters import field_default, from_parameter_value
 from tracking_controller_pkg.controller_node_params import ControllerNodeParams
@@ -251,6 +252,8 @@ class OfflineRun:
     controller_params: Any
     #: wall time of ``run_lockstep`` alone [s] (the rest: parameters, cores, the heart's stream).
     loop_wall_s: float = math.nan
+    #: how the tip left robot_sim's safety envelope ('' if it did not: ``safety_outcome.divergence``)
+    divergence: str = ''
 
 
 def _scenario(experiment: Experiment) -> str | None:
@@ -309,7 +312,34 @@ def run_offline(experiment: Experiment) -> OfflineRun:
         stream.stamps_ns, stream.positions, core, plant, estimator, config, phantom, supervisor=supervisor
     )
     loop_wall = time.perf_counter() - start
-    return OfflineRun(experiment, duration, stream, result, phantom, params, loop_wall)
+    safety = build_dataclass(SafetySupervisorParams, values['robot_sim'], prefix='safety.')[1]
+    diverged = _divergence(stream, result, plant.phantom, safety)
+    return OfflineRun(experiment, duration, stream, result, phantom, params, loop_wall, diverged)
+
+
+def _divergence(stream: SourceStream, result: LoopResult, robot: PhantomParams, safety) -> str:
+    """``safety_outcome.divergence`` of the loop's tip p(theta_k) against the samples as heart_source
+    publishes them, as the runner judges a graph run from its bag: only when the supervisor did
+    not act (when it did, the case needed it, whatever the tip did while it braked)."""
+    if result.counters.get('safety_events', 0):
+        return ''
+    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+
+    from .fault_analysis import EnvelopeModel
+    from .run_bag import RunRecord
+    from .safety_outcome import divergence
+
+    t_heart = stream.stamps_ns * 1e-9
+    record = RunRecord(
+        path=Path(),
+        heart_t=t_heart,
+        heart_p=stream.positions,
+        tip_t=result.stamps_ns * 1e-9,
+        tip=forward_kinematics_rows(result.theta, robot),
+    )
+    if stream.truth_positions is not None:
+        record.truth_t, record.truth_p = t_heart, stream.truth_positions
+    return divergence(record, EnvelopeModel.of(safety), safety.enabled)
 
 
 __all__ = [

@@ -36,7 +36,13 @@ class RunResult:
     safety_events: int = 0
     safety_causes: dict[str, int] = field(default_factory=dict)
     max_tip_poi_distance_mm: float = math.nan
+    #: how the recorded tip left the safety envelope ('' if it did not; ``safety_outcome``)
+    divergence: str = ''
     actions: list[dict] = field(default_factory=list)
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self.divergence)
 
     @property
     def bag(self) -> Path:

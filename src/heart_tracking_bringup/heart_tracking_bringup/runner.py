@@ -39,6 +39,7 @@ import time
 
 import yaml
 
+from robot_sim_pkg.core.safety_params import SafetySupervisorParams
 from tracking_common_pkg.ros_env import (
     DomainTakenError,
     ProcessGroup,
@@ -58,6 +59,7 @@ from .experiment import (
     heart_bag_duration,
     scenario_data_duration,
 )
+from .fault_analysis import EnvelopeModel
 from .graph import GraphSettings
 from .run_result import (
     EXIT_BAD_INPUT,
@@ -398,8 +400,20 @@ class GraphRunner:
         else:
             judge_counts(result, duration)  # exit 4 when the recorder lost messages
         robot_stats = self.out_dir / 'stats' / 'robot_sim.json'
-        if result.exit_code == EXIT_OK and apply_safety_outcome(result, read_stats(robot_stats)):
-            result.exit_code = EXIT_SAFETY
+        if result.exit_code == EXIT_OK:
+            safety = self.safety_params(duration)
+            if apply_safety_outcome(
+                result, read_stats(robot_stats), EnvelopeModel.of(safety), safety.enabled
+            ):
+                result.exit_code = EXIT_SAFETY
+
+    def safety_params(self, duration_s: float) -> SafetySupervisorParams:
+        """robot_sim's ``safety.*`` parameters in this run (its params files, the preset, ``--set``)."""
+        from .offline import build_dataclass, node_values
+
+        return build_dataclass(
+            SafetySupervisorParams, node_values(self, 'robot_sim', duration_s), prefix='safety.'
+        )[1]
 
 
 def print_progress(text: str) -> None:

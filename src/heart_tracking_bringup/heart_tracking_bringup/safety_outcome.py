@@ -4,9 +4,14 @@
   the latest finite ``/heart/poi`` sample with stamp <= t_k -- the supervisor's own measure,
   recomputed from the recording, not taken from its word;
 * the events and state changes from ``/diagnostics`` (status ``safety_supervisor``): the last
-  message's ``events`` count, and every change of state with its time and cause.
+  message's ``events`` count, and every change of state with its time and cause;
+* whether the tip left the supervisor's envelope (``fault_analysis.envelope_terms``: the distance
+  less what the heart may have moved since the latest valid sample, the acquisition envelope at
+  the start) by more than ``DIVERGED_MARGIN_MM``: a diverged run, whatever the supervisor said
+  (it may be disabled, ``safety.enabled: false``, or have missed it).
 
-``EXIT_SAFETY`` (``run_result``, named by ``runner`` too) is what a run that needed the supervisor exits with.
+``EXIT_SAFETY`` (``run_result``, named by ``runner`` too) is what a run that needed the supervisor,
+or diverged, exits with.
 """
 
 from __future__ import annotations
@@ -19,10 +24,16 @@ import numpy as np
 
 from tracking_common_pkg import topics
 
+from .fault_analysis import EnvelopeModel, envelope_terms
 from .run_bag import RunRecord, read_run_bag
 
 #: The topics ``read_safety_outcome`` reads (a fraction of the bag).
 SAFETY_TOPICS = (topics.ROBOT_TIP, topics.HEART_POI, topics.DIAGNOSTICS)
+#: ... and ``apply_safety_outcome``: the recorder's lag (wall clock) and the truth (injected outliers).
+JUDGED_TOPICS = (*SAFETY_TOPICS, topics.JOINT_STATES, topics.HEART_POI_TRUTH)
+#: How far past the envelope the recorded tip may go [mm] before the run counts as diverged (the
+#: fault campaign's margin: the bag's view of when a sample arrived is not robot_sim's own).
+DIVERGED_MARGIN_MM = 1.0
 
 
 @dataclass
@@ -99,28 +110,75 @@ def read_safety_outcome(bag: str | Path) -> SafetyOutcome:
     return safety_outcome(read_run_bag(bag, only=SAFETY_TOPICS))
 
 
-def apply_safety_outcome(result, robot_sim_stats: dict) -> bool:
+def envelope_breach(
+    record: RunRecord, model: EnvelopeModel, margin_mm: float = DIVERGED_MARGIN_MM
+) -> tuple[float, float] | None:
+    """(the tip's largest excess over the envelope [mm], its time [s of the run]) when the recorded
+    tip went farther than ``margin_mm`` past the envelope ``model`` allows, else None."""
+    terms = envelope_terms(record, 0.0, model)
+    if terms is None:
+        return None
+    t, _, beyond = terms
+    worst = int(np.argmax(beyond))
+    excess_mm = float(beyond[worst] - model.envelope_m) * 1e3
+    if not excess_mm > margin_mm:
+        return None
+    start = record.tip_t[0] if record.tip_t.size else 0.0
+    return excess_mm, float(t[worst] - start)
+
+
+def divergence(record: RunRecord, model: EnvelopeModel, supervised: bool) -> str:
+    """How the recorded tip left the envelope ``model`` allows (``envelope_breach``), for the run's
+    message; '' when it did not. ``supervised`` False: robot_sim's supervisor was disabled."""
+    breach = envelope_breach(record, model)
+    if breach is None:
+        return ''
+    excess_mm, t = breach
+    who = 'is disabled (robot_sim safety.enabled: false)' if not supervised else 'did not act'
+    return (
+        f'the tip went {excess_mm:.2f} mm past the safety envelope at {t:.3f} s '
+        f'(envelope {model.envelope_m * 1e3:g} mm around the latest POI sample, grown by its age; '
+        f'{DIVERGED_MARGIN_MM:g} mm allowed), and the safety supervisor {who}'
+    )
+
+
+def apply_safety_outcome(
+    result, robot_sim_stats: dict, envelope: EnvelopeModel | None = None, supervised: bool = True
+) -> bool:
     """Fill a ``run_result.RunResult``'s safety fields from robot_sim's stats (``robot_sim_stats``) and
-    the bag's /diagnostics and tip/POI (``read_safety_outcome``); append the summary to its
-    message. True when the supervisor acted (the runner then exits ``EXIT_SAFETY``)."""
+    the bag's /diagnostics and tip/POI (``safety_outcome``); append the summary to its message. True
+    when the supervisor acted or the tip left the ``envelope`` (robot_sim's ``safety.*``;
+    ``supervised`` False: its supervisor was disabled) by more than ``DIVERGED_MARGIN_MM``, so the
+    run diverged (the runner then exits ``EXIT_SAFETY``)."""
     counters = robot_sim_stats.get('counters', {})
     result.safety_causes = {
         k.removeprefix('safety_cause_'): int(v)
         for k, v in counters.items()
         if k.startswith('safety_cause_') and v
     }
-    outcome = read_safety_outcome(result.bag)
+    record = read_run_bag(result.bag, only=JUDGED_TOPICS)
+    outcome = safety_outcome(record)
     result.safety_events = max(int(counters.get('safety_events', 0)), outcome.events)
     result.max_tip_poi_distance_mm = outcome.max_distance_mm
     outcome.events = result.safety_events
     result.message += f'; {outcome.summary()}'
-    return bool(result.safety_events)
+    if result.safety_events:
+        return True
+    result.divergence = divergence(record, envelope if envelope is not None else EnvelopeModel(), supervised)
+    if not result.divergence:
+        return False
+    result.message += f'; DIVERGED: {result.divergence}'
+    return True
 
 
 __all__ = [
+    'DIVERGED_MARGIN_MM',
+    'JUDGED_TOPICS',
     'SAFETY_TOPICS',
     'SafetyOutcome',
     'apply_safety_outcome',
+    'divergence',
+    'envelope_breach',
     'read_safety_outcome',
     'safety_outcome',
     'tip_poi_distance',

@@ -14,9 +14,11 @@ with ``core.metrics`` through ``scoring.score_arrays`` -- the scoring of ``cardi
 * estimator error, RMS of estimate minus true instantaneous w_r and w_c [rad/s] where the bag
   has ``/heart/frequencies_truth`` ("no truth" otherwise); "k absent": k estimates reported no
   breathing (w_r = 0), scored against the truth like any other;
-* diverged: any tracking figure non-finite, or RMS after the transient above
-  ``DIVERGED_RMS_MM`` (10 mm: more than the whole peak-to-peak motion of any suite heart, 7.5-15
-  mm; a controller that tracks at all errs below 1 mm there).
+* diverged: any tracking figure non-finite, RMS after the transient above ``DIVERGED_RMS_MM``
+  (10 mm: more than the whole peak-to-peak motion of any suite heart, 7.5-15 mm; a controller
+  that tracks at all errs below 1 mm there), or the tip more than ``DIVERGED_MARGIN_MM`` past
+  robot_sim's safety envelope (``safety_outcome.divergence``, as the runner judges a graph run:
+  the run may have its supervisor disabled; the ``divergence`` column says when and how far).
 
 Output (``--out``, default runs/suite-<UTC timestamp>): ``table.txt`` (the terminal table),
 ``table.md`` (ready to paste), ``results.csv`` (one row per case, every figure), and, with
@@ -47,6 +49,7 @@ import yaml
 
 from .core.metrics import MetricsParams
 from .experiment import CONTROLLERS, Experiment, ExperimentError, load_preset, preset_path, resolve_path
+from .safety_outcome import DIVERGED_MARGIN_MM
 from .scoring import Scores, format_number, render_table, score_arrays, score_run
 
 #: RMS tracking error after the transient above which a case counts as diverged [mm].
@@ -180,12 +183,18 @@ class CaseResult:
     has_frequency_truth: bool
     #: robot_sim's safety supervisor events (it acted: the run is not green, exit 6).
     safety_events: int = 0
+    #: how the tip left the safety envelope ('' if it did not; ``safety_outcome.divergence``)
+    divergence: str = ''
 
     @property
     def diverged(self) -> bool:
         tr = self.scores.tracking
         figures = (tr.rms_mm, tr.peak_mm, tr.rms_after_mm, tr.peak_after_mm)
-        return not all(math.isfinite(v) for v in figures) or tr.rms_after_mm > DIVERGED_RMS_MM
+        return (
+            not all(math.isfinite(v) for v in figures)
+            or tr.rms_after_mm > DIVERGED_RMS_MM
+            or bool(self.divergence)
+        )
 
 
 def _rate(stamps_s: np.ndarray) -> float:
@@ -226,6 +235,7 @@ def run_case_offline(
         wall,
         freq is not None,
         int(res.counters.get('safety_events', 0)),
+        run.divergence,
     )
 
 
@@ -250,6 +260,7 @@ def run_case_graph(suite: Suite, case: SuiteCase, out: Path, duration: float | N
             run.wall_time_s,
             rec.freq_truth_t.size > 0,
             run.safety_events,
+            run.divergence,
         ),
         run,
     )
@@ -311,7 +322,8 @@ CSV_FIELDS = [
     'scenario', 'bag', 'sample_rate_hz', 'controller', 'run', 'scored_against', 'duration_s', 'rms_mm',
     'peak_mm', 'rms_after_mm', 'peak_after_mm', 'dynamic_torque_rms_nm', 'peak_tau_j1_nm', 'peak_tau_j2_nm',
     'peak_tau_j3_nm', 'w_r_rms_rad_s', 'w_c_rms_rad_s', 'estimates_w_r_scored', 'estimates_w_c_scored',
-    'estimates_absent_w_r', 'estimates_unavailable', 'safety_events', 'diverged', 'wall_s', 'parameters',
+    'estimates_absent_w_r', 'estimates_unavailable', 'safety_events', 'diverged', 'divergence', 'wall_s',
+    'parameters',
 ]  # fmt: skip
 
 
@@ -342,6 +354,7 @@ def csv_row(r: CaseResult) -> dict[str, Any]:
         'estimates_unavailable': est.unavailable,
         'safety_events': r.safety_events,
         'diverged': r.diverged,
+        'divergence': r.divergence,
         'wall_s': r.wall_s,
         'parameters': json.dumps(r.case.parameters, sort_keys=True),
     }
@@ -401,8 +414,8 @@ def run_suite(
         f't = {suite.base.transient_s:g} s against the truth (synthetic bags) or the measured POI '
         f'(recordings: no noise-free truth); tau_dyn = RMS of tau - N(theta); estimator error vs the '
         f"true instantaneous frequency; safety events = robot_sim's safety supervisor had to act "
-        f'(the tip was brought to rest in its envelope); diverged = non-finite or RMS after > '
-        f'{DIVERGED_RMS_MM:g} mm.'
+        f'(the tip was brought to rest in its envelope); diverged = non-finite, RMS after > '
+        f'{DIVERGED_RMS_MM:g} mm, or the tip {DIVERGED_MARGIN_MM:g} mm past the safety envelope.'
     )
     write_sweep_outputs(records, out, header, figures=False)
     print(header)
@@ -415,11 +428,8 @@ def run_suite(
         print(f'cardiac suite: {r["scenario"]} / {r["controller"]}: {r["status"]}', file=sys.stderr)
     diverged = [r for r in records if str(r['diverged']) == 'True']
     for r in diverged:
-        print(
-            f'cardiac suite: {r["controller"]} diverged on {r["scenario"]} '
-            f'({float(r["rms_after_mm"]):.3g} mm RMS after the transient)',
-            file=sys.stderr,
-        )
+        why = r.get('divergence') or f'{float(r["rms_after_mm"]):.3g} mm RMS after the transient'
+        print(f'cardiac suite: {r["controller"]} diverged on {r["scenario"]} ({why})', file=sys.stderr)
     supervised = [r for r in records if r['status'] == 'ok' and int(r['safety_events']) and r not in diverged]
     for r in supervised:
         print(

@@ -58,6 +58,7 @@ import sys
 import time
 from typing import Any
 
+from .safety_outcome import DIVERGED_MARGIN_MM
 from .suite import DIVERGED_RMS_MM, EXIT_DIVERGED, EXIT_GRAPH_FAILED, Suite
 from .sweep_cache import Cache, case_inputs, case_key, code_version, default_cache_dir
 from .sweep_dask import evaluate_case, run_cases, start_client
@@ -111,7 +112,8 @@ def run_sweep(
         f'{graph_runs} ROS graph; {hits} from the cache), {wall:.0f} s wall. Tracking error after '
         f't = {suite.base.transient_s:g} s against the truth (synthetic bags) or the measured POI '
         f"(recordings); tau_dyn = RMS of tau - N(theta); safety events = robot_sim's supervisor "
-        f'acted; diverged = non-finite or RMS after > {DIVERGED_RMS_MM:g} mm; swept = the grid '
+        f'acted; diverged = non-finite, RMS after > {DIVERGED_RMS_MM:g} mm or the tip '
+        f'{DIVERGED_MARGIN_MM:g} mm past the safety envelope; swept = the grid '
         f'values; status = ok or why the case failed.'
     )
     write_sweep_outputs(records, out, header, figures)

@@ -107,3 +107,24 @@ def test_at_25hz_a_fresh_sample_allows_the_hearts_unseen_motion_over_the_interva
     assert beyond == pytest.approx(4.5, abs=1e-6) and beyond > BOUND_MM
     _, beyond = envelope_distances_mm(_record(x), settle_s=1.0)
     assert beyond == pytest.approx(5.0, abs=1e-3)
+
+
+def test_a_tip_1_mm_past_the_envelope_is_a_divergence_whatever_the_supervisor_said():
+    """``safety_outcome.divergence``: a run whose tip goes more than DIVERGED_MARGIN_MM (1 mm) past
+    the envelope (after the acquisition: 3 mm, less at most 0.58 mm of sample age here) diverged;
+    the message names how far, when, and the supervisor."""
+    from heart_tracking_bringup.safety_outcome import DIVERGED_MARGIN_MM, divergence, envelope_breach
+
+    inside = np.where((TIP_T >= 1.2) & (TIP_T < 1.3), 0.0035, 0.0)  # 0.5 mm past at most
+    assert envelope_breach(_record(inside), MODEL) is None and divergence(_record(inside), MODEL, True) == ''
+    out = np.where((TIP_T >= 1.2) & (TIP_T < 1.3), 0.0052, 0.0)  # 1.62-2.2 mm past
+    excess_mm, t = envelope_breach(_record(out), MODEL)
+    assert DIVERGED_MARGIN_MM < excess_mm <= 2.2 + 1e-9 and excess_mm >= 2.2 - 0.58
+    assert 1.2 <= t < 1.3
+    text = divergence(_record(out), MODEL, supervised=False)
+    assert text.startswith(f'the tip went {excess_mm:.2f} mm past the safety envelope at {t:.3f} s')
+    assert text.endswith('the safety supervisor is disabled (robot_sim safety.enabled: false)')
+    assert divergence(_record(out), MODEL, supervised=True).endswith('the safety supervisor did not act')
+    # during the acquisition the acquisition envelope applies (6 mm): 5.2 mm at 0.5 s is inside it
+    early = np.where((TIP_T >= 0.5) & (TIP_T < 0.6), 0.0052, 0.0)
+    assert envelope_breach(_record(early), MODEL) is None

@@ -137,33 +137,44 @@ def test_suite_file_lists_every_bundled_bag_for_every_controller():
     assert len(suite.cases) == 3 * len(bags)
 
 
-def test_a_diverged_case_exits_6(tmp_path):
-    # A computed-torque PD with a feedback far too fast for its sample period at 100 Hz control
-    # goes unstable; the suite must say so and exit 6.
+def _one_case(tmp_path, *args):
     out = tmp_path / 'out'
-    code = cardiac.main(
-        [
-            'suite',
-            '--bags',
-            'short_heart',
-            '--controllers',
-            'computed_torque_pd',
-            '--duration',
-            '2.5',
-            '--rate',
-            '100',
-            '--set',
-            'computed_torque_pd.feedback_natural_frequency=1500.0',
-            '--out',
-            str(out),
-        ]
-    )
+    code = cardiac.main(['suite', *args, '--out', str(out)])
     with (out / 'results.csv').open() as stream:
         (row,) = list(csv.DictReader(stream))
+    return code, row
+
+
+def test_a_case_that_needed_the_supervisor_exits_6(tmp_path):
+    # A computed-torque PD with a feedback far too fast for its sample period at 100 Hz control
+    # goes unstable; robot_sim's supervisor (in the loop, as in the graph) brings it to rest:
+    # counted, exit 6, and not marked diverged (measured 0.99 mm RMS after, one event).
+    code, row = _one_case(
+        tmp_path, '--bags', 'short_heart', '--controllers', 'computed_torque_pd', '--duration', '2.5',
+        '--rate', '100', '--set', 'computed_torque_pd.feedback_natural_frequency=1500.0',
+    )  # fmt: skip
     assert code == EXIT_DIVERGED
-    # robot_sim's supervisor (in the loop, as in the graph) brings the unstable PD to rest: counted;
-    # had it not, the case would be marked diverged.
-    rms = float(row['rms_after_mm'])
-    assert int(row['safety_events']) >= 1 or row['diverged'] == 'True'
-    assert row['diverged'] == 'False' or not math.isfinite(rms) or rms > DIVERGED_RMS_MM
+    assert int(row['safety_events']) == 1 and row['diverged'] == 'False' and row['divergence'] == ''
+    assert float(row['rms_after_mm']) < 2.0
+
+
+def test_an_unsupervised_case_whose_tip_leaves_the_envelope_is_diverged_and_exits_6(tmp_path):
+    # The regulator as the paper designs it on a wrong frequency hint (test/test_system_safety.py)
+    # with robot_sim's supervisor disabled: nothing stops it, its RMS after 2 s (2.8 mm) is far
+    # below DIVERGED_RMS_MM, and the tip goes 15.6 mm past the envelope at 1.04 s (measured): the
+    # case is diverged, says so, and the suite exits 6.
+    code, row = _one_case(
+        tmp_path, '--bags', 'video_rate_25hz', '--controllers', 'output_regulator', '--duration', '2.5',
+        '--set', 'output_regulator.default.observer_design=modal',
+        '--set', 'output_regulator.default.engagement=initial',
+        '--set', 'output_regulator.default.observer_decay_rate=2.0',
+        '--set', 'robot_sim.safety.enabled=false',
+    )  # fmt: skip
     assert code == EXIT_DIVERGED
+    assert row['safety_events'] == '0' and row['diverged'] == 'True'
+    assert float(row['rms_after_mm']) < DIVERGED_RMS_MM  # diverged by the envelope, not the RMS
+    assert (
+        row['divergence'].startswith('the tip went 15.')
+        and 'past the safety envelope at 1.0' in row['divergence']
+    )
+    assert row['divergence'].endswith('the safety supervisor is disabled (robot_sim safety.enabled: false)')
