@@ -399,6 +399,41 @@ def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise()
     assert rms[(150.0, 16.0)] <= rms[(150.0, 0.0)]
 
 
+def test_the_follower_brakes_to_rest_in_a_gap_in_the_samples():
+    """A heart moving at 0.1 m/s sampled at 257 Hz, then no sample for 80 ms (a sensor gap): the
+    follower holds the last sample's acceleration for at most 1.5 intervals (GAP_INTERVALS), then
+    brakes each axis at its acceleration limit (16 m/s^2) to rest, position and velocity continuous;
+    it ends within |u| 1.5 T + u^2 / (2 a) of where the hold began (1.0 mm here). Holding the
+    acceleration for the observer's 20 ms hold and coasting on took the regulator's reference from
+    93 to 350 mm/s and 23 mm away in such a gap (measured on bags/short_heart, 2026-12-24)."""
+    from regulator_pkg.core.engagement import GAP_INTERVALS, HoldFollower
+
+    interval_ns = round(1e9 / 257.0)
+    follower = HoldFollower(200.0, ROBOT, slope_rate=150.0, max_acceleration=16.0)
+    velocity = np.array([0.1, -0.05, 0.03])  # [m/s]
+    k = 0
+    for k in range(60):
+        follower.feed(
+            k * interval_ns, np.array([0.0, 0.0, 0.2]) + velocity * k * interval_ns * 1e-9, 20_000_000
+        )
+    last_ns = k * interval_ns
+    times = last_ns + np.arange(0, 80_000_001, 100_000)
+    motion = [follower._motion(int(t)) for t in times]
+    pos = np.array([m[0] for m in motion])
+    vel = np.array([m[1] for m in motion])
+    acc = np.array([m[2] for m in motion])
+    held = GAP_INTERVALS * interval_ns * 1e-9
+    u = np.max(np.abs(vel), axis=0)  # per axis: the fastest it went (at the end of the hold)
+    bound = u * held + u * u / (2 * 16.0) + 1e-9
+    assert np.all(np.abs(pos[-1] - pos[0]) <= bound), (pos[-1] - pos[0], bound)
+    assert np.linalg.norm(pos[-1] - pos[0]) < 1.2e-3  # measured 0.99 mm (coasting on: 9 mm)
+    assert np.all(vel[-1] == 0.0) and np.all(acc[-1] == 0.0)  # at rest well before 80 ms
+    assert np.max(np.abs(acc[times > last_ns + held * 1e9 + 1])) <= 16.0
+    # continuous: no step in position or velocity between 0.1 ms samples of the gap
+    assert np.max(np.abs(np.diff(vel, axis=0))) <= 16.0 * 1e-4 + 1e-12
+    assert np.max(np.linalg.norm(np.diff(pos, axis=0), axis=1)) <= 0.2 * 1e-4
+
+
 def _error_map(k_p, k_v, interval):
     """Sample-to-sample map of the follower's error (w - y, (w' - slope) T) on a ramp y when the
     acceleration k_p (y - w) + k_v (slope - w') is held over the interval T."""

@@ -78,6 +78,10 @@ def follower_gains(rate: float, interval: float) -> tuple[float, float]:
     return one_minus * one_minus / (interval * interval), one_minus * (3.0 + pole) / (2.0 * interval)
 
 
+#: The POI follower holds a sample's acceleration at most this many sensor intervals, then brakes.
+GAP_INTERVALS = 1.5
+
+
 class HoldFollower:
     """The POI followed through a critically damped second-order low-pass of natural frequency
     ``rate`` [1/s] (Cartesian), sampled: the acceleration a = k_p (y_s - w) + k_v (slope - w') of
@@ -113,6 +117,8 @@ class HoldFollower:
         self._y: FloatTriple = (0.0, 0.0, 0.0)
         self._anchor_ns: int | None = None
         self._hold_ns = 0
+        #: the sensor interval the held acceleration was designed for [s] (``follower_gains``)
+        self._design_interval = math.inf
         #: extrapolating blend: (D0, D1, tau) of w + v h + sigma(h / tau) (D0 + D1 h), or None
         self._blend: tuple[FloatTriple, FloatTriple, float] | None = None
         #: samples that started an extrapolating blend
@@ -158,6 +164,7 @@ class HoldFollower:
         """The acceleration held from the sample: a = k_p (y - w) + k_v (slope - w')
         (``follower_gains``), element by element as on arrays, clipped at the limit."""
         k_p, k_v = follower_gains(self.rate, interval)
+        self._design_interval = interval
         (y1, y2, y3), (s1, s2, s3) = y, slope
         (w1, w2, w3), (v1, v2, v3) = self._w, self._v
         a1 = k_p * (y1 - w1) + k_v * (s1 - v1)
@@ -210,17 +217,35 @@ class HoldFollower:
         dt = ns_to_seconds(max(t_ns - self._anchor_ns, 0))
         if self._blend is not None:
             return self._blend_motion(dt)
-        held = min(dt, ns_to_seconds(self._hold_ns))
+        # The acceleration is designed to be held one sensor interval (``follower_gains``): it is
+        # held at most GAP_INTERVALS of them (the next sample comes up to a control period late)
+        # and the observer's hold; past that (a gap in the data) the follower brakes to rest, at
+        # most at its acceleration limit per axis (or within 1 / rate without one). Held on for the
+        # observer's 20 ms hold, the acceleration took the follower from 93 to 350 mm/s and 23 mm
+        # off the last sample in a 77 ms gap at 257 Hz, coasting on at 350 mm/s (measured,
+        # 2026-12-24).
+        held = min(dt, ns_to_seconds(self._hold_ns), GAP_INTERVALS * self._design_interval)
         (w1, w2, w3), (v1, v2, v3), acc = self._w, self._v, self._acc
         a1, a2, a3 = acc
-        u1, u2, u3 = v1 + a1 * held, v2 + a2 * held, v3 + a3 * held
-        coast = dt - held
-        position = (
-            w1 + v1 * held + 0.5 * a1 * held * held + u1 * coast,
-            w2 + v2 * held + 0.5 * a2 * held * held + u2 * coast,
-            w3 + v3 * held + 0.5 * a3 * held * held + u3 * coast,
+        u = (v1 + a1 * held, v2 + a2 * held, v3 + a3 * held)
+        start = (
+            w1 + v1 * held + 0.5 * a1 * held * held,
+            w2 + v2 * held + 0.5 * a2 * held * held,
+            w3 + v3 * held + 0.5 * a3 * held * held,
         )
-        return position, (u1, u2, u3), (acc if dt < held or dt == 0.0 else (0.0, 0.0, 0.0))
+        coast = dt - held
+        if coast <= 0.0:  # within the hold (the acceleration fed forward only at the sample itself)
+            return start, u, (acc if dt < held or dt == 0.0 else (0.0, 0.0, 0.0))
+        position, velocity, acceleration = [], [], []
+        for x0, u_i in zip(start, u, strict=True):
+            brake = self.max_acceleration if self.max_acceleration > 0.0 else abs(u_i) * self.rate
+            stop = abs(u_i) / brake if brake > 0.0 else 0.0
+            s = min(coast, stop)
+            a_i = -math.copysign(brake, u_i) if coast < stop else 0.0
+            position.append(x0 + u_i * s - 0.5 * math.copysign(brake, u_i) * s * s)
+            velocity.append(u_i - math.copysign(brake, u_i) * s if coast < stop else 0.0)
+            acceleration.append(a_i)
+        return tuple(position), tuple(velocity), tuple(acceleration)  # type: ignore[return-value]
 
     def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion]:
         """((theta, dtheta, ddtheta), (y, dy/dt, d2y/dt2)) of the followed point at t_ns; raises
