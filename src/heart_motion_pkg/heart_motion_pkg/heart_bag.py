@@ -68,6 +68,8 @@ class HeartRecording:
     metadata: dict[str, str] = field(default_factory=dict)
     frame_id: str = BASE_FRAME
     dropped_non_finite: int = 0
+    #: the stamps of those samples [ns] (where the gaps are)
+    dropped_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
         self.stamps_ns = np.asarray(self.stamps_ns, dtype=np.int64).reshape(-1)
@@ -256,4 +258,5 @@ def read_heart_bag(path, topic: str = POI_TOPIC) -> HeartRecording:
         metadata=metadata,
         frame_id=frame_id or BASE_FRAME,
         dropped_non_finite=dropped,
+        dropped_stamps_ns=stamps[~finite],
     )

@@ -224,6 +224,7 @@ def test_non_finite_samples_are_dropped_and_counted(tmp_path):
     assert rec.dropped_non_finite == 2 and len(rec) == 8
     np.testing.assert_array_equal(rec.stamps_ns, np.delete(stamps, [2, 7]))
     np.testing.assert_array_equal(rec.positions, np.delete(values, [2, 7], axis=0))
+    np.testing.assert_array_equal(rec.dropped_stamps_ns, stamps[[2, 7]])  # where the gaps are
     all_nan = raw_bag(tmp_path / 'all_nan', {'/heart/poi': POINT}, stamps[:2], np.full((2, 3), math.nan))
     with pytest.raises(HeartBagError, match='no finite sample'):
         read_heart_bag(all_nan)

@@ -82,17 +82,22 @@ class BagPlayer(Node):
         path = Path(resolve_bag_path(params.bag_path)) if params.bag_path else None
         if path is None or not (path / 'metadata.yaml').is_file():
             raise ValueError(f"parameter 'bag_path': {params.bag_path!r}: no such bag directory")
-        with Reader(path) as reader:
-            known = {c.topic for c in reader.connections}
-            only = {t.strip() for t in params.topics.split(',') if t.strip()}
-            unknown = sorted(only - known)
-            if unknown:
-                raise ValueError(f"parameter 'topics': {unknown} are not in {path} (topics: {sorted(known)})")
-            conns = {c.id: c for c in reader.connections if not only or c.topic in only}
-            wanted = list(conns.values())
-            self._messages = [
-                (log_ns, conn.id, bytes(raw)) for conn, log_ns, raw in reader.messages(connections=wanted)
-            ]
+        only = {t.strip() for t in params.topics.split(',') if t.strip()}
+        try:
+            with Reader(path) as reader:
+                known = {c.topic for c in reader.connections}
+                conns = {c.id: c for c in reader.connections if not only or c.topic in only}
+                wanted = list(conns.values())
+                self._messages = [
+                    (log_ns, conn.id, bytes(raw)) for conn, log_ns, raw in reader.messages(connections=wanted)
+                ]
+        except Exception as exc:  # rosbags raises several types for damaged bags (truncated, garbled)
+            raise ValueError(
+                f"parameter 'bag_path': {path}: cannot read the bag ({type(exc).__name__}: {exc})"
+            ) from None
+        unknown = sorted(only - known)
+        if unknown:
+            raise ValueError(f"parameter 'topics': {unknown} are not in {path} (topics: {sorted(known)})")
         self._bag_pubs = {
             cid: self.create_publisher(
                 message_class(c.msgtype), c.topic, topics.TOPIC_QOS.get(c.topic, topics.STREAM_QOS)

@@ -311,6 +311,17 @@ def _add_tool_commands(sub) -> None:
     p.set_defaults(func=cmd_import)
 
 
+def _bad_bag(exc: ValueError) -> bool:
+    """A bag that cannot be read or is not what the command needs (its message names the bag and
+    what is wrong): bad input, exit 2."""
+    from heart_motion_pkg.heart_bag import HeartBagError
+
+    from .bag_tools import BagError
+    from .run_bag import RunBagError
+
+    return isinstance(exc, (HeartBagError, BagError, RunBagError))
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == 'import':  # everything after 'import' belongs to heart_bag_tool, --help too
@@ -320,6 +331,11 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except ExperimentError as exc:
+        print(f'cardiac {args.command}: error: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as exc:
+        if not _bad_bag(exc):
+            raise
         print(f'cardiac {args.command}: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -155,9 +155,19 @@ def cmd_faults(args) -> int:
 
     settings = CampaignSettings()
     if args.bag:
-        settings = replace(settings, bag=Path(args.bag))
+        from heart_motion_pkg.heart_bag import read_heart_bag
+
+        from .experiment import resolve_path
+
+        settings = replace(settings, bag=resolve_path(args.bag, 'bag'))
+        read_heart_bag(settings.bag)  # a missing or bad heart bag: exit 2 before any run starts
     if args.duration is not None:
         settings = replace(settings, duration_s=float(args.duration))
+    if not settings.duration_s > settings.fault_s:
+        raise ExperimentError(
+            f'--duration {settings.duration_s:g} s: the faults strike at {settings.fault_s:g} s of the '
+            'run, so it must be longer'
+        )
     try:
         pairs = selected(args.fault, args.controller, settings)
     except ValueError as exc:

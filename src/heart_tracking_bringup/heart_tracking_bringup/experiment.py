@@ -260,6 +260,27 @@ def scenario_data_duration(path: str | Path) -> float:
 
 def heart_bag_duration(bag: Path) -> float:
     """Duration of a heart bag [s] (last minus first /heart/poi stamp); raises ExperimentError."""
+    return float(heart_bag_recording(bag).duration_s)
+
+
+def dropped_samples_note(bag: Path, recording) -> str:
+    """What a run should say about ``recording``'s non-finite samples ('' without any): heart_source
+    drops them, so they are gaps in /heart/poi."""
+    dropped = recording.dropped_stamps_ns
+    if not recording.dropped_non_finite:
+        return ''
+    first_ns = int(recording.stamps_ns[0]) if len(recording.stamps_ns) else 0
+    span = (dropped - min(first_ns, int(dropped[0]))) * 1e-9
+    return (
+        f'heart bag {bag.name}: {recording.dropped_non_finite} sample(s) with NaN/inf are not published '
+        f'(heart_source drops them), stamped {span[0]:.3f}-{span[-1]:.3f} s into the bag; a gap longer '
+        "than robot_sim's safety.heart_timeout stops the robot (heart_data_stopped)"
+    )
+
+
+def heart_bag_recording(bag: Path):
+    """The heart bag ``bag`` read (``heart_bag.read_heart_bag``) after its topic and type checks;
+    raises ExperimentError."""
     from rosbags.rosbag2 import Reader
 
     if not bag.exists():
@@ -282,7 +303,6 @@ def heart_bag_duration(bag: Path) -> float:
             f'heart bag {bag}: /heart/poi has type {types["/heart/poi"]}, expected {POI_TYPE}'
         )
     try:
-        recording = read_heart_bag(bag)
+        return read_heart_bag(bag)
     except (HeartBagError, ValueError) as exc:
         raise ExperimentError(f'heart bag {bag}: {exc}') from None
-    return float(recording.duration_s)

@@ -56,7 +56,8 @@ from .experiment import (
     NODE_PACKAGES,
     Experiment,
     ExperimentError,
-    heart_bag_duration,
+    dropped_samples_note,
+    heart_bag_recording,
     scenario_data_duration,
 )
 from .fault_analysis import EnvelopeModel
@@ -181,10 +182,14 @@ class GraphRunner:
     def run(self) -> RunResult:
         exp = self.experiment
         result = RunResult(EXIT_OK, '', self.out_dir, exp.controller)
+        note = ''
         try:
-            bag_duration = heart_bag_duration(exp.bag)
+            recording = heart_bag_recording(exp.bag)
+            bag_duration = float(recording.duration_s)
             duration = exp.duration if exp.duration > 0.0 else bag_duration
             scenario = exp.parameters.get('heart_source', {}).get('scenario_path')
+            if not scenario:
+                note = dropped_samples_note(exp.bag, recording)
             if scenario:
                 data_s, source, whole = (
                     scenario_data_duration(scenario),
@@ -205,6 +210,8 @@ class GraphRunner:
         except ExperimentError as exc:
             result.exit_code, result.message = EXIT_BAD_INPUT, str(exc)
             return result
+        if note:
+            self._say(f'  {note}')
         result.sim_duration_s = duration
         # A domain_id given to the runner is the caller's (leased by it); a user's ROS_DOMAIN_ID
         # is leased like a free one, so two runs never share a domain.
@@ -258,6 +265,8 @@ class GraphRunner:
                     signal.signal(sig, handler)
             if lease is not None:
                 lease.release()
+            if note:
+                result.message += f'; {note}'
             write_run_json(self.out_dir / 'run.json', exp, result)
         return result
 

@@ -20,7 +20,7 @@ from .core.metrics import (
     scoring_reference,
     tracking_score,
 )
-from .run_bag import RunRecord, read_run_bag
+from .run_bag import RunBagError, RunRecord, read_run_bag
 from .safety_outcome import SafetyOutcome, safety_outcome
 
 
@@ -96,6 +96,12 @@ def score_run(
     """Read ``bag`` and score it (against /heart/poi_truth, or /heart/poi when the bag has no truth:
     ``RunScore.scored_against`` says which)."""
     record = read_run_bag(bag)
+    if record.joint_t.size < 2:
+        topics_found = ', '.join(sorted(record.counts)) or 'none of the graph topics'
+        raise RunBagError(
+            f'{bag}: not a run bag: {record.joint_t.size} /joint_states message(s) (it holds '
+            f'{topics_found}; a heart bag is replayed with cardiac run --bag, not scored)'
+        )
     scores = score_arrays(
         (record.joint_t, record.theta, record.dtheta),
         record.step_torques(),

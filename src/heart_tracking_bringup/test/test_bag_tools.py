@@ -71,3 +71,32 @@ def test_bad_bag_is_a_clear_bad_input_error(tmp_path, capsys, make_bag):
     assert cardiac.main(['bag', 'info', str(bag)]) == 2
     err = capsys.readouterr().err
     assert err.startswith('cardiac bag info: error: ') and text in err and 'Traceback' not in err
+
+
+@pytest.mark.parametrize(
+    ('make_bag', 'text'),
+    [
+        (_missing, 'no run bag (expected a bag directory'),
+        (_truncated, 'cannot read bag (ReaderError'),
+        (lambda tmp_path: (SHORT, ''), 'not a run bag: 0 /joint_states message(s) (it holds /heart/'),
+    ],
+    ids=['missing', 'truncated', 'heart_bag'],
+)
+def test_report_of_a_bad_or_wrong_bag_is_a_clear_bad_input_error(tmp_path, capsys, make_bag, text):
+    bag, _ = make_bag(tmp_path)
+    assert cardiac.main(['report', str(bag), '--out', str(tmp_path / 'report')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'cardiac report: error: {bag}') and text in err and 'Traceback' not in err
+
+
+def test_faults_refuse_a_bad_bag_or_a_run_that_ends_before_the_faults_without_running(tmp_path, capsys):
+    out = tmp_path / 'out'
+    assert (
+        cardiac.main(['faults', '--fault', 'dropout', '--bag', str(tmp_path / 'nothing'), '--out', str(out)])
+        == 2
+    )
+    assert f'cardiac faults: error: {tmp_path / "nothing"}: no such bag directory' in capsys.readouterr().err
+    assert cardiac.main(['faults', '--fault', 'dropout', '--duration', '1', '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert 'cardiac faults: error: --duration 1 s: the faults strike at 1.5 s of the run' in err
+    assert not out.exists()  # nothing started

@@ -20,6 +20,20 @@ def test_bag_info_lists_topics_and_counts():
 
 
 @pytest.mark.ros
+def test_bag_play_of_a_damaged_bag_exits_2_naming_it(ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'metadata.yaml').write_bytes((SHORT / 'metadata.yaml').read_bytes())
+    (bag / 'short_heart.mcap').write_bytes((SHORT / 'short_heart.mcap').read_bytes()[:5000])
+    play = subprocess.run(
+        [*CARDIAC, 'bag', 'play', str(bag)], env=ros_env, capture_output=True, text=True, timeout=60
+    )
+    assert play.returncode == 2, play.stderr
+    assert f"parameter 'bag_path': {bag}: cannot read the bag (ReaderError" in play.stderr
+    assert 'Traceback' not in play.stderr
+
+
+@pytest.mark.ros
 def test_bag_play_feeds_topic_echo(ros_env):
     echo = subprocess.Popen(
         [*CARDIAC, 'topic', 'echo', '/heart/poi', '--count', '3'],

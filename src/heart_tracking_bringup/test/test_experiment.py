@@ -100,3 +100,37 @@ def test_cardiac_help_lists_every_subcommand(capsys):
     for sub in ('run', 'compare', 'report', 'bag', 'topic', 'import'):
         assert sub in text
     assert 'ROS_DOMAIN_ID' in text and 'Exit codes' in text
+
+
+def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_path):
+    import math
+
+    from heart_motion_pkg.heart_bag import read_heart_bag, write_heart_bag
+    from heart_tracking_bringup.experiment import dropped_samples_note, heart_bag_recording
+
+    short = read_heart_bag(WORKSPACE / 'bags' / 'short_heart')
+    assert dropped_samples_note(WORKSPACE / 'bags' / 'short_heart', short) == ''
+    bag = write_heart_bag(tmp_path / 'gappy', short)
+    # NaN samples 500-699 of the recording (written raw: write_heart_bag refuses non-finite values)
+    from rosbags.rosbag2 import Reader, Writer
+    from rosbags.rosbag2.enums import StoragePlugin
+
+    from heart_motion_pkg.heart_bag import typestore
+
+    ts, out = typestore(), tmp_path / 'nan'
+    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in reader.connections}
+        index = 0
+        for conn, log_ns, raw in reader.messages():
+            if conn.topic == '/heart/poi':
+                if 500 <= index < 700:
+                    msg = ts.deserialize_cdr(raw, conn.msgtype)
+                    msg.point.x = math.nan
+                    raw = ts.serialize_cdr(msg, conn.msgtype)
+                index += 1
+            writer.write(conns[conn.id], log_ns, raw)
+    note = dropped_samples_note(out, heart_bag_recording(out))
+    t0, t1 = (short.stamps_ns[[500, 699]] - short.stamps_ns[0]) * 1e-9
+    assert note.startswith(
+        f'heart bag nan: 200 sample(s) with NaN/inf are not published (heart_source drops them), stamped {t0:.3f}-{t1:.3f} s into the bag'
+    )
