@@ -38,8 +38,24 @@ def _experiment_from_args(args):
     return exp.with_overrides(getattr(args, 'set', None) or [])
 
 
+def _check_set_nodes(args, controllers) -> None:
+    """A ``--set NODE.PARAM=VALUE`` for a node the run does not start would be silently ignored:
+    refused (exit 2), naming the nodes it starts."""
+    from . import graph
+    from .experiment import parse_override
+
+    nodes: list[str] = []
+    for controller in controllers:
+        nodes += [n for n in graph.node_order(controller) if n not in nodes]
+    for text in getattr(args, 'set', None) or []:
+        node = parse_override(text)[0]
+        if node not in nodes:
+            raise ExperimentError(f'--set {text}: {node} is not in this run (it starts {", ".join(nodes)})')
+
+
 def cmd_run(args) -> int:
     exp = _experiment_from_args(args)
+    _check_set_nodes(args, [exp.controller])
     out = Path(args.out) if args.out else Path('runs') / _timestamp() / exp.controller
     print(
         f'cardiac run: {exp.controller} on {exp.bag} ({"lockstep" if exp.lockstep else "wall clock"}, '
@@ -61,6 +77,7 @@ def cmd_compare(args) -> int:
     from .compare import run_compare
 
     exp = _experiment_from_args(args)
+    _check_set_nodes(args, exp.controllers)
     out = Path(args.out) if args.out else Path('runs') / _timestamp()
     return run_compare(exp, out, report=not args.no_report, check=args.check)
 

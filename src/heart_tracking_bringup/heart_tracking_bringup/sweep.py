@@ -58,6 +58,7 @@ import sys
 import time
 from typing import Any
 
+from .experiment import ExperimentError
 from .safety_outcome import DIVERGED_MARGIN_MM
 from .suite import DIVERGED_RMS_MM, EXIT_DIVERGED, EXIT_GRAPH_FAILED, Suite
 from .sweep_cache import Cache, case_inputs, case_key, code_version, default_cache_dir
@@ -85,6 +86,7 @@ def run_sweep(
     """Run, print and write the sweep (module docstring); (exit code, records). Exit 0 when every
     case has its row; with ``strict`` 6 when a case diverged or needed the supervisor, 3 when one
     failed."""
+    _check_overrides(suite, overrides)
     start = time.perf_counter()
     print(f'cardiac sweep: {len(suite.cases)} cases from {suite.path} -> {out}', file=sys.stderr)
     records = run_cases(
@@ -135,6 +137,23 @@ def run_sweep(
     elif strict and (diverged or supervised):
         code = EXIT_DIVERGED
     return code, records
+
+
+def _check_overrides(suite: Suite, overrides: tuple[str, ...]) -> None:
+    """A ``--set`` naming a grid axis would run every grid point at its value while the table
+    shows the grid's: refused (``ExperimentError``, exit 2) before any case runs."""
+    axes: dict[str, list] = {}
+    for case in suite.cases:
+        for name, value in case.swept:
+            axes.setdefault(name, []).append(value)
+    for text in overrides:
+        name = text.split('=', 1)[0].strip()
+        if name in axes:
+            values = list(dict.fromkeys(axes[name]))
+            raise ExperimentError(
+                f"--set {text}: {name} is an axis of the sweep's grid ({values}); the --set would "
+                'run every grid point at its value. Remove it, or the axis'
+            )
 
 
 __all__ = [

@@ -1,5 +1,6 @@
 """Presets, overrides and the runner's parameter files (no ROS processes)."""
 
+import argparse
 from pathlib import Path
 
 import pytest
@@ -96,9 +97,14 @@ def test_launch_files_compile():
 def test_cardiac_help_lists_every_subcommand(capsys):
     from heart_tracking_bringup.cardiac import build_parser
 
-    text = build_parser().format_help()
-    for sub in ('run', 'compare', 'report', 'bag', 'topic', 'import'):
-        assert sub in text
+    parser = build_parser()
+    text = parser.format_help()
+    (commands,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    listed = {c.dest for c in commands._choices_actions}  # the subcommands the help lists, with a line each
+    expected = {'run', 'compare', 'suite', 'sweep', 'faults', 'report', 'params', 'bag', 'topic', 'import'}
+    assert set(commands.choices) == listed == expected
+    for action in commands._choices_actions:
+        assert action.help and f'    {action.dest} ' in text  # each on its own line, with its help
     assert 'ROS_DOMAIN_ID' in text and 'Exit codes' in text
 
 
@@ -134,3 +140,18 @@ def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_
     assert note.startswith(
         f'heart bag nan: 200 sample(s) with NaN/inf are not published (heart_source drops them), stamped {t0:.3f}-{t1:.3f} s into the bag'
     )
+
+
+def test_a_set_for_a_node_the_run_does_not_start_is_refused(tmp_path, capsys):
+    from heart_tracking_bringup import cardiac
+
+    argv = ['run', '--controller', 'computed_torque_pd', '--duration', '1', '--out', str(tmp_path / 'run')]
+    assert cardiac.main([*argv, '--set', 'output_regulator.default.observer_decay_rate=nan']) == 2
+    err = capsys.readouterr().err
+    assert (
+        'error: --set output_regulator.default.observer_decay_rate=nan: output_regulator is not in this run'
+        in err
+    )
+    assert 'computed_torque_pd' in err.split('it starts', 1)[1] and not (tmp_path / 'run').exists()
+    compare = ['compare', '--controllers', 'mpc_controller', '--out', str(tmp_path / 'cmp')]
+    assert cardiac.main([*compare, '--set', 'computed_torque_pd.feedback_natural_frequency=1.0']) == 2

@@ -328,3 +328,14 @@ def test_every_bundled_sweep_asks_only_for_heart_data_it_has(name):
         assert experiment.duration <= heart_s + 1e-6, (
             f'{name}: {case.scenario} / {case.controller}: {experiment.duration} s of a {heart_s} s heart'
         )
+
+
+def test_a_set_that_names_a_grid_axis_is_refused_before_any_case_runs(tmp_path, capsys):
+    # It would run every grid point at the --set value while the table shows the grid's values.
+    path = sweep_file(tmp_path, {REG_AXIS: [100.0, 150.0]}, controllers=['output_regulator'])
+    out = tmp_path / 'out'
+    argv = ['sweep', '--sweep', str(path), '--workers', '1', '--out', str(out)]
+    assert cardiac.main([*argv, '--set', f'{REG_AXIS}=1500.0']) == 2
+    err = capsys.readouterr().err
+    assert f"--set {REG_AXIS}=1500.0: {REG_AXIS} is an axis of the sweep's grid ([100.0, 150.0])" in err
+    assert not (out / 'results.csv').exists()
