@@ -96,7 +96,8 @@ def test_a_played_heart_bag_drives_the_wall_clock_graph(tmp_path):
     print(f'robot_sim started at {joints[0] * 1e-9:.3f} s of the bag')
     # The controller tracked the bag: its error after the transient is well under the heart's own
     # motion (what a robot standing still would score: 4.1 mm RMS over 2-4 s of this bag); measured
-    # 0.47-0.87 mm RMS on this 2-core machine under load (wall clock: not deterministic).
+    # 0.47-0.87 mm RMS on this 2-core machine under load (wall clock: not deterministic), so the bar
+    # is 1.5 mm (it was half the still robot's, 2.05 mm).
     row = score_run(result.bag, exp.transient_s, result.real_time_factor, exp.controller)
     t = (source.stamps_ns - source.stamps_ns[0]) * 1e-9
     window = (t >= exp.transient_s) & (t <= DURATION_S)
@@ -105,4 +106,4 @@ def test_a_played_heart_bag_drives_the_wall_clock_graph(tmp_path):
         f'RMS after {row.tracking.rms_after_mm:.3f} mm (standing still: {still_mm:.2f} mm), exit {result.exit_code}'
     )
     assert 3.5 < still_mm < 4.5
-    assert row.tracking.rms_after_mm < 0.5 * still_mm
+    assert row.tracking.rms_after_mm < 1.5

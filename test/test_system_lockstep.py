@@ -377,8 +377,8 @@ def test_compare_check_exits_5_naming_exactly_the_controllers_over_their_bars(co
     missed = {c for c, s in scores.items() if not s.tracking.rms_after_mm <= ACCURACY_BARS_MM[c]}
     named = set(re.findall(r'cardiac compare: (\w+) missed its bar', compare_run.stderr))
     assert named == missed
-    # Both branches are exercised here: 5.1 s runs (estimates from 3.01 s) miss the regulator's and
-    # the MPC's benchmark bars and meet the PD's (module docstring).
+    # Both branches are exercised here: 5.1 s runs (estimates from 3.01 s) miss the regulator's
+    # benchmark bar and meet the MPC's and the PD's (module docstring).
     assert missed and missed != set(CONTROLLERS), {c: s.tracking.rms_after_mm for c, s in scores.items()}
     assert compare_run.returncode == EXIT_MISSED_BAR
 

@@ -24,7 +24,7 @@ from heart_tracking_bringup.offline import run_offline
 from heart_tracking_bringup.report import write_report
 from heart_tracking_bringup.run_bag import read_run_bag
 from heart_tracking_bringup.scoring import score_run
-from heart_tracking_bringup.suite import EXIT_DIVERGED, load_suite
+from heart_tracking_bringup.suite import load_suite
 from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
 pytestmark = pytest.mark.ros
@@ -68,12 +68,10 @@ def graph_equals_offline(out, case):
 
 def test_mpc_tracks_25_hz_through_the_graph_and_equals_the_offline_loop(graph_suite):
     code, out, rows, _ = graph_suite
-    # 0, or 6 when robot_sim's safety supervisor acted: on the recorded phantom at 25 Hz the latest
-    # measured POI can be 40 ms old while the phantom moves ~3 mm in that time, so the 3 mm
-    # envelope can trip although the MPC tracks (an open item of the supervisor: a sample-age aware
-    # envelope). Nothing may diverge, and the synthetic 25 Hz heart needs no supervisor.
-    assert code in (0, EXIT_DIVERGED)
-    assert rows['video_rate_25hz']['safety_events'] == '0'
+    # Exit 0: no case needed the supervisor (the envelope grows with the latest sample's age, so
+    # the recorded phantom's 40 ms old samples at 25 Hz no longer trip it) and none diverged.
+    assert code == 0
+    assert all(row['safety_events'] == '0' for row in rows.values()), rows
     assert all(row['diverged'] == 'False' for row in rows.values()), rows
     suite = load_suite('suite').select(list(BAGS), ['mpc_controller'])
     for case in suite.cases:
@@ -94,7 +92,7 @@ def test_the_regulator_blends_the_previous_cycle_through_the_graph_as_offline(gr
     internal model's and the previous cycle's from then on (1981 of 5000 steps, counted in the
     offline loop the graph equals), no supervisor event."""
     _, out, _, regulator_rows = graph_suite
-    assert regulator_rows['video_rate_25hz']['safety_events'] == '0'
+    assert all(row['safety_events'] == '0' for row in regulator_rows.values()), regulator_rows
     assert all(row['diverged'] == 'False' for row in regulator_rows.values()), regulator_rows
     for case in load_suite('suite').select(list(BAGS), ['output_regulator']).cases:
         assert regulator_rows[case.scenario]['run'] == 'graph'

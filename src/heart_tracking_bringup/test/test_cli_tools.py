@@ -126,7 +126,10 @@ def test_echo_and_hz_flush_stop_once_and_exit_quietly_on_signals(ros_env):
             assert code == 0 and 'Traceback' not in err, err
         hz = start('topic', 'hz', '/heart/poi')
         procs.append(hz)
-        assert b' Hz over ' in _read_until(hz, b'messages\n')
+        line = _read_until(hz, b'messages\n').decode().strip().splitlines()[-1]
+        # the player paces the bag's 257 Hz samples on the wall clock (measured 257.0-257.2 Hz)
+        rate = float(line.split(': ', 1)[1].split(' Hz over ')[0])
+        assert 230.0 < rate < 285.0, line
         code, err = _stop(hz, signal.SIGTERM)
         assert code == 0 and 'Traceback' not in err and 'RCLError' not in err, err
         code, err = _stop(play, signal.SIGTERM)

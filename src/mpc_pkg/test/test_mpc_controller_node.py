@@ -19,7 +19,8 @@ from tracking_common_pkg.conversions import (
 from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
-    run_core_in_lockstep,
+    assert_errors_equal,
+    core_loop_in_lockstep,
     run_node_in_lockstep,
     scripted_heart,
 )
@@ -37,11 +38,11 @@ def heart_samples():
 ESTIMATE = FrequencyEstimate(1_000_000_000, 2.146, 12.591, 1e-5, 'ok', 'fitted', 'fitted')
 
 
-def offline_commands(n_steps):
+def offline_loop(n_steps):
     """The core alone, fed exactly what the node's synchroniser hands it."""
     stamps, positions = heart_samples()
     controller = RecedingHorizonMpc(PhantomParams(), preset_params('tuned', RATE))
-    return run_core_in_lockstep(controller, stamps, positions, [ESTIMATE], RATE, n_steps)
+    return core_loop_in_lockstep(controller, stamps, positions, [ESTIMATE], RATE, n_steps)
 
 
 @pytest.mark.ros
@@ -64,11 +65,13 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     assert proc.poll() is None, 'mpc_controller exited early\n' + proc.log_tail()
     log = proc.log_tail(200)
     assert 'MPC mode tuned' in log
-    np.testing.assert_array_equal(sent, offline_commands(n_steps))
+    offline = offline_loop(n_steps)
+    np.testing.assert_array_equal(sent, offline.tau)
     # /tracking/error for every step with a heart sample visible (all of them: a sample is at t = 0).
     assert len(errors) == n_steps
+    assert_errors_equal(errors, offline)  # /tracking/error = p(theta_k) - reference_k of the core's
     final = np.array([[e.vector.x, e.vector.y, e.vector.z] for e in errors[-100:]])
-    assert np.all(np.abs(final) < 1e-3)
+    assert np.all(np.abs(final) < 5e-5)  # measured 0.017 mm at most in the last 100 steps
 
 
 @pytest.mark.ros

@@ -129,15 +129,40 @@ def test_unconstrained_step_is_computed_torque_of_the_closed_form_first_move():
     assert controller.counters['constrained_solves'] == 0
 
 
+def test_the_next_step_weighs_the_jerk_from_the_previous_move_and_a_safe_command_forgets_it():
+    """With a jerk weight (paper mode) the second step's first move is the stacked least squares
+    with a_-1 = the first step's move; after a safe command a_-1 is zero again."""
+    params = preset_params('paper', RATE)
+    assert params.jerk_weight > 0.0
+    controller = RecedingHorizonMpc(ROBOT, params)
+    target = forward_kinematics(THETA, ROBOT) + np.array([1e-3, -2e-3, 5e-4])
+    p0, v0, b, c = model_terms(THETA, DTHETA)
+    steps = np.arange(1, params.horizon_steps + 1) / RATE
+    error = target - (p0 + np.outer(steps, v0))
+    first = controller.step(inputs(0, samples=one_sample(0, target)))
+    a_first = stacked_least_squares(params, error, np.zeros(3))[0]
+    np.testing.assert_allclose(first.tau, b @ a_first + c, rtol=1e-8, atol=1e-12)
+    second = controller.step(inputs(1))  # the same state and target: only a_-1 differs
+    a_second = stacked_least_squares(params, error, a_first)[0]
+    np.testing.assert_allclose(second.tau, b @ a_second + c, rtol=1e-8, atol=1e-12)
+    assert np.max(np.abs(second.tau - first.tau)) > 1e-3  # the jerk term is not negligible here
+    controller.step(inputs(2, theta=np.array([math.nan, 0.0, 0.0])))  # non-finite: safe command
+    again = controller.step(inputs(3))
+    np.testing.assert_allclose(again.tau, first.tau, rtol=1e-8, atol=1e-12)  # a_-1 = 0 again
+
+
 def test_torque_limits_are_enforced_and_match_lsq_linear():
     params = MpcParams(control_rate=RATE, horizon_s=0.04, acceleration_weight=1e-10, jerk_weight=1.5e-16)
     controller = RecedingHorizonMpc(ROBOT, params)
-    target = forward_kinematics(THETA, ROBOT) + np.array([0.03, -0.02, 0.02])  # far: needs > peak torque
+    # 10 mm along z: joint 3 saturates, joints 1-2 stay inside their limits, so the box QP's answer
+    # is not the unconstrained one clipped (a corner of the box would be, whatever the solver).
+    target = forward_kinematics(THETA, ROBOT) + np.array([0.0, 0.0, 0.01])
     out = controller.step(inputs(0, samples=one_sample(0, target)))
     limits = np.array(ROBOT.torque_peak)
     assert controller.counters['constrained_solves'] == 1
     assert np.all(np.abs(out.tau) <= limits + 1e-12)
-    assert np.any(np.isclose(np.abs(out.tau), limits))
+    saturated = np.isclose(np.abs(out.tau), limits)
+    assert saturated.tolist() == [False, False, True], out.tau
     # Independent formulation: torques x_i (rows), a_i = B^-1 (x_i - c), stacked weighted residuals.
     p0, v0, b, c = model_terms(THETA, DTHETA)
     m = horizon_matrices(params)
@@ -165,7 +190,10 @@ def test_torque_limits_are_enforced_and_match_lsq_linear():
         method='bvls',
         tol=1e-15,
     ).x
-    np.testing.assert_allclose(out.tau, reference[:3], atol=1e-6, rtol=0.0)
+    np.testing.assert_allclose(out.tau, reference[:3], atol=1e-9, rtol=0.0)  # measured 1e-14
+    # ... and clipping the unconstrained first torque is not it (by 0.025 N m, measured)
+    unconstrained = lsq_linear(np.vstack(rows), np.concatenate(rhs), method='bvls', tol=1e-15).x[:3]
+    assert np.max(np.abs(np.clip(unconstrained, -limits, limits) - out.tau)) > 0.01
 
 
 def test_previous_cycle_prediction_is_used_once_a_period_is_known():
@@ -184,6 +212,16 @@ def test_previous_cycle_prediction_is_used_once_a_period_is_known():
     assert controller.counters['steps_previous_cycle'] == 1
     assert controller.counters['estimates_applied'] == 1
     assert np.all(np.isfinite(out.tau))
+    # the published reference is the prediction at t_k (not the horizon's end), which is the
+    # periodic POI there: sin(w_c t) one period back, within the Hermite interpolation's error
+    t_k = 299 / RATE
+    horizon = t_k + np.concatenate(([0.0], controller.matrices.steps))  # the step's own queries
+    predicted, status = controller.predictor.predict(horizon)
+    assert status == 'previous_cycle'
+    # (asked again, the predictor's window memo gives it 3e-12 m apart)
+    np.testing.assert_allclose(out.reference, predicted[0], atol=1e-10, rtol=0.0)
+    np.testing.assert_allclose(out.reference, 1e-3 * np.sin(12.591 * t_k) * np.ones(3), atol=1e-6)
+    assert np.linalg.norm(predicted[-1] - predicted[0]) > 1e-4  # the horizon's end is elsewhere
 
 
 def test_buffer_shorter_than_one_period_holds_the_latest_sample():

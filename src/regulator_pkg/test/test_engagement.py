@@ -108,26 +108,28 @@ def test_only_a_fitted_w_c_engages_and_until_then_the_robot_follows_the_poi(enga
 def test_the_poi_estimate_is_the_point_the_robot_follows(engaged_at_2s):
     """The published POI estimate (``ControlOutput.reference``, /tracking/error = p(theta) - it)
     is what the robot tracks: the follower's point before engagement, the blend's during it.
-    After the 1 s soft start the tip is within 0.005 mm RMS of it over [1, 2) s and 0.003 over
+    After the 1 s soft start the tip is within 0.0049 mm RMS of it over [1, 2) s and 0.0029 over
     [2, 2.6) s (0.035 and 0.021 when it was the observer's estimate, which the robot does not
-    follow before engagement), as with the model alone after the blend (0.001 over [3, 4) s)."""
+    follow before engagement), as with the model alone after the blend (0.0010 over [3, 4) s;
+    measured 2026-12-24, bars near them)."""
     _, result, _, _ = engaged_at_2s
     t = result.stamps_ns * 1e-9
     lag = np.linalg.norm(forward_kinematics_rows(result.theta) - result.reference, axis=1) * 1e3
-    for t0, t1, bar in ((1.0, 2.0, 0.01), (2.0, 2.6, 0.01), (3.0, 4.0, 0.003)):
+    for t0, t1, bar in ((1.0, 2.0, 0.007), (2.0, 2.6, 0.005), (3.0, 4.0, 0.0015)):
         keep = (t >= t0) & (t < t1)
         assert np.sqrt(np.mean(lag[keep] ** 2)) < bar, (t0, t1)
 
 
 def test_engagement_is_smooth(engaged_at_2s):
     """No torque step at engagement: the largest change per control step around 2.01 s stays
-    below 0.01 N m (measured 0.0012 N m) and the torque within the continuous limits."""
+    below 0.003 N m (measured 0.0014 N m; 0.0091 N m with the engagement blend removed) and the
+    torque within 12 % of the continuous limits (measured 5.6 %)."""
     _, result, _, _ = engaged_at_2s
     t = result.stamps_ns * 1e-9
     window = (t > 1.9) & (t < 2.6)
     steps = np.abs(np.diff(result.tau[window], axis=0))
-    assert np.max(steps) < 0.01
-    assert np.all(np.abs(result.tau[window]) < np.array(ROBOT.torque_continuous))
+    assert np.max(steps) < 0.003
+    assert np.all(np.abs(result.tau[window]) < 0.12 * np.array(ROBOT.torque_continuous))
 
 
 def model_error_mm(result, stamps, y, t0, t1):
@@ -222,7 +224,7 @@ def test_no_breathing_runs_the_cardiac_oscillators_alone():
     assert np.allclose(controller.omegas[coupled_end:n_h], W_C * np.arange(7, 11))
     assert active[n_h:].all() and active.size == n_h + 1  # the drift oscillator runs too
     assert controller.counters['implausible_estimates'] == controller.counters['unusable_estimates'] == 0
-    assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.02  # measured 0.004 mm
+    assert tip_error_mm(result, stamps, y, 3.0, 4.0) < 0.003  # measured 0.0012 mm
 
 
 def test_w_c_alone_engages_and_breathing_joins_when_w_r_is_fitted():
@@ -253,7 +255,7 @@ def test_a_25_hz_sensor_leaves_out_the_oscillators_near_nyquist_and_nothing_dive
     assert any('left out 5 w_c = 62.95, 6 w_c = 75.55' in m for m in controller.pop_messages())
     assert c['internal_model_failures'] == c['safe_commands'] == c['observer_design_fallbacks'] == 0
     assert np.all(np.isfinite(result.tau))
-    assert tip_error_mm(result, stamps, y, 4.0, 5.0) < 0.3  # measured 0.05 mm (25 Hz, 8 rad/s heart)
+    assert tip_error_mm(result, stamps, y, 4.0, 5.0) < 0.25  # measured 0.144 mm (25 Hz, 8 rad/s heart)
 
 
 def test_a_changed_sensor_rate_redesigns_the_observer():

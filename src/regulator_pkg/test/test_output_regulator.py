@@ -186,8 +186,9 @@ def test_before_any_heart_sample_the_robot_is_held():
     d = Driver()
     d.stamps = d.stamps + 50_000_000  # first sample at 50 ms
     for _ in range(10):
+        theta = d.plant.state[0]
         out = d.step()
-        np.testing.assert_allclose(out.tau, gravity_vector(d.plant.state[0], ROBOT), atol=1e-3)
+        np.testing.assert_array_equal(out.tau, gravity_vector(theta, ROBOT))  # the hold, at theta_k
     assert d.controller.counters['waiting_for_heart_steps'] == 10
 
 
@@ -217,38 +218,63 @@ def test_non_finite_joint_state_gets_the_safe_command():
     assert d.controller.counters['safe_commands'] == 1
 
 
+def _twin_without(d, bad, steps=50):
+    """Step ``d``'s controller with the ``bad`` samples and a copy of it without them, on the same
+    joint states, now and for ``steps`` more steps: the (tau, reference) pairs of both."""
+    twin = copy.deepcopy(d.controller)
+    got, want = [], []
+    for k in range(steps + 1):
+        t_ns = int(round(d.k * 1e9 / RATE))
+        q, dq = d.plant.state
+        want.append(twin.step(StepInputs(t_ns, q, dq, HeartSamples.empty())))
+        got.append(d.step(heart=bad if k == 0 else HeartSamples.empty()))
+    return got, want
+
+
 def test_non_finite_heart_sample_is_counted_and_not_used():
     d = Driver()
     d.run(300)
-    reference = copy.deepcopy(d.controller)
+    used = d.controller.counters['heart_samples_used']
     t_ns = int(round(d.k * 1e9 / RATE))
-    bad = HeartSamples(np.array([t_ns]), np.array([[np.nan, 0.0, 0.0]]))
-    d.step(heart=bad)
+    got, want = _twin_without(d, HeartSamples(np.array([t_ns]), np.array([[np.nan, 0.0, 0.0]])))
     assert d.controller.counters['non_finite_heart_samples'] == 1
-    assert d.controller.counters['heart_samples_used'] == reference.counters['heart_samples_used']
+    assert d.controller.counters['heart_samples_used'] == used
+    for a, b in zip(got, want, strict=True):  # not used: the same commands as without it
+        np.testing.assert_array_equal(a.tau, b.tau)
+        np.testing.assert_array_equal(a.reference, b.reference)
 
 
 def test_poi_outside_the_workspace_is_counted_and_ignored():
     d = Driver()
     d.run(300)
     t_ns = int(round(d.k * 1e9 / RATE))
-    d.step(heart=HeartSamples(np.array([t_ns]), np.array([[1.0, 0.0, 0.0]])))  # 1 m away: unreachable
+    far = HeartSamples(np.array([t_ns]), np.array([[1.0, 0.0, 0.0]]))  # 1 m away: unreachable
+    got, want = _twin_without(d, far)
     assert d.controller.counters['ik_failures'] == 1
     assert any('outside the workspace' in m for m in d.controller.pop_messages())
-    out = d.run(50)
-    assert np.linalg.norm(out.reference) < 0.02  # the observer was not dragged towards it
+    for a, b in zip(got, want, strict=True):  # ignored: the same commands as without it
+        np.testing.assert_array_equal(a.tau, b.tau)
+        np.testing.assert_array_equal(a.reference, b.reference)
 
 
 @pytest.mark.parametrize(
-    'bad',
-    [estimate(1_000_000_000, math.nan, math.nan, status='unavailable'), estimate(1_000_000_000, 13.0, 2.0)],
+    ('bad', 'counted', 'other'),
+    [
+        (
+            estimate(1_000_000_000, math.nan, math.nan, status='unavailable'),
+            'unusable_estimates',
+            'implausible_estimates',
+        ),
+        (estimate(1_000_000_000, 13.0, 2.0), 'implausible_estimates', 'unusable_estimates'),
+    ],
+    ids=['unusable', 'implausible'],
 )
-def test_unusable_or_implausible_estimates_keep_the_frequencies(bad):
+def test_unusable_or_implausible_estimates_keep_the_frequencies(bad, counted, other):
     d = Driver()
     d.run(100)
     d.step(estimates=[bad])
     counters = d.controller.counters
-    assert counters['unusable_estimates'] + counters['implausible_estimates'] == 1
+    assert counters[counted] == 1 and counters[other] == 0
     assert (d.controller.w_r, d.controller.w_c) == (W_R, W_C)
 
 

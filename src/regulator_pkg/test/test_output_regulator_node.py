@@ -16,7 +16,8 @@ from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
-    run_core_in_lockstep,
+    assert_errors_equal,
+    core_loop_in_lockstep,
     run_node_in_lockstep,
     scripted_heart,
 )
@@ -33,13 +34,13 @@ def heart_samples():
     return stamps, positions
 
 
-def offline_commands(n_steps):
+def offline_loop(n_steps):
     """The core alone (paper mode, as the node is configured), fed what the synchroniser hands it."""
     stamps, positions = heart_samples()
     controller = OutputRegulator(preset_params('paper', control_rate=RATE), PhantomParams())
-    commands = run_core_in_lockstep(controller, stamps, positions, [ESTIMATE], RATE, n_steps)
+    result = core_loop_in_lockstep(controller, stamps, positions, [ESTIMATE], RATE, n_steps)
     assert controller.counters['ik_failures'] == 1
-    return commands
+    return result
 
 
 @pytest.mark.ros
@@ -66,10 +67,12 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     log = proc.log_tail(200)
     assert 'output regulator (paper mode, exact internal model): N_r, N_c, N_h = 2, 3, 1' in log
     assert 'outside the workspace' in log  # the core's message about sample 100, logged by the node
-    np.testing.assert_array_equal(sent, offline_commands(n_steps))
+    offline = offline_loop(n_steps)
+    np.testing.assert_array_equal(sent, offline.tau)
     assert len(errors) == n_steps
+    assert_errors_equal(errors, offline)  # /tracking/error = p(theta_k) - reference_k of the core's
     final = np.array([[e.vector.x, e.vector.y, e.vector.z] for e in errors[-50:]])
-    assert np.all(np.abs(final) < 1e-3)
+    assert np.all(np.abs(final) < 1e-5)  # measured 0.0031 mm at most in the last 50 steps
     counters = json.loads(stats.read_text())['counters']
     assert counters['ik_failures'] == 1 and counters['estimates_applied'] == 1
 

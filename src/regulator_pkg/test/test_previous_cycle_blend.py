@@ -117,10 +117,19 @@ def closed_loop(rate_hz, mode='default', duration_s=4.0, **overrides):
     controller = OutputRegulator(preset_params(mode, **overrides), ROBOT)
     plant = PhantomPlant(ROBOT, PlantParams(control_rate=1000.0, substeps=2))
     estimates = [fitted(n) for n in range(1, int(duration_s) + 1)]
-    run_lockstep(
+    result = run_lockstep(
         stamps, y, controller, plant, ScriptedEstimates(estimates), LoopConfig(1000.0, duration_s), ROBOT
     )
+    controller.result = result  # for the tests that read the reference
     return controller
+
+
+def reference_error_mm(controller, t0=2.0, t1=4.0):
+    """RMS |reference_k - y(t_k)| over [t0, t1) [mm]: the POI estimate against the periodic truth."""
+    result = controller.result
+    t = result.stamps_ns * 1e-9
+    keep = (t >= t0) & (t < t1)
+    return float(np.sqrt(np.mean(np.sum((result.reference[keep] - periodic(t[keep])[0]) ** 2, axis=1)))) * 1e3
 
 
 def test_the_regulator_blends_below_previous_cycle_max_rate_only():
@@ -130,7 +139,11 @@ def test_the_regulator_blends_below_previous_cycle_max_rate_only():
     slow = closed_loop(25.0)
     assert slow.counters['previous_cycle_steps'] == 4000 - 1015
     assert closed_loop(100.0).counters['previous_cycle_steps'] == 0
-    assert closed_loop(25.0, previous_cycle_weight=0.0).previous_cycle is None
+    alone = closed_loop(25.0, previous_cycle_weight=0.0)
+    assert alone.previous_cycle is None
+    # the blend is in the reference: its error against the truth over [2, 4) s, measured 3.53 um
+    # with the blend and 6.55 um without (the counter alone would pass with the blend discarded)
+    assert reference_error_mm(slow) < 0.7 * reference_error_mm(alone)
     assert OutputRegulator(preset_params('paper'), ROBOT).previous_cycle is None
     assert preset_params('default').previous_cycle_weight == 0.5
 

@@ -212,7 +212,7 @@ def test_the_wide_model_takes_over_on_the_recorded_phantom_at_25_hz():
     assert controller.counters['heart_samples_used'] == fed
     off, _, narrow = run_without_breathing(stamps, y, 14.0, margin_selection_ratio=0.0)
     assert not off.active[first : exo.n_harmonics].any() and off.counters['nyquist_margin_switches'] == 0
-    assert wide.rms_after_mm < 0.46 and narrow.rms_after_mm > 0.44
+    assert wide.rms_after_mm < 0.46 and 0.44 < narrow.rms_after_mm < 0.5  # 0.587 with the blend dropped
     assert wide.rms_after_mm < 0.95 * narrow.rms_after_mm  # measured 0.92
     _, _, model_alone = run_without_breathing(
         stamps, y, 14.0, margin_selection_ratio=0.0, previous_cycle_weight=0.0

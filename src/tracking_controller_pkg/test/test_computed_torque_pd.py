@@ -119,3 +119,36 @@ def test_one_far_sample_is_an_outlier_and_a_second_in_a_row_a_move():
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=f'ComputedTorquePdParams.{field}'):
         replace(ComputedTorquePdParams(), **{field: value})
+
+
+def test_the_reference_extrapolates_the_tracked_poi_for_at_most_max_extrapolation():
+    """y_ref = y_hat + v_hat min(h, max_extrapolation) (20 ms): a POI moving at constant velocity,
+    then no sample: the reference moves on with it for 20 ms and then stands still."""
+    core = ComputedTorquePd(ComputedTorquePdParams(), ROBOT)
+    velocity = np.array([5e-3, -3e-3, 2e-3])  # m/s
+    stamps = np.round(np.arange(300) * 1e9 / 257.0).astype(np.int64)
+    core.step(
+        StepInputs(0, np.zeros(3), np.zeros(3), HeartSamples(stamps, velocity * stamps[:, None] * 1e-9))
+    )
+    last = int(stamps[-1])
+    y_last = velocity * last * 1e-9
+    refs = {h: core.step(StepInputs(last + h, np.zeros(3), np.zeros(3), HeartSamples.empty())).reference for h in
+            (10_000_000, 20_000_000, 30_000_000, 100_000_000)}  # fmt: skip
+    np.testing.assert_allclose(refs[10_000_000], y_last + velocity * 0.01, atol=1e-12)
+    np.testing.assert_allclose(refs[20_000_000], y_last + velocity * 0.02, atol=1e-12)
+    np.testing.assert_array_equal(refs[30_000_000], refs[20_000_000])  # capped: it stands still
+    np.testing.assert_array_equal(refs[100_000_000], refs[20_000_000])
+
+
+def test_a_far_poi_saturates_the_torque_at_the_peak_limits_and_it_is_counted():
+    """A POI 25 mm from the tip at rest: the PD asks for more than the peak torque; the command is
+    clipped at the peak limits, and the counter counts exactly the steps the command shows clipped."""
+    core = ComputedTorquePd(ComputedTorquePdParams(control_rate=RATE), ROBOT)
+    peak = np.array(ROBOT.torque_peak)
+    far = HeartSamples(np.array([0]), np.array([[0.025, 0.0, 0.0]]))
+    taus = [core.step(StepInputs(k * 1_000_000, np.zeros(3), np.zeros(3), far if k == 0 else HeartSamples.empty())).tau
+            for k in range(5)]  # fmt: skip
+    taus = np.array(taus)
+    assert np.all(np.abs(taus) <= peak)
+    clipped = int(np.count_nonzero(np.any(np.isclose(np.abs(taus), peak, rtol=0.0, atol=1e-15), axis=1)))
+    assert clipped == 5 and core.counters['saturated_steps'] == clipped

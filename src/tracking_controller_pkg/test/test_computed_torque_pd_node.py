@@ -12,7 +12,8 @@ from tracking_common_pkg.core.parameter_fields import parameter_fields
 from tracking_common_pkg.core.types import FrequencyEstimate
 from tracking_common_pkg.testing import assert_config_error
 from tracking_controller_pkg.controller_harness import (
-    run_core_in_lockstep,
+    assert_errors_equal,
+    core_loop_in_lockstep,
     run_node_in_lockstep,
     scripted_heart,
 )
@@ -54,12 +55,12 @@ def test_node_closes_the_loop_and_matches_the_core(ros_processes, tmp_path):
     assert 'ComputedTorquePd: feedback_natural_frequency=150.0' in log  # the base's description
     assert 'outside the workspace' in log  # the core's message, logged by the base
     core = ComputedTorquePd(ComputedTorquePdParams(control_rate=RATE), PhantomParams())
-    np.testing.assert_array_equal(
-        run.commands, run_core_in_lockstep(core, stamps, positions, [ESTIMATE], RATE, n_steps)
-    )
+    offline = core_loop_in_lockstep(core, stamps, positions, [ESTIMATE], RATE, n_steps)
+    np.testing.assert_array_equal(run.commands, offline.tau)
     assert len(run.errors) == n_steps
+    assert_errors_equal(run.errors, offline)  # /tracking/error = p(theta_k) - reference_k of the core's
     final = np.array([[e.vector.x, e.vector.y, e.vector.z] for e in run.errors[-50:]])
-    assert np.all(np.abs(final) < 1e-3)
+    assert np.all(np.abs(final) < 6e-4)  # measured 0.27 mm at most in the last 50 steps
     counters = json.loads(stats.read_text())['counters']
     assert counters['unreachable_heart_samples'] == 1 and counters['core_messages'] == 1
 

@@ -1,6 +1,7 @@
 """The controller base's safety net over DDS: a core that raises, or returns a non-finite torque,
 is answered with the safe command (gravity_hold_torque at the measured theta), counted and
-logged; the steps before and after are the core's own (test-only subclass faulty_controller_node)."""
+logged; the steps before and after are the core's own, bit for bit (test-only subclass
+faulty_controller_node, its core also run in the lockstep loop)."""
 
 import json
 from pathlib import Path
@@ -28,6 +29,19 @@ RATE = 250.0
 N_STEPS = 150
 FIRST, COUNT = 60, 15
 ESTIMATE = FrequencyEstimate(1_000_000_000, 2.146, 12.591, 1e-5, 'ok', 'fitted', 'fitted')
+
+
+def _faulty_module():
+    """faulty_controller_node.py (a script beside this test, not installed) as a module."""
+    import importlib.util
+
+    if 'faulty_controller_node' not in sys.modules:
+        spec = importlib.util.spec_from_file_location('faulty_controller_node', SCRIPT)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # before exec: its dataclasses look their module up
+        spec.loader.exec_module(module)
+    return sys.modules['faulty_controller_node']
 
 
 @pytest.mark.parametrize(
@@ -68,10 +82,15 @@ def test_safety_net_answers_a_failing_core_with_the_safe_command(
     for k in window:
         np.testing.assert_array_equal(run.commands[k], gravity_hold_torque(thetas[k], PhantomParams()))
     assert np.all(np.isfinite(run.commands))
-    # Before the window the commands are the core's own, bit for bit.
-    core = ComputedTorquePd(ComputedTorquePdParams(control_rate=RATE), PhantomParams())
-    own = run_core_in_lockstep(core, stamps, positions, [ESTIMATE], RATE, FIRST)
-    np.testing.assert_array_equal(run.commands[:FIRST], own)
+    # Before and after the window the commands are the core's own, bit for bit: the same broken
+    # core in the lockstep loop, whose policy for a failed step is the node's (the safe command).
+    wrapped = _faulty_module().FaultyCore(
+        _faulty_module().FaultyParams(fault, FIRST, COUNT, RATE),
+        ComputedTorquePd(ComputedTorquePdParams(control_rate=RATE), PhantomParams()),
+    )
+    np.testing.assert_array_equal(
+        run.commands, run_core_in_lockstep(wrapped, stamps, positions, [ESTIMATE], RATE, N_STEPS)
+    )
     after = run.commands[FIRST + COUNT :]
     held = np.array([gravity_hold_torque(q, PhantomParams()) for q in thetas[FIRST + COUNT :]])
     assert np.all(np.any(after != held, axis=1))  # the core is back in charge

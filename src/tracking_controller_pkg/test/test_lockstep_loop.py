@@ -17,22 +17,24 @@ ROBOT = PhantomParams()
 
 
 class Recorder:
-    """A controller core that records what it is handed and fails on request."""
+    """A controller core that records what it is handed and fails on request; ``push`` [N m] on
+    top of the gravity hold moves the arm (so a safe command at theta = 0 would differ)."""
 
-    def __init__(self, fail_at=()):
+    def __init__(self, fail_at=(), push=0.0):
         self.inputs, self.fail_at, self.counters = [], set(fail_at), {'steps': 0}
+        self.push = push
 
     def step(self, inputs):
         self.inputs.append(inputs)
         self.counters['steps'] += 1
         if len(self.inputs) - 1 in self.fail_at:
             raise RuntimeError('deliberate')
-        return ControlOutput(gravity_hold_torque(inputs.theta, ROBOT), np.zeros(3))
+        return ControlOutput(gravity_hold_torque(inputs.theta, ROBOT) + self.push, np.zeros(3))
 
 
 def test_inputs_are_canonical_and_failures_get_the_safe_command():
     stamps, positions = scripted_heart(2.5)
-    core = Recorder(fail_at={5})
+    core = Recorder(fail_at={5}, push=0.01)
     result = run_lockstep(
         stamps,
         positions,
@@ -51,7 +53,9 @@ def test_inputs_are_canonical_and_failures_get_the_safe_command():
     assert applied_at == {1_000_000_000: 1_010_000_000, 2_000_000_000: 2_010_000_000}
     assert [e.stamp_ns for e in result.estimates] == [1_000_000_000, 2_000_000_000]
     assert result.counters['safe_commands'] == 1
+    assert np.all(result.theta[5] != 0.0)  # the push moved the arm: the safe command is at theta_5
     np.testing.assert_array_equal(result.tau[5], gravity_hold_torque(result.theta[5], ROBOT))
+    assert not np.array_equal(result.tau[5], gravity_hold_torque(np.zeros(3), ROBOT))
 
 
 def test_scripted_estimates_must_cover_every_boundary():

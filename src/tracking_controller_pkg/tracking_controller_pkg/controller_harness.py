@@ -24,7 +24,7 @@ from tracking_common_pkg.core.timing import step_stamp_ns
 from tracking_common_pkg.core.types import FrequencyEstimate
 
 from .core.controller_protocol import TrackingController
-from .core.lockstep_loop import LoopConfig, ScriptedEstimates, run_lockstep
+from .core.lockstep_loop import LoopConfig, LoopResult, ScriptedEstimates, run_lockstep
 
 #: The plant the harness integrates (the node tests' robot).
 HARNESS_SUBSTEPS = 4
@@ -59,7 +59,19 @@ def run_core_in_lockstep(
 ) -> np.ndarray:
     """The commands (n_steps, 3) of ``controller`` in ``run_lockstep`` on the harness plant, fed what
     ``run_node_in_lockstep`` publishes (these samples, end of data, these estimates)."""
-    result = run_lockstep(
+    return core_loop_in_lockstep(controller, stamps_ns, positions, estimates, rate, n_steps).tau
+
+
+def core_loop_in_lockstep(
+    controller: TrackingController,
+    stamps_ns: np.ndarray,
+    positions: np.ndarray,
+    estimates: Sequence[FrequencyEstimate],
+    rate: float,
+    n_steps: int,
+) -> LoopResult:
+    """``run_core_in_lockstep``'s whole ``LoopResult`` (states, commands, references)."""
+    return run_lockstep(
         stamps_ns,
         positions,
         controller,
@@ -68,7 +80,40 @@ def run_core_in_lockstep(
         LoopConfig(control_rate=rate, duration_s=n_steps / rate),
         PhantomParams(),
     )
-    return result.tau
+
+
+def expected_tracking_errors(
+    result: LoopResult, phantom: PhantomParams | None = None
+) -> dict[int, np.ndarray]:
+    """The /tracking/error a controller node publishes for ``result``'s steps, by stamp [ns]:
+    p(theta_k) - reference_k [m] where the reference is finite (the node publishes none otherwise)."""
+    from robot_sim_pkg.core.kinematics import forward_kinematics
+
+    robot = PhantomParams() if phantom is None else phantom  # the nodes' default robot model
+    return {
+        int(stamp): forward_kinematics(theta, robot) - reference
+        for stamp, theta, reference in zip(result.stamps_ns, result.theta, result.reference, strict=True)
+        if np.all(np.isfinite(reference))
+    }
+
+
+def assert_errors_equal(errors: list, result: LoopResult) -> None:
+    """The node's /tracking/error messages (``errors``) are the core's p(theta_k) - reference_k of
+    ``result`` (``expected_tracking_errors``), step by step, to 1e-15 m."""
+    got, expected = published_errors(errors), expected_tracking_errors(result)
+    assert sorted(got) == sorted(expected), (len(got), len(expected))
+    for stamp, error in expected.items():
+        np.testing.assert_allclose(got[stamp], error, atol=1e-15, rtol=0.0, err_msg=f'step {stamp} ns')
+
+
+def published_errors(errors: list) -> dict[int, np.ndarray]:
+    """The /tracking/error messages ``run_node_in_lockstep`` received, by stamp [ns]."""
+    return {
+        int(e.header.stamp.sec) * 1_000_000_000 + int(e.header.stamp.nanosec): np.array(
+            [e.vector.x, e.vector.y, e.vector.z]
+        )
+        for e in errors
+    }
 
 
 @dataclass
