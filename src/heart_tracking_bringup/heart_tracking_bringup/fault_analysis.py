@@ -57,7 +57,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from robot_sim_pkg.core.safety_envelope import allowed_distance
+from robot_sim_pkg.core.safety_envelope import unseen_motion
 from robot_sim_pkg.core.safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 from tracking_common_pkg import topics
 
@@ -246,14 +246,13 @@ def envelope_terms(
     distance = np.linalg.norm(tip[valid] - ref_p[index[valid]], axis=1)
     age = np.clip(tip_t[valid] - ref_t[index[valid]], 0.0, model.heart_timeout_s)
     # what the interval before each sample adds to the envelope when it arrives (the supervisor's
-    # own rule, safety_envelope.allowed_distance at age 0), per sample, then per tip stamp
-    intervals = np.diff(ref_t, prepend=ref_t[0]).tolist()
-    per_sample = np.array(
-        [
-            allowed_distance(model.envelope_m, 0.0, model.heart_max_speed, model.heart_timeout_s, dt)
-            for dt in intervals
-        ]
-    )
+    # own rule, safety_envelope.unseen_motion, carried over the samples after a gap), per sample,
+    # then per tip stamp
+    unseen, per_sample_list = 0.0, []
+    for dt in np.diff(ref_t, prepend=ref_t[0]).tolist():
+        unseen = unseen_motion(dt, model.heart_max_speed, model.heart_timeout_s, unseen)
+        per_sample_list.append(max(model.envelope_m, unseen))
+    per_sample = np.array(per_sample_list)
     arrival_extra = (per_sample - model.envelope_m)[index[valid]]
     beyond = distance - model.heart_max_speed * age - arrival_extra
     # the acquisition envelope until the tip is inside the tracking one after the acquisition, at

@@ -178,3 +178,33 @@ def test_an_unsupervised_case_whose_tip_leaves_the_envelope_is_diverged_and_exit
         and 'past the safety envelope at 1.0' in row['divergence']
     )
     assert row['divergence'].endswith('the safety supervisor is disabled (robot_sim safety.enabled: false)')
+
+
+def test_through_a_sensor_gap_the_engaged_regulator_rides_on_its_internal_model(tmp_path):
+    """No heart sample for 150 ms at 3.5 s of bags/short_heart (engaged at 2 s): the regulator's
+    internal model runs free and keeps the tip within 0.30 mm of the true heart (measured), the
+    MPC's previous-cycle prediction 2.64 mm, the PD's extrapolation 5.60 mm; none needs the
+    supervisor (the unseen motion the first sample after the gap brings shrinks as the controller
+    catches up, ``safety_envelope.unseen_motion``)."""
+    from dataclasses import replace
+
+    from heart_tracking_bringup.experiment import load_preset
+    from heart_tracking_bringup.fault_data import DataFault, write_fault_bag
+    from heart_tracking_bringup.offline import run_offline
+    from robot_sim_pkg.core.kinematics import forward_kinematics_rows
+
+    source = WORKSPACE / 'bags' / 'short_heart'
+    bag = write_fault_bag(source, [DataFault('dropout', 3.5, 0.15)], tmp_path / 'gap')
+    heart = read_heart_bag(source)
+    t_heart = (heart.stamps_ns - heart.stamps_ns[0]) * 1e-9
+    worst = {}
+    for controller in ('output_regulator', 'mpc_controller', 'computed_torque_pd'):
+        run = run_offline(replace(load_preset('short'), bag=bag, controller=controller, duration=5.0))
+        res = run.result
+        t = res.stamps_ns * 1e-9
+        truth = np.column_stack([np.interp(t, t_heart, heart.truth_positions[:, i]) for i in range(3)])
+        off = np.linalg.norm(forward_kinematics_rows(res.theta, run.phantom) - truth, axis=1) * 1e3
+        worst[controller] = float(off[(t >= 3.5) & (t < 3.75)].max())
+        assert res.counters['safety_events'] == 0 and run.divergence == '', controller
+    assert worst['output_regulator'] < 0.45, worst
+    assert worst['output_regulator'] < 0.25 * worst['mpc_controller'] < worst['computed_torque_pd'], worst

@@ -28,7 +28,7 @@ import pytest
 from robot_sim_pkg.core.kinematics import forward_kinematics, hessian_product, jacobian
 from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_hold_torque, inverse_dynamics
 from robot_sim_pkg.core.phantom_plant import PhantomPlant, PlantParams
-from robot_sim_pkg.core.safety_envelope import HEART_MAX_SPEED, SampleGate, allowed_distance
+from robot_sim_pkg.core.safety_envelope import HEART_MAX_SPEED, SampleGate, allowed_distance, unseen_motion
 from robot_sim_pkg.core.safety_supervisor import (
     LATCHED,
     SAFE_STATE,
@@ -77,23 +77,37 @@ def pusher(k0: int, push=(0.0, 1.0, 0.0)):
     return command
 
 
-def closed_loop(command, seconds, *, sample_rate=257.0, params=PARAMS, samples_until=math.inf, sample=heart):
+def closed_loop(
+    command,
+    seconds,
+    *,
+    sample_rate=257.0,
+    params=PARAMS,
+    samples_until=math.inf,
+    sample=heart,
+    gap=(0.0, 0.0),
+):
     """Plant + supervisor, the tip starting on the heart; heart samples ``sample(t)`` at
-    ``sample_rate`` until ``samples_until`` [s]. Returns (states, torques, the supervisor's
-    distance to the latest valid POI [m], the envelope in force [m], supervisor, tips)."""
+    ``sample_rate`` until ``samples_until`` [s], none stamped within ``gap`` [s]. Returns (states,
+    torques, the supervisor's distance to the latest valid POI [m], the envelope in force [m],
+    supervisor, tips)."""
     theta0 = np.linalg.solve(jacobian(np.zeros(3), PHANTOM), heart(0.0))
     plant = PhantomPlant(PHANTOM, PlantParams(control_rate=RATE), theta0)
     sup = SafetySupervisor(params, PHANTOM, RATE)
     n = round(seconds * RATE)
     period_ns = round(1e9 / sample_rate)
-    next_ns, last_valid_ns, interval_s = 0, None, 0.0
+    next_ns, last_valid_ns, unseen = 0, None, 0.0
     states, torques = [], np.empty((n, 3))
     measured, allowed, tips = np.empty(n), np.empty(n), np.empty((n, 3))
     for k in range(n):
         t_ns = round(k * 1e9 / RATE)
         while next_ns <= t_ns and next_ns * 1e-9 < samples_until:
+            if gap[0] <= next_ns * 1e-9 < gap[1]:
+                next_ns += period_ns
+                continue
             sup.add_poi(next_ns, sample(next_ns * 1e-9))
             interval_s = (next_ns - last_valid_ns) * 1e-9 if last_valid_ns is not None else 0.0
+            unseen = unseen_motion(interval_s, params.heart_max_speed, params.heart_timeout, unseen)
             last_valid_ns = next_ns
             next_ns += period_ns
         theta, dtheta = plant.state
@@ -103,7 +117,7 @@ def closed_loop(command, seconds, *, sample_rate=257.0, params=PARAMS, samples_u
         torques[k], measured[k], tips[k] = out.tau, out.distance, forward_kinematics(theta, PHANTOM)
         age = (t_ns - last_valid_ns) * 1e-9
         allowed[k] = allowed_distance(
-            params.envelope, age, params.heart_max_speed, params.heart_timeout, interval_s
+            params.envelope, age, params.heart_max_speed, params.heart_timeout, unseen_m=unseen
         )
     return states, torques, measured, allowed, sup, tips
 
@@ -215,6 +229,69 @@ def test_a_push_is_still_caught_within_a_few_steps_at_25hz():
     assert sup.counters['safety_events'] == 1 and sup.counters['safety_cause_envelope'] == 1
     assert np.all(measured <= allowed + 1e-9), (measured - allowed).max()
     assert np.abs(np.diff(torques[first - 1 :], axis=0)).max() <= STEP_BOUND + 1e-12
+
+
+def test_the_unseen_motion_of_a_gap_is_forgiven_as_fast_as_it_grew():
+    """unseen_motion: heart_max_speed x the interval (at most 50 ms) when a sample arrives; after a
+    gap what it brought shrinks by heart_max_speed x each later interval; a dropout longer than
+    heart_timeout brings nothing (the data had stopped)."""
+    v, timeout, period = 0.15, 0.2, 1.0 / 257.0
+    assert math.isclose(unseen_motion(period, v, timeout), v * period)  # no gap: 0.58 mm
+    after_gap = unseen_motion(0.077, v, timeout, v * period)
+    assert math.isclose(after_gap, 0.0075)  # 7.5 mm: 50 ms of the heart's motion at most
+    unseen, carried = after_gap, []
+    for _ in range(13):
+        unseen = unseen_motion(period, v, timeout, unseen)
+        carried.append(unseen)
+    np.testing.assert_allclose(carried[:11], 0.0075 - v * period * np.arange(1, 12), rtol=1e-12)
+    assert carried[7] < 0.003 < carried[6]  # inside the 3 mm envelope 8 samples (31 ms) later
+    assert math.isclose(carried[-1], v * period)  # one interval's own again
+    assert unseen_motion(0.3, v, timeout, 0.0075) == 0.0
+    assert allowed_distance(0.003, 0.0, v, timeout, unseen_m=0.006) == 0.006
+
+
+def _latest_sample_follower(gap, rate=257.0, wn=300.0):
+    """A causal tracker: Cartesian computed torque (critically damped, ``wn`` rad/s) towards the
+    latest heart sample it has, no feedforward: it holds the last sample through ``gap`` [s] and
+    catches up once the next one comes (as the controllers did, measured 3.4-4.8 mm behind)."""
+    period_ns = round(1e9 / rate)
+
+    def command(k, theta, dtheta):
+        t_ns = round(k * 1e9 / RATE)
+        stamp = (t_ns // period_ns) * period_ns
+        while gap[0] <= stamp * 1e-9 < gap[1]:
+            stamp -= period_ns
+        y = heart(stamp * 1e-9)
+        jac = jacobian(theta, PHANTOM)
+        a = wn * wn * (y - forward_kinematics(theta, PHANTOM)) - 2.0 * wn * (jac @ dtheta)
+        ddtheta = np.linalg.solve(jac, a - hessian_product(theta, dtheta, dtheta, PHANTOM))
+        return inverse_dynamics(theta, dtheta, ddtheta, PHANTOM)
+
+    return command
+
+
+def test_a_tracker_catching_up_after_a_short_gap_is_no_event_and_a_push_then_is_caught():
+    """A 100 ms gap at 257 Hz (shorter than heart_timeout) in which the heart moves 4.7 mm: a tracker
+    that held the last sample catches up with the heart once the data returns, inside the envelope
+    as the unseen motion it brought shrinks (an envelope event one sample after the gap before
+    2026-12-24); a push right after the gap is still caught within a few steps."""
+    gap = (1.35, 1.45)
+    follower = _latest_sample_follower(gap)
+    states, _, measured, allowed, sup, _ = closed_loop(follower, 2.0, gap=gap)
+    assert set(states) == {TRACKING} and sup.counters['safety_events'] == 0
+    assert np.all(measured <= allowed + 1e-9), (measured - allowed).max()
+    after = round(1.45 * RATE)
+    assert measured[after : after + 10].max() > PARAMS.envelope  # it was behind: the allowance was needed
+
+    def push(k, theta, dtheta):
+        if k >= after + 5:
+            return gravity_hold_torque(theta, PHANTOM) + np.array([0.0, 1.0, 0.0])
+        return follower(k, theta, dtheta)
+
+    states, _, measured, allowed, sup, _ = closed_loop(push, 2.0, gap=gap)
+    first = states.index(SAFE_STATE)
+    assert after + 5 <= first <= after + 5 + 12, first
+    assert np.all(measured <= allowed + 1e-9) and sup.counters['safety_cause_envelope'] == 1
 
 
 def test_a_dropout_keeps_the_tip_in_the_grown_envelope_then_holds_it_at_rest():

@@ -5,8 +5,9 @@ them -- 4 ms at 257 Hz, 40 ms at 25 Hz, 0.2 s in a dropout -- the heart moves on
 that follows the real heart perfectly is up to ``heart_max_speed x age`` from the latest sample.
 The envelope therefore grows with the age of the latest valid sample:
 
-    allowed(t) = max(base, heart_max_speed * min(interval, SLOWEST_SAMPLE_INTERVAL_S))
-                 + heart_max_speed * min(t - stamp_latest, heart_timeout)
+    allowed(t) = max(base, unseen) + heart_max_speed * min(t - stamp_latest, heart_timeout)
+    unseen     = max(heart_max_speed * min(interval, SLOWEST_SAMPLE_INTERVAL_S),
+                     unseen_before - heart_max_speed * interval)
 
 with ``base`` the tracking envelope (3 mm; the acquisition envelope at start-up) and ``interval``
 the time between the latest valid sample and the one before it (0 when that is longer than
@@ -22,6 +23,15 @@ there each one was stopped by the supervisor at 1.8-2.5 s and held for the rest 
 (1.227 mm RMS for all three, where they track at 0.525-1.427 mm). A controller that leaves the
 heart is still caught at once (test_system_safety.py: 7.38 mm from a fresh 25 Hz sample at
 0.46 s).
+
+After a gap in the data shorter than ``heart_timeout`` (a brief occlusion) the tracker learns
+where the heart went from the first sample after it, and needs time to get there: the unseen
+motion that sample brought (up to 7.5 mm) is not forgiven at the next sample, 4 ms later at 257
+Hz, but shrinks at ``heart_max_speed`` per second of samples (``unseen_motion``: as fast as it
+could have grown; 30 ms after a 50 ms gap). With the envelope back at 3 mm one sample after the
+gap, every controller that had held or extrapolated through a 100 ms gap at 257 Hz was stopped
+while catching up 3.6-4.8 mm (measured 2026-12-24 on bags/short_heart with NaN samples; the
+engaged regulator's internal model, which rides through the gap 0.30 mm from the heart, was not).
 
 Once no valid sample has come for ``heart_timeout`` the heart data has stopped: the supervisor's
 safe state (``heart_data_stopped``) holds the tip at rest; the envelope's centre stays the last
@@ -52,14 +62,35 @@ SLOWEST_SAMPLE_INTERVAL_S = 0.05
 VALID, NON_FINITE, OUTLIER, FUTURE = '', 'non_finite', 'outlier', 'future'
 
 
+def unseen_motion(
+    interval_s: float, heart_max_speed: float, heart_timeout: float, before_m: float = 0.0
+) -> float:
+    """How far [m] the heart may have moved unseen when a valid sample arrives ``interval_s`` after
+    the valid one before it, whose own was ``before_m`` (module docstring): heart_max_speed x the
+    interval (at most SLOWEST_SAMPLE_INTERVAL_S), or what is left of ``before_m`` less
+    heart_max_speed x the interval (a tracker catching up after a gap), the larger; 0 after a
+    dropout longer than heart_timeout (the data had stopped: the safe state took over)."""
+    if interval_s > heart_timeout:
+        return 0.0
+    interval = max(interval_s, 0.0)
+    return max(
+        heart_max_speed * min(interval, SLOWEST_SAMPLE_INTERVAL_S), before_m - heart_max_speed * interval
+    )
+
+
 def allowed_distance(
-    base: float, age_s: float, heart_max_speed: float, heart_timeout: float, interval_s: float = 0.0
+    base: float,
+    age_s: float,
+    heart_max_speed: float,
+    heart_timeout: float,
+    interval_s: float = 0.0,
+    unseen_m: float | None = None,
 ) -> float:
     """The envelope's radius [m] around a valid sample ``age_s`` old that came ``interval_s`` after
-    the valid sample before it (0: none before it) (module docstring)."""
-    unseen = min(max(interval_s, 0.0), SLOWEST_SAMPLE_INTERVAL_S) if interval_s <= heart_timeout else 0.0
-    at_arrival = max(base, heart_max_speed * unseen)
-    return at_arrival + heart_max_speed * min(max(age_s, 0.0), heart_timeout)
+    the valid sample before it (0: none before it), or whose unseen motion ``unseen_motion`` gave
+    (``unseen_m``: the samples before it counted) (module docstring)."""
+    unseen = unseen_motion(interval_s, heart_max_speed, heart_timeout) if unseen_m is None else unseen_m
+    return max(base, unseen) + heart_max_speed * min(max(age_s, 0.0), heart_timeout)
 
 
 class SampleGate:
@@ -95,4 +126,5 @@ __all__ = [
     'VALID',
     'SampleGate',
     'allowed_distance',
+    'unseen_motion',
 ]

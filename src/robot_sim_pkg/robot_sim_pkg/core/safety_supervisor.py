@@ -57,7 +57,7 @@ from .kinematics import (
     tip_position_terms,
 )
 from .phantom_model import PhantomParams, accelerations_kernel, gravity_torques, joint_torques
-from .safety_envelope import SampleGate, allowed_distance
+from .safety_envelope import SampleGate, allowed_distance, unseen_motion
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
@@ -137,6 +137,8 @@ class SafetySupervisor:
             **{f'safety_cause_{c}': 0 for c in CAUSES},
         }
         self._poi = _Poi()
+        #: the heart's unseen motion when the latest valid sample arrived [m] (``unseen_motion``)
+        self._unseen_m = 0.0
         self._gate = SampleGate(params.heart_max_speed, params.outlier_gate, params.heart_clock_tolerance)
         self._resumptions_left = params.max_resumptions
         self._peak = tuple(phantom.torque_peak)
@@ -248,6 +250,15 @@ class SafetySupervisor:
             x, y, z, arrival = poi.positions.popleft()
             why = self._gate.check(stamp, x, y, z, arrival)
             if not why:
+                p = self.params
+                before = poi.recent[-1][0] if poi.recent else None
+                self._unseen_m = (
+                    0.0
+                    if before is None
+                    else unseen_motion(
+                        (stamp - before) * 1e-9, p.heart_max_speed, p.heart_timeout, self._unseen_m
+                    )
+                )
                 poi.recent.append((stamp, x, y, z))
                 if poi.first_ns is None:
                     poi.first_ns = stamp
@@ -267,8 +278,8 @@ class SafetySupervisor:
         if not recent:
             return allowed_distance(base, 0.0, p.heart_max_speed, p.heart_timeout)
         latest_ns = recent[-1][0]
-        interval = (latest_ns - recent[-2][0]) * 1e-9 if len(recent) >= 2 else 0.0
-        return allowed_distance(base, (t_ns - latest_ns) * 1e-9, p.heart_max_speed, p.heart_timeout, interval)
+        age = (t_ns - latest_ns) * 1e-9
+        return allowed_distance(base, age, p.heart_max_speed, p.heart_timeout, unseen_m=self._unseen_m)
 
     def _check(self, t_ns, q, w, arm, tip, distance, poi, fresh, tau, age, failed) -> str:
         """The first failed check's cause, or '' (the command may go to the plant).
