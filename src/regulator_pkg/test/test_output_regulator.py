@@ -372,3 +372,21 @@ def test_no_sample_brings_two_designs():
         per_step.append(d.controller.observer.designs - before)
     assert [k for k, n in enumerate(per_step) if n] == [80, 90], per_step
     assert max(per_step) == 1
+
+
+def test_the_safe_command_damps_a_moving_robot():
+    """ControlLaw.hold: gravity compensation plus K_2 dtheta (K_2 = -2 zeta omega_n M(0), negative
+    definite): on a moving robot it opposes the motion (dtheta . (tau - N) < 0), and the arm
+    driven by it comes to rest within 0.1 s; without dtheta it is the gravity hold alone."""
+    d = Driver()
+    law = d.controller.law
+    theta, dtheta = np.array([0.05, 0.1, -0.05]), np.array([0.4, -0.3, 0.2])
+    tau = law.hold(theta, dtheta)
+    np.testing.assert_allclose(tau, gravity_vector(theta, ROBOT) + law.k2 @ dtheta, rtol=0.0, atol=1e-15)
+    assert float(dtheta @ (tau - gravity_vector(theta, ROBOT))) < 0.0
+    np.testing.assert_array_equal(law.hold(theta, None), gravity_vector(theta, ROBOT))
+    plant = PhantomPlant(ROBOT, PlantParams(control_rate=RATE), theta, dtheta)
+    for _ in range(int(0.1 * RATE)):  # 0.1 s
+        q, dq = plant.state
+        plant.step(law.hold(q, dq))
+    assert np.max(np.abs(plant.state[1])) < 1e-12  # measured 4.8e-16 rad/s (1.0e-8 after 50 ms)

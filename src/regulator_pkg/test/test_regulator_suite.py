@@ -95,17 +95,18 @@ SWEEP = [
 @pytest.mark.parametrize('bag', ['apnoea', 'tachycardia'])
 def test_no_setting_diverges(bag, overrides):
     """Decay 0.5-20 1/s, 7-40 harmonics, prior variance 1-1e3, on a 30 Hz and a 500 Hz bag (3 s):
-    every torque finite, no safe command, no internal-model failure, at most one observer restart
-    (measured: one, 40 harmonics on the 30 Hz bag, prior 1e3, while the Kalman start runs), and the
-    tracking error's peak after 2 s below a quarter of the POI's extent (measured: peaks 0.2-3.5 mm,
-    extent 15.6-17.2 mm)."""
+    every torque finite, no safe command, no internal-model failure, no observer restart (one, 40
+    harmonics on the 30 Hz bag, before 2026-12-23), and the tracking error's peak after 2 s below
+    twice the largest measured on that bag (2026-12-24: apnoea 1.11-2.10 mm, tachycardia 0.23-0.71
+    mm; the POI's extent 17.2 / 15.6 mm)."""
     overrides = {**overrides, 'observer_initial_decay_rate': overrides.get('observer_decay_rate', 5.0)}
     controller, result, score, _, span_mm = run(bag, 3.0, **overrides)
     c = controller.counters
     assert np.all(np.isfinite(result.tau)) and result.counters['safe_commands'] == 0
     assert c['internal_model_failures'] == c['observer_design_failures'] == 0
-    assert c['observer_resets'] <= 1  # 40 harmonics at 30 Hz: one restart during the Kalman start
-    assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < 0.25 * span_mm
+    assert c['observer_resets'] == 0
+    peak_bar = {'apnoea': 4.2, 'tachycardia': 1.45}[bag]
+    assert np.isfinite(score.rms_after_mm) and score.peak_after_mm < peak_bar < 0.25 * span_mm
 
 
 def test_accuracy_at_60_hz_pig_ventilated():
