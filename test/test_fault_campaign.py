@@ -61,6 +61,7 @@ CASES = [
     ('heart_sensor', 'mpc_controller'),
     ('negative_estimates', 'output_regulator'),
     ('kill_controller', 'computed_torque_pd'),
+    ('kill_recorder', 'mpc_controller'),  # its bag is never closed: the run must still end, exit 3
     ('hang_controller', 'output_regulator'),
     ('wall_clock_timing', 'output_regulator'),
 ]
