@@ -45,7 +45,7 @@ output_regulator:
     hold_extrapolation_gain: 0.5    # sensors slower than the next: each sample blends the follower to the line with this x its slope (0 = off)
     hold_extrapolation_max_rate: 80.0  # [Hz]
     hold_slope_decay_rate: 150.0    # [1/s] POI follower: low-pass of the measured velocity it feeds forward (raw at <= 150 Hz sensors)
-    hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes)
+    hold_max_acceleration: 16.0     # [m/s^2] POI follower: commanded acceleration limit per axis (noise spikes), and its braking in a data gap
     engagement_blend_duration: 0.5  # engagement: blend follower -> model [s]; only the next intervals once the Kalman start was replayed over this long
     engagement_blend_min_samples: 5   # ... lasting at least this many sensor intervals (0.2 s at 25 Hz)
     engagement_replay_samples: 32   # 'data': at engagement the Kalman start is replayed over the last 32-64 samples (0 = off)

@@ -14,8 +14,12 @@ from dataclasses import dataclass, field, replace
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
+
+if TYPE_CHECKING:  # heart_motion_pkg is imported where a bag is read
+    from heart_motion_pkg.heart_bag import HeartRecording
 
 CONTROLLERS = ('output_regulator', 'mpc_controller', 'computed_torque_pd')
 CONTROLLER_PACKAGES = {
@@ -263,7 +267,7 @@ def heart_bag_duration(bag: Path) -> float:
     return float(heart_bag_recording(bag).duration_s)
 
 
-def dropped_samples_note(bag: Path, recording) -> str:
+def dropped_samples_note(bag: Path, recording: HeartRecording) -> str:
     """What a run should say about ``recording``'s non-finite samples ('' without any): heart_source
     drops them, so they are gaps in /heart/poi."""
     dropped = recording.dropped_stamps_ns
@@ -278,7 +282,7 @@ def dropped_samples_note(bag: Path, recording) -> str:
     )
 
 
-def heart_bag_recording(bag: Path):
+def heart_bag_recording(bag: Path) -> HeartRecording:
     """The heart bag ``bag`` read (``heart_bag.read_heart_bag``) after its topic and type checks;
     raises ExperimentError."""
     from rosbags.rosbag2 import Reader

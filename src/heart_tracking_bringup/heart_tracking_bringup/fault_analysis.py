@@ -8,7 +8,8 @@
 * ``max_envelope_mm``: the same distance less ``heart_max_speed`` x that sample's age (capped at
   ``heart_timeout_s``) and less what the heart's unseen motion over the interval before that
   sample adds to the envelope when it arrives (``heart_max_speed`` x the interval beyond
-  ``envelope``: 3 mm at 25 Hz, nothing from 50 Hz up): the envelope the supervisor enforces
+  ``envelope``: 3 mm at 25 Hz, nothing from 50 Hz up; after a short gap carried over the next
+  samples, ``safety_envelope.unseen_motion``): the envelope the supervisor enforces
   (``robot_sim_pkg.core.safety_envelope``), compared with ``envelope`` + margin by the campaign. Not scored for
   ``reacquire_s`` after heart data comes back from a gap longer than ``heart_timeout_s`` (the
   heart moved unseen: the first new sample can be farther than the envelope from a tip held at

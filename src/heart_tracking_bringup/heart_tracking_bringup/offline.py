@@ -313,11 +313,13 @@ def run_offline(experiment: Experiment) -> OfflineRun:
     )
     loop_wall = time.perf_counter() - start
     safety = build_dataclass(SafetySupervisorParams, values['robot_sim'], prefix='safety.')[1]
-    diverged = _divergence(stream, result, plant.phantom, safety)
-    return OfflineRun(experiment, duration, stream, result, phantom, params, loop_wall, diverged)
+    divergence = _divergence(stream, result, plant.phantom, safety)
+    return OfflineRun(experiment, duration, stream, result, phantom, params, loop_wall, divergence)
 
 
-def _divergence(stream: SourceStream, result: LoopResult, robot: PhantomParams, safety) -> str:
+def _divergence(
+    stream: SourceStream, result: LoopResult, robot: PhantomParams, safety: SafetySupervisorParams
+) -> str:
     """``safety_outcome.divergence`` of the loop's tip p(theta_k) against the samples as heart_source
     publishes them, as the runner judges a graph run from its bag: only when the supervisor did
     not act (when it did, the case needed it, whatever the tip did while it braked)."""

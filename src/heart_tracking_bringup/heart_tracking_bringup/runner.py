@@ -62,6 +62,7 @@ from .experiment import (
 )
 from .fault_analysis import EnvelopeModel
 from .graph import GraphSettings
+from .run_bag import RunBagError
 from .run_result import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -411,9 +412,15 @@ class GraphRunner:
         robot_stats = self.out_dir / 'stats' / 'robot_sim.json'
         if result.exit_code == EXIT_OK:
             safety = self.safety_params(duration)
-            if apply_safety_outcome(
-                result, read_stats(robot_stats), EnvelopeModel.of(safety), safety.enabled
-            ):
+            try:
+                acted = apply_safety_outcome(
+                    result, read_stats(robot_stats), EnvelopeModel.of(safety), safety.enabled
+                )
+            except RunBagError as exc:  # the recorder's own bag: a node's failure, not bad input
+                result.exit_code = EXIT_NODE_FAILED
+                result.message = f'the recorded bag cannot be judged: {exc}'
+                return
+            if acted:
                 result.exit_code = EXIT_SAFETY
 
     def safety_params(self, duration_s: float) -> SafetySupervisorParams:

@@ -114,16 +114,20 @@ def envelope_breach(
     record: RunRecord, model: EnvelopeModel, margin_mm: float = DIVERGED_MARGIN_MM
 ) -> tuple[float, float] | None:
     """(the tip's largest excess over the envelope [mm], its time [s of the run]) when the recorded
-    tip went farther than ``margin_mm`` past the envelope ``model`` allows, else None."""
+    tip went farther than ``margin_mm`` past the envelope ``model`` allows, else None; a tip that
+    is not finite is a breach (excess inf, at the first such sample), never a pass."""
     terms = envelope_terms(record, 0.0, model)
     if terms is None:
         return None
     t, _, beyond = terms
+    start = record.tip_t[0] if record.tip_t.size else 0.0
+    unknown = np.flatnonzero(~np.isfinite(beyond))
+    if unknown.size:
+        return math.inf, float(t[unknown[0]] - start)
     worst = int(np.argmax(beyond))
     excess_mm = float(beyond[worst] - model.envelope_m) * 1e3
     if not excess_mm > margin_mm:
         return None
-    start = record.tip_t[0] if record.tip_t.size else 0.0
     return excess_mm, float(t[worst] - start)
 
 
@@ -135,6 +139,8 @@ def divergence(record: RunRecord, model: EnvelopeModel, supervised: bool) -> str
         return ''
     excess_mm, t = breach
     who = 'is disabled (robot_sim safety.enabled: false)' if not supervised else 'did not act'
+    if not math.isfinite(excess_mm):
+        return f'the recorded tip is not finite at {t:.3f} s, and the safety supervisor {who}'
     return (
         f'the tip went {excess_mm:.2f} mm past the safety envelope at {t:.3f} s '
         f'(envelope {model.envelope_m * 1e3:g} mm around the latest POI sample, grown by its age; '

@@ -5,6 +5,7 @@ A heart at rest at the origin sampled at 257 Hz (log time = stamp, as sent on ti
 ``max_envelope_mm`` is the tip's largest x less at most 0.15 m/s x 3.9 ms = 0.58 mm.
 """
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -125,6 +126,11 @@ def test_a_tip_1_mm_past_the_envelope_is_a_divergence_whatever_the_supervisor_sa
     assert text.startswith(f'the tip went {excess_mm:.2f} mm past the safety envelope at {t:.3f} s')
     assert text.endswith('the safety supervisor is disabled (robot_sim safety.enabled: false)')
     assert divergence(_record(out), MODEL, supervised=True).endswith('the safety supervisor did not act')
+    # a tip that is not finite is a breach, never a pass (np.argmax would pick the NaN: no breach)
+    broken = inside.copy()
+    broken[1500] = np.nan
+    assert envelope_breach(_record(broken), MODEL) == (math.inf, pytest.approx(1.5))
+    assert divergence(_record(broken), MODEL, True).startswith('the recorded tip is not finite at 1.500 s')
     # during the acquisition the acquisition envelope applies (6 mm): 5.2 mm at 0.5 s is inside it
     early = np.where((TIP_T >= 0.5) & (TIP_T < 0.6), 0.0052, 0.0)
     assert envelope_breach(_record(early), MODEL) is None

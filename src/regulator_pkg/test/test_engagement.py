@@ -403,9 +403,9 @@ def test_hold_follower_slope_low_pass_and_acceleration_limit_tame_sensor_noise()
 
 def test_the_follower_brakes_to_rest_in_a_gap_in_the_samples():
     """A heart moving at 0.1 m/s sampled at 257 Hz, then no sample for 80 ms (a sensor gap): the
-    follower holds the last sample's acceleration for at most 1.5 intervals (GAP_INTERVALS), then
+    follower holds the last sample's acceleration for at most 2 intervals (GAP_INTERVALS), then
     brakes each axis at its acceleration limit (16 m/s^2) to rest, position and velocity continuous;
-    it ends within |u| 1.5 T + u^2 / (2 a) of where the hold began (1.0 mm here). Holding the
+    it ends within |u| 2 T + u^2 / (2 a) of where the hold began (1.2 mm here). Holding the
     acceleration for the observer's 20 ms hold and coasting on took the regulator's reference from
     93 to 350 mm/s and 23 mm away in such a gap (measured on bags/short_heart, 2026-12-24)."""
     from regulator_pkg.core.engagement import GAP_INTERVALS, HoldFollower
@@ -428,12 +428,39 @@ def test_the_follower_brakes_to_rest_in_a_gap_in_the_samples():
     u = np.max(np.abs(vel), axis=0)  # per axis: the fastest it went (at the end of the hold)
     bound = u * held + u * u / (2 * 16.0) + 1e-9
     assert np.all(np.abs(pos[-1] - pos[0]) <= bound), (pos[-1] - pos[0], bound)
-    assert np.linalg.norm(pos[-1] - pos[0]) < 1.2e-3  # measured 0.99 mm (coasting on: 9 mm)
+    assert np.linalg.norm(pos[-1] - pos[0]) < 1.5e-3  # measured 1.22 mm (coasting on: 9 mm)
     assert np.all(vel[-1] == 0.0) and np.all(acc[-1] == 0.0)  # at rest well before 80 ms
     assert np.max(np.abs(acc[times > last_ns + held * 1e9 + 1])) <= 16.0
     # continuous: no step in position or velocity between 0.1 ms samples of the gap
     assert np.max(np.abs(np.diff(vel, axis=0))) <= 16.0 * 1e-4 + 1e-12
     assert np.max(np.linalg.norm(np.diff(pos, axis=0), axis=1)) <= 0.2 * 1e-4
+
+
+def test_the_follower_does_not_brake_on_jittery_stamps_without_a_gap(monkeypatch):
+    """Sample intervals 50-150 % of 3.9 ms (257 Hz) with no gap: the follower never brakes (its
+    motion, asked every 0.5 ms, is the same as with braking off), since the hold's limit is 2 x
+    the longest recent interval, not a multiple of the last one (1.5 x the last braked between
+    regular samples after a short one: 0.19 mm peak error instead of 0.03, measured in review)."""
+    import regulator_pkg.core.engagement as engagement
+
+    rng = np.random.default_rng(3)
+    period = 1e9 / 257.0
+    stamps = np.cumsum(np.round(period * rng.uniform(0.5, 1.5, 400))).astype(np.int64)
+    t = stamps * 1e-9
+    y = np.column_stack([3e-3 * np.sin(8.0 * t), 2e-3 * np.cos(8.0 * t), 0.2 + 1e-3 * np.sin(16.0 * t)])
+
+    def motion(gap_intervals):
+        monkeypatch.setattr(engagement, 'GAP_INTERVALS', gap_intervals)
+        follower = engagement.HoldFollower(200.0, ROBOT, slope_rate=150.0, max_acceleration=16.0)
+        out, k = [], 0
+        for query in range(int(stamps[0]), int(stamps[-1]), 500_000):
+            while k < stamps.size and stamps[k] <= query:
+                follower.feed(int(stamps[k]), y[k], 20_000_000)
+                k += 1
+            out.append(np.concatenate(follower._motion(query)))
+        return np.array(out)
+
+    np.testing.assert_array_equal(motion(engagement.GAP_INTERVALS), motion(math.inf))
 
 
 def _error_map(k_p, k_v, interval):

@@ -19,6 +19,7 @@ blend that hands it over to the model.
 
 from __future__ import annotations
 
+from collections import deque
 import math
 
 import numpy as np
@@ -78,16 +79,20 @@ def follower_gains(rate: float, interval: float) -> tuple[float, float]:
     return one_minus * one_minus / (interval * interval), one_minus * (3.0 + pole) / (2.0 * interval)
 
 
-#: The POI follower holds a sample's acceleration at most this many sensor intervals, then brakes.
-GAP_INTERVALS = 1.5
+#: The POI follower holds a sample's acceleration at most this many sensor intervals (the longest
+#: of the last GAP_WINDOW: stamps jittering by +-50 % and a sample a control period late are not a
+#: gap), then brakes.
+GAP_INTERVALS = 2.0
+GAP_WINDOW = 8
 
 
 class HoldFollower:
     """The POI followed through a critically damped second-order low-pass of natural frequency
     ``rate`` [1/s] (Cartesian), sampled: the acceleration a = k_p (y_s - w) + k_v (slope - w') of
-    each sample held until the next (at most the observer's hold), with ``follower_gains`` (its
-    error decays as exp(-rate T) per interval at any sensor interval T). Position and velocity are
-    continuous, so the torque has no steps."""
+    each sample held until the next (at most the observer's hold and GAP_INTERVALS of the recent
+    intervals: in a gap in the data it then brakes to rest at ``max_acceleration``), with
+    ``follower_gains`` (its error decays as exp(-rate T) per interval at any sensor interval T).
+    Position and velocity are continuous, so the torque has no steps."""
 
     def __init__(
         self,
@@ -117,8 +122,10 @@ class HoldFollower:
         self._y: FloatTriple = (0.0, 0.0, 0.0)
         self._anchor_ns: int | None = None
         self._hold_ns = 0
-        #: the sensor interval the held acceleration was designed for [s] (``follower_gains``)
-        self._design_interval = math.inf
+        #: the recent sensor intervals [s]: the held acceleration brakes GAP_INTERVALS x the
+        #: longest of them after its sample (a gap), not after a jittery short one
+        self._intervals: deque[float] = deque(maxlen=GAP_WINDOW)
+        self._gap_after_s = math.inf
         #: extrapolating blend: (D0, D1, tau) of w + v h + sigma(h / tau) (D0 + D1 h), or None
         self._blend: tuple[FloatTriple, FloatTriple, float] | None = None
         #: samples that started an extrapolating blend
@@ -138,6 +145,8 @@ class HoldFollower:
         if self._anchor_ns is not None:
             interval = ns_to_seconds(stamp_ns - self._anchor_ns)
             self._w, self._v, _ = self._motion(stamp_ns)
+            self._intervals.append(interval)
+            self._gap_after_s = GAP_INTERVALS * max(self._intervals)
             w1, w2, w3 = self._w
             miss = np.array((y1 - w1, y2 - w2, y3 - w3))
             self.score.add(stamp_ns, math.sqrt(miss.dot(miss)))  # = np.linalg.norm
@@ -164,7 +173,6 @@ class HoldFollower:
         """The acceleration held from the sample: a = k_p (y - w) + k_v (slope - w')
         (``follower_gains``), element by element as on arrays, clipped at the limit."""
         k_p, k_v = follower_gains(self.rate, interval)
-        self._design_interval = interval
         (y1, y2, y3), (s1, s2, s3) = y, slope
         (w1, w2, w3), (v1, v2, v3) = self._w, self._v
         a1 = k_p * (y1 - w1) + k_v * (s1 - v1)
@@ -218,13 +226,13 @@ class HoldFollower:
         if self._blend is not None:
             return self._blend_motion(dt)
         # The acceleration is designed to be held one sensor interval (``follower_gains``): it is
-        # held at most GAP_INTERVALS of them (the next sample comes up to a control period late)
-        # and the observer's hold; past that (a gap in the data) the follower brakes to rest, at
-        # most at its acceleration limit per axis (or within 1 / rate without one). Held on for the
-        # observer's 20 ms hold, the acceleration took the follower from 93 to 350 mm/s and 23 mm
-        # off the last sample in a 77 ms gap at 257 Hz, coasting on at 350 mm/s (measured,
-        # 2026-12-24).
-        held = min(dt, ns_to_seconds(self._hold_ns), GAP_INTERVALS * self._design_interval)
+        # held at most GAP_INTERVALS x the longest recent one (the next sample comes up to a
+        # control period late, stamps jitter) and the observer's hold; past that (a gap in the data) the
+        # follower brakes to rest, at most at its acceleration limit per axis (or within 1 / rate
+        # without one). Held on for the observer's 20 ms hold, the acceleration took the follower
+        # from 93 to 350 mm/s and 23 mm off the last sample in a 77 ms gap at 257 Hz, coasting on
+        # at 350 mm/s (measured, 2026-12-24).
+        held = min(dt, ns_to_seconds(self._hold_ns), self._gap_after_s)
         (w1, w2, w3), (v1, v2, v3), acc = self._w, self._v, self._acc
         a1, a2, a3 = acc
         u = (v1 + a1 * held, v2 + a2 * held, v3 + a3 * held)

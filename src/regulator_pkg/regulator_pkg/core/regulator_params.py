@@ -241,7 +241,7 @@ class RegulatorParams:
     )
     hold_max_acceleration: float = parameter(
         16.0,
-        'POI follower: largest commanded acceleration per axis (0 = no limit)',
+        'POI follower: largest commanded acceleration per axis, and its braking in a gap in the data (0 = no limit)',
         units='m/s^2',
         low=0.0,
         high=1e4,

@@ -32,6 +32,8 @@ could have grown; 30 ms after a 50 ms gap). With the envelope back at 3 mm one s
 gap, every controller that had held or extrapolated through a 100 ms gap at 257 Hz was stopped
 while catching up 3.6-4.8 mm (measured 2026-12-24 on bags/short_heart with NaN samples; the
 engaged regulator's internal model, which rides through the gap 0.30 mm from the heart, was not).
+The price: gaps that recur faster than the allowance shrinks (50 ms of samples lost every 80 ms)
+keep the envelope near 7.5 mm for as long as they recur.
 
 Once no valid sample has come for ``heart_timeout`` the heart data has stopped: the supervisor's
 safe state (``heart_data_stopped``) holds the tip at rest; the envelope's centre stays the last
