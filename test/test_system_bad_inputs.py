@@ -190,3 +190,22 @@ def test_ctrl_c_stops_every_node(ros_env, tmp_path):
     pids = json.loads((out / 'run.json').read_text())['result']['pids']
     assert len(pids) == 5
     assert not any(_alive(pid) for pid in pids.values()), 'orphan process left after Ctrl-C'
+
+
+def test_a_run_bag_the_safety_judge_cannot_read_fails_the_run_with_the_reason(ros_env, tmp_path, monkeypatch):
+    """The runner judges the recorder's own bag after the run (``safety_outcome``): a bag it cannot
+    read is the recorder's failure, exit 3 with the reason, and run.json says so (not a bad-input
+    exit 2 after run.json said 0). The reader's error is injected; the graph runs for real."""
+    from heart_tracking_bringup import runner as runner_module
+    from heart_tracking_bringup.run_bag import RunBagError
+
+    def unreadable(result, *args, **kwargs):
+        raise RunBagError(f'{result.bag}: cannot read bag (ReaderError: injected)')
+
+    monkeypatch.setattr(runner_module, 'apply_safety_outcome', unreadable)
+    result = GraphRunner(_experiment(SHORT, duration=0.5), tmp_path / 'run').run()
+    assert result.exit_code == EXIT_NODE_FAILED
+    assert result.message.startswith('the recorded bag cannot be judged: ') and 'injected' in result.message
+    saved = json.loads((tmp_path / 'run' / 'run.json').read_text())['result']
+    assert saved['exit_code'] == EXIT_NODE_FAILED and saved['message'] == result.message
+    assert not any(_alive(pid) for pid in result.pids.values())
