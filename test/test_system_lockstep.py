@@ -1,12 +1,14 @@
 """System tests of every controller over short lockstep runs, and of `cardiac compare` / `report`.
 
 One ``cardiac compare --preset short --duration 5.1 --check`` (the CLI, end to end: three
-controllers on bags/short_heart) and one more ``GraphRunner`` run per controller; 5.1 s applies
+controllers on bags/short_heart) and one more ``GraphRunner`` run of the regulator and of the MPC
+(``TWICE``); 5.1 s applies
 the estimates of the boundaries t_b = 3, 4, 5 s (the first two are ``initial``: the estimator is
 given 2.5 s as its minimum window, ``ESTIMATOR_HINT``), so every controller has re-tuned itself
 three times. Over those runs:
 
-* determinism: the two runs of each controller record identical payloads, topic by topic;
+* determinism: the two runs of the regulator and of the MPC record identical payloads, topic by
+  topic (the PD's run equals its offline loop, below);
 * graph == offline: /joint_states and the commands equal ``run_lockstep`` (the same cores without
   ROS) to 1e-9, and /tracking/error equals FK(theta_k) - reference_k, theta_k from the bag's
   /joint_states at t_k and reference_k the offline controller's POI estimate, to 1e-9 m;
@@ -114,12 +116,17 @@ def scores(compare_run):
     return {c: score_run(compare_run.out / c / 'bag', TRANSIENT_S, label=c) for c in CONTROLLERS}
 
 
+#: The controllers run twice for determinism: the two with a heart model (the PD's graph run equals
+#: its offline loop to 1e-9 m below, and the loop is a pure function; its second run cost ~10 s).
+TWICE = ('output_regulator', 'mpc_controller')
+
+
 @pytest.fixture(scope='module')
 def second_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp('second')
     exp = replace(load_preset('short'), duration=DURATION_S).with_overrides(list(ESTIMATOR_HINT))
     results = {}
-    for controller in CONTROLLERS:
+    for controller in TWICE:
         lease = lease_domain_id()
         try:
             results[controller] = GraphRunner(
@@ -184,7 +191,7 @@ def _offline(controller: str):
     )
 
 
-@pytest.mark.parametrize('controller', CONTROLLERS)
+@pytest.mark.parametrize('controller', TWICE)
 def test_two_runs_record_identical_payloads(compare_run, second_runs, controller):
     """Determinism: compare's run and a second run of the same controller, payload by payload
     (decoded and re-serialised by rosbags where the bytes differ: rclpy leaves CDR padding
@@ -250,7 +257,8 @@ def test_graph_equals_offline_loop_and_tracking_error_is_fk_minus_reference(scor
 @pytest.mark.parametrize('controller', CONTROLLERS)
 def test_bags_hold_every_published_message(compare_run, second_runs, controller):
     """Read back from each bag: per topic exactly what the publishers counted, K per step topic."""
-    for run_dir in (compare_run.out / controller, second_runs[controller].out_dir):
+    second = [second_runs[controller].out_dir] if controller in second_runs else []
+    for run_dir in (compare_run.out / controller, *second):
         published = publisher_counts(run_dir)
         assert bag_counts(run_dir / 'bag') == published, run_dir
         for topic in STEP_TOPICS:

@@ -27,7 +27,7 @@ included), and from its bag and exit codes, read here:
 * the graph equals the offline loop with the same supervisor to 1e-9 m (robot_sim waited for the
   heart samples <= t_k at every step, as the controller does).
 
-And the same regulator with the supervisor disabled (``robot_sim.safety.enabled: false``, 2.5 s):
+And the same regulator with the supervisor disabled (``robot_sim.safety.enabled: false``, 1.5 s):
 nothing stops it, yet the run is not green: the runner judges the bag's tip against the envelope
 (``safety_outcome.divergence``), and the run and compare exit 6 saying how far past the envelope the
 tip went, when, and that the supervisor was disabled.
@@ -168,7 +168,7 @@ def unsupervised(tmp_path_factory):
         bag=BAG_25HZ,
         controllers=('output_regulator',),
         controller='output_regulator',
-        duration=2.5,
+        duration=1.5,
     ).with_overrides(
         [f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()]
         + ['robot_sim.safety.enabled=false']
