@@ -57,19 +57,24 @@ DURATION_S = 1.5
 MISBEHAVING = {'observer_design': 'modal', 'engagement': 'initial', 'observer_decay_rate': 2.0}
 
 
-@pytest.fixture(scope='module')
-def diverging(tmp_path_factory):
-    out = tmp_path_factory.mktemp('safety')
+def _misbehaving_compare(out, extra=(), report=True):
+    """``run_compare`` of the MISBEHAVING regulator on the 25 Hz bag for DURATION_S (``extra``
+    overrides too): (exit code, its run.json result, its run directory, its bag's record)."""
     exp = replace(
         load_preset('benchmark'),
         bag=BAG_25HZ,
         controllers=('output_regulator',),
         controller='output_regulator',
         duration=DURATION_S,
-    ).with_overrides([f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()])
-    code = run_compare(exp, out, report=True)
+    ).with_overrides([f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()] + list(extra))
+    code = run_compare(exp, out, report=report)
     run = json.loads((out / 'output_regulator' / 'run.json').read_text())['result']
     return code, run, out / 'output_regulator', read_run_bag(out / 'output_regulator' / 'bag')
+
+
+@pytest.fixture(scope='module')
+def diverging(tmp_path_factory):
+    return _misbehaving_compare(tmp_path_factory.mktemp('safety'))
 
 
 def test_the_run_and_compare_exit_6_naming_the_cause(diverging):
@@ -163,19 +168,8 @@ def test_graph_equals_the_offline_loop_with_the_supervisor(diverging):
 @pytest.fixture(scope='module')
 def unsupervised(tmp_path_factory):
     out = tmp_path_factory.mktemp('unsupervised')
-    exp = replace(
-        load_preset('benchmark'),
-        bag=BAG_25HZ,
-        controllers=('output_regulator',),
-        controller='output_regulator',
-        duration=1.5,
-    ).with_overrides(
-        [f'output_regulator.default.{k}={v}' for k, v in MISBEHAVING.items()]
-        + ['robot_sim.safety.enabled=false']
-    )
-    code = run_compare(exp, out, report=False)
-    run = json.loads((out / 'output_regulator' / 'run.json').read_text())['result']
-    return code, run, read_run_bag(out / 'output_regulator' / 'bag')
+    code, run, _, record = _misbehaving_compare(out, ['robot_sim.safety.enabled=false'], report=False)
+    return code, run, record
 
 
 def test_a_run_whose_tip_leaves_the_envelope_unsupervised_exits_6_saying_so(unsupervised):

@@ -189,8 +189,6 @@ class GraphRunner:
             bag_duration = float(recording.duration_s)
             duration = exp.duration if exp.duration > 0.0 else bag_duration
             scenario = exp.parameters.get('heart_source', {}).get('scenario_path')
-            if not scenario:
-                note = dropped_samples_note(exp.bag, recording)
             if scenario:
                 data_s, source, whole = (
                     scenario_data_duration(scenario),
@@ -199,6 +197,7 @@ class GraphRunner:
                 )
             else:
                 data_s, source, whole = bag_duration, f'heart bag {exp.bag.name}', ', or 0 for the whole bag'
+                note = dropped_samples_note(exp.bag, recording)
             if not self.past_heart_data and duration > data_s + 1e-6:
                 raise ExperimentError(
                     f'duration {duration:g} s is longer than the {source} ({data_s:g} s): past its last '

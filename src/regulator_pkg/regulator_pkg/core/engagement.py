@@ -249,10 +249,10 @@ class HoldFollower:
             brake = self.max_acceleration if self.max_acceleration > 0.0 else abs(u_i) * self.rate
             stop = abs(u_i) / brake if brake > 0.0 else 0.0
             s = min(coast, stop)
-            a_i = -math.copysign(brake, u_i) if coast < stop else 0.0
-            position.append(x0 + u_i * s - 0.5 * math.copysign(brake, u_i) * s * s)
-            velocity.append(u_i - math.copysign(brake, u_i) * s if coast < stop else 0.0)
-            acceleration.append(a_i)
+            braking = math.copysign(brake, u_i)  # the deceleration, against the motion
+            position.append(x0 + u_i * s - 0.5 * braking * s * s)
+            velocity.append(u_i - braking * s if coast < stop else 0.0)
+            acceleration.append(-braking if coast < stop else 0.0)
         return tuple(position), tuple(velocity), tuple(acceleration)  # type: ignore[return-value]
 
     def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion]:
