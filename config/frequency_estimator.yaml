@@ -44,5 +44,6 @@ frequency_estimator:
     max_w_c_jump: 0.5             # [rad/s per cycle]
     estimator_cycle: 1.0          # [s]
     lockstep: true
+    min_estimate_subscribers: 0   # when stopped, first wait (5 s at most) for this many /heart/frequencies subscribers
     report_fit_time: false
     stats_file: ''

@@ -10,5 +10,6 @@ heart_source:
     lockstep: true                    # driven by /clock; false = wall clock at the recorded pace
     min_poi_subscribers: 1            # wait for this many /heart/poi subscribers before publishing
     min_truth_subscribers: 0          # and this many subscribers on each truth topic (when the data has the truth)
+    min_end_subscribers: 0            # when stopped, first wait (5 s at most) for this many /heart/end_of_data subscribers
     gate_poll_period: 0.01            # [s]
     stats_file: ''

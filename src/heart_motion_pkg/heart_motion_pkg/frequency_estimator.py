@@ -29,7 +29,7 @@ from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import estimate_to_msg, point_from_msg, time_to_ns
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
 from tracking_common_pkg.core.timing import NS_PER_S
-from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.node_main import SubscriberQuota, run_node
 from tracking_common_pkg.parameters import declare_dataclass, declare_with_presets
 from tracking_common_pkg.stats import NodeStats
 
@@ -48,6 +48,13 @@ class FrequencyEstimatorNodeParams:
     )
     lockstep: bool = parameter(
         True, 'true: boundaries at n * cycle from t = 0; false: from the first sample.'
+    )
+    min_estimate_subscribers: int = parameter(
+        0,
+        'When stopped, first wait (5 s at most) until /heart/frequencies has had this many '
+        'subscriptions matched at once: the latched estimates reach a late one only while this node lives.',
+        low=0,
+        high=1000,
     )
     stats_file: str = parameter('', 'If set, JSON counters are written there at shutdown.')
 
@@ -96,6 +103,7 @@ class FrequencyEstimatorNode(Node):
             }
         )
         self._pub = self.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
+        self.shutdown_subscribers = [SubscriberQuota(self, self._pub, node_params.min_estimate_subscribers)]
         self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS)
         self.create_subscription(Header, topics.HEART_END_OF_DATA, self._on_end, topics.MARKER_QOS)
         self.get_logger().info(

@@ -31,7 +31,7 @@ from std_msgs.msg import Header
 from tracking_common_pkg import topics
 from tracking_common_pkg.conversions import ns_to_time, point_msg, time_to_ns, vector_msg
 from tracking_common_pkg.core.parameter_fields import check_parameters, parameter
-from tracking_common_pkg.node_main import run_node
+from tracking_common_pkg.node_main import SubscriberQuota, run_node
 from tracking_common_pkg.parameters import declare_dataclass
 from tracking_common_pkg.stats import NodeStats
 
@@ -67,6 +67,13 @@ class HeartSourceParams:
     min_truth_subscribers: int = parameter(
         0,
         'Also wait for this many subscriptions on each truth topic (when the data has the truth).',
+        low=0,
+        high=1000,
+    )
+    min_end_subscribers: int = parameter(
+        0,
+        'When stopped, first wait (5 s at most) until /heart/end_of_data has had this many '
+        'subscriptions matched at once: the latched marker reaches a late one only while this node lives.',
         low=0,
         high=1000,
     )
@@ -132,6 +139,7 @@ class HeartSource(Node):
             else None
         )
         self._eod_pub = self.create_publisher(Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS)
+        self.shutdown_subscribers = [SubscriberQuota(self, self._eod_pub, params.min_end_subscribers)]
         self._gate_open = False
         self._pending_ticks: deque[int] = deque()
         self._last_tick_ns: int | None = None

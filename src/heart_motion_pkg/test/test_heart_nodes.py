@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 import time
 
@@ -37,7 +38,9 @@ pytestmark = pytest.mark.ros
 class Probe:
     """An in-test rclpy node: /clock publisher and recorder of the heart topics."""
 
-    def __init__(self, with_clock: bool = True, with_poi_publisher: bool = False) -> None:
+    def __init__(
+        self, with_clock: bool = True, with_poi_publisher: bool = False, with_estimates: bool = True
+    ) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped, Vector3Stamped
         import rclpy
@@ -83,9 +86,10 @@ class Probe:
             self.node.create_subscription(
                 Header, topics.HEART_END_OF_DATA, self.end.append, topics.MARKER_QOS
             )
-        self.node.create_subscription(
-            DiagnosticArray, topics.HEART_FREQUENCIES, self.estimates.append, topics.LATCHED_QOS
-        )
+        if with_estimates:
+            self.node.create_subscription(
+                DiagnosticArray, topics.HEART_FREQUENCIES, self.estimates.append, topics.LATCHED_QOS
+            )
         self.Clock = Clock
 
     def spin_until(self, condition, timeout: float, what: str, processes=None) -> None:
@@ -109,6 +113,8 @@ class Probe:
         self.clock_pub.publish(self.Clock(clock=ns_to_time(t_ns)))
 
     def close(self) -> None:
+        if not self.rclpy.ok(context=self.context):
+            return
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
@@ -319,6 +325,61 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
     assert counters['non_finite_samples'] == 3
     assert counters['non_monotonic_samples'] == 2
     assert counters['samples_accepted'] == len(stamps) - 3
+
+
+@pytest.mark.parametrize('case', ['waits', 'no_quota', 'seen_before'])
+def test_a_stopped_estimator_waits_for_its_estimate_subscribers_then_delivers(
+    ros_processes, probe_factory, tmp_path, case
+):
+    """Stopped with estimates nobody has matched yet, the estimator with
+    ``min_estimate_subscribers: 1`` stays until a subscriber appears, which gets every estimate
+    (latched), then exits 0 (``waits``). Without the quota it is gone first and the subscriber
+    gets none (``no_quota``: what lost a 1.5 s run's estimate to a recorder matched late). A
+    subscriber seen matched and gone before the stop counts (``seen_before``: every node stopped
+    at once, as ``ros2 launch`` does): it exits at once, saying nothing."""
+    import signal
+
+    from tracking_common_pkg.conversions import estimate_from_msg, point_msg
+
+    recording = read_heart_bag(SHORT_BAG)
+    stamps = recording.stamps_ns - recording.stamps_ns[0]
+    feeder = probe_factory(with_clock=False, with_poi_publisher=True, with_estimates=False)
+    proc = ros_processes.start_node(
+        'heart_motion_pkg',
+        'frequency_estimator',
+        params={'min_estimate_subscribers': 0 if case == 'no_quota' else 1},
+    )
+    feeder.spin_until(
+        lambda: feeder.poi_pub.get_subscription_count() >= 1,
+        TIMEOUT_S,
+        'the /heart/poi subscription',
+        ros_processes,
+    )
+    last = int(np.searchsorted(stamps, 2_100_000_000))  # boundaries 1 s and 2 s complete
+    for j in range(last + 1):
+        feeder.poi_pub.publish(point_msg(int(stamps[j]), recording.positions[j]))
+    deadline = time.monotonic() + TIMEOUT_S
+    while 't_b=2.000 s' not in proc.log_tail(50):
+        assert time.monotonic() < deadline and proc.poll() is None, proc.log_tail()
+        feeder.executor.spin_once(timeout_sec=0.05)
+    if case == 'seen_before':
+        early = probe_factory(with_clock=False)
+        early.spin_until(lambda: len(early.estimates) >= 2, TIMEOUT_S, 'the estimates', ros_processes)
+        time.sleep(0.3)  # the estimator's quota timer sees it matched (every 0.1 s)
+        early.close()
+    os.killpg(proc.pid, signal.SIGINT)
+    if case == 'waits':
+        assert ros_processes.wait(proc, 1.0) is None, proc.log_tail()  # waiting for its subscriber
+    else:
+        assert ros_processes.wait(proc, 10.0) == 0, proc.log_tail()  # gone at once
+        assert 'at shutdown, not acknowledged' not in proc.log_tail()
+    late = probe_factory(with_clock=False)
+    late.spin_until(lambda: len(late.estimates) >= 2 or proc.poll() is not None, TIMEOUT_S, 'the estimates')
+    for _ in range(10):
+        late.executor.spin_once(timeout_sec=0.05)
+    assert ros_processes.wait(proc, 10.0) == 0, proc.log_tail()
+    got = [estimate_from_msg(m).stamp_ns for m in late.estimates]
+    assert got == ([1_000_000_000, 2_000_000_000] if case == 'waits' else []), got
 
 
 @pytest.mark.parametrize('case', ['missing', 'corrupt', 'both_sources', 'bad_scenario'])

@@ -231,12 +231,20 @@ def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, 
     """min_*_subscribers for the graph the runner starts (docs/architecture.md "Start-up").
 
     Subscribers per topic: /heart/poi: estimator, controller, robot_sim's safety supervisor (+
-    recorder); /joint_states: controller (+ recorder); /clock: heart_source (+ recorder);
-    /robot/tip, /diagnostics: recorder; commands: robot_sim (+ recorder); /tracking/error: recorder.
+    recorder); each truth topic: recorder; /heart/end_of_data: estimator, controller (+ recorder),
+    waited for when heart_source is stopped (latched, as /heart/frequencies); /joint_states: controller (+ recorder); /clock:
+    heart_source (+ recorder); /robot/tip, /diagnostics: recorder; commands: robot_sim (+
+    recorder); /tracking/error: recorder; /heart/frequencies: controller (+ recorder), waited for
+    when the estimator is stopped (latched: a subscriber matched late still gets every estimate).
     """
     rec = 1 if with_recorder else 0
     return {
-        'heart_source': {'min_poi_subscribers': 3 + rec},
+        'heart_source': {
+            'min_poi_subscribers': 3 + rec,
+            'min_truth_subscribers': rec,
+            'min_end_subscribers': 2 + rec,
+        },
+        'frequency_estimator': {'min_estimate_subscribers': 1 + rec},
         'robot_sim': {
             'min_joint_state_subscribers': 1 + rec,
             'min_clock_subscribers': 1 + rec,

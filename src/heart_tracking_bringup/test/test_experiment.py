@@ -70,9 +70,16 @@ def test_runner_params_file_is_node_specific_and_user_wins(tmp_path):
 
 
 def test_gating_counts_the_recorder():
-    assert gating_parameters('mpc_controller')['heart_source'] == {
-        'min_poi_subscribers': 4
-    }  # + robot_sim's supervisor
+    gates = gating_parameters('mpc_controller')
+    assert gates['heart_source'] == {  # /heart/poi: + robot_sim's supervisor
+        'min_poi_subscribers': 4,
+        'min_truth_subscribers': 1,
+        'min_end_subscribers': 3,
+    }
+    assert gates['frequency_estimator'] == {'min_estimate_subscribers': 2}
+    assert gating_parameters('mpc_controller', with_recorder=False)['frequency_estimator'] == {
+        'min_estimate_subscribers': 1
+    }
     assert gating_parameters('mpc_controller', with_recorder=False)['mpc_controller'] == {
         'min_command_subscribers': 1,
         'min_error_subscribers': 0,

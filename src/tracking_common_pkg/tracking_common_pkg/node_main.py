@@ -11,6 +11,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -91,12 +92,53 @@ def spin_until_shutdown(executor, stop: StopRequest | None = None) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+class SubscriberQuota:
+    """``count`` subscriptions a latched (transient local) ``publisher`` of ``node`` must have had
+    before the node may stop (``wait_for_acknowledgements``): its history reaches a subscriber
+    matched late only while the writer lives, and a writer with nothing matched counts as
+    acknowledged at once. (Seen: a 1.5 s run's recorder matched the estimator's
+    /heart/frequencies writer only after the estimator had stopped; the one estimate was lost,
+    exit 4.)
+
+    Met once ``count`` were matched at the same moment, as ``observe`` saw it: every
+    ``period_s`` of steady time while the node spins (a timer), and when it is stopped. So a
+    subscriber stopped before this node (the controller, or every node at once under ``ros2
+    launch``) still counts once it was seen matched.
+    """
+
+    def __init__(self, node: Node, publisher, count: int, period_s: float = 0.1) -> None:
+        self.publisher = publisher
+        self.count = int(count)
+        self.most_matched = 0
+        if self.count > 0:
+            node.create_timer(period_s, self.observe, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def observe(self) -> int:
+        """The matched subscriptions now (``most_matched`` keeps the largest seen)."""
+        now = self.publisher.get_subscription_count()
+        self.most_matched = max(self.most_matched, now)
+        return now
+
+    def met(self) -> bool:
+        self.observe()
+        return self.most_matched >= self.count
+
+
 def wait_for_acknowledgements(node: Node, timeout_s: float = SHUTDOWN_ACK_TIMEOUT_S) -> list[str]:
-    """Wait (``timeout_s`` for all together) until every reliable publisher's samples are
-    acknowledged by its subscribers; returns the topics not acknowledged in time (a subscriber that
-    died or hangs)."""
+    """Wait (``timeout_s`` for all together) until every ``SubscriberQuota`` the node lists in
+    ``shutdown_subscribers`` is met and every reliable publisher's samples are acknowledged by its
+    subscribers; returns the topics not acknowledged in time (a subscriber that died or hangs), a
+    quota not met as ``<topic> (matched k of n)``."""
     deadline = time.monotonic() + timeout_s
     late = []
+    for quota in getattr(node, 'shutdown_subscribers', ()):
+        try:
+            while not quota.met() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if not quota.met():
+                late.append(f'{quota.publisher.topic_name} (matched {quota.most_matched} of {quota.count})')
+        except Exception:  # a publisher already destroyed, or its context gone
+            continue
     for pub in list(node.publishers):
         if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
             continue
@@ -154,7 +196,8 @@ def run_node(
     * A node that finishes by itself (robot_sim after its last step) has a ``finished`` rclpy
       ``Future``; spinning stops when it is done, and ``node.exit_code`` is returned.
     * SIGINT/SIGTERM stop the spinning (``StopRequest``); every reliable publisher then waits (at
-      most ``SHUTDOWN_ACK_TIMEOUT_S`` in all) for its subscribers' acknowledgement, and the node's
+      most ``SHUTDOWN_ACK_TIMEOUT_S`` in all) for the subscriptions its ``shutdown_subscribers``
+      (``SubscriberQuota``) name and its subscribers' acknowledgement, and the node's
       ``destroy_node`` (which writes its ``stats_file``) runs, after the executor's shutdown and
       within ``TEARDOWN_TIMEOUT_S`` (``teardown``).
     * Fast DDS uses the graph's profiles (``ros_env.use_dds_profiles``: lost samples resent within
@@ -197,7 +240,7 @@ def run_node(
             if late:
                 node.get_logger().warning(
                     f'at shutdown, not acknowledged within {SHUTDOWN_ACK_TIMEOUT_S:g} s on {", ".join(late)} '
-                    '(a subscriber that died or hangs?)'
+                    '(a subscriber that died, hangs or never matched?)'
                 )
         teardown(executor, node)
     return int(getattr(node, 'exit_code', 0) or 0)
