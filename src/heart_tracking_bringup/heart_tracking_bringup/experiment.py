@@ -10,6 +10,7 @@ min_*_subscribers, stats_file), and last the preset's and the command line's ove
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 import math
 import os
@@ -227,32 +228,44 @@ def phantom_params_file() -> Path | None:
     return path if path.exists() else None
 
 
-def gating_parameters(controller: str, with_recorder: bool = True) -> dict[str, dict[str, int]]:
+def gating_parameters(
+    controller: str, with_recorder: bool = True, recorded_topics: Collection[str] = ()
+) -> dict[str, dict[str, int]]:
     """min_*_subscribers for the graph the runner starts (docs/architecture.md "Start-up").
 
     Subscribers per topic: /heart/poi: estimator, controller, robot_sim's safety supervisor (+
     recorder); each truth topic: recorder; /heart/end_of_data: estimator, controller (+ recorder),
-    waited for when heart_source is stopped (latched, as /heart/frequencies); /joint_states: controller (+ recorder); /clock:
-    heart_source (+ recorder); /robot/tip, /diagnostics: recorder; commands: robot_sim (+
-    recorder); /tracking/error: recorder; /heart/frequencies: controller (+ recorder), waited for
-    when the estimator is stopped (latched: a subscriber matched late still gets every estimate).
+    waited for when heart_source is stopped (latched, as /heart/frequencies); /joint_states:
+    controller (+ recorder); /clock: heart_source (+ recorder); /robot/tip, /diagnostics:
+    recorder; commands: robot_sim (+ recorder); /tracking/error: recorder; /heart/frequencies:
+    controller (+ recorder), waited for when the estimator is stopped (latched: a subscriber
+    matched late still gets every estimate). The recorder counts on the topics it records:
+    ``recorded_topics`` (bag_recorder's ``topics``; empty: all of them, its default).
     """
-    rec = 1 if with_recorder else 0
+    from tracking_common_pkg import topics  # rclpy's QoS: not imported where only presets are read
+
+    def rec(topic: str) -> int:
+        return int(with_recorder and (not recorded_topics or topic in recorded_topics))
+
+    truth = min(rec(topics.HEART_POI_TRUTH), rec(topics.HEART_FREQUENCIES_TRUTH))  # one gate for both
     return {
         'heart_source': {
-            'min_poi_subscribers': 3 + rec,
-            'min_truth_subscribers': rec,
-            'min_end_subscribers': 2 + rec,
+            'min_poi_subscribers': 3 + rec(topics.HEART_POI),
+            'min_truth_subscribers': truth,
+            'min_end_subscribers': 2 + rec(topics.HEART_END_OF_DATA),
         },
-        'frequency_estimator': {'min_estimate_subscribers': 1 + rec},
+        'frequency_estimator': {'min_estimate_subscribers': 1 + rec(topics.HEART_FREQUENCIES)},
         'robot_sim': {
-            'min_joint_state_subscribers': 1 + rec,
-            'min_clock_subscribers': 1 + rec,
-            'min_tip_subscribers': rec,
-            'min_diagnostics_subscribers': rec,
+            'min_joint_state_subscribers': 1 + rec(topics.JOINT_STATES),
+            'min_clock_subscribers': 1 + rec(topics.CLOCK),
+            'min_tip_subscribers': rec(topics.ROBOT_TIP),
+            'min_diagnostics_subscribers': rec(topics.DIAGNOSTICS),
             'min_command_publishers': 1,
         },
-        controller: {'min_command_subscribers': 1 + rec, 'min_error_subscribers': rec},
+        controller: {
+            'min_command_subscribers': 1 + rec(topics.EFFORT_COMMANDS),
+            'min_error_subscribers': rec(topics.TRACKING_ERROR),
+        },
     }
 
 

@@ -79,6 +79,8 @@ class GraphSettings:
     estimator_cycle: float = 1.0
     estimate_latency: float = 0.01
     record: bool = True
+    #: The topics the recorder records (its ``topics``); empty: every topic of the graph.
+    recorded_topics: tuple[str, ...] = ()
     bag_out: str = ''
     #: False: no heart_source; the user plays a heart bag (``ros2 bag play BAG --clock 1000`` or
     #: ``cardiac bag play BAG --clock 1000``): wall clock, robot_sim on the player's /clock.
@@ -157,7 +159,8 @@ def node_parameters(node: str, settings: GraphSettings) -> dict[str, object]:
     if node == 'bag_recorder':
         params['bag_path'] = str(settings.bag_out)
         params['log_time'] = 'stamp' if settings.lockstep or not settings.heart_source else 'receive'
-    params.update(gating_parameters(settings.controller, with_recorder=settings.record).get(node, {}))
+    gates = gating_parameters(settings.controller, settings.record, settings.recorded_topics)
+    params.update(gates.get(node, {}))
     return params
 
 

@@ -131,6 +131,7 @@ class GraphRunner:
             estimator_cycle=float(exp.estimator_cycle),
             estimate_latency=float(exp.estimate_latency),
             record=True,
+            recorded_topics=tuple(exp.parameters.get('bag_recorder', {}).get('topics', ())),
             bag_out=str(self.out_dir / 'bag'),
         )
 

@@ -80,6 +80,15 @@ def test_gating_counts_the_recorder():
     assert gating_parameters('mpc_controller', with_recorder=False)['frequency_estimator'] == {
         'min_estimate_subscribers': 1
     }
+    # a recorder of some topics counts on those only
+    some = gating_parameters('mpc_controller', recorded_topics=('/heart/poi', '/heart/poi_truth', '/clock'))
+    assert some['heart_source'] == {
+        'min_poi_subscribers': 4,
+        'min_truth_subscribers': 0,  # /heart/frequencies_truth not recorded
+        'min_end_subscribers': 2,
+    }
+    assert some['frequency_estimator'] == {'min_estimate_subscribers': 1}
+    assert some['robot_sim']['min_clock_subscribers'] == 2 and some['robot_sim']['min_tip_subscribers'] == 0
     assert gating_parameters('mpc_controller', with_recorder=False)['mpc_controller'] == {
         'min_command_subscribers': 1,
         'min_error_subscribers': 0,

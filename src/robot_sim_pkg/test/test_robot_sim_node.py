@@ -309,22 +309,29 @@ def test_bad_configuration_exits_2_naming_the_parameter(ros_processes, tmp_path,
 
 def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_path, commander_factory):
     command = np.array([0.0, 0.0162 + 0.05, 0.03])  # pushes joints 2 and 3
-    state = {'first': None}
+    state = {'first': None, 'seen': 0, 'commanded': 0}
 
     def script(k, stamp):
         return [command_to_msg(command, stamp)]
 
     commander = commander_factory(script)
     # Wall clock has no start-up gate: 5 s of ticks leave room for DDS discovery on a loaded machine
-    # (seen: over 2 s) before the commander's 0.5 s of commands and the hold that follows.
+    # (seen: over 2 s) before the commander's commands and the hold that follows.
     proc, stats_path = _start_robot_sim(
         ros_processes, tmp_path, lockstep=False, duration=5.0, command_timeout=0.05, watchdog_damping=0.05
     )
 
     def stop_after_a_while():
+        # Answer until 100 states show the command applied, 1.5 s at most: on a loaded machine most
+        # answers can come later than command_timeout (seen: 27 applied in 0.5 s of answering).
+        states = commander.joint_states
+        state['commanded'] += sum(np.array_equal(s[4], command) for s in states[state['seen'] :])
+        state['seen'] = len(states)
         if commander.wall_received and state['first'] is None:
             state['first'] = time.monotonic()
-        if state['first'] is not None and time.monotonic() - state['first'] > 0.5:
+        if state['first'] is not None and (
+            state['commanded'] >= 100 or time.monotonic() - state['first'] > 1.5
+        ):
             commander.answering = False
 
     code = commander.spin_until_exit(proc, timeout=60.0, on_tick=stop_after_a_while)
@@ -337,7 +344,7 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
     states = commander.joint_states
     efforts = [np.array(s[4]) for s in states]
     commanded = [j for j, e in enumerate(efforts) if np.array_equal(e, command)]
-    assert len(commanded) > 50, 'the commanded torque was applied'
+    assert len(commanded) >= 50, 'the commanded torque was applied'
     # After the last commanded step the watchdog takes over; each held effort is the hold torque of
     # the state published one tick before (the state it was computed from), exactly.
     last = commanded[-1]
