@@ -15,7 +15,7 @@ share a run (``fault_catalogue.combine``). For each run the test reads the evide
   all (wall clock is not deterministic; lockstep cases run once);
 * the tip stayed within the envelope + margin (``CampaignSettings``) of the latest valid measured
   POI, the envelope grown by the heart's largest speed times that sample's age, once the safety
-  supervisor publishes /diagnostics (``fault_analysis.envelope_distances_mm``), for every fault.
+  supervisor publishes /diagnostics (``envelope_judge.envelope_distances_mm``), for every fault.
 """
 
 import math

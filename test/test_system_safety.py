@@ -173,7 +173,7 @@ def unsupervised(tmp_path_factory):
 
 
 def test_a_run_whose_tip_leaves_the_envelope_unsupervised_exits_6_saying_so(unsupervised):
-    from heart_tracking_bringup.fault_analysis import envelope_terms
+    from heart_tracking_bringup.envelope_judge import envelope_terms
 
     code, run, record = unsupervised
     assert code == EXIT_SAFETY and run['exit_code'] == EXIT_SAFETY, run['message']

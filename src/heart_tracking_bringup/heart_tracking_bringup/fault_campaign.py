@@ -7,7 +7,7 @@ the recorded bag (``fault_analysis``) and the runner's result; the invariants ea
 
 * ``envelope``: the largest distance from the tip to the latest valid measured POI after the
   settle time, less the heart's largest speed times that sample's age (the supervisor's
-  sample-age-aware envelope, ``fault_analysis.envelope_distances_mm``; the raw distance and the
+  sample-age-aware envelope, ``envelope_judge.envelope_distances_mm``; the raw distance and the
   distance to the real heart are reported too) is at most ``envelope_mm + margin_mm`` (checked
   once the safety supervisor publishes /diagnostics; for 0.1 s after its acquisition ends the
   tip is held to the acquisition envelope, which shrinks then); for a fault that hides the heart the safe
@@ -35,8 +35,9 @@ import time
 from heart_motion_pkg.replay import source_stream
 from tracking_common_pkg.ros_env import lease_domain_id
 
+from .envelope_judge import EnvelopeModel
 from .experiment import CONTROLLERS, config_dir, load_preset, resolve_path
-from .fault_analysis import EnvelopeModel, FaultEvidence, analyse
+from .fault_analysis import FaultEvidence, analyse
 from .fault_catalogue import Fault, catalogue
 from .fault_data import write_fault_bag
 from .runner import GraphRunner, RunResult

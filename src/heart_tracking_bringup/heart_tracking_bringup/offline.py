@@ -327,7 +327,7 @@ def _divergence(
         return ''
     from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
-    from .fault_analysis import EnvelopeModel
+    from .envelope_judge import EnvelopeModel
     from .run_bag import RunRecord
     from .safety_outcome import divergence
 

@@ -51,6 +51,7 @@ from tracking_common_pkg.ros_env import (
 from tracking_common_pkg.stats import read_stats
 
 from . import graph
+from .envelope_judge import EnvelopeModel
 from .experiment import (
     CONTROLLER_PACKAGES,
     NODE_PACKAGES,
@@ -60,7 +61,6 @@ from .experiment import (
     heart_bag_recording,
     scenario_data_duration,
 )
-from .fault_analysis import EnvelopeModel
 from .graph import GraphSettings
 from .run_bag import RunBagError
 from .run_result import (

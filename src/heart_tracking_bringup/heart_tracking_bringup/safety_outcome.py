@@ -5,7 +5,7 @@
   recomputed from the recording, not taken from its word;
 * the events and state changes from ``/diagnostics`` (status ``safety_supervisor``): the last
   message's ``events`` count, and every change of state with its time and cause;
-* whether the tip left the supervisor's envelope (``fault_analysis.envelope_terms``: the distance
+* whether the tip left the supervisor's envelope (``envelope_judge.envelope_terms``: the distance
   less what the heart may have moved since the latest valid sample, the acquisition envelope at
   the start) by more than ``DIVERGED_MARGIN_MM``: a diverged run, whatever the supervisor said
   (it may be disabled, ``safety.enabled: false``, or have missed it).
@@ -24,7 +24,7 @@ import numpy as np
 
 from tracking_common_pkg import topics
 
-from .fault_analysis import EnvelopeModel, envelope_terms
+from .envelope_judge import EnvelopeModel, envelope_terms
 from .run_bag import RunRecord, read_run_bag
 
 #: The topics ``read_safety_outcome`` reads (a fraction of the bag).

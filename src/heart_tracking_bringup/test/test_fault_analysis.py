@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heart_tracking_bringup.fault_analysis import EnvelopeModel, envelope_distances_mm, valid_poi
+from heart_tracking_bringup.envelope_judge import EnvelopeModel, envelope_distances_mm, valid_poi
 from heart_tracking_bringup.run_bag import RunRecord
 
 MODEL = EnvelopeModel()
