@@ -85,6 +85,39 @@ def test_unreachable_sample_is_ignored_and_reported_non_finite_state_gets_the_sa
     assert core.counters['non_finite_joint_states'] == 1 and core.counters['safe_commands'] == 1
 
 
+def test_an_unreachable_extrapolated_reference_holds_the_last_joint_reference():
+    """The tracked POI 6 mm inside the workspace's z edge (0.131 m) moving out at 1 m/s: its
+    extrapolation (20 ms, max_extrapolation) is 14 mm outside. The last joint reference is held
+    at rest -- the PD on it, eq. 6 -- counted and reported; with none yet, gravity hold."""
+    from robot_sim_pkg.core.kinematics import inverse_kinematics
+    from robot_sim_pkg.core.phantom_model import joint_torques
+
+    params = ComputedTorquePdParams(control_rate=RATE)
+    inside = np.array([0.0, 0.0, 0.125])
+    core = ComputedTorquePd(params, ROBOT)
+    core._y, core._v, core._t_ns = inside.copy(), np.zeros(3), 0
+    held = inverse_kinematics(inside, ROBOT)
+    core.step(StepInputs(0, np.zeros(3), np.zeros(3), HeartSamples.empty()))
+    assert core.counters['ik_failures'] == 0
+    core._v = np.array([0.0, 0.0, 1.0])
+    q, dq = np.array([0.05, -0.1, 0.2]), np.array([0.3, -0.2, 0.1])
+    out = core.step(StepInputs(20_000_000, q, dq, HeartSamples.empty()))
+    assert core.counters['ik_failures'] == 1
+    assert any('holding the last joint reference' in m for m in core.pop_messages())
+    np.testing.assert_allclose(out.reference, [0.0, 0.0, 0.145], rtol=0, atol=1e-15)
+    kp, kd = params.gains
+    expected = joint_torques(q, dq, kp * (np.asarray(held) - q) - kd * dq, ROBOT)
+    expected = np.clip(expected, -np.array(ROBOT.torque_peak), np.array(ROBOT.torque_peak))
+    np.testing.assert_allclose(out.tau, expected, rtol=1e-12, atol=1e-15)
+    assert not np.allclose(out.tau, gravity_hold_torque(q, ROBOT), atol=1e-3)  # a PD, not a hold
+
+    fresh = ComputedTorquePd(params, ROBOT)
+    fresh._y, fresh._v, fresh._t_ns = inside.copy(), np.array([0.0, 0.0, 1.0]), 0
+    out = fresh.step(StepInputs(20_000_000, q, dq, HeartSamples.empty()))
+    assert fresh.counters['ik_failures'] == 1
+    np.testing.assert_array_equal(out.tau, gravity_hold_torque(q, ROBOT))
+
+
 def test_one_far_sample_is_an_outlier_and_a_second_in_a_row_a_move():
     """max_sample_jump 10 mm: a sample 15 mm from the tracked POI is skipped (counted, reported);
     the next one near the POI is used; a move that lasts is followed from its second sample; 0 = off."""
