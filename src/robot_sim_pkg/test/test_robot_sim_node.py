@@ -339,20 +339,23 @@ def test_wall_clock_watchdog_holds_with_gravity_compensation(ros_processes, tmp_
     log = proc.log_path.read_text()
     assert 'holding with gravity compensation' in log
     counters = json.loads(stats_path.read_text())['counters']
-    assert counters['watchdog_trips'] >= 1
-    assert counters['watchdog_steps'] > 0
     states = commander.joint_states
     efforts = [np.array(s[4]) for s in states]
-    commanded = [j for j, e in enumerate(efforts) if np.array_equal(e, command)]
+    applied = np.array([np.array_equal(e, command) for e in efforts])
+    commanded = np.flatnonzero(applied)
     assert len(commanded) >= 50, 'the commanded torque was applied'
     # After the last commanded step the watchdog takes over; each held effort is the hold torque of
     # the state published one tick before (the state it was computed from), exactly.
-    last = commanded[-1]
+    last = int(commanded[-1])
     held = range(last + 2, len(states))
     assert len(held) > 200
     for j in held:
         expected = watchdog_hold_torque(np.array(states[j - 1][2]), np.array(states[j - 1][3]), PHANTOM, 0.05)
         assert np.array_equal(efforts[j], expected), j
+    # The counters say what the states show: every step without a fresh command is a watchdog step
+    # (those before the first command too), and each fall from commanded to held is one trip.
+    assert counters['watchdog_steps'] == len(states) - len(commanded)
+    assert counters['watchdog_trips'] == np.count_nonzero(applied[:-1] & ~applied[1:])
     assert np.max(np.abs(states[-1][3])) < 1e-3, 'the damped hold brought the arm to rest'
 
 
