@@ -392,10 +392,18 @@ class GraphRunner:
         # subscribers' acknowledgement, ``node_main.run_node``, and writes its stats), check the
         # recorder holds everything they counted, stop it last.
         stats.wait_recorder_has(stats.published_counts(('robot_sim',)))
-        # Upstream first: heart_source (it still streams in wall-clock mode), then the estimator
-        # and the controller together, then the relays, which forward what their upstream
+        # Upstream first: heart_source (it still streams in wall-clock mode), then the estimator,
+        # then the controller, then the relays, which forward what their upstream
         # published until they stop (stopped with it, a relay lost heart_source's last samples).
-        for stage in (('heart_source',), ('frequency_estimator', exp.controller), tuple(self.extra_nodes)):
+        # The estimator before the controller: while its /heart/frequencies quota waits for a
+        # late-matched (niced) recorder, the controller's subscription must still be there to
+        # count with it (stopped together, the controller's left first: 'matched 1 of 2').
+        for stage in (
+            ('heart_source',),
+            ('frequency_estimator',),
+            (exp.controller,),
+            tuple(self.extra_nodes),
+        ):
             result.node_exit_codes.update(self.group.stop_many([procs[node] for node in stage]))
         published = stats.published_counts()
         stats.wait_recorder_has(published)

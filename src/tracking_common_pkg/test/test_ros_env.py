@@ -104,16 +104,21 @@ node = rclpy.create_node('lagging_reader')
 got = set()
 qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(String, 'burst', lambda m: got.add(m.data), qos)
+idle = 0.0  # wall time spent waiting with nothing to take: the repair, not our callbacks
 while len(got) < n:
+    before, t = len(got), time.monotonic()
     rclpy.spin_once(node, timeout_sec=0.05)
-print(f'all {n} at {time.time()!r}', flush=True)
+    if len(got) == before:
+        idle += time.monotonic() - t
+print(f'all {n} idle {idle!r} at {time.time()!r}', flush=True)
 """
 
 
-def _repair_delay_s(env: dict[str, str], flags: Path, profile: bool, n: int = 3000) -> float:
+def _repair_delay_s(env: dict[str, str], flags: Path, profile: bool, n: int = 3000) -> tuple[float, float]:
     """Seconds from resuming a reader that was stopped (SIGSTOP) during a burst of ``n`` small
-    samples until it holds all of them: the samples its full shared-memory port dropped come back
-    only when the writer's heartbeat makes it ask for them."""
+    samples until it holds all of them, and of those the seconds it waited with nothing to take:
+    the samples its full shared-memory port dropped come back only when the writer's heartbeat
+    makes it ask for them (the rest is its callbacks, as slow as the machine is loaded)."""
     flags.mkdir()
     reader = subprocess.Popen(
         [sys.executable, '-c', _READER, str(n)],
@@ -143,8 +148,8 @@ def _repair_delay_s(env: dict[str, str], flags: Path, profile: bool, n: int = 30
         resumed = time.time()
         reader.send_signal(signal.SIGCONT)
         out, _ = reader.communicate(timeout=30.0)
-        assert reader.returncode == 0 and out.startswith(f'all {n} at '), out
-        return float(out.split()[-1]) - resumed
+        assert reader.returncode == 0 and out.startswith(f'all {n} idle '), out
+        return float(out.split()[-1]) - resumed, float(out.split()[3])
     finally:
         for proc in (reader, writer):
             if proc.poll() is None:
@@ -168,8 +173,12 @@ def test_a_lagging_reader_gets_every_lost_sample_back_within_a_second_or_two(tmp
         default = _repair_delay_s(env, tmp_path / 'default', profile=False)
     finally:
         lease.release()
-    assert with_profiles < 2.0, f'{with_profiles:.2f} s with the profiles, {default:.2f} s without'
-    assert default > 3.0, f'the default heartbeat repaired in {default:.2f} s: the burst lost nothing'
+    # The waits, not the totals: on a loaded 2-core machine the reader's callbacks alone took
+    # 2-3 s more (CI-like load: 4.15 s in all with the profiles, 7.61 s without).
+    (total, waited), (default_total, default) = with_profiles, default
+    report = f'waited {waited:.2f} s of {total:.2f} s with the profiles, {default:.2f} s of {default_total:.2f} s without'
+    assert waited < 2.0, report
+    assert default > 3.0, report + ': the burst lost nothing?'
 
 
 def test_user_given_domain_is_leased_and_refused_when_taken():

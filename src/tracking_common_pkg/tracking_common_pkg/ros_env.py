@@ -252,6 +252,14 @@ class ManagedProcess:
         return '\n'.join(text[-lines:])
 
 
+#: How long a SIGINT'ed node may take to exit by itself before SIGTERM: its whole shutdown budget
+#: (``node_main.SHUTDOWN_ACK_TIMEOUT_S`` 5 s for quotas and acknowledgements, then
+#: ``TEARDOWN_TIMEOUT_S`` 2 s) and 1 s to spare. At 5 s (the acknowledgement budget alone) a node
+#: that waited it out was SIGTERMed just before its warning and stats (CI-like load: the
+#: estimator's /heart/frequencies quota, 'frequency_estimator failed at shutdown (exit code -15)').
+STOP_TIMEOUT_S = 8.0
+
+
 class ProcessGroup:
     """Start node processes and always stop every one of them (by PID, nothing else)."""
 
@@ -294,7 +302,7 @@ class ProcessGroup:
         """Processes that exited with a non-zero code."""
         return [p for p in self.processes if p.poll() not in (None, 0)]
 
-    def stop(self, proc: ManagedProcess, timeout: float = 5.0) -> int:
+    def stop(self, proc: ManagedProcess, timeout: float = STOP_TIMEOUT_S) -> int:
         """SIGINT (the node's own shutdown path), then SIGTERM, then SIGKILL; returns the exit code."""
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
             if proc.poll() is not None:
@@ -315,7 +323,7 @@ class ProcessGroup:
         code = proc.popen.wait()
         return code
 
-    def stop_many(self, procs: Sequence[ManagedProcess], timeout: float = 5.0) -> dict[str, int]:
+    def stop_many(self, procs: Sequence[ManagedProcess], timeout: float = STOP_TIMEOUT_S) -> dict[str, int]:
         """``stop`` several processes at once: SIGINT to all first (they shut down in parallel,
         each waiting for its subscribers' acknowledgement), then ``stop`` each within what is left
         of ``timeout``; returns their exit codes by name."""
@@ -333,7 +341,7 @@ class ProcessGroup:
                 pass
         return {p.name: self.stop(p, 0.1) for p in procs}  # reaps; escalates only what is still alive
 
-    def stop_all(self, timeout: float = 5.0) -> dict[str, int]:
+    def stop_all(self, timeout: float = STOP_TIMEOUT_S) -> dict[str, int]:
         return {p.name: self.stop(p, timeout) for p in reversed(self.processes)}
 
     def wait(self, proc: ManagedProcess, timeout: float) -> int | None:
