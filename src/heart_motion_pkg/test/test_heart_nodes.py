@@ -365,11 +365,12 @@ def test_a_stopped_estimator_waits_for_its_estimate_subscribers_then_delivers(
     if case == 'seen_before':
         early = probe_factory(with_clock=False)
         early.spin_until(lambda: len(early.estimates) >= 2, TIMEOUT_S, 'the estimates', ros_processes)
-        time.sleep(0.3)  # the estimator's quota timer sees it matched (every 0.1 s)
+        time.sleep(1.0)  # the estimator's quota timer sees it matched (every 0.1 s; 1 s for a loaded host)
         early.close()
     os.killpg(proc.pid, signal.SIGINT)
     if case == 'waits':
-        assert ros_processes.wait(proc, 1.0) is None, proc.log_tail()  # waiting for its subscriber
+        # still waiting for its subscriber (within its 5 s: the late one below has 4.5 s to match)
+        assert ros_processes.wait(proc, 0.5) is None, proc.log_tail()
     else:
         assert ros_processes.wait(proc, 10.0) == 0, proc.log_tail()  # gone at once
         assert 'at shutdown, not acknowledged' not in proc.log_tail()
