@@ -52,7 +52,7 @@ class FrequencyEstimatorNodeParams:
     min_estimate_subscribers: int = parameter(
         0,
         'When stopped, first wait (5 s at most) until /heart/frequencies has had this many '
-        'subscriptions matched at once: the latched estimates reach a late one only while this node lives.',
+        'subscriptions matched (over time): the latched estimates reach a late one only while this node lives.',
         low=0,
         high=1000,
     )
@@ -102,8 +102,14 @@ class FrequencyEstimatorNode(Node):
                 'estimates_unavailable': 0,
             }
         )
-        self._pub = self.create_publisher(DiagnosticArray, topics.HEART_FREQUENCIES, topics.LATCHED_QOS)
-        self.shutdown_subscribers = [SubscriberQuota(self, self._pub, node_params.min_estimate_subscribers)]
+        quota = SubscriberQuota(node_params.min_estimate_subscribers)
+        self._pub = self.create_publisher(
+            DiagnosticArray,
+            topics.HEART_FREQUENCIES,
+            topics.LATCHED_QOS,
+            event_callbacks=quota.event_callbacks(),
+        )
+        self.shutdown_subscribers = [quota.attach(self._pub)]  # node_main.wait_for_acknowledgements
         self.create_subscription(PointStamped, topics.HEART_POI, self._on_poi, topics.STREAM_QOS)
         self.create_subscription(Header, topics.HEART_END_OF_DATA, self._on_end, topics.MARKER_QOS)
         self.get_logger().info(

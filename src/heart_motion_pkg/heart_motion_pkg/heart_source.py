@@ -73,7 +73,7 @@ class HeartSourceParams:
     min_end_subscribers: int = parameter(
         0,
         'When stopped, first wait (5 s at most) until /heart/end_of_data has had this many '
-        'subscriptions matched at once: the latched marker reaches a late one only while this node lives.',
+        'subscriptions matched (over time): the latched marker reaches a late one only while this node lives.',
         low=0,
         high=1000,
     )
@@ -138,8 +138,11 @@ class HeartSource(Node):
             if self._frequencies is not None
             else None
         )
-        self._eod_pub = self.create_publisher(Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS)
-        self.shutdown_subscribers = [SubscriberQuota(self, self._eod_pub, params.min_end_subscribers)]
+        quota = SubscriberQuota(params.min_end_subscribers)
+        self._eod_pub = self.create_publisher(
+            Header, topics.HEART_END_OF_DATA, topics.MARKER_QOS, event_callbacks=quota.event_callbacks()
+        )
+        self.shutdown_subscribers = [quota.attach(self._eod_pub)]  # node_main.wait_for_acknowledgements
         self._gate_open = False
         self._pending_ticks: deque[int] = deque()
         self._last_tick_ns: int | None = None

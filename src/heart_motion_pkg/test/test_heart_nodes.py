@@ -327,7 +327,7 @@ def test_estimator_drops_and_counts_bad_samples(ros_processes, probe_factory, tm
     assert counters['samples_accepted'] == len(stamps) - 3
 
 
-@pytest.mark.parametrize('case', ['waits', 'no_quota', 'seen_before'])
+@pytest.mark.parametrize('case', ['waits', 'no_quota', 'seen_before', 'one_after_another'])
 def test_a_stopped_estimator_waits_for_its_estimate_subscribers_then_delivers(
     ros_processes, probe_factory, tmp_path, case
 ):
@@ -335,19 +335,20 @@ def test_a_stopped_estimator_waits_for_its_estimate_subscribers_then_delivers(
     ``min_estimate_subscribers: 1`` stays until a subscriber appears, which gets every estimate
     (latched), then exits 0 (``waits``). Without the quota it is gone first and the subscriber
     gets none (``no_quota``: what lost a 1.5 s run's estimate to a recorder matched late). A
-    subscriber seen matched and gone before the stop counts (``seen_before``: every node stopped
-    at once, as ``ros2 launch`` does): it exits at once, saying nothing."""
+    subscriber matched and gone before the stop counts (``seen_before``: every node stopped at
+    once, as ``ros2 launch`` does): it exits at once, saying nothing. With a quota of 2, one gone
+    before the stop and one matched after it count together (``one_after_another``)."""
     import signal
 
     from tracking_common_pkg.conversions import estimate_from_msg, point_msg
 
+    quota = {'no_quota': 0, 'one_after_another': 2}.get(case, 1)
+    waits = case in ('waits', 'one_after_another')
     recording = read_heart_bag(SHORT_BAG)
     stamps = recording.stamps_ns - recording.stamps_ns[0]
     feeder = probe_factory(with_clock=False, with_poi_publisher=True, with_estimates=False)
     proc = ros_processes.start_node(
-        'heart_motion_pkg',
-        'frequency_estimator',
-        params={'min_estimate_subscribers': 0 if case == 'no_quota' else 1},
+        'heart_motion_pkg', 'frequency_estimator', params={'min_estimate_subscribers': quota}
     )
     feeder.spin_until(
         lambda: feeder.poi_pub.get_subscription_count() >= 1,
@@ -362,25 +363,25 @@ def test_a_stopped_estimator_waits_for_its_estimate_subscribers_then_delivers(
     while 't_b=2.000 s' not in proc.log_tail(50):
         assert time.monotonic() < deadline and proc.poll() is None, proc.log_tail()
         feeder.executor.spin_once(timeout_sec=0.05)
-    if case == 'seen_before':
+    if case in ('seen_before', 'one_after_another'):
         early = probe_factory(with_clock=False)
         early.spin_until(lambda: len(early.estimates) >= 2, TIMEOUT_S, 'the estimates', ros_processes)
-        time.sleep(1.0)  # the estimator's quota timer sees it matched (every 0.1 s; 1 s for a loaded host)
+        time.sleep(1.0)  # the estimator takes the matched event while it spins (1 s: a loaded host)
         early.close()
     os.killpg(proc.pid, signal.SIGINT)
-    if case == 'waits':
+    if waits:
         # still waiting for its subscriber (within its 5 s: the late one below has 4.5 s to match)
         assert ros_processes.wait(proc, 0.5) is None, proc.log_tail()
     else:
         assert ros_processes.wait(proc, 10.0) == 0, proc.log_tail()  # gone at once
-        assert 'at shutdown, not acknowledged' not in proc.log_tail()
     late = probe_factory(with_clock=False)
     late.spin_until(lambda: len(late.estimates) >= 2 or proc.poll() is not None, TIMEOUT_S, 'the estimates')
     for _ in range(10):
         late.executor.spin_once(timeout_sec=0.05)
     assert ros_processes.wait(proc, 10.0) == 0, proc.log_tail()
+    assert 'at shutdown, not acknowledged' not in proc.log_tail()
     got = [estimate_from_msg(m).stamp_ns for m in late.estimates]
-    assert got == ([1_000_000_000, 2_000_000_000] if case == 'waits' else []), got
+    assert got == ([1_000_000_000, 2_000_000_000] if waits else []), got
 
 
 @pytest.mark.parametrize('case', ['missing', 'corrupt', 'both_sources', 'bad_scenario'])

@@ -11,8 +11,8 @@ import sys
 import time
 
 import rclpy
-from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
@@ -93,35 +93,44 @@ def spin_until_shutdown(executor, stop: StopRequest | None = None) -> None:
 
 
 class SubscriberQuota:
-    """``count`` subscriptions a latched (transient local) ``publisher`` of ``node`` must have had
-    before the node may stop (``wait_for_acknowledgements``): its history reaches a subscriber
-    matched late only while the writer lives, and a writer with nothing matched counts as
-    acknowledged at once. (Seen: a 1.5 s run's recorder matched the estimator's
-    /heart/frequencies writer only after the estimator had stopped; the one estimate was lost,
-    exit 4.)
+    """``count`` subscriptions a latched (transient local) publisher must have had before its node
+    may stop (``wait_for_acknowledgements``): its history reaches a subscriber matched late only
+    while the writer lives, and a writer with nothing matched counts as acknowledged at once.
+    (Seen: a 1.5 s run's recorder matched the estimator's /heart/frequencies writer only after the
+    estimator had stopped; the one estimate was lost, exit 4.)
 
-    Met once ``count`` were matched at the same moment, as ``observe`` saw it: every
-    ``period_s`` of steady time while the node spins (a timer), and when it is stopped. So a
-    subscriber stopped before this node (the controller, or every node at once under ``ros2
-    launch``) still counts once it was seen matched.
+    Counted over time: the publisher's matched events (``event_callbacks``, given to
+    ``create_publisher``; ``total_count``, every match since it was created) while the node
+    spins, plus the matches since the last event that the subscription count shows once it is
+    stopped. So a subscriber stopped before this node (the controller, or every node at once
+    under ``ros2 launch``) still counts, and so does one matched only after another one left.
+    ``attach(publisher)`` after ``create_publisher``.
     """
 
-    def __init__(self, node: Node, publisher, count: int, period_s: float = 0.1) -> None:
-        self.publisher = publisher
+    def __init__(self, count: int) -> None:
         self.count = int(count)
-        self.most_matched = 0
-        if self.count > 0:
-            node.create_timer(period_s, self.observe, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.publisher = None
+        self._total = 0  # matches counted by the events so far
+        self._current = 0  # subscriptions matched at the last event
 
-    def observe(self) -> int:
-        """The matched subscriptions now (``most_matched`` keeps the largest seen)."""
-        now = self.publisher.get_subscription_count()
-        self.most_matched = max(self.most_matched, now)
-        return now
+    def event_callbacks(self) -> PublisherEventCallbacks:
+        return PublisherEventCallbacks(matched=self._on_matched)
+
+    def attach(self, publisher) -> SubscriberQuota:
+        self.publisher = publisher
+        return self
+
+    def _on_matched(self, info) -> None:
+        self._total, self._current = int(info.total_count), int(info.current_count)
+
+    @property
+    def matched(self) -> int:
+        """Subscriptions matched so far, every one counted once (a lower bound while stopped)."""
+        now = self.publisher.get_subscription_count() if self.publisher is not None else 0
+        return self._total + max(now - self._current, 0)
 
     def met(self) -> bool:
-        self.observe()
-        return self.most_matched >= self.count
+        return self.matched >= self.count
 
 
 def wait_for_acknowledgements(node: Node, timeout_s: float = SHUTDOWN_ACK_TIMEOUT_S) -> list[str]:
@@ -136,7 +145,7 @@ def wait_for_acknowledgements(node: Node, timeout_s: float = SHUTDOWN_ACK_TIMEOU
             while not quota.met() and time.monotonic() < deadline:
                 time.sleep(0.01)
             if not quota.met():
-                late.append(f'{quota.publisher.topic_name} (matched {quota.most_matched} of {quota.count})')
+                late.append(f'{quota.publisher.topic_name} (matched {quota.matched} of {quota.count})')
         except Exception:  # a publisher already destroyed, or its context gone
             continue
     for pub in list(node.publishers):
