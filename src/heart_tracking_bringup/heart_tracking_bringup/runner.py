@@ -395,9 +395,7 @@ class GraphRunner:
         # Upstream first: heart_source (it still streams in wall-clock mode), then the estimator,
         # then the controller, then the relays, which forward what their upstream
         # published until they stop (stopped with it, a relay lost heart_source's last samples).
-        # The estimator before the controller: while its /heart/frequencies quota waits for a
-        # late-matched (niced) recorder, the controller's subscription must still be there to
-        # count with it (stopped together, the controller's left first: 'matched 1 of 2').
+        # The estimator before the controller, which subscribes to its estimates.
         for stage in (
             ('heart_source',),
             ('frequency_estimator',),
