@@ -151,8 +151,11 @@ def test_node_crashing_mid_run_stops_everything(ros_env, tmp_path):
     assert np.all(np.diff(record.joint_t) > 0)
 
 
-def test_ctrl_c_stops_every_node(ros_env, tmp_path):
-    """SIGINT to `cardiac run` mid-run: exit 130, every node it started is gone."""
+def test_ctrl_c_stops_every_node_of_a_run_started_with_sigint_ignored(ros_env, tmp_path):
+    """SIGINT to `cardiac run` mid-run: exit 130, every node it started is gone. The run starts
+    with SIGINT ignored, as every background job of a non-interactive shell does (`pytest &`,
+    and all it starts): Python then installs no KeyboardInterrupt handler, and the run ignored
+    Ctrl-C, ran to its end and exited 0 until `cardiac` installed its own."""
     import signal
 
     out = tmp_path / 'run'
@@ -166,7 +169,14 @@ def test_ctrl_c_stops_every_node(ros_env, tmp_path):
         '--out',
         str(out),
     ]
-    proc = subprocess.Popen(cardiac, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cardiac,
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     try:
         deadline = time.monotonic() + 120.0
         stats = out / 'stats' / 'bag_recorder.json'

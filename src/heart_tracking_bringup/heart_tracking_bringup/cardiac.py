@@ -38,7 +38,10 @@ message: how far, when); also `cardiac suite` when a controller diverged or need
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 
 from .cardiac_commands import (  # _experiment_from_args, _names: the handlers' helpers, as before
     _experiment_from_args,  # noqa: F401
@@ -322,14 +325,37 @@ def _bad_bag(exc: ValueError) -> bool:
     return isinstance(exc, (HeartBagError, BagError, RunBagError))
 
 
+@contextlib.contextmanager
+def ctrl_c_interrupts():
+    """SIGINT raises KeyboardInterrupt while the command runs, whatever the disposition inherited.
+
+    Python turns SIGINT into KeyboardInterrupt only when it starts with the default disposition;
+    a process started with SIGINT ignored (a background job of a non-interactive shell, and
+    everything it starts) would ignore Ctrl-C and ``kill -INT``: ``cardiac run`` ran on to the
+    end and exited 0. The nodes install their own handler (``node_main.run_node``), as rclpy
+    does. The previous handler is restored afterwards (``main`` is also called in-process).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        if previous is not None:  # None: a handler not installed from Python, left as it is
+            signal.signal(signal.SIGINT, previous)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == 'import':  # everything after 'import' belongs to heart_bag_tool, --help too
-        return cmd_import(argparse.Namespace(rest=argv[1:]))
+        with ctrl_c_interrupts():
+            return cmd_import(argparse.Namespace(rest=argv[1:]))
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with ctrl_c_interrupts():
+            return int(args.func(args) or 0)
     except ExperimentError as exc:
         print(f'cardiac {args.command}: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
