@@ -381,6 +381,19 @@ def test_compare_table_and_summary_hold_the_figures_of_the_bags(compare_run, sco
         assert s['estimates'] == score.estimator.count
 
 
+def test_compare_progress_lines_report_each_runs_real_time_rate(compare_run):
+    """Every progress line's rate is within 2x of the rate of the whole run (its summary line).
+    The first line came as the first step was recorded and read 2.7e8x real time."""
+    text = compare_run.stdout + compare_run.stderr  # progress on stderr
+    progress = re.findall(r'^ +(\w+): +[\d.]+ / [\d.]+ s simulated, +([\d.]+)x real time$', text, re.M)
+    final = dict(re.findall(r'^(\w+): [\d.]+ s simulated in [\d.]+ s \(([\d.]+)x real time\)', text, re.M))
+    assert set(final) == set(CONTROLLERS), text[-3000:]
+    assert {c for c, _ in progress} == set(CONTROLLERS), text[-3000:]
+    for controller, rate in progress:
+        whole = float(final[controller])
+        assert 0.5 * whole <= float(rate) <= 2.0 * whole, (controller, rate, whole)
+
+
 def test_compare_check_exits_5_naming_exactly_the_controllers_over_their_bars(compare_run, scores):
     missed = {c for c, s in scores.items() if not s.tracking.rms_after_mm <= ACCURACY_BARS_MM[c]}
     named = set(re.findall(r'cardiac compare: (\w+) missed its bar', compare_run.stderr))

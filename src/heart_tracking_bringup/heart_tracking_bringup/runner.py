@@ -77,7 +77,7 @@ from .run_result import (
     judge_counts,
     write_run_json,
 )
-from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, StallWatch
+from .runner_hooks import ActionScheduler, NodeLaunch, ProcessAction, ProgressReport, StallWatch
 from .safety_outcome import apply_safety_outcome
 
 
@@ -342,8 +342,7 @@ class GraphRunner:
             result.pids[node] = procs[node].pid
         robot = procs['robot_sim']
         t_start = time.monotonic()
-        t_first_step = None
-        last_report = t_start
+        progress = ProgressReport(exp.controller, duration, exp.control_rate, self.progress_period)
         stall = StallWatch(self.stall_timeout)
         while True:
             for name, proc in procs.items():
@@ -357,9 +356,8 @@ class GraphRunner:
             guard.check(result.pids.values())
             now = time.monotonic()
             steps = stats.recorder_counts().get('/joint_states', 0)
-            if steps and t_first_step is None:
-                t_first_step = now
-            if t_first_step is None and now - t_start > self.startup_timeout:
+            line = progress.update(now, steps)
+            if progress.first_step_s is None and now - t_start > self.startup_timeout:
                 result.exit_code = EXIT_NODE_FAILED
                 result.message = (
                     f'the graph did not start within {self.startup_timeout:.0f} s (no /joint_states recorded)'
@@ -367,23 +365,18 @@ class GraphRunner:
                 return
             for line in self.actions.fire(steps / exp.control_rate if steps else 0.0, result.pids):
                 self._say(line)
-            if t_first_step is not None and (stalled := stall.check(steps, result.pids)):
+            if progress.first_step_s is not None and (stalled := stall.check(steps, result.pids)):
                 result.exit_code, result.message = EXIT_NODE_FAILED, stalled
                 stats.wait_recorder_quiet()
                 return
-            if now - last_report >= self.progress_period and t_first_step is not None:
-                sim = steps / exp.control_rate
-                rtf = sim / max(now - t_first_step, 1e-9)
-                self._say(
-                    f'  {exp.controller}: {sim:6.1f} / {duration:.1f} s simulated, {rtf:4.2f}x real time'
-                )
-                last_report = now
+            if line:
+                self._say(line)
             time.sleep(0.1)
         # A participant that was on the domain first is discovered 0.3-3.5 s after the guard's
         # (measured here): one discovered in the run's last moments still fails it.
         guard.check(result.pids.values())
         t_end = time.monotonic()
-        begin = t_first_step if t_first_step is not None else t_start
+        begin = progress.first_step_s if progress.first_step_s is not None else t_start
         result.wall_time_s = t_end - begin
         result.real_time_factor = duration / result.wall_time_s if result.wall_time_s > 0 else math.nan
         result.node_exit_codes['robot_sim'] = 0

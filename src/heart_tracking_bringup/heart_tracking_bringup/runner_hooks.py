@@ -14,6 +14,7 @@ Used by the fault campaign (``fault_campaign``) and available to any experiment 
   are continued before the runner stops them, so they shut down by their own path.
 * ``StallWatch``: the graph made no progress for ``timeout`` wall seconds: the run ends with a
   message naming the processes that are stopped (state ``T`` in /proc) or not running.
+* ``ProgressReport``: the progress line the runner prints every ``period_s`` wall seconds.
 """
 
 from __future__ import annotations
@@ -129,3 +130,33 @@ class StallWatch:
             f'; not running: {", ".join(gone)}' if gone else ''
         )
         return f'the graph stalled: no progress for {self.timeout:g} s (last progress {self._last}){why or "; every node is running"}'
+
+
+class ProgressReport:
+    """The run's progress line, every ``period_s`` wall seconds once the graph steps.
+
+    ``update(now, steps)`` takes the wall time [s, monotonic] and the recorder's ``/joint_states``
+    count; it returns the line (simulated seconds, and the real-time factor since the first step)
+    or None. The first line comes one period after the first step: printed as the first step
+    was seen, it divided one step by no time at all and read 2.7e8x real time.
+    ``first_step_s`` is the wall time the first step was seen (None before it).
+    """
+
+    def __init__(self, controller: str, duration_s: float, control_rate_hz: float, period_s: float) -> None:
+        self.controller, self.duration_s = controller, duration_s
+        self.control_rate_hz, self.period_s = control_rate_hz, period_s
+        self.first_step_s: float | None = None
+        self._last_s = 0.0
+
+    def update(self, now: float, steps: int) -> str | None:
+        if not steps:
+            return None
+        if self.first_step_s is None:
+            self.first_step_s = self._last_s = now
+            return None
+        if now - self._last_s < self.period_s:
+            return None
+        self._last_s = now
+        sim = steps / self.control_rate_hz
+        rtf = sim / (now - self.first_step_s)
+        return f'  {self.controller}: {sim:6.1f} / {self.duration_s:.1f} s simulated, {rtf:4.2f}x real time'

@@ -20,6 +20,7 @@ import rclpy
 from heart_tracking_bringup import graph
 from heart_tracking_bringup.experiment import CONTROLLERS, ExperimentError, load_preset
 from heart_tracking_bringup.runner import GraphRunner
+from heart_tracking_bringup.runner_hooks import ProgressReport
 
 ROOT = Path(__file__).resolve().parents[3]
 LAUNCH = ROOT / 'src' / 'heart_tracking_bringup' / 'launch'
@@ -160,6 +161,18 @@ def test_launch_settings_reject_bad_arguments():
         graph.launch_settings({'duraton': '3'})
     with pytest.raises(ExperimentError, match="'lockstep' must be one of true, false"):
         graph.launch_settings({'lockstep': 'yes'})
+
+
+def test_progress_report_rate_is_simulated_time_over_wall_time_since_the_first_step():
+    """Exact: 1000 Hz steps, wall times given. No line at the first step (it read 2.7e8x when it
+    came there), then one per 2 s period with the cumulative rate."""
+    report = ProgressReport('output_regulator', 8.0, 1000.0, 2.0)
+    assert report.update(10.0, 0) is None and report.first_step_s is None  # nodes starting
+    assert report.update(13.0, 1) is None and report.first_step_s == 13.0  # first step: no line
+    assert report.update(14.9, 1900) is None  # within the first period
+    assert report.update(15.0, 4000) == '  output_regulator:    4.0 / 8.0 s simulated, 2.00x real time'
+    assert report.update(16.9, 6000) is None
+    assert report.update(17.0, 6000) == '  output_regulator:    6.0 / 8.0 s simulated, 1.50x real time'
 
 
 def test_timestamped_dir_is_fresh(tmp_path):
