@@ -26,4 +26,7 @@ export PATH="$venv/bin:$PATH"
   --base-paths "$root/src" --build-base "$root/build" --install-base "$root/install" \
   --event-handlers console_cohesion- summary- status- desktop_notification- terminal_title- \
   > "$root/log/colcon_build.txt" 2>&1 || { cat "$root/log/colcon_build.txt"; echo "[setup] colcon build failed" >&2; exit 1; }
+# `cardiac` on the PATH of every shell that sources scripts/env.sh (it activates this venv);
+# the node executables stay in install/<pkg>/lib/<pkg>, where `ros2 run` looks for them.
+ln -sfn ../../install/heart_tracking_bringup/lib/heart_tracking_bringup/cardiac "$venv/bin/cardiac"
 echo "[setup] ready: $(ls "$root/install" | grep -v -E '\.(sh|bash|zsh|ps1|py|dsv)$|COLCON_IGNORE' | tr '\n' ' ')"

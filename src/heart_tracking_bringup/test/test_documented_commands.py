@@ -92,3 +92,14 @@ def test_documented_command(command, tmp_path, monkeypatch, capsys):
         assert cardiac.main(argv) == 0 and 'mode' in capsys.readouterr().out.split()
     else:  # report on a placeholder, bag info on a run's bag, live topics, bag play: parsed only
         assert args.command in ('report', 'bag', 'topic')
+
+
+def test_cardiac_is_a_command_in_a_shell_that_sourced_env_sh(tmp_path):
+    """README and `cardiac --help`: `cardiac` works from any directory after `. scripts/env.sh`
+    (it was only in install/heart_tracking_bringup/lib/heart_tracking_bringup, not on the PATH)."""
+    import subprocess
+
+    script = f'. {shlex.quote(str(ROOT / "scripts" / "env.sh"))} && cardiac params robot_sim'
+    done = subprocess.run(['bash', '-c', script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert 'control_rate' in done.stdout.split()
