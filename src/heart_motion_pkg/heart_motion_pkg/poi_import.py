@@ -304,7 +304,7 @@ def _stamps_from_times(times, time_units: str, lines, path: Path) -> np.ndarray:
         where = f' (line {lines[i]} of the file)' if lines is not None else ''
         raise HeartImportError(
             f'{path}: time is not strictly increasing at row {i}{where} '
-            f'({times[i - 1]!r} then {times[i]!r} {time_units})'
+            f'({float(times[i - 1])!r} then {float(times[i])!r} {time_units})'
         )
     return stamps
 

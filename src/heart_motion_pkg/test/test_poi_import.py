@@ -178,7 +178,7 @@ def test_bad_mat_inputs_name_the_file_and_the_problem(tmp_path, variables, kwarg
         (
             't,x0,y0,z0\n0,1,2,3\n0.1,1,2,3\n0.1,1,2,3\n',
             {},
-            r'not strictly increasing at row 2 \(line 4 of the file\)',
+            r'not strictly increasing at row 2 \(line 4 of the file\) \(0\.1 then 0\.1 s\)',  # floats, not np.float64(...)
         ),
         ('t,x0,y0,z0\n0,1,2,3\nnan,1,2,3\n', {}, 'time column holds NaN or infinite values'),
         ('t,a,b,c,d,e\n0,1,2,3,4,5\n', {}, '5 position columns found'),
