@@ -89,7 +89,12 @@ def _experiment_args(p, single: bool) -> None:
         p.add_argument('--controllers', help="comma-separated controllers (default: the preset's)")
     p.add_argument('--duration', type=float, help='simulated seconds (default: the whole bag)')
     p.add_argument('--rate', type=float, help='control rate [Hz] (default 1000; 257 works)')
-    p.add_argument('--wall-clock', action='store_true', help='wall-clock mode instead of lockstep')
+    p.add_argument(
+        '--wall-clock',
+        action='store_true',
+        help='wall-clock mode instead of lockstep (not deterministic; the lockstep gains do not '
+        'tolerate the 2-5 ms DDS loop latency: --preset wall_clock has gains that do)',
+    )
     p.add_argument(
         '--set',
         action='append',
