@@ -94,7 +94,7 @@ for i in range(n):
 time.sleep(30.0)
 """
 _READER = """
-import sys, time
+import signal, sys, time
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -104,11 +104,19 @@ node = rclpy.create_node('lagging_reader')
 got = set()
 qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(String, 'burst', lambda m: got.add(m.data), qos)
-idle = 0.0  # wall time spent waiting with nothing to take: the repair, not our callbacks
+# Wall time spent waiting with nothing to take after SIGCONT: the repair, not our callbacks. (Not
+# before: then the reader waits for the writer to start, seconds on a loaded machine, which once
+# made this "3.6 s of" a 0.33 s repair and padded the default's wait.)
+resumed = None
+def on_continue(signum, frame):
+    global resumed
+    resumed = time.monotonic()
+signal.signal(signal.SIGCONT, on_continue)
+idle = 0.0
 while len(got) < n:
     before, t = len(got), time.monotonic()
     rclpy.spin_once(node, timeout_sec=0.05)
-    if len(got) == before:
+    if resumed is not None and t >= resumed and len(got) == before:
         idle += time.monotonic() - t
 print(f'all {n} idle {idle!r} at {time.time()!r}', flush=True)
 """
@@ -161,8 +169,9 @@ def _repair_delay_s(env: dict[str, str], flags: Path, profile: bool, n: int = 30
 @pytest.mark.ros
 def test_a_lagging_reader_gets_every_lost_sample_back_within_a_second_or_two(tmp_path):
     """The graph's Fast DDS profiles at work: with them, a reader that stalled through a burst
-    has every sample 0.6-0.8 s after it resumes (measured; its callbacks take most of that); with
-    Fast DDS's default 3 s heartbeat it waited 5.7-6.1 s, which is what stalled lockstep runs and
+    has every sample 0.4-0.8 s after it resumes, all of it its callbacks (it waited 0.0 s with
+    nothing to take, measured); with Fast DDS's default 3 s heartbeat it had them after 5.7-6.1 s,
+    5.2-5.5 s of it waiting for the writer's heartbeats, which is what stalled lockstep runs and
     shutdowns on a loaded machine."""
     lease = lease_domain_id()
     try:
@@ -177,8 +186,10 @@ def test_a_lagging_reader_gets_every_lost_sample_back_within_a_second_or_two(tmp
     # 2-3 s more (CI-like load: 4.15 s in all with the profiles, 7.61 s without).
     (total, waited), (default_total, default) = with_profiles, default
     report = f'waited {waited:.2f} s of {total:.2f} s with the profiles, {default:.2f} s of {default_total:.2f} s without'
-    assert waited < 2.0, report
-    assert default > 3.0, report + ': the burst lost nothing?'
+    assert waited < 1.0, report  # ten of the profiles' 0.1 s heartbeats
+    # Most of one default 3 s heartbeat at least (measured 5.0-5.5 s, once 2.57 s with three busy
+    # loops on the two cores): fewer means the burst lost nothing and the check above proves nothing.
+    assert default > 2.0, report + ': the burst lost nothing?'
 
 
 def test_user_given_domain_is_leased_and_refused_when_taken():
