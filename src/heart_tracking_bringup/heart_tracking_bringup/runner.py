@@ -356,7 +356,7 @@ class GraphRunner:
             guard.check(result.pids.values())
             now = time.monotonic()
             steps = stats.recorder_counts().get('/joint_states', 0)
-            line = progress.update(now, steps)
+            progress_line = progress.update(now, steps)
             if progress.first_step_s is None and now - t_start > self.startup_timeout:
                 result.exit_code = EXIT_NODE_FAILED
                 result.message = (
@@ -369,8 +369,8 @@ class GraphRunner:
                 result.exit_code, result.message = EXIT_NODE_FAILED, stalled
                 stats.wait_recorder_quiet()
                 return
-            if line:
-                self._say(line)
+            if progress_line:
+                self._say(progress_line)
             time.sleep(0.1)
         # A participant that was on the domain first is discovered 0.3-3.5 s after the guard's
         # (measured here): one discovered in the run's last moments still fails it.
