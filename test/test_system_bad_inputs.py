@@ -219,3 +219,30 @@ def test_a_run_bag_the_safety_judge_cannot_read_fails_the_run_with_the_reason(ro
     saved = json.loads((tmp_path / 'run' / 'run.json').read_text())['result']
     assert saved['exit_code'] == EXIT_NODE_FAILED and saved['message'] == result.message
     assert not any(_alive(pid) for pid in result.pids.values())
+
+
+def test_a_runner_with_actions_and_progress_says_each_action_once_and_keeps_its_progress(ros_env, tmp_path):
+    """runner_hooks: a runner given both ``actions`` and a ``progress`` callback says each action
+    once and every period's progress line (the action loop once rebound the progress line's name:
+    the action was said twice and that period's progress line lost). SIGCONT to a running
+    heart_source leaves the run as it is; a 0.1 s period makes every loop pass report."""
+    import signal
+
+    from heart_tracking_bringup.runner_hooks import ProcessAction
+
+    said: list[str] = []
+    result = GraphRunner(
+        _experiment(SHORT, duration=3.0),
+        tmp_path / 'run',
+        progress=said.append,
+        progress_period=0.1,
+        actions=(ProcessAction(1.0, 'heart_source', signal.SIGCONT),),
+    ).run()
+    assert result.exit_code == 0, result.message
+    assert [a['node'] for a in result.actions] == ['heart_source']
+    fault = [i for i, line in enumerate(said) if 'fault: SIGCONT to heart_source' in line]
+    assert len(fault) == 1, said
+    progress = [i for i, line in enumerate(said) if 'x real time' in line]
+    assert any(i < fault[0] for i in progress) and any(i > fault[0] for i in progress), said
+    # one progress line per loop pass (0.1 s sleep + the pass) from the first step to the end
+    assert len(progress) >= 0.5 * result.wall_time_s / 0.1, (len(progress), result.wall_time_s)
