@@ -104,3 +104,18 @@ def test_runner_refuses_a_duration_longer_than_the_heart_scenario(tmp_path):
         result.message
     )
     assert not result.pids and not (tmp_path / 'run' / 'stats').exists()
+
+
+def test_whole_numbers_given_to_double_parameters_run(ros_env, tmp_path):
+    """`--set output_regulator.default.observer_decay_rate=3` (YAML: an integer) and an integer
+    array for a DOUBLE_ARRAY parameter: the graph runs, as the offline loop always did. ROS refuses
+    an INTEGER for a DOUBLE parameter; before the runner passed whole numbers as floats this run
+    stopped with exit 2 ('expecting type DOUBLE'), so a sweep's `--graph` twin of an offline case
+    with the help's `--grid ...=2,3,4` failed."""
+    exp = replace(load_preset('short'), duration=1.0).with_overrides(
+        ['output_regulator.default.observer_decay_rate=3', 'robot_sim.initial_velocity=[0, 0, 0]']
+    )
+    out = tmp_path / 'run'
+    result = GraphRunner(exp, out).run()
+    assert result.exit_code == 0, result.message
+    assert _steps_recorded(out) == 1000

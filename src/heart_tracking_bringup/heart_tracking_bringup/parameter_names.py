@@ -20,6 +20,9 @@ from tracking_common_pkg.core.parameter_fields import parameter_fields
 
 from .experiment import CONTROLLERS, ExperimentError
 
+#: The graph's nodes (``declared_parameters`` knows their parameters).
+NODE_GRAPH = frozenset({*CONTROLLERS, 'heart_source', 'frequency_estimator', 'robot_sim', 'bag_recorder'})
+
 #: Parameters every rclpy node declares itself.
 ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
@@ -30,22 +33,28 @@ _CONTROLLER_CLASSES = {
 }
 
 
-def _fields(cls: type, prefix: str = '', skip: Iterable[str] = ()) -> set[str]:
+def _annotation(f) -> str:
+    """A field's type as written ('float', 'tuple[float, ...]'), also without postponed annotations."""
+    return f.type if isinstance(f.type, str) else getattr(f.type, '__name__', str(f.type))
+
+
+def _fields(cls: type, prefix: str = '', skip: Iterable[str] = ()) -> dict[str, str]:
+    """{'<prefix><field>': its annotation} for ``cls``'s parameter fields not in ``skip``."""
     skipped = set(skip)
-    return {prefix + f.name for f, _ in parameter_fields(cls) if f.name not in skipped}
+    return {prefix + f.name: _annotation(f) for f, _ in parameter_fields(cls) if f.name not in skipped}
 
 
 def _with_presets(
     cls: type, presets: Mapping, preset_fields: Iterable[str], fixed: Iterable[str]
-) -> set[str]:
+) -> dict[str, str]:
     preset_fields = tuple(preset_fields)
-    names = {'mode'} | {f'{mode}.{name}' for mode in presets for name in preset_fields}
-    own = {f.name for f, _ in parameter_fields(cls)}
-    skip = set(preset_fields) | set(fixed) | ({'mode'} & own)
+    types = {f.name: _annotation(f) for f, _ in parameter_fields(cls)}
+    names = {'mode': 'str'} | {f'{mode}.{name}': types[name] for mode in presets for name in preset_fields}
+    skip = set(preset_fields) | set(fixed) | ({'mode'} & set(types))
     return names | _fields(cls, skip=skip)
 
 
-def _controller(controller: str) -> set[str]:
+def _controller(controller: str) -> dict[str, str]:
     import importlib
 
     from robot_sim_pkg.core.phantom_model import PhantomParams
@@ -64,6 +73,50 @@ def _controller(controller: str) -> set[str]:
 @cache
 def declared_parameters(node: str) -> frozenset[str]:
     """Every parameter ``node`` (a node of the graph) declares, dotted as in a params file."""
+    return frozenset(_declared(node)) | ROS_PARAMETERS
+
+
+@cache
+def double_parameters(node: str) -> frozenset[str]:
+    """The parameters ``node`` declares as DOUBLE or DOUBLE_ARRAY (fields annotated ``float`` or
+    ``tuple[float, ...]``; test_parameter_names.py checks them against the real nodes' types)."""
+    return frozenset(
+        name
+        for name, annotation in _declared(node).items()
+        if annotation == 'float' or (annotation.startswith('tuple[float') and 'int' not in annotation)
+    )
+
+
+def as_declared_numbers(node: str, values: Mapping[str, object]) -> dict[str, object]:
+    """``values`` (dotted names) with whole numbers given to a DOUBLE (array) parameter as floats:
+    ``--set output_regulator.default.observer_decay_rate=3`` (YAML reads an integer) or a grid
+    ``=2,3,4``. ROS refuses an INTEGER for a DOUBLE parameter ('expecting type DOUBLE': the run
+    stopped at start-up) while the offline loop took it, so a sweep's graph case failed where
+    its offline twin ran. Other values are left as they are (a wrong type stays the node's error)."""
+    if node not in NODE_GRAPH:
+        return dict(values)
+    doubles = double_parameters(node)
+
+    def whole(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    out: dict[str, object] = {}
+    for name, value in values.items():
+        if name in doubles and whole(value):
+            value = float(value)  # type: ignore[arg-type]
+        elif (
+            name in doubles
+            and isinstance(value, (list, tuple))
+            and value
+            and all(whole(v) or isinstance(v, float) for v in value)
+        ):
+            value = [float(v) for v in value]  # type: ignore[arg-type]
+        out[name] = value
+    return out
+
+
+def _declared(node: str) -> dict[str, str]:
+    """{parameter: annotation} for ``node``, ROS's own parameters left out."""
     if node in CONTROLLERS:
         names = _controller(node)
     elif node == 'heart_source':
@@ -99,7 +152,7 @@ def declared_parameters(node: str) -> frozenset[str]:
         names = _fields(BagRecorderParameters)
     else:
         raise KeyError(f'{node!r} is not a node of the graph')
-    return frozenset(names | ROS_PARAMETERS)
+    return names
 
 
 def check_parameters(node: str, names: Iterable[str], source: str) -> None:
@@ -123,4 +176,11 @@ def check_parameters(node: str, names: Iterable[str], source: str) -> None:
         )
 
 
-__all__ = ['ROS_PARAMETERS', 'check_parameters', 'declared_parameters']
+__all__ = [
+    'NODE_GRAPH',
+    'ROS_PARAMETERS',
+    'as_declared_numbers',
+    'check_parameters',
+    'declared_parameters',
+    'double_parameters',
+]

@@ -147,7 +147,11 @@ class GraphRunner:
             and self.experiment.parameters.get('robot_sim', {}).get('safety.enabled') is False
         ):
             params['min_poi_subscribers'] = int(params['min_poi_subscribers']) - 1  # no supervisor input
-        params.update(self.experiment.parameters.get(node, {}))
+        from .offline import flatten
+        from .parameter_names import as_declared_numbers
+
+        # --set x=3 for a DOUBLE parameter: 3.0, which ROS takes (it refuses an INTEGER there)
+        params.update(as_declared_numbers(node, flatten(self.experiment.parameters.get(node, {}))))
         launch = self.launches.get(node) or self.extra_nodes.get(node)
         params.update(launch.parameters if launch is not None else {})
         return params

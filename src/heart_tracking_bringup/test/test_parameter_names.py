@@ -1,13 +1,20 @@
-"""declared_parameters equals what each real node declares; overrides of undeclared names stop the run."""
+"""declared_parameters (and which are DOUBLE) equals what each real node declares; overrides of
+undeclared names stop the run; whole numbers for DOUBLE parameters are passed as floats."""
 
 import importlib
 from pathlib import Path
 
 import pytest
 import rclpy
+from rclpy.parameter import Parameter
 
 from heart_tracking_bringup.experiment import ExperimentError, load_preset
-from heart_tracking_bringup.parameter_names import check_parameters, declared_parameters
+from heart_tracking_bringup.parameter_names import (
+    as_declared_numbers,
+    check_parameters,
+    declared_parameters,
+    double_parameters,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 NODES = {
@@ -36,6 +43,12 @@ def test_declared_parameters_are_the_names_the_real_node_declares(node, tmp_path
         instance = cls(context=context)
         try:
             assert set(instance._parameters) == set(declared_parameters(node))
+            doubles = {
+                name
+                for name, p in instance._parameters.items()
+                if p.type_ in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY)
+            }
+            assert doubles == double_parameters(node)
         finally:
             instance.destroy_node()
     finally:
@@ -95,3 +108,22 @@ def test_every_suite_case_and_fault_names_declared_parameters():
         runner = GraphRunner(exp, ROOT / 'unused', launches=fault.launches, extra_nodes=fault.extra_nodes)
         runner.check_parameters(4.0)
     assert len(suite.cases) >= 20 and len(pairs) >= 50
+
+
+def test_whole_numbers_for_double_parameters_become_floats_and_nothing_else_changes():
+    given = {
+        'default.observer_decay_rate': 3,  # DOUBLE: `--set ...=3` reads an int
+        'w_c_range': [6, 20],  # DOUBLE_ARRAY
+        'default.n_cardiac': 4,  # INTEGER stays
+        'mode': 'paper',
+        'default.observer_decay_rate_bad': True,  # not declared: left for check_parameters
+    }
+    got = as_declared_numbers('output_regulator', given)
+    assert got == given  # equal numbers ...
+    assert type(got['default.observer_decay_rate']) is float
+    assert [type(v) for v in got['w_c_range']] == [float, float]
+    assert type(got['default.n_cardiac']) is int and got['mode'] == 'paper'
+    assert as_declared_numbers('output_regulator', {'default.observer_decay_rate': True}) == {
+        'default.observer_decay_rate': True  # a bool is not a number here: the node refuses it
+    }
+    assert as_declared_numbers('fault_relay', {'delay': 3}) == {'delay': 3}  # not a graph node
