@@ -25,6 +25,7 @@ from heart_tracking_bringup.core.metrics import (
     estimator_score,
     tracking_score,
 )
+from heart_tracking_bringup.experiment import ExperimentError
 from heart_tracking_bringup.suite import DIVERGED_RMS_MM, EXIT_DIVERGED, load_suite
 from mpc_pkg.core.mpc_params import preset_params
 from mpc_pkg.core.receding_horizon_mpc import RecedingHorizonMpc
@@ -208,3 +209,20 @@ def test_through_a_sensor_gap_the_engaged_regulator_rides_on_its_internal_model(
         assert res.counters['safety_events'] == 0 and run.divergence == '', controller
     assert worst['output_regulator'] < 0.45, worst
     assert worst['output_regulator'] < 0.25 * worst['mpc_controller'] < worst['computed_torque_pd'], worst
+
+
+@pytest.mark.parametrize('command', ['suite', 'sweep'])
+def test_a_duration_not_past_the_transient_is_refused_not_scored_as_diverged(command, tmp_path, capsys):
+    """Figures are scored after the 2 s transient: `--duration 2` left nothing to score and every
+    case read 'diverged' (NaN figures). Now exit 2 with the reason before any case runs."""
+    argv = [command, '--bags', 'short_heart', '--controllers', 'computed_torque_pd', '--duration', '2']
+    code = cardiac.main(
+        [*argv, '--out', str(tmp_path / 'out'), *(['--no-cache'] if command == 'sweep' else [])]
+    )
+    assert code == 2
+    assert 'duration 2 s is not longer than the 2 s transient' in capsys.readouterr().err
+    assert not (tmp_path / 'out').exists()
+    suite = load_suite('suite')
+    with pytest.raises(ExperimentError, match='not longer than the 2 s transient'):
+        suite.experiment(suite.cases[0], duration=1.0)
+    assert suite.experiment(suite.cases[0], duration=2.5).duration == 2.5

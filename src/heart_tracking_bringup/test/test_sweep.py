@@ -109,7 +109,7 @@ def test_case_key_follows_inputs_not_presentation(tmp_path):
     key_a = case_key(case_inputs(suite, a, None))
     assert key_a == case_key(case_inputs(suite, replace(a, label='renamed'), None))
     assert key_a != case_key(case_inputs(suite, b, None))
-    assert key_a != case_key(case_inputs(suite, a, 2.0))
+    assert key_a != case_key(case_inputs(suite, a, 2.4))
     assert key_a != case_key(case_inputs(suite, a, None, ('robot_sim.initial_position=[0.0, 0.0, 0.0]',)))
     assert key_a != case_key(case_inputs(suite, replace(a, graph=True), None))
 
