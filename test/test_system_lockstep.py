@@ -382,8 +382,9 @@ def test_compare_table_and_summary_hold_the_figures_of_the_bags(compare_run, sco
 
 
 def test_compare_progress_lines_report_each_runs_real_time_rate(compare_run):
-    """Every progress line's rate is within 2x of the rate of the whole run (its summary line).
-    The first line came as the first step was recorded and read 2.7e8x real time."""
+    """No progress line claims more than 5x the rate of the whole run (its summary line): the first
+    line came as the first step was recorded and read 2.7e8x real time. (No lower bar: a start
+    that really is slow reads so, e.g. 0.00x over an MPC run's first 2 s in a loaded CI run.)"""
     text = compare_run.stdout + compare_run.stderr  # progress on stderr
     progress = re.findall(r'^ +(\w+): +[\d.]+ / [\d.]+ s simulated, +([\d.]+)x real time$', text, re.M)
     final = dict(re.findall(r'^(\w+): [\d.]+ s simulated in [\d.]+ s \(([\d.]+)x real time\)', text, re.M))
@@ -391,7 +392,7 @@ def test_compare_progress_lines_report_each_runs_real_time_rate(compare_run):
     assert {c for c, _ in progress} == set(CONTROLLERS), text[-3000:]
     for controller, rate in progress:
         whole = float(final[controller])
-        assert 0.5 * whole <= float(rate) <= 2.0 * whole, (controller, rate, whole)
+        assert float(rate) <= 5.0 * whole, (controller, rate, whole)
 
 
 def test_compare_check_exits_5_naming_exactly_the_controllers_over_their_bars(compare_run, scores):

@@ -100,7 +100,7 @@ def test_every_suite_case_and_fault_names_declared_parameters():
 
     suite = load_suite('suite')
     for case in suite.cases:
-        GraphRunner(suite.experiment(case, 1.0), ROOT / 'unused').check_parameters(1.0)
+        GraphRunner(suite.experiment(case, 3.0), ROOT / 'unused').check_parameters(3.0)
     settings = CampaignSettings()
     pairs = selected(None, None, settings)
     for fault, controller in pairs:
