@@ -330,4 +330,7 @@ def heart_bag_recording(bag: Path) -> HeartRecording:
     try:
         return read_heart_bag(bag)
     except (HeartBagError, ValueError) as exc:
-        raise ExperimentError(f'heart bag {bag}: {exc}') from None
+        text = str(exc)  # read_heart_bag's messages start with the bag's path: not twice
+        raise ExperimentError(
+            f'heart bag {text}' if text.startswith(f'{bag}:') else f'heart bag {bag}: {text}'
+        ) from None

@@ -158,6 +158,37 @@ def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_
     )
 
 
+def test_a_heart_bag_whose_stamps_go_back_is_refused_naming_the_bag_once_and_the_message(tmp_path):
+    """A sensor clock that steps back (header stamp 10 ms before the previous one, log times in
+    order): refused with the message index and both stamps; the path once (it came twice)."""
+    from rosbags.rosbag2 import Reader, Writer
+    from rosbags.rosbag2.enums import StoragePlugin
+
+    from heart_motion_pkg.heart_bag import read_heart_bag, typestore, write_heart_bag
+    from heart_tracking_bringup.experiment import heart_bag_recording
+
+    bag = write_heart_bag(tmp_path / 'source', read_heart_bag(WORKSPACE / 'bags' / 'short_heart'))
+    ts, out = typestore(), tmp_path / 'clock_back'
+    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in reader.connections}
+        index = 0
+        for conn, log_ns, raw in reader.messages():
+            if conn.topic == '/heart/poi':
+                if index == 1000:
+                    msg = ts.deserialize_cdr(raw, conn.msgtype)
+                    msg.header.stamp.nanosec -= 10_000_000 if msg.header.stamp.nanosec >= 10_000_000 else 0
+                    raw = ts.serialize_cdr(msg, conn.msgtype)
+                index += 1
+            writer.write(conns[conn.id], log_ns, raw)
+    with pytest.raises(ExperimentError) as err:
+        heart_bag_recording(out)
+    text = str(err.value)
+    assert text.startswith(
+        f"heart bag {out}: topic '/heart/poi' stamps not strictly increasing at message 1000 ("
+    ), text
+    assert text.count(str(out)) == 1, text
+
+
 def test_a_set_for_a_node_the_run_does_not_start_is_refused(tmp_path, capsys):
     from heart_tracking_bringup import cardiac
 
