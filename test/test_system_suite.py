@@ -29,6 +29,7 @@ from robot_sim_pkg.core.kinematics import forward_kinematics_rows
 
 pytestmark = pytest.mark.ros
 
+ROOT = Path(__file__).resolve().parents[1]
 BAGS = ('video_rate_25hz', 'phantom_heart_p0_25hz')
 DURATION_S = 5.0
 ESTIMATOR_HINT = (
@@ -117,3 +118,27 @@ def test_table_and_report_say_what_they_scored_against(graph_suite):
     assert 'heart truth' not in intro
     assert 'Estimator error: not scored' in intro
     assert score_run(Path(phantom_dir) / 'bag', 2.0).scored_against == 'measured POI'
+
+
+def test_report_over_a_directory_skips_a_run_that_never_stepped_and_lists_it(graph_suite, tmp_path):
+    """`cardiac report DIR` over a directory of runs: a run that failed before it stepped (its bag
+    holds only the heart topics) is skipped, said and listed; it made the whole report exit 2.
+    Named itself, or alone, such a bag is still the error it is."""
+    import shutil
+
+    from heart_tracking_bringup.run_bag import RunBagError
+
+    _, out, _, _ = graph_suite
+    runs = tmp_path / 'runs'
+    shutil.copytree(out / 'video_rate_25hz' / 'mpc_controller', runs / 'mpc_controller')
+    shutil.copytree(ROOT / 'bags' / 'short_heart', runs / 'failed' / 'bag')  # no /joint_states
+    report = write_report([runs]).read_text()
+    assert '`mpc_controller`' in report and '| mpc_controller |' in report
+    skipped = report.split('Skipped (not scorable):')[1].split('![')[0]
+    assert f'{runs / "failed" / "bag"}: not a run bag: 0 /joint_states message(s)' in skipped
+    assert report.count(str(runs / 'failed')) == 1  # in the skipped list only, not among the runs
+    with pytest.raises(RunBagError, match='not a run bag'):
+        write_report([runs / 'failed'])
+    shutil.rmtree(runs / 'mpc_controller')
+    with pytest.raises(RunBagError, match=r'no run bag could be scored: .*not a run bag'):
+        write_report([runs])

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+import sys
 
 import matplotlib
 
@@ -26,16 +27,19 @@ from .scoring import RunScore, format_table, score_run, scored_against_sentence
 FIGURE_NUMBERS = {'output_regulator': 3, 'mpc_controller': 5}
 
 
-def find_runs(paths: list[Path]) -> list[tuple[str, Path, float]]:
-    """(label, bag, real-time factor or NaN) for each run found under ``paths``."""
+def find_runs(paths: list[Path]) -> list[tuple[str, Path, float, bool]]:
+    """(label, bag, real-time factor or NaN, found) for each run under ``paths``; ``found``: the
+    bag was found in a directory of runs (``<dir>/<run>/bag``), not named itself."""
     runs = []
     for path in paths:
+        found = False
         if (path / 'metadata.yaml').is_file():
             candidates = [path]
         elif (path / 'bag' / 'metadata.yaml').is_file():
             candidates = [path / 'bag']
         else:
             candidates = sorted(p.parent for p in path.glob('*/bag/metadata.yaml'))
+            found = True
         if not candidates:
             raise RunBagError(f'{path}: no run bag (expected a bag directory, <run>/bag or <dir>/<run>/bag)')
         for bag in candidates:
@@ -47,7 +51,7 @@ def find_runs(paths: list[Path]) -> list[tuple[str, Path, float]]:
                 info = json.loads(run_json.read_text())
                 rtf = float(info.get('result', {}).get('real_time_factor') or math.nan)
                 label = info.get('result', {}).get('controller', label)
-            runs.append((label, bag, rtf))
+            runs.append((label, bag, rtf, found))
     return runs
 
 
@@ -178,10 +182,25 @@ def _fig_error_effort(scores: list[RunScore], out: Path) -> str:
 def write_report(
     paths: list[Path], out: Path | None = None, transient_s: float = 2.0, scores: list[RunScore] | None = None
 ) -> Path:
-    """Write ``<out>/report.md`` and its figures; returns the markdown path."""
+    """Write ``<out>/report.md`` and its figures; returns the markdown path.
+
+    A bag found in a directory of runs that cannot be scored (a run that failed before it
+    stepped: its bag holds no joint state) is skipped, said on stderr and listed in the report;
+    a bag named itself, or a directory where none can be scored, is ``RunBagError``."""
     runs = find_runs(paths)
+    skipped: list[str] = []
     if scores is None:
-        scores = [score_run(bag, transient_s, rtf, label) for label, bag, rtf in runs]
+        scores = []
+        for label, bag, rtf, found in runs:
+            try:
+                scores.append(score_run(bag, transient_s, rtf, label))
+            except RunBagError as exc:
+                if not found:
+                    raise
+                skipped.append(str(exc))
+                print(f'report: skipped {exc}', file=sys.stderr)
+        if not scores:
+            raise RunBagError('no run bag could be scored: ' + '; '.join(skipped))
     if out is None:
         out = paths[0] if paths[0].is_dir() and not (paths[0] / 'metadata.yaml').exists() else Path('report')
     out.mkdir(parents=True, exist_ok=True)
@@ -204,6 +223,7 @@ def write_report(
         '',
         format_table(scores, markdown=True),
         '',
+        *(['Skipped (not scorable):', '', *(f'- {why}' for why in skipped), ''] if skipped else []),
         '![Fig. 1](' + _fig_heart(first, out) + ')',
         '',
         '![Fig. 2](' + _fig_spectrum(first, out) + ')',
