@@ -87,7 +87,7 @@ def _names(text: str | None) -> list[str] | None:
 
 
 def cmd_suite(args) -> int:
-    from .suite import check_scored_duration, load_suite, run_suite
+    from .suite import load_suite, run_suite
 
     suite = load_suite(args.suite)
     suite = suite.select(_names(args.bags), _names(args.controllers))
@@ -97,7 +97,6 @@ def cmd_suite(args) -> int:
         suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
     if args.jobs < 1:
         raise ExperimentError(f'--jobs must be >= 1, got {args.jobs}')
-    check_scored_duration(args.duration, suite.base.transient_s)
     out = Path(args.out) if args.out else Path('runs') / f'suite-{_timestamp()}'
     command = (
         'scripts/cardiac suite'
@@ -131,7 +130,7 @@ def cmd_suite(args) -> int:
 def cmd_sweep(args) -> int:
     import os
 
-    from .suite import check_scored_duration, load_suite
+    from .suite import load_suite
     from .sweep import default_cache_dir, run_sweep, with_grid
 
     suite = load_suite(args.sweep)
@@ -140,7 +139,6 @@ def cmd_sweep(args) -> int:
         suite = replace(suite, base=replace(suite.base, control_rate=float(args.rate)))
     if args.graph:
         suite = replace(suite, cases=tuple(replace(c, graph=True) for c in suite.cases))
-    check_scored_duration(args.duration, suite.base.transient_s)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise ExperimentError(f'--workers must be >= 1, got {workers}')

@@ -128,11 +128,12 @@ class Suite:
         return exp.with_overrides(list(overrides))
 
 
-def check_scored_duration(duration_s: float | None, transient_s: float) -> None:
-    """A case is scored after its transient: a duration [s] (0 or None: the whole bag) not longer
-    than ``transient_s`` leaves no sample to score, and its NaN figures read as 'diverged' (a
-    2 s sweep on the 2 s transient reported every case diverged). ``ExperimentError`` (exit 2)."""
-    if duration_s is not None and 0.0 < duration_s <= transient_s:
+def check_scored_duration(duration_s: float, transient_s: float) -> None:
+    """A case is scored after its transient: a duration [s] (0: the whole bag) not longer than
+    ``transient_s`` leaves no sample to score, and its NaN figures read as 'diverged' (a 2 s sweep
+    on the 2 s transient reported every case diverged). ``ExperimentError`` (exit 2): every case's
+    experiment is built before anything runs or is written, so `suite` and `sweep` stop there."""
+    if 0.0 < duration_s <= transient_s:
         raise ExperimentError(
             f'duration {duration_s:g} s is not longer than the {transient_s:g} s transient: the '
             f'tracking error is scored after it, so nothing would be; give more than {transient_s:g} s'
