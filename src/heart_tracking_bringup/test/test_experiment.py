@@ -124,6 +124,28 @@ def test_cardiac_help_lists_every_subcommand(capsys):
     assert 'ROS_DOMAIN_ID' in text and 'Exit codes' in text
 
 
+def _rewrite_poi(bag: Path, out: Path, change) -> Path:
+    """``bag`` copied raw to ``out`` (log times kept), each /heart/poi message passed to
+    ``change(index, msg)``, which returns the message to write instead or None to keep it."""
+    from rosbags.rosbag2 import Reader, Writer
+    from rosbags.rosbag2.enums import StoragePlugin
+
+    from heart_motion_pkg.heart_bag import typestore
+
+    ts = typestore()
+    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in reader.connections}
+        index = 0
+        for conn, log_ns, raw in reader.messages():
+            if conn.topic == '/heart/poi':
+                changed = change(index, ts.deserialize_cdr(raw, conn.msgtype))
+                if changed is not None:
+                    raw = ts.serialize_cdr(changed, conn.msgtype)
+                index += 1
+            writer.write(conns[conn.id], log_ns, raw)
+    return out
+
+
 def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_path):
     import math
 
@@ -133,24 +155,14 @@ def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_
     short = read_heart_bag(WORKSPACE / 'bags' / 'short_heart')
     assert dropped_samples_note(WORKSPACE / 'bags' / 'short_heart', short) == ''
     bag = write_heart_bag(tmp_path / 'gappy', short)
-    # NaN samples 500-699 of the recording (written raw: write_heart_bag refuses non-finite values)
-    from rosbags.rosbag2 import Reader, Writer
-    from rosbags.rosbag2.enums import StoragePlugin
 
-    from heart_motion_pkg.heart_bag import typestore
+    def nan(index, msg):  # NaN samples 500-699 (written raw: write_heart_bag refuses non-finite values)
+        if 500 <= index < 700:
+            msg.point.x = math.nan
+            return msg
+        return None
 
-    ts, out = typestore(), tmp_path / 'nan'
-    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in reader.connections}
-        index = 0
-        for conn, log_ns, raw in reader.messages():
-            if conn.topic == '/heart/poi':
-                if 500 <= index < 700:
-                    msg = ts.deserialize_cdr(raw, conn.msgtype)
-                    msg.point.x = math.nan
-                    raw = ts.serialize_cdr(msg, conn.msgtype)
-                index += 1
-            writer.write(conns[conn.id], log_ns, raw)
+    out = _rewrite_poi(bag, tmp_path / 'nan', nan)
     note = dropped_samples_note(out, heart_bag_recording(out))
     t0, t1 = (short.stamps_ns[[500, 699]] - short.stamps_ns[0]) * 1e-9
     assert note.startswith(
@@ -161,25 +173,18 @@ def test_a_run_says_which_heart_samples_are_not_finite_and_so_not_published(tmp_
 def test_a_heart_bag_whose_stamps_go_back_is_refused_naming_the_bag_once_and_the_message(tmp_path):
     """A sensor clock that steps back (header stamp 10 ms before the previous one, log times in
     order): refused with the message index and both stamps; the path once (it came twice)."""
-    from rosbags.rosbag2 import Reader, Writer
-    from rosbags.rosbag2.enums import StoragePlugin
-
-    from heart_motion_pkg.heart_bag import read_heart_bag, typestore, write_heart_bag
+    from heart_motion_pkg.heart_bag import read_heart_bag, write_heart_bag
     from heart_tracking_bringup.experiment import heart_bag_recording
 
     bag = write_heart_bag(tmp_path / 'source', read_heart_bag(WORKSPACE / 'bags' / 'short_heart'))
-    ts, out = typestore(), tmp_path / 'clock_back'
-    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in reader.connections}
-        index = 0
-        for conn, log_ns, raw in reader.messages():
-            if conn.topic == '/heart/poi':
-                if index == 1000:
-                    msg = ts.deserialize_cdr(raw, conn.msgtype)
-                    msg.header.stamp.nanosec -= 10_000_000 if msg.header.stamp.nanosec >= 10_000_000 else 0
-                    raw = ts.serialize_cdr(msg, conn.msgtype)
-                index += 1
-            writer.write(conns[conn.id], log_ns, raw)
+
+    def clock_back(index, msg):
+        if index != 1000:
+            return None
+        msg.header.stamp.nanosec -= 10_000_000 if msg.header.stamp.nanosec >= 10_000_000 else 0
+        return msg
+
+    out = _rewrite_poi(bag, tmp_path / 'clock_back', clock_back)
     with pytest.raises(ExperimentError) as err:
         heart_bag_recording(out)
     text = str(err.value)
