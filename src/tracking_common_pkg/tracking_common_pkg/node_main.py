@@ -18,25 +18,8 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from .ros_env import use_dds_profiles
-
-#: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
-#: A sample a lagging reader lost in transport is repaired after the writer's next periodic
-#: heartbeat: 0.1 s with the graph's Fast DDS profiles (``ros_env.use_dds_profiles``), 3 s with
-#: Fast DDS's default (``WriterTimes.heartbeat_period``), which a user's own profiles file may
-#: keep; longer than that. With 2 s and the default, heart_source exited first (seen: the niced
-#: recorder of a lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi
-#: samples, exit 4).
-SHUTDOWN_ACK_TIMEOUT_S = 5.0
-
-#: Longest time the teardown after it may take (the executor's shutdown, ``destroy_node``,
-#: ``rclpy.try_shutdown``; normally well under 0.1 s) before every thread's traceback is written
-#: to stderr and the process exits with code 1 [s]. The node's messages are acknowledged by then
-#: (and its stats written, unless the executor's shutdown is what hangs); a middleware teardown
-#: that hangs (seen once, on a 2-core machine running two graphs: the process ignored SIGINT and
-#: SIGTERM until the runner's SIGKILL, 7 s, with nothing in its log) then fails its run at once
-#: and says where it hung.
-TEARDOWN_TIMEOUT_S = 2.0
+# The shutdown budgets live in ros_env (rclpy-free), beside the runner's stop that outlasts them.
+from .ros_env import SHUTDOWN_ACK_TIMEOUT_S, TEARDOWN_TIMEOUT_S, use_dds_profiles
 
 
 def make_executor():

@@ -252,12 +252,33 @@ class ManagedProcess:
         return '\n'.join(text[-lines:])
 
 
+# A stopped node's shutdown budget (``node_main.run_node``), here beside the runner's stop below,
+# which must outlast it (this module does not import rclpy; node_main imports these).
+
+#: At shutdown, longest wait (all publishers together) for the subscribers' acknowledgement [s].
+#: A sample a lagging reader lost in transport is repaired after the writer's next periodic
+#: heartbeat: 0.1 s with the graph's Fast DDS profiles (``use_dds_profiles``), 3 s with
+#: Fast DDS's default (``WriterTimes.heartbeat_period``), which a user's own profiles file may
+#: keep; longer than that. With 2 s and the default, heart_source exited first (seen: the niced
+#: recorder of a lockstep run on a loaded 2-core machine lost the last 53 of 644 /heart/poi
+#: samples, exit 4).
+SHUTDOWN_ACK_TIMEOUT_S = 5.0
+
+#: Longest time the teardown after it may take (the executor's shutdown, ``destroy_node``,
+#: ``rclpy.try_shutdown``; normally well under 0.1 s) before every thread's traceback is written
+#: to stderr and the process exits with code 1 [s]. The node's messages are acknowledged by then
+#: (and its stats written, unless the executor's shutdown is what hangs); a middleware teardown
+#: that hangs (seen once, on a 2-core machine running two graphs: the process ignored SIGINT and
+#: SIGTERM until the runner's SIGKILL, 7 s, with nothing in its log) then fails its run at once
+#: and says where it hung.
+TEARDOWN_TIMEOUT_S = 2.0
+
 #: How long a SIGINT'ed node may take to exit by itself before SIGTERM: its whole shutdown budget
-#: (``node_main.SHUTDOWN_ACK_TIMEOUT_S`` 5 s for quotas and acknowledgements, then
-#: ``TEARDOWN_TIMEOUT_S`` 2 s) and 1 s to spare. At 5 s (the acknowledgement budget alone) a node
-#: that waited it out was SIGTERMed just before its warning and stats (CI-like load: the
-#: estimator's /heart/frequencies quota, 'frequency_estimator failed at shutdown (exit code -15)').
-STOP_TIMEOUT_S = 8.0
+#: (``SHUTDOWN_ACK_TIMEOUT_S`` for quotas and acknowledgements, then ``TEARDOWN_TIMEOUT_S``) and
+#: 1 s to spare, 8 s. At 5 s (the acknowledgement budget alone) a node that waited it out was
+#: SIGTERMed just before its warning and stats (CI-like load: the estimator's /heart/frequencies
+#: quota, 'frequency_estimator failed at shutdown (exit code -15)').
+STOP_TIMEOUT_S = SHUTDOWN_ACK_TIMEOUT_S + TEARDOWN_TIMEOUT_S + 1.0
 
 
 class ProcessGroup:
