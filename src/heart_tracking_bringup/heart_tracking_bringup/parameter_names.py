@@ -83,7 +83,7 @@ def double_parameters(node: str) -> frozenset[str]:
     return frozenset(
         name
         for name, annotation in _declared(node).items()
-        if annotation == 'float' or (annotation.startswith('tuple[float') and 'int' not in annotation)
+        if annotation == 'float' or annotation.startswith('tuple[float')
     )
 
 
