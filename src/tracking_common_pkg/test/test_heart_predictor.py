@@ -17,8 +17,10 @@ from tracking_common_pkg.core.heart_predictor import (
     HOLD_SHORT_BUFFER,
     NO_SAMPLES,
     PREVIOUS_CYCLE,
+    HermiteIntervals,
     PredictorParams,
     PreviousCyclePredictor,
+    cubic_hermite,
 )
 
 FS = 257.0
@@ -188,3 +190,16 @@ def test_buffer_is_trimmed_over_long_runs():
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PredictorParams(**{field: value})
+
+
+def test_compiled_hermite_intervals_equal_the_numpy_interpolant_bit_for_bit():
+    """HermiteIntervals (the compiled hermite_kernel the MPC's predictor evaluates every step)
+    gives cubic_hermite's numpy result exactly, inside the samples, at them and beyond both ends
+    (held), on uneven sample times."""
+    rng = np.random.default_rng(41)
+    for _ in range(50):
+        n = int(rng.integers(3, 60))
+        t = np.cumsum(rng.uniform(1e-3, 8e-3, n))
+        y = rng.normal(scale=5e-3, size=(n, 3))
+        queries = np.concatenate((rng.uniform(t[0] - 0.02, t[-1] + 0.02, 40), t[:5], [t[0], t[-1]]))
+        assert np.array_equal(HermiteIntervals(t, y)(queries), cubic_hermite(t, y, queries))

@@ -34,7 +34,8 @@ from tracking_common_pkg.core.types import FloatTriple, Vector3
 
 # PhantomParams lives in phantom_params; imported from here as before
 from .phantom_params import GRAVITY_FORMS as GRAVITY_FORMS
-from .phantom_params import PhantomParams, _Constants, _constants
+from .phantom_params import PhantomParams, _constants, kernel_constants
+from .step_kernels import accelerations as _compiled_accelerations
 
 DEFAULT_PARAMS = PhantomParams()
 
@@ -237,67 +238,24 @@ def joint_accelerations(
 ) -> tuple[float, float, float]:
     """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) in scalars [rad/s^2] (theta1 does not enter).
 
-    M is solved by its block structure (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule).
-    Agrees with ``forward_dynamics`` to rounding (test_phantom_model.py: 1e-12 relative) at a tenth
-    of the cost; the plant integrates with it.
+    M is solved by its block structure (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule),
+    compiled (``step_kernels.accelerations``). Agrees with ``forward_dynamics`` to rounding
+    (test_phantom_model.py: 1e-12 relative) and with the generic ``_dynamics_terms`` to the bit;
+    the plant integrates with it.
     """
-    return _accelerations(_constants(params), t2, t3, w1, w2, w3, u1, u2, u3)
-
-
-def _accelerations(
-    constants: _Constants,
-    t2: float,
-    t3: float,
-    w1: float,
-    w2: float,
-    w3: float,
-    u1: float,
-    u2: float,
-    u3: float,
-) -> tuple[float, float, float]:
-    """``joint_accelerations``: ``_dynamics_terms`` and the block solve written out, the same
-    operations in the same order (test_phantom_model.py checks the bits)."""
-    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, det45, g0, g1, kinematic = constants
-    s2, c2 = sin(t2), cos(t2)
-    s3, c3 = sin(t3), cos(t3)
-    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
-    m23 = neg_i3 * sin(t2 - t3)
-    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
-    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
-    i3_cd = i3 * cos(t2 - t3)
-    w1_sq = w1 * w1
-    r1 = u1 - (a * w2 + b * w3) * w1
-    r2 = u2 - (i3_cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
-    r3 = u3 - (-i3_cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if kinematic else c3)
-    det = det45 - m23 * m23
-    return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+    return _compiled_accelerations(kernel_constants(params), t2, t3, w1, w2, w3, u1, u2, u3)
 
 
 def accelerations_kernel(params: PhantomParams) -> Callable[..., tuple[float, float, float]]:
     """``joint_accelerations`` with ``params`` bound: f(t2, t3, w1, w2, w3, u1, u2, u3) -> ddtheta
-    [rad/s^2], for callers evaluating eq. (8) many times with one robot (the plant's RK4 stages).
-
-    ``_accelerations`` with the constants in the closure (not unpacked per call); the same
-    operations in the same order (test_phantom_model.py checks the bits).
-    """
-    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, det45, g0, g1, kinematic = _constants(params)
+    [rad/s^2], for callers evaluating eq. (8) many times with one robot (the robot's constants
+    computed once)."""
+    constants = kernel_constants(params)
 
     def accelerations(
         t2: float, t3: float, w1: float, w2: float, w3: float, u1: float, u2: float, u3: float
     ) -> tuple[float, float, float]:
-        s2, c2 = sin(t2), cos(t2)
-        s3, c3 = sin(t3), cos(t3)
-        m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
-        m23 = neg_i3 * sin(t2 - t3)
-        a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
-        b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
-        i3_cd = i3 * cos(t2 - t3)
-        w1_sq = w1 * w1
-        r1 = u1 - (a * w2 + b * w3) * w1
-        r2 = u2 - (i3_cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
-        r3 = u3 - (-i3_cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if kinematic else c3)
-        det = det45 - m23 * m23
-        return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+        return _compiled_accelerations(constants, t2, t3, w1, w2, w3, u1, u2, u3)
 
     return accelerations
 

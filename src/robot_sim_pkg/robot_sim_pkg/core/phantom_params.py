@@ -14,6 +14,8 @@ from dataclasses import dataclass, fields, replace
 import math
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from tracking_common_pkg.core.parameter_fields import parameter
 
 GRAVITY_FORMS = ('kinematic', 'paper_table')
@@ -114,6 +116,7 @@ class PhantomParams:
         # The scalar kernels' constants, computed once (not a field: not compared, hashed or
         # declared; a replace() or unpickled copy carries its own).
         object.__setattr__(self, '_constants', _model_constants(self))
+        object.__setattr__(self, '_kernel_constants', _array_constants(self._constants))  # type: ignore[attr-defined]
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> PhantomParams:
@@ -161,5 +164,18 @@ def _model_constants(params: PhantomParams) -> _Constants:
     )  # fmt: skip
 
 
+def _array_constants(constants: _Constants) -> np.ndarray:
+    array = np.array([float(v) for v in constants])  # kinematic: 1.0 or 0.0
+    array.setflags(write=False)
+    return array
+
+
 def _constants(params: PhantomParams) -> _Constants:
     return params._constants  # type: ignore[attr-defined]  # set by __post_init__
+
+
+def kernel_constants(params: PhantomParams) -> np.ndarray:
+    """``_Constants`` as a read-only float64 array (``kinematic`` as 1.0 / 0.0): the robot as the
+    compiled kernels (``step_kernels``) take it; an array passes numba's dispatcher in ~0.1 us,
+    a named tuple in ~1 us."""
+    return params._kernel_constants  # type: ignore[attr-defined]  # set by __post_init__

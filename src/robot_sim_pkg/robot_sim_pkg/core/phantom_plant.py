@@ -14,8 +14,8 @@ One step, from t_k to t_{k+1} = t_k + dt with dt = 1 / control_rate exactly (a f
    the applied torque held constant (zero-order hold, as a digital controller's command is).
 
 Step 3 is ``integrator.rk4_substeps(phantom_model.forward_dynamics_closed_form, ...)`` written
-out in Python floats (``rk4_phantom``): the same operations in the same order, so the same bits
-(test_phantom_plant.py checks equality), at a third of the cost of numpy on 6-vectors.
+out in scalars and compiled (``step_kernels.rk4``, behind ``rk4_phantom``): the same operations
+in the same order, so the same bits (test_phantom_plant.py checks equality), at ~1 us a step.
 """
 
 from __future__ import annotations
@@ -29,7 +29,9 @@ import numpy as np
 from tracking_common_pkg.core.parameter_fields import parameter
 from tracking_common_pkg.core.timing import step_stamp_ns
 
-from .phantom_model import PhantomParams, accelerations_kernel, gravity_hold_torque
+from .phantom_model import PhantomParams, gravity_hold_torque
+from .phantom_params import kernel_constants
+from .step_kernels import rk4
 
 
 @dataclass(frozen=True)
@@ -103,11 +105,12 @@ class PhantomPlant:
         self._substeps = params.substeps
         self._h = self.dt / params.substeps  # RK4 step [s], as rk4_phantom computes it
         self._saturate_at_peak = params.saturate_at_peak
-        self._accelerations = accelerations_kernel(phantom)
+        self._constants = kernel_constants(phantom)  # the compiled kernel's view of the robot
         self._peak = tuple(phantom.torque_peak)
         self._lower = tuple(phantom.joint_lower)
         self._upper = tuple(phantom.joint_upper)
         self._x = tuple(np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0))).tolist())
+        rk4(*(0.0,) * 9, self._h, self._substeps, self._constants)  # compiled (or loaded) here, not in a step
         self._k = 0
         self._applied = (0.0, 0.0, 0.0)
         self.counters: dict[str, int] = {
@@ -189,7 +192,8 @@ class PhantomPlant:
                 counters['saturated_joint_steps'] += clipped
         else:
             u1, u2, u3 = tau
-        x = _rk4(self._x, u1, u2, u3, self._h, self._substeps, self._accelerations)
+        q1, q2, q3, w1, w2, w3 = self._x
+        x = rk4(q1, q2, q3, w1, w2, w3, u1, u2, u3, self._h, self._substeps, self._constants)
         q1, q2, q3, w1, w2, w3 = x
         if not (
             isfinite(q1) and isfinite(q2) and isfinite(q3) and isfinite(w1) and isfinite(w2) and isfinite(w3)
@@ -214,35 +218,8 @@ def rk4_phantom(x, tau, dt: float, substeps: int, phantom: PhantomParams) -> tup
     (the model is time invariant, so t does not enter); returns a tuple of six floats.
     """
     u1, u2, u3 = (float(v) for v in tau)
-    return _rk4(
-        tuple(float(v) for v in x), u1, u2, u3, dt / substeps, substeps, accelerations_kernel(phantom)
-    )
-
-
-def _rk4(x, u1: float, u2: float, u3: float, h: float, substeps: int, acc) -> tuple[float, ...]:
-    """``rk4_phantom``'s steps of length h [s] (Python floats in and out; ``acc``: the robot's
-    ``accelerations_kernel``)."""
-    half = 0.5 * h
-    sixth = h / 6.0
-    q1, q2, q3, w1, w2, w3 = x
-    for _ in range(substeps):
-        # k1 = f(x); k2 = f(x + h/2 k1); k3 = f(x + h/2 k2); k4 = f(x + h k3)  (integrator.rk4_step)
-        a1, b1, c1 = acc(q2, q3, w1, w2, w3, u1, u2, u3)
-        p2, p3, v1, v2, v3 = q2 + half * w2, q3 + half * w3, w1 + half * a1, w2 + half * b1, w3 + half * c1
-        a2, b2, c2 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
-        d1, d2, d3 = v1, v2, v3  # k2's velocity part
-        p2, p3, v1, v2, v3 = q2 + half * d2, q3 + half * d3, w1 + half * a2, w2 + half * b2, w3 + half * c2
-        a3, b3, c3 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
-        e1, e2, e3 = v1, v2, v3  # k3's velocity part
-        p2, p3, v1, v2, v3 = q2 + h * e2, q3 + h * e3, w1 + h * a3, w2 + h * b3, w3 + h * c3
-        a4, b4, c4 = acc(p2, p3, v1, v2, v3, u1, u2, u3)
-        q1 = q1 + sixth * (w1 + 2.0 * d1 + 2.0 * e1 + v1)
-        q2 = q2 + sixth * (w2 + 2.0 * d2 + 2.0 * e2 + v2)
-        q3 = q3 + sixth * (w3 + 2.0 * d3 + 2.0 * e3 + v3)
-        w1 = w1 + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        w2 = w2 + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        w3 = w3 + sixth * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-    return q1, q2, q3, w1, w2, w3
+    q1, q2, q3, w1, w2, w3 = (float(v) for v in x)
+    return rk4(q1, q2, q3, w1, w2, w3, u1, u2, u3, dt / substeps, substeps, kernel_constants(phantom))
 
 
 def watchdog_hold_torque(

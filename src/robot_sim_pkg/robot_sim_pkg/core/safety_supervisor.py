@@ -56,9 +56,11 @@ from .kinematics import (
     jacobian_solve_terms,
     tip_position_terms,
 )
-from .phantom_model import PhantomParams, accelerations_kernel, gravity_torques, joint_torques
+from .phantom_model import PhantomParams, gravity_torques, joint_torques
+from .phantom_params import kernel_constants
 from .safety_envelope import SampleGate, allowed_distance, unseen_motion
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
+from .step_kernels import step_ahead
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
 STATES = (TRACKING, SAFE_STATE, LATCHED)
@@ -142,7 +144,11 @@ class SafetySupervisor:
         self._gate = SampleGate(params.heart_max_speed, params.outlier_gate, params.heart_clock_tolerance)
         self._resumptions_left = params.max_resumptions
         self._peak = tuple(phantom.torque_peak)
-        self._accelerations = accelerations_kernel(phantom)
+        self._constants = kernel_constants(phantom)  # the compiled look-ahead's view of the robot
+        self._links = (phantom.l1, phantom.l2)
+        step_ahead(
+            *(0.0,) * 9, self.dt, 0.0, self._constants, *self._links
+        )  # compiled (or loaded) here, not in a step
         self._half_dt2 = 0.5 * self.dt * self.dt  # the Taylor step's 0.5 dt^2, as it was written inline
         self._last_tau: tuple[float, ...] | None = None
         self._blending = False
@@ -222,9 +228,7 @@ class SafetySupervisor:
         distance = math.dist(tip, poi) if poi is not None else math.nan
         if self._d0 is None and poi is not None:  # acquisition starts with the heart data
             self._t0_ns, self._d0 = t_ns, distance
-        cause = self._check(
-            t_ns, q, w, arm, tip, distance, poi, fresh, tau_command, command_age_s, controller_failed
-        )
+        cause = self._check(t_ns, q, w, distance, poi, fresh, tau_command, command_age_s, controller_failed)
         self._advance(t_ns, cause, tip)
         tau: tuple[float, ...]
         if self.state == TRACKING and not self._blending:
@@ -281,12 +285,12 @@ class SafetySupervisor:
         age = (t_ns - latest_ns) * 1e-9
         return allowed_distance(base, age, p.heart_max_speed, p.heart_timeout, unseen_m=self._unseen_m)
 
-    def _check(self, t_ns, q, w, arm, tip, distance, poi, fresh, tau, age, failed) -> str:
+    def _check(self, t_ns, q, w, distance, poi, fresh, tau, age, failed) -> str:
         """The first failed check's cause, or '' (the command may go to the plant).
 
-        ``arm``, ``tip`` and ``distance`` are the terms of q, p(q) and |p(q) - poi| ``filter``
-        computed; the tip acceleration J(q) acc + H(q)[w, w] is computed once for the stopping
-        point and the acceleration check (the hot path: ~1 us per term set saved per step).
+        ``distance`` is |p(q) - poi| as ``filter`` computed it; the look one step ahead (the
+        stopping point's and the speed and acceleration checks' terms) is the compiled
+        ``step_kernels.step_ahead`` (the hot path: every control step).
         """
         p = self.params
         if failed:
@@ -300,21 +304,13 @@ class SafetySupervisor:
             return 'stale_command'
         if poi is not None and not fresh:
             return 'heart_data_stopped'
-        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8)
-        # (unrolled over the joints: the hot path).
+        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8).
         p1, p2, p3 = self._peak
-        u = [min(max(c1, -p1), p1), min(max(c2, -p2), p2), min(max(c3, -p3), p3)]
-        acc = self._accelerations(q[1], q[2], w[0], w[1], w[2], u[0], u[1], u[2])
-        dt, dt2 = self.dt, self._half_dt2
-        (q_1, q_2, q_3), (w_1, w_2, w_3), (a_1, a_2, a_3) = q, w, acc
-        q1 = (q_1 + dt * w_1 + dt2 * a_1, q_2 + dt * w_2 + dt2 * a_2, q_3 + dt * w_3 + dt2 * a_3)
-        w1 = (w_1 + dt * a_1, w_2 + dt * a_2, w_3 + dt * a_3)
-        arm1 = arm_terms(q1, self.phantom)
-        tip1 = tip_position_terms(arm1, self.phantom)
-        v1 = jacobian_product_terms(arm1, w1)
-        jacc = jacobian_product_terms(arm, acc)
-        hess = hessian_product_terms(arm, w, w)
-        a_tip = (jacc[0] + hess[0], jacc[1] + hess[1], jacc[2] + hess[2])
+        u = (min(max(c1, -p1), p1), min(max(c2, -p2), p2), min(max(c3, -p3), p3))
+        (q1, q2, q3), (w_1, w_2, w_3), (l1, l2) = q, w, self._links
+        tip1, v1, a_tip, w1 = step_ahead(
+            q1, q2, q3, w_1, w_2, w_3, *u, self.dt, self._half_dt2, self._constants, l1, l2
+        )
         if poi is not None:
             allowed = self._allowed_distance(t_ns)
             if distance > allowed or math.dist(self._stop_point(q, u, a_tip, tip1, v1), poi) > allowed:

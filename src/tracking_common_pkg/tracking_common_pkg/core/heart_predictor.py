@@ -44,6 +44,8 @@ import math
 
 import numpy as np
 
+from .hermite_kernel import hermite_evaluate
+
 #: Prediction statuses, from best to worst.
 PREVIOUS_CYCLE = 'previous_cycle'
 HOLD_SHORT_BUFFER = 'hold_short_buffer'
@@ -371,36 +373,19 @@ def hermite_values(t: np.ndarray, y: np.ndarray, slope: np.ndarray, t_query: np.
 
 class HermiteIntervals:
     """``cubic_hermite`` of fixed samples (n >= 3) as a function of the queries, with each interval's
-    start, width and end values and slopes laid out side by side (one gather per query instead of
-    five; the same numbers: the same differences, the same products in the same order)."""
+    start, width and end values and slopes laid out side by side, evaluated by the compiled
+    ``hermite_kernel.hermite_evaluate`` (the same numbers: the same differences, the same products
+    in the same order)."""
 
     def __init__(self, t: np.ndarray, y: np.ndarray) -> None:
         slope = hermite_slopes(t, y)
         self.t = t
         self.starts = t[:-1]
         self.widths = t[1:] - t[:-1]  # = t[j] - t[i], j = i + 1
-        d = y.shape[1]
-        self._d = d
         self.ends = np.hstack((y[:-1], slope[:-1], y[1:], slope[1:]))  # (n - 1, 4 d)
 
     def __call__(self, t_query: np.ndarray) -> np.ndarray:
-        t, d = self.t, self._d
-        tq = np.minimum(np.maximum(t_query, t[0]), t[-1])  # = np.clip, without its dispatch cost
-        i = np.minimum(np.maximum(t.searchsorted(tq, side='right') - 1, 0), t.size - 2)
-        t_i = self.starts[i]
-        h_flat = self.widths[i]
-        h = h_flat[:, None]
-        s = ((tq - t_i) / h_flat)[:, None]
-        s2 = s * s
-        s3 = s2 * s  # = s * s * s (evaluated left to right)
-        three_s2 = 3 * s2
-        ends = self.ends[i]
-        return (
-            (2 * s3 - three_s2 + 1) * ends[:, :d]
-            + (s3 - 2 * s2 + s) * h * ends[:, d : 2 * d]
-            + (-2 * s3 + three_s2) * ends[:, 2 * d : 3 * d]
-            + (s3 - s2) * h * ends[:, 3 * d :]
-        )
+        return hermite_evaluate(self.t, self.starts, self.widths, self.ends, t_query)
 
 
 try:  # np.convolve's own kernel call (np.convolve(a, v) is correlate(a, v[::-1])), without its
