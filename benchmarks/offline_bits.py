@@ -6,7 +6,8 @@
 Runs ``heart_tracking_bringup.offline.run_offline`` (the suite preset, supervisor in the loop) for
 the three controllers on bags/benchmark_heart (6 s) and bags/tachycardia (4 s) and compares theta,
 dtheta, tau, applied, reference, supervised, the supervisor's states and the counters with
-``np.array_equal`` (NaN equal to NaN).
+``np.array_equal`` (NaN equal to NaN); a differing float array is listed with its largest
+absolute difference (1e-15-ish: rounding moved; larger: the run changed).
 """
 
 from __future__ import annotations
@@ -51,7 +52,12 @@ def main(argv: list[str]) -> int:
         return 0
     saved = np.load(path)
     bad = [k for k in out if not np.array_equal(out[k], saved[k], equal_nan=out[k].dtype.kind == 'f')]
-    print(f'DIFFERENT: {bad}' if bad else 'all trajectories bit-identical')
+    for k in bad:  # how different: a last-bit change, or a different run
+        if out[k].dtype.kind == 'f' and out[k].shape == saved[k].shape:
+            print(f'DIFFERENT: {k}: max |difference| {np.nanmax(np.abs(out[k] - saved[k])):.3g}')
+        else:
+            print(f'DIFFERENT: {k}')
+    print(f'{len(bad)} of {len(out)} arrays differ' if bad else 'all trajectories bit-identical')
     return 1 if bad else 0
 
 

@@ -112,3 +112,15 @@ def test_fused_observer_correction_equals_rho_then_its_differential():
     got = observer_correction(pos, vel, theta_measured, np.cumsum(g_pos), np.r_[0.0, np.cumsum(g_vel)], ROBOT)
     np.testing.assert_allclose(got[0], expected[0], rtol=1e-12, atol=1e-18)
     np.testing.assert_allclose(got[1], expected[1], rtol=1e-12, atol=1e-17)
+
+
+def test_observer_correction_outside_the_workspace_raises_the_inverse_kinematics_error():
+    """A partial sum without an inverse (here the second: 0.6 m up, beyond l1 + l2) is the
+    KinematicsError of inverse_kinematics_rows, naming the position, not NaN gains."""
+    from regulator_pkg.core.internal_model import observer_correction
+    from robot_sim_pkg.core.kinematics import KinematicsError
+
+    positions = np.array([[0.0, 0.01, 0.0], [0.0, 0.59, 0.0], [0.0, 0.0, 0.0]])
+    velocities = np.zeros((2, 3))
+    with pytest.raises(KinematicsError, match=r'outside the workspace'):
+        observer_correction(positions, velocities, np.zeros(3), np.ones(3), np.zeros(3), ROBOT)

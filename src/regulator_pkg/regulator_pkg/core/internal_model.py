@@ -32,20 +32,20 @@ from __future__ import annotations
 import numpy as np
 
 from robot_sim_pkg.core.kinematics import (
-    arm_terms_rows,
+    KinematicsError,
     forward_kinematics_rows,
     hessian_product_rows,
-    hessian_product_terms,
     inverse_kinematics_rows,
     jacobian_product_rows,
-    jacobian_product_terms,
     jacobian_solve_rows,
-    jacobian_solve_terms,
     joint_motion,
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams, joint_torques
+from robot_sim_pkg.core.robot_kernels import partial_sum_products
 
 INTERNAL_MODELS = ('exact', 'linearised')
+#: singularity margin of the partial sums' inverse kinematics (``inverse_kinematics_rows``' default)
+IK_MARGIN = 1e-3
 
 
 def _with_zero_row(rows: np.ndarray) -> np.ndarray:
@@ -131,12 +131,12 @@ def observer_correction(
     y_sum = positions.cumsum(axis=0)
     yd_sum = np.zeros((velocities.shape[0] + 1, 3))
     velocities.cumsum(axis=0, out=yd_sum[1:])
-    z_sum = inverse_kinematics_rows(y_sum, params)
-    arm = arm_terms_rows(z_sum, params)  # evaluated once for the three products below
-    v = jacobian_solve_terms(arm, (yd_sum[:, 0], yd_sum[:, 1], yd_sum[:, 2]))  # V_i = J(Z_i)^-1 Yd_i
-    e = (theta_measured - z_sum[-1]).tolist()
-    je = _columns_stacked(jacobian_product_terms(arm, e))  # J(Z_i) e
-    he = _columns_stacked(hessian_product_terms(arm, e, v))  # H(Z_i)[e, V_i]
+    t1, t2, t3 = theta_measured.tolist()
+    # Z_i = p^-1(Y_i), V_i = J(Z_i)^-1 Yd_i, e = theta - Z_N: J(Z_i) e and H(Z_i)[e, V_i], compiled
+    je, he, bad = partial_sum_products(y_sum, yd_sum, t1, t2, t3, params.l1, params.l2, IK_MARGIN)
+    if bad >= 0:
+        inverse_kinematics_rows(y_sum, params, IK_MARGIN)  # raises the error that names the row
+        raise KinematicsError(f'inverse_kinematics: partial sum {bad} {y_sum[bad]!r} has no inverse')
     g_pos = gain_pos_sums[:, None]
     dy_sum = g_pos * je
     dyd_sum = gain_vel_sums[:, None] * je + g_pos * he

@@ -36,10 +36,13 @@ import numpy as np
 from tracking_common_pkg.core.types import FloatTriple, Vector3
 
 from .phantom_model import DEFAULT_PARAMS, PhantomParams
+from .robot_kernels import joint_motion as _compiled_joint_motion
 
 #: What the terms are: Python floats (one configuration) or numpy arrays (many).
 _Terms = TypeVar('_Terms', float, np.ndarray)
 _UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+#: ``joint_motion``'s singularity margin (``inverse_kinematics``' default)
+_MOTION_MARGIN = 1e-3
 
 
 class KinematicsError(ValueError):
@@ -246,15 +249,20 @@ def joint_motion(
 
     theta = p^-1(y),  dtheta = J^-1 dy/dt,  ddtheta = J^-1 (d2y/dt2 - H[dtheta, dtheta])  (eqs. 38-40).
 
+    Compiled (``robot_kernels.joint_motion``: ``inverse_kinematics``, ``jacobian_solve_terms`` and
+    ``hessian_product_terms`` on floats, the same bits).
+
     Raises:
         KinematicsError: y outside the workspace or near a singularity (``inverse_kinematics``'s
             margin keeps J invertible).
     """
-    theta = _inverse_kinematics_floats(y, params, 1e-3)
-    arm = arm_terms(theta, params)
-    dtheta = jacobian_solve_terms(arm, yd)
-    h_x, h_y, h_z = hessian_product_terms(arm, dtheta, dtheta)
-    ddtheta = jacobian_solve_terms(arm, (ydd[0] - h_x, ydd[1] - h_y, ydd[2] - h_z))
+    (y1, y2, y3), (v1, v2, v3), (a1, a2, a3) = y, yd, ydd
+    theta, dtheta, ddtheta, ok = _compiled_joint_motion(
+        y1, y2, y3, v1, v2, v3, a1, a2, a3, params.l1, params.l2, _MOTION_MARGIN
+    )
+    if not ok:
+        _inverse_kinematics_floats(y, params, _MOTION_MARGIN)  # raises the error that says why
+        raise KinematicsError(f'joint_motion: no inverse kinematics for {y!r}')
     return theta, dtheta, ddtheta
 
 

@@ -35,7 +35,7 @@ from tracking_common_pkg.core.types import FloatTriple, Vector3
 # PhantomParams lives in phantom_params; imported from here as before
 from .phantom_params import GRAVITY_FORMS as GRAVITY_FORMS
 from .phantom_params import PhantomParams, _constants, kernel_constants
-from .step_kernels import accelerations as _compiled_accelerations
+from .robot_kernels import accelerations as _compiled_accelerations
 
 DEFAULT_PARAMS = PhantomParams()
 
@@ -239,7 +239,7 @@ def joint_accelerations(
     """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) in scalars [rad/s^2] (theta1 does not enter).
 
     M is solved by its block structure (M11 alone, then the 2x2 (t2, t3) block by Cramer's rule),
-    compiled (``step_kernels.accelerations``). Agrees with ``forward_dynamics`` to rounding
+    compiled (``robot_kernels.accelerations``). Agrees with ``forward_dynamics`` to rounding
     (test_phantom_model.py: 1e-12 relative) and with the generic ``_dynamics_terms`` to the bit;
     the plant integrates with it.
     """

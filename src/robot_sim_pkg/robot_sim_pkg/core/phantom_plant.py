@@ -14,7 +14,7 @@ One step, from t_k to t_{k+1} = t_k + dt with dt = 1 / control_rate exactly (a f
    the applied torque held constant (zero-order hold, as a digital controller's command is).
 
 Step 3 is ``integrator.rk4_substeps(phantom_model.forward_dynamics_closed_form, ...)`` written
-out in scalars and compiled (``step_kernels.rk4``, behind ``rk4_phantom``): the same operations
+out in scalars and compiled (``robot_kernels.rk4``, behind ``rk4_phantom``): the same operations
 in the same order, so the same bits (test_phantom_plant.py checks equality), at ~1 us a step.
 """
 
@@ -31,7 +31,7 @@ from tracking_common_pkg.core.timing import step_stamp_ns
 
 from .phantom_model import PhantomParams, gravity_hold_torque
 from .phantom_params import kernel_constants
-from .step_kernels import rk4
+from .robot_kernels import rk4
 
 
 @dataclass(frozen=True)

@@ -58,9 +58,9 @@ from .kinematics import (
 )
 from .phantom_model import PhantomParams, gravity_torques, joint_torques
 from .phantom_params import kernel_constants
+from .robot_kernels import step_ahead
 from .safety_envelope import SampleGate, allowed_distance, unseen_motion
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
-from .step_kernels import step_ahead
 
 TRACKING, SAFE_STATE, LATCHED = 'tracking', 'safe_state', 'latched'
 STATES = (TRACKING, SAFE_STATE, LATCHED)
@@ -290,7 +290,7 @@ class SafetySupervisor:
 
         ``distance`` is |p(q) - poi| as ``filter`` computed it; the look one step ahead (the
         stopping point's and the speed and acceleration checks' terms) is the compiled
-        ``step_kernels.step_ahead`` (the hot path: every control step).
+        ``robot_kernels.step_ahead`` (the hot path: every control step).
         """
         p = self.params
         if failed:

@@ -1,13 +1,20 @@
-"""The per-step arithmetic of the plant and the safety supervisor, compiled (numba, no fast-math).
+"""The robot's per-step arithmetic, compiled (numba, no fast-math): eq. (8), the plant's RK4, the
+supervisor's look-ahead and the kinematics the controllers evaluate at every step or sample.
 
 Every control step robot_sim integrates eq. (8) over the period (``rk4``: four evaluations of
 ``accelerations`` per RK4 substep) and the supervisor looks one step ahead under the command
-(``step_ahead``). In Python floats that was ~25 us of the offline loop's step (issue 13); compiled
-it is ~2 us, with the same numbers: numba compiles IEEE double arithmetic as written (no
-reassociation, no fused multiply-add without ``fastmath``) and calls the C library's sin/cos as
-``math.sin``/``math.cos`` do, so the results are the bits of the Python formulas they replace
-(test_step_kernels.py checks them against phantom_model's and kinematics' generic formulas on
-random states; benchmarks/offline_bits.py on whole runs).
+(``step_ahead``); the output regulator maps its reference through the inverse kinematics at every
+step (``joint_motion``) and its observer's partial sums at every heart sample
+(``partial_sum_products``). In Python floats and small numpy arrays that was most of the offline
+loop's time outside the controllers' own algebra (issue 13); compiled, a few microseconds.
+
+Numbers: numba compiles IEEE double arithmetic as written (no reassociation, no fused
+multiply-add without ``fastmath``) and calls the C library's sin, cos, atan2, asin and hypot as
+``math`` does, so a kernel gives the bits of the Python-float formula it replaces
+(test_robot_kernels.py checks them against phantom_model's and kinematics' formulas on random
+states). numpy's array versions of atan2, asin and hypot are its own SIMD code, which differs from
+the C library in the last bit for ~8 % of arguments: the rows kernel agrees with kinematics'
+``*_rows`` functions to rounding (1e-15 relative), not to the bit.
 
 The kernels use only what is in this file (numba's on-disk cache, ``cache=True``, is invalidated
 by this file's own changes, not by a callee's in another module). Their arguments are floats and
@@ -17,9 +24,11 @@ passes those in ~0.1 us each, where a tuple costs ~1 us to type at every call.
 
 from __future__ import annotations
 
+import math
 from math import cos, sin
 
 from numba import njit
+import numpy as np
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
@@ -102,17 +111,96 @@ def _jacobian_product(arm, a1, a2, a3):
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
-def _velocity_product(arm, a1, a2, a3):
-    """kinematics.hessian_product_terms(arm, a, a): H(theta)[a, a]."""
+def _jacobian_solve(arm, v1, v2, v3):
+    """kinematics.jacobian_solve_terms: J(theta)^-1 v."""
+    s1, c1, r, r2, r3, y2, y3 = arm
+    det = r2 * y3 - r3 * y2
+    va = c1 * v1 - s1 * v3
+    vb = s1 * v1 + c1 * v3
+    return va / r, (vb * y3 - r3 * v2) / det, (r2 * v2 - y2 * vb) / det
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def _hessian_product(arm, a1, a2, a3, b1, b2, b3):
+    """kinematics.hessian_product_terms: H(theta)[a, b]."""
     s1, c1, r, r2, r3, y2, y3 = arm
     dr_a = r2 * a2 + r3 * a3
-    ddr = -y2 * a2 * a2 - y3 * a3 * a3
-    cross = a1 * dr_a + a1 * dr_a
+    dr_b = r2 * b2 + r3 * b3
+    ddr = -y2 * a2 * b2 - y3 * a3 * b3
+    cross = a1 * dr_b + b1 * dr_a
     return (
-        -s1 * r * a1 * a1 + c1 * cross + s1 * ddr,
-        r3 * a3 * a3 + r2 * a2 * a2,
-        -c1 * r * a1 * a1 - s1 * cross + c1 * ddr,
+        -s1 * r * a1 * b1 + c1 * cross + s1 * ddr,
+        r3 * a3 * b3 + r2 * a2 * b2,
+        -c1 * r * a1 * b1 - s1 * cross + c1 * ddr,
     )
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def _inverse(x, y, z, l1, l2, margin):
+    """kinematics.inverse_kinematics on floats: (t1, t2, t3, ok); ok False where the Python
+    function raises (non-finite, outside the workspace, within ``margin`` of a singularity)."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return math.nan, math.nan, math.nan, False
+    zc = z + l1
+    r = math.hypot(x, zc)
+    if r < margin * l1:
+        return math.nan, math.nan, math.nan, False
+    h = y - l2
+    s = (r * r + h * h - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    if abs(s) >= 1.0:
+        return math.nan, math.nan, math.nan, False
+    cd = math.sqrt(1.0 - s * s)
+    if cd < margin:
+        return math.nan, math.nan, math.nan, False
+    a = l1 + l2 * s
+    b = l2 * cd
+    t2 = math.atan2(b * r + a * h, a * r - b * h)
+    return math.atan2(x, zc), t2, t2 + math.asin(s), True
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def joint_motion(y1, y2, y3, v1, v2, v3, a1, a2, a3, l1, l2, margin):
+    """kinematics.joint_motion (eqs. 38-40): theta = p^-1(y), dtheta = J^-1 dy/dt,
+    ddtheta = J^-1 (d2y/dt2 - H[dtheta, dtheta]) for the tip motion (y, v = dy/dt, a = d2y/dt2)
+    [m, m/s, m/s^2]. Returns (theta, dtheta, ddtheta, ok): ok False (and NaN) where
+    ``inverse_kinematics`` raises."""
+    t1, t2, t3, ok = _inverse(y1, y2, y3, l1, l2, margin)
+    if not ok:
+        nan3 = (math.nan, math.nan, math.nan)
+        return nan3, nan3, nan3, False
+    arm = _arm(t1, t2, t3, l1, l2)
+    w1, w2, w3 = _jacobian_solve(arm, v1, v2, v3)
+    h1, h2, h3 = _hessian_product(arm, w1, w2, w3, w1, w2, w3)
+    return (t1, t2, t3), (w1, w2, w3), _jacobian_solve(arm, a1 - h1, a2 - h2, a3 - h3), True
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def partial_sum_products(y_sum, yd_sum, th1, th2, th3, l1, l2, margin):
+    """The exact internal model's per-sample kinematics (regulator_pkg.internal_model's
+    ``observer_correction``): for the partial sums Y_i, Yd_i (rows of ``y_sum``, ``yd_sum``
+    (n, 3) [m, m/s]), Z_i = p^-1(Y_i), V_i = J(Z_i)^-1 Yd_i, the joint error e = theta - Z_{n-1}
+    (theta = (th1, th2, th3) [rad]), and per row J(Z_i) e [m] and H(Z_i)[e, V_i] [m/s].
+
+    Returns (J e (n, 3), H[e, V] (n, 3), the first row p^-1 rejects, or -1)."""
+    n = y_sum.shape[0]
+    je = np.empty((n, 3))
+    he = np.empty((n, 3))
+    arms = np.empty((n, 7))
+    z1 = z2 = z3 = 0.0
+    for i in range(n):
+        z1, z2, z3, ok = _inverse(y_sum[i, 0], y_sum[i, 1], y_sum[i, 2], l1, l2, margin)
+        if not ok:
+            return je, he, i
+        arm = _arm(z1, z2, z3, l1, l2)
+        for k in range(7):
+            arms[i, k] = arm[k]
+    e1, e2, e3 = th1 - z1, th2 - z2, th3 - z3  # the last row's Z: the joint reference R_1 z
+    for i in range(n):
+        arm = (arms[i, 0], arms[i, 1], arms[i, 2], arms[i, 3], arms[i, 4], arms[i, 5], arms[i, 6])
+        v1, v2, v3 = _jacobian_solve(arm, yd_sum[i, 0], yd_sum[i, 1], yd_sum[i, 2])
+        je[i, 0], je[i, 1], je[i, 2] = _jacobian_product(arm, e1, e2, e3)
+        he[i, 0], he[i, 1], he[i, 2] = _hessian_product(arm, e1, e2, e3, v1, v2, v3)
+    return je, he, -1
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
@@ -135,9 +223,9 @@ def step_ahead(q_1, q_2, q_3, w_1, w_2, w_3, u1, u2, u3, dt, half_dt2, constants
     tip1 = (s1 * r, l2 - r3 - r2, c1 * r - l1)  # kinematics.tip_position_terms
     arm = _arm(q_1, q_2, q_3, l1, l2)
     jacc = _jacobian_product(arm, a_1, a_2, a_3)
-    hess = _velocity_product(arm, w_1, w_2, w_3)
+    hess = _hessian_product(arm, w_1, w_2, w_3, w_1, w_2, w_3)
     a_tip = (jacc[0] + hess[0], jacc[1] + hess[1], jacc[2] + hess[2])
     return tip1, _jacobian_product(arm1, v_1, v_2, v_3), a_tip, (v_1, v_2, v_3)
 
 
-__all__ = ['accelerations', 'rk4', 'step_ahead']
+__all__ = ['accelerations', 'joint_motion', 'partial_sum_products', 'rk4', 'step_ahead']
