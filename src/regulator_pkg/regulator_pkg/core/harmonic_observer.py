@@ -42,6 +42,7 @@ from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
 from .exosystem import StackedFlow, propagate_stacked, stacked_flow
+from .harmonic_kernels import harmonic_sums
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
@@ -83,10 +84,6 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self._hold_until_ns = 0
         self._hold_ns = seconds_to_ns(params.max_correction_interval)
         self._stacked = np.zeros((3 * n, 3))
-        blocks = np.array(
-            [[0, 1, 2], [3, 0, 1], [4, 3, 0]]
-        )  # which basis row each block of ``sums_at`` takes
-        self._coeff_index = (blocks[:, :, None] * n + np.arange(n)).reshape(3, 3 * n)
         # ``_drift_first_correction``'s permutations: oscillators (velocity rows) drift first, the
         # position rows (the constant first) likewise, and back.
         order = np.r_[n - 1, 0 : n - 1]
@@ -372,15 +369,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         # The first sample sets the anchor; the owner asks for output only once ``started``.
         assert anchor_ns is not None, 'observer output before the first heart sample'
         dt = ns_to_seconds(t_ns - anchor_ns)
-        angle = om * dt
-        c = np.cos(angle)
-        s = np.sin(angle)
-        om_sq, minus_om, minus_om_sq = self._omega_powers
-        basis = np.concatenate((c, s / om, (1.0 - c) / om_sq, minus_om * s, minus_om_sq * c))
-        coeff = basis[self._coeff_index]  # rows [c, s/Om, (1-c)/Om^2], [-Om s, c, s/Om], [-Om^2 c, -Om s, c]
-        sums = coeff @ self._stacked
-        sums[0] += self._pos[0] + dt * self._corr_pos[0]
-        sums[1] += self._corr_pos[0]
+        sums = harmonic_sums(om, self._stacked, self._pos, self._corr_pos, dt)  # compiled
         return sums[0], sums[1], sums[2]
 
     def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion | None]:

@@ -328,8 +328,6 @@ class ObserverGains:
         self._active = active
         self._omegas = np.where(active, omegas, 1.0)  # inactive: zero state, any frequency is exact
         self._flows: dict[float, StackedFlow] = {}  # HarmonicObserver._flow's memo
-        om_sq = self._omegas * self._omegas
-        self._omega_powers = (om_sq, -self._omegas, -om_sq)
         self._design_gains()
 
     def _design_gains(self) -> None:

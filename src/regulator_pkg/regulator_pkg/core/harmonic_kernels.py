@@ -1,0 +1,56 @@
+"""The harmonic observer's output at a control step, compiled (numba, no fast-math).
+
+``HarmonicObserver.sums_at`` evaluates the internal model's output and its two time derivatives
+in closed form from the anchor state at every control step (eqs. 38-40 need y_ref, dy_ref/dt and
+d2y_ref/dt2). In numpy that was a dozen small array operations and a (3, 3N) x (3N, 3) product
+(~8 us, the largest single cost of the regulator's step, issue 13); here one loop over the
+oscillators. The sums are accumulated oscillator by oscillator, where numpy's product leaves the
+order to BLAS: the two agree to rounding (test_harmonic_observer.py: 1e-15 of the output's size).
+
+Self-contained (numba's on-disk cache follows this file's changes only).
+"""
+
+from __future__ import annotations
+
+from math import cos, sin
+
+from numba import njit
+import numpy as np
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def harmonic_sums(omegas, stacked, pos, corr_pos, dt):
+    """Rows (sum, d/dt, d2/dt2) (3, 3) of the internal model's output at dt [s] after the anchor:
+    ``stacked`` (3N, 3) is [w_1..w_N; v_1..v_N + u_w; u_v] (the oscillators' anchor state and held
+    correction, ``HarmonicObserver._restack``), ``pos``/``corr_pos`` (N+1, 3) the anchor state and
+    correction whose row 0 is the constant. Per oscillator, with c = cos(Omega dt), s = sin(Omega dt):
+
+        sum w(t)   = w_0 + dt u_w0 + sum [c w + s/Omega (v + u_w) + (1 - c)/Omega^2 u_v]
+        d/dt       = u_w0 + sum [-Omega s w + c (v + u_w) + s/Omega u_v]
+        d2/dt2     = sum [-Omega^2 c w - Omega s (v + u_w) + c u_v]
+    """
+    n = omegas.shape[0]
+    out = np.zeros((3, 3))
+    for i in range(n):
+        om = omegas[i]
+        c = cos(om * dt)
+        s = sin(om * dt)
+        s_om = s / om
+        minus_om_s = -om * s
+        om_sq = om * om
+        free = (1.0 - c) / om_sq
+        minus_om_sq_c = -om_sq * c
+        for j in range(3):
+            w = stacked[i, j]
+            v = stacked[n + i, j]
+            u = stacked[2 * n + i, j]
+            out[0, j] += c * w + s_om * v + free * u
+            out[1, j] += minus_om_s * w + c * v + s_om * u
+            out[2, j] += minus_om_sq_c * w + minus_om_s * v + c * u
+    for j in range(3):
+        out[0, j] += pos[0, j] + dt * corr_pos[0, j]
+        out[1, j] += corr_pos[0, j]
+    return out
+
+
+__all__ = ['harmonic_sums']
