@@ -24,7 +24,9 @@ from regulator_pkg.core.observer_design import (
     kalman_covariance,
     kalman_gain,
     nyquist_mask,
+    process_noise,
     sampled_exosystem,
+    stabilising_riccati,
 )
 
 W_R, W_C = 1.1, 5.236  # issue 9's real heart (w_r chosen so that no two harmonics coincide)
@@ -204,3 +206,43 @@ def test_the_drift_follows_the_breathing_the_model_does_not_hold(drift):
         assert rms_mm > 0.5, rms_mm
     else:
         assert rms_mm < 0.15, rms_mm
+
+
+def _riccati_residual(a, c, noise, p):
+    """|A P A^T - P - A P c^T (c P c^T + 1)^-1 c P A^T + W| relative to |P| (max norms)."""
+    apc = a @ p @ c
+    residual = a @ p @ a.T - p - np.outer(apc, apc) / (float(c @ p @ c) + 1.0) + np.diag(noise)
+    return float(np.abs(residual).max() / np.abs(p).max())
+
+
+@pytest.mark.parametrize('orders', [(2, 3, 1), (4, 6, 3), (4, 8, 4)])
+@pytest.mark.parametrize('interval', [1e-3, 1 / 257, 1 / 25])
+@pytest.mark.parametrize(('decay', 'drift'), [(0.5, None), (20.0, None), (5.0, 2.0), (20.0, 2.0)])
+def test_doubling_riccati_solves_the_dare_and_agrees_with_scipys(orders, interval, decay, drift):
+    """stabilising_riccati (the designs' DARE) against its definition and scipy's QZ solver on the
+    designs the regulator makes (orders, sensor rates, decay rates, with and without the drift).
+    Measured (2026-12-25): residual <= 2.4e-14 of |P| (scipy's own: up to 5.1e-12), agreement
+    with scipy <= 6.0e-9 relative (where scipy's residual is largest); bars 1e-13 and 2e-8."""
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(*orders))
+    omegas = omegas[nyquist_mask(omegas, interval, 0.8)]
+    if drift is not None:
+        omegas = np.concatenate((omegas, [0.05]))
+    k = 0 if drift is None else 1
+    a, q = sampled_exosystem(omegas, interval)
+    a, c = a[k:, k:], q[0, k:]
+    noise = process_noise(omegas, interval, decay, 0.0, drift)[k:]
+    p = stabilising_riccati(a, c, noise)
+    assert _riccati_residual(a, c, noise, p) <= 1e-13
+    theirs = solve_discrete_are(a.T, c[:, None], np.diag(noise), np.eye(1))
+    assert np.abs(p - theirs).max() <= 2e-8 * np.abs(theirs).max()
+    assert np.all(np.linalg.eigvalsh(p) > 0.0)  # a covariance
+
+
+@pytest.mark.parametrize(
+    ('omegas', 'interval'),
+    [(np.array([5.0, 5.0]), 0.01), (np.array([2.0 * np.pi * 12.5]), 0.04)],  # coinciding; at Nyquist
+)
+def test_doubling_riccati_without_a_stabilising_solution_is_a_design_error(omegas, interval):
+    a, q = sampled_exosystem(omegas, interval)
+    with pytest.raises(DesignError, match='no stabilising solution'):
+        stabilising_riccati(a, q[0], process_noise(omegas, interval, 3.0))

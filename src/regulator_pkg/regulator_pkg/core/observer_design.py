@@ -14,8 +14,8 @@ per axis forces gains that grow roughly like decay^(2N) (issue 9: 2.4e9 for 16 h
   alone would get an estimation bandwidth of d [1/s], an isolated harmonic (whose measured
   projection carries half its phasor) about the same. Measurement noise variance r = 1: only the
   ratio matters for the gain.
-* Steady-state Kalman filter: P from the discrete algebraic Riccati equation
-  (``scipy.linalg.solve_discrete_are``), filter gain L = P Q^T (Q P Q^T + r)^-1, so the a-priori
+* Steady-state Kalman filter: P from the discrete algebraic Riccati equation (its stabilising
+  solution by doubling, ``stabilising_riccati``), filter gain L = P Q^T (Q P Q^T + r)^-1, so the a-priori
   error map A (I - L Q) is stable whenever (A, Q) is observable (distinct frequencies, all below
   Nyquist) -- by construction, for every decay rate and model order -- and Q L < 1: at most the
   whole innovation is passed on, never amplified.
@@ -38,7 +38,7 @@ import functools
 import math
 
 import numpy as np
-from scipy.linalg import LinAlgError, solve_discrete_are, solve_discrete_lyapunov
+from scipy.linalg import LinAlgError, solve_discrete_lyapunov
 
 from .exosystem import observer_gain, oscillator_flow
 
@@ -49,6 +49,13 @@ MIN_DECAY_RATE = 0.01
 LYAPUNOV_TOLERANCE = 1e-6
 #: A failed design is retried with the decay rate halved this many times before the constant alone.
 DESIGN_ATTEMPTS = 4
+#: ``stabilising_riccati``: doublings at most (2^64 Riccati steps) and the relative change of the
+#: last one that counts as settled
+DOUBLINGS = 64
+RICCATI_TOLERANCE = 1e-14
+#: an error-map eigenvalue within this of the unit circle is on it (an unobservable mode is a
+#: rotation: radius 1 - 2e-16 in floating point; the slowest designed mode, the drift's, ~1 - 1e-5)
+UNIT_CIRCLE_MARGIN = 1e-12
 
 
 class DesignError(ValueError):
@@ -159,18 +166,65 @@ def _kalman_covariance(
     noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)
     k = _first_estimated(drift_bandwidth)
     a, q, noise = a[k:, k:], q[:, k:], noise[k:]
-    try:
-        p_red = solve_discrete_are(a.T, q.T, np.diag(noise), np.eye(1))
-    except (LinAlgError, ValueError) as exc:
-        raise DesignError(f'Kalman design failed: {exc}') from None
-    if not np.all(np.isfinite(p_red)):
-        raise DesignError('Kalman design failed: non-finite Riccati solution')
+    p_red = stabilising_riccati(a, q[0], noise)
     pq = (p_red @ q.T)[:, 0]
     gain = np.zeros(k + pq.shape[0])
     gain[k:] = pq / (float(q[0] @ pq) + 1.0)
     p = np.zeros((gain.shape[0], gain.shape[0]))
     p[k:, k:] = p_red
     return p, gain
+
+
+def stabilising_riccati(a: np.ndarray, c: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """P of the filter DARE P = A P A^T - A P c^T (c P c^T + 1)^-1 c P A^T + diag(noise) (one
+    output row ``c``, unit measurement noise): the stabilising solution, by the structure-
+    preserving doubling algorithm (Chu, Fan, Lin and Wang, 2004) on the dual control form:
+
+        A_0 = A^T, G_0 = c^T c, H_0 = diag(noise);  W_k = I + G_k H_k,
+        A_{k+1} = A_k W_k^-1 A_k,  G_{k+1} = G_k + A_k W_k^-1 G_k A_k^T,
+        H_{k+1} = H_k + A_k^T H_k W_k^-1 A_k  ->  P,
+
+    H_k being the Riccati recursion's iterate after 2^k steps from zero, so the error falls
+    quadratically (a mode of closed-loop radius rho is resolved once rho^(2^k) underflows: the
+    drift's 1 - 1e-5 per sample within ~25 doublings). ~10x faster than ``scipy.linalg.
+    solve_discrete_are`` (QZ on a 2n pencil) here; the two agree to 1e-10 (test_observer_design.py).
+
+    Raises ``DesignError`` when there is no stabilising solution (an unobservable pair: coinciding
+    or aliased oscillators): the doubling does not settle within DOUBLINGS, leaves the finite, or
+    settles on a P whose error map A (I - L c) keeps a mode on the unit circle.
+    """
+    n = a.shape[0]
+    a_k = a.T.copy()
+    g_k = np.outer(c, c)
+    h_k = np.diag(noise)
+    eye = np.eye(n)
+    for _ in range(DOUBLINGS):
+        w = eye + g_k @ h_k
+        try:
+            solved = np.linalg.solve(w, np.hstack((a_k, g_k)))  # W^-1 A_k, W^-1 G_k
+        except np.linalg.LinAlgError as exc:
+            raise DesignError(f'Kalman design failed: {exc}') from None
+        w_a, w_g = solved[:, :n], solved[:, n:]
+        h_next = h_k + w_a.T @ h_k @ a_k  # = A_k^T H_k W^-1 A_k: (W^-1)^T H = H W^-1, G and H symmetric
+        g_k = g_k + a_k @ w_g @ a_k.T
+        a_k = a_k @ w_a
+        scale = float(np.abs(h_next).max())
+        if not math.isfinite(scale):
+            break
+        settled = float(np.abs(h_next - h_k).max()) <= RICCATI_TOLERANCE * scale
+        h_k = h_next
+        if settled:
+            p = 0.5 * (h_k + h_k.T)
+            pc = p @ c
+            closed = a - np.outer(a @ pc / (float(c @ pc) + 1.0), c)  # A (I - L c): the error map
+            radius = float(np.max(np.abs(np.linalg.eigvals(closed))))
+            if radius < 1.0 - UNIT_CIRCLE_MARGIN:
+                return p
+            raise DesignError(
+                f'Kalman design failed: the Riccati solution leaves an error mode of radius {radius:.9g} '
+                '(no stabilising solution: an unobservable or aliased oscillator)'
+            )
+    raise DesignError('Kalman design failed: the Riccati equation has no stabilising solution')
 
 
 def _first_estimated(drift_bandwidth: float | None) -> int:
