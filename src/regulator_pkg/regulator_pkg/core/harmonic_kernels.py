@@ -12,6 +12,7 @@ Self-contained (numba's on-disk cache follows this file's changes only).
 
 from __future__ import annotations
 
+import functools
 from math import cos, sin
 
 from numba import njit
@@ -53,4 +54,12 @@ def harmonic_sums(omegas, stacked, pos, corr_pos, dt):
     return out
 
 
-__all__ = ['harmonic_sums']
+@functools.cache
+def warm_up() -> None:
+    """Compile ``harmonic_sums`` (or load it from numba's cache) for the observer's argument types,
+    once per process (the observer calls it when built: no control step pays for it)."""
+    rows = np.zeros((3, 3))
+    harmonic_sums(np.ones(1), rows, rows, rows, 0.0)
+
+
+__all__ = ['harmonic_sums', 'warm_up']

@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from robot_sim_pkg.core import robot_kernels
 from robot_sim_pkg.core.kinematics import (
     KinematicsError,
     forward_kinematics,
@@ -39,6 +40,7 @@ from robot_sim_pkg.core.phantom_model import PhantomParams
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 
+from . import harmonic_kernels
 from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
 from .exosystem import StackedFlow, propagate_stacked, stacked_flow
@@ -72,6 +74,8 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self.params = params
         self.phantom = phantom
         self._count = count
+        robot_kernels.warm_up()  # the compiled kernels are ready before the first step
+        harmonic_kernels.warm_up()
         self._exact = params.internal_model == 'exact'
         n = params.n_oscillators
         # State at the anchor time (exact model: w_hat [m, m/s]; linearised: z [rad, rad/s]).

@@ -31,7 +31,7 @@ from tracking_common_pkg.core.timing import step_stamp_ns
 
 from .phantom_model import PhantomParams, gravity_hold_torque
 from .phantom_params import kernel_constants
-from .robot_kernels import rk4
+from .robot_kernels import rk4, warm_up
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,7 @@ class PhantomPlant:
         self._lower = tuple(phantom.joint_lower)
         self._upper = tuple(phantom.joint_upper)
         self._x = tuple(np.concatenate((_vector3('theta0', theta0), _vector3('dtheta0', dtheta0))).tolist())
-        rk4(*(0.0,) * 9, self._h, self._substeps, self._constants)  # compiled (or loaded) here, not in a step
+        warm_up()  # the kernels compiled (or loaded) here, not in a step
         self._k = 0
         self._applied = (0.0, 0.0, 0.0)
         self.counters: dict[str, int] = {

@@ -24,6 +24,7 @@ passes those in ~0.1 us each, where a tuple costs ~1 us to type at every call.
 
 from __future__ import annotations
 
+import functools
 import math
 from math import cos, sin
 
@@ -228,4 +229,22 @@ def step_ahead(q_1, q_2, q_3, w_1, w_2, w_3, u1, u2, u3, dt, half_dt2, constants
     return tip1, _jacobian_product(arm1, v_1, v_2, v_3), a_tip, (v_1, v_2, v_3)
 
 
-__all__ = ['accelerations', 'joint_motion', 'partial_sum_products', 'rk4', 'step_ahead']
+@functools.cache
+def warm_up() -> None:
+    """Compile every kernel here (or load it from numba's cache) for the argument types the
+    project passes, once per process. The objects that use them call it when they are built
+    (``PhantomPlant``, ``SafetySupervisor``, the regulator's observer), so no control step pays for
+    a compilation (~1 s the first time on a machine, ~0.1 s from the cache): a wall-clock run's
+    first steps would otherwise be late. test_offline_kernels.py checks that a run compiles
+    nothing more."""
+    constants = np.ones(14)  # kernel_constants' type: a read-only float64 array
+    constants.setflags(write=False)
+    accelerations(constants, *(0.0,) * 8)
+    rk4(*(0.0,) * 9, 1e-3, 1, constants)
+    step_ahead(*(0.0,) * 9, 1e-3, 5e-7, constants, 0.215, 0.17)
+    joint_motion(*(0.0,) * 9, 0.215, 0.17, 1e-3)
+    rows = np.zeros((1, 3))
+    partial_sum_products(rows, rows, 0.0, 0.0, 0.0, 0.215, 0.17, 1e-3)
+
+
+__all__ = ['accelerations', 'joint_motion', 'partial_sum_products', 'rk4', 'step_ahead', 'warm_up']

@@ -58,7 +58,7 @@ from .kinematics import (
 )
 from .phantom_model import PhantomParams, gravity_torques, joint_torques
 from .phantom_params import kernel_constants
-from .robot_kernels import step_ahead
+from .robot_kernels import step_ahead, warm_up
 from .safety_envelope import SampleGate, allowed_distance, unseen_motion
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
@@ -146,9 +146,7 @@ class SafetySupervisor:
         self._peak = tuple(phantom.torque_peak)
         self._constants = kernel_constants(phantom)  # the compiled look-ahead's view of the robot
         self._links = (phantom.l1, phantom.l2)
-        step_ahead(
-            *(0.0,) * 9, self.dt, 0.0, self._constants, *self._links
-        )  # compiled (or loaded) here, not in a step
+        warm_up()  # the kernels compiled (or loaded) here, not in a step
         self._half_dt2 = 0.5 * self.dt * self.dt  # the Taylor step's 0.5 dt^2, as it was written inline
         self._last_tau: tuple[float, ...] | None = None
         self._blending = False

@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from . import hermite_kernel
 from .hermite_kernel import hermite_evaluate
 
 #: Prediction statuses, from best to worst.
@@ -127,6 +128,7 @@ class PreviousCyclePredictor:
 
     def __init__(self, params: PredictorParams = PredictorParams()) -> None:
         self.params = params
+        hermite_kernel.warm_up()  # compiled (or loaded) before the first step
         self._t = np.empty(1024)  # stamps [s]
         self._y = np.empty((1024, 3))  # positions [m]
         self._start = 0

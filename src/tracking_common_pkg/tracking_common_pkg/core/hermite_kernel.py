@@ -12,6 +12,8 @@ Self-contained (numba's on-disk cache follows this file's changes only).
 
 from __future__ import annotations
 
+import functools
+
 from numba import njit
 import numpy as np
 
@@ -46,4 +48,12 @@ def hermite_evaluate(t, starts, widths, ends, t_query):
     return out
 
 
-__all__ = ['hermite_evaluate']
+@functools.cache
+def warm_up() -> None:
+    """Compile ``hermite_evaluate`` (or load it from numba's cache) for the predictor's argument
+    types, once per process (the predictor calls it when built: no control step pays for it)."""
+    t = np.arange(3.0)
+    hermite_evaluate(t, t[:-1], np.ones(2), np.zeros((2, 12)), t)
+
+
+__all__ = ['hermite_evaluate', 'warm_up']
