@@ -157,3 +157,16 @@ def test_partial_sum_products_names_the_first_row_without_an_inverse():
     y_sum = np.array([[0.0, 0.01, 0.0], [0.0, 0.6, 0.0], [0.0, 0.7, 0.0]])  # rows 1 and 2: unreachable
     _, _, bad = partial_sum_products(y_sum, np.zeros((3, 3)), 0.0, 0.0, 0.0, params.l1, params.l2, 1e-3)
     assert bad == 1
+
+
+def test_kernel_constants_stay_read_only_in_a_pickled_or_copied_robot():
+    """A Dask worker gets the robot unpickled, where numpy makes the array writable: the kernels
+    would compile again for that type at the first step (warm_up compiles the read-only one)."""
+    import copy
+    import pickle
+
+    params = PhantomParams()
+    for robot in (params, pickle.loads(pickle.dumps(params)), copy.deepcopy(params)):
+        constants = kernel_constants(robot)
+        assert not constants.flags.writeable
+        assert np.array_equal(constants, kernel_constants(params))

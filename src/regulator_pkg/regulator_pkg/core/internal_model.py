@@ -52,16 +52,6 @@ def _with_zero_row(rows: np.ndarray) -> np.ndarray:
     return np.vstack((np.zeros((1, 3)), rows))
 
 
-def _columns_stacked(columns: tuple) -> np.ndarray:
-    """``np.column_stack`` of three (n,) arrays, into a preallocated (n, 3)."""
-    c0, c1, c2 = columns
-    out = np.empty((c0.shape[0], 3))
-    out[:, 0] = c0
-    out[:, 1] = c1
-    out[:, 2] = c2
-    return out
-
-
 def _differences_from_zero(rows: np.ndarray) -> np.ndarray:
     """``np.diff(rows, axis=0, prepend=0.0)`` (the same numbers) without the concatenation."""
     out = np.empty_like(rows)

@@ -250,7 +250,7 @@ def joint_motion(
     theta = p^-1(y),  dtheta = J^-1 dy/dt,  ddtheta = J^-1 (d2y/dt2 - H[dtheta, dtheta])  (eqs. 38-40).
 
     Compiled (``robot_kernels.joint_motion``: ``inverse_kinematics``, ``jacobian_solve_terms`` and
-    ``hessian_product_terms`` on floats, the same bits).
+    ``hessian_product_terms`` on floats; to 5e-15 relative, CPython's math.hypot being its own).
 
     Raises:
         KinematicsError: y outside the workspace or near a singularity (``inverse_kinematics``'s

@@ -177,5 +177,9 @@ def _constants(params: PhantomParams) -> _Constants:
 def kernel_constants(params: PhantomParams) -> np.ndarray:
     """``_Constants`` as a read-only float64 array (``kinematic`` as 1.0 / 0.0): the robot as the
     compiled kernels (``robot_kernels``) take it; an array passes numba's dispatcher in ~0.1 us,
-    a named tuple in ~1 us."""
-    return params._kernel_constants  # type: ignore[attr-defined]  # set by __post_init__
+    a named tuple in ~1 us. Read-only also in an unpickled or deep-copied PhantomParams (a Dask
+    worker's), whose copy numpy makes writable: the kernels are warmed up for the read-only type."""
+    array: np.ndarray = params._kernel_constants  # type: ignore[attr-defined]  # set by __post_init__
+    if array.flags.writeable:
+        array.setflags(write=False)
+    return array
