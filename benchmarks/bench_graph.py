@@ -10,10 +10,11 @@ Prints:
   starts -- at 1 kHz and 257 Hz with each controller (target 2.5x at 1 kHz);
 * real-time factor of the offline core loop (``tracking_controller_pkg.core.lockstep_loop``, same
   cores, no ROS) with each controller at 1 kHz (target 20x);
-* wall-clock mode: heart-sample-to-torque latency p50 / p99 -- from a sample's stamp (its publish
+* wall-clock mode (the wall_clock preset's gains): heart-sample-to-torque latency p50 / p99 -- from a sample's stamp (its publish
   time on the wall clock) to the recorder's receipt of the first command after the recorder
   received that sample -- and missed control deadlines: steps whose command (stamped with the
-  step's joint-state stamp) was not received within one control period of that stamp.
+  step's joint-state stamp) was not received within one control period of that stamp. A run
+  the safety supervisor stopped is said (FAILED), still measured, and makes the exit status 1.
 Run it on an otherwise idle machine for figures worth quoting; the machine's load is printed.
 """
 
@@ -130,7 +131,10 @@ def make_controller_core(controller: str, phantom):
     return RecedingHorizonMpc(phantom, preset_params('tuned', 1000.0))
 
 
-def wallclock_latency(duration: float) -> None:
+def wallclock_latency(duration: float) -> int:
+    """The wall-clock part (config/experiments/wall_clock.yaml: its gains tolerate the DDS loop's
+    latency); a run the safety supervisor had to stop is said, still measured, and counted: the
+    number of such runs is returned (main exits 1 when there was one)."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
@@ -140,14 +144,19 @@ def wallclock_latency(duration: float) -> None:
     from tracking_common_pkg.stats import read_stats
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
+    failed = 0
     for controller in CONTROLLERS:
-        exp = replace(
-            load_preset('benchmark'), bag=BAG, controller=controller, duration=duration, lockstep=False
-        )
+        exp = replace(load_preset('wall_clock'), bag=BAG, controller=controller, duration=duration)
         with tempfile.TemporaryDirectory(prefix='bench_graph_wc_') as tmp:
             result = GraphRunner(exp, Path(tmp) / 'run').run()
             if result.exit_code != 0:
-                raise SystemExit(f'wall clock {controller} failed: {result.message}')
+                failed += 1
+                print(
+                    f'wall clock      {controller:17s}   FAILED (exit {result.exit_code}): {result.message}',
+                    flush=True,
+                )
+                if not result.bag.exists() or not (Path(tmp) / 'run' / 'stats' / 'robot_sim.json').exists():
+                    continue
             sim_stats = read_stats(Path(tmp) / 'run' / 'stats' / 'robot_sim.json')
             heart_stamp, heart_recv, cmd_stamp, cmd_recv, joint_stamp = [], [], [], [], []
             with Reader(result.bag) as reader:
@@ -209,8 +218,8 @@ def main(argv=None) -> int:
         offline_rtf(args.duration)
     if args.only in (None, 'lockstep'):
         lockstep_rtf(args.duration, safety=(True, False) if args.supervisor_off_too else (True,))
-    if args.only in (None, 'wallclock'):
-        wallclock_latency(args.duration)
+    if args.only in (None, 'wallclock') and wallclock_latency(args.duration):
+        return 1
     return 0
 
 
