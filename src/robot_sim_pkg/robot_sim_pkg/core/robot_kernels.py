@@ -9,12 +9,13 @@ step (``joint_motion``) and its observer's partial sums at every heart sample
 loop's time outside the controllers' own algebra (issue 13); compiled, a few microseconds.
 
 Numbers: numba compiles IEEE double arithmetic as written (no reassociation, no fused
-multiply-add without ``fastmath``) and calls the C library's sin, cos, atan2, asin and hypot as
-``math`` does, so a kernel gives the bits of the Python-float formula it replaces
+multiply-add without ``fastmath``) and calls the C library's sin, cos, atan2 and asin as ``math``
+does, so the dynamics and the look-ahead give the bits of the Python-float formulas they replace
 (test_robot_kernels.py checks them against phantom_model's and kinematics' formulas on random
-states). numpy's array versions of atan2, asin and hypot are its own SIMD code, which differs from
-the C library in the last bit for ~8 % of arguments: the rows kernel agrees with kinematics'
-``*_rows`` functions to rounding (1e-15 relative), not to the bit.
+states). The inverse kinematics also needs hypot, which CPython computes with its own correctly
+rounded algorithm, and numpy's array atan2, asin and hypot are numpy's SIMD code (the last bit
+differs for ~8 % of arguments): ``joint_motion`` and ``partial_sum_products`` agree with
+kinematics' float and ``*_rows`` functions to 5e-15 relative, not to the bit.
 
 The kernels use only what is in this file (numba's on-disk cache, ``cache=True``, is invalidated
 by this file's own changes, not by a callee's in another module). Their arguments are floats and
