@@ -156,31 +156,36 @@ class PreviousCyclePredictor:
         positions = np.asarray(positions, dtype=float).reshape(-1, 3)
         refused = 0
         jump = self.params.max_sample_jump
-        for stamp, position in zip(stamps_ns, positions, strict=True):
-            if not np.all(np.isfinite(position)):
+        isfinite = math.isfinite
+        # Python ints and floats per sample (numpy's per-row views and reductions cost more here
+        # than the checks themselves: every control step with a sample comes through here)
+        for stamp, position in zip(stamps_ns.tolist(), positions.tolist(), strict=True):
+            x, y, z = position
+            if not (isfinite(x) and isfinite(y) and isfinite(z)):
                 self.counters['heart_samples_non_finite'] += 1
                 refused += 1
                 continue
-            if self._last_ns is not None and int(stamp) <= self._last_ns:
+            if self._last_ns is not None and stamp <= self._last_ns:
                 self.counters['heart_samples_non_monotonic'] += 1
                 refused += 1
                 continue
             if jump > 0.0 and not self._outlier_before and self._end > self._start:
-                step = position - self._y[self._end - 1]
-                if math.sqrt(step.dot(step)) > jump:
+                x0, y0, z0 = self._y[self._end - 1].tolist()
+                dx, dy, dz = x - x0, y - y0, z - z0
+                if math.sqrt(dx * dx + dy * dy + dz * dz) > jump:
                     self._outlier_before = True
                     self.counters['heart_samples_outliers'] += 1
                     refused += 1
                     continue
             self._outlier_before = False
-            self._append(int(stamp) * 1e-9, position)
-            self._last_ns = int(stamp)
+            self._append(stamp * 1e-9, position)
+            self._last_ns = stamp
         if self._end > self._start:
             oldest = self._t[self._end - 1] - self.params.buffer_s
             self._start += int(np.searchsorted(self._t[self._start : self._end], oldest, side='left'))
         return refused
 
-    def _append(self, t: float, y: np.ndarray) -> None:
+    def _append(self, t: float, y: list[float]) -> None:
         if self._end == self._t.shape[0]:
             n = self._end - self._start
             if n > self._t.shape[0] // 2:
