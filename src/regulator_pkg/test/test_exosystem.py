@@ -11,6 +11,8 @@ from regulator_pkg.core.exosystem import (
     harmonic_frequencies,
     observer_gain,
     propagate,
+    propagate_stacked,
+    stacked_flow,
 )
 
 
@@ -116,3 +118,19 @@ def test_propagate_matches_matrix_exponential_with_held_input():
         u = np.concatenate((upos[:, axis], uvel[:, axis]))
         x1 = phi[:m, :m] @ x0 + phi[:m, m:] @ u
         np.testing.assert_allclose(np.concatenate((new_pos[:, axis], new_vel[:, axis])), x1, atol=1e-12)
+
+
+def test_compiled_stacked_flow_equals_propagate_bit_for_bit():
+    """propagate_stacked (the observer's per-sample flow, compiled: harmonic_kernels.propagate)
+    gives propagate's numbers exactly, free and with the held correction as input."""
+    rng = np.random.default_rng(4)
+    for n in (1, 17):
+        omegas = np.sort(rng.uniform(1.0, 120.0, n))
+        pos, vel = rng.normal(size=(n + 1, 3)), rng.normal(size=(n, 3))
+        upos, uvel = rng.normal(size=(n + 1, 3)), rng.normal(size=(n, 3))
+        for dt in (0.0, 0.001, 0.0389):
+            flow = stacked_flow(omegas, dt)
+            for inputs in ((), (upos, uvel)):
+                got = propagate_stacked(pos, vel, flow, dt, *inputs)
+                expected = propagate(pos, vel, omegas, dt, *inputs)
+                assert np.array_equal(got[0], expected[0]) and np.array_equal(got[1], expected[1])

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from .harmonic_kernels import propagate as _compiled_propagate
+
 
 @dataclass(frozen=True)
 class ExosystemParams:
@@ -257,18 +259,12 @@ def propagate_stacked(
     vel_input: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``propagate`` with the flow over ``dt`` given (``stacked_flow(omegas, dt)``, reused while the
-    frequencies and dt stay): the positions and velocities of all oscillators in one pass per term,
+    frequencies and dt stay): all oscillators in one compiled pass (``harmonic_kernels.propagate``),
     the same arithmetic element by element, so the same numbers."""
     ew, ev, fw, fv = flow
-    new = ew * positions[1:] + ev * velocities  # (2, N, 3): [new positions, new velocities]
-    new_pos = np.empty_like(positions)
-    if pos_input is None:
-        new_pos[0] = positions[0]
-    else:
-        new += fw * pos_input[1:] + fv * vel_input
-        new_pos[0] = positions[0] + dt * pos_input[0]
-    new_pos[1:] = new[0]
-    return new_pos, new[1]
+    if pos_input is None or vel_input is None:
+        return _compiled_propagate(ew, ev, fw, fv, positions, velocities, dt, positions, velocities, False)
+    return _compiled_propagate(ew, ev, fw, fv, positions, velocities, dt, pos_input, vel_input, True)
 
 
 __all__ = [

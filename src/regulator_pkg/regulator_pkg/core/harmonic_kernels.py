@@ -1,4 +1,5 @@
-"""The harmonic observer's output at a control step, compiled (numba, no fast-math).
+"""The harmonic observer's output at a control step and its flow between samples, compiled
+(numba, no fast-math).
 
 ``HarmonicObserver.sums_at`` evaluates the internal model's output and its two time derivatives
 in closed form from the anchor state at every control step (eqs. 38-40 need y_ref, dy_ref/dt and
@@ -6,6 +7,10 @@ d2y_ref/dt2). In numpy that was a dozen small array operations and a (3, 3N) x (
 (~8 us, the largest single cost of the regulator's step, issue 13); here one loop over the
 oscillators. The sums are accumulated oscillator by oscillator, where numpy's product leaves the
 order to BLAS: the two agree to rounding (test_harmonic_observer.py: 1e-15 of the output's size).
+
+``propagate`` moves the oscillators' state over an interval (the held correction as input),
+element by element as ``exosystem.propagate_stacked``'s numpy expressions did: the same numbers
+(test_exosystem.py checks it against ``propagate``).
 
 Self-contained (numba's on-disk cache follows this file's changes only).
 """
@@ -54,12 +59,39 @@ def harmonic_sums(omegas, stacked, pos, corr_pos, dt):
     return out
 
 
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def propagate(ew, ev, fw, fv, pos, vel, dt, pos_input, vel_input, held):
+    """(positions (N+1, 3), velocities (N, 3)) after dt [s] of each oscillator's flow (E_w, E_v,
+    F_w, F_v of ``exosystem.stacked_flow``: (2, N, 1), row 0 acting on the positions, row 1 on the
+    velocities) from ``pos``/``vel``; with ``held`` the correction (``pos_input`` (N+1, 3),
+    ``vel_input`` (N, 3)) is held over dt as input (F), the constant moving by dt u_w0."""
+    n = vel.shape[0]
+    new_pos = np.empty((n + 1, 3))
+    new_vel = np.empty((n, 3))
+    for j in range(3):
+        new_pos[0, j] = pos[0, j] + dt * pos_input[0, j] if held else pos[0, j]
+    for i in range(n):
+        for j in range(3):
+            w, v = pos[i + 1, j], vel[i, j]
+            p = ew[0, i, 0] * w + ev[0, i, 0] * v
+            q = ew[1, i, 0] * w + ev[1, i, 0] * v
+            if held:
+                u, a = pos_input[i + 1, j], vel_input[i, j]
+                p = p + (fw[0, i, 0] * u + fv[0, i, 0] * a)
+                q = q + (fw[1, i, 0] * u + fv[1, i, 0] * a)
+            new_pos[i + 1, j] = p
+            new_vel[i, j] = q
+    return new_pos, new_vel
+
+
 @functools.cache
 def warm_up() -> None:
-    """Compile ``harmonic_sums`` (or load it from numba's cache) for the observer's argument types,
+    """Compile the kernels (or load them from numba's cache) for the observer's argument types,
     once per process (the observer calls it when built: no control step pays for it)."""
     rows = np.zeros((3, 3))
     harmonic_sums(np.ones(1), rows, rows, rows, 0.0)
+    flow = np.zeros((2, 1, 1))
+    propagate(flow, flow, flow, flow, rows[:2], rows[:1], 0.0, rows[:2], rows[:1], True)
 
 
-__all__ = ['harmonic_sums', 'warm_up']
+__all__ = ['harmonic_sums', 'propagate', 'warm_up']
