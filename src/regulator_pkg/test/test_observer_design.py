@@ -246,3 +246,44 @@ def test_doubling_riccati_without_a_stabilising_solution_is_a_design_error(omega
     a, q = sampled_exosystem(omegas, interval)
     with pytest.raises(DesignError, match='no stabilising solution'):
         stabilising_riccati(a, q[0], process_noise(omegas, interval, 3.0))
+
+
+@pytest.mark.parametrize('drift', [None, 2.0])
+@pytest.mark.parametrize('interval', [1e-3, 1 / 257, 1 / 25])
+def test_compiled_riccati_step_equals_the_dense_products_to_rounding(drift, interval):
+    """harmonic_kernels.riccati_step (the Kalman start's step at every sample, A through its two
+    non-zeros per row) against A (P - L q P) A^T + N with numpy's dense products, on random
+    covariances. Measured (2026-12-25): P and max|P - P_inf| within 3.3e-16 of |P|, L within
+    1.2e-13 of |L| (its sums cancel on these random P); bars 1e-15 and 5e-13."""
+    from regulator_pkg.core.harmonic_kernels import riccati_step, sparse_rows
+
+    rng = np.random.default_rng(61)
+    omegas = harmonic_frequencies(W_R, W_C, ExosystemParams(4, 6, 3))
+    k = 0 if drift is None else 1
+    if drift is not None:
+        omegas = np.concatenate((omegas, [0.05]))
+    a, q = sampled_exosystem(omegas, interval)
+    a, q = a[k:, k:], q[0, k:]
+    noise = process_noise(omegas, interval, 5.0, 0.0, drift)[k:]
+    m = a.shape[0]
+    for _ in range(10):
+        x = rng.normal(size=(m, m))
+        p = x @ x.T * rng.uniform(1e-4, 10.0)
+        p_inf = 0.5 * p
+        pq = p @ q
+        ell = pq / (q @ pq + 1.0)
+        expected = a @ (p - np.outer(ell, q @ p)) @ a.T + np.diag(noise)
+        expected = 0.5 * (expected + expected.T)
+        expected_ell = expected @ q / (q @ expected @ q + 1.0)
+        got, got_ell, distance = riccati_step(p, ell, q, *sparse_rows(a), noise, p_inf)
+        scale = np.abs(expected).max()
+        assert np.abs(got - expected).max() <= 1e-15 * scale
+        assert np.abs(got_ell - expected_ell).max() <= 5e-13 * np.abs(expected_ell).max()
+        assert abs(distance - np.abs(expected - p_inf).max()) <= 1e-15 * scale
+
+
+def test_sparse_rows_refuses_a_matrix_that_is_not_a_rotation_per_plane():
+    from regulator_pkg.core.harmonic_kernels import sparse_rows
+
+    with pytest.raises(ValueError, match='row 1 of A has 3 non-zeros'):
+        sparse_rows(np.array([[1.0, 0.0, 0.0], [1.0, 2.0, 3.0], [0.0, 0.0, 1.0]]))

@@ -1,5 +1,5 @@
-"""The harmonic observer's output at a control step and its flow between samples, compiled
-(numba, no fast-math).
+"""The harmonic observer's output at a control step, its flow between samples and its Kalman
+start's Riccati step, compiled (numba, no fast-math).
 
 ``HarmonicObserver.sums_at`` evaluates the internal model's output and its two time derivatives
 in closed form from the anchor state at every control step (eqs. 38-40 need y_ref, dy_ref/dt and
@@ -11,6 +11,12 @@ order to BLAS: the two agree to rounding (test_harmonic_observer.py: 1e-15 of th
 ``propagate`` moves the oscillators' state over an interval (the held correction as input),
 element by element as ``exosystem.propagate_stacked``'s numpy expressions did: the same numbers
 (test_exosystem.py checks it against ``propagate``).
+
+``riccati_step`` is ``observer_design.TransientKalman.advance`` (one step of the Riccati
+recursion at every heart sample while the Kalman start or the adaptive bandwidth runs) with A
+applied through its two non-zeros per row (a rotation per oscillator plane): O(n^2) where the two
+dense products were O(n^3); the sums are shorter, so the numbers agree to rounding
+(test_observer_design.py: 1e-13 of P's size).
 
 Self-contained (numba's on-disk cache follows this file's changes only).
 """
@@ -84,6 +90,70 @@ def propagate(ew, ev, fw, fv, pos, vel, dt, pos_input, vel_input, held):
     return new_pos, new_vel
 
 
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def riccati_step(p, ell, q, a_index, a_value, noise, p_inf):
+    """One Kalman step P <- A (P - L q P) A^T + diag(noise), then L = P q / (q P q + 1) (one
+    output row ``q`` (m,), unit measurement noise), A given by its non-zeros: row r of A has
+    ``a_value[r, 0]`` at column ``a_index[r, 0]`` and ``a_value[r, 1]`` at ``a_index[r, 1]`` (a
+    zero value where the row has one). Returns (P (m, m), L (m,), max |P - P_inf|)."""
+    m = q.shape[0]
+    qp = np.zeros(m)  # q P
+    for i in range(m):
+        if q[i] != 0.0:
+            for j in range(m):
+                qp[j] += q[i] * p[i, j]
+    post = np.empty((m, m))  # P - L (q P)
+    for i in range(m):
+        for j in range(m):
+            post[i, j] = p[i, j] - ell[i] * qp[j]
+    rows = np.empty((m, m))  # A post
+    for i in range(m):
+        c0, c1 = a_index[i, 0], a_index[i, 1]
+        v0, v1 = a_value[i, 0], a_value[i, 1]
+        for j in range(m):
+            rows[i, j] = v0 * post[c0, j] + v1 * post[c1, j]
+    out = np.empty((m, m))  # (A post) A^T
+    for j in range(m):
+        c0, c1 = a_index[j, 0], a_index[j, 1]
+        v0, v1 = a_value[j, 0], a_value[j, 1]
+        for i in range(m):
+            out[i, j] = v0 * rows[i, c0] + v1 * rows[i, c1]
+    for i in range(m):
+        out[i, i] += noise[i]
+    new = np.empty((m, m))
+    distance = 0.0
+    for i in range(m):
+        for j in range(m):
+            value = 0.5 * (out[i, j] + out[j, i])
+            new[i, j] = value
+            distance = max(distance, abs(value - p_inf[i, j]))
+    pq = np.zeros(m)
+    for i in range(m):
+        for j in range(m):
+            pq[i] += new[i, j] * q[j]
+    qpq = 0.0
+    for i in range(m):
+        qpq += q[i] * pq[i]
+    gain = pq / (qpq + 1.0)
+    return new, gain, distance
+
+
+def sparse_rows(a):
+    """``riccati_step``'s (a_index, a_value) of a matrix with at most two non-zeros per row."""
+    m = a.shape[0]
+    index = np.zeros((m, 2), dtype=np.int64)
+    value = np.zeros((m, 2))
+    for r in range(m):
+        (columns,) = np.nonzero(a[r])
+        if columns.size > 2:
+            raise ValueError(f'sparse_rows: row {r} of A has {columns.size} non-zeros (at most 2)')
+        for slot, c in enumerate(columns.tolist()):
+            index[r, slot], value[r, slot] = c, a[r, c]
+        if columns.size == 1:
+            index[r, 1] = columns[0]
+    return index, value
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) for the observer's argument types,
@@ -92,6 +162,8 @@ def warm_up() -> None:
     harmonic_sums(np.ones(1), rows, rows, rows, 0.0)
     flow = np.zeros((2, 1, 1))
     propagate(flow, flow, flow, flow, rows[:2], rows[:1], 0.0, rows[:2], rows[:1], True)
+    index, value = sparse_rows(np.eye(3))
+    riccati_step(np.eye(3), np.zeros(3), np.ones(3), index, value, np.zeros(3), np.eye(3))
 
 
-__all__ = ['harmonic_sums', 'propagate', 'warm_up']
+__all__ = ['harmonic_sums', 'propagate', 'riccati_step', 'sparse_rows', 'warm_up']

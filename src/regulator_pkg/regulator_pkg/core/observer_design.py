@@ -41,6 +41,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, solve_discrete_lyapunov
 
 from .exosystem import observer_gain, oscillator_flow
+from .harmonic_kernels import riccati_step, sparse_rows
 
 #: Every error mode of a usable design decays at least this fast [1/s] (an unobservable pair --
 #: coinciding oscillators -- sits on the unit circle and fails).
@@ -311,7 +312,10 @@ class TransientKalman:
         a, q = sampled_exosystem(omegas, interval)
         self._a, self._q = a[k:, k:], q[0, k:]
         self._noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)[k:]
-        self.p_inf = kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)[0][k:, k:]
+        self.p_inf = np.ascontiguousarray(
+            kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)[0][k:, k:]
+        )
+        self._a_rows = sparse_rows(self._a)  # A's two non-zeros per row, for the compiled step
         if p0.ndim == 2:  # carried over from a running transient (same design)
             self.p = p0.copy()
         else:  # per-state prior variances, never below the steady state
@@ -334,14 +338,13 @@ class TransientKalman:
         return self._held_gain(self._full_gain)
 
     def advance(self) -> bool:
-        ell = self._ell
-        post = self.p - ell[:, None] * (self._q @ self.p)[None, :]  # = np.outer, without its wrapper
-        a = self._a
-        p = a @ post @ a.T
-        p.reshape(-1)[:: p.shape[0] + 1] += self._noise  # its diagonal (a view: p is a fresh product)
-        self.p = 0.5 * (p + p.T)
-        self._ell = self._filter_gain()
-        return float(np.abs(self.p - self.p_inf).max()) <= self._tol
+        # P <- A (P - L Q P) A^T + N, symmetrised, and the new L: compiled (harmonic_kernels), A by
+        # its rotations' non-zeros
+        a_index, a_value = self._a_rows
+        self.p, self._ell, distance = riccati_step(
+            self.p, self._ell, self._q, a_index, a_value, self._noise, self.p_inf
+        )
+        return distance <= self._tol
 
 
 def check_design(
