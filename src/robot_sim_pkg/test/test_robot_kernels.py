@@ -13,6 +13,8 @@ default, Table 1's gravity form, other links and gravity).
   is off by far more); against the numpy rows functions likewise.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -33,7 +35,13 @@ from robot_sim_pkg.core.kinematics import (
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams, _dynamics_terms
 from robot_sim_pkg.core.phantom_params import kernel_constants
-from robot_sim_pkg.core.robot_kernels import accelerations, partial_sum_products, step_ahead
+from robot_sim_pkg.core.robot_kernels import (
+    accelerations,
+    look_ahead_cause,
+    partial_sum_products,
+    step_ahead,
+    tip_position,
+)
 
 #: relative bar of the inverse-kinematics kernels (module docstring: measured 2.3e-15)
 IK_RTOL = 5e-15
@@ -170,3 +178,86 @@ def test_kernel_constants_stay_read_only_in_a_pickled_or_copied_robot():
         constants = kernel_constants(robot)
         assert not constants.flags.writeable
         assert np.array_equal(constants, kernel_constants(params))
+
+
+def _python_look_ahead_cause(q, w, u, dt, params, poi, allowed, velocity, limits):
+    """SafetySupervisor._check after its early returns as it was written in Python (before its
+    kernel), on the Python look-ahead: the code of the first failed check."""
+    tip1, v1, a_tip, w1 = _python_step_ahead(q, w, u, dt, params)
+    if poi is not None:
+        g0, g1 = params.gravity
+        n = (
+            0.0,
+            g0 * math.cos(q[1]),
+            g1 * (math.sin(q[2]) if params.gravity_form == 'kinematic' else math.cos(q[2])),
+        )
+        ramp = max(abs(u[0] - n[0]), abs(u[1] - n[1]), abs(u[2] - n[2])) / limits[11]
+        rel = tuple(v1[i] - velocity[i] for i in range(3))
+        after = tuple(rel[i] + 0.5 * ramp * a_tip[i] for i in range(3))
+        reach = math.hypot(*after) / (2.0 * limits[12])
+        stop = [tip1[i] + ramp * rel[i] + ramp * ramp * a_tip[i] / 3.0 + reach * after[i] for i in range(3)]
+        if math.dist(stop, poi) > allowed:
+            return 1
+    if not all(limits[i] <= tip1[i] <= limits[3 + i] for i in range(3)):
+        return 2
+    if math.hypot(*v1) > limits[6]:
+        return 3
+    if math.hypot(*a_tip) > limits[7]:
+        return 4
+    if any(abs(w1[i]) > limits[8 + i] for i in range(3)):
+        return 5
+    return 0
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_compiled_look_ahead_checks_give_the_python_checks_cause(params):
+    """look_ahead_cause (the supervisor's checks one step ahead) names the cause the Python checks
+    named, on random states and limits drawn so that every cause occurs, with and without a POI."""
+    rng = np.random.default_rng(34)
+    constants = kernel_constants(params)
+    seen = set()
+    for _ in range(3000):
+        q = tuple(rng.uniform(-1.0, 1.0, 3).tolist())
+        w = tuple(rng.normal(scale=2.0, size=3).tolist())
+        u = tuple(rng.uniform(-0.5, 0.5, 3).tolist())
+        poi = tuple(
+            (np.array(tip_position(*q, params.l1, params.l2)) + rng.normal(scale=0.01, size=3)).tolist()
+        )
+        velocity = tuple(rng.normal(scale=0.05, size=3).tolist())
+        limits = np.array(
+            [*rng.uniform(-0.4, 0.0, 3), *rng.uniform(0.0, 0.4, 3), *rng.uniform(0.1, 2.0, 2) * [1.0, 50.0],
+             *rng.uniform(1.0, 8.0, 3), 20.0, 5.0]
+        )  # fmt: skip
+        allowed = float(rng.uniform(0.005, 0.05))
+        for envelope in (True, False):
+            got = look_ahead_cause(
+                *q,
+                *w,
+                *u,
+                1e-3,
+                5e-7,
+                constants,
+                params.l1,
+                params.l2,
+                envelope,
+                *poi,
+                allowed,
+                *velocity,
+                limits,
+            )
+            expected = _python_look_ahead_cause(
+                q, w, u, 1e-3, params, poi if envelope else None, allowed, velocity, limits
+            )
+            assert got == expected
+            seen.add(got)
+    assert seen == {0, 1, 2, 3, 4, 5}
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_compiled_tip_position_is_the_forward_kinematics_bit_for_bit(params):
+    rng = np.random.default_rng(35)
+    for _ in range(300):
+        q = rng.uniform(-1.5, 1.5, 3)
+        assert tip_position(*q.tolist(), params.l1, params.l2) == tuple(
+            forward_kinematics(q, params).tolist()
+        )

@@ -113,6 +113,94 @@ def _jacobian_product(arm, a1, a2, a3):
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def tip_position(q1, q2, q3, l1, l2):
+    """p(theta) of eq. (9) [m] (``kinematics.forward_kinematics``; the same bits)."""
+    s1, c1, r, r2, r3, _, _ = _arm(q1, q2, q3, l1, l2)
+    return s1 * r, l2 - r3 - r2, c1 * r - l1
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def _norm(x, y, z):
+    return math.sqrt(x * x + y * y + z * z)
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def look_ahead_cause(
+    q1,
+    q2,
+    q3,
+    w1,
+    w2,
+    w3,
+    u1,
+    u2,
+    u3,
+    dt,
+    half_dt2,
+    constants,
+    l1,
+    l2,
+    envelope,
+    px,
+    py,
+    pz,
+    allowed,
+    vx,
+    vy,
+    vz,
+    limits,
+):
+    """The supervisor's checks one step ahead (``safety_supervisor.SafetySupervisor._check``
+    after its early returns), for the joint state q, w [rad, rad/s] under the saturated torque u
+    [N m]: 0 when every check passes, else the first that fails: 1 envelope (the stopping point
+    farther than ``allowed`` [m] from the POI p [m]; checked when ``envelope``), 2 workspace,
+    3 tip_speed, 4 tip_acceleration, 5 joint_velocity. Scalars, not tuples: numba's dispatcher
+    types a tuple at every call (~1 us each).
+
+    ``limits``: (workspace_min (3), workspace_max (3), max_tip_speed, max_tip_acceleration,
+    max_joint_velocity (3), max_torque_rate, braking_deceleration). The stopping point: the rate
+    limiter needs T = max_j |u_j - N_j| / max_torque_rate to take the torque from u to gravity
+    compensation, the tip acceleration a fading linearly meanwhile (the tip moves on by
+    v T + a T^2 / 3 and speeds up by a T / 2); then the safe law brakes the speed s relative to the
+    heart (the POI's velocity v [m/s]) at the braking deceleration (s^2 / 2 b further). Norms are
+    sqrt of the squares (CPython's math.hypot and math.dist round theirs correctly: a check can
+    differ only where a norm ties its limit to the last bit)."""
+    tip1, v1, a_tip, w_1 = step_ahead(q1, q2, q3, w1, w2, w3, u1, u2, u3, dt, half_dt2, constants, l1, l2)
+    if envelope:
+        # N(q) = (0, g0 cos t2, g1 sin t3 or cos t3): phantom_model.gravity_torques
+        n2 = constants[11] * cos(q2)
+        n3 = constants[12] * (sin(q3) if constants[13] != 0.0 else cos(q3))
+        ramp = max(abs(u1 - 0.0), abs(u2 - n2), abs(u3 - n3)) / limits[11]
+        rel0, rel1, rel2 = v1[0] - vx, v1[1] - vy, v1[2] - vz
+        half_ramp = 0.5 * ramp
+        after0, after1, after2 = (
+            rel0 + half_ramp * a_tip[0],
+            rel1 + half_ramp * a_tip[1],
+            rel2 + half_ramp * a_tip[2],
+        )
+        reach = _norm(after0, after1, after2) / (2.0 * limits[12])
+        ramp2 = ramp * ramp
+        stop0 = tip1[0] + ramp * rel0 + ramp2 * a_tip[0] / 3.0 + reach * after0
+        stop1 = tip1[1] + ramp * rel1 + ramp2 * a_tip[1] / 3.0 + reach * after1
+        stop2 = tip1[2] + ramp * rel2 + ramp2 * a_tip[2] / 3.0 + reach * after2
+        if _norm(stop0 - px, stop1 - py, stop2 - pz) > allowed:
+            return 1
+    if not (
+        limits[0] <= tip1[0] <= limits[3]
+        and limits[1] <= tip1[1] <= limits[4]
+        and limits[2] <= tip1[2] <= limits[5]
+    ):
+        return 2
+    if _norm(v1[0], v1[1], v1[2]) > limits[6]:
+        return 3
+    if _norm(a_tip[0], a_tip[1], a_tip[2]) > limits[7]:
+        return 4
+    if abs(w_1[0]) > limits[8] or abs(w_1[1]) > limits[9] or abs(w_1[2]) > limits[10]:
+        return 5
+    return 0
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def _jacobian_solve(arm, v1, v2, v3):
     """kinematics.jacobian_solve_terms: J(theta)^-1 v."""
     s1, c1, r, r2, r3, y2, y3 = arm
@@ -243,9 +331,22 @@ def warm_up() -> None:
     accelerations(constants, *(0.0,) * 8)
     rk4(*(0.0,) * 9, 1e-3, 1, constants)
     step_ahead(*(0.0,) * 9, 1e-3, 5e-7, constants, 0.215, 0.17)
+    look_ahead_cause(
+        *(0.0,) * 9, 1e-3, 5e-7, constants, 0.215, 0.17, True, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, np.ones(13)
+    )
+    tip_position(0.0, 0.0, 0.0, 0.215, 0.17)
     joint_motion(*(0.0,) * 9, 0.215, 0.17, 1e-3)
     rows = np.zeros((1, 3))
     partial_sum_products(rows, rows, 0.0, 0.0, 0.0, 0.215, 0.17, 1e-3)
 
 
-__all__ = ['accelerations', 'joint_motion', 'partial_sum_products', 'rk4', 'step_ahead', 'warm_up']
+__all__ = [
+    'accelerations',
+    'joint_motion',
+    'look_ahead_cause',
+    'partial_sum_products',
+    'rk4',
+    'step_ahead',
+    'tip_position',
+    'warm_up',
+]

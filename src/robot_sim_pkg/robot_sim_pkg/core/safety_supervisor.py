@@ -54,11 +54,10 @@ from .kinematics import (
     hessian_product_terms,
     jacobian_product_terms,
     jacobian_solve_terms,
-    tip_position_terms,
 )
-from .phantom_model import PhantomParams, gravity_torques, joint_torques
+from .phantom_model import PhantomParams, joint_torques
 from .phantom_params import kernel_constants
-from .robot_kernels import step_ahead, warm_up
+from .robot_kernels import look_ahead_cause, tip_position, warm_up
 from .safety_envelope import SampleGate, allowed_distance, unseen_motion
 from .safety_params import ACQUISITION_SLACK, SafetySupervisorParams
 
@@ -77,6 +76,8 @@ CAUSES = (
     'joint_velocity',
 )
 _SAMPLES_KEPT = 64  # recent valid POI samples kept for the velocity estimate
+#: robot_kernels.look_ahead_cause's codes (CAUSES' order from 'envelope' on; 0: every check passed)
+_LOOK_AHEAD_CAUSES = ('', 'envelope', 'workspace', 'tip_speed', 'tip_acceleration', 'joint_velocity')
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,19 @@ class SafetySupervisor:
         self._peak = tuple(phantom.torque_peak)
         self._constants = kernel_constants(phantom)  # the compiled look-ahead's view of the robot
         self._links = (phantom.l1, phantom.l2)
+        #: look_ahead_cause's limits (its docstring's order)
+        self._limits = np.array(
+            [
+                *params.workspace_min,
+                *params.workspace_max,
+                params.max_tip_speed,
+                params.max_tip_acceleration,
+                *params.max_joint_velocity,
+                params.max_torque_rate,
+                params.braking_deceleration,
+            ],
+            dtype=float,
+        )
         warm_up()  # the kernels compiled (or loaded) here, not in a step
         self._half_dt2 = 0.5 * self.dt * self.dt  # the Taylor step's 0.5 dt^2, as it was written inline
         self._last_tau: tuple[float, ...] | None = None
@@ -221,8 +235,8 @@ class SafetySupervisor:
         q = tuple(map(float, theta))
         w = tuple(map(float, dtheta))
         poi, fresh = self._latest_poi(t_ns)
-        arm = arm_terms(q, self.phantom)
-        tip = tip_position_terms(arm, self.phantom)
+        (q1, q2, q3), (l1, l2) = q, self._links
+        tip = tip_position(q1, q2, q3, l1, l2)  # compiled: kinematics' p(q), the same bits
         distance = math.dist(tip, poi) if poi is not None else math.nan
         if self._d0 is None and poi is not None:  # acquisition starts with the heart data
             self._t0_ns, self._d0 = t_ns, distance
@@ -232,7 +246,10 @@ class SafetySupervisor:
         if self.state == TRACKING and not self._blending:
             tau = (float(tau_command[0]), float(tau_command[1]), float(tau_command[2]))  # checked: 3 finite
         else:
-            target = self._safe_torque(q, w, arm, tip, poi, fresh) if self.state != TRACKING else tau_command
+            if self.state != TRACKING:
+                target = self._safe_torque(q, w, arm_terms(q, self.phantom), tip, poi, fresh)
+            else:
+                target = tau_command
             tau = self._rate_limited(target)
         if self.state != TRACKING:
             self.counters['safety_state_steps'] += 1
@@ -286,9 +303,9 @@ class SafetySupervisor:
     def _check(self, t_ns, q, w, distance, poi, fresh, tau, age, failed) -> str:
         """The first failed check's cause, or '' (the command may go to the plant).
 
-        ``distance`` is |p(q) - poi| as ``filter`` computed it; the look one step ahead (the
-        stopping point's and the speed and acceleration checks' terms) is the compiled
-        ``robot_kernels.step_ahead`` (the hot path: every control step).
+        ``distance`` is |p(q) - poi| as ``filter`` computed it; the checks one step ahead (the
+        stopping point, the workspace, the tip's speed and acceleration, the joint velocities) are
+        the compiled ``robot_kernels.look_ahead_cause`` (the hot path: every control step).
         """
         p = self.params
         if failed:
@@ -302,52 +319,22 @@ class SafetySupervisor:
             return 'stale_command'
         if poi is not None and not fresh:
             return 'heart_data_stopped'
-        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8).
+        # One step ahead under the (saturated) command: second-order Taylor step of eq. (8), the
+        # stopping point and the limits, compiled (robot_kernels.look_ahead_cause)
         p1, p2, p3 = self._peak
         u = (min(max(c1, -p1), p1), min(max(c2, -p2), p2), min(max(c3, -p3), p3))
-        (q1, q2, q3), (w_1, w_2, w_3), (l1, l2) = q, w, self._links
-        tip1, v1, a_tip, w1 = step_ahead(
-            q1, q2, q3, w_1, w_2, w_3, *u, self.dt, self._half_dt2, self._constants, l1, l2
-        )
+        envelope, allowed, (px, py, pz), (vx, vy, vz) = False, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         if poi is not None:
             allowed = self._allowed_distance(t_ns)
-            if distance > allowed or math.dist(self._stop_point(q, u, a_tip, tip1, v1), poi) > allowed:
+            if distance > allowed:
                 return 'envelope'
-        lo, hi = p.workspace_min, p.workspace_max
-        if not (lo[0] <= tip1[0] <= hi[0] and lo[1] <= tip1[1] <= hi[1] and lo[2] <= tip1[2] <= hi[2]):
-            return 'workspace'
-        if math.hypot(*v1) > p.max_tip_speed:
-            return 'tip_speed'
-        if math.hypot(*a_tip) > p.max_tip_acceleration:
-            return 'tip_acceleration'
-        v_1, v_2, v_3 = p.max_joint_velocity
-        if abs(w1[0]) > v_1 or abs(w1[1]) > v_2 or abs(w1[2]) > v_3:
-            return 'joint_velocity'
-        return ''
-
-    def _stop_point(self, q, u, a_tip, tip1, v1) -> list[float]:
-        """Where the tip would come to rest relative to the heart if the safe state began now.
-
-        The rate limiter needs T = max_j |u_j - N_j| / max_torque_rate to take the torque from the
-        command u to gravity compensation, the commanded tip acceleration a fading linearly
-        meanwhile (the tip moves on by v T + a T^2 / 3 and speeds up by a T / 2); then the safe law
-        brakes the speed s relative to the heart at ``braking_deceleration`` (s^2 / 2 b further).
-        """
-        p = self.params
-        # N(q) = joint_torques(q, 0, 0) (the zeros it adds do not change |u - N|), unrolled
-        n = gravity_torques(q, self.phantom)
-        ramp = max(abs(u[0] - n[0]), abs(u[1] - n[1]), abs(u[2] - n[2])) / p.max_torque_rate
-        vp = self._poi_velocity()
-        rel = (v1[0] - vp[0], v1[1] - vp[1], v1[2] - vp[2])
-        half_ramp = 0.5 * ramp
-        after = (rel[0] + half_ramp * a_tip[0], rel[1] + half_ramp * a_tip[1], rel[2] + half_ramp * a_tip[2])
-        reach = math.hypot(*after) / (2.0 * p.braking_deceleration)
-        ramp2 = ramp * ramp
-        return [
-            tip1[0] + ramp * rel[0] + ramp2 * a_tip[0] / 3.0 + reach * after[0],
-            tip1[1] + ramp * rel[1] + ramp2 * a_tip[1] / 3.0 + reach * after[1],
-            tip1[2] + ramp * rel[2] + ramp2 * a_tip[2] / 3.0 + reach * after[2],
-        ]
+            envelope, (px, py, pz), (vx, vy, vz) = True, poi, self._poi_velocity()
+        (q1, q2, q3), (w1, w2, w3), (u1, u2, u3), (l1, l2) = q, w, u, self._links
+        code = look_ahead_cause(
+            q1, q2, q3, w1, w2, w3, u1, u2, u3, self.dt, self._half_dt2, self._constants, l1, l2,
+            envelope, px, py, pz, allowed, vx, vy, vz, self._limits,
+        )  # fmt: skip
+        return _LOOK_AHEAD_CAUSES[code]
 
     # -- state machine --------------------------------------------------------------------
     def _event(self, t_ns: int, kind: str, cause: str, detail: str) -> None:
