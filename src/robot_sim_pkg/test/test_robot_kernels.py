@@ -38,6 +38,7 @@ from robot_sim_pkg.core.phantom_params import kernel_constants
 from robot_sim_pkg.core.robot_kernels import (
     accelerations,
     look_ahead_cause,
+    partial_sum_correction,
     partial_sum_products,
     step_ahead,
     tip_position,
@@ -260,4 +261,27 @@ def test_compiled_tip_position_is_the_forward_kinematics_bit_for_bit(params):
         q = rng.uniform(-1.5, 1.5, 3)
         assert tip_position(*q.tolist(), params.l1, params.l2) == tuple(
             forward_kinematics(q, params).tolist()
+        )
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_partial_sum_correction_is_the_products_times_the_gains_differenced_bit_for_bit(params):
+    """partial_sum_correction (the regulator's per-sample correction) against its numpy form:
+    cumsum of the rows, partial_sum_products, G J e and Gv J e + G H[e, V], np.diff back."""
+    rng = np.random.default_rng(36)
+    for n in (1, 2, 17):
+        y_sum = np.array(_reachable(rng, params, n))
+        positions = np.diff(y_sum, axis=0, prepend=0.0)
+        velocities = rng.normal(scale=0.05, size=(n - 1, 3))
+        yd_sum = np.vstack((np.zeros((1, 3)), np.cumsum(velocities, axis=0)))
+        theta = tuple(rng.uniform(-0.5, 0.5, 3).tolist())
+        g, gv = np.cumsum(rng.normal(size=n)), np.r_[0.0, np.cumsum(rng.normal(size=n - 1))]
+        d_pos, d_vel, bad = partial_sum_correction(
+            positions, velocities, *theta, g, gv, params.l1, params.l2, 1e-3
+        )
+        je, he, _ = partial_sum_products(positions.cumsum(axis=0), yd_sum, *theta, params.l1, params.l2, 1e-3)
+        dy, dyd = g[:, None] * je, gv[:, None] * je + g[:, None] * he
+        assert bad == -1
+        assert np.array_equal(d_pos, np.diff(dy, axis=0, prepend=0.0)) and np.array_equal(
+            d_vel, np.diff(dyd, axis=0)
         )

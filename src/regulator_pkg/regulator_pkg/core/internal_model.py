@@ -41,7 +41,7 @@ from robot_sim_pkg.core.kinematics import (
     joint_motion,
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams, joint_torques
-from robot_sim_pkg.core.robot_kernels import partial_sum_products
+from robot_sim_pkg.core.robot_kernels import partial_sum_correction
 
 INTERNAL_MODELS = ('exact', 'linearised')
 #: singularity margin of the partial sums' inverse kinematics (``inverse_kinematics_rows``' default)
@@ -50,14 +50,6 @@ IK_MARGIN = 1e-3
 
 def _with_zero_row(rows: np.ndarray) -> np.ndarray:
     return np.vstack((np.zeros((1, 3)), rows))
-
-
-def _differences_from_zero(rows: np.ndarray) -> np.ndarray:
-    """``np.diff(rows, axis=0, prepend=0.0)`` (the same numbers) without the concatenation."""
-    out = np.empty_like(rows)
-    out[0] = rows[0]
-    np.subtract(rows[1:], rows[:-1], out=out[1:])
-    return out
 
 
 def partial_sums(positions: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,20 +109,17 @@ def observer_correction(
 
     Raises ``KinematicsError`` if a partial sum of w is outside the workspace.
     """
-    # (cumsum's method and preallocated stacks: the same numbers without the wrappers' cost)
-    y_sum = positions.cumsum(axis=0)
-    yd_sum = np.zeros((velocities.shape[0] + 1, 3))
-    velocities.cumsum(axis=0, out=yd_sum[1:])
     t1, t2, t3 = theta_measured.tolist()
-    # Z_i = p^-1(Y_i), V_i = J(Z_i)^-1 Yd_i, e = theta - Z_N: J(Z_i) e and H(Z_i)[e, V_i], compiled
-    je, he, bad = partial_sum_products(y_sum, yd_sum, t1, t2, t3, params.l1, params.l2, IK_MARGIN)
+    # Z_i = p^-1(Y_i), V_i = J(Z_i)^-1 Yd_i, e = theta - Z_N; G_i J(Z_i) e and Gv_i J e + G_i H(Z_i)[e, V_i],
+    # differenced: compiled (robot_kernels.partial_sum_correction)
+    d_pos, d_vel, bad = partial_sum_correction(
+        positions, velocities, t1, t2, t3, gain_pos_sums, gain_vel_sums, params.l1, params.l2, IK_MARGIN
+    )
     if bad >= 0:
+        y_sum = positions.cumsum(axis=0)
         inverse_kinematics_rows(y_sum, params, IK_MARGIN)  # raises the error that names the row
         raise KinematicsError(f'inverse_kinematics: partial sum {bad} {y_sum[bad]!r} has no inverse')
-    g_pos = gain_pos_sums[:, None]
-    dy_sum = g_pos * je
-    dyd_sum = gain_vel_sums[:, None] * je + g_pos * he
-    return _differences_from_zero(dy_sum), dyd_sum[1:] - dyd_sum[:-1]
+    return d_pos, d_vel
 
 
 def phi(

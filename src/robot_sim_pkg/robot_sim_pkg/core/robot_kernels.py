@@ -318,6 +318,49 @@ def step_ahead(q_1, q_2, q_3, w_1, w_2, w_3, u1, u2, u3, dt, half_dt2, constants
     return tip1, _jacobian_product(arm1, v_1, v_2, v_3), a_tip, (v_1, v_2, v_3)
 
 
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def partial_sum_correction(
+    positions, velocities, th1, th2, th3, gain_pos_sums, gain_vel_sums, l1, l2, margin
+):
+    """The exact internal model's observer correction in w coordinates (regulator_pkg.
+    internal_model's ``observer_correction``, eq. 43 through d rho^-1 / dz): the partial sums
+    Y_i = sum_{k<=i} positions_k, Yd_i = sum_{k<i} velocities_k, their ``partial_sum_products``
+    J(Z_i) e and H(Z_i)[e, V_i], the increments dY_i = G_i J e, dYd_i = Gv_i J e + G_i H[e, V]
+    (``gain_pos_sums`` G (N+1,), ``gain_vel_sums`` Gv (N+1,)), differenced back to the
+    oscillators: (d positions (N+1, 3), d velocities (N, 3), the first partial sum p^-1 rejects
+    or -1). Element by element as the numpy form did: the same numbers."""
+    n = positions.shape[0]
+    y_sum = np.empty((n, 3))
+    yd_sum = np.zeros((n, 3))
+    for j in range(3):
+        total = 0.0
+        speed = 0.0
+        for i in range(n):
+            total = positions[i, j] if i == 0 else total + positions[i, j]
+            y_sum[i, j] = total
+            if i > 0:
+                speed = velocities[0, j] if i == 1 else speed + velocities[i - 1, j]
+                yd_sum[i, j] = speed
+    je, he, bad = partial_sum_products(y_sum, yd_sum, th1, th2, th3, l1, l2, margin)
+    d_pos = np.empty((n, 3))
+    d_vel = np.empty((n - 1, 3))
+    if bad >= 0:
+        return d_pos, d_vel, bad
+    previous_y = np.zeros(3)
+    previous_yd = np.zeros(3)
+    for i in range(n):
+        g, gv = gain_pos_sums[i], gain_vel_sums[i]
+        for j in range(3):
+            dy = g * je[i, j]
+            dyd = gv * je[i, j] + g * he[i, j]
+            d_pos[i, j] = dy if i == 0 else dy - previous_y[j]
+            if i > 0:
+                d_vel[i - 1, j] = dyd - previous_yd[j]
+            previous_y[j] = dy
+            previous_yd[j] = dyd
+    return d_pos, d_vel, -1
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile every kernel here (or load it from numba's cache) for the argument types the
@@ -338,12 +381,14 @@ def warm_up() -> None:
     joint_motion(*(0.0,) * 9, 0.215, 0.17, 1e-3)
     rows = np.zeros((1, 3))
     partial_sum_products(rows, rows, 0.0, 0.0, 0.0, 0.215, 0.17, 1e-3)
+    partial_sum_correction(rows, np.zeros((0, 3)), 0.0, 0.0, 0.0, np.ones(1), np.zeros(1), 0.215, 0.17, 1e-3)
 
 
 __all__ = [
     'accelerations',
     'joint_motion',
     'look_ahead_cause',
+    'partial_sum_correction',
     'partial_sum_products',
     'rk4',
     'step_ahead',
