@@ -36,6 +36,7 @@ from tracking_common_pkg.core.types import FloatTriple, Vector3
 from .phantom_params import GRAVITY_FORMS as GRAVITY_FORMS
 from .phantom_params import PhantomParams, _constants, kernel_constants
 from .robot_kernels import accelerations as _compiled_accelerations
+from .robot_kernels import torques_and_inertia as _compiled_torques_and_inertia
 
 DEFAULT_PARAMS = PhantomParams()
 
@@ -168,26 +169,13 @@ def joint_torques_and_inertia(
     theta: Vector3, dtheta: Vector3, ddtheta: Vector3, params: PhantomParams = DEFAULT_PARAMS
 ) -> tuple[FloatTriple, float, float]:
     """(``joint_torques``, M11, M23): the torques and the configuration-dependent entries of M(theta)
-    (``inertia_matrix``'s; M22 = I4, M33 = I5) from one evaluation of the trigonometric terms."""
+    (``inertia_matrix``'s; M22 = I4, M33 = I5) from one evaluation of the trigonometric terms:
+    ``_torque_terms`` written out and compiled (``robot_kernels.torques_and_inertia``; the same
+    operations in the same order, test_phantom_model.py checks the bits)."""
     _, t2, t3 = theta
     w1, w2, w3 = dtheta
     a1, a2, a3 = ddtheta
-    i0, i1, i2, i3, i4, i5, two_i3, m2_i1, m2_i2, neg_i3, _, g0, g1, kinematic = _constants(params)
-    # _torque_terms(t2, t3, dtheta, ddtheta, params) written out: the same operations in the same
-    # order (test_phantom_model.py checks the bits), without the generic code's indirections.
-    s2, c2 = sin(t2), cos(t2)
-    s3, c3 = sin(t3), cos(t3)
-    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
-    m23 = neg_i3 * sin(t2 - t3)
-    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
-    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
-    i3_cd = i3 * cos(t2 - t3)
-    w1_sq = w1 * w1
-    h1 = (a * w2 + b * w3) * w1
-    h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
-    h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
-    n3 = g1 * (s3 if kinematic else c3)
-    return (m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3), m11, m23
+    return _compiled_torques_and_inertia(kernel_constants(params), t2, t3, w1, w2, w3, a1, a2, a3)
 
 
 def joint_torques_rows(

@@ -70,6 +70,36 @@ def accelerations(constants, t2, t3, w1, w2, w3, u1, u2, u3):
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def torques_and_inertia(constants, t2, t3, w1, w2, w3, a1, a2, a3):
+    """((tau1, tau2, tau3), M11, M23): tau = M ddtheta + C dtheta + N of eq. (6) [N m] for the
+    joint velocity w and acceleration a, and M(theta)'s configuration-dependent entries
+    (``phantom_model.joint_torques_and_inertia``): ``_torque_terms`` written out."""
+    i0, i1, i2, i3, i4, i5 = (
+        constants[0],
+        constants[1],
+        constants[2],
+        constants[3],
+        constants[4],
+        constants[5],
+    )
+    two_i3, m2_i1, m2_i2, neg_i3 = constants[6], constants[7], constants[8], constants[9]
+    g0, g1, kinematic = constants[11], constants[12], constants[13] != 0.0
+    s2, c2 = sin(t2), cos(t2)
+    s3, c3 = sin(t3), cos(t3)
+    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
+    m23 = neg_i3 * sin(t2 - t3)
+    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
+    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
+    i3_cd = i3 * cos(t2 - t3)
+    w1_sq = w1 * w1
+    h1 = (a * w2 + b * w3) * w1
+    h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
+    h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
+    n3 = g1 * (s3 if kinematic else c3)
+    return (m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3), m11, m23
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def rk4(q1, q2, q3, w1, w2, w3, u1, u2, u3, h, substeps, constants):
     """(theta, dtheta) (a 6-tuple [rad, rad/s]) after ``substeps`` RK4 steps of h [s] from
     (q1, q2, q3, w1, w2, w3) under the constant torque (u1, u2, u3) [N m]: ``integrator.rk4_step``
@@ -372,6 +402,7 @@ def warm_up() -> None:
     constants = np.ones(14)  # kernel_constants' type: a read-only float64 array
     constants.setflags(write=False)
     accelerations(constants, *(0.0,) * 8)
+    torques_and_inertia(constants, *(0.0,) * 8)
     rk4(*(0.0,) * 9, 1e-3, 1, constants)
     step_ahead(*(0.0,) * 9, 1e-3, 5e-7, constants, 0.215, 0.17)
     look_ahead_cause(
@@ -393,5 +424,6 @@ __all__ = [
     'rk4',
     'step_ahead',
     'tip_position',
+    'torques_and_inertia',
     'warm_up',
 ]
