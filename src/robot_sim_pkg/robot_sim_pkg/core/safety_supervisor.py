@@ -14,7 +14,7 @@ latest valid ``/heart/poi`` sample with stamp <= t_k (fed by ``add_poi``):
    sample's age (``safety_envelope``: valid = finite, not from the future, not an outlier the heart
    cannot have produced) -- the current tip, and the point where the predicted tip
    would come to rest relative to the POI if the safe state began now (the torque ramp of the rate
-   limiter, then braking at ``braking_deceleration``: ``_stop_point``), so a divergence is caught
+   limiter, then braking at ``braking_deceleration``: ``robot_kernels.look_ahead_cause``), so a divergence is caught
    while it can still be stopped inside; the predicted tip inside the workspace box (base frame); the tip speed,
    tip acceleration and every joint velocity under their limits. A command that is non-finite,
    stale (wall clock), or marked as the controller's failure fallback fails too, as does heart
