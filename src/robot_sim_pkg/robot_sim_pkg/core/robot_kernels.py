@@ -34,54 +34,10 @@ import numpy as np
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
-def accelerations(constants, t2, t3, w1, w2, w3, u1, u2, u3):
-    """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) [rad/s^2] (``phantom_model.joint_accelerations``;
-    ``constants``: the robot's ``phantom_params.kernel_constants``). ``_dynamics_terms`` and the
-    block solve of M written out (M11 alone, then the (t2, t3) block by Cramer's rule)."""
-    i0, i1, i2, i3, i4, i5 = (
-        constants[0],
-        constants[1],
-        constants[2],
-        constants[3],
-        constants[4],
-        constants[5],
-    )
-    two_i3, m2_i1, m2_i2, neg_i3, det45 = (
-        constants[6],
-        constants[7],
-        constants[8],
-        constants[9],
-        constants[10],
-    )
-    g0, g1, kinematic = constants[11], constants[12], constants[13] != 0.0
-    s2, c2 = sin(t2), cos(t2)
-    s3, c3 = sin(t3), cos(t3)
-    m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
-    m23 = neg_i3 * sin(t2 - t3)
-    a = m2_i1 * sin(2.0 * t2) - two_i3 * s2 * s3
-    b = m2_i2 * sin(2.0 * t3) + two_i3 * c2 * c3
-    i3_cd = i3 * cos(t2 - t3)
-    w1_sq = w1 * w1
-    r1 = u1 - (a * w2 + b * w3) * w1
-    r2 = u2 - (i3_cd * w3 * w3 - 0.5 * a * w1_sq) - g0 * c2
-    r3 = u3 - (-i3_cd * w2 * w2 - 0.5 * b * w1_sq) - g1 * (s3 if kinematic else c3)
-    det = det45 - m23 * m23
-    return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
-
-
-@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
-def torques_and_inertia(constants, t2, t3, w1, w2, w3, a1, a2, a3):
-    """((tau1, tau2, tau3), M11, M23): tau = M ddtheta + C dtheta + N of eq. (6) [N m] for the
-    joint velocity w and acceleration a, and M(theta)'s configuration-dependent entries
-    (``phantom_model.joint_torques_and_inertia``): ``_torque_terms`` written out."""
-    i0, i1, i2, i3, i4, i5 = (
-        constants[0],
-        constants[1],
-        constants[2],
-        constants[3],
-        constants[4],
-        constants[5],
-    )
+def _dynamics_terms(constants, t2, t3, w1, w2, w3):
+    """phantom_model._dynamics_terms in floats: (M11, M23, C dtheta = (h1, h2, h3), N = (n2, n3))
+    (``constants``: the robot's ``phantom_params.kernel_constants``; M22 = I4, M33 = I5)."""
+    i0, i1, i2, i3 = constants[0], constants[1], constants[2], constants[3]
     two_i3, m2_i1, m2_i2, neg_i3 = constants[6], constants[7], constants[8], constants[9]
     g0, g1, kinematic = constants[11], constants[12], constants[13] != 0.0
     s2, c2 = sin(t2), cos(t2)
@@ -95,8 +51,28 @@ def torques_and_inertia(constants, t2, t3, w1, w2, w3, a1, a2, a3):
     h1 = (a * w2 + b * w3) * w1
     h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
     h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
-    n3 = g1 * (s3 if kinematic else c3)
-    return (m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + g0 * c2, m23 * a2 + i5 * a3 + h3 + n3), m11, m23
+    return m11, m23, h1, h2, h3, g0 * c2, g1 * (s3 if kinematic else c3)
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def accelerations(constants, t2, t3, w1, w2, w3, u1, u2, u3):
+    """ddtheta = M^-1 (tau - C dtheta - N) of eq. (8) [rad/s^2] (``phantom_model.joint_accelerations``):
+    the block solve of M (M11 alone, then the (t2, t3) block by Cramer's rule)."""
+    m11, m23, h1, h2, h3, n2, n3 = _dynamics_terms(constants, t2, t3, w1, w2, w3)
+    i4, i5, det45 = constants[4], constants[5], constants[10]
+    r1, r2, r3 = u1 - h1, u2 - h2 - n2, u3 - h3 - n3
+    det = det45 - m23 * m23
+    return r1 / m11, (i5 * r2 - m23 * r3) / det, (i4 * r3 - m23 * r2) / det
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def torques_and_inertia(constants, t2, t3, w1, w2, w3, a1, a2, a3):
+    """((tau1, tau2, tau3), M11, M23): tau = M ddtheta + C dtheta + N of eq. (6) [N m] for the
+    joint velocity w and acceleration a, and M(theta)'s configuration-dependent entries
+    (``phantom_model.joint_torques_and_inertia``)."""
+    m11, m23, h1, h2, h3, n2, n3 = _dynamics_terms(constants, t2, t3, w1, w2, w3)
+    i4, i5 = constants[4], constants[5]
+    return (m11 * a1 + h1, i4 * a2 + m23 * a3 + h2 + n2, m23 * a2 + i5 * a3 + h3 + n3), m11, m23
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
