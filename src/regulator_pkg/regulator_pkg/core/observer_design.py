@@ -310,12 +310,12 @@ class TransientKalman:
         self.omegas, self.interval = omegas, interval
         k = self._k = _first_estimated(drift_bandwidth)
         a, q = sampled_exosystem(omegas, interval)
-        self._a, self._q = a[k:, k:], q[0, k:]
+        self._q = q[0, k:]
         self._noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)[k:]
         self.p_inf = np.ascontiguousarray(
             kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)[0][k:, k:]
         )
-        self._a_rows = sparse_rows(self._a)  # A's two non-zeros per row, for the compiled step
+        self._a_rows = sparse_rows(a[k:, k:])  # A's two non-zeros per row, for the compiled step
         if p0.ndim == 2:  # carried over from a running transient (same design)
             self.p = p0.copy()
         else:  # per-state prior variances, never below the steady state

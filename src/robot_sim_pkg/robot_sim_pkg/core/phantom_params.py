@@ -113,10 +113,23 @@ class PhantomParams:
                 'PhantomParams.inertia makes M(theta) indefinite for some theta '
                 f'(need I4, I5 > 0, I4*I5 > I3^2, I0 - |I1| - |I2| - 2|I3| > 0), got {self.inertia}'
             )
-        # The scalar kernels' constants, computed once (not a field: not compared, hashed or
-        # declared; a replace() or unpickled copy carries its own).
-        object.__setattr__(self, '_constants', _model_constants(self))
-        object.__setattr__(self, '_kernel_constants', _array_constants(self._constants))  # type: ignore[attr-defined]
+        self._set_constants()
+
+    def _set_constants(self) -> None:
+        """The scalar kernels' constants, computed once (not fields: not compared, hashed or
+        declared; a replace() computes its own, an unpickled or copied one too: ``__setstate__``)."""
+        constants = _model_constants(self)
+        object.__setattr__(self, '_constants', constants)
+        object.__setattr__(self, '_kernel_constants', _array_constants(constants))
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickling and copy.deepcopy (a Dask worker's robot): the fields, and the constants
+        derived again (numpy would hand back a writable copy of the read-only array, a second
+        type for the compiled kernels, which are warmed up for the read-only one)."""
+        for name, value in state.items():
+            if not name.startswith('_'):
+                object.__setattr__(self, name, value)
+        self._set_constants()
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> PhantomParams:
@@ -171,15 +184,12 @@ def _array_constants(constants: _Constants) -> np.ndarray:
 
 
 def _constants(params: PhantomParams) -> _Constants:
-    return params._constants  # type: ignore[attr-defined]  # set by __post_init__
+    return params._constants  # type: ignore[attr-defined]  # set by _set_constants
 
 
 def kernel_constants(params: PhantomParams) -> np.ndarray:
     """``_Constants`` as a read-only float64 array (``kinematic`` as 1.0 / 0.0): the robot as the
     compiled kernels (``robot_kernels``) take it; an array passes numba's dispatcher in ~0.1 us,
-    a named tuple in ~1 us. Read-only also in an unpickled or deep-copied PhantomParams (a Dask
-    worker's), whose copy numpy makes writable: the kernels are warmed up for the read-only type."""
-    array: np.ndarray = params._kernel_constants  # type: ignore[attr-defined]  # set by __post_init__
-    if array.flags.writeable:
-        array.setflags(write=False)
-    return array
+    a named tuple in ~1 us (read-only also in an unpickled or copied PhantomParams:
+    ``__setstate__``)."""
+    return params._kernel_constants  # type: ignore[attr-defined]  # set by _set_constants

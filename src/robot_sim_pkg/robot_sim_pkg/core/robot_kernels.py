@@ -34,12 +34,18 @@ import numpy as np
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def _gravity(constants, c2, s3, c3):
+    """N(theta) = (0, n2, n3) of eq. (6) [N m] from cos t2, sin t3, cos t3 (``gravity_form``
+    'kinematic': n3 = T1 sin t3; 'paper_table': T1 cos t3)."""
+    return constants[11] * c2, constants[12] * (s3 if constants[13] != 0.0 else c3)
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def _dynamics_terms(constants, t2, t3, w1, w2, w3):
     """phantom_model._dynamics_terms in floats: (M11, M23, C dtheta = (h1, h2, h3), N = (n2, n3))
     (``constants``: the robot's ``phantom_params.kernel_constants``; M22 = I4, M33 = I5)."""
     i0, i1, i2, i3 = constants[0], constants[1], constants[2], constants[3]
     two_i3, m2_i1, m2_i2, neg_i3 = constants[6], constants[7], constants[8], constants[9]
-    g0, g1, kinematic = constants[11], constants[12], constants[13] != 0.0
     s2, c2 = sin(t2), cos(t2)
     s3, c3 = sin(t3), cos(t3)
     m11 = i0 + i1 * cos(2.0 * t2) + i2 * cos(2.0 * t3) + two_i3 * c2 * s3
@@ -51,7 +57,8 @@ def _dynamics_terms(constants, t2, t3, w1, w2, w3):
     h1 = (a * w2 + b * w3) * w1
     h2 = i3_cd * w3 * w3 - 0.5 * a * w1_sq
     h3 = -i3_cd * w2 * w2 - 0.5 * b * w1_sq
-    return m11, m23, h1, h2, h3, g0 * c2, g1 * (s3 if kinematic else c3)
+    n2, n3 = _gravity(constants, c2, s3, c3)
+    return m11, m23, h1, h2, h3, n2, n3
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
@@ -119,10 +126,16 @@ def _jacobian_product(arm, a1, a2, a3):
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def _tip(arm, l1, l2):
+    """kinematics.tip_position_terms: p(theta) from its arm terms."""
+    s1, c1, r, r2, r3, _, _ = arm
+    return s1 * r, l2 - r3 - r2, c1 * r - l1
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def tip_position(q1, q2, q3, l1, l2):
     """p(theta) of eq. (9) [m] (``kinematics.forward_kinematics``; the same bits)."""
-    s1, c1, r, r2, r3, _, _ = _arm(q1, q2, q3, l1, l2)
-    return s1 * r, l2 - r3 - r2, c1 * r - l1
+    return _tip(_arm(q1, q2, q3, l1, l2), l1, l2)
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
@@ -173,9 +186,7 @@ def look_ahead_cause(
     differ only where a norm ties its limit to the last bit)."""
     tip1, v1, a_tip, w_1 = step_ahead(q1, q2, q3, w1, w2, w3, u1, u2, u3, dt, half_dt2, constants, l1, l2)
     if envelope:
-        # N(q) = (0, g0 cos t2, g1 sin t3 or cos t3): phantom_model.gravity_torques
-        n2 = constants[11] * cos(q2)
-        n3 = constants[12] * (sin(q3) if constants[13] != 0.0 else cos(q3))
+        n2, n3 = _gravity(constants, cos(q2), sin(q3), cos(q3))  # N(q); N_1 = 0
         ramp = max(abs(u1 - 0.0), abs(u2 - n2), abs(u3 - n3)) / limits[11]
         rel0, rel1, rel2 = v1[0] - vx, v1[1] - vy, v1[2] - vz
         half_ramp = 0.5 * ramp
@@ -315,8 +326,7 @@ def step_ahead(q_1, q_2, q_3, w_1, w_2, w_3, u1, u2, u3, dt, half_dt2, constants
     )
     v_1, v_2, v_3 = w_1 + dt * a_1, w_2 + dt * a_2, w_3 + dt * a_3
     arm1 = _arm(n1, n2, n3, l1, l2)
-    s1, c1, r, r2, r3 = arm1[0], arm1[1], arm1[2], arm1[3], arm1[4]
-    tip1 = (s1 * r, l2 - r3 - r2, c1 * r - l1)  # kinematics.tip_position_terms
+    tip1 = _tip(arm1, l1, l2)
     arm = _arm(q_1, q_2, q_3, l1, l2)
     jacc = _jacobian_product(arm, a_1, a_2, a_3)
     hess = _hessian_product(arm, w_1, w_2, w_3, w_1, w_2, w_3)
@@ -336,34 +346,27 @@ def partial_sum_correction(
     oscillators: (d positions (N+1, 3), d velocities (N, 3), the first partial sum p^-1 rejects
     or -1). Element by element as the numpy form did: the same numbers."""
     n = positions.shape[0]
-    y_sum = np.empty((n, 3))
-    yd_sum = np.zeros((n, 3))
+    y_sum = np.empty((n, 3))  # cumsum of the positions
+    yd_sum = np.zeros((n, 3))  # [0, cumsum of the velocities]
     for j in range(3):
-        total = 0.0
-        speed = 0.0
-        for i in range(n):
-            total = positions[i, j] if i == 0 else total + positions[i, j]
-            y_sum[i, j] = total
-            if i > 0:
-                speed = velocities[0, j] if i == 1 else speed + velocities[i - 1, j]
-                yd_sum[i, j] = speed
+        y_sum[0, j] = positions[0, j]
+        for i in range(1, n):
+            y_sum[i, j] = y_sum[i - 1, j] + positions[i, j]
+            yd_sum[i, j] = velocities[0, j] if i == 1 else yd_sum[i - 1, j] + velocities[i - 1, j]
     je, he, bad = partial_sum_products(y_sum, yd_sum, th1, th2, th3, l1, l2, margin)
     d_pos = np.empty((n, 3))
     d_vel = np.empty((n - 1, 3))
     if bad >= 0:
         return d_pos, d_vel, bad
-    previous_y = np.zeros(3)
-    previous_yd = np.zeros(3)
-    for i in range(n):
-        g, gv = gain_pos_sums[i], gain_vel_sums[i]
-        for j in range(3):
-            dy = g * je[i, j]
-            dyd = gv * je[i, j] + g * he[i, j]
-            d_pos[i, j] = dy if i == 0 else dy - previous_y[j]
+    for j in range(3):
+        dy_before = dyd_before = 0.0
+        for i in range(n):
+            dy = gain_pos_sums[i] * je[i, j]
+            dyd = gain_vel_sums[i] * je[i, j] + gain_pos_sums[i] * he[i, j]
+            d_pos[i, j] = dy if i == 0 else dy - dy_before
             if i > 0:
-                d_vel[i - 1, j] = dyd - previous_yd[j]
-            previous_y[j] = dy
-            previous_yd[j] = dyd
+                d_vel[i - 1, j] = dyd - dyd_before
+            dy_before, dyd_before = dy, dyd
     return d_pos, d_vel, -1
 
 

@@ -76,8 +76,8 @@ CAUSES = (
     'joint_velocity',
 )
 _SAMPLES_KEPT = 64  # recent valid POI samples kept for the velocity estimate
-#: robot_kernels.look_ahead_cause's codes (CAUSES' order from 'envelope' on; 0: every check passed)
-_LOOK_AHEAD_CAUSES = ('', 'envelope', 'workspace', 'tip_speed', 'tip_acceleration', 'joint_velocity')
+#: robot_kernels.look_ahead_cause's codes: 0 every check passed, then CAUSES from 'envelope' on
+_LOOK_AHEAD_CAUSES = ('', *CAUSES[CAUSES.index('envelope') :])
 
 
 @dataclass(frozen=True)
