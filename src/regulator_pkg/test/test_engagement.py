@@ -270,6 +270,26 @@ def test_a_changed_sensor_rate_redesigns_the_observer():
     assert controller.observer._hold_ns == 30_000_000
 
 
+def test_the_sensor_interval_is_the_median_of_the_recent_intervals_as_the_window_slides():
+    """ObserverGains.sample_interval: int(np.median) of the last INTERVAL_WINDOW intervals [ns]
+    (kept sorted as the window slides), after every sample of a jittered 100 Hz sensor that slows
+    to 50 Hz half way."""
+    from regulator_pkg.core.harmonic_observer import HarmonicObserver
+    from regulator_pkg.core.observer_gains import INTERVAL_WINDOW
+    from tracking_common_pkg.core.types import HeartSamples
+
+    rng = np.random.default_rng(81)
+    intervals = np.r_[rng.integers(9_000_000, 11_000_001, 60), rng.integers(18_000_000, 22_000_001, 60)]
+    stamps = np.cumsum(intervals)
+    y = heart(3.0, 100.0)[1][: stamps.size]
+    observer = HarmonicObserver(RegulatorParams(), ROBOT, lambda *a: None)
+    for k in range(stamps.size):
+        observer.feed(HeartSamples(stamps[k : k + 1], y[k : k + 1]))
+        if k:
+            window = np.diff(stamps[: k + 1])[-INTERVAL_WINDOW:]
+            assert observer.sample_interval == int(np.median(window)) / 1e9, k
+
+
 @pytest.mark.parametrize('rate_hz', [30.0, 250.0])
 def test_auto_engagement_uses_the_drift_observer_only_on_a_slow_sensor(rate_hz):
     """Engagement 'auto': at 30 Hz the drift observer drives the robot once the sensor interval is

@@ -124,3 +124,36 @@ def test_observer_correction_outside_the_workspace_raises_the_inverse_kinematics
     velocities = np.zeros((2, 3))
     with pytest.raises(KinematicsError, match=r'outside the workspace'):
         observer_correction(positions, velocities, np.zeros(3), np.ones(3), np.zeros(3), ROBOT)
+
+
+def test_observer_correction_in_an_order_is_the_correction_of_the_permuted_rows_put_back():
+    """``order`` (the drift first, HarmonicObserver's): the partial sums run over the oscillators
+    in that order; the result equals permuting the rows, correcting and permuting back, bit for
+    bit, and the default order is the stored one. Outside the workspace the error names the
+    partial sum in that order."""
+    from regulator_pkg.core.internal_model import observer_correction
+    from robot_sim_pkg.core.kinematics import KinematicsError
+
+    rng = np.random.default_rng(9)
+    pos, vel = heart_state(rng)
+    g_pos, g_vel = rng.normal(size=N + 1), rng.normal(size=N) * 10.0
+    theta_measured = inverse_kinematics(pos.sum(axis=0) + rng.normal(scale=1e-3, size=3), ROBOT)
+    order = np.r_[N - 1, 0 : N - 1]
+    pos_order = np.r_[0, 1 + order]
+    sums = np.cumsum(g_pos[pos_order]), np.r_[0.0, np.cumsum(g_vel[order])]
+    got = observer_correction(pos, vel, theta_measured, *sums, ROBOT, order)
+    want_pos, want_vel = observer_correction(pos[pos_order], vel[order], theta_measured, *sums, ROBOT)
+    assert np.array_equal(got[0][pos_order], want_pos) and np.array_equal(got[1][order], want_vel)
+    plain = np.cumsum(g_pos), np.r_[0.0, np.cumsum(g_vel)]
+    for a, b in zip(
+        observer_correction(pos, vel, theta_measured, *plain, ROBOT),
+        observer_correction(pos, vel, theta_measured, *plain, ROBOT, np.arange(N)),
+        strict=True,
+    ):
+        assert np.array_equal(a, b)
+    # stored: 0.01, then -0.59 and +0.59 up; summed in order [1, 0] the second partial sum is 0.6 m up
+    far = np.array([[0.0, 0.01, 0.0], [0.0, -0.59, 0.0], [0.0, 0.59, 0.0]])
+    with pytest.raises(KinematicsError, match=r'0\. , 0\.6, 0\. '):
+        observer_correction(
+            far, np.zeros((2, 3)), np.zeros(3), np.ones(3), np.zeros(3), ROBOT, np.array([1, 0])
+        )

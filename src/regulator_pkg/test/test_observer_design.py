@@ -252,8 +252,8 @@ def test_doubling_riccati_without_a_stabilising_solution_is_a_design_error(omega
 @pytest.mark.parametrize('interval', [1e-3, 1 / 257, 1 / 25])
 def test_compiled_riccati_step_equals_the_dense_products_to_rounding(drift, interval):
     """harmonic_kernels.riccati_step (the Kalman start's step at every sample, A through its two
-    non-zeros per row) against A (P - L q P) A^T + N with numpy's dense products, on random
-    covariances. Measured (2026-12-25): P and max|P - P_inf| within 3.3e-16 of |P|, L within
+    non-zeros per row, the process noise scaled as the adaptive bandwidth scales it) against
+    A (P - L q P) A^T + N with numpy's dense products, on random covariances. Measured (2026-12-25): P and max|P - P_inf| within 3.3e-16 of |P|, L within
     1.2e-13 of |L| (its sums cancel on these random P); bars 1e-15 and 5e-13."""
     from regulator_pkg.core.harmonic_kernels import riccati_step, sparse_rows
 
@@ -272,10 +272,11 @@ def test_compiled_riccati_step_equals_the_dense_products_to_rounding(drift, inte
         p_inf = 0.5 * p
         pq = p @ q
         ell = pq / (q @ pq + 1.0)
-        expected = a @ (p - np.outer(ell, q @ p)) @ a.T + np.diag(noise)
+        factor, mask = rng.uniform(0.0, 3.0), rng.integers(0, 2, m).astype(float)  # the adaptive scaling
+        expected = a @ (p - np.outer(ell, q @ p)) @ a.T + np.diag(noise * (1.0 + factor * mask))
         expected = 0.5 * (expected + expected.T)
         expected_ell = expected @ q / (q @ expected @ q + 1.0)
-        got, got_ell, distance = riccati_step(p, ell, q, *sparse_rows(a), noise, p_inf)
+        got, got_ell, distance = riccati_step(p, ell, q, *sparse_rows(a), noise, factor, mask, p_inf)
         scale = np.abs(expected).max()
         assert np.abs(got - expected).max() <= 1e-15 * scale
         assert np.abs(got_ell - expected_ell).max() <= 5e-13 * np.abs(expected_ell).max()

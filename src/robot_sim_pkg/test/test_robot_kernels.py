@@ -267,21 +267,50 @@ def test_compiled_tip_position_is_the_forward_kinematics_bit_for_bit(params):
 @pytest.mark.parametrize('params', ROBOTS)
 def test_partial_sum_correction_is_the_products_times_the_gains_differenced_bit_for_bit(params):
     """partial_sum_correction (the regulator's per-sample correction) against its numpy form:
-    cumsum of the rows, partial_sum_products, G J e and Gv J e + G H[e, V], np.diff back."""
+    the rows taken in ``order`` (the constant first), their cumsum, partial_sum_products, G J e and
+    Gv J e + G H[e, V], np.diff back, and the rows put back where they came from."""
     rng = np.random.default_rng(36)
     for n in (1, 2, 17):
-        y_sum = np.array(_reachable(rng, params, n))
-        positions = np.diff(y_sum, axis=0, prepend=0.0)
-        velocities = rng.normal(scale=0.05, size=(n - 1, 3))
-        yd_sum = np.vstack((np.zeros((1, 3)), np.cumsum(velocities, axis=0)))
-        theta = tuple(rng.uniform(-0.5, 0.5, 3).tolist())
-        g, gv = np.cumsum(rng.normal(size=n)), np.r_[0.0, np.cumsum(rng.normal(size=n - 1))]
-        d_pos, d_vel, bad = partial_sum_correction(
-            positions, velocities, *theta, g, gv, params.l1, params.l2, 1e-3
-        )
-        je, he, _ = partial_sum_products(positions.cumsum(axis=0), yd_sum, *theta, params.l1, params.l2, 1e-3)
-        dy, dyd = g[:, None] * je, gv[:, None] * je + g[:, None] * he
-        assert bad == -1
-        assert np.array_equal(d_pos, np.diff(dy, axis=0, prepend=0.0)) and np.array_equal(
-            d_vel, np.diff(dyd, axis=0)
-        )
+        for order in (np.arange(n - 1), rng.permutation(n - 1)):
+            y_sum = np.array(_reachable(rng, params, n))
+            positions = np.diff(y_sum, axis=0, prepend=0.0)  # in order: its partial sums are reachable
+            velocities = rng.normal(scale=0.05, size=(n - 1, 3))
+            yd_sum = np.vstack((np.zeros((1, 3)), np.cumsum(velocities, axis=0)))
+            theta = tuple(rng.uniform(-0.5, 0.5, 3).tolist())
+            g, gv = np.cumsum(rng.normal(size=n)), np.r_[0.0, np.cumsum(rng.normal(size=n - 1))]
+            stored_pos, stored_vel = np.empty_like(positions), np.empty_like(velocities)
+            stored_pos[0], stored_pos[1 + order], stored_vel[order] = positions[0], positions[1:], velocities
+            d_pos, d_vel, bad = partial_sum_correction(
+                stored_pos, stored_vel, order, *theta, g, gv, params.l1, params.l2, 1e-3
+            )
+            je, he, _ = partial_sum_products(
+                positions.cumsum(axis=0), yd_sum, *theta, params.l1, params.l2, 1e-3
+            )
+            dy, dyd = g[:, None] * je, gv[:, None] * je + g[:, None] * he
+            assert bad == -1
+            want_pos, want_vel = np.diff(dy, axis=0, prepend=0.0), np.diff(dyd, axis=0)
+            assert np.array_equal(d_pos[0], want_pos[0]) and np.array_equal(d_pos[1 + order], want_pos[1:])
+            assert np.array_equal(d_vel[order], want_vel)
+
+
+@pytest.mark.parametrize('params', ROBOTS)
+def test_inverse_position_equals_inverse_kinematics_and_refuses_where_it_raises(params):
+    """inverse_position (the regulator's observer, every heart sample) and its Python face
+    kinematics.inverse_kinematics_values against inverse_kinematics: to IK_RTOL where it has an
+    inverse (the C library's hypot), ok False / the same KinematicsError where it raises (outside
+    the workspace, non-finite)."""
+    from robot_sim_pkg.core.kinematics import inverse_kinematics, inverse_kinematics_values
+    from robot_sim_pkg.core.robot_kernels import inverse_position
+
+    rng = np.random.default_rng(37)
+    for y in _reachable(rng, params, 200):
+        t1, t2, t3, ok = inverse_position(*y.tolist(), params.l1, params.l2, 1e-3)
+        assert ok
+        _assert_close(((t1, t2, t3),), (inverse_kinematics(y, params),))
+        assert inverse_kinematics_values(*y.tolist(), params) == (t1, t2, t3)
+    for y in ((10.0, 0.0, 0.0), (math.nan, 0.0, 0.0)):
+        assert not inverse_position(*y, params.l1, params.l2, 1e-3)[3]
+        with pytest.raises(KinematicsError):
+            inverse_kinematics(np.array(y), params)
+        with pytest.raises(KinematicsError):
+            inverse_kinematics_values(*y, params)

@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from tracking_common_pkg.core.timing import ns_to_seconds
+from tracking_common_pkg.core.types import Vector3
 
 from .observer_design import (
     DESIGN_ATTEMPTS,
@@ -55,20 +56,24 @@ class InnovationColour:
         self.time_constant = time_constant
         self.total = 0.0
         self.lag_one = 0.0
-        self._last: np.ndarray | None = None
+        self._last: tuple[float, float, float] | None = None
         self.last_ns = 0
 
     @property
     def started(self) -> bool:
         return self._last is not None
 
-    def add(self, stamp_ns: int, e: np.ndarray) -> None:
+    def add(self, stamp_ns: int, e: Vector3) -> None:
+        """The innovation e (3 numbers) of the sample at stamp_ns; its products summed in order,
+        as numpy's three-element dot does (Python floats: every sample comes through here)."""
+        e1, e2, e3 = e
         last = self._last
         if last is not None and stamp_ns > self.last_ns:
             weight = min(ns_to_seconds(stamp_ns - self.last_ns) / self.time_constant, 1.0)
-            self.total += weight * (float(e @ e) - self.total)
-            self.lag_one += weight * (float(e @ last) - self.lag_one)
-        self._last = e
+            l1, l2, l3 = last
+            self.total += weight * ((e1 * e1 + e2 * e2 + e3 * e3) - self.total)
+            self.lag_one += weight * ((e1 * l1 + e2 * l2 + e3 * l3) - self.lag_one)
+        self._last = (e1, e2, e3)
         self.last_ns = stamp_ns
 
     @property
@@ -97,21 +102,19 @@ class AdaptiveKalman(TransientKalman):
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self._base_noise = self._noise.copy()
         self.scale = 1.0
         p0 = args[3] if len(args) > 3 else kwargs['p0']
         #: False while a prior is settling (a start from oscillators joining)
         self.settled = p0.ndim == 2 or not np.any(p0)
-        self._settling_mask = np.ones_like(self._base_noise)
+        self._all_states = self._noise_mask
+        self._settling_mask = np.ones_like(self._noise)
         if kwargs.get('drift_bandwidth') is not None:
             self._settling_mask[-1] = 0.0  # the drift's velocity (the last state)
 
     def advance(self) -> bool:
-        factor = self.scale * self.scale - 1.0
-        if self.settled:
-            self._noise = self._base_noise * (1.0 + factor)
-        else:
-            self._noise = self._base_noise * (1.0 + factor * self._settling_mask)
+        # the step's process noise: noise (1 + (s^2 - 1) mask), every state once settled
+        self._noise_factor = self.scale * self.scale - 1.0
+        self._noise_mask = self._all_states if self.settled else self._settling_mask
         steady = super().advance()
         if steady and not self.settled:
             self.settled = True
@@ -153,7 +156,7 @@ class AdaptiveBandwidth:
         self._design_args = args if args[1] * self.params.adaptive_min_rate <= 1.0 else None
         self._scale_limit = None
 
-    def _adapt(self, stamp_ns: int, innovation: np.ndarray) -> None:
+    def _adapt(self, stamp_ns: int, innovation: Vector3) -> None:
         """After the correction of the sample at stamp_ns (its ``innovation`` y - Q w_hat, as the
         observer computed it): update the colour, the factor s and the Kalman start's noise scale
         (starting one if needed)."""

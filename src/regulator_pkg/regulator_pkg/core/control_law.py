@@ -26,10 +26,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector, inertia_matrix, joint_torques
+from robot_sim_pkg.core.phantom_model import PhantomParams, gravity_vector, inertia_matrix
+from robot_sim_pkg.core.phantom_params import kernel_constants
 from tracking_common_pkg.core.timing import ns_to_seconds, seconds_to_ns
 from tracking_common_pkg.core.types import FloatTriple, Vector3
 
+from . import control_kernels
+from .control_kernels import computed_torques
 from .quintic_ramp import quintic_ramp
 from .regulator_params import RegulatorParams
 
@@ -65,7 +68,9 @@ class ControlLaw:
         wn, zeta = params.feedback_natural_frequency, params.feedback_damping_ratio
         self.k1 = -wn * wn * m0
         self.k2 = -2.0 * zeta * wn * m0
-        self._gains = np.hstack((self.k1, self.k2))  # [K_1 K_2] on the error (theta - R_1 z, dtheta - R_2 z)
+        #: [K_1 K_2] (3, 6) on the error (theta - R_1 z, dtheta - R_2 z)
+        self.gains = np.hstack((self.k1, self.k2))
+        control_kernels.warm_up()  # compiled before the first step
         self.lead_ns = seconds_to_ns(params.command_lead)
         self.lead_s = ns_to_seconds(self.lead_ns)
         self._soft_start_s = params.soft_start_duration
@@ -106,17 +111,26 @@ class ControlLaw:
         reference: tuple[FloatTriple, FloatTriple],
         feedforward_reference: tuple[FloatTriple, FloatTriple, FloatTriple],
     ) -> list[float]:
-        """``torque`` as Python floats (the same numbers: the errors and the sum are the same
-        float operations, the gain product the same matrix-vector product)."""
-        (th1, th2, th3), (dth1, dth2, dth3), _ = self._soft_start(t_ns, *reference, feedforward_reference[2])
-        ff1, ff2, ff3 = joint_torques(
-            *self._soft_start(t_ns + self.lead_ns, *feedforward_reference), self.phantom
+        """``torque`` as Python floats: the soft start here, then gamma and the feedback compiled
+        (``control_kernels.computed_torques``)."""
+        (r1, r2, r3), (s1, s2, s3), _ = self._soft_start(t_ns, *reference, feedforward_reference[2])
+        (p1, p2, p3), (v1, v2, v3), (a1, a2, a3) = self._soft_start(
+            t_ns + self.lead_ns, *feedforward_reference
         )
         q1, q2, q3 = theta
         w1, w2, w3 = dtheta
-        error = np.array((q1 - th1, q2 - th2, q3 - th3, w1 - dth1, w2 - dth2, w3 - dth3))
-        fb1, fb2, fb3 = (self._gains @ error).tolist()
-        return [ff1 + fb1, ff2 + fb2, ff3 + fb3]
+        tau = computed_torques(
+            kernel_constants(self.phantom), p1, p2, p3, v1, v2, v3, a1, a2, a3,
+            float(q1), float(q2), float(q3), float(w1), float(w2), float(w3),
+            r1, r2, r3, s1, s2, s3, self.gains,
+        )  # fmt: skip
+        return list(tau)
+
+    def soft_start_over(self, t_ns: int) -> bool:
+        """True when the soft start no longer blends the reference at t_ns (nor later)."""
+        assert self._start_ns is not None, 'ControlLaw.soft_start_over before ControlLaw.start'
+        duration = self._soft_start_s
+        return duration <= 0.0 or ns_to_seconds(t_ns - self._start_ns) >= duration
 
     def _soft_start(
         self, t_ns: int, th: FloatTriple, dth: FloatTriple, ddth: FloatTriple

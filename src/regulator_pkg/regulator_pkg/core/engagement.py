@@ -266,15 +266,19 @@ def blend_motion(hold: Motion, model: Motion, sigma: tuple[float, float, float])
     """h + sigma (m - h) with its exact first two time derivatives, for the engagement blend from
     the hold follower's joint motion h to the model's m; ``sigma`` = (s, ds/dt, d2s/dt2)."""
     s, ds, dds = sigma
-    (h0, h1, h2), (m0, m1, m2) = hold, model
-    out = []
-    for k in range(3):
-        d0 = m0[k] - h0[k]
-        d1 = m1[k] - h1[k]
-        d2 = m2[k] - h2[k]
-        out.append((h0[k] + s * d0, h1[k] + s * d1 + ds * d0, h2[k] + s * d2 + 2.0 * ds * d1 + dds * d0))
-    position, velocity, acceleration = (tuple(row[i] for row in out) for i in range(3))
-    return position, velocity, acceleration  # type: ignore[return-value]
+    ((p1, p2, p3), (v1, v2, v3), (a1, a2, a3)), ((q1, q2, q3), (w1, w2, w3), (b1, b2, b3)) = hold, model
+    d1, d2, d3 = q1 - p1, q2 - p2, q3 - p3  # m - h, per derivative
+    e1, e2, e3 = w1 - v1, w2 - v2, w3 - v3
+    f1, f2, f3 = b1 - a1, b2 - a2, b3 - a3
+    return (
+        (p1 + s * d1, p2 + s * d2, p3 + s * d3),
+        (v1 + s * e1 + ds * d1, v2 + s * e2 + ds * d2, v3 + s * e3 + ds * d3),
+        (
+            a1 + s * f1 + 2.0 * ds * e1 + dds * d1,
+            a2 + s * f2 + 2.0 * ds * e2 + dds * d2,
+            a3 + s * f3 + 2.0 * ds * e3 + dds * d3,
+        ),
+    )
 
 
 __all__ = [

@@ -33,7 +33,7 @@ from robot_sim_pkg.core import robot_kernels
 from robot_sim_pkg.core.kinematics import (
     KinematicsError,
     forward_kinematics,
-    inverse_kinematics,
+    inverse_kinematics_values,
     joint_motion,
 )
 from robot_sim_pkg.core.phantom_model import PhantomParams
@@ -43,8 +43,8 @@ from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 from . import harmonic_kernels
 from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
-from .exosystem import StackedFlow, propagate_stacked, stacked_flow
-from .harmonic_kernels import harmonic_sums
+from .exosystem import StackedFlow, stacked_flow
+from .harmonic_kernels import gain_partial_sums, harmonic_sums, position_sum, propagate, stack_state
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
@@ -88,11 +88,9 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self._hold_until_ns = 0
         self._hold_ns = seconds_to_ns(params.max_correction_interval)
         self._stacked = np.zeros((3 * n, 3))
-        # ``_drift_first_correction``'s permutations: oscillators (velocity rows) drift first, the
-        # position rows (the constant first) likewise, and back.
-        order = np.r_[n - 1, 0 : n - 1]
-        back = np.argsort(order)
-        self._drift_first = (order, np.r_[0, 1 + order], back, np.r_[0, 1 + back])
+        # the oscillators' order in the exact model's partial sums (``_correction``): the drift
+        # (stored last) first
+        self._gain_order = np.r_[n - 1, 0 : n - 1] if params.has_drift else np.arange(n)
         self._decay = (
             params.observer_initial_decay_rate
             if params.observer_settling_time > 0.0
@@ -139,10 +137,12 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
     ) -> None:
         """Correct the state with each usable sample (eq. 43); bad ones are counted and skipped.
         ``on_sample(stamp_ns, y, hold_ns)`` is called for each usable one (the hold follower)."""
+        isfinite = math.isfinite
         for stamp_ns, y in zip(heart.stamps_ns.tolist(), heart.positions):
             self._designs_at_sample = self.designs
             self._note_interval(stamp_ns)
-            if not all(math.isfinite(v) for v in y.tolist()):
+            y1, y2, y3 = y.tolist()
+            if not (isfinite(y1) and isfinite(y2) and isfinite(y3)):
                 self._count('non_finite_heart_samples', f'heart sample t={stamp_ns} ns is non-finite: {y}')
                 continue
             if self.anchor_ns is not None and stamp_ns <= self._last_sample_ns:
@@ -152,7 +152,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
                 )
                 continue
             try:
-                theta_meas = inverse_kinematics(y, self.phantom)
+                theta_meas = np.array(inverse_kinematics_values(y1, y2, y3, self.phantom))
             except KinematicsError as exc:
                 self._count(
                     'ik_failures', f'heart sample t={stamp_ns} ns outside the workspace, ignored ({exc})'
@@ -170,8 +170,9 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
                 self._ramp_decay(ns_to_seconds(stamp_ns - self._ramp_start_ns))
             try:
                 corr_pos, corr_vel = self._correction(theta_meas)
-                miss_vector = self._output_position() - y
-                miss = math.sqrt(miss_vector.dot(miss_vector))  # = np.linalg.norm
+                o1, o2, o3 = self._output_values()
+                m1, m2, m3 = o1 - y1, o2 - y2, o3 - y3
+                miss = math.sqrt(m1 * m1 + m2 * m2 + m3 * m3)  # = np.linalg.norm, summed in order
             except (KinematicsError, np.linalg.LinAlgError) as exc:
                 self._count(
                     'internal_model_failures',
@@ -200,17 +201,20 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
             self._corr_pos, self._corr_vel = corr_pos, corr_vel
             self._hold_until_ns = stamp_ns + self._hold_ns
             if self._colour is not None:
-                self._adapt(stamp_ns, -miss_vector)  # the innovation y - Q w_hat
+                self._adapt(stamp_ns, (-m1, -m2, -m3))  # the innovation y - Q w_hat
             if self._transient is not None:
                 self._advance_transient()  # new gains: restacks
             else:
                 self._restack()
             self._count('heart_samples_used')
 
-    def _output_position(self) -> np.ndarray:
+    def _output_values(self) -> FloatTriple:
         """The POI estimate at the anchor [m]: Q w_hat (exact model) or p(R_1 z) (linearised)."""
-        total = self._pos.sum(axis=0)
-        return total if self._exact else forward_kinematics(total, self.phantom)
+        total = position_sum(self._pos)  # compiled: = self._pos.sum(axis=0)
+        if self._exact:
+            return total
+        t1, t2, t3 = forward_kinematics(np.array(total), self.phantom).tolist()
+        return t1, t2, t3
 
     def _reset(self, stamp_ns: int, y: np.ndarray, theta_meas: np.ndarray, miss: float) -> None:
         """The model lost the heart (its estimate is ``max_innovation`` away from this sample and
@@ -242,14 +246,18 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
 
     def _correction(self, theta_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """G (p^-1(y_s) - R_1 z) of eq. (43), G = g_0 (x) I_3, in the state's coordinates
-        (exact model: mapped to w by d rho^-1 / dz at the current z)."""
+        (exact model: mapped to w by d rho^-1 / dz at the current z).
+
+        With the drift oscillator (stored last) the exact model takes it as the first oscillator
+        (``_gain_order``): the partial sums of eq. (35) then start at the slowly moving POI
+        (constant + drift) and the harmonics ride on it, so every partial sum stays near the heart.
+        (With the drift last, the partial sums without it sit millimetres off and the differences
+        of their Jacobians, times a 40-harmonic gain sum, fed the drift spurious corrections.)"""
         if self._exact:
             assert self._gain_sums is not None  # set with every exact-model gain
             gain_pos_sums, gain_vel_sums = self._gain_sums
-            if self.params.has_drift:
-                return self._drift_first_correction(theta_meas, gain_pos_sums, gain_vel_sums)
             return observer_correction(
-                self._pos, self._vel, theta_meas, gain_pos_sums, gain_vel_sums, self.phantom
+                self._pos, self._vel, theta_meas, gain_pos_sums, gain_vel_sums, self.phantom, self._gain_order
             )
         e_theta = theta_meas - self._pos.sum(axis=0)
         return self._g_pos[:, None] * e_theta, self._g_vel[:, None] * e_theta
@@ -257,28 +265,11 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
     def _correction_gain_sums(
         self, g_pos: np.ndarray, g_vel: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The exact model's partial sums of the gains (``observer_correction``'s arguments; with the
-        drift, in ``_drift_first_correction``'s order), once per new gain; None when linearised."""
+        """The exact model's partial sums of the gains (``observer_correction``'s arguments, in
+        ``_gain_order``), once per new gain; None when linearised."""
         if not self._exact:
             return None
-        if self.params.has_drift:
-            order, pos_order, _, _ = self._drift_first
-            g_pos, g_vel = g_pos[pos_order], g_vel[order]
-        return np.cumsum(g_pos), np.concatenate(([0.0], np.cumsum(g_vel)))
-
-    def _drift_first_correction(
-        self, theta_meas: np.ndarray, gain_pos_sums: np.ndarray, gain_vel_sums: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The exact model's correction with the drift oscillator (stored last) taken as the first
-        oscillator: the partial sums of eq. (35) then start at the slowly moving POI (constant +
-        drift) and the harmonics ride on it, so every partial sum stays near the heart. (With the
-        drift last, the partial sums without it sit millimetres off and the differences of their
-        Jacobians, times a 40-harmonic gain sum, fed the drift spurious corrections.)"""
-        order, pos_order, back, pos_back = self._drift_first
-        corr_pos, corr_vel = observer_correction(
-            self._pos[pos_order], self._vel[order], theta_meas, gain_pos_sums, gain_vel_sums, self.phantom
-        )
-        return corr_pos[pos_back], corr_vel[back]
+        return gain_partial_sums(g_pos, g_vel, self._gain_order)  # compiled
 
     def _ramp_decay(self, elapsed: float) -> None:
         """Start-up, ``elapsed`` [s] after the ramp began: decay rate from observer_initial_decay_rate
@@ -302,13 +293,6 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         self._ramp_next_update_s = 0.0
 
     # -- propagation ----------------------------------------------------------------------
-    def _hold_s(self, t_ns: int, anchor_ns: int) -> float:
-        """How long [s] after the anchor the held correction acts, up to t_ns."""
-        return min(
-            max(ns_to_seconds(self._hold_until_ns - anchor_ns), 0.0),
-            ns_to_seconds(t_ns - anchor_ns),
-        )
-
     def _propagated(self, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
         """State at t_ns >= anchor: eq. (43) with the correction G e of the last sample held
         (until ``max_correction_interval`` after it), then the free flow of the internal model."""
@@ -316,12 +300,14 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         # Callers: _reanchor (checks the anchor) and sums_at (asked only once ``started``).
         assert anchor_ns is not None, 'observer state before the first heart sample'
         dt = ns_to_seconds(t_ns - anchor_ns)
-        hold = self._hold_s(t_ns, anchor_ns)
+        hold = min(max(ns_to_seconds(self._hold_until_ns - anchor_ns), 0.0), dt)  # the correction's part
         pos, vel = self._pos, self._vel
         if hold > 0.0:
-            pos, vel = propagate_stacked(pos, vel, self._flow(hold), hold, self._corr_pos, self._corr_vel)
+            ew, ev, fw, fv = self._flow(hold)
+            pos, vel = propagate(ew, ev, fw, fv, pos, vel, hold, self._corr_pos, self._corr_vel, True)
         if dt > hold:
-            pos, vel = propagate_stacked(pos, vel, self._flow(dt - hold), dt - hold)
+            ew, ev, fw, fv = self._flow(dt - hold)
+            pos, vel = propagate(ew, ev, fw, fv, pos, vel, dt - hold, pos, vel, False)
         return pos, vel
 
     def _flow(self, dt: float) -> StackedFlow:
@@ -344,12 +330,7 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
 
     def _restack(self) -> None:
         """Cache [w_1..w_N; w_{N+1..2N} + u_w; u_v] for the closed-form sums (``sums_at``)."""
-        n = self._vel.shape[0]
-        stacked = np.empty((3 * n, 3))  # = np.vstack of the three, without its wrapper's cost
-        stacked[:n] = self._pos[1:]
-        np.add(self._vel, self._corr_pos[1:], out=stacked[n : 2 * n])
-        stacked[2 * n :] = self._corr_vel
-        self._stacked = stacked
+        self._stacked = stack_state(self._pos, self._vel, self._corr_pos, self._corr_vel)  # compiled
 
     # -- output ---------------------------------------------------------------------------
     def sums_at(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -375,6 +356,17 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         dt = ns_to_seconds(t_ns - anchor_ns)
         sums = harmonic_sums(om, self._stacked, self._pos, self._corr_pos, dt)  # compiled
         return sums[0], sums[1], sums[2]
+
+    def held_output_state(
+        self, t_ns: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """``harmonic_sums``' arguments (omegas, stacked state, anchor positions, held correction,
+        dt [s]) for the output at t_ns, where ``sums_at`` evaluates it in closed form from the anchor
+        (the exact model, the correction still held); None elsewhere. (``control_kernels.
+        engaged_command``: the whole engaged step in one compiled call.)"""
+        if not self._exact or t_ns > self._hold_until_ns or self.anchor_ns is None:
+            return None
+        return self._omegas, self._stacked, self._pos, self._corr_pos, ns_to_seconds(t_ns - self.anchor_ns)
 
     def joint_reference_at(self, t_ns: int) -> tuple[Motion, Motion | None]:
         """((theta_ref, dtheta_ref, ddtheta_ref), (y, dy/dt, d2y/dt2)) at t_ns: R_1 z, R_2 z,

@@ -99,24 +99,39 @@ def observer_correction(
     gain_pos_sums: np.ndarray,
     gain_vel_sums: np.ndarray,
     params: PhantomParams,
+    order: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(d rho^-1 / dz) G (theta_measured - R_1 z) at z = rho(w): the correction of eq. (43) in w
     coordinates, for G = g_0 (x) I_3, in one pass (same result as ``rho`` followed by
     ``rho_inverse_differential``; the per-sample cost of the exact internal model).
 
     ``gain_pos_sums`` = cumsum(g_pos) (N+1,), ``gain_vel_sums`` = [0, cumsum(g_vel)] (N+1,): the
-    increments of the partial sums Z_i and V_i are these times the joint error e.
+    increments of the partial sums Z_i and V_i are these times the joint error e. ``order`` (N,)
+    (default: as stored): the oscillators' order in the partial sums (the gains' sums in that
+    order too); the corrections come back in the stored rows.
 
     Raises ``KinematicsError`` if a partial sum of w is outside the workspace.
     """
     t1, t2, t3 = theta_measured.tolist()
+    if order is None:
+        order = np.arange(velocities.shape[0])
     # Z_i = p^-1(Y_i), V_i = J(Z_i)^-1 Yd_i, e = theta - Z_N; G_i J(Z_i) e and Gv_i J e + G_i H(Z_i)[e, V_i],
     # differenced: compiled (robot_kernels.partial_sum_correction)
     d_pos, d_vel, bad = partial_sum_correction(
-        positions, velocities, t1, t2, t3, gain_pos_sums, gain_vel_sums, params.l1, params.l2, IK_MARGIN
+        positions,
+        velocities,
+        order,
+        t1,
+        t2,
+        t3,
+        gain_pos_sums,
+        gain_vel_sums,
+        params.l1,
+        params.l2,
+        IK_MARGIN,
     )
     if bad >= 0:
-        y_sum = positions.cumsum(axis=0)
+        y_sum = positions[np.r_[0, 1 + order]].cumsum(axis=0)
         inverse_kinematics_rows(y_sum, params, IK_MARGIN)  # raises the error that names the row
         raise KinematicsError(f'inverse_kinematics: partial sum {bad} {y_sum[bad]!r} has no inverse')
     return d_pos, d_vel

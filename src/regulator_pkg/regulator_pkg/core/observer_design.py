@@ -39,9 +39,11 @@ import math
 
 import numpy as np
 from scipy.linalg import LinAlgError, solve_discrete_lyapunov
+from scipy.linalg.lapack import dgesv
 
 from .exosystem import observer_gain, oscillator_flow
-from .harmonic_kernels import riccati_step, sparse_rows
+from .harmonic_kernels import held_gain as held_gain_kernel
+from .harmonic_kernels import held_gain_and_sums, riccati_step, sparse_rows
 
 #: Every error mode of a usable design decays at least this fast [1/s] (an unobservable pair --
 #: coinciding oscillators -- sits on the unit circle and fails).
@@ -199,12 +201,15 @@ def stabilising_riccati(a: np.ndarray, c: np.ndarray, noise: np.ndarray) -> np.n
     g_k = np.outer(c, c)
     h_k = np.diag(noise)
     eye = np.eye(n)
+    rhs = np.empty((n, 2 * n))
     for _ in range(DOUBLINGS):
         w = eye + g_k @ h_k
-        try:
-            solved = np.linalg.solve(w, np.hstack((a_k, g_k)))  # W^-1 A_k, W^-1 G_k
-        except np.linalg.LinAlgError as exc:
-            raise DesignError(f'Kalman design failed: {exc}') from None
+        rhs[:, :n], rhs[:, n:] = a_k, g_k
+        # W^-1 A_k, W^-1 G_k: LAPACK's dgesv called directly (np.linalg.solve's is the same
+        # routine; its wrapper and the stacking cost a third of the time at n = 34)
+        _, _, solved, info = dgesv(w, rhs)
+        if info != 0:
+            raise DesignError(f'Kalman design failed: I + G H is singular (dgesv info {info})')
         w_a, w_g = solved[:, :n], solved[:, n:]
         h_next = h_k + w_a.T @ h_k @ a_k  # = A_k^T H_k W^-1 A_k: (W^-1)^T H = H W^-1, G and H symmetric
         g_k = g_k + a_k @ w_g @ a_k.T
@@ -246,30 +251,27 @@ def held_gain(omegas: np.ndarray, interval: float, ell: np.ndarray) -> tuple[np.
 class HeldGainMap:
     """``held_gain`` for fixed frequencies and interval as a function of ``ell`` alone: the
     per-plane rotation A and F^-1 are evaluated once (``TransientKalman`` maps a new ``ell`` at
-    every sample; the same arithmetic, so the same numbers as ``held_gain``)."""
+    every sample; compiled, ``harmonic_kernels.held_gain``: the same arithmetic, so the same
+    numbers as ``held_gain``)."""
 
     def __init__(self, omegas: np.ndarray, interval: float) -> None:
         self.omegas, self.interval = omegas, interval
-        self._n = omegas.shape[0]
         c, s = np.cos(omegas * interval), np.sin(omegas * interval)
-        self._c, self._s_over, self._minus_om_s = c, s / omegas, -omegas * s
         _, _, _, _, f11, f12, f21, f22 = oscillator_flow(omegas, interval)
-        self._f = (f11, f12, -f21, f22)
-        self._det = f11 * f22 - f12 * f21
+        #: per plane: cos, sin/Omega, -Omega sin, F11, F12, -F21, F22, det F (``harmonic_kernels.held_gain``)
+        self.flow = np.array([c, s / omegas, -omegas * s, f11, f12, -f21, f22, f11 * f22 - f12 * f21])
+        self._all = np.arange(omegas.shape[0])
 
-    def __call__(self, ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n, omegas, c = self._n, self.omegas, self._c
-        f11, f12, minus_f21, f22 = self._f
-        det = self._det
-        # A L in unscaled coordinates (velocity rows times Omega), then F^-1 per oscillator plane.
-        lw, lv = ell[1 : n + 1], ell[n + 1 :] * omegas
-        aw = c * lw + self._s_over * lv
-        av = self._minus_om_s * lw + c * lv
-        g_pos = np.empty(n + 1)
-        g_pos[0] = ell[0] / self.interval
-        g_pos[1:] = (f22 * aw - f12 * av) / det
-        g_vel = (minus_f21 * aw + f11 * av) / det
-        return g_pos, g_vel
+    def __call__(
+        self, ell: np.ndarray, leading: int = 0, index: np.ndarray | None = None, size: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(g_pos (N+1,), g_vel (N,)) of ``ell`` (2N+1,); ``leading`` > 0: ``ell`` starts after that
+        many zeros (2N+1 - leading,); ``index``/``size``: the N oscillators are those of ``size``
+        at ``index``, the others get zero gain ((size+1,), (size,))."""
+        if index is None:
+            index, size = self._all, self._all.size
+        assert size is not None
+        return held_gain_kernel(ell, leading, self.omegas, self.interval, self.flow, index, size)
 
 
 def kalman_gain(
@@ -312,6 +314,9 @@ class TransientKalman:
         a, q = sampled_exosystem(omegas, interval)
         self._q = q[0, k:]
         self._noise = process_noise(omegas, interval, decay_rate, exponent, drift_bandwidth)[k:]
+        # the process noise of a step is noise (1 + factor mask) (``AdaptiveKalman`` scales it)
+        self._noise_factor = 0.0
+        self._noise_mask = np.ones_like(self._noise)
         self.p_inf = np.ascontiguousarray(
             kalman_covariance(omegas, interval, decay_rate, exponent, drift_bandwidth)[0][k:, k:]
         )
@@ -324,25 +329,40 @@ class TransientKalman:
         self._tol = tolerance * float(np.max(np.abs(self.p_inf)))
         self._ell = self._filter_gain()
         self._held_gain = HeldGainMap(omegas, interval)
-        self._leading_zeros = np.zeros(self._k)
 
     def _filter_gain(self) -> np.ndarray:
         pq = self.p @ self._q
         return pq / (float(self._q @ pq) + 1.0)
 
-    @property
-    def _full_gain(self) -> np.ndarray:
-        return np.concatenate((self._leading_zeros, self._ell))
+    def gain(self, index: np.ndarray | None = None, size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The held gain for the next sample (g_pos (N+1,), g_vel (N,)); ``index``/``size``: these
+        oscillators are those at ``index`` of ``size`` (``HeldGainMap``)."""
+        return self._held_gain(self._ell, self._k, index, size)
 
-    def gain(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._held_gain(self._full_gain)
+    def gain_and_sums(
+        self, index: np.ndarray, size: int, order: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``gain(index, size)`` and its partial sums in ``order`` (``harmonic_kernels.
+        gain_partial_sums``, the exact internal model's correction needs them) in one compiled call."""
+        held = self._held_gain
+        return held_gain_and_sums(
+            self._ell, self._k, held.omegas, held.interval, held.flow, index, size, order
+        )
 
     def advance(self) -> bool:
         # P <- A (P - L Q P) A^T + N, symmetrised, and the new L: compiled (harmonic_kernels), A by
         # its rotations' non-zeros
         a_index, a_value = self._a_rows
         self.p, self._ell, distance = riccati_step(
-            self.p, self._ell, self._q, a_index, a_value, self._noise, self.p_inf
+            self.p,
+            self._ell,
+            self._q,
+            a_index,
+            a_value,
+            self._noise,
+            self._noise_factor,
+            self._noise_mask,
+            self.p_inf,
         )
         return distance <= self._tol
 

@@ -19,6 +19,7 @@ the state; split out to keep each module readable).
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
@@ -54,6 +55,8 @@ class ObserverGains:
     _restack: Callable[[], None]
     _correction_gain_sums: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray] | None]
     _gain_sums: tuple[np.ndarray, np.ndarray] | None
+    _gain_order: np.ndarray
+    _exact: bool
     _pos: np.ndarray
     _vel: np.ndarray
     _corr_pos: np.ndarray
@@ -71,6 +74,7 @@ class ObserverGains:
         #: True once an estimate's w_r (w_c) was used: never the configured hint
         self.w_r_from_data = self.w_c_from_data = False
         self._intervals: deque[int] = deque(maxlen=INTERVAL_WINDOW)
+        self._sorted_intervals: list[int] = []  # the same intervals in order (the median's)
         self._median_interval: float | None = None  # ``sample_interval``, until the next interval
         self._last_seen_ns: int | None = None
         self._design_interval: float | None = None
@@ -109,7 +113,7 @@ class ObserverGains:
     def sample_interval(self) -> float | None:
         """Median of the recent sensor intervals [s] (None before two samples)."""
         if self._median_interval is None and self._intervals:
-            self._median_interval = ns_to_seconds(_median_ns(self._intervals))
+            self._median_interval = ns_to_seconds(_median_ns(self._sorted_intervals))
         return self._median_interval
 
     def _note_interval(self, stamp_ns: int) -> None:
@@ -120,7 +124,11 @@ class ObserverGains:
         self._last_seen_ns = stamp_ns
         if last is None:
             return
-        self._intervals.append(stamp_ns - last)
+        intervals, ordered = self._intervals, self._sorted_intervals
+        if len(intervals) == INTERVAL_WINDOW:  # the oldest leaves the window
+            del ordered[bisect.bisect_left(ordered, intervals[0])]
+        intervals.append(stamp_ns - last)
+        bisect.insort(ordered, stamp_ns - last)
         self._median_interval = None
         if len(self._intervals) % 8:
             return
@@ -415,33 +423,37 @@ class ObserverGains:
         return omegas, interval, decay, self.params.observer_frequency_exponent, drift
 
     def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """The Kalman start's held gain for the next sample, zero for inactive oscillators."""
         assert self._transient is not None
+        return self._transient.gain(self._active_indices(), self._active.size)
+
+    def _active_indices(self) -> np.ndarray:
         active, idx = self._active_index
         if active is not self._active:  # ``_active`` is replaced, never changed in place
             idx = np.flatnonzero(self._active)
             self._active_index = (self._active, idx)
-        gp, gv = self._transient.gain()
-        if idx.size == self._active.size:  # every oscillator active: the gains as they are
-            return gp, gv
-        g_pos, g_vel = np.zeros(self._active.size + 1), np.zeros(self._active.size)
-        g_pos[0], g_pos[1 + idx], g_vel[idx] = gp[0], gp[1:], gv
-        return g_pos, g_vel
+        return idx
 
     def _advance_transient(self) -> None:
         """One Riccati step after a sample; at the steady state the checked design takes over."""
         assert self._transient is not None
-        if self._transient.advance():
+        transient = self._transient
+        if transient.advance():
             self._transient = None
             self._set_gains(*self._steady)
-        else:
-            self._set_gains(*self._transient_gains())
+        else:  # = _set_gains(*_transient_gains()), the gain sums in the same compiled call
+            g_pos, g_vel, pos_sums, vel_sums = transient.gain_and_sums(
+                self._active_indices(), self._active.size, self._gain_order
+            )
+            self._g_pos, self._g_vel = g_pos, g_vel
+            self._gain_sums = (pos_sums, vel_sums) if self._exact else None
+            self._restack()
 
 
-def _median_ns(intervals: deque[int]) -> int:
-    """int(np.median(intervals)) [ns], the same number without numpy's per-call overhead (asked
-    at every sample once the window is full): the middle one, or the mean of the two middle ones
-    in float64 as np.median takes it, truncated."""
-    ordered = sorted(intervals)
+def _median_ns(ordered: list[int]) -> int:
+    """int(np.median(intervals)) [ns] of the intervals in ``ordered`` (sorted), the same number
+    without numpy's per-call overhead (asked at every sample once the window is full): the middle
+    one, or the mean of the two middle ones in float64 as np.median takes it, truncated."""
     half = len(ordered) // 2
     if len(ordered) % 2:
         return int(float(ordered[half]))

@@ -27,10 +27,12 @@ import math
 
 import numpy as np
 
-from robot_sim_pkg.core.kinematics import KinematicsError, forward_kinematics
+from robot_sim_pkg.core.kinematics import MOTION_MARGIN, KinematicsError, forward_kinematics
 from robot_sim_pkg.core.phantom_model import DEFAULT_PARAMS, PhantomParams
+from robot_sim_pkg.core.phantom_params import kernel_constants
 from tracking_common_pkg.core.types import ControlOutput, FrequencyEstimate, StepInputs
 
+from .control_kernels import engaged_command
 from .control_law import ControlLaw, shift_back
 from .engagement import HoldFollower, blend_motion
 from .engagement_replay import ObserverReplay
@@ -92,7 +94,7 @@ class OutputRegulator:
         self._messages: list[str] = []
         self.observer = HarmonicObserver(params, phantom, self._count)
         self.law = ControlLaw(params, phantom, self._count)
-        self._last_theta = np.zeros(3)
+        self._last_theta = [0.0, 0.0, 0.0]  # the last finite measured configuration [rad]
         #: engagement 'data': False until an estimate supports w_c or the model is confirmed by
         #: the data (``engagement.ModelSupport``); until then the robot follows ``hold``
         self.engaged = params.engagement in ('initial', 'observer')
@@ -175,18 +177,19 @@ class OutputRegulator:
             and isfinite(dq[2])
         )
         if joints_ok:
-            self._last_theta = theta.copy()
+            self._last_theta = q
         else:
             self._count('non_finite_joint_states', f't={t_ns} ns: non-finite joint state {theta}, {dtheta}')
         observer, law = self.observer, self.law
+        new_samples = len(inputs.heart) > 0
         replay = self.replay
         previous_cycle = self.previous_cycle
         if previous_cycle is not None:
-            if len(inputs.heart):
+            if new_samples:
                 previous_cycle.feed(inputs.heart)
             for estimate in inputs.estimates:
                 previous_cycle.apply_estimate(estimate)
-        if len(inputs.heart):
+        if new_samples:
             if replay is not None and not self.engaged:
                 replay.before_feed(observer, t_ns, inputs.heart)
             resets = observer.resets
@@ -231,12 +234,7 @@ class OutputRegulator:
                     )
                 observer = self.observer
         margins = self.margins
-        if (
-            margins is not None
-            and self.engaged
-            and observer.w_c_from_data
-            and (len(inputs.heart) or margins.busy)
-        ):
+        if margins is not None and self.engaged and observer.w_c_from_data and (new_samples or margins.busy):
             self.observer = observer = margins.chosen(observer, t_ns, self._count)
         if (
             not self.engaged
@@ -252,16 +250,33 @@ class OutputRegulator:
             self.counters['waiting_for_heart_steps'] += 1
             if joints_ok:
                 return self._safe(theta, dtheta, None, count=False)
-            return self._safe(self._last_theta, None, None, count=False)
+            return self._safe(np.array(self._last_theta), None, None, count=False)
         if not self.engaged or not observer.harmonics_on:
             self.counters['steps_not_engaged'] += 1
         if not joints_ok:
-            return self._safe(self._last_theta, None, observer.reference_at(t_ns))
+            return self._safe(np.array(self._last_theta), None, observer.reference_at(t_ns))
         if not law.started:
             law.start(t_ns, q)
         t_ff = t_ns + law.lead_ns
         sigma = self._blend_at(t_ff)
         following = self.hold is not None and sigma[0] < 1.0
+        if (
+            not following
+            and law.soft_start_over(t_ns)
+            and (previous_cycle is None or not previous_cycle.active(observer.sample_interval))
+            and (held := observer.held_output_state(t_ff)) is not None
+        ):
+            # The reference is the internal model's alone: steps 3-4 in one compiled call, the
+            # same numbers as the path below (control_kernels); a failure takes that path.
+            phantom, (omegas, stacked, pos, corr_pos, dt) = self.phantom, held
+            (tau1, tau2, tau3), (r1, r2, r3), ok = engaged_command(
+                omegas, stacked, pos, corr_pos, dt, law.lead_s, q[0], q[1], q[2], dq[0], dq[1], dq[2],
+                kernel_constants(phantom), law.gains, phantom.l1, phantom.l2, MOTION_MARGIN,
+            )  # fmt: skip
+            if ok and isfinite(tau1 + tau2 + tau3 + r1 + r2 + r3):
+                return ControlOutput(
+                    tau=np.array(law.clip_values([tau1, tau2, tau3])), reference=np.array((r1, r2, r3))
+                )
         model_ff: Motion | None
         cartesian_ff: Motion | None
         try:

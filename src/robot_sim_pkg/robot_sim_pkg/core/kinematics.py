@@ -36,13 +36,14 @@ import numpy as np
 from tracking_common_pkg.core.types import FloatTriple, Vector3
 
 from .phantom_model import DEFAULT_PARAMS, PhantomParams
+from .robot_kernels import inverse_position as _compiled_inverse
 from .robot_kernels import joint_motion as _compiled_joint_motion
 
 #: What the terms are: Python floats (one configuration) or numpy arrays (many).
 _Terms = TypeVar('_Terms', float, np.ndarray)
 _UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 #: ``joint_motion``'s singularity margin (``inverse_kinematics``' default)
-_MOTION_MARGIN = 1e-3
+MOTION_MARGIN = 1e-3
 
 
 class KinematicsError(ValueError):
@@ -232,6 +233,19 @@ def inverse_kinematics(
     return np.array(_inverse_kinematics_floats(position, params, singularity_margin))
 
 
+def inverse_kinematics_values(
+    x: float, y: float, z: float, params: PhantomParams = DEFAULT_PARAMS, singularity_margin: float = 1e-3
+) -> FloatTriple:
+    """``inverse_kinematics`` of the position (x, y, z) [m] given as Python floats, as floats
+    [rad]: compiled (``robot_kernels.inverse_position``, the regulator's observer at every heart
+    sample; to 5e-15 relative, CPython's math.hypot being its own). Raises as it does."""
+    t1, t2, t3, ok = _compiled_inverse(x, y, z, params.l1, params.l2, singularity_margin)
+    if not ok:
+        _inverse_kinematics_floats((x, y, z), params, singularity_margin)  # raises the error that says why
+        raise KinematicsError(f'inverse_kinematics: no inverse for {(x, y, z)!r}')
+    return t1, t2, t3
+
+
 def _inverse_kinematics_floats(
     position: Vector3, params: PhantomParams, singularity_margin: float
 ) -> FloatTriple:
@@ -258,10 +272,10 @@ def joint_motion(
     """
     (y1, y2, y3), (v1, v2, v3), (a1, a2, a3) = y, yd, ydd
     theta, dtheta, ddtheta, ok = _compiled_joint_motion(
-        y1, y2, y3, v1, v2, v3, a1, a2, a3, params.l1, params.l2, _MOTION_MARGIN
+        y1, y2, y3, v1, v2, v3, a1, a2, a3, params.l1, params.l2, MOTION_MARGIN
     )
     if not ok:
-        _inverse_kinematics_floats(y, params, _MOTION_MARGIN)  # raises the error that says why
+        _inverse_kinematics_floats(y, params, MOTION_MARGIN)  # raises the error that says why
         raise KinematicsError(f'joint_motion: no inverse kinematics for {y!r}')
     return theta, dtheta, ddtheta
 
@@ -326,6 +340,7 @@ def inverse_kinematics_rows(
 
 
 __all__ = [
+    'MOTION_MARGIN',
     'ArmTerms',
     'KinematicsError',
     'arm_terms',
@@ -337,6 +352,7 @@ __all__ = [
     'hessian_product_terms',
     'inverse_kinematics',
     'inverse_kinematics_rows',
+    'inverse_kinematics_values',
     'jacobian',
     'jacobian_derivative',
     'jacobian_product_rows',

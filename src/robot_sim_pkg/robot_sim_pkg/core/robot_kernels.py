@@ -20,7 +20,10 @@ kinematics' float and ``*_rows`` functions to 5e-15 relative, not to the bit.
 The kernels use only what is in this file (numba's on-disk cache, ``cache=True``, is invalidated
 by this file's own changes, not by a callee's in another module). Their arguments are floats and
 the robot's constants as an array (``phantom_params.kernel_constants``): numba's dispatcher
-passes those in ~0.1 us each, where a tuple costs ~1 us to type at every call.
+passes those in ~0.1 us each, where a tuple costs ~1 us to type at every call. The regulator's
+``control_kernels`` inlines ``joint_motion`` and ``torques_and_inertia``: it records this file's
+SHA-256, and its test fails after a change here until that digest is updated (which recompiles
+it).
 """
 
 from __future__ import annotations
@@ -266,6 +269,14 @@ def _inverse(x, y, z, l1, l2, margin):
 
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
+def inverse_position(x, y, z, l1, l2, margin):
+    """kinematics.inverse_kinematics of the tip position (x, y, z) [m]: (t1, t2, t3 [rad], ok),
+    ok False (and NaN) where it raises (the regulator's observer, at every heart sample; the C
+    library's hypot, so to 5e-15 relative of the Python function's)."""
+    return _inverse(x, y, z, l1, l2, margin)
+
+
+@njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def joint_motion(y1, y2, y3, v1, v2, v3, a1, a2, a3, l1, l2, margin):
     """kinematics.joint_motion (eqs. 38-40): theta = p^-1(y), dtheta = J^-1 dy/dt,
     ddtheta = J^-1 (d2y/dt2 - H[dtheta, dtheta]) for the tip motion (y, v = dy/dt, a = d2y/dt2)
@@ -336,23 +347,26 @@ def step_ahead(q_1, q_2, q_3, w_1, w_2, w_3, u1, u2, u3, dt, half_dt2, constants
 
 @njit(cache=True)  # compiled on first use, cached beside this file; no fastmath
 def partial_sum_correction(
-    positions, velocities, th1, th2, th3, gain_pos_sums, gain_vel_sums, l1, l2, margin
+    positions, velocities, order, th1, th2, th3, gain_pos_sums, gain_vel_sums, l1, l2, margin
 ):
     """The exact internal model's observer correction in w coordinates (regulator_pkg.
-    internal_model's ``observer_correction``, eq. 43 through d rho^-1 / dz): the partial sums
-    Y_i = sum_{k<=i} positions_k, Yd_i = sum_{k<i} velocities_k, their ``partial_sum_products``
-    J(Z_i) e and H(Z_i)[e, V_i], the increments dY_i = G_i J e, dYd_i = Gv_i J e + G_i H[e, V]
-    (``gain_pos_sums`` G (N+1,), ``gain_vel_sums`` Gv (N+1,)), differenced back to the
-    oscillators: (d positions (N+1, 3), d velocities (N, 3), the first partial sum p^-1 rejects
-    or -1). Element by element as the numpy form did: the same numbers."""
+    internal_model's ``observer_correction``, eq. 43 through d rho^-1 / dz), the oscillators taken
+    in ``order`` (N,) (row k of the sums is the constant and oscillators order[:k]): the partial
+    sums Y_k = positions_0 + sum_{i<k} positions_{1+order_i}, Yd_k = sum_{i<k} velocities_{order_i},
+    their ``partial_sum_products`` J(Z_k) e and H(Z_k)[e, V_k], the increments dY_k = G_k J e,
+    dYd_k = Gv_k J e + G_k H[e, V] (``gain_pos_sums`` G (N+1,), ``gain_vel_sums`` Gv (N+1,), in
+    that order), differenced back to the oscillators and returned in their own rows: (d positions
+    (N+1, 3), d velocities (N, 3), the first partial sum p^-1 rejects or -1). Element by element
+    as the numpy form (with the rows permuted before and after) did: the same numbers."""
     n = positions.shape[0]
-    y_sum = np.empty((n, 3))  # cumsum of the positions
-    yd_sum = np.zeros((n, 3))  # [0, cumsum of the velocities]
+    y_sum = np.empty((n, 3))  # cumsum of the positions, in order
+    yd_sum = np.zeros((n, 3))  # [0, cumsum of the velocities], in order
     for j in range(3):
         y_sum[0, j] = positions[0, j]
         for i in range(1, n):
-            y_sum[i, j] = y_sum[i - 1, j] + positions[i, j]
-            yd_sum[i, j] = velocities[0, j] if i == 1 else yd_sum[i - 1, j] + velocities[i - 1, j]
+            y_sum[i, j] = y_sum[i - 1, j] + positions[1 + order[i - 1], j]
+            v = velocities[order[i - 1], j]
+            yd_sum[i, j] = v if i == 1 else yd_sum[i - 1, j] + v
     je, he, bad = partial_sum_products(y_sum, yd_sum, th1, th2, th3, l1, l2, margin)
     d_pos = np.empty((n, 3))
     d_vel = np.empty((n - 1, 3))
@@ -363,9 +377,11 @@ def partial_sum_correction(
         for i in range(n):
             dy = gain_pos_sums[i] * je[i, j]
             dyd = gain_vel_sums[i] * je[i, j] + gain_pos_sums[i] * he[i, j]
-            d_pos[i, j] = dy if i == 0 else dy - dy_before
-            if i > 0:
-                d_vel[i - 1, j] = dyd - dyd_before
+            if i == 0:
+                d_pos[0, j] = dy
+            else:
+                d_pos[1 + order[i - 1], j] = dy - dy_before
+                d_vel[order[i - 1], j] = dyd - dyd_before
             dy_before, dyd_before = dy, dyd
     return d_pos, d_vel, -1
 
@@ -391,11 +407,25 @@ def warm_up() -> None:
     joint_motion(*(0.0,) * 9, 0.215, 0.17, 1e-3)
     rows = np.zeros((1, 3))
     partial_sum_products(rows, rows, 0.0, 0.0, 0.0, 0.215, 0.17, 1e-3)
-    partial_sum_correction(rows, np.zeros((0, 3)), 0.0, 0.0, 0.0, np.ones(1), np.zeros(1), 0.215, 0.17, 1e-3)
+    partial_sum_correction(
+        rows,
+        np.zeros((0, 3)),
+        np.zeros(0, np.int64),
+        0.0,
+        0.0,
+        0.0,
+        np.ones(1),
+        np.zeros(1),
+        0.215,
+        0.17,
+        1e-3,
+    )
+    inverse_position(0.0, 0.0, 0.0, 0.215, 0.17, 1e-3)
 
 
 __all__ = [
     'accelerations',
+    'inverse_position',
     'joint_motion',
     'look_ahead_cause',
     'partial_sum_correction',

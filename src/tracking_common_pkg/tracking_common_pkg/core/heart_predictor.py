@@ -182,7 +182,8 @@ class PreviousCyclePredictor:
             self._last_ns = stamp
         if self._end > self._start:
             oldest = self._t[self._end - 1] - self.params.buffer_s
-            self._start += int(np.searchsorted(self._t[self._start : self._end], oldest, side='left'))
+            if self._t[self._start] < oldest:  # else the search finds 0 (asked at every sample)
+                self._start += int(np.searchsorted(self._t[self._start : self._end], oldest, side='left'))
         return refused
 
     def _append(self, t: float, y: list[float]) -> None:

@@ -194,12 +194,13 @@ def run_lockstep(
             supervisor.add_poi(stamp_ns, poi)
 
     # Per step, Python floats where the values only travel (the plant's state, the supervised and
-    # applied torques): arrays are built once at the end, with the same numbers.
-    states: list[tuple[float, ...]] = []
-    out_tau = np.empty((n_steps, 3))
+    # applied torques), in flat lists: arrays are built once at the end, with the same numbers.
+    step_stamps: list[int] = []
+    states: list[float] = []
+    out_tau: list[float] = []
     out_reference = np.full((n_steps, 3), np.nan)
-    out_applied: list[tuple[float, ...]] = []
-    out_supervised: list[tuple[float, ...]] = []
+    out_applied: list[float] = []
+    out_supervised: list[float] = []
     out_states: list[str] = []
     estimates: list[FrequencyEstimate] = []
     fed = 0  # samples handed to the estimator so far
@@ -215,6 +216,7 @@ def run_lockstep(
     add_joint_state, next_step, controller_step = sync.add_joint_state, sync.next_step, controller.step
     for k in range(n_steps):
         t_k = int(round(k * NS_PER_S / rate))  # = step_stamp_ns(k, rate), inlined
+        step_stamps.append(t_k)
         if state_tuple is not None:
             x = plant.state_tuple  # type: ignore[attr-defined]
             theta, dtheta = np.array(x[:3]), np.array(x[3:])
@@ -223,7 +225,7 @@ def run_lockstep(
             theta = np.array(theta, dtype=float)
             dtheta = np.array(dtheta, dtype=float)
             x = tuple(theta.tolist() + dtheta.tolist())
-        states.append(x)
+        states.extend(x)
         add_joint_state(t_k, theta, dtheta, x)  # x: the same numbers as floats
         # Boundaries due at t_k: n <= last_boundary with boundary_ns(n) <= t_k - latency, i.e.
         # n <= min(schedule.due_index(t_k), last_boundary), without the search every step.
@@ -256,7 +258,7 @@ def run_lockstep(
         if filter_values is not None:
             assert supervisor is not None
             command = filter_values(t_k, x[:3], x[3:], tau_values, controller_failed=failed)
-            out_supervised.append(command)
+            out_supervised.extend(command)
             out_states.append(supervisor.state)
             command_values = list(command)
         else:
@@ -265,8 +267,8 @@ def run_lockstep(
             applied = step_values(command_values)
         else:
             applied = tuple(np.asarray(plant.step(np.array(command_values)), dtype=float).reshape(3).tolist())
-        out_tau[k] = tau
-        out_applied.append(applied)
+        out_tau.extend(tau_values)
+        out_applied.extend(applied)
         out_reference[k] = reference
     counters = dict(getattr(controller, 'counters', {}))
     counters['safe_commands'] = safe_commands
@@ -274,10 +276,10 @@ def run_lockstep(
         counters.update(supervisor.counters)
     state_rows = np.array(states).reshape(n_steps, 6)
     return LoopResult(
-        np.array([step_stamp_ns(k, config.control_rate) for k in range(n_steps)], dtype=np.int64),
+        np.array(step_stamps, dtype=np.int64),
         state_rows[:, :3].copy(),
         state_rows[:, 3:].copy(),
-        out_tau,
+        np.array(out_tau).reshape(n_steps, 3),
         np.array(out_applied).reshape(n_steps, 3),
         out_reference,
         estimates,
