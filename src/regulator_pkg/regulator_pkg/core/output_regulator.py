@@ -16,6 +16,11 @@ Per control step t_k (``OutputRegulator.step``):
 4. The control law gives tau (feedforward gamma, feedback K_1, K_2, soft start), clipped at the
    peak limits.
 
+Engaged, with the reference the internal model's alone (no follower blend, no previous cycle,
+soft start over, the correction still held: most steps), 3-4 are one compiled call
+(``control_kernels.engaged_command``), the same kernels in the same order as the general path, so
+the same numbers; any failure there takes the general path, which reports it.
+
 Bad inputs never raise out of ``step`` and never produce a non-finite torque: they are counted in
 ``counters`` and described in ``pop_messages()``; the answer is the safe command (gravity
 compensation plus damping at the measured, or last finite, configuration).
