@@ -43,8 +43,8 @@ from tracking_common_pkg.core.types import FloatTriple, HeartSamples
 from . import harmonic_kernels
 from .adaptive_bandwidth import AdaptiveBandwidth
 from .engagement import SCORE_TIME_CONSTANT, PredictionScore
-from .exosystem import StackedFlow, stacked_flow
-from .harmonic_kernels import gain_partial_sums, harmonic_sums, position_sum, propagate, stack_state
+from .exosystem import StackedFlow, propagate_stacked, stacked_flow
+from .harmonic_kernels import gain_partial_sums, harmonic_sums, position_sum, stack_state
 from .internal_model import observer_correction
 from .observer_gains import ObserverGains
 from .quintic_ramp import quintic_ramp
@@ -303,11 +303,9 @@ class HarmonicObserver(ObserverGains, AdaptiveBandwidth):
         hold = min(max(ns_to_seconds(self._hold_until_ns - anchor_ns), 0.0), dt)  # the correction's part
         pos, vel = self._pos, self._vel
         if hold > 0.0:
-            ew, ev, fw, fv = self._flow(hold)
-            pos, vel = propagate(ew, ev, fw, fv, pos, vel, hold, self._corr_pos, self._corr_vel, True)
+            pos, vel = propagate_stacked(pos, vel, self._flow(hold), hold, self._corr_pos, self._corr_vel)
         if dt > hold:
-            ew, ev, fw, fv = self._flow(dt - hold)
-            pos, vel = propagate(ew, ev, fw, fv, pos, vel, dt - hold, pos, vel, False)
+            pos, vel = propagate_stacked(pos, vel, self._flow(dt - hold), dt - hold)
         return pos, vel
 
     def _flow(self, dt: float) -> StackedFlow:

@@ -384,9 +384,15 @@ class ObserverGains:
         else:
             self._set_gains(design.g_pos, design.g_vel)
 
-    def _set_gains(self, g_pos: np.ndarray, g_vel: np.ndarray) -> None:
+    def _set_gains(
+        self, g_pos: np.ndarray, g_vel: np.ndarray, gain_sums: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> None:
+        """Use the gain (g_pos, g_vel); ``gain_sums``: its partial sums in ``_gain_order`` when the
+        caller has them (``_transient_gains``), else computed here (the exact model only)."""
         self._g_pos, self._g_vel = g_pos, g_vel
-        self._gain_sums = self._correction_gain_sums(g_pos, g_vel)
+        if gain_sums is None:
+            gain_sums = self._correction_gain_sums(g_pos, g_vel)
+        self._gain_sums = gain_sums if self._exact else None
         self._restack()
 
     # -- Kalman start ---------------------------------------------------------------------
@@ -422,32 +428,27 @@ class ObserverGains:
         omegas = self._omegas_raw[np.flatnonzero(self._active)]
         return omegas, interval, decay, self.params.observer_frequency_exponent, drift
 
-    def _transient_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """The Kalman start's held gain for the next sample, zero for inactive oscillators."""
+    def _transient_gains(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """The Kalman start's held gain for the next sample (zero for inactive oscillators) and its
+        partial sums in ``_gain_order``, in one compiled call (``_set_gains``' arguments)."""
         assert self._transient is not None
-        return self._transient.gain(self._active_indices(), self._active.size)
-
-    def _active_indices(self) -> np.ndarray:
         active, idx = self._active_index
         if active is not self._active:  # ``_active`` is replaced, never changed in place
             idx = np.flatnonzero(self._active)
             self._active_index = (self._active, idx)
-        return idx
+        g_pos, g_vel, pos_sums, vel_sums = self._transient.gain_and_sums(
+            idx, self._active.size, self._gain_order
+        )
+        return g_pos, g_vel, (pos_sums, vel_sums)
 
     def _advance_transient(self) -> None:
         """One Riccati step after a sample; at the steady state the checked design takes over."""
         assert self._transient is not None
-        transient = self._transient
-        if transient.advance():
+        if self._transient.advance():
             self._transient = None
             self._set_gains(*self._steady)
-        else:  # = _set_gains(*_transient_gains()), the gain sums in the same compiled call
-            g_pos, g_vel, pos_sums, vel_sums = transient.gain_and_sums(
-                self._active_indices(), self._active.size, self._gain_order
-            )
-            self._g_pos, self._g_vel = g_pos, g_vel
-            self._gain_sums = (pos_sums, vel_sums) if self._exact else None
-            self._restack()
+        else:
+            self._set_gains(*self._transient_gains())
 
 
 def _median_ns(ordered: list[int]) -> int:
